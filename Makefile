@@ -1,0 +1,49 @@
+# wovenscan -- the two commands of README: `make demo` and `make test`.
+# Each creates/reuses .venv, installs the system libraries open3d and off-screen
+# pyvista need (as root; otherwise it prints the apt command and stops), then the
+# package with its test extras.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+SYSDEPS := libusb-1.0-0 libegl1 libgl1-mesa-dri libosmesa6 libgomp1
+DEMO_SCENE ?= data/samples/bi3_woven
+PYTEST_ARGS ?=
+
+.PHONY: demo test test-all sysdeps venv bench clean
+
+demo: $(STAMP)
+	$(PY) -m wovenscan process $(DEMO_SCENE)
+
+test: $(STAMP)
+	$(PY) -m pytest -q -m "not slow" -n 2 $(PYTEST_ARGS)
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -n 2 $(PYTEST_ARGS)
+
+sysdeps:
+	@missing=""; for p in $(SYSDEPS); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = "0" ]; then \
+	    echo "installing system libraries:$$missing"; \
+	    DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	  else \
+	    echo "missing system libraries:$$missing"; \
+	    echo "run: sudo apt-get update && sudo apt-get install -y$$missing"; exit 1; \
+	  fi; \
+	fi
+
+$(STAMP): pyproject.toml | sysdeps
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test,cluster]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,68 @@
+"""Error hierarchy.
+
+Every error raised on purpose by wovenscan derives from :class:`WovenscanError`.
+Messages name the file or parameter and the problem (and, where it helps, what to do).
+The CLI prints ``str(error)`` as one line on stderr and exits with code 2.
+"""
+
+from __future__ import annotations
+
+
+class WovenscanError(Exception):
+    """Base class of every wovenscan error."""
+
+
+class InputError(WovenscanError, ValueError):
+    """A parameter or array passed to a public function is invalid."""
+
+
+class UnitError(InputError):
+    """An unknown or inconsistent length unit."""
+
+
+class ScanIOError(WovenscanError):
+    """A scan file cannot be read or written (missing, empty, truncated, malformed)."""
+
+
+class FormatError(ScanIOError):
+    """Unknown file extension / format, or content that does not match it."""
+
+
+class ManifestError(WovenscanError):
+    """A scene manifest (``scene.toml``) is missing, malformed or inconsistent."""
+
+
+class GeometryError(WovenscanError):
+    """A corner, ribbon layout, mesh or assembly cannot be built."""
+
+
+class CompatibilityError(GeometryError):
+    """Patch side lengths violate the edge-length compatibility condition."""
+
+
+class SolverError(WovenscanError):
+    """The bar-and-hinge model or solver was given an invalid problem."""
+
+
+class ConvergenceError(SolverError):
+    """A nonlinear solve did not converge (raised only where a caller asks for it)."""
+
+
+class RegistrationError(WovenscanError):
+    """A scan could not be registered to its reference with the required quality."""
+
+
+class DeviationError(WovenscanError):
+    """Deviation between a reference and a scan cannot be computed."""
+
+
+class CurvatureError(WovenscanError):
+    """Curvature or damage metrics cannot be computed (or would be meaningless)."""
+
+
+class RegressionError(WovenscanError):
+    """A regression baseline or result file is malformed."""
+
+
+class PipelineError(WovenscanError):
+    """A scene pipeline stage failed; the message names the stage."""

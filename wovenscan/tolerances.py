@@ -1,0 +1,53 @@
+"""The one tolerances object.
+
+All numerical tolerances used by library code live here, named, with their meaning and
+unit. Code reads them from :data:`TOL` (or from a :class:`Tolerances` passed in);
+tests use them or state their own next to the truth they compare against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    # --- geometry -------------------------------------------------------------------
+    #: relative tolerance on patch side lengths for the compatibility condition
+    compat_rtol: float = 1e-9
+    #: absolute tolerance (rad) on angle sums / angle defects of developments
+    angle_atol: float = 1e-12
+    #: vertices closer than this (relative to the bounding-box diagonal) are duplicates
+    merge_rtol: float = 1e-10
+    # --- solver -----------------------------------------------------------------------
+    #: Newton convergence: ||residual|| <= force_rtol * max(||f_ext||, force_floor)
+    force_rtol: float = 1e-8
+    #: absolute floor (N) for the residual norm scale when loads are zero
+    force_floor: float = 1e-9
+    #: Newton convergence on the displacement increment, relative to the model size
+    disp_rtol: float = 1e-10
+    #: maximum Newton iterations per load step
+    newton_max_iter: int = 50
+    #: self-morphing: seams must close to below seam_gap_rtol * L_bar
+    seam_gap_rtol: float = 1e-6
+    # --- registration / deviation -----------------------------------------------------
+    #: ICP relative change in RMSE below which ICP stops
+    icp_rtol: float = 1e-7
+    #: minimum fitness (fraction of scan points with a correspondence) to accept
+    min_fitness: float = 0.3
+    #: maximum inlier RMSE relative to L_bar (or to the reference diagonal) to accept
+    max_rmse_rel: float = 0.02
+    # --- curvature --------------------------------------------------------------------
+    #: |H|^5%_initial below this (1/mm) times the yield curvature makes P_norm meaningless
+    pnorm_min_rel_initial: float = 0.05
+    # --- regression -------------------------------------------------------------------
+    #: default relative drift tolerance when a baseline metric states none
+    regress_rtol: float = 0.02
+
+    def replaced(self, **changes) -> "Tolerances":
+        """Return a copy with some tolerances changed (the original is unchanged)."""
+        return replace(self, **changes)
+
+
+#: the default tolerances
+TOL = Tolerances()
