@@ -66,3 +66,7 @@ class RegressionError(WovenscanError):
 
 class PipelineError(WovenscanError):
     """A scene pipeline stage failed; the message names the stage."""
+
+
+class ForceDisplacementError(WovenscanError):
+    """A force–displacement record (test machine CSV) is missing, malformed or unusable."""

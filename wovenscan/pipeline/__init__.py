@@ -1,0 +1,36 @@
+"""The scene pipeline: stage graph, on-disk cache, report, batch execution.
+
+``process(folder)`` reads a scan folder's manifest, plans the minimal set of stages its
+analyses need, runs them (reusing cached results) and writes ``results/``.
+``batch(roots)`` does that for many folders in parallel (local processes or Dask);
+``run_tasks(fn, items)`` is the generic executor behind it.
+
+Submodules are imported lazily so ``import wovenscan.pipeline`` stays light and a
+curvature-only scene never imports the solver.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_LAZY = {
+    "process": "wovenscan.pipeline.process",
+    "plan_scene": "wovenscan.pipeline.process",
+    "ProcessResult": "wovenscan.pipeline.process",
+    "batch": "wovenscan.pipeline.batch",
+    "run_tasks": "wovenscan.pipeline.batch",
+    "BatchResult": "wovenscan.pipeline.batch",
+    "TaskOutcome": "wovenscan.pipeline.batch",
+    "analyse_force_displacement": "wovenscan.pipeline.forcedisp",
+    "ForceDisplacementResult": "wovenscan.pipeline.forcedisp",
+    "read_force_displacement_csv": "wovenscan.pipeline.forcedisp",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'wovenscan.pipeline' has no attribute {name!r}")
+    return getattr(importlib.import_module(mod), name)
