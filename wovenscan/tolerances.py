@@ -43,6 +43,13 @@ class Tolerances:
     # --- regression -------------------------------------------------------------------
     #: default relative drift tolerance when a baseline metric states none
     regress_rtol: float = 0.02
+    # --- registration (appended) -------------------------------------------------------
+    #: reference/scan size ratio beyond which (or below 1/this) the units must be wrong
+    reg_scale_ratio_max: float = 4.0
+    #: similarity-scale diagnostic farther than this from 1 gives a warning
+    reg_scale_rtol: float = 0.01
+    #: Hessian eigenvalue (relative to the largest) below which a pose direction is degenerate
+    reg_degenerate_rel: float = 1e-3
 
     def replaced(self, **changes) -> "Tolerances":
         """Return a copy with some tolerances changed (the original is unchanged)."""
