@@ -1,0 +1,304 @@
+"""Stage graph: stage declarations, plan nodes, cache keys, the on-disk cache, execution.
+
+A :class:`Stage` declares its inputs (named results of other stages or source files),
+its outputs and its implementation as a ``"module:function"`` string that is imported
+only when the stage actually runs — so a plan that does not contain the solver stages
+never imports :mod:`wovenscan.solver`.
+
+A plan is a topologically ordered list of :class:`Node` (stage instances, e.g.
+``curvature[initial]``). Every node's cache key hashes its stage name and version, the
+package version, its parameters, the content hashes of its source files and the keys of
+the nodes it depends on; so changing one scan changes exactly the keys of the nodes that
+depend on it. Results are pickled under ``CACHE/<stage>/<key>/`` (written into a
+temporary folder and renamed, so a cache entry is either complete or absent).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+import pickle
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .. import __version__
+from ..errors import PipelineError, WovenscanError
+from ..files import file_hash
+
+#: bump to invalidate every cache entry written by older pipeline code
+CACHE_FORMAT = "1"
+CACHE_DIRNAME = ".wovenscan-cache"
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A pipeline stage: what it consumes, what it produces, and where its code lives.
+
+    Attributes
+    ----------
+    name : str
+        Stage kind (``"load"``, ``"curvature"``, ...).
+    inputs : tuple of str
+        Names of its inputs (keys of ``Node.deps`` or ``Node.sources``).
+    outputs : tuple of str
+        Names of the results it produces (documentation; the value is a
+        :class:`StageOutput`).
+    impl : str
+        ``"package.module:function"``; the function is ``fn(inputs, params, ctx) ->
+        StageOutput`` and is imported lazily by :meth:`run`.
+    version : str
+        Bump when the stage's results change meaning (invalidates its cache).
+    description : str
+    """
+
+    name: str
+    inputs: tuple
+    outputs: tuple
+    impl: str
+    version: str = "1"
+    description: str = ""
+
+    def resolve(self) -> Callable:
+        mod, _, fn = self.impl.partition(":")
+        return getattr(importlib.import_module(mod), fn)
+
+    def run(self, inputs: dict, params: dict, ctx: "RunContext") -> "StageOutput":
+        return self.resolve()(inputs, params, ctx)
+
+
+@dataclass
+class StageOutput:
+    """What a stage returns (and what the cache stores).
+
+    Attributes
+    ----------
+    value : object
+        The stage's result object (passed to dependants as their input).
+    metrics : dict
+        JSON-ready numbers for ``metrics.json`` (with a ``"units"`` map).
+    warnings : list of str
+    artifacts : dict
+        Data the report turns into files (per-node fields, plots), stage-specific.
+    """
+
+    value: Any = None
+    metrics: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    artifacts: dict = field(default_factory=dict)
+
+
+@dataclass
+class Node:
+    """One stage instance in a plan.
+
+    Attributes
+    ----------
+    id : str
+        Unique id, e.g. ``"curvature[initial]"``.
+    stage : Stage
+    deps : dict of str -> str
+        Input name -> id of the node producing it.
+    sources : dict of str -> Path
+        Input name -> file whose content is hashed into the key.
+    params : dict
+        JSON-serialisable parameters (hashed into the key).
+    key : str
+        Cache key (set by :func:`compute_keys`).
+    cached : bool
+        Whether a complete cache entry exists (set by :func:`compute_keys`).
+    """
+
+    id: str
+    stage: Stage
+    deps: dict = field(default_factory=dict)
+    sources: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+    key: str = ""
+    cached: bool = False
+    source_hashes: dict = field(default_factory=dict)
+
+
+@dataclass
+class RunContext:
+    """Shared state of one run, handed to every stage implementation."""
+
+    folder: Path
+    manifest: Any
+    cache_dir: Path
+    out_dir: Path
+    nodes: dict = field(default_factory=dict)
+    hooks: dict = field(default_factory=dict)
+
+
+def _canonical(obj) -> str:
+    return json.dumps(obj, sort_keys=True, default=str, separators=(",", ":"))
+
+
+def compute_keys(nodes: list[Node], cache: "Cache", *, hash_cache: dict | None = None) -> None:
+    """Fill every node's ``key`` (and ``cached``) in plan order.
+
+    Source files are hashed by content (SHA-256); ``hash_cache`` memoises
+    ``(path, size, mtime_ns) -> hash`` within a process.
+    """
+    keys: dict[str, str] = {}
+    hash_cache = {} if hash_cache is None else hash_cache
+    for node in nodes:
+        src = {}
+        for name, path in sorted(node.sources.items()):
+            path = Path(path)
+            try:
+                st = path.stat()
+            except OSError:
+                raise PipelineError(f"stage {node.id}: input file {path} not found") from None
+            memo = (str(path), st.st_size, st.st_mtime_ns)
+            if memo not in hash_cache:
+                hash_cache[memo] = file_hash(path)
+            src[name] = hash_cache[memo]
+        node.source_hashes = src
+        missing = [d for d in node.deps.values() if d not in keys]
+        if missing:
+            raise PipelineError(f"stage {node.id}: depends on {missing} which come later "
+                                f"in the plan (plan is not topologically ordered)")
+        payload = {"stage": node.stage.name, "stage_version": node.stage.version,
+                   "format": CACHE_FORMAT, "package_version": __version__,
+                   "params": node.params, "sources": src,
+                   "deps": {k: keys[v] for k, v in sorted(node.deps.items())}}
+        node.key = hashlib.sha256(_canonical(payload).encode()).hexdigest()[:32]
+        keys[node.id] = node.key
+        node.cached = cache.has(node)
+
+
+class Cache:
+    """On-disk stage cache: ``root/<stage>/<key>/{value.pkl, meta.json}``."""
+
+    def __init__(self, root: str | os.PathLike, *, enabled: bool = True):
+        self.root = Path(root)
+        self.enabled = enabled
+
+    def entry(self, node: Node) -> Path:
+        return self.root / node.stage.name / node.key
+
+    def has(self, node: Node) -> bool:
+        return self.enabled and (self.entry(node) / "meta.json").is_file()
+
+    def load(self, node: Node) -> StageOutput:
+        path = self.entry(node) / "value.pkl"
+        try:
+            with open(path, "rb") as fh:
+                return pickle.load(fh)
+        except Exception as exc:  # a corrupt / incompatible entry is a cache miss
+            raise _CacheMiss(f"{path}: {exc}") from None
+
+    def store(self, node: Node, out: StageOutput, *, seconds: float) -> None:
+        if not self.enabled:
+            return
+        final = self.entry(node)
+        if (final / "meta.json").is_file():
+            return
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{node.key}.", dir=final.parent))
+        try:
+            with open(tmp / "value.pkl", "wb") as fh:
+                pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            meta = {"node": node.id, "stage": node.stage.name, "key": node.key,
+                    "params": node.params, "sources": node.source_hashes,
+                    "deps": node.deps, "package_version": __version__, "seconds": seconds}
+            (tmp / "meta.json").write_text(_canonical(meta) + "\n")
+            if final.exists():  # a broken entry (no meta.json): replace it
+                shutil.rmtree(final, ignore_errors=True)
+            os.replace(tmp, final)
+        except OSError:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if not (final / "meta.json").is_file():
+                raise
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+
+
+class _CacheMiss(Exception):
+    pass
+
+
+@dataclass
+class ExecutionRecord:
+    """Which nodes ran and which were reused, with timings (s)."""
+
+    computed: list = field(default_factory=list)
+    reused: list = field(default_factory=list)
+    seconds: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
+
+
+def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = False,
+            skip: Callable[[Node], bool] | None = None) -> ExecutionRecord:
+    """Run a keyed plan: reuse cached nodes, run the others in order.
+
+    Cached values are loaded only when a node that must run needs them (or when
+    ``skip`` says a node is up to date, nothing is loaded for it at all).
+
+    Raises
+    ------
+    PipelineError
+        Naming the failed stage; the original exception is chained.
+    """
+    rec = ExecutionRecord()
+    by_id = {n.id: n for n in nodes}
+    ctx.nodes = by_id
+    ctx.hooks["computed"] = rec.computed
+    must_run = {}
+    # a node runs if forced, not cached, or (transitively) any dependency runs
+    for node in nodes:
+        run = force or not node.cached or any(must_run[d] for d in node.deps.values())
+        if skip is not None and not run and skip(node):
+            run = False
+        must_run[node.id] = run
+
+    def get(node_id: str) -> StageOutput:
+        if node_id not in rec.outputs:
+            n = by_id[node_id]
+            try:
+                rec.outputs[node_id] = cache.load(n)
+            except _CacheMiss:
+                # entry unreadable: recompute it (and it is a real computation)
+                rec.outputs[node_id] = _run_node(n, {k: get(v) for k, v in n.deps.items()},
+                                                 ctx, cache, rec)
+        return rec.outputs[node_id]
+
+    for node in nodes:
+        if must_run[node.id]:
+            inputs = {k: get(v) for k, v in node.deps.items()}
+            rec.outputs[node.id] = _run_node(node, inputs, ctx, cache, rec)
+        else:
+            rec.reused.append(node.id)
+    ctx.hooks["get"] = get
+    return rec
+
+
+def _run_node(node: Node, inputs: dict, ctx: RunContext, cache: Cache,
+              rec: ExecutionRecord) -> StageOutput:
+    t0 = time.perf_counter()
+    for name, path in node.sources.items():
+        inputs.setdefault(name, Path(path))
+    try:
+        out = node.stage.run(inputs, dict(node.params), ctx)
+    except PipelineError:
+        raise
+    except WovenscanError as exc:
+        raise PipelineError(f"stage {node.id} failed: {exc}") from exc
+    except Exception as exc:
+        raise PipelineError(f"stage {node.id} failed: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(out, StageOutput):
+        raise PipelineError(f"stage {node.id}: implementation {node.stage.impl} returned "
+                            f"{type(out).__name__}, expected StageOutput")
+    dt = time.perf_counter() - t0
+    rec.seconds[node.id] = dt
+    rec.computed.append(node.id)
+    cache.store(node, out, seconds=dt)
+    return out

@@ -1,0 +1,221 @@
+"""The scene pipeline's stages and the planner that picks the ones a scene needs.
+
+Stage implementations live in ``wovenscan.pipeline.impl_*`` and are imported only when
+a stage runs (see :class:`~wovenscan.pipeline.graph.Stage`); this module imports
+nothing heavy.
+
+Analyses (manifest ``[analyses] wanted``) and the stages they need:
+
+=====================  ==============================================================
+``curvature``          load, preprocess, curvature — every scan
+``damage``             curvature of the initial and each unloaded scan, damage
+``validation``         rest shape (solver), load, preprocess, register, deviation —
+                       initial and unloaded scans
+``stiffness``          rest shape, linear stiffness (one per load case)
+``force_displacement`` force–displacement analysis of the test machine's CSV
+=====================  ==============================================================
+
+Every plan ends with the report stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from ..errors import PipelineError
+from .graph import Node, Stage
+
+ANALYSES = ("validation", "curvature", "damage", "stiffness", "force_displacement")
+
+_P = "wovenscan.pipeline."
+
+STAGES: dict[str, Stage] = {s.name: s for s in (
+    Stage("load", inputs=("file",), outputs=("scan",), impl=_P + "impl_scan:load",
+          description="read a scan file (converted to mm)"),
+    Stage("preprocess", inputs=("scan",), outputs=("scan", "steps"),
+          impl=_P + "impl_scan:preprocess",
+          description="clean the scan (outliers, duplicates, downsampling)"),
+    Stage("rest_shape", inputs=(), outputs=("sheet", "energy", "h", "error_estimate"),
+          impl=_P + "impl_model:rest_shape",
+          description="simulate the self-morphed rest shape (adaptive mesh size)"),
+    Stage("stiffness", inputs=("rest",), outputs=("k0", "e_stretch", "e_bend"),
+          impl=_P + "impl_model:stiffness", description="linear stiffness K_0 of the rest shape"),
+    Stage("register", inputs=("scan", "rest"), outputs=("matrix", "scan"),
+          impl=_P + "impl_scan:register",
+          description="register the scan to the simulated rest shape"),
+    Stage("deviation", inputs=("registered", "rest"), outputs=("delta", "delta_rel"),
+          impl=_P + "impl_scan:deviation", description="per-node deviation δ/L̄"),
+    Stage("curvature", inputs=("scan",), outputs=("H", "metrics"),
+          impl=_P + "impl_curvature:curvature",
+          description="mean curvature |H|, |H|^5%, yield areas"),
+    Stage("damage", inputs=("initial", "unloaded"), outputs=("p_norm",),
+          impl=_P + "impl_curvature:damage", description="damage index P_norm"),
+    Stage("force_displacement", inputs=("csv",), outputs=("k0", "cycles"),
+          impl=_P + "forcedisp_stage:force_displacement",
+          description="K_0, cycles, energy, permanent set from the test machine's CSV"),
+    Stage("report", inputs=("*",), outputs=("results/",), impl=_P + "report:report",
+          description="metrics.json, per-node files, maps, plots, report.html"),
+)}
+
+
+def _asdict(obj):
+    if obj is None:
+        return None
+    if dataclasses.is_dataclass(obj):
+        return {k: _asdict(v) for k, v in dataclasses.asdict(obj).items()}
+    if isinstance(obj, dict):
+        return {str(k): _asdict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_asdict(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def scene_parameters(manifest) -> dict:
+    """The prototype description as plain JSON-able data (hashed into model keys)."""
+    return {"prototype": _asdict(manifest.prototype)}
+
+
+def _material(manifest) -> dict:
+    m = manifest.prototype.material
+    return {"E": float(m.E), "nu": float(m.nu), "sigma_y": float(m.sigma_y)}
+
+
+def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -> list[Node]:
+    """The minimal, topologically ordered plan for a manifest's analyses.
+
+    Parameters
+    ----------
+    manifest : SceneManifest
+        See ``/tmp/interfaces.md``; read by :func:`wovenscan.io.read_manifest`.
+    stages : dict, optional
+        Stage registry (default :data:`STAGES`); tests substitute implementations.
+    pictures : bool
+        Whether the report renders PNG maps (plots are always drawn).
+
+    Returns
+    -------
+    nodes : list of Node
+        Ends with the ``report`` node, which depends on every other node.
+    """
+    S = STAGES if stages is None else stages
+    wanted = list(dict.fromkeys(manifest.analyses))
+    unknown = [a for a in wanted if a not in ANALYSES]
+    if unknown:
+        raise PipelineError(f"plan: unknown analyses {unknown}; choose from {', '.join(ANALYSES)}")
+    if not wanted:
+        raise PipelineError(f"plan: {manifest.folder}: the manifest asks for no analyses "
+                            f"([analyses] wanted = [...] from {', '.join(ANALYSES)})")
+    opts = dict(manifest.options or {})
+    proto = manifest.prototype
+    material = _material(manifest)
+    thickness_t = float(proto.ribbons.thickness)
+    nodes: dict[str, Node] = {}
+    scans = {s.name: s for s in manifest.scans}
+
+    def add(node: Node) -> str:
+        nodes.setdefault(node.id, node)
+        return node.id
+
+    def scan_chain(name: str) -> str:
+        s = scans[name]
+        lid = add(Node(f"load[{name}]", S["load"], sources={"file": Path(s.file)},
+                       params={"unit": s.unit, "state": s.state}))
+        pre = {k: opts[k] for k in sorted(opts) if k.startswith("preprocess_")}
+        return add(Node(f"preprocess[{name}]", S["preprocess"], deps={"scan": lid}, params=pre))
+
+    def curvature(name: str) -> str:
+        pid = scan_chain(name)
+        params = {"method": opts.get("curvature_method", "quadric"),
+                  "radius": opts.get("curvature_radius"),
+                  "E": material["E"], "sigma_y": material["sigma_y"],
+                  "thickness": thickness_t * (1.0 if proto.woven else 2.0),
+                  "woven": bool(proto.woven)}
+        return add(Node(f"curvature[{name}]", S["curvature"], deps={"scan": pid}, params=params))
+
+    def rest() -> str:
+        params = dict(scene_parameters(manifest))
+        params.update({"h": opts.get("h"), "h_max": opts.get("h_max"),
+                       "deviation_tolerance": opts.get("deviation_tolerance", 0.01),
+                       "stiffness_tolerance": opts.get("stiffness_tolerance", 0.05),
+                       "target": "stiffness" if "stiffness" in wanted and "validation" not in wanted
+                       else "deviation",
+                       "seed": int(opts.get("seed", 0)), "n_starts": opts.get("n_starts"),
+                       "load": opts.get("load", "axial")})
+        return add(Node("rest_shape", S["rest_shape"], params=params))
+
+    by_state = {}
+    for s in manifest.scans:
+        by_state.setdefault(s.state, []).append(s.name)
+
+    if "curvature" in wanted:
+        for name in scans:
+            curvature(name)
+    if "damage" in wanted:
+        if not by_state.get("initial") or not by_state.get("unloaded"):
+            raise PipelineError(f"plan: {manifest.folder}: 'damage' needs an initial and an "
+                                f"unloaded scan; the manifest has states "
+                                f"{sorted(by_state) or 'none'}")
+        ini = by_state["initial"][0]
+        for un in by_state["unloaded"]:
+            add(Node(f"damage[{un}]", S["damage"],
+                     deps={"initial": curvature(ini), "unloaded": curvature(un)},
+                     params={"pnorm_min_rel_initial": opts.get("pnorm_min_rel_initial")}))
+    if "validation" in wanted:
+        names = by_state.get("initial", []) + by_state.get("unloaded", [])
+        if not names:
+            raise PipelineError(f"plan: {manifest.folder}: 'validation' needs an initial "
+                                f"(or unloaded) scan")
+        rid = rest()
+        for name in names:
+            pid = scan_chain(name)
+            reg = add(Node(f"register[{name}]", S["register"], deps={"scan": pid, "rest": rid},
+                           params={k: opts[k] for k in sorted(opts) if k.startswith("register_")}))
+            add(Node(f"deviation[{name}]", S["deviation"], deps={"registered": reg, "rest": rid},
+                     params={"coverage_radius": opts.get("coverage_radius")}))
+    if "stiffness" in wanted:
+        rid = rest()
+        loads = opts.get("load_cases", [opts.get("load", "axial")])
+        if isinstance(loads, str):
+            loads = [loads]
+        for load in loads:
+            add(Node(f"stiffness[{load}]", S["stiffness"], deps={"rest": rid},
+                     params={"load": load, "material": material}))
+    if "force_displacement" in wanted:
+        fd = manifest.force_displacement
+        if fd is None:
+            raise PipelineError(f"plan: {manifest.folder}: 'force_displacement' is wanted but "
+                                f"the manifest has no [force_displacement] table")
+        add(Node("force_displacement", S["force_displacement"], sources={"csv": Path(fd.file)},
+                 params={"displacement_column": fd.displacement_column,
+                         "force_column": fd.force_column,
+                         "displacement_unit": fd.displacement_unit, "force_unit": fd.force_unit,
+                         "linear_range": float(opts.get("linear_range", 10.0))}))
+    ordered = _toposort(list(nodes.values()))
+    report = Node("report", S["report"], deps={n.id: n.id for n in ordered},
+                  params={"analyses": wanted, "scene": _asdict(manifest.prototype),
+                          "scans": [{"name": s.name, "state": s.state,
+                                     "displacement": s.displacement} for s in manifest.scans],
+                          "options": _asdict(opts), "pictures": bool(pictures)})
+    return ordered + [report]
+
+
+def _toposort(nodes: list[Node]) -> list[Node]:
+    by_id = {n.id: n for n in nodes}
+    out, seen = [], set()
+
+    def visit(n: Node, stack=()):
+        if n.id in seen:
+            return
+        if n.id in stack:
+            raise PipelineError(f"plan: dependency cycle through {n.id}")
+        for d in n.deps.values():
+            visit(by_id[d], stack + (n.id,))
+        seen.add(n.id)
+        out.append(n)
+
+    for n in nodes:
+        visit(n)
+    return out
