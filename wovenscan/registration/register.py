@@ -1,0 +1,569 @@
+"""Scan -> reference registration: robust global initialisation plus float64 ICP.
+
+Pipeline of :func:`register` (all in centred float64 coordinates: the scan's and the
+reference's centroids are subtracted before anything is handed to open3d, so absolute
+offsets of 1e6 mm cost no precision):
+
+1. **Unit check**: the ratio of RMS radii of reference and scan; a ratio beyond
+   ``TOL.reg_scale_ratio_max`` means a unit mix-up (metres declared as mm gives about
+   1000) and raises, unless ``estimate_scale`` is set.
+2. **Hypotheses**: FPFH + RANSAC (open3d, seeded, repeated ``n_ransac`` times) and
+   PCA-frame alignments with the four proper sign flips (plus in-plane turns where the
+   reference has two equal principal variances -- a 3-fold corner, a disc).
+3. **Coarse refinement** of every hypothesis by open3d point-to-plane ICP with a Tukey
+   kernel on the coarse clouds, then ranking by the truncated residual
+   ``sqrt(mean(min(d, tau)^2))`` (a trimmed residual: points without a partner count tau).
+4. **Fine refinement** of the best few by our float64 robust point-to-plane Gauss-Newton
+   (:mod:`.icp`), coarse-to-fine correspondence distances; the best by truncated residual
+   wins. Degenerate directions (eigenvalues of the Gauss-Newton Hessian) are reported and
+   never moved (a flat sheet's in-plane sliding is not invented).
+5. **Diagnostics**: fitness, inlier RMSE, overlap, a similarity-scale estimate, the
+   reference's rotational symmetries and the symmetric-equivalent poses; a result below
+   the quality thresholds raises :class:`~wovenscan.errors.RegistrationError`.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import InputError, RegistrationError
+from ..io.scan import Scan
+from ..tolerances import TOL, Tolerances
+from ..validation import as_points, check_choice, check_positive
+from ._common import (apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
+                      o3d_cloud, pca_frame, rms_radius, rotation_angle, sample_mesh, voxel_down)
+from .icp import describe_degenerate, robust_point_to_plane
+
+#: unit factors a gross size ratio is snapped to when ``estimate_scale`` is on
+_UNIT_RATIOS = (1000.0, 100.0, 25.4, 10.0, 1 / 10.0, 1 / 25.4, 1 / 100.0, 1 / 1000.0)
+
+
+@dataclass(frozen=True)
+class RegistrationConfig:
+    """Parameters of :func:`register` (lengths in mm; ``"auto"`` scales with the reference).
+
+    Attributes
+    ----------
+    voxel : float or "auto"
+        Fine working resolution; ``"auto"`` = reference diagonal / 150.
+    coarse_voxel : float or "auto"
+        Resolution of the global search; ``"auto"`` = reference diagonal / 40.
+    n_ransac : int
+        Independent FPFH+RANSAC runs (seeds ``seed, seed+1, ...``).
+    ransac_iterations : int
+    ransac_confidence : float
+    pca_hypotheses : bool
+        Add the PCA-frame hypotheses (4 sign flips, in-plane turns where degenerate).
+    inplane_steps : int
+        In-plane turns per sign flip when two principal variances are equal.
+    n_refine : int
+        Number of best coarse hypotheses refined at the fine resolution.
+    max_iter : int
+        Gauss-Newton iterations per fine stage.
+    fit_distance : float or "auto"
+        A scan point "has a correspondence" when its nearest reference point is closer
+        than this; ``"auto"`` = 2.5 x voxel.
+    crop_distance : float, "auto" or None
+        After the global search, drop scan points farther than this from the reference
+        (clamps, fixtures) before the final refinement; ``"auto"`` = 5 x voxel.
+    estimate_scale : bool
+        Estimate a similarity (isotropic scale) and apply it (``matrix`` then has scale);
+        a gross unit ratio (1000, 25.4, ...) is applied first.
+    init : (4, 4) array_like or None
+        A known initial ``T_ref_from_scan``: skip the global search.
+    lbar : float or None
+        L̄ (mm); the RMSE threshold is ``TOL.max_rmse_rel * lbar`` (else x diagonal).
+    on_degenerate : {"warn", "raise"}
+    symmetry_check : bool
+        Detect the reference's rotational symmetries (reported; poses equivalent under
+        them are equally good).
+    seed : int
+    tol : Tolerances
+    """
+
+    voxel: object = "auto"
+    coarse_voxel: object = "auto"
+    n_ransac: int = 3
+    ransac_iterations: int = 20000
+    ransac_confidence: float = 0.999
+    pca_hypotheses: bool = True
+    inplane_steps: int = 6
+    n_refine: int = 3
+    max_iter: int = 30
+    fit_distance: object = "auto"
+    crop_distance: object = None
+    estimate_scale: bool = False
+    init: object = None
+    lbar: object = None
+    on_degenerate: str = "warn"
+    symmetry_check: bool = True
+    seed: int = 0
+    tol: Tolerances = TOL
+
+    def replaced(self, **changes) -> "RegistrationConfig":
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """Summary of one initial pose tried."""
+
+    source: str
+    score_initial: float
+    score_coarse: float
+    score_fine: float | None
+    fitness_coarse: float
+    angle_to_best_deg: float | None = None
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True, eq=False)
+class RegistrationResult:
+    """Result of :func:`register`.
+
+    Attributes
+    ----------
+    matrix : (4, 4) float
+        ``T_ref_from_scan``: ``p_ref = R @ p_scan + t`` (includes scale when estimated).
+    rmse : float
+        Inlier RMS point-to-plane residual (mm) over scan points within ``fit_distance``.
+    fitness : float
+        Fraction of (downsampled) scan points with a reference point within ``fit_distance``.
+    overlap : float
+        Fraction of the (downsampled) reference with a scan point within ``fit_distance``.
+    iterations : int
+        Total ICP iterations (coarse open3d + fine Gauss-Newton).
+    hypotheses : list of Hypothesis
+    converged : bool
+        The final Gauss-Newton refinement met its convergence test.
+    scale : float
+        Similarity scale diagnostic (estimated from the final pose; applied only when
+        ``estimate_scale``); about 1 for a scan in the right unit.
+    unit_ratio : float
+        Gross size ratio (reference / scan RMS radius) measured before registration.
+    degenerate_directions : list of dict
+        Pose directions the data do not determine (kind, axis in the reference frame,
+        relative Hessian eigenvalue); empty when the pose is fully determined.
+    hessian_eigenvalues : (6,) float
+        Relative eigenvalues of the final Gauss-Newton Hessian (ascending).
+    symmetries : list of dict
+        Rotational symmetries found in the reference (axis, order, residual).
+    equivalent_matrices : list of (4, 4) float
+        ``matrix`` composed with each symmetry: equally good poses.
+    voxel, coarse_voxel, fit_distance : float
+        Resolutions used (mm).
+    n_points : int
+        Scan points used in the fine refinement.
+    time_s : float
+    warnings : list of str
+    """
+
+    matrix: np.ndarray
+    rmse: float
+    fitness: float
+    overlap: float
+    iterations: int
+    hypotheses: list
+    converged: bool
+    scale: float
+    unit_ratio: float
+    degenerate_directions: list
+    hessian_eigenvalues: np.ndarray
+    symmetries: list
+    equivalent_matrices: list
+    voxel: float
+    coarse_voxel: float
+    fit_distance: float
+    n_points: int
+    time_s: float
+    warnings: list = field(default_factory=list)
+
+    @property
+    def n_hypotheses(self) -> int:
+        return len(self.hypotheses)
+
+    @property
+    def well_posed(self) -> bool:
+        return not self.degenerate_directions
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary (``matrix`` as 4 rows)."""
+        return {
+            "matrix": self.matrix.tolist(), "rmse": self.rmse, "fitness": self.fitness,
+            "overlap": self.overlap, "converged": self.converged, "iterations": self.iterations,
+            "hypotheses": {"count": self.n_hypotheses, "tried": [h.as_dict() for h in self.hypotheses]},
+            "scale": self.scale, "unit_ratio": self.unit_ratio,
+            "degenerate_directions": self.degenerate_directions,
+            "hessian_eigenvalues": self.hessian_eigenvalues.tolist(),
+            "symmetries": self.symmetries,
+            "equivalent_matrices": [m.tolist() for m in self.equivalent_matrices],
+            "voxel_mm": self.voxel, "coarse_voxel_mm": self.coarse_voxel,
+            "fit_distance_mm": self.fit_distance, "n_points": self.n_points,
+            "time_s": self.time_s, "warnings": list(self.warnings),
+            "units": {"matrix": "mm", "rmse": "mm", "voxel_mm": "mm"},
+        }
+
+
+@dataclass(eq=False)
+class PreparedReference:
+    """A reference made ready for many registrations (see :func:`prepare_reference`).
+
+    All point arrays are centred at ``centre`` (float64).
+    """
+
+    centre: np.ndarray
+    size: float
+    voxel: float
+    coarse_voxel: float
+    fine: np.ndarray
+    fine_normals: np.ndarray
+    coarse: np.ndarray
+    coarse_normals: np.ndarray
+    coarse_fpfh: object
+    fine_tree: object
+    coarse_tree: object
+    axes: np.ndarray
+    variances: np.ndarray
+    rms: float
+    symmetries: list
+    config: RegistrationConfig
+
+
+def _length(value, default: float, name: str) -> float:
+    if isinstance(value, str):
+        if value != "auto":
+            raise InputError(f"RegistrationConfig.{name}: expected a length in mm or 'auto', got {value!r}")
+        return default
+    return check_positive(value, f"RegistrationConfig.{name}")
+
+
+def _fpfh(pts, normals, voxel):
+    import open3d as o3d
+
+    pc = o3d_cloud(pts, normals)
+    f = o3d.pipelines.registration.compute_fpfh_feature(
+        pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5.0 * voxel, max_nn=100))
+    return pc, f
+
+
+def _truncated(tree, pts, tau):
+    d, _ = tree.query(pts, distance_upper_bound=tau, workers=-1)
+    ok = np.isfinite(d)
+    dd = np.where(ok, d, tau)
+    return float(np.sqrt(np.mean(dd * dd))) / tau, float(ok.mean())
+
+
+def _detect_symmetries(coarse, tree, axes, variances, tau, steps=(2, 3, 4, 5, 6, 8)):
+    """Rotational symmetries of a centred cloud about its principal axes."""
+    out = []
+    v = variances / max(variances[0], 1e-300)
+    for a in range(3):
+        others = [variances[b] for b in range(3) if b != a]
+        equal = abs(others[0] - others[1]) <= 0.05 * max(others)
+        ks = steps if equal else (2,)
+        found = []
+        for k in ks:
+            R = axis_angle_matrix(axes[:, a], 2 * np.pi / k)
+            s, _ = _truncated(tree, coarse @ R.T, tau)
+            if s <= 0.35:
+                found.append((k, s))
+        if not found:
+            continue
+        if len(found) >= 4 and equal:
+            out.append({"axis": axes[:, a].tolist(), "order": 0, "continuous": True,
+                        "residual_rel": max(s for _, s in found)})
+        else:
+            k, s = max(found)
+            out.append({"axis": axes[:, a].tolist(), "order": int(k), "continuous": False,
+                        "residual_rel": s})
+    del v
+    return out
+
+
+def _symmetry_rotations(symmetries) -> list[np.ndarray]:
+    Rs = []
+    for s in symmetries:
+        k = s["order"] if s["order"] else 6
+        for j in range(1, k):
+            Rs.append(axis_angle_matrix(s["axis"], 2 * np.pi * j / k))
+    return Rs
+
+
+def prepare_reference(reference, config: RegistrationConfig | None = None) -> PreparedReference:
+    """Sample, downsample and index a reference (mesh or cloud) once for many scans."""
+    from scipy.spatial import cKDTree
+
+    cfg = config or RegistrationConfig()
+    ref = _coerce(reference, "reference")
+    centre = ref.points.mean(0)
+    P = ref.points - centre
+    size = max(diagonal(P), 1e-12)
+    voxel = _length(cfg.voxel, size / 150.0, "voxel")
+    cvox = _length(cfg.coarse_voxel, size / 40.0, "coarse_voxel")
+    rng = np.random.default_rng(cfg.seed)
+    if ref.is_mesh:
+        pts, nrm = sample_mesh(P, ref.faces, voxel / 2.0, rng)
+    else:
+        pts, nrm = P, ref.normals
+        if nrm is None:
+            pd, _ = voxel_down(pts, None, voxel / 2.0)
+            pts, nrm = pd, estimate_normals(pd, 2.5 * voxel, orient="centroid")
+    fine, fine_n = voxel_down(pts, nrm, voxel / 2.0)
+    coarse, _ = voxel_down(pts, None, cvox)
+    coarse_n = estimate_normals(coarse, 2.5 * cvox, orient="centroid")
+    _, fpfh = _fpfh(coarse, coarse_n, cvox)
+    _, axes, var = pca_frame(fine)
+    fine_tree = cKDTree(fine)
+    coarse_tree = cKDTree(coarse)
+    syms = _detect_symmetries(coarse, fine_tree, axes, var, 2.0 * voxel) if cfg.symmetry_check else []
+    return PreparedReference(centre=centre, size=size, voxel=voxel, coarse_voxel=cvox, fine=fine,
+                             fine_normals=fine_n, coarse=coarse, coarse_normals=coarse_n,
+                             coarse_fpfh=fpfh, fine_tree=fine_tree, coarse_tree=coarse_tree,
+                             axes=axes, variances=var, rms=rms_radius(fine), symmetries=syms,
+                             config=cfg)
+
+
+def _coerce(obj, name) -> Scan:
+    if isinstance(obj, Scan):
+        return obj
+    if hasattr(obj, "vertices") and hasattr(obj, "faces"):
+        return Scan(points=np.asarray(obj.vertices), faces=np.asarray(obj.faces))
+    return Scan(points=as_points(obj, name))
+
+
+def _pca_hypotheses(scan_c, ref: PreparedReference, steps: int):
+    _, ax_s, _ = pca_frame(scan_c)
+    out = []
+    v = ref.variances
+    turn_axis = None
+    for a in range(3):
+        others = [v[b] for b in range(3) if b != a]
+        if abs(others[0] - others[1]) <= 0.05 * max(others):
+            turn_axis = a
+    for signs in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
+        R0 = ref.axes @ np.diag(signs) @ ax_s.T
+        turns = range(steps) if (turn_axis is not None and steps > 1) else range(1)
+        for j in turns:
+            R = R0
+            if j:
+                R = axis_angle_matrix(ref.axes[:, turn_axis], 2 * np.pi * j / steps) @ R0
+            tag = "pca" + "".join("+" if s > 0 else "-" for s in signs) + (f"@{360 * j // steps}deg" if j else "")
+            out.append((tag, homogeneous(R, np.zeros(3))))
+    return out
+
+
+def register(scan, reference, config: RegistrationConfig | None = None) -> RegistrationResult:
+    """Register ``scan`` onto ``reference``; return ``T_ref_from_scan`` with diagnostics.
+
+    Parameters
+    ----------
+    scan : Scan or (n, 3) array_like
+        Points in mm (preprocess first to remove tables/outliers; the robust kernel
+        tolerates a few percent of outliers).
+    reference : Scan, SheetMesh-like (``vertices``, ``faces``), (m, 3) array_like or PreparedReference
+        The target shape, mesh or point cloud, mm.
+    config : RegistrationConfig, optional
+
+    Returns
+    -------
+    RegistrationResult
+
+    Raises
+    ------
+    RegistrationError
+        Unit mismatch (gross scale ratio), empty overlap after cropping, or a best pose
+        below the quality thresholds (``tol.min_fitness``, ``tol.max_rmse_rel``).
+    """
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    t0 = time.perf_counter()
+    cfg = config or (reference.config if isinstance(reference, PreparedReference) else RegistrationConfig())
+    if not isinstance(cfg, RegistrationConfig):
+        raise InputError(f"config: expected a RegistrationConfig, got {type(cfg).__name__}")
+    check_choice(cfg.on_degenerate, ("warn", "raise"), "RegistrationConfig.on_degenerate")
+    tol = cfg.tol
+    ref = reference if isinstance(reference, PreparedReference) else prepare_reference(reference, cfg)
+    sc = _coerce(scan, "scan")
+    warns: list[str] = []
+    voxel, cvox = ref.voxel, ref.coarse_voxel
+    fit_d = _length(cfg.fit_distance, 2.5 * voxel, "fit_distance")
+
+    # --- centre and check units -------------------------------------------------------
+    c_s = sc.points.mean(0)
+    S = sc.points - c_s
+    rs = rms_radius(S)
+    ratio = ref.rms / max(rs, 1e-300)
+    s0 = 1.0
+    rmax = tol.reg_scale_ratio_max
+    if not (1.0 / rmax <= ratio <= rmax):
+        what = "smaller" if ratio > 1 else "larger"
+        hint = min(_UNIT_RATIOS, key=lambda u: abs(np.log(ratio / u)))
+        if not cfg.estimate_scale:
+            raise RegistrationError(
+                f"register: the scan is about {max(ratio, 1 / ratio):.4g}x {what} than the reference "
+                f"(RMS radius {rs:.4g} mm vs {ref.rms:.4g} mm; scale ≈ {ratio:.4g}): a unit mix-up "
+                f"(e.g. metres declared as mm gives 1000)? Read the scan with the right unit "
+                f"(CLI --unit) or pass estimate_scale=True (CLI --scale)")
+        s0 = hint if abs(np.log(ratio / hint)) < np.log(1.3) else ratio
+        warns.append(f"scan pre-scaled by {s0:.6g} (gross size ratio {ratio:.4g})")
+        S = S * s0
+
+    # --- downsample the scan ----------------------------------------------------------
+    fineS, _ = voxel_down(S, None, voxel)
+    coarseS, _ = voxel_down(S, None, cvox)
+    if len(coarseS) < 10 or len(fineS) < 10:
+        raise RegistrationError(f"register: the scan has too few points at the working resolution "
+                                f"({len(coarseS)} at {cvox:.4g} mm)")
+    hyps = []  # (tag, T)
+    if cfg.init is not None:
+        Ti = np.asarray(cfg.init, dtype=np.float64).reshape(4, 4)
+        # centred: p_ref_c = T (p_scan) - c_r, p_scan = p_c/s0 + c_s
+        Tc = homogeneous(np.eye(3), -ref.centre) @ Ti @ homogeneous(np.eye(3), c_s) @ np.diag([1 / s0] * 3 + [1])
+        hyps.append(("init", Tc))
+    else:
+        coarseS_n = estimate_normals(coarseS, 2.5 * cvox, orient="centroid")
+        src_pc, src_f = _fpfh(coarseS, coarseS_n, cvox)
+        tgt_pc = o3d_cloud(ref.coarse, ref.coarse_normals)
+        reg = o3d.pipelines.registration
+        for k in range(int(cfg.n_ransac)):
+            o3d.utility.random.seed(int(cfg.seed) + k)
+            res = reg.registration_ransac_based_on_feature_matching(
+                src_pc, tgt_pc, src_f, ref.coarse_fpfh, True, 1.5 * cvox,
+                reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+                 reg.CorrespondenceCheckerBasedOnDistance(1.5 * cvox)],
+                reg.RANSACConvergenceCriteria(int(cfg.ransac_iterations), float(cfg.ransac_confidence)))
+            hyps.append((f"ransac#{k}", np.asarray(res.transformation).copy()))
+        if cfg.pca_hypotheses:
+            hyps.extend(_pca_hypotheses(S, ref, int(cfg.inplane_steps)))
+
+    # --- coarse refinement and ranking ------------------------------------------------
+    reg = o3d.pipelines.registration
+    src_c = o3d_cloud(coarseS)
+    tgt_c = o3d_cloud(ref.coarse, ref.coarse_normals)
+    tau_c = 2.0 * cvox
+    iters = 0
+    coarse_res = []
+    for tag, T in hyps:
+        s_init, _ = _truncated(ref.coarse_tree, apply(T, coarseS), tau_c)
+        Tr = T
+        for dist in (3.0 * cvox, 1.5 * cvox):
+            est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=dist))
+            r = reg.registration_icp(src_c, tgt_c, dist, Tr, est, reg.ICPConvergenceCriteria(1e-6, 1e-6, 15))
+            Tr = np.asarray(r.transformation).copy()
+            iters += 15
+        s_c, f_c = _truncated(ref.coarse_tree, apply(Tr, coarseS), tau_c)
+        coarse_res.append([tag, Tr, s_init, s_c, f_c, None])
+    coarse_res.sort(key=lambda h: h[3])
+
+    # --- fine refinement of the best few ------------------------------------------------
+    best = None
+    chosen = []
+    for h in coarse_res:
+        if len(chosen) >= int(cfg.n_refine):
+            break
+        if any(rotation_angle(h[1][:3, :3] @ c[1][:3, :3].T) < np.radians(2.0)
+               and np.linalg.norm(h[1][:3, 3] - c[1][:3, 3]) < cvox for c in chosen):
+            continue
+        chosen.append(h)
+    rng = np.random.default_rng(cfg.seed)
+    subS = fineS[rng.permutation(len(fineS))[:3000]]
+    for h in chosen:
+        T = h[1]
+        for dist, cmin in ((1.5 * cvox, cvox / 4), (3.0 * voxel, voxel / 2)):
+            ir = robust_point_to_plane(subS, ref.fine_tree, ref.fine, ref.fine_normals, T,
+                                       max_dist=dist, c_min=cmin, max_iter=15, rtol=1e-5,
+                                       degenerate_rel=tol.reg_degenerate_rel)
+            T = ir.matrix
+            iters += ir.iterations
+        s_f, _ = _truncated(ref.fine_tree, apply(T, subS), fit_d)
+        h[5] = s_f
+        if best is None or s_f < best[0]:
+            best = (s_f, T, h[0])
+    _, T, best_tag = best
+
+    # --- optional crop (clamps, fixtures) and final refinement ------------------------
+    pts_final = fineS
+    if cfg.crop_distance is not None:
+        cd = _length(cfg.crop_distance, 5.0 * voxel, "crop_distance")
+        d, _ = ref.fine_tree.query(apply(T, fineS), distance_upper_bound=cd, workers=-1)
+        keep = np.isfinite(d)
+        if keep.sum() < 10:
+            raise RegistrationError(
+                f"register: empty overlap after cropping: {int(keep.sum())} of {len(fineS)} scan points "
+                f"lie within crop_distance {cd:.4g} mm of the reference after coarse alignment")
+        pts_final = fineS[keep]
+    ir = robust_point_to_plane(pts_final, ref.fine_tree, ref.fine, ref.fine_normals, T,
+                               max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=cfg.max_iter,
+                               rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
+                               estimate_scale=cfg.estimate_scale)
+    T = ir.matrix
+    iters += ir.iterations
+    # similarity diagnostic from the final pose (not applied unless estimate_scale)
+    if cfg.estimate_scale:
+        scale = ir.scale * s0
+    else:
+        sub = pts_final[rng.permutation(len(pts_final))[:5000]]
+        sr = robust_point_to_plane(sub, ref.fine_tree, ref.fine, ref.fine_normals, T,
+                                   max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=8,
+                                   rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
+                                   estimate_scale=True)
+        scale = sr.scale
+    if abs(scale - 1.0) > tol.reg_scale_rtol:
+        warns.append(f"similarity scale diagnostic {scale:.6g} differs from 1 by more than "
+                     f"{tol.reg_scale_rtol:g}: check the scan's unit / scanner calibration")
+
+    # --- quality ----------------------------------------------------------------------
+    X = apply(T, pts_final)
+    d, idx = ref.fine_tree.query(X, distance_upper_bound=fit_d, workers=-1)
+    ok = np.isfinite(d)
+    fitness = float(ok.mean())
+    rp = np.einsum("ij,ij->i", X[ok] - ref.fine[idx[ok]], ref.fine_normals[idx[ok]])
+    rmse = float(np.sqrt(np.mean(rp**2))) if ok.any() else float("inf")
+    dr, _ = cKDTree(X).query(ref.fine, distance_upper_bound=fit_d, workers=-1)
+    overlap = float(np.isfinite(dr).mean())
+    degenerate = describe_degenerate(ir)
+    if degenerate:
+        msg = ("register: the pose is not determined along " +
+               ", ".join(f"{g['kind']} {np.round(g['axis'], 3).tolist()}" for g in degenerate) +
+               " (relative Hessian eigenvalues " +
+               ", ".join(f"{g['eigenvalue_rel']:.2g}" for g in degenerate) +
+               "): those components are left at the initial estimate")
+        if cfg.on_degenerate == "raise":
+            raise RegistrationError(msg)
+        warns.append(msg)
+        warnings.warn(msg, stacklevel=2)
+
+    scale_len = float(cfg.lbar) if cfg.lbar else ref.size
+    if fitness < tol.min_fitness or not np.isfinite(rmse) or rmse > tol.max_rmse_rel * scale_len:
+        raise RegistrationError(
+            f"register: registration rejected: fitness {fitness:.3f} (min {tol.min_fitness:g}: fraction "
+            f"of scan points within {fit_d:.4g} mm of the reference), inlier RMSE {rmse:.4g} mm "
+            f"(max {tol.max_rmse_rel * scale_len:.4g} mm), best of {len(hyps)} hypotheses: "
+            f"wrong object, too little overlap or wrong unit?")
+
+    # --- back to absolute coordinates ---------------------------------------------------
+    Cr = homogeneous(np.eye(3), ref.centre)
+    Cs = np.diag([s0] * 3 + [1.0]) @ homogeneous(np.eye(3), -c_s)
+    M = Cr @ T @ Cs
+    equiv = [Cr @ homogeneous(R, np.zeros(3)) @ T @ Cs for R in _symmetry_rotations(ref.symmetries)]
+    Rb = T[:3, :3] / np.cbrt(np.linalg.det(T[:3, :3]))
+    summaries = []
+    for tag, Tr, s_i, s_c, f_c, s_f in coarse_res:
+        Rh = Tr[:3, :3]
+        summaries.append(Hypothesis(source=tag, score_initial=s_i, score_coarse=s_c, score_fine=s_f,
+                                    fitness_coarse=f_c,
+                                    angle_to_best_deg=float(np.degrees(rotation_angle(Rh @ Rb.T)))))
+    return RegistrationResult(
+        matrix=M, rmse=rmse, fitness=fitness, overlap=overlap, iterations=iters, hypotheses=summaries,
+        converged=bool(ir.converged), scale=float(scale), unit_ratio=float(ratio),
+        degenerate_directions=degenerate, hessian_eigenvalues=ir.hessian_eigenvalues.copy(),
+        symmetries=list(ref.symmetries), equivalent_matrices=equiv, voxel=voxel, coarse_voxel=cvox,
+        fit_distance=fit_d, n_points=len(pts_final), time_s=time.perf_counter() - t0, warnings=warns)
