@@ -58,6 +58,10 @@ class SheetMesh:
         Mean patch side length L̄ (mm) of the structure.
     meta : dict
         Free-form description (topology, h, patch lengths, ...).
+    face_ribbons : (m, 2) int or None
+        Global ribbon ids covering each face, the ribbon on top first (plain-weave
+        parity); -1 where no ribbon. ``meta["ribbons"]`` maps an id to its group and
+        index. None for sheets built without ribbon bookkeeping.
     """
 
     vertices: np.ndarray
@@ -72,6 +76,7 @@ class SheetMesh:
     woven: bool = True
     lbar: float = float("nan")
     meta: dict = field(default_factory=dict)
+    face_ribbons: np.ndarray | None = None
 
     def __post_init__(self):
         v = as_points(self.vertices, "SheetMesh.vertices")
@@ -86,6 +91,9 @@ class SheetMesh:
         for name, val in (("vertices", v), ("faces", f), ("face_uv", uv), ("face_patch", fp),
                           ("face_region", fr), ("ribbon_line_edges", rl), ("pins", pins)):
             object.__setattr__(self, name, val)
+        if self.face_ribbons is not None:
+            object.__setattr__(self, "face_ribbons",
+                               np.array(self.face_ribbons, dtype=np.int64).reshape(m, 2))
 
     @property
     def n_vertices(self) -> int:
