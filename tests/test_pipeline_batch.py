@@ -1,0 +1,114 @@
+"""Batch execution: local process pool, Dask LocalCluster, failures reported per folder."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wovenscan.cli import main
+from wovenscan.pipeline.batch import batch, find_scene_folders, run_tasks
+
+FD_SCENE = """
+[prototype]
+corner = "Bi3"
+woven = {woven}
+
+[force_displacement]
+file = "fd.csv"
+displacement_column = "{col}"
+force_column = "force"
+displacement_unit = "mm"
+force_unit = "N"
+
+[analyses]
+wanted = ["force_displacement"]
+"""
+
+
+def fd_scene(folder: Path, k: float, b: float, *, col="disp", woven="true") -> Path:
+    """A force-displacement-only scene: ellipse loop of semi-axes 10 mm and b N."""
+    folder.mkdir(parents=True)
+    th = np.linspace(0, 4 * np.pi, 801)
+    d = 10 * (1 - np.cos(th))
+    f = k * d + b * np.sin(th)
+    (folder / "fd.csv").write_text("disp,force\n" + "\n".join(f"{x:.9f},{y:.9f}" for x, y in zip(d, f)) + "\n")
+    (folder / "scene.toml").write_text(FD_SCENE.format(col=col, woven=woven))
+    return folder
+
+
+def three_folders(root: Path) -> list[Path]:
+    return [fd_scene(root / "a_bi3", 1.0, 2.0), fd_scene(root / "b_broken", 1.0, 2.0, col="Disp_mm"),
+            fd_scene(root / "c_cont", 2.0, 5.0, woven="false")]
+
+
+def _sqrt(x):
+    return math.sqrt(x)
+
+
+def test_run_tasks_in_process_keeps_order_and_records_errors():
+    out = run_tasks(_sqrt, [4.0, -1.0, 9.0], workers=0)
+    assert [o.ok for o in out] == [True, False, True]
+    assert [o.value for o in out] == [2.0, None, 3.0]
+    assert out[1].error == "ValueError: math domain error"
+    assert run_tasks(_sqrt, [], workers=2) == []
+
+
+def test_run_tasks_process_pool():
+    out = run_tasks(_sqrt, [float(i * i) for i in range(6)] + [-4.0], workers=2)
+    assert [o.value for o in out[:6]] == [float(i) for i in range(6)]
+    assert not out[6].ok and "math domain error" in out[6].error
+
+
+def test_cli_batch_three_folders_one_broken(tmp_path, capsys):
+    folders = three_folders(tmp_path)
+    code = main(["batch", str(tmp_path), "-j", "2", "--no-pictures", "--no-progress"])
+    cap = capsys.readouterr()
+    assert code == 1
+    assert (folders[0] / "results" / "report.html").is_file()
+    assert (folders[2] / "results" / "report.html").is_file()
+    assert not (folders[1] / "results").exists()
+    failed = [ln for ln in cap.err.splitlines() if ln.startswith("FAILED")]
+    assert len(failed) == 1
+    assert failed[0].startswith(f"FAILED  {folders[1]}: stage force_displacement failed: ")
+    assert "no column 'Disp_mm'" in failed[0]
+    assert "2 of 3 folder(s) processed" in cap.out and "1 failed" in cap.out
+    # the good folders' metrics are right: ellipse loops, area pi*a*b per cycle
+    m = json.loads((folders[2] / "results" / "metrics.json").read_text())
+    fd = m["metrics"]["force_displacement"]
+    assert fd["n_cycles"] == 2
+    assert fd["energy_dissipated"] == pytest.approx(np.pi * 10 * 5.0, rel=1e-3)
+
+
+def test_find_scene_folders_skips_results_and_hidden(tmp_path):
+    folders = three_folders(tmp_path)
+    (tmp_path / "a_bi3" / "results").mkdir()
+    (tmp_path / "a_bi3" / "results" / "scene.toml").write_text("")
+    (tmp_path / ".hidden").mkdir()
+    (tmp_path / ".hidden" / "scene.toml").write_text("")
+    assert find_scene_folders([tmp_path]) == folders
+    assert find_scene_folders([folders[0]]) == [folders[0]]
+
+
+def test_dask_path_gives_same_metrics_as_local(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    local_root, dask_root = tmp_path / "local", tmp_path / "dask"
+    three_folders(local_root)
+    shutil.copytree(local_root, dask_root)
+    local = batch([local_root], workers=0, pictures=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = batch([dask_root], scheduler=cluster.scheduler_address, pictures=False)
+    assert [Path(o.item).name for o in remote.outcomes] == [Path(o.item).name for o in local.outcomes]
+    assert [o.ok for o in remote.outcomes] == [True, False, True]
+    assert remote.failed[0].error == local.failed[0].error.replace(str(local_root), str(dask_root))
+    for a, b in zip(local.ok, remote.ok):
+        ma, mb = a.value["metrics"], b.value["metrics"]
+        assert ma["metrics"] == mb["metrics"]
+        assert ma["provenance"]["inputs"] == mb["provenance"]["inputs"]
+        assert [s["key"] for s in ma["provenance"]["stages"].values()] == \
+            [s["key"] for s in mb["provenance"]["stages"].values()]

@@ -1,0 +1,36 @@
+"""``wovenscan process FOLDER``: run the stages a scan folder's manifest asks for."""
+
+from __future__ import annotations
+
+HELP = "process one scan folder (scene.toml): plan, run what is needed (cached), write results/"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("folder", help="scan folder holding scene.toml")
+    parser.add_argument("--out", default=None, help="results folder (default FOLDER/results)")
+    parser.add_argument("--force", action="store_true", help="recompute every stage")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the plan (stages, cached or not) and stop")
+    parser.add_argument("--no-pictures", action="store_true",
+                        help="skip the PNG maps (plots and per-node files are still written)")
+
+
+def run(args) -> int:
+    from ..pipeline.process import format_plan, process
+
+    res = process(args.folder, out=args.out, force=args.force, dry_run=args.dry_run,
+                  pictures=not args.no_pictures)
+    if args.dry_run:
+        print(format_plan(res))
+        return 0
+    n = len(res.plan)
+    if res.computed:
+        secs = sum(res.seconds.values())
+        print(f"ran {len(res.computed)} of {n} stage(s) in {secs:.1f} s "
+              f"({len(res.reused)} reused from the cache)")
+    else:
+        print(f"nothing to do: all {n} stage(s) up to date")
+    for w in res.metrics.get("warnings", [])[:20]:
+        print(f"warning: {w}")
+    print(f"report: {res.report}")
+    return 0
