@@ -3,7 +3,7 @@
 Importing this package registers every format module into :data:`FORMATS`.
 """
 
-from . import npz, ply  # noqa: F401  (register formats)
+from . import depth, npz, obj, off, pcd, ply, pointlist, stl, vtp  # noqa: F401  (register formats)
 from .core import ScanWarning, probe_scan, read_scan, write_scan  # noqa: F401
 from .manifest import (  # noqa: F401
     ForceDisplacementEntry,
@@ -15,11 +15,12 @@ from .manifest import (  # noqa: F401
     read_manifest,
 )
 from .registry import FORMATS, FormatRegistry, FormatSpec, RawScan  # noqa: F401
+from .scene import check_scene, starter_manifest  # noqa: F401
 from .scan import Scan  # noqa: F401
 
 __all__ = [
     "FORMATS", "FormatRegistry", "FormatSpec", "RawScan", "Scan", "ScanWarning",
     "read_scan", "write_scan", "probe_scan",
     "read_manifest", "SceneManifest", "Prototype", "Ribbons", "Material", "ScanEntry",
-    "ForceDisplacementEntry",
+    "ForceDisplacementEntry", "check_scene", "starter_manifest",
 ]

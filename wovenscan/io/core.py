@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, ScanIOError, WovenscanError
+from ..errors import FormatError, ScanIOError, UnitError, WovenscanError
 from ..files import atomic_path, file_hash
 from ..units import guess_unit, normalize_unit, scale_to_mm
 from .registry import FORMATS, RawScan
@@ -130,7 +130,10 @@ def _finish(raw: RawScan, path: Path, unit: str | None, content_hash: str) -> Sc
         scalars[k] = v
     guessed = False
     if unit is None and raw.unit is not None:
-        unit = normalize_unit(raw.unit, f"{path}: unit stated in the file")
+        try:
+            unit = normalize_unit(raw.unit, f"{path}: unit stated in the file")
+        except UnitError as exc:
+            warns.append(f"{exc}; ignored")
     if unit is None:
         unit = guess_unit(pts)
         guessed = True

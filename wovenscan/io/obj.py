@@ -1,0 +1,250 @@
+"""Wavefront OBJ (+ MTL + texture image).
+
+``v x y z [r g b]`` vertices (optional per-vertex colours), ``vn`` normals, ``vt`` texture
+coordinates, ``f`` polygons (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, negative indices),
+fan-triangulated. When the file names an MTL library whose material has a diffuse texture
+(``map_Kd``), per-vertex colours are sampled from the image with OpenCV (bilinear,
+``cv2.remap``) at each vertex's texture coordinate. A missing MTL or texture file gives a
+warning and no colours.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError, ScanIOError
+from .registry import FORMATS, RawScan
+
+
+def _floats(rows: list, path, what: str, width: tuple) -> np.ndarray:
+    if not rows:
+        return np.zeros((0, width[0]))
+    try:
+        lens = {len(r) for r in rows}
+        if len(lens) == 1:
+            arr = np.array(rows, dtype=np.float64)
+        else:
+            w = min(lens)
+            arr = np.array([r[:w] for r in rows], dtype=np.float64)
+    except ValueError:
+        for i, r in enumerate(rows):
+            try:
+                [float(x) for x in r]
+            except ValueError:
+                raise FormatError(f"{path}: OBJ {what} {i + 1} has a non-numeric value "
+                                  f"({' '.join(r)[:40]!r})") from None
+        raise
+    if arr.shape[1] < width[0]:
+        raise FormatError(f"{path}: OBJ {what} lines need at least {width[0]} numbers, got {arr.shape[1]}")
+    return arr
+
+
+def _parse_mtl(mtl_path: Path) -> dict:
+    """material name -> texture path (map_Kd)."""
+    textures, current = {}, None
+    for raw in mtl_path.read_text(encoding="utf-8", errors="replace").splitlines():
+        words = raw.strip().split(None, 1)
+        if not words:
+            continue
+        if words[0] == "newmtl" and len(words) > 1:
+            current = words[1].strip()
+        elif words[0] == "map_Kd" and current is not None and len(words) > 1:
+            # options like "-s 1 1 1 file.png": the file name is the last word
+            textures[current] = words[1].split()[-1]
+    return textures
+
+
+def sample_texture(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear colour lookup with OpenCV.
+
+    Parameters
+    ----------
+    image : (h, w, 3) uint8 or uint16, BGR (as read by ``cv2.imread``)
+    uv : (n, 2) float
+        Texture coordinates, origin at the image's bottom left (OBJ convention), wrapped
+        into [0, 1).
+
+    Returns
+    -------
+    colors : (n, 3) float
+        RGB in [0, 1].
+    """
+    import cv2
+
+    h, w = image.shape[:2]
+    u = np.mod(uv[:, 0], 1.0) if np.any((uv[:, 0] < 0) | (uv[:, 0] > 1)) else uv[:, 0]
+    v = np.mod(uv[:, 1], 1.0) if np.any((uv[:, 1] < 0) | (uv[:, 1] > 1)) else uv[:, 1]
+    mx = (u * (w - 1)).astype(np.float32).reshape(-1, 1)
+    my = ((1.0 - v) * (h - 1)).astype(np.float32).reshape(-1, 1)
+    img = image if image.ndim == 3 else np.repeat(image[:, :, None], 3, axis=2)
+    img = img[:, :, :3]
+    out = cv2.remap(img, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    out = out.reshape(-1, 3)[:, ::-1].astype(np.float64)
+    return out / float(np.iinfo(image.dtype).max if np.issubdtype(image.dtype, np.integer) else 1.0)
+
+
+def read_obj(path, **_options) -> RawScan:
+    path = Path(path)
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    v, vt, vn = [], [], []
+    face_v, face_t, face_n, face_len, face_mat = [], [], [], [], []
+    mtllibs, material = [], None
+    warns = []
+    unit = None
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        if raw.startswith("# unit "):
+            unit = raw[7:].strip() or None
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        key, _, rest = line.partition(" ")
+        if key == "v":
+            v.append(rest.split())
+        elif key == "vt":
+            vt.append(rest.split())
+        elif key == "vn":
+            vn.append(rest.split())
+        elif key == "f":
+            corners = rest.split()
+            if len(corners) < 3:
+                warns.append(f"{path}: line {lineno}: face with fewer than 3 vertices ignored")
+                continue
+            try:
+                for c in corners:
+                    parts = c.split("/")
+                    face_v.append(int(parts[0]))
+                    face_t.append(int(parts[1]) if len(parts) > 1 and parts[1] else 0)
+                    face_n.append(int(parts[2]) if len(parts) > 2 and parts[2] else 0)
+            except ValueError:
+                raise FormatError(f"{path}: line {lineno}: bad face {line[:60]!r}") from None
+            face_len.append(len(corners))
+            face_mat.append(material)
+        elif key == "mtllib":
+            mtllibs.append(rest.strip())
+        elif key == "usemtl":
+            material = rest.strip()
+    V = _floats(v, path, "vertex", (3,))
+    if V.shape[0] == 0:
+        return RawScan(points=np.zeros((0, 3)), unit=unit, warnings=warns)
+    pts = V[:, :3]
+    n = len(pts)
+    colors = None
+    if V.shape[1] >= 6:
+        colors = V[:, 3:6]
+        if colors.max() > 1.0:
+            colors = colors / 255.0
+    normals_src = _floats(vn, path, "normal", (3,))[:, :3] if vn else None
+    uv_src = _floats(vt, path, "texture coordinate", (2,))[:, :2] if vt else None
+    faces = None
+    normals = None
+    corner_v = np.array(face_v, dtype=np.int64)
+    if corner_v.size:
+        # negative = relative to the end; 1-based otherwise
+        corner_v = np.where(corner_v < 0, n + corner_v, corner_v - 1)
+        lens = np.array(face_len, dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+        ntri = lens - 2
+        first = np.repeat(starts, ntri)
+        local = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+        faces = np.stack([corner_v[first], corner_v[first + local + 1], corner_v[first + local + 2]], 1)
+        bad = (corner_v < 0) | (corner_v >= n)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            face = int(np.searchsorted(np.cumsum(lens), i, side="right"))
+            raise ScanIOError(f"{path}: face {face} has a vertex index out of range "
+                              f"(index {face_v[i]}, {n} vertices)")
+        valid = corner_v
+        if normals_src is not None:
+            cn = np.array(face_n, dtype=np.int64)
+            cn = np.where(cn < 0, len(normals_src) + cn, cn - 1)
+            ok = (cn >= 0) & (cn < len(normals_src))
+            if len(normals_src) == n and np.array_equal(cn, corner_v):
+                normals = normals_src
+            elif ok.all() and np.all(np.array(face_n) != 0):
+                normals = np.zeros((n, 3))
+                normals[valid] = normals_src[cn]
+                seen = np.zeros(n, bool)
+                seen[valid] = True
+                if not seen.all():
+                    normals = None
+        if mtllibs:
+            colors_t = _texture_colors(path, mtllibs, face_mat, face_len, face_t, valid, uv_src, n, warns)
+            if colors_t is not None:
+                colors = colors_t
+    elif len(vn) == n and n:
+        normals = normals_src
+    return RawScan(points=pts, faces=faces, normals=normals, colors=colors, unit=unit, warnings=warns)
+
+
+def _texture_colors(path, mtllibs, face_mat, face_len, face_t, corner_v, uv_src, n, warns):
+    import cv2
+
+    textures = {}
+    for lib in mtllibs:
+        mp = path.parent / lib
+        if not mp.is_file():
+            warns.append(f"{path}: material library {lib!r} not found; no colours")
+            continue
+        for mat, tex in _parse_mtl(mp).items():
+            textures[mat] = mp.parent / tex
+    mats = [m for m in dict.fromkeys(face_mat) if m in textures]
+    if not mats:
+        return None
+    if uv_src is None:
+        warns.append(f"{path}: material has a texture but the OBJ has no texture coordinates; no colours")
+        return None
+    lens = np.array(face_len, dtype=np.int64)
+    corner_mat = np.repeat(np.array([str(m) for m in face_mat], dtype=object), lens)
+    ct = np.array(face_t, dtype=np.int64)
+    ct = np.where(ct < 0, len(uv_src) + ct, ct - 1)
+    colors = np.zeros((n, 3))
+    have = np.zeros(n, bool)
+    for mat in mats:
+        tex = textures[mat]
+        if not tex.is_file():
+            warns.append(f"{path}: texture {tex.name!r} of material {mat!r} not found ({tex}); no colours")
+            return None
+        img = cv2.imread(str(tex), cv2.IMREAD_UNCHANGED)
+        if img is None or img.size == 0:
+            warns.append(f"{path}: texture {tex.name!r} of material {mat!r} cannot be read; no colours")
+            return None
+        sel = (corner_mat == mat) & (ct >= 0) & (ct < len(uv_src))
+        if not sel.any():
+            continue
+        vid, tid = corner_v[sel], ct[sel]
+        # first texture coordinate seen for each vertex (seams: any one of them)
+        uniq, first = np.unique(vid, return_index=True)
+        colors[uniq] = sample_texture(img, uv_src[tid[first]])
+        have[uniq] = True
+    if not have.any():
+        return None
+    if not have.all():
+        warns.append(f"{path}: {int((~have).sum())} vertices have no texture coordinate; colour set to 0")
+    return colors
+
+
+def write_obj(scan, path, *, digits: int = 17) -> None:
+    f = f"%.{int(digits)}g"
+    import io
+
+    buf = io.StringIO()
+    buf.write("# written by wovenscan\n# unit mm\n")
+    if scan.colors is not None:
+        np.savetxt(buf, np.column_stack([scan.points, scan.colors]), fmt=["v " + f] + [f] * 5)
+    else:
+        np.savetxt(buf, scan.points, fmt=["v " + f, f, f])
+    if scan.normals is not None:
+        np.savetxt(buf, scan.normals, fmt=["vn " + f, f, f])
+    if scan.faces is not None:
+        if scan.normals is not None:
+            np.savetxt(buf, np.repeat(scan.faces + 1, 2, axis=1), fmt="f %d//%d %d//%d %d//%d")
+        else:
+            np.savetxt(buf, scan.faces + 1, fmt="f %d %d %d")
+    with open(path, "w", encoding="ascii") as fh:
+        fh.write(buf.getvalue())
+
+
+FORMATS.register("obj", [".obj"], reader=read_obj, writer=write_obj,
+                 description="Wavefront OBJ (+ MTL texture: per-vertex colours sampled with OpenCV)")
