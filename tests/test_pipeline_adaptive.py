@@ -1,0 +1,55 @@
+"""Adaptive mesh choice: Richardson estimates against closed-form convergence Q(h) = Q* + C h^p."""
+
+from __future__ import annotations
+
+import pytest
+
+from wovenscan.errors import InputError
+from wovenscan.pipeline.adaptive import choose_mesh_size
+
+
+def test_estimate_equals_true_error_for_power_law_and_coarsest_h_is_chosen():
+    q_star, c, p = 3.0, 0.02, 2.0
+    calls = []
+
+    def q(h):
+        calls.append(h)
+        return q_star + c * h ** p
+
+    r = choose_mesh_size(q, lambda a, b: abs(a - b), h0=8.0, tol=0.1)
+    # true errors: h=8: 1.28, h=4: 0.32, h=2: 0.08 -> the coarsest meeting 0.1 is h=2
+    assert r.h == 2.0 and r.met
+    assert r.order == pytest.approx(p, rel=1e-12)  # observed from three levels
+    assert r.estimate == pytest.approx(c * 2.0 ** p, rel=1e-9)  # exact for a power law
+    assert r.value == pytest.approx(q(2.0))
+    assert calls[:4] == [8.0, 4.0, 2.0, 1.0]
+    assert [lv["h"] for lv in r.levels] == [8.0, 4.0, 2.0]
+
+
+def test_loose_tolerance_stops_at_two_levels():
+    calls = []
+
+    def q(h):
+        calls.append(h)
+        return 1.0 + 0.001 * h
+
+    r = choose_mesh_size(q, lambda a, b: abs(a - b), h0=10.0, tol=0.05)
+    assert r.h == 10.0 and calls == [10.0, 5.0]
+    # first order assumed: e = d / (1 - 1/2) = 2 * 0.005 = true error 0.01
+    assert r.estimate == pytest.approx(0.01)
+
+
+def test_tolerance_not_met_warns_and_returns_finest():
+    r = choose_mesh_size(lambda h: h, lambda a, b: abs(a - b), h0=8.0, tol=1e-6, max_levels=3)
+    assert not r.met and r.h == 2.0
+    assert r.estimate == pytest.approx(2.0)  # Q(h) = h: error of Q(2) is 2
+    assert "still exceeds the tolerance 1e-06" in r.warnings[0]
+
+
+def test_bad_arguments():
+    with pytest.raises(InputError, match=r"^max_levels: need at least 2 refinement levels, got 1$"):
+        choose_mesh_size(lambda h: h, lambda a, b: 0.0, h0=1.0, tol=1.0, max_levels=1)
+    with pytest.raises(InputError, match=r"^tol: must be a finite positive number, got 0$"):
+        choose_mesh_size(lambda h: h, lambda a, b: 0.0, h0=1.0, tol=0)
+    with pytest.raises(InputError, match=r"distance: expected a finite non-negative number"):
+        choose_mesh_size(lambda h: h, lambda a, b: float("nan"), h0=1.0, tol=1.0)
