@@ -1,0 +1,279 @@
+"""Generate the bundled sample scan folders under ``data/samples/`` (seeded, reproducible).
+
+    .venv/bin/python pipelines/make_samples.py [--out data/samples] [--points 20000]
+
+Each folder holds a ``scene.toml``, three scans of one prototype (initial, loaded at
+Δ = 10 mm, after unloading) as binary PLY (float32, ~2e4 points each), their ground
+truth (``truth/<scan>.json``: the true surface's source, the pose T_scan_from_true, the
+noise σ, and for the unloaded state the damage that was imposed) and a test machine's
+force–displacement CSV.
+
+The shapes are simulated: the rest shape from the bundled solver
+(:func:`wovenscan.solver.rest_shape` on :func:`wovenscan.geometry.corner_mesh`) where the
+solver is available, else the geometry module's isometric embedding; the scans come from
+the scanner simulator (:func:`wovenscan.scanner.simulate_scan`) where available, else
+from seeded area-uniform sampling with Gaussian noise and a random rigid pose. The
+loaded state is the rest shape under a prescribed smooth axial compression (not a
+mechanics solve); the unloaded woven corner recovers its rest shape, the continuous one
+keeps a plastic dent (a Gaussian bump of known amplitude). The force–displacement
+curves are synthetic with known K_0 (the simulated K_0 where the solver is available),
+hysteresis and permanent set (woven recovers; continuous keeps a 20 mm set, as in the
+paper's Fig. 2c).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from wovenscan.files import to_json, write_text_atomic  # noqa: E402
+from wovenscan.io import Scan, write_scan  # noqa: E402
+
+#: (folder, n, woven, seed)
+SAMPLES = [("bi3_woven", 3, True, 3), ("bi3_continuous", 3, False, 31),
+           ("bi2_woven", 2, True, 2), ("bi5_woven", 5, True, 5)]
+DELTA = 10.0  # mm, loaded state
+H_MESH = 5.0  # mm, solver mesh of the ground-truth shape
+
+
+def rest_shape(n: int, woven: bool, seed: int):
+    """(vertices, faces, lbar, source, k0 or None) of the simulated rest shape."""
+    from wovenscan.geometry import corner_mesh
+
+    sheet = corner_mesh(n, h=H_MESH, woven=woven, seed=seed)
+    try:
+        from wovenscan import solver
+
+        if not hasattr(solver, "rest_shape"):
+            raise ImportError("wovenscan.solver.rest_shape not available yet")
+        res = solver.rest_shape(sheet, seed=seed)
+        k0 = None
+        try:
+            k0 = float(solver.linear_stiffness(res.sheet, load="axial").k0)
+        except Exception as exc:  # noqa: BLE001 - K_0 is optional for the samples
+            print(f"  (no simulated K_0: {type(exc).__name__}: {exc})")
+        return res.sheet.vertices, res.sheet.faces, float(res.sheet.lbar), "solver.rest_shape", k0
+    except ImportError:
+        return sheet.vertices, sheet.faces, float(sheet.lbar), "geometry.corner_mesh embedding", None
+
+
+def compress(vertices: np.ndarray, delta: float) -> np.ndarray:
+    """Prescribed smooth axial compression by ``delta`` along the axis of the corner.
+
+    The axis is the principal direction of least variance; heights are scaled so the
+    extent along it shrinks by ``delta``, and points bulge outwards radially by a
+    parabolic profile (zero at the top and bottom) to mimic buckling.
+    """
+    c = vertices.mean(0)
+    X = vertices - c
+    _, _, Vt = np.linalg.svd(X, full_matrices=False)
+    axis = Vt[2]
+    z = X @ axis
+    lo, hi = z.min(), z.max()
+    H = hi - lo
+    s = (H - delta) / H
+    t = (z - lo) / H
+    radial = X - np.outer(z, axis)
+    bulge = 1.0 + 0.15 * (delta / H) * 4 * t * (1 - t)
+    return c + radial * bulge[:, None] + np.outer(lo + (z - lo) * s, axis)
+
+
+def dent(vertices: np.ndarray, *, amplitude: float, width: float, seed: int) -> tuple:
+    """Rest shape with a Gaussian dent (plastic damage) around a random node."""
+    rng = np.random.default_rng(seed)
+    c = vertices.mean(0)
+    r = np.linalg.norm(vertices - c, axis=1)
+    centre = int(rng.choice(np.flatnonzero((r > np.percentile(r, 40)) & (r < np.percentile(r, 70)))))
+    d = np.linalg.norm(vertices - vertices[centre], axis=1)
+    direction = (vertices[centre] - c) / np.linalg.norm(vertices[centre] - c)
+    return vertices - amplitude * np.exp(-(d / width) ** 2)[:, None] * direction, centre
+
+
+def random_pose(rng) -> np.ndarray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = rng.uniform(-50, 50, 3)
+    return T
+
+
+def scan_of(vertices, faces, *, n_points: int, noise: float, seed: int) -> tuple[Scan, dict]:
+    """A simulated scan of the surface and its ground truth."""
+    try:
+        from wovenscan.scanner import ScannerConfig, simulate_scan  # type: ignore  # noqa: F401
+
+        sim = simulate_scan(vertices, faces, ScannerConfig(n_points=n_points, noise=noise, seed=seed))
+        truth = {"simulator": "wovenscan.scanner.simulate_scan",
+                 "T_scan_from_true": np.asarray(sim.truth.matrix).tolist()
+                 if hasattr(sim.truth, "matrix") else None,
+                 "noise_sigma_mm": noise}
+        return sim.scan, truth
+    except ImportError:
+        pass
+    rng = np.random.default_rng(seed)
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    tri = rng.choice(len(faces), size=n_points, p=area / area.sum())
+    u, v = rng.random(n_points), rng.random(n_points)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    pts = a[tri] + u[:, None] * (b[tri] - a[tri]) + v[:, None] * (c[tri] - a[tri])
+    n = np.cross(b - a, c - a)[tri]
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    pts = pts + rng.normal(0.0, noise, n_points)[:, None] * n
+    T = random_pose(rng)
+    pts = pts @ T[:3, :3].T + T[:3, 3]
+    truth = {"simulator": "area-uniform sampling + normal noise + rigid pose (make_samples.py)",
+             "T_scan_from_true": T.tolist(), "noise_sigma_mm": noise}
+    return Scan(points=pts), truth
+
+
+def fd_curve(k0: float, woven: bool, seed: int, *, cycles: int) -> np.ndarray:
+    """Synthetic test record (Fig. 2c-like): columns time (s), displacement (mm), force (N)."""
+    rng = np.random.default_rng(seed)
+    up = np.linspace(0.0, 40.0, 401)
+    if woven:  # linear to 10 mm, then softer but monotonic, densification after 30 mm
+        f_up = np.where(up <= 10, k0 * up, k0 * 10 + 0.35 * k0 * (up - 10))
+        f_up = f_up + np.where(up > 30, 0.08 * k0 * (up - 30) ** 2, 0.0)
+        down = up[::-1]
+        f_down = np.interp(down, up, f_up) * (0.55 + 0.45 * (down / 40.0) ** 2)
+    else:  # linear, global buckling at 20 mm (force drops), densification, 20 mm set
+        f_up = np.where(up <= 10, k0 * up, k0 * 10 + 0.6 * k0 * (up - 10))
+        f_up = np.where(up > 20, k0 * 16 - 0.4 * k0 * (up - 20), f_up)
+        f_up = f_up + np.where(up > 30, 0.12 * k0 * (up - 30) ** 2, 0.0)
+        down = up[::-1]
+        f_down = np.clip(f_up[-1] * (down - 20.0) / 20.0, 0.0, None)  # elastic springback
+    one_d = np.concatenate([up, down[1:]])
+    one_f = np.concatenate([f_up, f_down[1:]])
+    d = np.concatenate([one_d] + [one_d[1:]] * (cycles - 1))
+    f = np.concatenate([one_f] + [one_f[1:] * (0.98 if not woven else 1.0)] * (cycles - 1))
+    f = f + rng.normal(0.0, 0.003 * f.max(), f.shape)
+    t = np.arange(len(d)) * 0.1
+    return np.column_stack([t, d, f])
+
+
+SCENE = """# bundled sample scene, generated by pipelines/make_samples.py (seed {seed})
+name = "{name}"
+description = "{desc}"
+
+[prototype]
+corner = "Bi{n}"
+woven = {woven}
+
+[[scans]]
+name = "initial"
+file = "initial.ply"
+state = "initial"
+unit = "mm"
+
+[[scans]]
+name = "loaded"
+file = "loaded_10mm.ply"
+state = "loaded"
+displacement = 10.0
+unit = "mm"
+
+[[scans]]
+name = "unloaded"
+file = "unloaded.ply"
+state = "unloaded"
+unit = "mm"
+
+[force_displacement]
+file = "force_displacement.csv"
+displacement_column = "Displacement (mm)"
+force_column = "Force (N)"
+displacement_unit = "mm"
+force_unit = "N"
+
+[analyses]
+wanted = {wanted}
+"""
+
+
+def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_points: int,
+                wanted: list) -> dict:
+    folder = out / name
+    if folder.exists():
+        shutil.rmtree(folder)
+    (folder / "truth").mkdir(parents=True)
+    V, F, lbar, source, k0 = rest_shape(n, woven, seed)
+    noise = 0.05
+    shapes = {"initial": V, "loaded": compress(V, DELTA)}
+    imposed = {}
+    if woven:
+        shapes["unloaded"] = V.copy()
+        imposed = {"damage": "none (woven corner recovers its rest shape)"}
+    else:
+        dented, centre = dent(V, amplitude=3.0, width=8.0, seed=seed)
+        shapes["unloaded"] = dented
+        imposed = {"damage": "Gaussian dent", "amplitude_mm": 3.0, "width_mm": 8.0,
+                   "centre_vertex": int(centre)}
+    files = {"initial": "initial.ply", "loaded": "loaded_10mm.ply", "unloaded": "unloaded.ply"}
+    for i, (state, verts) in enumerate(shapes.items()):
+        scan, truth = scan_of(verts, F, n_points=n_points, noise=noise, seed=seed * 10 + i)
+        write_scan(scan, folder / files[state], precision="float")
+        truth.update({"state": state, "shape_source": source, "lbar_mm": lbar,
+                      "n_points": scan.n_points, "mesh_h_mm": H_MESH})
+        if state == "loaded":
+            truth["displacement_mm"] = DELTA
+            truth["deformation"] = "prescribed smooth axial compression (make_samples.compress)"
+        if state == "unloaded":
+            truth.update(imposed)
+        write_text_atomic(folder / "truth" / f"{state}.json", to_json(truth))
+    np.savez_compressed(folder / "truth" / "rest_shape.npz", vertices=V.astype(np.float32),
+                        faces=F.astype(np.int32))
+    k_fd = k0 if k0 else (1.0 if woven else 1.5)
+    rec = fd_curve(k_fd, woven, seed, cycles=2 if woven else 1)
+    lines = ["Time (s),Displacement (mm),Force (N)"] + [f"{a:.1f},{b:.4f},{c:.5f}" for a, b, c in rec]
+    write_text_atomic(folder / "force_displacement.csv", "\n".join(lines) + "\n")
+    write_text_atomic(folder / "truth" / "force_displacement.json", to_json(
+        {"k0_N_per_mm": k_fd, "k0_source": "solver.linear_stiffness (axial)" if k0 else "nominal",
+         "permanent_set_mm": 0.0 if woven else 20.0, "cycles": 2 if woven else 1}))
+    desc = (f"Bi{n} {'woven' if woven else 'continuous'} corner: simulated shape ({source}), "
+            f"simulated scans, synthetic force-displacement record")
+    write_text_atomic(folder / "scene.toml", SCENE.format(
+        seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false",
+        wanted=json.dumps(wanted)))
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+    return {"name": name, "source": source, "bytes": size, "k0": k_fd}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(REPO / "data" / "samples"))
+    ap.add_argument("--points", type=int, default=20000)
+    ap.add_argument("--only", nargs="*", default=None, help="sample names to (re)generate")
+    ap.add_argument("--analyses", nargs="*", default=None,
+                    help="analyses written into scene.toml (default: every analysis)")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    wanted = args.analyses or ["validation", "curvature", "damage", "stiffness",
+                               "force_displacement"]
+    total = 0
+    for name, n, woven, seed in SAMPLES:
+        if args.only and name not in args.only:
+            continue
+        info = make_sample(out, name, n, woven, seed, n_points=args.points, wanted=wanted)
+        total += info["bytes"]
+        print(f"{name:16s} {info['bytes'] / 1e6:6.2f} MB  shape: {info['source']}")
+    print(f"total {total / 1e6:.2f} MB in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

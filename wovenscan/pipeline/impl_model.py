@@ -1,0 +1,170 @@
+"""Stage implementations on the simulated side: rest shape (adaptive h), linear stiffness.
+
+Only these stages import :mod:`wovenscan.solver` (inside the functions), so a scene
+that needs no simulated shape never imports it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import PipelineError
+from .adaptive import choose_mesh_size
+from .graph import StageOutput
+
+
+def build_sheet(proto: dict, h: float, *, seed: int = 0):
+    """The solver mesh of the prototype at mesh size ``h`` (mm)."""
+    from .. import geometry
+
+    ribbons = proto.get("ribbons") or None
+    if proto.get("corner"):
+        n = int(str(proto["corner"])[2:])
+        return geometry.corner_mesh(n, h=h, woven=bool(proto.get("woven", True)),
+                                    patch_lengths=proto.get("patch_lengths"), ribbons=ribbons,
+                                    seed=seed)
+    name = proto.get("assembly")
+    fn = getattr(geometry, "assembly_mesh", None)
+    if fn is None:
+        raise PipelineError(f"stage rest_shape: assembly {name!r} needs "
+                            f"wovenscan.geometry.assembly_mesh, which is not available")
+    return fn(name, h=h, woven=bool(proto.get("woven", True)), seed=seed)
+
+
+def kabsch(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """4x4 rigid transform minimising ``sum |T P_i - Q_i|^2`` (rows are points)."""
+    cp, cq = P.mean(0), Q.mean(0)
+    U, _, Vt = np.linalg.svd((P - cp).T @ (Q - cq))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = cq - R @ cp
+    return T
+
+
+def shape_distance(coarse, fine, *, iterations: int = 8) -> float:
+    """Largest distance (/L̄) from the coarse sheet's nodes to the fine sheet's surface.
+
+    The two solved shapes are first aligned rigidly (point-to-surface ICP from the
+    identity: both solves use the same supports, so they start close).
+    """
+    from ..deviation import point_to_mesh_distance
+
+    P = np.asarray(coarse.vertices, dtype=np.float64)
+    V, F = np.asarray(fine.vertices, dtype=np.float64), np.asarray(fine.faces)
+    T = np.eye(4)
+    for _ in range(iterations):
+        Pt = P @ T[:3, :3].T + T[:3, 3]
+        res = point_to_mesh_distance(Pt, V, F)
+        step = kabsch(Pt, res.closest)
+        T = step @ T
+        if np.linalg.norm(step[:3, 3]) < 1e-9 * fine.lbar and \
+                np.allclose(step[:3, :3], np.eye(3), atol=1e-12):
+            break
+    Pt = P @ T[:3, :3].T + T[:3, 3]
+    d = point_to_mesh_distance(Pt, V, F).distance
+    return float(d.max() / float(fine.lbar))
+
+
+def _solve(proto: dict, h: float, params: dict):
+    from .. import solver
+
+    sheet = build_sheet(proto, h, seed=int(params.get("seed", 0)))
+    kw = {"seed": int(params.get("seed", 0)), "material": proto.get("material")}
+    if params.get("n_starts") is not None:
+        kw["n_starts"] = int(params["n_starts"])
+    return solver.rest_shape(sheet, **kw)
+
+
+def _k0(rest, load, material) -> float:
+    from .. import solver
+
+    return float(solver.linear_stiffness(rest.sheet, load=load, material=material).k0)
+
+
+def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
+    """Self-morphed rest shape on the coarsest mesh meeting the scene's tolerance.
+
+    With ``params["h"]`` the mesh size is fixed (no estimate). Otherwise the levels
+    ``h0, h0/2, ...`` (``h0 = h_max`` or L̄/4) are solved until the Richardson estimate of
+    the discretisation error of the requested quantity meets its tolerance: the shape
+    (max node-to-surface distance /L̄ against ``deviation_tolerance``) for validation,
+    K_0 (relative, against ``stiffness_tolerance``) for stiffness-only scenes.
+    """
+    proto = params["prototype"]
+    warnings: list[str] = []
+    adaptive = None
+    if params.get("h") is not None:
+        h = float(params["h"])
+        rest = _solve(proto, h, params)
+    else:
+        lbar = float(build_sheet(proto, 20.0).lbar)
+        h0 = float(params.get("h_max") or lbar / 4.0)
+        memo: dict = {}
+
+        def evaluate(hh):
+            if hh not in memo:
+                memo[hh] = _solve(proto, hh, params)
+            return memo[hh]
+
+        if params.get("target") == "stiffness":
+            load = params.get("load") or "axial"
+            load = load[0] if isinstance(load, (list, tuple)) else load
+            mat = proto.get("material")
+            k_memo: dict = {}
+
+            def k_of(r):
+                if id(r) not in k_memo:
+                    k_memo[id(r)] = _k0(r, load, mat)
+                return k_memo[id(r)]
+
+            adaptive = choose_mesh_size(
+                evaluate, lambda a, b: abs(k_of(a) - k_of(b)) / abs(k_of(b)),
+                h0=h0, tol=float(params.get("stiffness_tolerance") or 0.05), max_levels=3)
+            quantity = "K_0 (relative)"
+        else:
+            adaptive = choose_mesh_size(evaluate, shape_distance, h0=h0,
+                                        tol=float(params.get("deviation_tolerance") or 0.01),
+                                        max_levels=3)
+            quantity = "shape (max node distance / L̄)"
+        h, rest = adaptive.h, adaptive.value
+        warnings += adaptive.warnings
+    sheet = rest.sheet
+    if not bool(getattr(rest, "converged", True)):
+        warnings.append(f"rest shape did not converge (residual {getattr(rest, 'residual', np.nan):.3g})")
+    m = {"h": h, "n_vertices": int(sheet.n_vertices), "n_faces": int(sheet.n_faces),
+         "lbar": float(sheet.lbar), "energy": float(getattr(rest, "energy", np.nan)),
+         "iterations": int(getattr(rest, "iterations", -1)),
+         "residual": float(getattr(rest, "residual", np.nan)),
+         "max_seam_gap": float(getattr(rest, "max_seam_gap", np.nan)),
+         "converged": bool(getattr(rest, "converged", True)),
+         "adaptive": None if adaptive is None else dict(adaptive.to_dict(), quantity=quantity),
+         "units": {"h": "mm", "lbar": "mm", "energy": "N*mm", "residual": "N",
+                   "max_seam_gap": "mm"}}
+    m["summary"] = [{"label": "solver mesh size h", "value": h, "unit": "mm"},
+                    {"label": "L̄", "value": m["lbar"], "unit": "mm"},
+                    {"label": "rest-shape energy", "value": m["energy"], "unit": "N*mm"}]
+    if adaptive is not None:
+        m["summary"].append({"label": f"estimated discretisation error ({quantity})",
+                             "value": adaptive.estimate, "unit": "1"})
+    r = np.linalg.norm(sheet.vertices - sheet.vertices.mean(0), axis=1)
+    return StageOutput(value={"sheet": sheet, "result": rest, "h": h}, metrics=m,
+                       warnings=warnings,
+                       artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
+                                             "scalars": {"radius": r}}})
+
+
+def stiffness(inputs: dict, params: dict, ctx) -> StageOutput:
+    """Linear stiffness K_0 and energy split of the rest shape for one load case."""
+    from .. import solver
+
+    rest = inputs["rest"].value
+    res = solver.linear_stiffness(rest["sheet"], load=params["load"], material=params.get("material"))
+    m = {"load": params["load"], "k0": float(res.k0), "e_stretch": float(res.e_stretch),
+         "e_bend": float(res.e_bend), "h": float(rest["h"]),
+         "boundary_conditions": str(getattr(res, "boundary_conditions", "")),
+         "units": {"k0": "N/mm", "e_stretch": "1", "e_bend": "1", "h": "mm"}}
+    m["summary"] = [{"label": f"K_0 simulated ({params['load']})", "value": m["k0"], "unit": "N/mm"},
+                    {"label": f"E_stretch ({params['load']})", "value": m["e_stretch"], "unit": "1"}]
+    return StageOutput(value=res, metrics=m, warnings=list(getattr(res, "warnings", ()) or ()))
