@@ -40,6 +40,8 @@ class Tolerances:
     # --- curvature --------------------------------------------------------------------
     #: |H|^5%_initial below this (1/mm) times the yield curvature makes P_norm meaningless
     pnorm_min_rel_initial: float = 0.05
+    #: cloud boundary test: tangential k-NN centroid offset above this x the k-NN radius
+    curv_boundary_offset_rel: float = 0.25
     # --- regression -------------------------------------------------------------------
     #: default relative drift tolerance when a baseline metric states none
     regress_rtol: float = 0.02
@@ -50,6 +52,9 @@ class Tolerances:
     reg_scale_rtol: float = 0.01
     #: Hessian eigenvalue (relative to the largest) below which a pose direction is degenerate
     reg_degenerate_rel: float = 1e-3
+    #: a degenerate direction counts as fixed by the outline when a 3-fit-distance step
+    #: either way loses at least this fraction of the fitness
+    reg_boundary_drop: float = 0.005
 
     def replaced(self, **changes) -> "Tolerances":
         """Return a copy with some tolerances changed (the original is unchanged)."""

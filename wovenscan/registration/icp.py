@@ -27,6 +27,8 @@ class ICPResult:
         Transform (rigid, or similarity when scale was estimated) of the source points
         into the target frame (both in the centred coordinates they were given in).
     scale : float
+        NaN when scale was asked for but is not determined (a self-similar surface: a
+        cone about its apex, a plane).
     iterations : int
     converged : bool
     rmse : float
@@ -99,6 +101,7 @@ def robust_point_to_plane(src: np.ndarray, tree, tgt: np.ndarray, tgt_normals: n
     evecs = np.eye(6)
     degen = np.zeros(0, dtype=np.int64)
     rmse = np.inf
+    scale_free = False
     for it in range(1, max_iter + 1):
         X = src @ T[:3, :3].T + T[:3, 3]
         d, idx = tree.query(X, distance_upper_bound=max_dist, workers=-1)
@@ -126,14 +129,15 @@ def robust_point_to_plane(src: np.ndarray, tree, tgt: np.ndarray, tgt_normals: n
         evH, VH = np.linalg.eigh(H6)
         evals = evH / max(evH[-1], 1e-300)
         evecs = VH
-        good = evals >= degenerate_rel
-        degen = np.flatnonzero(~good)
-        # solve only in the well-conditioned subspace of the rigid part
-        B = VH[:, good]
-        if estimate_scale:
-            B = np.block([[B, np.zeros((6, 1))], [np.zeros((1, B.shape[1])), np.ones((1, 1))]])
-        Hr = B.T @ H @ B
-        delta = -(B @ np.linalg.solve(Hr, B.T @ g))
+        degen = np.flatnonzero(evals < degenerate_rel)
+        # solve only in the well-conditioned subspace (of all parameters when scaling)
+        evA, VA = (evH, VH) if npar == 6 else np.linalg.eigh(H)
+        good = evA >= degenerate_rel * evA[-1]
+        B = VA[:, good]
+        delta = -(B @ ((B.T @ g) / evA[good]))
+        if npar == 7:
+            bad = VA[:, ~good]
+            scale_free = bool(bad.size and np.max(np.abs(bad[6])) > 0.1)
         w_rot = delta[:3] / L
         dT = np.eye(4)
         sc = 1.0 + (delta[6] / L if estimate_scale else 0.0)
@@ -146,6 +150,8 @@ def robust_point_to_plane(src: np.ndarray, tree, tgt: np.ndarray, tgt_normals: n
             converged = True
             break
     scale = float(np.cbrt(np.linalg.det(T[:3, :3])))
+    if scale_free:
+        scale = float("nan")
     return ICPResult(matrix=T, scale=scale, iterations=it, converged=converged, rmse=rmse,
                      hessian_eigenvalues=evals, hessian_eigenvectors=evecs, degenerate=degen,
                      length=L, history=hist)
@@ -165,3 +171,103 @@ def describe_degenerate(res: ICPResult, frame: np.ndarray | None = None) -> list
         out.append({"kind": kind, "axis": axis.tolist(), "eigenvalue_rel": float(res.hessian_eigenvalues[i]),
                     "rotation_part": rot.tolist(), "translation_part": tr.tolist()})
     return out
+
+
+def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *, max_dist: float,
+                       fit_dist: float, max_iter: int = 30, min_drop: float = 0.005):
+    """Move along point-to-plane-degenerate directions by point-to-point alignment.
+
+    Sliding a surface along itself (a cone about its axis, a sheet in its plane) leaves
+    point-to-plane residuals unchanged, but a scan whose outline matches the reference's
+    outline is still pinned by its boundary: points pushed past the reference's edge get
+    a point-to-point residual. This Gauss-Newton loop moves only inside the degenerate
+    subspace of ``res`` using point-to-point residuals (Tukey, width ``max_dist``), then
+    checks each direction: it is *resolved* when stepping ``3 x fit_dist`` (or the
+    matching angle) to either side loses at least ``min_drop`` of the fitness (fraction of
+    points within ``fit_dist``). Unresolved directions are reset to ``res.matrix``.
+
+    Returns
+    -------
+    matrix : (4, 4) float
+    resolved : (k,) bool
+        Per degenerate direction (order of ``res.degenerate``).
+    iterations : int
+    """
+    T0 = res.matrix
+    L = res.length
+    Bd = res.hessian_eigenvectors[:, res.degenerate]
+    k = Bd.shape[1]
+    if k == 0:
+        return T0, np.zeros(0, bool), 0
+
+    def move(T, a):
+        th = Bd @ a
+        dT = np.eye(4)
+        dT[:3, :3] = rotvec_to_matrix(th[:3] / L)
+        dT[:3, 3] = th[3:]
+        return dT @ T
+
+    def fitness(T):
+        d, _ = tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=fit_dist, workers=-1)
+        return float(np.isfinite(d).mean())
+
+    def objective(T):
+        d, _ = tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=max_dist, workers=-1)
+        d = np.where(np.isfinite(d), d, max_dist)
+        return float(np.mean(d * d))
+
+    T = T0
+    f_cur = objective(T)
+    it = 0
+    for it in range(1, max_iter + 1):
+        X = src @ T[:3, :3].T + T[:3, 3]
+        d, idx = tree.query(X, distance_upper_bound=max_dist, workers=-1)
+        ok = np.isfinite(d)
+        if ok.sum() < 10:
+            break
+        Xo = X[ok]
+        e = Xo - tgt[idx[ok]]
+        # JB[i, :, j] = d e_i / d a_j = (b_rot_j x X_i) / L + b_tr_j
+        JB = np.stack([np.cross(Bd[:3, j], Xo) / L + Bd[3:, j] for j in range(k)], axis=2)
+        A = np.einsum("iaj,iak->jk", JB, JB)
+        b = np.einsum("iaj,ia->j", JB, e)
+        a = -np.linalg.solve(A + 1e-12 * np.trace(A) * np.eye(k), b)
+        # point-to-point steps are far too short where only the outline pulls: line search
+        best_s, best_f = 0.0, f_cur
+        for sc in (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0):
+            f_try = objective(move(T, sc * a))
+            if f_try < best_f:
+                best_s, best_f = sc, f_try
+            elif sc >= 1.0 and f_try > best_f:
+                break
+        if best_s == 0.0:
+            break
+        T = move(T, best_s * a)
+        f_cur = best_f
+        if np.linalg.norm(best_s * a) < 1e-4 * fit_dist:
+            break
+    f0 = fitness(T)
+    resolved = np.zeros(k, bool)
+    for j in range(k):
+        e_j = np.zeros(k)
+        e_j[j] = 3.0 * fit_dist
+        drops = [f0 - fitness(move(T, s * e_j)) for s in (1.0, -1.0)]
+        resolved[j] = min(drops) >= min_drop
+    if not resolved.all():
+        # undo the motion along unresolved directions: project the total motion
+        Tr = T @ np.linalg.inv(T0)
+        th = np.concatenate([_log_rot(Tr[:3, :3]) * L, Tr[:3, 3]])
+        a_tot = Bd.T @ th
+        a_tot[~resolved] = 0.0
+        T = move(T0, a_tot)
+    return T, resolved, it
+
+
+def _log_rot(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of a rotation matrix."""
+    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    th = np.arccos(c)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-9:
+        return v / 2.0
+    return v * th / (2.0 * np.sin(th))

@@ -188,9 +188,12 @@ def _largest_facet_extent(ref_pts: np.ndarray, dist: float, seed: int) -> float:
     p = ref_pts[np.asarray(inl)]
     if len(p) < 3:
         return 0.0
-    _, ax, _ = pca_frame(p)
-    q = (p - p.mean(0)) @ ax[:, :2]
-    return float(np.linalg.norm(q.max(0) - q.min(0)))
+    return _extent(p)
+
+
+def _extent(p: np.ndarray) -> float:
+    """Rotation-invariant size of a patch: twice the largest distance to its centroid."""
+    return float(2.0 * np.sqrt(np.max(np.sum((p - p.mean(0)) ** 2, axis=1))))
 
 
 def preprocess(scan, config: PreprocessConfig | None = None, *, reference: Scan | None = None,
@@ -286,14 +289,11 @@ def preprocess(scan, config: PreprocessConfig | None = None, *, reference: Scan 
             frac = len(inl) / len(idx)
             if frac < cfg.plane_min_fraction:
                 break
-            if reference is None and frac > cfg.plane_max_fraction and k == 0:
-                skip = (f"the dominant plane holds {frac:.0%} of the points: the object looks planar, "
-                        f"kept")
+            if frac > cfg.plane_max_fraction:
+                skip = (f"the dominant plane holds {frac:.0%} of the remaining points: the object "
+                        f"looks planar, kept")
                 break
-            pin = P[idx[inl]]
-            _, ax, _ = pca_frame(pin)
-            q = (pin - pin.mean(0)) @ ax[:, :2]
-            extent = float(np.linalg.norm(q.max(0) - q.min(0)))
+            extent = _extent(P[idx[inl]])
             if reference is not None and extent <= 1.2 * facet:
                 skip = (f"plane {k} (extent {extent:.4g} mm) is no larger than the reference's largest "
                         f"flat facet ({facet:.4g} mm): kept as part of the object")

@@ -36,7 +36,7 @@ from ..tolerances import TOL, Tolerances
 from ..validation import as_points, check_choice, check_positive
 from ._common import (apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
                       o3d_cloud, pca_frame, rms_radius, rotation_angle, sample_mesh, voxel_down)
-from .icp import describe_degenerate, robust_point_to_plane
+from .icp import describe_degenerate, resolve_degenerate, robust_point_to_plane
 
 #: unit factors a gross size ratio is snapped to when ``estimate_scale`` is on
 _UNIT_RATIOS = (1000.0, 100.0, 25.4, 10.0, 1 / 10.0, 1 / 25.4, 1 / 100.0, 1 / 1000.0)
@@ -233,6 +233,14 @@ class PreparedReference:
     rms: float
     symmetries: list
     config: RegistrationConfig
+
+
+def replace_ir(old, new):
+    """Keep the degeneracy analysis of ``old`` (before boundary resolution) with ``new``'s pose."""
+    new.degenerate = old.degenerate
+    new.hessian_eigenvalues = old.hessian_eigenvalues
+    new.hessian_eigenvectors = old.hessian_eigenvectors
+    return new
 
 
 def _length(value, default: float, name: str) -> float:
@@ -434,12 +442,13 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         reg = o3d.pipelines.registration
         for k in range(int(cfg.n_ransac)):
             o3d.utility.random.seed(int(cfg.seed) + k)
-            res = reg.registration_ransac_based_on_feature_matching(
-                src_pc, tgt_pc, src_f, ref.coarse_fpfh, True, 1.5 * cvox,
-                reg.TransformationEstimationPointToPoint(False), 3,
-                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-                 reg.CorrespondenceCheckerBasedOnDistance(1.5 * cvox)],
-                reg.RANSACConvergenceCriteria(int(cfg.ransac_iterations), float(cfg.ransac_confidence)))
+            with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+                res = reg.registration_ransac_based_on_feature_matching(
+                    src_pc, tgt_pc, src_f, ref.coarse_fpfh, True, 1.5 * cvox,
+                    reg.TransformationEstimationPointToPoint(False), 3,
+                    [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+                     reg.CorrespondenceCheckerBasedOnDistance(1.5 * cvox)],
+                    reg.RANSACConvergenceCriteria(int(cfg.ransac_iterations), float(cfg.ransac_confidence)))
             hyps.append((f"ransac#{k}", np.asarray(res.transformation).copy()))
         if cfg.pca_hypotheses:
             hyps.extend(_pca_hypotheses(S, ref, int(cfg.inplane_steps)))
@@ -506,6 +515,23 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
                                estimate_scale=cfg.estimate_scale)
     T = ir.matrix
     iters += ir.iterations
+    degenerate = describe_degenerate(ir)
+    if degenerate:
+        T2, resolved, it2 = resolve_degenerate(pts_final, ref.fine_tree, ref.fine, ir, max_dist=3.0 * voxel,
+                                               fit_dist=fit_d, min_drop=tol.reg_boundary_drop)
+        iters += it2
+        for g, rs in zip(degenerate, resolved):
+            g["resolved_by_boundary"] = bool(rs)
+        if resolved.any():
+            ir2 = robust_point_to_plane(pts_final, ref.fine_tree, ref.fine, ref.fine_normals, T2,
+                                        max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=cfg.max_iter,
+                                        rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
+                                        estimate_scale=cfg.estimate_scale)
+            iters += ir2.iterations
+            T = ir2.matrix
+            ir = replace_ir(ir, ir2)
+        else:
+            T = T2
     # similarity diagnostic from the final pose (not applied unless estimate_scale)
     if cfg.estimate_scale:
         scale = ir.scale * s0
@@ -516,7 +542,10 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
                                    rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
                                    estimate_scale=True)
         scale = sr.scale
-    if abs(scale - 1.0) > tol.reg_scale_rtol:
+    if not np.isfinite(scale):
+        warns.append("similarity scale not determined: the surface is self-similar (a cone about "
+                     "its apex, a plane) so scale trades off against translation")
+    elif abs(scale - 1.0) > tol.reg_scale_rtol:
         warns.append(f"similarity scale diagnostic {scale:.6g} differs from 1 by more than "
                      f"{tol.reg_scale_rtol:g}: check the scan's unit / scanner calibration")
 
@@ -529,16 +558,20 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     rmse = float(np.sqrt(np.mean(rp**2))) if ok.any() else float("inf")
     dr, _ = cKDTree(X).query(ref.fine, distance_upper_bound=fit_d, workers=-1)
     overlap = float(np.isfinite(dr).mean())
-    degenerate = describe_degenerate(ir)
+    unresolved = [g for g in degenerate if not g["resolved_by_boundary"]]
     if degenerate:
-        msg = ("register: the pose is not determined along " +
+        msg = ("register: the surface does not fix the pose along " +
                ", ".join(f"{g['kind']} {np.round(g['axis'], 3).tolist()}" for g in degenerate) +
                " (relative Hessian eigenvalues " +
-               ", ".join(f"{g['eigenvalue_rel']:.2g}" for g in degenerate) +
-               "): those components are left at the initial estimate")
+               ", ".join(f"{g['eigenvalue_rel']:.2g}" for g in degenerate) + "); " +
+               (f"{len(degenerate) - len(unresolved)} of them fixed by the outline (boundary), "
+                if len(unresolved) < len(degenerate) else "") +
+               (f"{len(unresolved)} left at the initial estimate (not determined)" if unresolved
+                else "all fixed by the outline"))
+        warns.append(msg)
+    if unresolved:
         if cfg.on_degenerate == "raise":
             raise RegistrationError(msg)
-        warns.append(msg)
         warnings.warn(msg, stacklevel=2)
 
     scale_len = float(cfg.lbar) if cfg.lbar else ref.size
