@@ -489,6 +489,9 @@ def plot_force_displacement(result: ForceDisplacementResult, path, *, title: str
     ax.plot(xs, result.k0 * xs + result.k0_intercept, "k:", lw=1.5,
             label=f"K$_0$ = {result.k0:.3g} N/mm (R$^2$ = {result.r2:.3f})")
     ax.axvspan(xs[0], xs[1], color="0.9", zorder=0)
+    if np.isfinite(result.permanent_set) and result.permanent_set > 0:
+        ax.plot([x0 + result.permanent_set], [0.0], "kv", ms=7,
+                label=f"permanent set {result.permanent_set:.3g} mm")
     ax.set_xlabel("Displacement Δ (mm)")
     ax.set_ylabel("Force F (N)")
     if title:

@@ -242,6 +242,13 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             summary.append(dict(row, stage=nid))
         metrics[nid] = m
         warnings.extend(f"{nid}: {w}" for w in so.warnings)
+    fd = metrics.get("force_displacement")
+    for nid, m in metrics.items():  # simulated vs measured K_0 where both exist
+        if nid.startswith("stiffness[") and fd and np.isfinite(fd.get("k0", np.nan)) and fd["k0"]:
+            ratio = m["k0"] / fd["k0"]
+            m["k0_simulated_over_measured"] = ratio
+            summary.append({"label": f"K_0 simulated / measured ({m.get('load', '')})",
+                            "value": ratio, "unit": "1", "stage": nid})
     src = {}
     for n in nodes.values():
         for name, path in n.sources.items():

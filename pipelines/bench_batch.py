@@ -1,0 +1,152 @@
+"""Batch throughput: 1 and 2 local worker processes vs a Dask LocalCluster (2 workers).
+
+    .venv/bin/python pipelines/bench_batch.py [--quick] [--copies N] [--analyses A ...]
+
+Copies the bundled sample folders (``data/samples/*``) into a temporary root, then
+processes all of them with ``wovenscan.pipeline.batch`` (``force=True``: every stage
+recomputed, PNG maps off) under each executor. Prints and saves
+(``pipelines/results/batch.md`` / ``batch.csv``) the wall time, throughput, speed-up
+over one worker, and the largest difference of any metric from the one-worker run
+(the "error" column: every executor must give the same numbers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import re
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from wovenscan.pipeline.batch import batch  # noqa: E402
+
+
+def flat_numbers(obj, prefix=""):
+    """{path: float} of every number in a nested metrics document."""
+    out = {}
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out.update(flat_numbers(v, f"{prefix}/{k}"))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            out.update(flat_numbers(v, f"{prefix}[{i}]"))
+    elif isinstance(obj, bool):
+        pass
+    elif isinstance(obj, (int, float)):
+        out[prefix] = float(obj)
+    return out
+
+
+def max_difference(ref, other) -> float:
+    worst = 0.0
+    for a, b in zip(ref.outcomes, other.outcomes):
+        if a.ok != b.ok:
+            return float("inf")
+        if not a.ok:
+            continue
+        fa, fb = flat_numbers(a.value["metrics"]["metrics"]), flat_numbers(b.value["metrics"]["metrics"])
+        if fa.keys() != fb.keys():
+            return float("inf")
+        for k in fa:
+            x, y = fa[k], fb[k]
+            if x != x and y != y:  # both NaN
+                continue
+            worst = max(worst, abs(x - y))
+    return worst
+
+
+def make_root(root: Path, samples: list[Path], copies: int, analyses) -> list[Path]:
+    out = []
+    for c in range(copies):
+        for s in samples:
+            dst = root / f"{s.name}_{c}"
+            shutil.copytree(s, dst, ignore=shutil.ignore_patterns("results", ".wovenscan-cache",
+                                                                  ".results*"))
+            if analyses:
+                toml = dst / "scene.toml"
+                text = re.sub(r"^wanted = .*$", "wanted = " + str(list(analyses)).replace("'", '"'),
+                              toml.read_text(), flags=re.M)
+                toml.write_text(text)
+            out.append(dst)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one copy, curvature+FD analyses")
+    ap.add_argument("--copies", type=int, default=2)
+    ap.add_argument("--analyses", nargs="*", default=None)
+    ap.add_argument("--samples", default=str(REPO / "data" / "samples"))
+    ap.add_argument("--out", default=str(REPO / "pipelines" / "results"))
+    args = ap.parse_args(argv)
+    samples = sorted(p for p in Path(args.samples).iterdir() if (p / "scene.toml").is_file())
+    if not samples:
+        print(f"no sample folders under {args.samples}; run pipelines/make_samples.py")
+        return 2
+    copies = 1 if args.quick else args.copies
+    analyses = args.analyses
+    if args.quick and analyses is None:
+        analyses = ["curvature", "damage", "force_displacement"]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
+        tmp = Path(tmp)
+        folders = make_root(tmp / "root", samples, copies, analyses)
+        n = len(folders)
+        print(f"{n} scan folders ({', '.join(s.name for s in samples)} x {copies}); "
+              f"analyses: {analyses or 'as in scene.toml'}; cores: {os.cpu_count()}")
+        results = {}
+        for label, kw in (("local, 1 worker", {"workers": 1}), ("local, 2 workers", {"workers": 2})):
+            t0 = time.perf_counter()
+            results[label] = batch(folders, force=True, pictures=False, **kw)
+            results[label].seconds = time.perf_counter() - t0
+            print(f"  {label}: {results[label].seconds:.1f} s")
+        try:
+            from dask.distributed import LocalCluster
+
+            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster:
+                t0 = time.perf_counter()
+                res = batch(folders, scheduler=cluster.scheduler_address, force=True,
+                            pictures=False)
+                res.seconds = time.perf_counter() - t0
+                results["Dask LocalCluster, 2 workers"] = res
+                print(f"  Dask LocalCluster, 2 workers: {res.seconds:.1f} s "
+                      f"(cluster start not included)")
+        except ImportError:
+            print("  dask.distributed not installed: LocalCluster path skipped")
+        ref = results["local, 1 worker"]
+        for label, res in results.items():
+            rows.append({"executor": label, "folders": n, "failed": len(res.failed),
+                         "seconds": round(res.seconds, 2),
+                         "folders_per_s": round(n / res.seconds, 3),
+                         "speedup_vs_1": round(ref.seconds / res.seconds, 2),
+                         "max_metric_diff_vs_1": max_difference(ref, res)})
+        for label, res in results.items():
+            for o in res.failed:
+                print(f"  FAILED ({label}) {o.item}: {o.error}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    head = list(rows[0])
+    md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(str(r[k]) for k in head) + " |" for r in rows]
+    note = (f"\n{n} folders, analyses {analyses or 'as in scene.toml'}, force=True, no PNG maps; "
+            f"machine: {os.cpu_count()} cores (shared). Target: >= 1.8x on 2 workers.\n")
+    text = "# Batch throughput (pipelines/bench_batch.py)\n\n" + "\n".join(md) + "\n" + note
+    (out / "batch.md").write_text(text)
+    with open(out / "batch.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=head)
+        w.writeheader()
+        w.writerows(rows)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
