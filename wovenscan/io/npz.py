@@ -16,6 +16,10 @@ _KNOWN = {"points", "vertices", "faces", "normals", "colors", "unit"}
 
 def read_npz(path, **_options) -> RawScan:
     path = Path(path)
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise ScanIOError(f"{path}: not a readable .npz archive (no zip signature)")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

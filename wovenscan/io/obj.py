@@ -159,14 +159,14 @@ def read_obj(path, **_options) -> RawScan:
         if normals_src is not None:
             cn = np.array(face_n, dtype=np.int64)
             cn = np.where(cn < 0, len(normals_src) + cn, cn - 1)
-            ok = (cn >= 0) & (cn < len(normals_src))
+            ok = (cn >= 0) & (cn < len(normals_src)) & (np.array(face_n) != 0)
             if len(normals_src) == n and np.array_equal(cn, corner_v):
                 normals = normals_src
-            elif ok.all() and np.all(np.array(face_n) != 0):
+            elif ok.any():
                 normals = np.zeros((n, 3))
-                normals[valid] = normals_src[cn]
+                normals[valid[ok]] = normals_src[cn[ok]]
                 seen = np.zeros(n, bool)
-                seen[valid] = True
+                seen[valid[ok]] = True
                 if not seen.all():
                     normals = None
         if mtllibs:

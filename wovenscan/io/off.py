@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
-from .ply import _triangulate
+from .ply import _triangulate, ascii_floats
 from .registry import FORMATS, RawScan
 
 
@@ -23,23 +23,7 @@ def _tokens(text: str):
 
 
 def _numbers(lines, path) -> np.ndarray:
-    body = " ".join(lines)
-    toks = body.split()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        vals = np.fromstring(body, dtype=np.float64, sep=" ") if toks else np.zeros(0)
-    if vals.size != len(toks):
-        bad = next((t for t in toks if not _isnum(t)), toks[min(vals.size, len(toks) - 1)])
-        raise FormatError(f"{path}: OFF data value {bad[:20]!r} is not a number")
-    return vals
-
-
-def _isnum(t) -> bool:
-    try:
-        float(t)
-        return True
-    except ValueError:
-        return False
+    return ascii_floats(" ".join(lines), path, "OFF data")
 
 
 def _header(lines, path):

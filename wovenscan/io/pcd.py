@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
+from .ply import ascii_floats
 from .registry import FORMATS, RawScan
 
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
@@ -94,12 +95,7 @@ def read_pcd(path, **_options) -> RawScan:
         cols = {f: arr[f] for f in names}
     elif enc == "ascii":
         body = data[off:]
-        toks = body.split()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            vals = np.fromstring(body, dtype=np.float64, sep=" ") if toks else np.zeros(0)
-        if vals.size != len(toks):
-            raise FormatError(f"{path}: PCD ascii data has a non-numeric value")
+        vals = ascii_floats(body, path, "PCD ascii data")
         if vals.size < npts * width:
             raise ScanIOError(f"{path}: truncated PCD file: {npts} points of {width} values declared, "
                               f"{vals.size} values present")

@@ -30,6 +30,7 @@ PLY_TYPES = {
     "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
     "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
 }
+_STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I", "f4": "f", "f8": "d"}
 _FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 _MAX_HEADER = 1 << 20
 _END_RE = re.compile(rb"[\r\n][ \t]*end_header[ \t]*(?:\r\n|\n|\r)")
@@ -199,7 +200,8 @@ def _read_binary_element(data: bytes, pos: int, el: _Element, bo: str, path):
     cols = {p.name: [] for p in el.props}
     fmts = []
     for p in el.props:
-        fmts.append((p, struct.Struct(bo + p.code), struct.Struct(bo + p.count_code) if p.is_list else None))
+        fmts.append((p, struct.Struct(bo + _STRUCT[p.code]),
+                     struct.Struct(bo + _STRUCT[p.count_code]) if p.is_list else None))
     row = 0
     try:
         for row in range(el.count):
@@ -227,31 +229,35 @@ def _read_binary_element(data: bytes, pos: int, el: _Element, bo: str, path):
 # --------------------------------------------------------------------------------------
 # ascii body
 # --------------------------------------------------------------------------------------
-def _ascii_values(body: bytes, path) -> np.ndarray:
+def ascii_floats(body, path, what: str = "PLY ascii data") -> np.ndarray:
+    """Parse whitespace-separated numbers; a non-number raises :class:`FormatError`
+    naming the value's position and text."""
+    if isinstance(body, str):
+        body = body.encode("utf-8", "replace")
     tokens = body.split()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            vals = np.fromstring(body, dtype=np.float64, sep=" ") if tokens else np.zeros(0)
-        except ValueError:
-            vals = np.zeros(0)
+    vals = np.zeros(0)
+    if tokens:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                vals = np.fromstring(body, dtype=np.float64, sep=" ")
+            except ValueError:
+                vals = np.zeros(0)
     if vals.size != len(tokens):
-        bad = None
+        try:
+            return np.array([float(t) for t in tokens], dtype=np.float64)
+        except ValueError:
+            pass
         for i, tok in enumerate(tokens):
             try:
                 float(tok)
             except ValueError:
-                bad = (i, tok)
-                break
-        if bad is None:  # numpy disagreed on something float() accepts
-            try:
-                return np.array([float(t) for t in tokens], dtype=np.float64)
-            except ValueError:
-                pass
-            bad = (vals.size, tokens[min(vals.size, len(tokens) - 1)])
-        tok = bad[1][:20].decode("ascii", "replace")
-        raise FormatError(f"{path}: PLY ascii data value {bad[0]} ({tok!r}) is not a number")
+                txt = tok[:20].decode("ascii", "replace")
+                raise FormatError(f"{path}: {what} value {i} ({txt!r}) is not a number") from None
     return vals
+
+
+_ascii_values = ascii_floats
 
 
 def _read_ascii_element(t: np.ndarray, pos: int, el: _Element, path):
@@ -263,7 +269,9 @@ def _read_ascii_element(t: np.ndarray, pos: int, el: _Element, path):
             raise ScanIOError(f"{path}: truncated PLY file: element {el.name!r} declares {el.count} rows "
                               f"of {k} values but only {n_left} values remain")
         block = t[pos:pos + need].reshape(el.count, k)
-        return {p.name: block[:, j] for j, p in enumerate(el.props)}, pos + need
+        # values keep the precision the header declares (as a binary file of it would)
+        return {p.name: (block[:, j].astype(np.float32) if p.code == "f4" else block[:, j])
+                for j, p in enumerate(el.props)}, pos + need
     min_row = len(el.props)
     if el.count * min_row > n_left:
         raise ScanIOError(f"{path}: truncated PLY file: element {el.name!r} declares {el.count} rows "
