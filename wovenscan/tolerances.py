@@ -55,6 +55,9 @@ class Tolerances:
     #: a degenerate direction counts as fixed by the outline when a 3-fit-distance step
     #: either way loses at least this fraction of the fitness
     reg_boundary_drop: float = 0.005
+    #: inlier RMSE must stay below this fraction of the registration's fit distance (a wrong
+    #: object spreads its residuals over the whole band: RMSE ~ 0.5 x fit distance)
+    reg_max_rmse_fit: float = 0.3
 
     def replaced(self, **changes) -> "Tolerances":
         """Return a copy with some tolerances changed (the original is unchanged)."""

@@ -1,0 +1,215 @@
+"""Geometry helpers for the curvature estimators: normals, boundaries, areas, spacing.
+
+All functions are vectorized (numpy / scipy.sparse); none loops over nodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+
+def face_normals_areas(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit face normals ``(m, 3)`` (right-hand winding) and face areas ``(m,)``."""
+    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+    cr = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(cr, axis=1)
+    nrm = cr / np.where(area2 > 0, area2, 1.0)[:, None]
+    return nrm, 0.5 * area2
+
+
+def mesh_vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals ``(n, 3)`` following the face winding.
+
+    A closed mesh wound inward (negative signed volume) is flipped so that the normals
+    point outward. Vertices without faces get the zero vector.
+    """
+    n = len(points)
+    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+    cr = np.cross(b - a, c - a)  # 2 * area * normal
+    fl = faces.ravel()
+    vn = np.stack([np.bincount(fl, weights=np.repeat(cr[:, k], 3), minlength=n) for k in range(3)], 1)
+    if len(mesh_boundary_edges(faces)) == 0:
+        signed_volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
+        if signed_volume < 0:
+            vn = -vn
+    norm = np.linalg.norm(vn, axis=1)
+    return vn / np.where(norm > 0, norm, 1.0)[:, None]
+
+
+def mesh_boundary_edges(faces: np.ndarray) -> np.ndarray:
+    """Edges ``(b, 2)`` (sorted vertex pairs) used by exactly one triangle."""
+    if len(faces) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    nv = int(e.max()) + 1
+    key = e[:, 0] * nv + e[:, 1]
+    uniq, counts = np.unique(key, return_counts=True)
+    once = uniq[counts == 1]
+    return np.stack([once // nv, once % nv], 1)
+
+
+def mesh_boundary_vertices(faces: np.ndarray, n: int) -> np.ndarray:
+    """Boolean mask ``(n,)`` of vertices on a boundary edge (or used by no face)."""
+    mask = np.zeros(n, dtype=bool)
+    be = mesh_boundary_edges(faces)
+    mask[be.ravel()] = True
+    used = np.zeros(n, dtype=bool)
+    used[faces.ravel()] = True
+    return mask | ~used
+
+
+def mixed_voronoi_areas(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mixed Voronoi areas per vertex (Meyer et al. 2003) and the face cotangents.
+
+    Returns
+    -------
+    area : (n,) float
+        Voronoi area for non-obtuse triangles; for an obtuse triangle half its area goes
+        to the obtuse vertex and a quarter to each other vertex.
+    cot : (m, 3) float
+        ``cot[f, k]`` is the cotangent of the angle of face ``f`` at its corner ``k``.
+    """
+    n = len(points)
+    P = [points[faces[:, k]] for k in range(3)]
+    # edge opposite corner k: from corner k+1 to k+2
+    cot = np.empty((len(faces), 3))
+    for k in range(3):
+        u = P[(k + 1) % 3] - P[k]
+        v = P[(k + 2) % 3] - P[k]
+        cr = np.linalg.norm(np.cross(u, v), axis=1)
+        cot[:, k] = np.einsum("ij,ij->i", u, v) / np.where(cr > 0, cr, np.inf)
+    _, farea = face_normals_areas(points, faces)
+    obtuse = cot < 0  # angle > 90 deg
+    any_obtuse = obtuse.any(axis=1)
+    contrib = np.zeros((len(faces), 3))
+    for k in range(3):
+        # Voronoi part at corner k: edges k->k+1 (opposite corner k+2) and k->k+2 (opposite k+1)
+        l01 = np.sum((P[(k + 1) % 3] - P[k]) ** 2, axis=1)
+        l02 = np.sum((P[(k + 2) % 3] - P[k]) ** 2, axis=1)
+        contrib[:, k] = (l01 * cot[:, (k + 2) % 3] + l02 * cot[:, (k + 1) % 3]) / 8.0
+    contrib[any_obtuse] = (farea[any_obtuse, None] / 4.0) * (1 + obtuse[any_obtuse])
+    area = np.bincount(faces.ravel(), weights=contrib.ravel(), minlength=n)
+    return area, cot
+
+
+def median_spacing(points: np.ndarray, tree: cKDTree | None = None) -> float:
+    """Sampling spacing: the median nearest-neighbour distance (mm)."""
+    tree = tree or cKDTree(points)
+    d, _ = tree.query(points, k=2)
+    d1 = d[:, 1]
+    d1 = d1[np.isfinite(d1) & (d1 > 0)]
+    return float(np.median(d1)) if d1.size else 0.0
+
+
+def pca_normals(points: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """Unoriented PCA normals ``(n, 3)`` from k nearest neighbours, and their index array."""
+    k = int(min(k, len(points)))
+    _, idx = tree.query(points, k=k)
+    nb = points[idx]  # (n, k, 3)
+    d = nb - nb.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", d, d)
+    _, vec = np.linalg.eigh(cov)
+    return vec[:, :, 0].copy(), idx
+
+
+def orient_normals(points: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Orient unoriented normals consistently over a k-NN graph, then globally outward.
+
+    The sign is propagated over a minimum spanning tree of the k-NN graph whose edge
+    weight is ``1 - |n_i . n_j|`` (Hoppe et al. 1992); the parity of each node relative
+    to its component's root is computed by pointer jumping (log-depth, vectorized).
+    Each connected component is then flipped so that its normals point away from its
+    centroid on average (outward for closed, convex-ish shapes).
+    """
+    n = len(points)
+    k = idx.shape[1]
+    rows = np.repeat(np.arange(n), k - 1)
+    cols = idx[:, 1:].ravel()
+    dots = np.einsum("ij,ij->i", normals[rows], normals[cols])
+    w = 1.0 - np.abs(dots) + 1e-9
+    g = sparse.coo_matrix((w, (rows, cols)), shape=(n, n)).tocsr()
+    g = g.maximum(g.T)
+    mst = csgraph.minimum_spanning_tree(g)
+    mst = mst + mst.T
+    ncomp, labels = csgraph.connected_components(mst, directed=False)
+    out = normals.copy()
+    # one root per component
+    roots = np.full(ncomp, -1)
+    roots[labels[::-1]] = np.arange(n)[::-1]
+    parent = np.full(n, -1)
+    for r in roots:  # one BFS per connected component (few), each vectorized in C
+        order, pred = csgraph.breadth_first_order(mst, r, directed=False, return_predecessors=True)
+        parent[order] = pred[order]
+        parent[r] = r
+    parent[parent < 0] = np.arange(n)[parent < 0]
+    # flip[i]: whether n_i must be flipped relative to its parent
+    flip = np.einsum("ij,ij->i", normals, normals[parent]) < 0
+    parity = flip.copy()
+    anc = parent.copy()
+    for _ in range(64):  # pointer jumping: parity to the root
+        if np.all(anc[anc] == anc):
+            break
+        parity = parity ^ parity[anc]
+        anc = anc[anc]
+    out[parity] *= -1
+    for c in range(ncomp):
+        m = labels == c
+        cen = points[m].mean(axis=0)
+        if np.einsum("ij,ij->", out[m], points[m] - cen) < 0:
+            out[m] *= -1
+    return out
+
+
+def cloud_boundary(points: np.ndarray, normals: np.ndarray, idx: np.ndarray,
+                   offset_rel: float) -> np.ndarray:
+    """Boundary flag of a point cloud by the neighbourhood-centroid offset test.
+
+    A node is on the boundary when the tangential offset of its k-NN centroid exceeds
+    ``offset_rel`` times the k-NN radius (about 0 inside, 4/(3 pi) = 0.42 on a straight
+    edge for uniform sampling).
+    """
+    nb = points[idx]
+    d = nb - points[:, None, :]
+    rad = np.linalg.norm(d, axis=2).max(axis=1)
+    off = d.mean(axis=1)
+    off -= np.einsum("ij,ij->i", off, normals)[:, None] * normals
+    return np.linalg.norm(off, axis=1) > offset_rel * np.where(rad > 0, rad, np.inf)
+
+
+def cloud_areas(points: np.ndarray, tree: cKDTree, k: int = 12) -> np.ndarray:
+    """Area weight per point of a cloud: ``pi d_k^2 / k`` from the k-th neighbour distance."""
+    k = int(min(k + 1, len(points)))
+    d, _ = tree.query(points, k=k)
+    return np.pi * d[:, -1] ** 2 / max(k - 1, 1)
+
+
+def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal tangent vectors ``e1, e2`` (each ``(n, 3)``) with ``e1 x e2 = normal``."""
+    nrm = normals
+    # pick the axis least aligned with the normal
+    ax = np.argmin(np.abs(nrm), axis=1)
+    a = np.zeros_like(nrm)
+    a[np.arange(len(nrm)), ax] = 1.0
+    e1 = np.cross(a, nrm)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(nrm, e1)
+    return e1, e2
+
+
+def voxel_subsample(points: np.ndarray, size: float) -> np.ndarray:
+    """Indices of one point per voxel of edge ``size`` (the point nearest the voxel mean)."""
+    key = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    nv = inv.max() + 1
+    cnt = np.bincount(inv, minlength=nv)
+    mean = np.stack([np.bincount(inv, weights=points[:, k], minlength=nv) for k in range(3)], 1)
+    mean /= cnt[:, None]
+    d2 = np.sum((points - mean[inv]) ** 2, axis=1)
+    order = np.lexsort((d2, inv))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = inv[order][1:] != inv[order][:-1]
+    return np.sort(order[first])
