@@ -1,0 +1,23 @@
+"""Bar-and-hinge solver: elements, calibrated sheet models, supports, (non)linear solvers.
+
+Public API
+----------
+- :class:`Model`, :func:`model_from_mesh`, :func:`sheet_model` -- models;
+- :func:`make_supports`, :func:`nodal_load`, :func:`distributed_load` -- boundary conditions;
+- :func:`linear_solve`, :func:`newton_solve`, :func:`displacement_control`,
+  :func:`arc_length`, :func:`minimize_energy` -- solvers (results: :class:`SolveResult`,
+  :class:`LinearResult`);
+- :func:`rest_shape`, :func:`linear_stiffness` -- corners (self-morphing rest shapes, K_0).
+"""
+
+from .model import (BarSet, HingeSet, MembraneSet, Model, PlateSet, SectionMaterial,  # noqa: F401
+                    bending_modulus, hinge_stiffness, model_from_mesh)
+from .sheetmodel import sheet_model  # noqa: F401
+from .solve import (LinearResult, SolveResult, Supports, arc_length, displacement_control,  # noqa: F401
+                    distributed_load, linear_solve, make_supports, minimize_energy, newton_solve,
+                    nodal_load)
+
+try:  # corner-level API (needs the geometry module's meshes at call time only)
+    from .corner import RestShapeResult, StiffnessResult, linear_stiffness, rest_shape  # noqa: F401
+except ImportError:  # pragma: no cover - during development
+    pass

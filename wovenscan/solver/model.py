@@ -1,0 +1,558 @@
+"""The bar-and-hinge model: element sets, evaluation, section-property calibration.
+
+A :class:`Model` holds reference coordinates ``x0`` and up to three element families:
+
+- :class:`BarSet` -- independent bars (energy ``C·w(e)``, C = E·A·L, e the bar strain);
+- :class:`MembraneSet` -- triangles whose three edge strains are coupled by the CST
+  matrix (bars with a coupled law; reproduces Y = E·h and ν exactly);
+- :class:`HingeSet` -- rotational springs across edges (bending inside panels, creases).
+
+:meth:`Model.evaluate` returns energy, internal force and tangent stiffness at a state,
+assembled with a :class:`~wovenscan.solver.assembly.BlockPattern` built once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import SolverError
+from . import elements as el
+from .assembly import BlockPattern
+
+_CHUNK = 65536
+_BAR_PAIRS = np.array([[0, 1]])
+_TRI_PAIRS = np.array([[0, 1], [1, 2], [2, 0]])
+HINGE_BEND = 0
+HINGE_FOLD = 1
+
+
+@dataclass
+class BarSet:
+    """Independent bars.
+
+    Attributes
+    ----------
+    nodes : (m, 2) int
+    rest : (m,) float
+        Rest lengths (mm).
+    C : (m,) float
+        E·A·L (N·mm); the energy is ``C·w(e)``.
+    area : (m,) float
+        Cross-section areas (mm²), for reporting.
+    measure : {"engineering", "green"}
+    law : {"linear", "ogden"}
+    """
+
+    nodes: np.ndarray
+    rest: np.ndarray
+    C: np.ndarray
+    area: np.ndarray
+    measure: str = "engineering"
+    law: str = "linear"
+
+    def __len__(self):
+        return len(self.nodes)
+
+
+@dataclass
+class MembraneSet:
+    """CST-coupled edge triangles (membrane).
+
+    Attributes
+    ----------
+    nodes : (m, 3) int
+    rest : (m, 3) float
+        Rest lengths of edges (0,1), (1,2), (2,0).
+    C : (m, 3, 3) float
+        Edge-strain stiffness (N·mm), see :func:`~wovenscan.solver.elements.cst_matrix`.
+    measure : {"engineering", "green"}
+    """
+
+    nodes: np.ndarray
+    rest: np.ndarray
+    C: np.ndarray
+    measure: str = "engineering"
+
+    def __len__(self):
+        return len(self.nodes)
+
+
+@dataclass
+class HingeSet:
+    """Rotational springs.
+
+    Attributes
+    ----------
+    nodes : (m, 4) int
+        (j, k, i, l): axis j→k, wings i, l (θ = π flat).
+    theta0 : (m,) float
+        Rest angles (rad).
+    k : (m,) float
+        Initial rotational stiffness (N·mm/rad).
+    law : (m,) int
+        0 linear, 1 enhanced (barriers), 2 superlinear.
+    theta1, theta2 : (m,) float
+        Barrier partition angles of the enhanced law (rad).
+    kind : (m,) int
+        :data:`HINGE_BEND` (panel bending) or :data:`HINGE_FOLD` (crease).
+    """
+
+    nodes: np.ndarray
+    theta0: np.ndarray
+    k: np.ndarray
+    law: np.ndarray = None
+    theta1: np.ndarray = None
+    theta2: np.ndarray = None
+    kind: np.ndarray = None
+
+    LAWS = ("linear", "enhanced", "superlinear")
+
+    def __post_init__(self):
+        m = len(self.nodes)
+        self.nodes = np.asarray(self.nodes, dtype=np.int64).reshape(m, 4)
+        self.theta0 = np.asarray(self.theta0, dtype=np.float64).reshape(m)
+        self.k = np.asarray(self.k, dtype=np.float64).reshape(m)
+        self.law = np.zeros(m, np.int64) if self.law is None else np.asarray(self.law, np.int64).reshape(m)
+        self.theta1 = np.full(m, np.pi / 4) if self.theta1 is None else np.broadcast_to(np.asarray(self.theta1, float), (m,)).copy()
+        self.theta2 = np.full(m, 7 * np.pi / 4) if self.theta2 is None else np.broadcast_to(np.asarray(self.theta2, float), (m,)).copy()
+        self.kind = np.zeros(m, np.int64) if self.kind is None else np.asarray(self.kind, np.int64).reshape(m)
+
+    def __len__(self):
+        return len(self.nodes)
+
+
+@dataclass
+class PlateSet:
+    """Triangles whose bending energy couples the hinge angles of their three edges.
+
+    Attributes
+    ----------
+    nodes : (m, 6) int
+        (v0, v1, v2, o0, o1, o2), o_k the vertex opposite edge (v_k, v_k+1) in the
+        neighbouring face.
+    mask : (m, 3) bool
+        Edges with a neighbour (a bending hinge).
+    theta0 : (m, 3) float
+        Rest angles (rad).
+    C : (m, 3, 3) float
+        Coupling matrix (N·mm), see :func:`~wovenscan.solver.elements.plate_matrix`.
+    """
+
+    nodes: np.ndarray
+    mask: np.ndarray
+    theta0: np.ndarray
+    C: np.ndarray
+
+    def __len__(self):
+        return len(self.nodes)
+
+
+@dataclass
+class Evaluation:
+    """Energy, internal force and tangent stiffness at one state.
+
+    Attributes
+    ----------
+    energy : float
+        Total stored energy (N·mm).
+    parts : dict
+        Energy per family: ``bars``, ``membranes`` (stretching), ``hinges``, ``plates``
+        (bending) (N·mm).
+    force : (3n,) float
+        Internal force ∂U/∂x (N).
+    K : scipy.sparse.csr_matrix or None
+        Tangent stiffness ∂²U/∂x² (N/mm), full 3n × 3n.
+    K_parts : dict or None
+        ``stretch`` and ``bend`` tangent matrices when asked for.
+    theta : (m_h,) float or None
+        Hinge angles.
+    """
+
+    energy: float
+    parts: dict
+    force: np.ndarray
+    K: sp.csr_matrix | None = None
+    K_parts: dict | None = None
+    theta: np.ndarray | None = None
+
+
+@dataclass
+class Model:
+    """A bar-and-hinge model.
+
+    Attributes
+    ----------
+    x0 : (n, 3) float
+        Reference coordinates (mm); displacements are measured from them.
+    bars, membranes, hinges : element sets or None
+    meta : dict
+        Calibration record (section properties used, mesh size, ...).
+    """
+
+    x0: np.ndarray
+    bars: BarSet | None = None
+    membranes: MembraneSet | None = None
+    hinges: HingeSet | None = None
+    meta: dict = field(default_factory=dict)
+    plates: PlateSet | None = None
+
+    def __post_init__(self):
+        self.x0 = np.ascontiguousarray(np.asarray(self.x0, dtype=np.float64).reshape(-1, 3))
+        self._pattern = None
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.x0)
+
+    @property
+    def n_dof(self) -> int:
+        return 3 * len(self.x0)
+
+    def families(self):
+        out = []
+        for name, s in (("bars", self.bars), ("membranes", self.membranes), ("hinges", self.hinges),
+                        ("plates", self.plates)):
+            if s is not None and len(s):
+                out.append((name, s))
+        return out
+
+    @property
+    def pattern(self) -> BlockPattern:
+        if self._pattern is None:
+            self._pattern = BlockPattern(self.n_nodes, [s.nodes for _, s in self.families()])
+        return self._pattern
+
+    # ------------------------------------------------------------------------------
+    def evaluate(self, x=None, *, u=None, stiffness: bool = True, split: bool = False) -> Evaluation:
+        """Energy, internal force and (optionally) tangent stiffness.
+
+        Parameters
+        ----------
+        x : (n, 3) float, optional
+            Positions; or give ``u`` (3n,) displacements from ``x0``.
+        stiffness : bool
+            Assemble the tangent stiffness.
+        split : bool
+            Also return the stretching (bars + membranes) and bending (hinges) parts.
+        """
+        if x is None:
+            x = self.x0 if u is None else self.x0 + np.asarray(u, float).reshape(-1, 3)
+        x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
+        n = len(x)
+        force = np.zeros(3 * n)
+        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0}
+        contrib = {"stretch": [], "bend": []}
+        theta_all = None
+        pat = self.pattern if stiffness else None
+        for fam, (name, s) in enumerate(self.families()):
+            m = len(s)
+            if name == "hinges":
+                theta_all = np.empty(m)
+            chunk = _CHUNK // 4 if name == "plates" else _CHUNK
+            for c0 in range(0, m, chunk):
+                rows = slice(c0, min(m, c0 + chunk))
+                nodes = s.nodes[rows]
+                if name == "bars":
+                    e, g, H, _ = el.group_energy(x, nodes, _BAR_PAIRS, s.rest[rows, None], s.C[rows, None, None],
+                                                 s.measure, stress_law=el.bar_law(s.law), hessian=stiffness)
+                elif name == "membranes":
+                    e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
+                                                 hessian=stiffness)
+                elif name == "plates":
+                    e, g, H, _ = el.coupled_hinge_energy(x, nodes, s.mask[rows], s.theta0[rows], s.C[rows],
+                                                         hessian=stiffness)
+                else:
+                    th, dth, d2th = el.dihedral(x[nodes[:, 0]], x[nodes[:, 1]], x[nodes[:, 2]], x[nodes[:, 3]],
+                                                hessian=stiffness)
+                    theta_all[rows] = th
+                    M, dM, e = _hinge_moments(s, rows, th)
+                    g = M[:, None] * dth
+                    if stiffness:
+                        H = dM[:, None, None] * dth[:, :, None] * dth[:, None, :] + M[:, None, None] * d2th
+                parts[name] += float(e.sum())
+                dofs = (3 * nodes[:, :, None] + np.arange(3)).reshape(len(nodes), -1)
+                force += np.bincount(dofs.reshape(-1), weights=g.reshape(-1), minlength=3 * n)
+                if stiffness:
+                    arr = np.arange(rows.start, rows.stop)
+                    contrib["bend" if name in ("hinges", "plates") else "stretch"].append((fam, arr, H))
+        K = K_parts = None
+        if stiffness:
+            if split:
+                bs = pat.assemble_blocks(contrib["stretch"])
+                bb = pat.assemble_blocks(contrib["bend"])
+                K_parts = {"stretch": pat.to_csr(bs), "bend": pat.to_csr(bb)}
+                K = pat.to_csr(bs + bb)
+            else:
+                K = pat.to_csr(pat.assemble_blocks(contrib["stretch"] + contrib["bend"]))
+        return Evaluation(energy=sum(parts.values()), parts=parts, force=force, K=K, K_parts=K_parts,
+                          theta=theta_all)
+
+    def energy(self, x=None, *, u=None) -> float:
+        return self.evaluate(x, u=u, stiffness=False).energy
+
+    def hinge_angles(self, x=None) -> np.ndarray:
+        x = self.x0 if x is None else np.asarray(x, float).reshape(-1, 3)
+        if self.hinges is None or not len(self.hinges):
+            return np.zeros(0)
+        nd = self.hinges.nodes
+        return el.dihedral(x[nd[:, 0]], x[nd[:, 1]], x[nd[:, 2]], x[nd[:, 3]], hessian=False)[0]
+
+    def with_x0(self, x0) -> "Model":
+        """Same elements, new reference coordinates (rest lengths/angles unchanged)."""
+        m = Model(np.asarray(x0, float).reshape(-1, 3), self.bars, self.membranes, self.hinges, dict(self.meta),
+                  self.plates)
+        m._pattern = self._pattern
+        return m
+
+
+def _hinge_moments(s: HingeSet, rows, th):
+    law = s.law[rows]
+    k = s.k[rows]
+    t0 = s.theta0[rows]
+    M = np.empty_like(th)
+    dM = np.empty_like(th)
+    W = np.empty_like(th)
+    for code, name in enumerate(HingeSet.LAWS):
+        sel = law == code
+        if not sel.any():
+            continue
+        if sel.all():
+            sel = slice(None)
+        a, b, c = el.hinge_law(th[sel], t0[sel], k[sel], name, s.theta1[rows][sel], s.theta2[rows][sel])
+        M[sel], dM[sel], W[sel] = a, b, c
+    return M, dM, W
+
+
+# ================================================================================ sheets
+@dataclass(frozen=True)
+class SectionMaterial:
+    """Elastic constants of the sheet material.
+
+    Attributes
+    ----------
+    E : float
+        Young's modulus (MPa = N/mm²). Default: Mylar, 4900 MPa.
+    nu : float
+        Poisson's ratio. Default 0.38.
+    """
+
+    E: float = 4900.0
+    nu: float = 0.38
+
+
+def coerce_material(material) -> SectionMaterial:
+    """Accept None, a :class:`SectionMaterial`, any object with ``E``/``nu`` or a dict."""
+    from ..validation import check_positive
+
+    if material is None:
+        return SectionMaterial()
+    if isinstance(material, dict):
+        E, nu = material.get("E", 4900.0), material.get("nu", 0.38)
+    else:
+        E, nu = getattr(material, "E", None), getattr(material, "nu", None)
+    E = check_positive(E, "material.E")
+    try:
+        nu = float(nu)
+    except (TypeError, ValueError):
+        raise SolverError(f"material.nu: expected a number, got {nu!r}") from None
+    if not (-1.0 < nu < 0.5):
+        raise SolverError(f"material.nu: Poisson's ratio must lie in (-1, 0.5), got {nu!r}")
+    return SectionMaterial(E, nu)
+
+
+def bending_modulus(E, nu, h):
+    """D = E·h³ / (12 (1 − ν²)) (N·mm)."""
+    return E * np.asarray(h, dtype=np.float64) ** 3 / (12.0 * (1.0 - nu * nu))
+
+
+def mesh_edges(faces: np.ndarray):
+    """Unique edges and their incident faces.
+
+    Returns
+    -------
+    edges : (e, 2) int
+        Sorted vertex pairs.
+    edge_faces : list-like via (face_of_halfedge (3m,), edge_of_halfedge (3m,))
+    """
+    m = len(faces)
+    he = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
+    key = np.sort(he, axis=1)
+    edges, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    face_of = np.repeat(np.arange(m), 3)
+    local = np.tile(np.arange(3), m)
+    return edges, inv, face_of, local
+
+
+def build_hinges_from_faces(faces, uv_or_x, edge_k_fn=None):
+    """Hinges across every interior (manifold) edge of a consistently oriented mesh.
+
+    Returns arrays (nodes (h,4), f1 (h,), f2 (h,), edge index (h,), non-manifold edge ids).
+    For an edge with half-edges in faces f1 (as a→b) and f2, the hinge is (a, b, c1, c2)
+    with c1 the third vertex of f1 and c2 that of f2; with that order a valley fold seen
+    from the faces' normal side lowers θ below π.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    edges, inv, face_of, local = mesh_edges(faces)
+    order = np.argsort(inv, kind="stable")
+    counts = np.bincount(inv, minlength=len(edges))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    two = np.flatnonzero(counts == 2)
+    h1 = order[starts[two]]
+    h2 = order[starts[two] + 1]
+    f1, l1 = face_of[h1], local[h1]
+    f2, l2 = face_of[h2], local[h2]
+    a = faces[f1, l1]
+    b = faces[f1, (l1 + 1) % 3]
+    c1 = faces[f1, (l1 + 2) % 3]
+    c2 = faces[f2, (l2 + 2) % 3]
+    nodes = np.stack([a, b, c1, c2], axis=1)
+    nonman = np.flatnonzero(counts > 2)
+    extra = []
+    for e in nonman:  # rare (T-junctions of assemblies): a hinge per pair of faces
+        hs = order[starts[e]:starts[e] + counts[e]]
+        for p in range(len(hs)):
+            for q in range(p + 1, len(hs)):
+                fa, la = face_of[hs[p]], local[hs[p]]
+                fb, lb = face_of[hs[q]], local[hs[q]]
+                extra.append((faces[fa, la], faces[fa, (la + 1) % 3], faces[fa, (la + 2) % 3],
+                              faces[fb, (lb + 2) % 3], fa, fb, e))
+    eidx = two
+    if extra:
+        ex = np.array(extra, dtype=np.int64)
+        nodes = np.concatenate([nodes, ex[:, :4]])
+        f1 = np.concatenate([f1, ex[:, 4]])
+        f2 = np.concatenate([f2, ex[:, 5]])
+        eidx = np.concatenate([eidx, ex[:, 6]])
+    return nodes, f1, f2, eidx, edges, nonman
+
+
+def tri_areas(uv: np.ndarray) -> np.ndarray:
+    d1 = uv[:, 1] - uv[:, 0]
+    d2 = uv[:, 2] - uv[:, 0]
+    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+
+
+def hinge_stiffness(D_edge, edge_len, area1, area2):
+    """Calibrated rotational stiffness of a bending hinge, k = D·|e|² / (A₁ + A₂).
+
+    With the hinge energy ½ k (θ − θ0)², this reproduces the plate energy ½ D κ²
+    exactly for cylindrical bending of any triangulation of rectangular cells along
+    the cell directions (the dihedral across a cell edge of width a is κa), and is
+    the discrete-shell form (Grinspun et al. 2003) elsewhere.
+    """
+    return D_edge * edge_len ** 2 / (area1 + area2)
+
+
+def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_face=None,
+                    D_edge_override=None, strain: str = "engineering", bending: str = "plate",
+                    hinge_law: str = "linear", crease_mask=None, crease_theta0=None,
+                    crease_k=None, meta=None) -> Model:
+    """Triangulated-sheet model: CST-coupled bars on every edge, bending on interior edges.
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Reference / initial coordinates.
+    faces : (m, 3) int
+        Consistently oriented triangles.
+    face_uv : (m, 3, 2) float
+        Flat rest coordinates of each face's corners (the rest metric).
+    E, nu : float
+    h_membrane : float or (m,) float
+        Membrane (stretching) thickness per face: Y = E·h.
+    D_face : (m,) float, optional
+        Bending modulus per face (default E h³/(12(1−ν²)) with h = h_membrane).
+    D_edge_override : callable(edges (e,2), D_edge (e,)) -> (e,), optional
+        Adjusts the per-edge D (woven ribbon lines, pins).
+    bending : {"plate", "hinge"}
+        ``plate`` (default): rotational springs coupled per triangle
+        (:func:`~wovenscan.solver.elements.coupled_hinge_energy`), which reproduces
+        constant-curvature plate bending with the right D and ν on structured and
+        equilateral meshes. ``hinge``: one independent spring per edge with
+        ``k = D|e|²/(A₁+A₂)`` (:func:`hinge_stiffness`).
+    hinge_law : {"linear", "enhanced"}
+        Law of independent hinges (``bending="hinge"`` and creases).
+    crease_mask, crease_theta0, crease_k : per-unique-edge arrays, optional
+        Edges that are fold creases (independent hinges): rest angle (rad) and
+        stiffness per unit length (N·mm/rad/mm).
+
+    All rest angles of panel bending are π (flat development) except at
+    non-manifold edges (three or more faces), whose hinges keep the embedded angle.
+    """
+    if bending not in ("plate", "hinge"):
+        raise SolverError(f"bending: unknown bending model {bending!r}; choose 'plate' or 'hinge'")
+    x = np.asarray(x, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    uv = np.asarray(face_uv, dtype=np.float64)
+    m = len(faces)
+    hm = np.broadcast_to(np.asarray(h_membrane, float), (m,))
+    C, rest = el.cst_matrix(uv, E, nu, hm)
+    membranes = MembraneSet(faces.copy(), rest, C, strain)
+    nodes, f1, f2, eidx, edges, nonman = build_hinges_from_faces(faces, uv)
+    areas = tri_areas(uv)
+    if D_face is None:
+        D_face = bending_modulus(E, nu, hm)
+    D_face = np.broadcast_to(np.asarray(D_face, float), (m,))
+    edges_all, inv, face_of, local = mesh_edges(faces)
+    counts = np.bincount(inv, minlength=len(edges))
+    L_edge = np.bincount(inv, weights=rest.reshape(-1), minlength=len(edges)) / counts
+    # per-edge D: mean of the faces carrying the edge, then the sheet's overrides
+    D_sum = np.bincount(inv, weights=D_face[face_of], minlength=len(edges))
+    D_e_all = D_sum / counts
+    if D_edge_override is not None:
+        D_e_all = D_edge_override(edges, D_e_all)
+    crease = np.zeros(len(edges), bool) if crease_mask is None else np.asarray(crease_mask, bool)
+    law_code = HingeSet.LAWS.index(hinge_law)
+    info = dict(meta or {})
+    th0_all = np.full(len(nodes), np.pi)
+    kind = np.zeros(len(nodes), np.int64)
+    is_nonman = np.isin(eidx, nonman)
+    if is_nonman.any():
+        th0_all[is_nonman] = el.dihedral(*(x[nodes[is_nonman, c]] for c in range(4)), hessian=False)[0]
+    is_crease = crease[eidx]
+    if is_crease.any():
+        th0_all[is_crease] = np.asarray(crease_theta0, float)[eidx][is_crease]
+        kind[is_crease] = HINGE_FOLD
+    k = hinge_stiffness(D_e_all[eidx], L_edge[eidx], areas[f1], areas[f2])
+    if is_crease.any():
+        k[is_crease] = np.asarray(crease_k, float)[eidx][is_crease] * L_edge[eidx][is_crease]
+    plates = None
+    if bending == "plate":
+        # independent hinges only for creases and non-manifold edges
+        indep = is_crease | is_nonman
+        he_edge = inv.reshape(m, 3)
+        # opposite vertex across each half-edge (manifold, non-crease edges only)
+        opp = np.full((m, 3), -1, np.int64)
+        ok = (counts[he_edge] == 2) & ~crease[he_edge]
+        two = ~is_nonman & ~is_crease
+        # hinge (a, b, c1, c2) with f1 on the a->b side: f1 sees c2, f2 sees c1
+        loc1 = np.argmax(faces[f1[two]] == nodes[two, 0][:, None], axis=1)
+        opp[f1[two], loc1] = nodes[two, 3]
+        loc2 = np.argmax(faces[f2[two]] == nodes[two, 1][:, None], axis=1)
+        opp[f2[two], loc2] = nodes[two, 2]
+        ok &= opp >= 0
+        nodes6 = np.concatenate([faces, np.where(ok, opp, np.roll(faces, -2, axis=1))], axis=1)
+        D_he = D_e_all[he_edge]
+        Cp = el.plate_matrix(uv, D_he, nu, ok)
+        plates = PlateSet(nodes6, ok, np.full((m, 3), np.pi), Cp)
+        sel = indep
+        hinges = HingeSet(nodes[sel], th0_all[sel], k[sel], law=np.full(int(sel.sum()), law_code),
+                          kind=kind[sel]) if sel.any() else None
+        h_edges, h_faces = edges[eidx][sel], np.stack([f1, f2], 1)[sel]
+    else:
+        hinges = HingeSet(nodes, th0_all, k, law=np.full(len(nodes), law_code), kind=kind)
+        h_edges, h_faces = edges[eidx], np.stack([f1, f2], 1)
+    info.update({"n_nodes": len(x), "n_faces": m, "n_edges": len(edges), "n_bending_edges": len(nodes),
+                 "n_nonmanifold_edges": int(len(nonman)), "E": float(E), "nu": float(nu),
+                 "strain": strain, "membrane": "cst", "bending": bending,
+                 "hinge_calibration": ("rotation-free plate triangle (coupled hinges)" if bending == "plate"
+                                       else "k = D |e|^2 / (A1 + A2)"),
+                 "mesh_size": float(np.median(L_edge))})
+    model = Model(x, None, membranes, hinges, info, plates)
+    model.hinge_edges = h_edges
+    model.hinge_faces = h_faces
+    return model

@@ -1,0 +1,642 @@
+"""Supports, loads and solvers of the bar-and-hinge model.
+
+Supports are imposed by elimination (fixed DOFs are removed from the system, never
+penalised); elastic supports are grounded springs per DOF; prescribed displacements
+are eliminated DOFs with a non-zero value. Every solver returns a result object that
+says whether it converged and, when not, why -- never a silent non-converged answer.
+
+Solvers
+-------
+- :func:`linear_solve` -- one linear analysis with the tangent stiffness at a state;
+  K_0 at a load point and the stretching/bending energy split.
+- :func:`newton_solve` -- load control: load steps, Newton--Raphson with a
+  backtracking line search on the total potential, step cutting.
+- :func:`displacement_control` -- prescribed displacement ramp on some DOFs.
+- :func:`arc_length` -- the modified generalized displacement control method (MGDCM,
+  Leon et al. 2011, as in MERLIN) that follows the equilibrium path through limit
+  points and snap-through.
+- :func:`minimize_energy` -- unloaded equilibrium (self-morphing) with a
+  regularised Newton method that only accepts descent steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import SolverError
+from ..tolerances import TOL, Tolerances
+from .model import Model
+
+
+# ============================================================================== supports
+@dataclass
+class Supports:
+    """Fixed DOFs (eliminated), their prescribed values and grounded springs.
+
+    Attributes
+    ----------
+    fixed : (n, 3) bool
+        DOFs removed from the system.
+    value : (n, 3) float
+        Prescribed displacement of fixed DOFs (mm); 0 for plain supports. For
+        :func:`displacement_control` it is the total value reached at the last step.
+    spring : (n, 3) float
+        Elastic support stiffness per DOF (N/mm), energy ½ k u².
+    """
+
+    fixed: np.ndarray
+    value: np.ndarray
+    spring: np.ndarray
+
+    @property
+    def free(self) -> np.ndarray:
+        return np.flatnonzero(~self.fixed.reshape(-1))
+
+    @property
+    def fixed_dofs(self) -> np.ndarray:
+        return np.flatnonzero(self.fixed.reshape(-1))
+
+    def describe(self) -> str:
+        nodes = np.flatnonzero(self.fixed.any(1))
+        parts = []
+        for v in nodes[:20]:
+            d = "".join(c for c, f in zip("xyz", self.fixed[v]) if f)
+            parts.append(f"{v}:{d}")
+        more = f" (+{len(nodes) - 20} more)" if len(nodes) > 20 else ""
+        springs = int((self.spring > 0).sum())
+        return f"fixed {' '.join(parts)}{more}" + (f"; {springs} elastic supports" if springs else "")
+
+
+_DOF = {"x": 0, "y": 1, "z": 2, 0: 0, 1: 1, 2: 2}
+
+
+def make_supports(n_nodes: int, *, clamp=(), fix=(), springs=(), prescribed=()) -> Supports:
+    """Build :class:`Supports`.
+
+    Parameters
+    ----------
+    n_nodes : int
+    clamp : iterable of int
+        Nodes with all three DOFs fixed.
+    fix : iterable of (node, dof)
+        Single DOFs fixed; dof is 0/1/2 or "x"/"y"/"z".
+    springs : iterable of (node, dof, k)
+        Elastic supports (N/mm).
+    prescribed : iterable of (node, dof, value)
+        Fixed DOFs with a prescribed displacement (mm).
+    """
+    fixed = np.zeros((n_nodes, 3), bool)
+    value = np.zeros((n_nodes, 3))
+    spring = np.zeros((n_nodes, 3))
+
+    def node(v, what):
+        v = int(v)
+        if not 0 <= v < n_nodes:
+            raise SolverError(f"{what}: node {v} out of range (model has {n_nodes} nodes)")
+        return v
+
+    def dof(d, what):
+        if d not in _DOF:
+            raise SolverError(f"{what}: unknown DOF {d!r}; use 0, 1, 2 or 'x', 'y', 'z'")
+        return _DOF[d]
+
+    for v in np.asarray(list(clamp), dtype=np.int64).reshape(-1):
+        fixed[node(v, "clamp")] = True
+    for v, d in fix:
+        fixed[node(v, "fix"), dof(d, "fix")] = True
+    for v, d, k in springs:
+        if not np.isfinite(k) or k < 0:
+            raise SolverError(f"springs: stiffness must be finite and >= 0, got {k!r}")
+        spring[node(v, "springs"), dof(d, "springs")] += k
+    for v, d, val in prescribed:
+        i, j = node(v, "prescribed"), dof(d, "prescribed")
+        fixed[i, j] = True
+        value[i, j] = float(val)
+    return Supports(fixed, value, spring)
+
+
+def nodal_load(n_nodes: int, nodes, vectors) -> np.ndarray:
+    """External load vector (3n,) from forces (N) at nodes; repeated nodes add up."""
+    nodes = np.asarray(nodes, dtype=np.int64).reshape(-1)
+    vec = np.broadcast_to(np.asarray(vectors, dtype=np.float64), (len(nodes), 3))
+    if len(nodes) and (nodes.min() < 0 or nodes.max() >= n_nodes):
+        raise SolverError(f"nodal_load: node index out of range (model has {n_nodes} nodes)")
+    f = np.zeros((n_nodes, 3))
+    np.add.at(f, nodes, vec)
+    return f.reshape(-1)
+
+
+def distributed_load(x, faces, traction=None, *, pressure=None) -> np.ndarray:
+    """Lumped nodal loads (3n,) of a dead surface load over faces.
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Positions at which areas/normals are measured.
+    faces : (m, 3) int
+        Loaded faces.
+    traction : (3,) or (m, 3) float, optional
+        Force per unit area (N/mm²).
+    pressure : float or (m,) float, optional
+        Normal pressure (N/mm²) along each face's normal (right-hand rule).
+
+    Each face's resultant is split equally between its three vertices (exact for the
+    resultant and the first moment of a uniform load on a linear triangle).
+    """
+    x = np.asarray(x, float).reshape(-1, 3)
+    faces = np.asarray(faces, np.int64).reshape(-1, 3)
+    cr = np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]])
+    area = 0.5 * np.linalg.norm(cr, axis=1)
+    F = np.zeros((len(faces), 3))
+    if traction is not None:
+        F += np.broadcast_to(np.asarray(traction, float), (len(faces), 3)) * area[:, None]
+    if pressure is not None:
+        F += 0.5 * cr * np.broadcast_to(np.asarray(pressure, float), (len(faces),))[:, None]
+    f = np.zeros((len(x), 3))
+    for c in range(3):
+        np.add.at(f, faces[:, c], F / 3.0)
+    return f.reshape(-1)
+
+
+# =============================================================================== results
+@dataclass
+class SolveResult:
+    """Outcome of a (non)linear solve.
+
+    Attributes
+    ----------
+    u : (3n,) float
+        Displacements from the model's reference coordinates (mm).
+    x : (n, 3) float
+        Positions.
+    load_factor : float
+        Load factor λ reached (the load applied is λ·f).
+    converged : bool
+    reason : str
+        Why the solver stopped ("converged", or what failed).
+    iterations : int
+        Newton iterations in total.
+    residual_history : list of float
+        Residual norm after every iteration (N).
+    energy : float
+        Stored energy at the final state (N·mm).
+    energy_parts : dict
+    reactions : (3n,) float
+        Internal minus external force; non-zero only at fixed DOFs when converged (N).
+    path : dict of arrays
+        Per accepted step: ``load_factor``, ``iterations`` and, where a monitored DOF
+        was given, ``displacement`` and ``force`` at it.
+    steps : int
+        Accepted steps.
+    """
+
+    u: np.ndarray
+    x: np.ndarray
+    load_factor: float
+    converged: bool
+    reason: str
+    iterations: int = 0
+    residual_history: list = field(default_factory=list)
+    energy: float = float("nan")
+    energy_parts: dict = field(default_factory=dict)
+    reactions: np.ndarray | None = None
+    path: dict = field(default_factory=dict)
+    steps: int = 0
+    times: dict = field(default_factory=dict)
+
+
+@dataclass
+class LinearResult:
+    """Linear analysis at a state.
+
+    Attributes
+    ----------
+    u : (3n,) float
+        Linear displacement for the load (mm).
+    compliance : float
+        fᵀu (N·mm).
+    energy_stretch, energy_bend : float
+        ½ uᵀ K_stretch u and ½ uᵀ K_bend u (N·mm).
+    e_stretch, e_bend : float
+        Fractions of the stored energy.
+    reactions : (3n,) float
+    residual : float
+        ‖K u − f‖ on the free DOFs relative to ‖f‖ (solver check).
+    """
+
+    u: np.ndarray
+    compliance: float
+    energy_stretch: float
+    energy_bend: float
+    e_stretch: float
+    e_bend: float
+    reactions: np.ndarray
+    residual: float
+    times: dict = field(default_factory=dict)
+
+
+# ============================================================================ internals
+def _spring_diag(sup: Supports) -> np.ndarray:
+    return sup.spring.reshape(-1)
+
+
+def _factor_solve(K: sp.csr_matrix, b: np.ndarray):
+    """Direct sparse solve (SuperLU, symmetric-friendly ordering); b may be (n,) or (n, k)."""
+    try:
+        lu = spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+    except RuntimeError as exc:  # singular
+        raise SolverError(f"stiffness matrix is singular ({exc}); check the supports "
+                          "(rigid-body modes or mechanisms)") from None
+    x = lu.solve(b)
+    if not np.all(np.isfinite(x)):
+        raise SolverError("stiffness matrix is singular (non-finite solution); check the supports")
+    return x
+
+
+class _System:
+    """Residual and tangent on the free DOFs for u = (u_free, u_fixed)."""
+
+    def __init__(self, model: Model, sup: Supports, load: np.ndarray | None):
+        self.model = model
+        self.sup = sup
+        self.free = sup.free
+        self.fixed = sup.fixed_dofs
+        self.ks = _spring_diag(sup)
+        self.f = np.zeros(model.n_dof) if load is None else np.asarray(load, float).reshape(-1)
+        if self.f.shape[0] != model.n_dof:
+            raise SolverError(f"load: expected {model.n_dof} entries (3 per node), got {self.f.shape[0]}")
+        if len(self.free) == 0:
+            raise SolverError("supports: every DOF is fixed; nothing to solve")
+
+    def eval(self, u, lam, stiffness=True, split=False):
+        ev = self.model.evaluate(u=u, stiffness=stiffness, split=split)
+        g = ev.force + self.ks * u - lam * self.f
+        Kff = None
+        if stiffness:
+            Kff = self.model.pattern.reduce(ev.K, self.free)
+            if self.ks.any():
+                Kff = (Kff + sp.diags(self.ks[self.free])).tocsr()
+        pot = ev.energy + 0.5 * float(self.ks @ (u * u)) - lam * float(self.f @ u)
+        return ev, g, Kff, pot
+
+    def scale(self, lam):
+        fn = float(np.linalg.norm(lam * self.f[self.free]))
+        return fn
+
+
+def _converged(rn, du_n, fscale, ref_len, tol: Tolerances):
+    lim = tol.force_rtol * fscale + tol.force_floor
+    return rn <= lim or (du_n <= tol.disp_rtol * ref_len and rn <= 1e3 * lim)
+
+
+def _ref_length(model: Model) -> float:
+    x = model.x0
+    return float(np.linalg.norm(x.max(0) - x.min(0))) or 1.0
+
+
+def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, history, fscale=None,
+               energy_descent=False):
+    """Newton iterations at fixed λ (u's fixed DOFs already set). Returns (u, ok, iters, reason)."""
+    free = sys.free
+    ref = _ref_length(sys.model)
+    if fscale is None:
+        fscale = max(sys.scale(lam), 0.0)
+    ev, g, K, pot = sys.eval(u, lam)
+    rn = float(np.linalg.norm(g[free]))
+    history.append(rn)
+    fsc = fscale
+    for it in range(1, max_iter + 1):
+        if _converged(rn, np.inf, fsc, ref, tol) and it > 1 or rn <= tol.force_floor:
+            return u, True, it - 1, "converged"
+        try:
+            d = -_factor_solve(K, g[free])
+        except SolverError as exc:
+            return u, False, it - 1, str(exc)
+        slope = float(g[free] @ d)
+        if energy_descent and slope >= 0:
+            # not a descent direction: regularise (Levenberg–Marquardt style)
+            diag = np.abs(K.diagonal()).mean()
+            mu = 1e-6 * diag
+            for _ in range(20):
+                Kr = K + sp.identity(K.shape[0], format="csr") * mu
+                try:
+                    d = -_factor_solve(Kr, g[free])
+                except SolverError:
+                    d = None
+                if d is not None and float(g[free] @ d) < 0:
+                    break
+                mu *= 10.0
+            else:
+                d = -g[free] / max(diag, 1e-300)
+            slope = float(g[free] @ d)
+        alpha = 1.0
+        du_n = float(np.linalg.norm(d))
+        accepted = False
+        for _ in range(30 if line_search else 1):
+            un = u.copy()
+            un[free] += alpha * d
+            ev_n, g_n, K_n, pot_n = sys.eval(un, lam)
+            rn_n = float(np.linalg.norm(g_n[free]))
+            ok_pot = np.isfinite(pot_n) and pot_n <= pot + 1e-4 * alpha * slope + 1e-12 * abs(pot)
+            ok_res = np.isfinite(rn_n) and rn_n < rn
+            if not line_search or ok_pot or (ok_res and not energy_descent):
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            # accept the smallest step if it still reduces the residual; else fail
+            if not (np.isfinite(rn_n) and rn_n < rn):
+                history.append(rn_n)
+                if _converged(rn, du_n, fsc, ref, tol.replaced(force_rtol=tol.force_rtol * 1e3)):
+                    return u, True, it, "converged (line search stalled at round-off)"
+                return u, False, it, "line search failed to reduce the potential or the residual"
+        u, ev, g, K, pot, rn = un, ev_n, g_n, K_n, pot_n, rn_n
+        history.append(rn)
+        if _converged(rn, alpha * du_n, fsc, ref, tol):
+            return u, True, it, "converged"
+        if not np.isfinite(rn):
+            return u, False, it, "residual became non-finite"
+    return u, False, max_iter, f"no convergence in {max_iter} Newton iterations (residual {rn:.3e} N)"
+
+
+def _finish(sys: _System, u, lam, ok, reason, iters, history, path, steps, times=None):
+    ev, g, _, _ = sys.eval(u, lam, stiffness=False)
+    n = sys.model.n_nodes
+    return SolveResult(u=u, x=sys.model.x0 + u.reshape(n, 3), load_factor=float(lam), converged=bool(ok),
+                       reason=reason, iterations=int(iters), residual_history=list(history),
+                       energy=float(ev.energy), energy_parts=dict(ev.parts), reactions=g,
+                       path={k: np.asarray(v) for k, v in path.items()}, steps=int(steps), times=times or {})
+
+
+def _check_model(model: Model, sup: Supports):
+    if sup.fixed.shape != (model.n_nodes, 3):
+        raise SolverError(f"supports: expected shape ({model.n_nodes}, 3), got {sup.fixed.shape}")
+
+
+# ================================================================================ solvers
+def linear_solve(model: Model, supports: Supports, load, *, u0=None) -> LinearResult:
+    """Linear analysis with the tangent stiffness at ``x0 + u0`` (default the reference).
+
+    Solves ``K_ff u_f = f_f − K_fp u_p`` (prescribed values from ``supports.value``) and
+    splits the stored energy ½uᵀKu into stretching (bars + membranes) and bending
+    (hinges). Where the state carries prestress the geometric terms are included in
+    the tangent (and so in the split).
+    """
+    import time
+
+    _check_model(model, supports)
+    t0 = time.perf_counter()
+    sys = _System(model, supports, load)
+    u_ref = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1)
+    ev = model.evaluate(u=u_ref, stiffness=True, split=True)
+    t1 = time.perf_counter()
+    ks = sys.ks
+    K = ev.K + sp.diags(ks) if ks.any() else ev.K
+    free, fixed = sys.free, sys.fixed
+    up = supports.value.reshape(-1)
+    b = sys.f[free].copy()
+    if np.any(up[fixed] != 0):
+        b -= K[free][:, fixed] @ up[fixed]
+    Kff = model.pattern.reduce(ev.K, free)
+    if ks.any():
+        Kff = (Kff + sp.diags(ks[free])).tocsr()
+    t2 = time.perf_counter()
+    uf = _factor_solve(Kff, b)
+    t3 = time.perf_counter()
+    u = up.copy()
+    u[free] = uf
+    Ks, Kb = ev.K_parts["stretch"], ev.K_parts["bend"]
+    es = 0.5 * float(u @ (Ks @ u)) + 0.5 * float(ks @ (u * u))
+    eb = 0.5 * float(u @ (Kb @ u))
+    tot = es + eb
+    res = float(np.linalg.norm(Kff @ uf - b) / max(np.linalg.norm(b), 1e-300))
+    reactions = K @ u - sys.f
+    return LinearResult(u=u, compliance=float(sys.f @ u), energy_stretch=es, energy_bend=eb,
+                        e_stretch=es / tot if tot > 0 else float("nan"),
+                        e_bend=eb / tot if tot > 0 else float("nan"), reactions=reactions, residual=res,
+                        times={"evaluate_assemble": t1 - t0, "reduce": t2 - t1, "factor_solve": t3 - t2})
+
+
+def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0=None,
+                 tol: Tolerances = TOL, max_iter: int | None = None, line_search: bool = True,
+                 max_cuts: int = 10, monitor: tuple | None = None) -> SolveResult:
+    """Load-controlled Newton--Raphson: λ from 0 to 1 in ``n_steps`` steps.
+
+    Each step runs Newton iterations with a backtracking (Armijo) line search on the
+    total potential; a step that does not converge is cut in half (up to ``max_cuts``
+    times in a row). Prescribed displacements in ``supports.value`` are applied in
+    proportion to λ.
+
+    Parameters
+    ----------
+    monitor : (node, dof) or None
+        A DOF whose displacement and internal force are recorded per step.
+    """
+    _check_model(model, supports)
+    sys = _System(model, supports, load)
+    max_iter = tol.newton_max_iter if max_iter is None else int(max_iter)
+    u = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1).copy()
+    up = supports.value.reshape(-1)
+    fixed = sys.fixed
+    u_start_fixed = u[fixed].copy()
+    lam, dlam = 0.0, 1.0 / max(int(n_steps), 1)
+    history, iters, steps, cuts = [], 0, 0, 0
+    path = {"load_factor": [0.0], "iterations": [0]}
+    mdof = None if monitor is None else 3 * int(monitor[0]) + _DOF[monitor[1]]
+    if mdof is not None:
+        path["displacement"] = [float(u[mdof])]
+        path["force"] = [0.0]
+    while lam < 1.0 - 1e-14:
+        step = min(dlam, 1.0 - lam)
+        lt = lam + step
+        trial = u.copy()
+        trial[fixed] = u_start_fixed + lt * (up[fixed] - u_start_fixed) if np.any(up[fixed]) else trial[fixed]
+        un, ok, it, reason = _newton_at(sys, trial, lt, tol, max_iter, line_search, history,
+                                        fscale=sys.scale(lt))
+        iters += it
+        if ok:
+            u, lam = un, lt
+            steps += 1
+            cuts = 0
+            path["load_factor"].append(lam)
+            path["iterations"].append(it)
+            if mdof is not None:
+                ev = model.evaluate(u=u, stiffness=False)
+                path["displacement"].append(float(u[mdof]))
+                path["force"].append(float(ev.force[mdof] + sys.ks[mdof] * u[mdof]))
+            if it <= 3:
+                dlam = min(dlam * 1.5, 1.0)
+        else:
+            cuts += 1
+            if cuts > max_cuts:
+                return _finish(sys, u, lam, False, f"step cutting exhausted at λ = {lam:.6g}: {reason}",
+                               iters, history, path, steps)
+            dlam = step / 2.0
+    return _finish(sys, u, lam, True, "converged", iters, history, path, steps)
+
+
+def displacement_control(model: Model, supports: Supports, *, n_steps: int = 10, u0=None,
+                         tol: Tolerances = TOL, max_iter: int | None = None, line_search: bool = True,
+                         max_cuts: int = 10, load=None, record=None) -> SolveResult:
+    """Ramp the prescribed displacements ``supports.value`` in ``n_steps`` equal steps.
+
+    At each step the controlled DOFs move by one increment and Newton iterations
+    restore equilibrium of the free DOFs; a failed step is halved. The path records,
+    per step, the controlled displacement (first prescribed non-zero DOF, or
+    ``record = (node, dof)``) and the reaction force there (internal force, N).
+    """
+    _check_model(model, supports)
+    sys = _System(model, supports, load)
+    max_iter = tol.newton_max_iter if max_iter is None else int(max_iter)
+    up = supports.value.reshape(-1)
+    fixed = sys.fixed
+    ctrl = fixed[up[fixed] != 0]
+    if len(ctrl) == 0:
+        raise SolverError("displacement_control: no prescribed (non-zero) displacement in supports.value")
+    rdof = ctrl[0] if record is None else 3 * int(record[0]) + _DOF[record[1]]
+    u = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1).copy()
+    start = u[fixed].copy()
+    t, dt = 0.0, 1.0 / max(int(n_steps), 1)
+    history, iters, steps, cuts = [], 0, 0, 0
+    ev = model.evaluate(u=u, stiffness=False)
+    path = {"load_factor": [0.0], "iterations": [0], "displacement": [float(u[rdof])],
+            "force": [float(ev.force[rdof])]}
+    fnorm0 = None
+    while t < 1.0 - 1e-12:
+        step = min(dt, 1.0 - t)
+        tt = t + step
+        trial = u.copy()
+        trial[fixed] = start + tt * (up[fixed] - start)
+        # force scale: the reactions of a linear predictor step
+        if fnorm0 is None:
+            ev0, g0, _, _ = sys.eval(trial, 0.0, stiffness=False)
+            fnorm0 = float(np.linalg.norm(g0[sys.free])) + float(np.linalg.norm(g0[fixed]))
+        un, ok, it, reason = _newton_at(sys, trial, 0.0, tol, max_iter, line_search, history,
+                                        fscale=max(fnorm0, tol.force_floor))
+        iters += it
+        if ok:
+            u, t = un, tt
+            steps += 1
+            cuts = 0
+            ev = model.evaluate(u=u, stiffness=False)
+            path["load_factor"].append(t)
+            path["iterations"].append(it)
+            path["displacement"].append(float(u[rdof]))
+            path["force"].append(float(ev.force[rdof] + sys.ks[rdof] * u[rdof]))
+            if step < 1.0 / n_steps - 1e-15 and it <= 4:
+                dt = min(2 * step, 1.0 / n_steps)
+        else:
+            cuts += 1
+            if cuts > max_cuts:
+                return _finish(sys, u, 0.0, False, f"step cutting exhausted at t = {t:.6g}: {reason}",
+                               iters, history, path, steps)
+            dt = step / 2.0
+    res = _finish(sys, u, 0.0, True, "converged", iters, history, path, steps)
+    res.load_factor = 1.0
+    return res
+
+
+def arc_length(model: Model, supports: Supports, load, *, max_increments: int = 100,
+               initial_load_factor: float = 0.01, lambda_max: float = np.inf, tol: Tolerances = TOL,
+               max_iter: int = 30, monitor: tuple | None = None, stop=None, u0=None) -> SolveResult:
+    """Follow the equilibrium path with the modified generalized displacement control method.
+
+    Each increment takes a predictor along the tangent solution ``K δu_p = f`` with a
+    load increment set by the generalized stiffness parameter (whose sign change at a
+    limit point reverses the load direction), then corrector iterations that keep the
+    increment orthogonal to the predictor (Yang & Shieh 1990; Leon et al. 2011).
+    The step size adapts to the iteration count (halved with a restart when more than
+    15 iterations are needed). Stops after ``max_increments`` accepted increments,
+    when |λ| exceeds ``lambda_max`` or when ``stop(u, lam)`` is true.
+    """
+    _check_model(model, supports)
+    sys = _System(model, supports, load)
+    free = sys.free
+    ref = _ref_length(model)
+    u = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1).copy()
+    lam = 0.0
+    b = float(initial_load_factor)
+    mdof = None if monitor is None else 3 * int(monitor[0]) + _DOF[monitor[1]]
+    path = {"load_factor": [0.0], "iterations": [0]}
+    if mdof is not None:
+        path["displacement"] = [float(u[mdof])]
+    history, iters, inc, restarts = [], 0, 0, 0
+    sign, gsp0, dup_prev = 1.0, None, None
+    reason, ok_all = "reached the maximum number of increments", True
+    while inc < max_increments:
+        u_start, lam_start = u.copy(), lam
+        ok = False
+        for it in range(1, max_iter + 1):
+            ev, g, K, _ = sys.eval(u, lam)
+            R = -g[free]
+            try:
+                sol = _factor_solve(K, np.stack([sys.f[free], R], axis=1))
+            except SolverError as exc:
+                return _finish(sys, u, lam, False, str(exc), iters, history, path, inc)
+            dup, dur = sol[:, 0], sol[:, 1]
+            if it == 1:
+                dur = np.zeros_like(dur)
+                if gsp0 is None:
+                    gsp0 = float(dup @ dup)
+                    dl = b
+                else:
+                    sign *= np.sign(float(dup_prev @ dup)) or 1.0
+                    dl = sign * b * np.sqrt(gsp0 / float(dup @ dup))
+                dup_c = dup.copy()
+            else:
+                dl = -float(dup_c @ dur) / float(dup_c @ dup)
+            du = dl * dup + dur
+            u[free] += du
+            lam += dl
+            iters += 1
+            rn = float(np.linalg.norm(R))
+            history.append(rn)
+            if it > 1 and float(np.linalg.norm(du)) <= max(tol.disp_rtol, 1e-9) * ref:
+                ok = True
+                break
+        if not ok or it > 15:
+            restarts += 1
+            u, lam = u_start, lam_start
+            b /= 2.0
+            if restarts > 20:
+                reason, ok_all = "arc-length: step reduction exhausted", False
+                break
+            continue
+        restarts = 0
+        dup_prev = dup_c
+        inc += 1
+        if it < 3:
+            b *= 1.5
+        path["load_factor"].append(lam)
+        path["iterations"].append(it)
+        if mdof is not None:
+            path["displacement"].append(float(u[mdof]))
+        if abs(lam) >= lambda_max:
+            reason = "reached lambda_max"
+            break
+        if stop is not None and stop(u, lam):
+            reason = "stop criterion met"
+            break
+    res = _finish(sys, u, lam, ok_all, reason, iters, history, path, inc)
+    return res
+
+
+def minimize_energy(model: Model, supports: Supports, *, u0=None, load=None, tol: Tolerances = TOL,
+                    max_iter: int = 200) -> SolveResult:
+    """Equilibrium by energy minimisation: Newton steps, regularised where the tangent is
+    indefinite, with an Armijo line search so that every accepted step lowers the energy."""
+    _check_model(model, supports)
+    sys = _System(model, supports, load)
+    u = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1).copy()
+    history = []
+    ev = model.evaluate(u=u, stiffness=False)
+    # force scale: typical internal force magnitude of the initial (unbalanced) state
+    fscale = float(np.linalg.norm(ev.force[sys.free]))
+    un, ok, it, reason = _newton_at(sys, u, 1.0 if load is not None else 0.0, tol, max_iter, True,
+                                    history, fscale=fscale, energy_descent=True)
+    return _finish(sys, un, 1.0 if load is not None else 0.0, ok, reason, it, history,
+                   {"load_factor": [1.0]}, 1)
