@@ -1,0 +1,453 @@
+"""Exact float64 point-to-triangle-mesh distances.
+
+Algorithm
+---------
+*Closest point on one triangle*: Ericson's region test ("Real-Time Collision
+Detection", 5.1.5), vectorized over (query, candidate triangle) pairs. The six dot
+products of the textbook version are reduced to two per pair by precomputing
+``|ab|^2``, ``|ac|^2`` and ``ab.ac`` per triangle; the distance itself is taken from the
+difference vector ``p - closest`` (no expansion of a quadratic form, so no cancellation).
+Degenerate triangles (zero area: repeated or collinear vertices) are handled as the
+union of their three edges.
+
+*Candidate search (exact, not heuristic)*: every triangle ``j`` has a centroid ``c_j``
+and a bounding radius ``r_j = max_i |v_i - c_j|``, so ``dist(q, T_j) >= |q - c_j| - r_j``.
+Triangles are grouped into levels by radius (level ``L`` holds ``r_j <= R_L``); each
+level has a :class:`scipy.spatial.cKDTree` of its centroids. For a query ``q``:
+
+1. the ``k`` nearest centroids of the main level are fetched; the triangle of the
+   nearest one gives an upper bound ``d`` on the distance;
+2. every fetched triangle with ``|q - c_j| - r_j < d`` is tested exactly (``d`` shrinks);
+3. the query is *resolved* for a level when the ``k``-th fetched centroid satisfies
+   ``|q - c_(k)| - R_L >= d``: no unfetched triangle of that level can be closer.
+   Unresolved queries are fetched again with ``2k`` neighbours (and a distance bound)
+   until resolved; the other levels are searched the same way with the final ``d``.
+
+A margin of ``1e-10`` times the bounding-box diagonal is added to every comparison, so
+rounding in the tree distances can only add candidates, never drop the true one.
+
+All work is done in coordinates centred on the mesh bounding box, so meshes placed at
+1e6 mm keep their sub-micrometre precision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import InputError
+from ..validation import as_faces, as_points
+
+#: feature codes of :attr:`DistanceResult.feature`
+FEATURE_FACE = 0
+FEATURE_VERTEX_A, FEATURE_VERTEX_B, FEATURE_VERTEX_C = 1, 2, 3
+FEATURE_EDGE_AB, FEATURE_EDGE_BC, FEATURE_EDGE_CA = 4, 5, 6
+FEATURE_NAMES = ("face", "vertex0", "vertex1", "vertex2", "edge01", "edge12", "edge20")
+
+#: relative margin (times the bounding-box diagonal) added to pruning comparisons
+_MARGIN_REL = 1e-10
+#: at most this many (query, neighbour) slots per KD fetch (bounds memory)
+_PAIR_BUDGET = 1 << 18
+
+
+@dataclass(frozen=True, eq=False)
+class DistanceResult:
+    """Closest points on a triangle mesh.
+
+    Attributes
+    ----------
+    distance : (n,) float
+        Unsigned Euclidean distance from each query point to the mesh (input units).
+    closest : (n, 3) float
+        Closest point on the mesh.
+    face : (n,) int
+        Index of the triangle holding the closest point (the lowest index on ties).
+    barycentric : (n, 3) float
+        Barycentric coordinates of ``closest`` in ``face`` (weights of its vertices
+        0, 1, 2; they sum to one).
+    feature : (n,) int8
+        Where on the face the closest point lies: ``FEATURE_FACE`` (interior),
+        ``FEATURE_VERTEX_*`` or ``FEATURE_EDGE_*`` (see ``FEATURE_NAMES``).
+    pairs_tested : int
+        Diagnostic: number of exact point-triangle tests done.
+    levels : tuple of (int, float)
+        Diagnostic: (number of triangles, radius bound) of each search level.
+    """
+
+    distance: np.ndarray
+    closest: np.ndarray
+    face: np.ndarray
+    barycentric: np.ndarray
+    feature: np.ndarray
+    pairs_tested: int = 0
+    levels: tuple = field(default=())
+
+
+def closest_point_on_triangles(p, a, b, c):
+    """Closest points on triangles ``(a, b, c)`` to points ``p`` (row by row).
+
+    A plain (unoptimised) front end to the pair kernel, for tests and small problems.
+
+    Parameters
+    ----------
+    p, a, b, c : (k, 3) float
+
+    Returns
+    -------
+    closest : (k, 3) float
+    distance : (k,) float
+    barycentric : (k, 3) float
+    feature : (k,) int8
+    """
+    p = np.asarray(p, np.float64).reshape(-1, 3)
+    a = np.asarray(a, np.float64).reshape(-1, 3)
+    b = np.asarray(b, np.float64).reshape(-1, 3)
+    c = np.asarray(c, np.float64).reshape(-1, 3)
+    ab, ac = b - a, c - a
+    tri = _TriangleData.from_abc(a, ab, ac)
+    d2, v, w, feat = _pair_kernel(p, np.arange(len(p)), tri)
+    closest = a + v[:, None] * ab + w[:, None] * ac
+    bary = np.stack([1.0 - v - w, v, w], axis=1)
+    return closest, np.sqrt(d2), bary, feat
+
+
+class _TriangleData:
+    """Structure-of-arrays per-triangle data for the pair kernel (centred coords)."""
+
+    __slots__ = ("ax", "ay", "az", "bx", "by", "bz", "cx", "cy", "cz",
+                 "ab2", "ac2", "abac", "degenerate")
+
+    @classmethod
+    def from_abc(cls, a, ab, ac):
+        t = cls()
+        t.ax, t.ay, t.az = (np.ascontiguousarray(a[:, i]) for i in range(3))
+        t.bx, t.by, t.bz = (np.ascontiguousarray(ab[:, i]) for i in range(3))
+        t.cx, t.cy, t.cz = (np.ascontiguousarray(ac[:, i]) for i in range(3))
+        t.ab2 = np.einsum("ij,ij->i", ab, ab)
+        t.ac2 = np.einsum("ij,ij->i", ac, ac)
+        t.abac = np.einsum("ij,ij->i", ab, ac)
+        cross2 = np.einsum("ij,ij->i", *(2 * [np.cross(ab, ac)]))
+        bc = ac - ab
+        longest2 = np.maximum(np.maximum(t.ab2, t.ac2), np.einsum("ij,ij->i", bc, bc))
+        # zero area relative to the longest edge (also catches all-equal vertices)
+        t.degenerate = cross2 <= (1e-24 * longest2 * longest2)
+        return t
+
+
+def _pair_kernel(p, tri_idx, tri: _TriangleData):
+    """Squared distance and (v, w) barycentrics for pairs (p[i], triangle tri_idx[i]).
+
+    Ericson's region test with the six dot products reduced to two. Returns
+    ``(dist2, v, w, feature)`` with the closest point ``a + v*ab + w*ac``.
+    """
+    ax = tri.ax[tri_idx]; ay = tri.ay[tri_idx]; az = tri.az[tri_idx]
+    bx = tri.bx[tri_idx]; by = tri.by[tri_idx]; bz = tri.bz[tri_idx]
+    cx = tri.cx[tri_idx]; cy = tri.cy[tri_idx]; cz = tri.cz[tri_idx]
+    ab2 = tri.ab2[tri_idx]; ac2 = tri.ac2[tri_idx]; abac = tri.abac[tri_idx]
+    px = p[:, 0] - ax; py = p[:, 1] - ay; pz = p[:, 2] - az     # ap
+    d1 = bx * px + by * py + bz * pz                              # ab.ap
+    d2 = cx * px + cy * py + cz * pz                              # ac.ap
+    d3 = d1 - ab2                                                 # ab.bp
+    d4 = d2 - abac                                                # ac.bp
+    d5 = d1 - abac                                                # ab.cp
+    d6 = d2 - ac2                                                 # ac.cp
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    n = len(d1)
+    feat = np.zeros(n, dtype=np.int8)
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = vb / denom
+        w = vc / denom
+        # apply Ericson's tests in reverse order so that earlier tests win
+        e43 = d4 - d3
+        e56 = d5 - d6
+        m = (va <= 0) & (e43 >= 0) & (e56 >= 0)                  # edge BC
+        if m.any():
+            t = e43[m] / (e43[m] + e56[m])
+            v[m] = 1.0 - t; w[m] = t; feat[m] = FEATURE_EDGE_BC
+        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)                    # edge CA
+        if m.any():
+            v[m] = 0.0; w[m] = d2[m] / (d2[m] - d6[m]); feat[m] = FEATURE_EDGE_CA
+        m = (d6 >= 0) & (d5 <= d6)                               # vertex C
+        v[m] = 0.0; w[m] = 1.0; feat[m] = FEATURE_VERTEX_C
+        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)                    # edge AB
+        if m.any():
+            v[m] = d1[m] / (d1[m] - d3[m]); w[m] = 0.0; feat[m] = FEATURE_EDGE_AB
+        m = (d3 >= 0) & (d4 <= d3)                               # vertex B
+        v[m] = 1.0; w[m] = 0.0; feat[m] = FEATURE_VERTEX_B
+        m = (d1 <= 0) & (d2 <= 0)                                # vertex A
+        v[m] = 0.0; w[m] = 0.0; feat[m] = FEATURE_VERTEX_A
+    deg = tri.degenerate[tri_idx]
+    bad = deg | ~np.isfinite(v) | ~np.isfinite(w)
+    if bad.any():
+        v[bad], w[bad], feat[bad] = _degenerate_pairs(px[bad], py[bad], pz[bad],
+                                                      bx[bad], by[bad], bz[bad],
+                                                      cx[bad], cy[bad], cz[bad])
+    rx = px - v * bx - w * cx
+    ry = py - v * by - w * cy
+    rz = pz - v * bz - w * cz
+    return rx * rx + ry * ry + rz * rz, v, w, feat
+
+
+def _degenerate_pairs(px, py, pz, bx, by, bz, cx, cy, cz):
+    """Closest point on a zero-area triangle = closest point on its three edges."""
+    ap = np.stack([px, py, pz], 1)
+    ab = np.stack([bx, by, bz], 1)
+    ac = np.stack([cx, cy, cz], 1)
+    best = np.full(len(px), np.inf)
+    v = np.zeros(len(px)); w = np.zeros(len(px)); feat = np.zeros(len(px), np.int8)
+    # segments in (v, w) parametrisation: start + t * dir
+    segs = ((np.zeros_like(ab), ab, (0.0, 0.0), (1.0, 0.0), FEATURE_EDGE_AB),
+            (ab, ac - ab, (1.0, 0.0), (-1.0, 1.0), FEATURE_EDGE_BC),
+            (ac, -ac, (0.0, 1.0), (0.0, -1.0), FEATURE_EDGE_CA))
+    for s0, sd, (v0, w0), (dv, dw), code in segs:
+        len2 = np.einsum("ij,ij->i", sd, sd)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.einsum("ij,ij->i", ap - s0, sd) / len2
+        t = np.where(len2 > 0, np.clip(t, 0.0, 1.0), 0.0)
+        r = ap - s0 - t[:, None] * sd
+        d2 = np.einsum("ij,ij->i", r, r)
+        take = d2 < best
+        best[take] = d2[take]
+        v[take] = v0 + t[take] * dv
+        w[take] = w0 + t[take] * dw
+        f = np.full(take.sum(), code, np.int8)
+        f[t[take] == 0.0] = {FEATURE_EDGE_AB: FEATURE_VERTEX_A, FEATURE_EDGE_BC: FEATURE_VERTEX_B,
+                             FEATURE_EDGE_CA: FEATURE_VERTEX_C}[code]
+        f[t[take] == 1.0] = {FEATURE_EDGE_AB: FEATURE_VERTEX_B, FEATURE_EDGE_BC: FEATURE_VERTEX_C,
+                             FEATURE_EDGE_CA: FEATURE_VERTEX_A}[code]
+        feat[take] = f
+    return v, w, feat
+
+
+class MeshDistance:
+    """A reusable exact distance index over one triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float
+    faces : (m, 3) int
+        At least one triangle.
+    leafsize : int
+        Leaf size of the centroid KD-trees.
+
+    Examples
+    --------
+    >>> idx = MeshDistance(vertices, faces)          # doctest: +SKIP
+    >>> res = idx.query(points)                      # doctest: +SKIP
+    """
+
+    def __init__(self, vertices, faces, *, leafsize: int = 16):
+        v = as_points(vertices, "vertices")
+        f = as_faces(faces, len(v), "faces")
+        if len(f) == 0:
+            raise InputError("faces: the mesh has no triangles")
+        lo, hi = v[f.ravel()].min(0), v[f.ravel()].max(0)
+        self.centre = 0.5 * (lo + hi)
+        self.diagonal = float(np.linalg.norm(hi - lo))
+        self.margin = _MARGIN_REL * max(self.diagonal, np.finfo(float).tiny)
+        vc = v - self.centre
+        a, b, c = vc[f[:, 0]], vc[f[:, 1]], vc[f[:, 2]]
+        self.n_faces = len(f)
+        self._tri = _TriangleData.from_abc(a, b - a, c - a)
+        cen = (a + b + c) / 3.0
+        rad = np.sqrt(np.max(np.stack([((a - cen) ** 2).sum(1), ((b - cen) ** 2).sum(1),
+                                       ((c - cen) ** 2).sum(1)]), axis=0))
+        self._radius = rad
+        # levels: r <= 2*median, then factors of 4
+        med = float(np.median(rad))
+        bound = 2.0 * med if med > 0 else float(rad.max())
+        order_levels = []
+        remaining = np.ones(len(rad), bool)
+        while remaining.any():
+            sel = remaining & (rad <= bound)
+            if sel.any():
+                ids = np.flatnonzero(sel)
+                order_levels.append((ids, float(rad[ids].max())))
+                remaining &= ~sel
+            bound = bound * 4.0 if bound > 0 else float(rad.max())
+        self._levels = []
+        for ids, rmax in order_levels:
+            tree = cKDTree(cen[ids], leafsize=leafsize, balanced_tree=False, compact_nodes=False) \
+                if len(ids) > 16 else None
+            self._levels.append((ids, rmax, tree, cen[ids]))
+
+    @property
+    def levels(self) -> tuple:
+        return tuple((len(ids), rmax) for ids, rmax, _, _ in self._levels)
+
+    def query(self, points, *, chunk: int = 8192, k: int = 6, workers: int = 1) -> DistanceResult:
+        """Exact closest points for ``points``.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+        chunk : int
+            Queries processed per vectorized block (memory ~ ``chunk * k`` pairs).
+        k : int
+            Initial number of centroid neighbours fetched per query.
+        workers : int
+            Threads for the KD-tree queries (``-1``: all cores).
+
+        Returns
+        -------
+        DistanceResult
+        """
+        pts = as_points(points, "points", allow_empty=True)
+        n = len(pts)
+        d2 = np.empty(n)
+        face = np.empty(n, np.int64)
+        v = np.empty(n)
+        w = np.empty(n)
+        feat = np.empty(n, np.int8)
+        pairs = 0
+        q_all = pts - self.centre
+        # visit queries in spatial order (coarse grid cells): KD-tree traversals and
+        # triangle gathers of neighbouring queries then share cache lines
+        order = None
+        if n > chunk:
+            cell = max(self.diagonal / 64.0, np.finfo(float).tiny)
+            key = np.floor((q_all - q_all.min(0)) / cell).astype(np.int64).clip(0, 1 << 20)
+            order = np.lexsort((key[:, 2], key[:, 1], key[:, 0]))
+            q_all = q_all[order]
+        for s in range(0, n, chunk):
+            e = min(n, s + chunk)
+            out = self._query_block(q_all[s:e], k, workers)
+            d2[s:e], face[s:e], v[s:e], w[s:e], feat[s:e], np_ = out
+            pairs += np_
+        if order is not None:
+            inv = np.empty_like(order)
+            inv[order] = np.arange(n)
+            d2, face, v, w, feat = d2[inv], face[inv], v[inv], w[inv], feat[inv]
+        t = self._tri
+        closest = np.stack([t.ax[face] + v * t.bx[face] + w * t.cx[face],
+                            t.ay[face] + v * t.by[face] + w * t.cy[face],
+                            t.az[face] + v * t.bz[face] + w * t.cz[face]], axis=1) + self.centre
+        bary = np.stack([1.0 - v - w, v, w], axis=1)
+        return DistanceResult(distance=np.sqrt(d2), closest=closest, face=face, barycentric=bary,
+                              feature=feat, pairs_tested=int(pairs), levels=self.levels)
+
+    # -- internals ----------------------------------------------------------------
+    def _test(self, q, active, r, col, fj, ncols, best):
+        """Exact tests of pairs (q[active[r]], face fj); keep each query's best in ``best``.
+
+        ``(r, col)`` locate the pairs in a dense (len(active), ncols) layout, which turns
+        the per-query minimum into one ``argmin`` (ties: the first column wins).
+        """
+        qi = active[r]
+        d2, v, w, feat = _pair_kernel(q[qi], fj, self._tri)
+        bd2, bface, bv, bw, bfeat = best
+        if ncols > 1:
+            dense = np.full((len(active), ncols), np.inf)
+            dense[r, col] = d2
+            pidx = np.zeros((len(active), ncols), np.int64)
+            pidx[r, col] = np.arange(len(d2))
+            am = np.argmin(dense, axis=1)
+            rows = np.arange(len(active))
+            sel = pidx[rows, am][np.isfinite(dense[rows, am])]
+        else:
+            sel = np.arange(len(d2))
+        qs = qi[sel]
+        better = d2[sel] < bd2[qs]
+        sel, qs = sel[better], qs[better]
+        bd2[qs] = d2[sel]; bface[qs] = fj[sel]; bv[qs] = v[sel]; bw[qs] = w[sel]; bfeat[qs] = feat[sel]
+        return len(d2)
+
+    def _search(self, q, active, ids, rmax, tree, kk, first, workers, best):
+        """One KD fetch of ``kk`` centroids for queries ``active``; exact tests of the
+        candidates that survive the bound. Returns (pairs tested, unresolved mask)."""
+        margin = self.margin
+        pairs = 0
+        if first:
+            dc, jj = tree.query(q[active], k=kk, workers=workers)
+        else:
+            # one scalar bound for the block (cKDTree takes no per-query bound);
+            # the per-query test below is what decides
+            ub = float(np.sqrt(best[0][active]).max() + rmax + 2 * margin)
+            dc, jj = tree.query(q[active], k=kk, distance_upper_bound=ub, workers=workers)
+        dc = dc.reshape(len(active), kk)
+        jj = jj.reshape(len(active), kk)
+        found = np.isfinite(dc)
+        if first:
+            # the nearest centroid's triangle gives the first upper bound
+            pairs += self._test(q, active, np.arange(len(active)), np.zeros(len(active), np.int64),
+                                ids[jj[:, 0]], 1, best)
+        cur = np.sqrt(best[0][active])
+        jsafe = np.where(found, jj, 0)
+        cand = found & (dc - self._radius[ids[jsafe]] - margin < cur[:, None])
+        if first:
+            cand[:, 0] = False
+        r, col = np.nonzero(cand)
+        if r.size:
+            pairs += self._test(q, active, r, col, ids[jj[r, col]], kk, best)
+        cur = np.sqrt(best[0][active])
+        unresolved = found[:, -1] & (dc[:, -1] - rmax - margin < cur)
+        return pairs, unresolved
+
+    def _query_block(self, q, k, workers):
+        nq = len(q)
+        best = (np.full(nq, np.inf), np.full(nq, np.iinfo(np.int64).max), np.zeros(nq),
+                np.zeros(nq), np.zeros(nq, np.int8))
+        pairs = 0
+        margin = self.margin
+        for li, (ids, rmax, tree, cen) in enumerate(self._levels):
+            if tree is None:                       # a few triangles: test all pairs
+                r = np.repeat(np.arange(nq), len(ids))
+                col = np.tile(np.arange(len(ids)), nq)
+                fj = ids[col]
+                if li > 0:
+                    dc = np.sqrt(((q[r] - cen[col]) ** 2).sum(1))
+                    keep = dc - self._radius[fj] - margin < np.sqrt(best[0][r])
+                    r, col, fj = r[keep], col[keep], fj[keep]
+                pairs += self._test(q, np.arange(nq), r, col, fj, len(ids), best)
+                continue
+            kk = min(k, len(ids))
+            active = np.arange(nq)
+            first = li == 0
+            while active.size:
+                step = max(1, _PAIR_BUDGET // kk)
+                unresolved = []
+                for s0 in range(0, active.size, step):
+                    sub = active[s0:s0 + step]
+                    pairs_sub, unres = self._search(q, sub, ids, rmax, tree, kk, first, workers, best)
+                    pairs += pairs_sub
+                    unresolved.append(sub[unres])
+                first = False
+                if kk >= len(ids):
+                    break
+                active = np.concatenate(unresolved)
+                kk = min(2 * kk, len(ids))
+        bd2, bface, bv, bw, bfeat = best
+        return bd2, bface, bv, bw, bfeat, pairs
+
+
+def point_to_mesh_distance(points, vertices, faces, *, chunk: int = 8192, workers: int = 1) -> DistanceResult:
+    """Exact float64 distances from points to a triangle mesh.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Query points.
+    vertices : (nv, 3) float
+    faces : (m, 3) int
+    chunk : int
+        Queries per vectorized block.
+    workers : int
+        Threads for the KD-tree queries.
+
+    Returns
+    -------
+    DistanceResult
+        Distances, closest points, face ids, barycentrics and feature codes.
+
+    Notes
+    -----
+    Exact up to float64 rounding: the candidate search prunes only triangles that
+    provably cannot be closer (see the module docstring). Never a nearest-vertex
+    approximation.
+    """
+    return MeshDistance(vertices, faces).query(points, chunk=chunk, workers=workers)
