@@ -50,19 +50,23 @@ def format_info(info) -> str:
             f"area:       {info.area:.6g} mm^2",
         ]
     lines.append(f"sha256:     {info.content_hash}")
+    lines += [f"warning:    {w}" for w in info.warnings]
     return "\n".join(lines)
 
 
 def run(args) -> int:
     import sys
     import time
+    import warnings
 
     from ..files import to_json
     from ..io import read_scan
     from ..io.inspect import scan_info
 
     t0 = time.perf_counter()
-    scan = read_scan(args.file, unit=args.unit, fmt=args.fmt)
+    with warnings.catch_warnings():  # the scan's warnings are part of the report below
+        warnings.simplefilter("ignore")
+        scan = read_scan(args.file, unit=args.unit, fmt=args.fmt)
     t_read = time.perf_counter() - t0
     info = scan_info(scan)
     if args.json:

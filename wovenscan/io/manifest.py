@@ -399,6 +399,7 @@ def _force_displacement(ctx: _Ctx, doc: dict, folder: Path, check_files: bool):
     if check_files and not path.is_file():
         raise ctx.err(w, f"force-displacement file {file!r} not found (looked for {path})")
     fu = ctx.string(fd, "force_unit", w, "N")
+    fu = {k.lower(): k for k in FORCE_UNITS}.get(fu.lower(), fu)
     if fu not in FORCE_UNITS:
         raise ctx.err(w, f"unknown force unit {fu!r}{did_you_mean(fu, FORCE_UNITS)}; "
                          f"use one of {', '.join(FORCE_UNITS)}")

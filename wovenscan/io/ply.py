@@ -453,6 +453,14 @@ def probe_ply(path) -> dict:
     f = h.element("face")
     if v is None:
         raise FormatError(f"{path}: PLY file has no 'vertex' element")
+    if h.fmt != "ascii":  # cheap size check: every row needs at least its fixed-size part
+        size = path.stat().st_size
+        pos = h.body_offset
+        for el in h.elements:
+            row = sum(np.dtype(p.count_code if p.is_list else p.code).itemsize for p in el.props)
+            if pos + el.count * row > size:
+                raise _truncated(path, el, (size - pos) // max(row, 1))
+            pos += el.count * row
     return {"n_points": v.count, "n_faces": None if f is None else f.count, "encoding": h.fmt}
 
 
