@@ -1,0 +1,192 @@
+"""Exact point-to-mesh distance: brute force, analytic truths, precision, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from wovenscan.deviation import FEATURE_NAMES, MeshDistance, point_to_mesh_distance
+from wovenscan.errors import InputError
+
+#: distances agree with the independent truth to this many times the mesh scale
+EXACT_RTOL = 1e-12
+
+
+def _segment_d2(p, s0, s1):
+    d = s1 - s0
+    L2 = np.einsum("...i,...i->...", d, d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("...i,...i->...", p - s0, d) / L2
+    t = np.where(L2 > 0, np.clip(t, 0, 1), 0.0)
+    r = p - s0 - t[..., None] * d
+    return np.einsum("...i,...i->...", r, r)
+
+
+def reference_distance(points, V, F):
+    """All-pairs truth by a different algorithm: plane projection + inside test by
+    solving for barycentrics, else the nearest of the three edges."""
+    p = points[:, None, :]
+    a, b, c = V[F[:, 0]][None], V[F[:, 1]][None], V[F[:, 2]][None]
+    e1, e2 = b - a, c - a
+    n = np.cross(e1, e2)
+    n2 = np.einsum("...i,...i->...", n, n)
+    # solve (p - a) = s e1 + t e2 + h n  by Cramer's rule
+    r = p - a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.einsum("...i,...i->...", np.cross(r, e2), n) / n2
+        t = np.einsum("...i,...i->...", np.cross(e1, r), n) / n2
+        h2 = np.einsum("...i,...i->...", r, n) ** 2 / n2
+    inside = (n2 > 1e-30 * np.einsum("...i,...i->...", e1, e1) ** 2) & (s >= 0) & (t >= 0) & (s + t <= 1)
+    edges = np.minimum(np.minimum(_segment_d2(p, a, b), _segment_d2(p, b, c)), _segment_d2(p, c, a))
+    d2 = np.where(inside, np.minimum(h2, edges), edges)
+    return np.sqrt(d2.min(axis=1))
+
+
+def random_mesh(rng, n_vertices=40, n_faces=120):
+    V = rng.normal(size=(n_vertices, 3)) * 10.0
+    F = np.array([rng.choice(n_vertices, 3, replace=False) for _ in range(n_faces)])
+    # degenerate triangles: repeated vertex, collinear, and a sliver
+    V = np.vstack([V, [[0, 0, 0], [1, 1, 1], [2, 2, 2], [5, 0, 0], [15, 0, 0], [10, 1e-7, 0]]])
+    k = n_vertices
+    F = np.vstack([F, [[0, 0, 1], [k, k + 1, k + 2], [k + 3, k + 4, k + 5], [2, 2, 2]]])
+    return V, F
+
+
+def special_points(V, F, rng):
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    on_vertices = V[: len(V) : 3]
+    on_edges = 0.5 * (a + b)[::4]
+    w = rng.dirichlet([1, 1, 1], len(F))
+    on_faces = (w[:, :1] * a + w[:, 1:2] * b + w[:, 2:] * c)[::4]
+    return np.vstack([on_vertices, on_edges, on_faces])
+
+
+def test_matches_brute_force_on_random_meshes_with_degenerate_triangles(rng):
+    for trial in range(3):
+        V, F = random_mesh(rng)
+        P = np.vstack([rng.normal(size=(400, 3)) * 15.0, special_points(V, F, rng)])
+        res = point_to_mesh_distance(P, V, F)
+        truth = reference_distance(P, V, F)
+        scale = np.abs(V).max()
+        np.testing.assert_allclose(res.distance, truth, rtol=0, atol=EXACT_RTOL * scale)
+        # the closest point lies on the reported face, at the reported distance
+        bary = res.barycentric
+        assert np.all(bary > -1e-12) and np.allclose(bary.sum(1), 1.0)
+        on_face = np.einsum("nk,nkd->nd", bary, V[F[res.face]])
+        np.testing.assert_allclose(res.closest, on_face, atol=1e-11 * scale)
+        np.testing.assert_allclose(np.linalg.norm(P - res.closest, axis=1), res.distance,
+                                   atol=1e-11 * scale)
+
+
+def test_points_on_vertices_edges_and_faces_have_zero_distance_and_right_feature(rng):
+    V, F = trimesh.creation.icosphere(2).vertices * 20.0, trimesh.creation.icosphere(2).faces
+    res_v = point_to_mesh_distance(V, V, F)
+    assert res_v.distance.max() < 1e-12 * 20
+    # a vertex feature, or (rounding) an edge whose closest point is that end vertex
+    is_vertex = np.isin(res_v.feature, [1, 2, 3]) | (res_v.barycentric.max(1) > 1 - 1e-12)
+    assert is_vertex.all()
+    np.testing.assert_allclose(res_v.closest, V, atol=1e-12 * 20)
+    mids = 0.5 * (V[F[:, 0]] + V[F[:, 1]])
+    res_e = point_to_mesh_distance(mids, V, F)
+    assert res_e.distance.max() < 1e-12 * 20
+    on_edge = np.isin(res_e.feature, [4, 5, 6]) | (res_e.barycentric.min(1) < 1e-12)
+    assert on_edge.all()
+    np.testing.assert_allclose(res_e.closest, mids, atol=1e-12 * 20)
+    cen = V[F].mean(1)
+    res_f = point_to_mesh_distance(cen, V, F)
+    assert res_f.distance.max() < 1e-12 * 20
+    assert np.all(res_f.feature == 0) and np.array_equal(res_f.face, np.arange(len(F)))
+    assert FEATURE_NAMES[0] == "face"
+
+
+def test_plane_grid_analytic_distance(rng):
+    """A triangulated square [0, 10]^2 in z = 0: distance to a rectangle in closed form."""
+    box = trimesh.creation.box  # noqa: F841  (trimesh only for the grid below)
+    n = 21
+    x, y = np.meshgrid(np.linspace(0, 10, n), np.linspace(0, 10, n), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], 1)
+    idx = np.arange(n * n).reshape(n, n)
+    q = np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1)
+    F = np.vstack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    P = rng.uniform(-5, 15, size=(3000, 3))
+    dx = np.maximum(0, np.maximum(-P[:, 0], P[:, 0] - 10))
+    dy = np.maximum(0, np.maximum(-P[:, 1], P[:, 1] - 10))
+    truth = np.sqrt(dx ** 2 + dy ** 2 + P[:, 2] ** 2)
+    res = point_to_mesh_distance(P, V, F)
+    np.testing.assert_allclose(res.distance, truth, rtol=0, atol=1e-12 * 10)
+
+
+def test_inside_convex_polyhedron_is_min_plane_distance(rng):
+    """Inside a convex mesh, the distance is the smallest distance to a face plane."""
+    m = trimesh.creation.icosphere(3)
+    V, F = m.vertices * 30.0, m.faces
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    P = rng.normal(size=(2000, 3))
+    P *= (rng.uniform(0, 27, len(P)) / np.linalg.norm(P, axis=1))[:, None]
+    off = np.einsum("ij,ij->i", n, V[F[:, 0]])
+    truth = (off[None, :] - P @ n.T).min(1)
+    assert truth.min() > 0
+    res = point_to_mesh_distance(P, V, F)
+    np.testing.assert_allclose(res.distance, truth, rtol=0, atol=1e-12 * 30)
+
+
+def test_mixed_triangle_sizes_use_several_levels_and_stay_exact(rng):
+    """Tiny triangles next to huge ones: several radius levels, still exact."""
+    fine = trimesh.creation.icosphere(3)
+    V1, F1 = fine.vertices * 5.0, fine.faces
+    big = trimesh.creation.box(extents=(200.0, 200.0, 1.0))
+    V2, F2 = big.vertices + [0, 0, -20.0], big.faces + len(V1)
+    V, F = np.vstack([V1, V2]), np.vstack([F1, F2])
+    P = rng.uniform(-60, 60, size=(1500, 3))
+    res = MeshDistance(V, F).query(P, chunk=256)
+    assert len(res.levels) >= 2
+    np.testing.assert_allclose(res.distance, reference_distance(P, V, F), rtol=0, atol=1e-12 * 100)
+
+
+def test_large_offset_keeps_precision(rng):
+    """1e6 mm offset: same distances to ~1e-9 relative (float32 would lose millimetres)."""
+    m = trimesh.creation.icosphere(3)
+    V, F = m.vertices * 40.0, m.faces
+    P = m.sample(3000, seed=1) * 40.0 + rng.normal(size=(3000, 3)) * 2.0
+    base = point_to_mesh_distance(P, V, F).distance
+    off = np.array([1e6, -1e6, 1e6])
+    shifted = point_to_mesh_distance(P + off, V + off, F)
+    keep = base > 0.1
+    np.testing.assert_allclose(shifted.distance[keep], base[keep], rtol=1e-9)
+    np.testing.assert_allclose(shifted.distance, base, rtol=0, atol=1e-8)
+
+
+def test_chunking_and_k_do_not_change_the_answer(rng):
+    m = trimesh.creation.icosphere(3)
+    V, F = m.vertices * 10.0, m.faces
+    P = rng.normal(size=(5000, 3)) * 12.0
+    idx = MeshDistance(V, F)
+    a = idx.query(P)
+    b = idx.query(P, chunk=97, k=1)
+    c = idx.query(P, chunk=100000, k=32)
+    np.testing.assert_array_equal(a.distance, b.distance)
+    np.testing.assert_array_equal(a.distance, c.distance)
+
+
+def test_empty_query_and_bad_input():
+    V = np.eye(3)
+    F = np.array([[0, 1, 2]])
+    assert point_to_mesh_distance(np.zeros((0, 3)), V, F).distance.shape == (0,)
+    with pytest.raises(InputError, match=r"faces: the mesh has no triangles"):
+        point_to_mesh_distance(np.zeros((1, 3)), V, np.zeros((0, 3), int))
+    with pytest.raises(InputError, match=r"faces: face 0 has a vertex index out of range \(indices 0\.\.3, 3 vertices\)"):
+        point_to_mesh_distance(np.zeros((1, 3)), V, [[0, 1, 3]])
+    with pytest.raises(InputError, match=r"points: 1 non-finite row\(s\) \(NaN first at row 1\)"):
+        point_to_mesh_distance([[0, 0, 0], [np.nan, 0, 0]], V, F)
+    with pytest.raises(InputError, match=r"points: expected shape \(n, 3\), got \(2,\)"):
+        point_to_mesh_distance([0.0, 1.0], V, F)
+
+
+def test_inputs_are_not_mutated(rng):
+    V, F = random_mesh(rng)
+    P = rng.normal(size=(50, 3))
+    V0, F0, P0 = V.copy(), F.copy(), P.copy()
+    point_to_mesh_distance(P, V, F)
+    assert np.array_equal(V, V0) and np.array_equal(F, F0) and np.array_equal(P, P0)
