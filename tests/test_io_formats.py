@@ -4,7 +4,6 @@ hand-written files with known content."""
 from __future__ import annotations
 
 import json
-import struct
 import warnings
 
 import numpy as np

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-import warnings
 
 import numpy as np
 import pytest
@@ -167,3 +166,16 @@ def test_bunny_reconstruction_matches_trimesh(bunny_dir):
     ref = trimesh.load(path, process=False)  # an independent PLY reader
     np.testing.assert_array_equal(s.points, np.asarray(ref.vertices, np.float64) * 1000.0)
     np.testing.assert_array_equal(s.faces, np.asarray(ref.faces))
+
+
+@pytest.mark.parametrize("face_body", [
+    "7 4 0 1 3 2 0.5\n9 3 0 1 2 1.5\n",  # one row per line (vectorized path)
+    "7 4 0 1 3 2 0.5 9 3 0 1 2 1.5\n",  # rows sharing a line (row walk)
+], ids=["lines", "walk"])
+def test_ascii_face_rows_with_scalars_around_the_list(tmp_path, face_body):
+    hdr = ["format ascii 1.0", "element vertex 4", "property float x", "property float y", "property float z",
+           "element face 2", "property uchar flag", "property list uchar int vertex_indices",
+           "property float w"]
+    p = _write_raw(tmp_path / "s.ply", hdr, ("0 0 0\n1 0 0\n0 1 0\n1 1 0\n" + face_body).encode())
+    r = read_scan(p, unit="mm")
+    np.testing.assert_array_equal(r.faces, [[0, 1, 3], [0, 3, 2], [0, 1, 2]])

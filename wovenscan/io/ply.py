@@ -260,7 +260,66 @@ def ascii_floats(body, path, what: str = "PLY ascii data") -> np.ndarray:
 _ascii_values = ascii_floats
 
 
-def _read_ascii_element(t: np.ndarray, pos: int, el: _Element, path):
+@dataclass
+class Ragged:
+    """Variable-length lists as one flat array plus the length of each list."""
+
+    flat: np.ndarray
+    lengths: np.ndarray
+
+
+class _TokenLines:
+    """Which (non-empty) line each whitespace-separated token of an ascii body is on."""
+
+    def __init__(self, body: bytes):
+        b = np.frombuffer(body, dtype=np.uint8)
+        ws = (b == 32) | (b == 9) | (b == 10) | (b == 13) | (b == 11) | (b == 12)
+        start = ~ws
+        start[1:] &= ws[:-1]
+        nl = b == 10
+        line = np.cumsum(nl) - nl
+        tok_line = line[start]
+        if tok_line.size:
+            _, self.line_of_token = np.unique(tok_line, return_inverse=True)
+        else:
+            self.line_of_token = np.zeros(0, np.int64)
+        n_lines = int(self.line_of_token[-1]) + 1 if tok_line.size else 0
+        self.ntok = np.bincount(self.line_of_token, minlength=n_lines)
+        self.first = np.concatenate([[0], np.cumsum(self.ntok)[:-1]]).astype(np.int64)
+
+
+def _ascii_list_by_lines(t, pos, el, lines: _TokenLines):
+    """Vectorized read of an element with one list property, one row per line; None if
+    the file is not laid out that way (the caller then walks the rows)."""
+    lists = [i for i, p in enumerate(el.props) if p.is_list]
+    if len(lists) != 1 or pos >= lines.line_of_token.size:
+        return None
+    li = lists[0]
+    l0 = int(lines.line_of_token[pos])
+    if lines.first[l0] != pos or l0 + el.count > lines.first.size:
+        return None
+    starts = lines.first[l0:l0 + el.count]
+    lens = lines.ntok[l0:l0 + el.count]
+    if not np.all(lens > li):
+        return None
+    counts = t[starts + li]
+    if not np.all((counts >= 0) & (counts == np.round(counts)) & (lens == len(el.props) + counts)):
+        return None
+    counts = counts.astype(np.int64)
+    out = {}
+    for j, p in enumerate(el.props):
+        if j < li:
+            out[p.name] = t[starts + j]
+        elif j > li:
+            out[p.name] = t[starts + li + counts + (j - li)]
+    tot = int(counts.sum())
+    seg = np.repeat(starts + li + 1 - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    out[el.props[li].name] = Ragged(t[seg + np.arange(tot)], counts)
+    end = int(starts[-1] + lens[-1]) if el.count else pos
+    return out, end
+
+
+def _read_ascii_element(t: np.ndarray, pos: int, el: _Element, path, lines=None):
     n_left = t.size - pos
     if not any(p.is_list for p in el.props):
         k = len(el.props)
@@ -301,6 +360,10 @@ def _read_ascii_element(t: np.ndarray, pos: int, el: _Element, path):
             for p, o, k in zip(el.props, offs, ks):
                 out[p.name] = block[:, o + 1:o + 1 + k] if p.is_list else block[:, o]
             return out, pos + el.count * row_len
+    if lines is not None:
+        got = _ascii_list_by_lines(t, pos, el, lines())
+        if got is not None:
+            return got
     # slow path: walk rows
     vals = t[pos:].tolist()
     cols = {p.name: [] for p in el.props}
@@ -345,12 +408,17 @@ def _triangulate(lists, path) -> tuple[np.ndarray, int]:
         k = a.shape[1]
         tris = np.stack([np.repeat(ai[:, :1], k - 2, 1), ai[:, 1:-1], ai[:, 2:]], axis=-1)
         return tris.reshape(-1, 3), 0
-    lengths = np.array([len(x) for x in lists], dtype=np.int64)
+    if isinstance(lists, Ragged):
+        lengths, flat_all = lists.lengths.astype(np.int64), lists.flat
+    else:
+        lengths = np.array([len(x) for x in lists], dtype=np.int64)
+        flat_all = np.concatenate([np.asarray(x, dtype=np.float64) for x in lists]) if lists else np.zeros(0)
     ok = lengths >= 3
     dropped = int((~ok).sum())
     if not ok.any():
         return np.zeros((0, 3), np.int64), dropped
-    flat = _as_int_indices(np.concatenate([np.asarray(x) for x, g in zip(lists, ok) if g]), path)
+    keep = np.repeat(ok, lengths)
+    flat = _as_int_indices(flat_all[keep], path)
     lens = lengths[ok]
     starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
     ntri = lens - 2
@@ -385,10 +453,17 @@ def read_ply(path, **_options) -> RawScan:
     header = _parse_header(data, path)
     cols = {}
     if header.fmt == "ascii":
-        t = _ascii_values(data[header.body_offset:], path)
+        body = data[header.body_offset:]
+        t = _ascii_values(body, path)
         pos = 0
+        cache = []
+
+        def lines():
+            if not cache:
+                cache.append(_TokenLines(body))
+            return cache[0]
         for el in header.elements:
-            cols[el.name], pos = _read_ascii_element(t, pos, el, path)
+            cols[el.name], pos = _read_ascii_element(t, pos, el, path, lines)
         extra = t.size - pos
     else:
         bo = _FORMATS[header.fmt]
