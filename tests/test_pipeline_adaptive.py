@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from wovenscan.errors import InputError
@@ -53,3 +54,26 @@ def test_bad_arguments():
         choose_mesh_size(lambda h: h, lambda a, b: 0.0, h0=1.0, tol=0)
     with pytest.raises(InputError, match=r"distance: expected a finite non-negative number"):
         choose_mesh_size(lambda h: h, lambda a, b: float("nan"), h0=1.0, tol=1.0)
+
+
+def test_shape_distance_is_rigid_invariant_and_sees_shape_change():
+    from scipy.spatial.transform import Rotation
+
+    from wovenscan.geometry import corner_mesh
+    from wovenscan.pipeline.impl_model import shape_distance
+
+    a = corner_mesh(3, h=10.0)
+    R = Rotation.from_rotvec([0.05, -0.03, 0.08]).as_matrix()
+    moved = a.with_vertices(a.vertices @ R.T + [1.0, -2.0, 0.5])
+    assert shape_distance(a, moved) < 1e-7
+    # a different shape: a Gaussian bump of amplitude b (width >> h) along the normal of
+    # a mid-patch node; the best rigid fit barely moves, so the largest distance is ~ b
+    from wovenscan.curvature._geom import mesh_vertex_normals
+
+    b = 2.0
+    n = mesh_vertex_normals(a.vertices, a.faces)
+    r = np.linalg.norm(a.vertices - a.vertices[a.centre], axis=1)
+    i = int(np.argmin(np.abs(r - 35.0)))
+    w = np.exp(-(np.linalg.norm(a.vertices - a.vertices[i], axis=1) / 12.0) ** 2)
+    bumped = a.with_vertices(a.vertices + b * w[:, None] * n[i])
+    assert shape_distance(a, bumped) * a.lbar == pytest.approx(b, rel=0.15)

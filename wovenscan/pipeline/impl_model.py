@@ -31,40 +31,63 @@ def build_sheet(proto: dict, h: float, *, seed: int = 0):
     return fn(name, h=h, woven=bool(proto.get("woven", True)), seed=seed)
 
 
-def kabsch(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """4x4 rigid transform minimising ``sum |T P_i - Q_i|^2`` (rows are points)."""
-    cp, cq = P.mean(0), Q.mean(0)
-    U, _, Vt = np.linalg.svd((P - cp).T @ (Q - cq))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = cq - R @ cp
-    return T
+def _rotation(w: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(w))
+    if th < 1e-300:
+        return np.eye(3)
+    k = w / th
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
 
 
-def shape_distance(coarse, fine, *, iterations: int = 8) -> float:
+def shape_distance(coarse, fine, *, iterations: int = 50) -> float:
     """Largest distance (/L̄) from the coarse sheet's nodes to the fine sheet's surface.
 
-    The two solved shapes are first aligned rigidly (point-to-surface ICP from the
-    identity: both solves use the same supports, so they start close).
+    The two solved shapes are aligned rigidly by point-to-plane Gauss–Newton ICP from
+    the identity (both solves use the same supports, so they start close; a small
+    point-to-point term fixes the directions a symmetric surface leaves free), with the
+    exact closest points of :func:`wovenscan.deviation.point_to_mesh_distance`. The
+    smaller of the aligned and unaligned maxima is returned (both bound the shape
+    difference up to a rigid motion).
     """
     from ..deviation import point_to_mesh_distance
 
     P = np.asarray(coarse.vertices, dtype=np.float64)
     V, F = np.asarray(fine.vertices, dtype=np.float64), np.asarray(fine.faces)
-    T = np.eye(4)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True).clip(1e-300)
+    c = P.mean(0)
+    P = P - c  # rotate about the centroid (conditioning)
+    V = V - c
+    R, t = np.eye(3), np.zeros(3)
+    scale = float(fine.lbar)
+    mu = np.sqrt(0.0001)  # weight of point-to-point rows: keeps tangential sliding in check
+    m = len(P)
     for _ in range(iterations):
-        Pt = P @ T[:3, :3].T + T[:3, 3]
+        Pt = P @ R.T + t
         res = point_to_mesh_distance(Pt, V, F)
-        step = kabsch(Pt, res.closest)
-        T = step @ T
-        if np.linalg.norm(step[:3, 3]) < 1e-9 * fine.lbar and \
-                np.allclose(step[:3, :3], np.eye(3), atol=1e-12):
+        n = fn[res.face]
+        r = res.closest - Pt
+        A_pl = np.hstack([np.cross(Pt, n), n])
+        b_pl = np.einsum("ij,ij->i", r, n)
+        # point-to-point rows: omega x p + t = r  ->  [-[p]_x, I] x = r
+        px = np.zeros((m, 3, 3))
+        px[:, 0, 1], px[:, 0, 2] = Pt[:, 2], -Pt[:, 1]
+        px[:, 1, 0], px[:, 1, 2] = -Pt[:, 2], Pt[:, 0]
+        px[:, 2, 0], px[:, 2, 1] = Pt[:, 1], -Pt[:, 0]
+        A_pt = np.concatenate([px, np.broadcast_to(np.eye(3), (m, 3, 3))], axis=2).reshape(-1, 6)
+        A = np.vstack([A_pl, mu * A_pt])
+        b = np.concatenate([b_pl, mu * r.reshape(-1)])
+        x, *_ = np.linalg.lstsq(A, b, rcond=None)
+        dR = _rotation(x[:3])
+        R, t = dR @ R, dR @ t + x[3:]
+        if np.linalg.norm(x[:3]) * scale + np.linalg.norm(x[3:]) < 1e-10 * scale:
             break
-    Pt = P @ T[:3, :3].T + T[:3, 3]
-    d = point_to_mesh_distance(Pt, V, F).distance
-    return float(d.max() / float(fine.lbar))
+    d_aligned = point_to_mesh_distance(P @ R.T + t, V, F).distance.max()
+    # least squares can trade a larger maximum for a smaller sum: both poses give an
+    # upper bound of the shape difference up to a rigid motion, keep the smaller
+    d_identity = point_to_mesh_distance(P, V, F).distance.max()
+    return float(min(d_aligned, d_identity) / scale)
 
 
 def _solve(proto: dict, h: float, params: dict):
