@@ -36,10 +36,14 @@ from ..tolerances import TOL, Tolerances
 from ..validation import as_points, check_choice, check_positive
 from ._common import (apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
                       o3d_cloud, pca_frame, rms_radius, rotation_angle, sample_mesh, voxel_down)
-from .icp import describe_degenerate, resolve_degenerate, robust_point_to_plane
+from .icp import _log_rot, describe_degenerate, resolve_degenerate, robust_point_to_plane
 
 #: unit factors a gross size ratio is snapped to when ``estimate_scale`` is on
-_UNIT_RATIOS = (1000.0, 100.0, 25.4, 10.0, 1 / 10.0, 1 / 25.4, 1 / 100.0, 1 / 1000.0)
+_UNIT_HINTS = {1000.0: "a scan in m read as mm", 100.0: "a scan in dm read as mm",
+               25.4: "a scan in inches read as mm", 10.0: "a scan in cm read as mm",
+               0.1: "a scan in mm read as cm", 1 / 25.4: "a scan in mm read as inches",
+               0.01: "a scan in mm read as dm", 0.001: "a scan in mm read as m"}
+_UNIT_RATIOS = tuple(_UNIT_HINTS)
 
 
 @dataclass(frozen=True)
@@ -66,7 +70,10 @@ class RegistrationConfig:
         Gauss-Newton iterations per fine stage.
     fit_distance : float or "auto"
         A scan point "has a correspondence" when its nearest reference point is closer
-        than this; ``"auto"`` = 2.5 x voxel.
+        than this; ``"auto"`` = 2.5 x voxel. The inlier RMSE must stay below
+        ``tol.reg_max_rmse_fit`` x this (and ``tol.max_rmse_rel`` x L̄ or the diagonal): a
+        scan that truly deviates from its reference by more (a prototype against its
+        simulated shape) needs a larger value, e.g. 0.1 L̄.
     crop_distance : float, "auto" or None
         After the global search, drop scan points farther than this from the reference
         (clamps, fixtures) before the final refinement; ``"auto"`` = 5 x voxel.
@@ -234,6 +241,14 @@ class PreparedReference:
     symmetries: list
     config: RegistrationConfig
 
+    @property
+    def symmetry_summaries(self) -> list:
+        return [d for d, _ in self.symmetries]
+
+    @property
+    def symmetry_transforms(self) -> list:
+        return [G for _, group in self.symmetries for G in group]
+
 
 def replace_ir(old, new):
     """Keep the degeneracy analysis of ``old`` (before boundary resolution) with ``new``'s pose."""
@@ -267,10 +282,22 @@ def _truncated(tree, pts, tau):
     return float(np.sqrt(np.mean(dd * dd))) / tau, float(ok.mean())
 
 
-def _detect_symmetries(coarse, tree, axes, variances, tau, steps=(2, 3, 4, 5, 6, 8)):
-    """Rotational symmetries of a centred cloud about its principal axes."""
+def _detect_symmetries(coarse, tree, fine, fine_normals, axes, variances, tau, voxel,
+                       steps=(2, 3, 4, 5, 6, 8)):
+    """Rotational symmetries of a centred cloud about its principal axes.
+
+    A candidate turn (by 2 pi / k about a principal axis) counts when the turned coarse
+    cloud stays within ``tau`` of the fine cloud (truncated residual <= 0.35 tau). Finite
+    symmetries are then refined by ICP of the cloud onto itself, so the returned
+    transforms are exact up to noise (principal axes of a sampled cloud are not).
+
+    Returns
+    -------
+    list of (dict, list of (4, 4) float)
+        Per symmetry: a JSON-ready summary and the non-identity transforms of its group
+        (centred coordinates).
+    """
     out = []
-    v = variances / max(variances[0], 1e-300)
     for a in range(3):
         others = [variances[b] for b in range(3) if b != a]
         equal = abs(others[0] - others[1]) <= 0.05 * max(others)
@@ -284,23 +311,29 @@ def _detect_symmetries(coarse, tree, axes, variances, tau, steps=(2, 3, 4, 5, 6,
         if not found:
             continue
         if len(found) >= 4 and equal:
-            out.append({"axis": axes[:, a].tolist(), "order": 0, "continuous": True,
-                        "residual_rel": max(s for _, s in found)})
-        else:
-            k, s = max(found)
-            out.append({"axis": axes[:, a].tolist(), "order": int(k), "continuous": False,
-                        "residual_rel": s})
-    del v
+            group = [homogeneous(axis_angle_matrix(axes[:, a], 2 * np.pi * j / 6), np.zeros(3))
+                     for j in range(1, 6)]
+            out.append(({"axis": axes[:, a].tolist(), "order": 0, "continuous": True,
+                         "residual_rel": max(s for _, s in found)}, group))
+            continue
+        k, s = max(found)
+        sub = fine[:: max(1, len(fine) // 4000)]
+        ir = robust_point_to_plane(sub, tree, fine, fine_normals,
+                                   homogeneous(axis_angle_matrix(axes[:, a], 2 * np.pi / k), np.zeros(3)),
+                                   max_dist=tau, c_min=voxel / 2, max_iter=30, rtol=1e-9,
+                                   degenerate_rel=1e-3)
+        S = ir.matrix
+        w = _log_rot(S[:3, :3])
+        axis = w / max(np.linalg.norm(w), 1e-300)
+        if axis @ axes[:, a] < 0:
+            axis = -axis
+        group, G = [], np.eye(4)
+        for _ in range(1, k):
+            G = S @ G
+            group.append(G.copy())
+        out.append(({"axis": axis.tolist(), "order": int(k), "continuous": False, "residual_rel": s,
+                     "angle_deg": float(np.degrees(np.linalg.norm(w)))}, group))
     return out
-
-
-def _symmetry_rotations(symmetries) -> list[np.ndarray]:
-    Rs = []
-    for s in symmetries:
-        k = s["order"] if s["order"] else 6
-        for j in range(1, k):
-            Rs.append(axis_angle_matrix(s["axis"], 2 * np.pi * j / k))
-    return Rs
 
 
 def prepare_reference(reference, config: RegistrationConfig | None = None) -> PreparedReference:
@@ -316,25 +349,34 @@ def prepare_reference(reference, config: RegistrationConfig | None = None) -> Pr
     cvox = _length(cfg.coarse_voxel, size / 40.0, "coarse_voxel")
     rng = np.random.default_rng(cfg.seed)
     if ref.is_mesh:
+        # area-uniform samples with their exact face normals (no averaging across creases)
         pts, nrm = sample_mesh(P, ref.faces, voxel / 2.0, rng)
+        pts, nrm = pts[len(P):], nrm[len(P):]
+        if len(pts) < 100:
+            pts, nrm = sample_mesh(P, ref.faces, np.sqrt(_mesh_area(P, ref.faces) / 1000.0), rng)
+        fine, fine_n = pts, nrm
     else:
-        pts, nrm = P, ref.normals
+        pts, nrm = voxel_down(P, ref.normals, voxel / 2.0)
         if nrm is None:
-            pd, _ = voxel_down(pts, None, voxel / 2.0)
-            pts, nrm = pd, estimate_normals(pd, 2.5 * voxel, orient="centroid")
-    fine, fine_n = voxel_down(pts, nrm, voxel / 2.0)
+            nrm = estimate_normals(pts, 2.5 * voxel, orient="centroid")
+        fine, fine_n = pts, nrm
     coarse, _ = voxel_down(pts, None, cvox)
     coarse_n = estimate_normals(coarse, 2.5 * cvox, orient="centroid")
     _, fpfh = _fpfh(coarse, coarse_n, cvox)
     _, axes, var = pca_frame(fine)
     fine_tree = cKDTree(fine)
     coarse_tree = cKDTree(coarse)
-    syms = _detect_symmetries(coarse, fine_tree, axes, var, 2.0 * voxel) if cfg.symmetry_check else []
+    syms = (_detect_symmetries(coarse, fine_tree, fine, fine_n, axes, var, 2.0 * voxel, voxel)
+            if cfg.symmetry_check else [])
     return PreparedReference(centre=centre, size=size, voxel=voxel, coarse_voxel=cvox, fine=fine,
                              fine_normals=fine_n, coarse=coarse, coarse_normals=coarse_n,
                              coarse_fpfh=fpfh, fine_tree=fine_tree, coarse_tree=coarse_tree,
                              axes=axes, variances=var, rms=rms_radius(fine), symmetries=syms,
                              config=cfg)
+
+
+def _mesh_area(v, f) -> float:
+    return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
 
 
 def _coerce(obj, name) -> Scan:
@@ -416,9 +458,9 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         if not cfg.estimate_scale:
             raise RegistrationError(
                 f"register: the scan is about {max(ratio, 1 / ratio):.4g}x {what} than the reference "
-                f"(RMS radius {rs:.4g} mm vs {ref.rms:.4g} mm; scale ≈ {ratio:.4g}): a unit mix-up "
-                f"(e.g. metres declared as mm gives 1000)? Read the scan with the right unit "
-                f"(CLI --unit) or pass estimate_scale=True (CLI --scale)")
+                f"(RMS radius {rs:.4g} mm vs {ref.rms:.4g} mm; scale ≈ {ratio:.4g}, nearest unit factor "
+                f"{hint:.4g}: {_UNIT_HINTS[hint]}?): read the scan with the right unit (CLI --unit) "
+                f"or pass estimate_scale=True (CLI --scale)")
         s0 = hint if abs(np.log(ratio / hint)) < np.log(1.3) else ratio
         warns.append(f"scan pre-scaled by {s0:.6g} (gross size ratio {ratio:.4g})")
         S = S * s0
@@ -575,18 +617,20 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         warnings.warn(msg, stacklevel=2)
 
     scale_len = float(cfg.lbar) if cfg.lbar else ref.size
-    if fitness < tol.min_fitness or not np.isfinite(rmse) or rmse > tol.max_rmse_rel * scale_len:
+    rmse_max = min(tol.max_rmse_rel * scale_len, tol.reg_max_rmse_fit * fit_d)
+    if fitness < tol.min_fitness or not np.isfinite(rmse) or rmse > rmse_max:
         raise RegistrationError(
             f"register: registration rejected: fitness {fitness:.3f} (min {tol.min_fitness:g}: fraction "
-            f"of scan points within {fit_d:.4g} mm of the reference), inlier RMSE {rmse:.4g} mm "
-            f"(max {tol.max_rmse_rel * scale_len:.4g} mm), best of {len(hyps)} hypotheses: "
-            f"wrong object, too little overlap or wrong unit?")
+            f"of scan points within fit_distance {fit_d:.4g} mm of the reference), inlier RMSE "
+            f"{rmse:.4g} mm (max {rmse_max:.4g} mm), best of {len(hyps)} hypotheses: wrong object, "
+            f"too little overlap or wrong unit? (a scan expected to deviate more from its reference "
+            f"needs a larger fit_distance)")
 
     # --- back to absolute coordinates ---------------------------------------------------
     Cr = homogeneous(np.eye(3), ref.centre)
     Cs = np.diag([s0] * 3 + [1.0]) @ homogeneous(np.eye(3), -c_s)
     M = Cr @ T @ Cs
-    equiv = [Cr @ homogeneous(R, np.zeros(3)) @ T @ Cs for R in _symmetry_rotations(ref.symmetries)]
+    equiv = [Cr @ G @ T @ Cs for G in ref.symmetry_transforms]
     Rb = T[:3, :3] / np.cbrt(np.linalg.det(T[:3, :3]))
     summaries = []
     for tag, Tr, s_i, s_c, f_c, s_f in coarse_res:
@@ -598,5 +642,5 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         matrix=M, rmse=rmse, fitness=fitness, overlap=overlap, iterations=iters, hypotheses=summaries,
         converged=bool(ir.converged), scale=float(scale), unit_ratio=float(ratio),
         degenerate_directions=degenerate, hessian_eigenvalues=ir.hessian_eigenvalues.copy(),
-        symmetries=list(ref.symmetries), equivalent_matrices=equiv, voxel=voxel, coarse_voxel=cvox,
+        symmetries=ref.symmetry_summaries, equivalent_matrices=equiv, voxel=voxel, coarse_voxel=cvox,
         fit_distance=fit_d, n_points=len(pts_final), time_s=time.perf_counter() - t0, warnings=warns)
