@@ -8,7 +8,8 @@ Schema (every key; all tables but ``[prototype]`` optional; lengths in mm, modul
     [prototype]
     corner = "Bi3"            # Bi2 ... Bi8 (n patches meeting at the centre), or
     # assembly = "column8"    # ... an assembly name instead (column8, column8_rot45,
-                              #     column_bi2, elbow, arm, open_bi7, open_bi8, surface_I);
+                              #     column_bi2, half_column, elbow, arm, open_bi7, open_bi8,
+                              #     surface_I, metasurface);
                               #     an assembly name given as corner is accepted too
     patch_lengths = [65.0, 65.0, 65.0]  # mm, optional: the seam lengths L_i (one per seam);
                               #     default: derived from the ribbons by the geometry module
@@ -95,8 +96,8 @@ MANIFEST_NAME = "scene.toml"
 STATES = ("initial", "loaded", "unloaded")
 ANALYSES = ("validation", "curvature", "damage", "stiffness", "force_displacement")
 #: assembly names the geometry module builds (paper examples)
-KNOWN_ASSEMBLIES = ("column8", "column8_rot45", "column_bi2", "elbow", "arm", "open_bi7",
-                    "open_bi8", "surface_I")
+KNOWN_ASSEMBLIES = ("column8", "column8_rot45", "column_bi2", "half_column", "elbow", "arm",
+                    "open_bi7", "open_bi8", "surface_I", "metasurface")
 FORCE_UNITS = {"N": 1.0, "kN": 1000.0, "mN": 1e-3, "lbf": 4.4482216152605}
 _CORNER_RE = re.compile(r"^bi([2-8])$", re.IGNORECASE)
 
@@ -294,10 +295,10 @@ class _Ctx:
 
 def known_assemblies() -> tuple:
     """Assembly names accepted in manifests (asks the geometry module where it can)."""
-    try:  # the geometry module may publish its own list
-        from ..geometry import ASSEMBLY_NAMES  # type: ignore[attr-defined]
+    try:  # the geometry module publishes the names it builds
+        from ..geometry.assembly import ASSEMBLY_NAMES
         return tuple(dict.fromkeys(tuple(ASSEMBLY_NAMES) + KNOWN_ASSEMBLIES))
-    except Exception:  # noqa: BLE001 - optional
+    except Exception:  # noqa: BLE001 - geometry absent or broken: the static list
         return KNOWN_ASSEMBLIES
 
 
