@@ -41,7 +41,7 @@ class Tolerances:
     #: |H|^5%_initial below this (1/mm) times the yield curvature makes P_norm meaningless
     pnorm_min_rel_initial: float = 0.05
     #: cloud boundary test: tangential k-NN centroid offset above this x the k-NN radius
-    curv_boundary_offset_rel: float = 0.25
+    curv_boundary_offset_rel: float = 0.3
     # --- regression -------------------------------------------------------------------
     #: default relative drift tolerance when a baseline metric states none
     regress_rtol: float = 0.02

@@ -11,3 +11,8 @@
 """
 
 from .estimators import METHODS, CurvatureResult, choose_radius, estimate_curvature, estimate_noise  # noqa: F401
+from .metrics import (MYLAR, CurvatureMetrics, bending_thickness, curvature_metrics,  # noqa: F401
+                      render_curvature_map, top_mean, top_mean_area, yield_curvature)
+from .damage import (DamageResult, HistoryResult, damage, loading_history,  # noqa: F401
+                     p_norm_from_metrics, plot_history)
+from . import regress, surfaces  # noqa: F401,E402

@@ -554,7 +554,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         boundary = _geom.mesh_boundary_vertices(faces, n)
         area, cot = _geom.mixed_voronoi_areas(pts, faces)
     else:
-        _, idx = tree.query(pts, k=min(16, n))
+        _, idx = tree.query(pts, k=min(32, n))
         boundary = _geom.cloud_boundary(pts, ref, idx, off_rel)
         area = _geom.cloud_areas(pts, tree)
         cot = None
@@ -590,6 +590,24 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         centres = _geom.voxel_subsample(pts, cs)
     fit = _quadric_fits(pts, tree, centres, ref, radius, correction=correction, weight=weight,
                         want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed)
+    # sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
+    # 1.5x, 2.25x, 3.4x the radius, so every node gets a (wider, still local) fit
+    grown = 0
+    for step in range(1, 4):
+        bad = np.flatnonzero(~fit["valid"])
+        if bad.size == 0:
+            break
+        sub = _quadric_fits(pts, tree, centres[bad], ref, radius * 1.5**step, correction=correction,
+                            weight=weight, want_var=True, density=dens,
+                            max_neighbours=max_neighbours, seed=seed)
+        got = sub["valid"]
+        for key in ("H", "k1", "k2", "offset", "ssr_dof", "var_factor", "n_nb", "normal"):
+            fit[key][bad[got]] = sub[key][got]
+        fit["valid"][bad[got]] = True
+        grown += int(got.sum())
+    if grown:
+        warn.append(f"{grown} fit(s) had fewer than 10 neighbours within {radius:.4g} mm and "
+                    f"used a larger radius (up to {radius * 1.5**3:.4g} mm)")
     if len(centres) == n:
         H, k1, k2 = fit["H"], fit["k1"], fit["k2"]
         vf = fit["var_factor"]
