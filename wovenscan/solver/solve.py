@@ -245,13 +245,31 @@ def _spring_diag(sup: Supports) -> np.ndarray:
 
 
 def _factor_solve(K: sp.csr_matrix, b: np.ndarray):
-    """Direct sparse solve (SuperLU, symmetric-friendly ordering); b may be (n,) or (n, k)."""
+    """Direct sparse solve; b may be (n,) or (n, k).
+
+    SuperLU in symmetric mode (minimum degree on Aᵀ+A, diagonal pivots): an order of
+    magnitude less fill than the default for these stiffness matrices. Where that
+    factorization is inaccurate (indefinite tangents near limit points), it falls
+    back to COLAMD with partial pivoting.
+    """
+    Kc = K.tocsc()
+    x = None
     try:
-        lu = spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-    except RuntimeError as exc:  # singular
-        raise SolverError(f"stiffness matrix is singular ({exc}); check the supports "
-                          "(rigid-body modes or mechanisms)") from None
-    x = lu.solve(b)
+        lu = spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        x = lu.solve(b)
+        bn = np.linalg.norm(b)
+        if not np.all(np.isfinite(x)) or np.linalg.norm(Kc @ x - b) > 1e-8 * max(bn, 1e-300):
+            x = None
+    except RuntimeError:
+        x = None
+    if x is None:
+        try:
+            lu = spla.splu(Kc, permc_spec="COLAMD")
+        except RuntimeError as exc:  # singular
+            raise SolverError(f"stiffness matrix is singular ({exc}); check the supports "
+                              "(rigid-body modes or mechanisms)") from None
+        x = lu.solve(b)
     if not np.all(np.isfinite(x)):
         raise SolverError("stiffness matrix is singular (non-finite solution); check the supports")
     return x
@@ -339,7 +357,7 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
         for _ in range(30 if line_search else 1):
             un = u.copy()
             un[free] += alpha * d
-            ev_n, g_n, K_n, pot_n = sys.eval(un, lam)
+            ev_n, g_n, _, pot_n = sys.eval(un, lam, stiffness=False)
             rn_n = float(np.linalg.norm(g_n[free]))
             ok_pot = np.isfinite(pot_n) and pot_n <= pot + 1e-4 * alpha * slope + 1e-12 * abs(pot)
             ok_res = np.isfinite(rn_n) and rn_n < rn
@@ -354,12 +372,13 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
                 if _converged(rn, du_n, fsc, ref, tol.replaced(force_rtol=tol.force_rtol * 1e3)):
                     return u, True, it, "converged (line search stalled at round-off)"
                 return u, False, it, "line search failed to reduce the potential or the residual"
-        u, ev, g, K, pot, rn = un, ev_n, g_n, K_n, pot_n, rn_n
+        u, ev, g, pot, rn = un, ev_n, g_n, pot_n, rn_n
         history.append(rn)
         if _converged(rn, alpha * du_n, fsc, ref, tol):
             return u, True, it, "converged"
         if not np.isfinite(rn):
             return u, False, it, "residual became non-finite"
+        ev, g, K, pot = sys.eval(u, lam)
     return u, False, max_iter, f"no convergence in {max_iter} Newton iterations (residual {rn:.3e} N)"
 
 
