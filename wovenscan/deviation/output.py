@@ -1,0 +1,76 @@
+"""Files of a deviation result: JSON summary, per-node PLY/VTP, PNG deviation map."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..files import write_json_atomic
+from ..validation import as_faces, as_points
+from .deviation import DeviationResult
+
+
+def deviation_scan(result: DeviationResult, nodes, faces=None):
+    """A :class:`~wovenscan.io.scan.Scan` of the simulated nodes carrying δ per node.
+
+    Scalars: ``delta_mm`` (δ, mm; NaN uncovered), ``delta_rel`` (δ/L̄) and ``covered``
+    (1/0).
+    """
+    from ..io.scan import Scan
+
+    X = as_points(nodes, "nodes")
+    F = None if faces is None else as_faces(faces, len(X), "faces")
+    return Scan(points=X, faces=F, scalars={"delta_mm": result.delta, "delta_rel": result.delta_rel,
+                                            "covered": result.covered.astype(np.float64)})
+
+
+def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, stem: str = "deviation",
+                            summary_extra: dict | None = None, picture: bool = True,
+                            title: str = "deviation") -> dict:
+    """Write ``<stem>.json``, ``<stem>_nodes.ply``, ``<stem>_nodes.vtp`` and ``<stem>_map.png``.
+
+    Parameters
+    ----------
+    result : DeviationResult
+    nodes : (n, 3) float
+        The simulated nodes the result refers to (mm).
+    faces : (m, 3) int or None
+        Their triangles (PNG drawn as a surface; without faces, as points).
+    folder : path-like
+        Output folder (created). Every file is written atomically.
+    summary_extra : dict, optional
+        Extra keys for the JSON summary (e.g. provenance).
+    picture : bool
+        Render the PNG map (off-screen pyvista; colour bar in δ/L̄).
+
+    Returns
+    -------
+    dict of str -> Path
+    """
+    from ..io import write_scan
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    scan = deviation_scan(result, nodes, faces)
+    out = {}
+    summary = dict(result.summary())
+    summary["units"] = {"lbar": "mm", "coverage_radius_mm": "mm", "max": "1 (delta/L_bar)",
+                        "mean": "1 (delta/L_bar)", "rms": "1 (delta/L_bar)", "p95": "1 (delta/L_bar)",
+                        "hausdorff": "1 (/L_bar)", "coverage": "1 (fraction of nodes)"}
+    summary["warnings"] = list(result.warnings)
+    if summary_extra:
+        summary.update(summary_extra)
+    out["json"] = write_json_atomic(folder / f"{stem}.json", summary)
+    out["ply"] = write_scan(scan, folder / f"{stem}_nodes.ply")
+    out["vtp"] = write_scan(scan, folder / f"{stem}_nodes.vtp")
+    if picture:
+        from ..render import render_scalar_map
+
+        finite = result.delta_rel[np.isfinite(result.delta_rel)]
+        hi = float(finite.max()) if finite.size else 1.0
+        out["png"] = render_scalar_map(
+            scan.points, result.delta_rel, folder / f"{stem}_map.png", faces=scan.faces,
+            title=f"{title}: max δ/L̄ = {result.max:.3g}, coverage {100 * result.coverage:.1f}%",
+            scalar_bar_title="δ/L̄", clim=(0.0, hi if hi > 0 else 1.0), cmap="viridis")
+    return out

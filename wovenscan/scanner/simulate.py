@@ -1,0 +1,532 @@
+"""A structured-light scanner simulator: partial views of any triangle surface.
+
+What it models
+--------------
+- **Views**: pinhole cameras on a sphere around the object looking at its centre
+  (``n_views`` azimuths at ``elevation_deg`` above the horizontal plane, or explicit
+  ``view_directions``); each view casts a ``resolution`` grid of rays. Ray casting uses
+  Open3D's :class:`RaycastingScene` (float32) in coordinates centred on the object;
+  every hit is then *refined in float64* onto the plane of the triangle it hit, so the
+  noise-free points lie on the true surface to float64 rounding.
+- **Depth-dependent noise** along the ray: ``sigma(z) = noise * (z / distance) **
+  noise_depth_exponent`` (triangulation error grows with the square of the depth).
+- **Dropouts**: random per-point dropouts, grazing-angle loss (incidence beyond
+  ``grazing_deg``), and ``holes`` random blobs (radius ``hole_radius``) with no data.
+- **Transparent ribbons**: with per-face ``face_labels`` and ``transparent_labels``, hits
+  on transparent faces drop out with probability ``transparent_dropout``; colours
+  distinguish opaque and transparent ribbons.
+- **Fixtures**: a ``table`` plane under the object and compression ``plates`` (two
+  square slabs touching the object's lowest and highest points along ``up``), hit by the
+  same rays (they occlude the object as real fixtures do).
+- **Outliers**: a fraction of points scattered uniformly in the enlarged bounding box.
+- **Pose and unit**: a random rigid pose ``T_scan_from_true`` (uniform rotation,
+  translation in ``±translation`` plus ``offset``), output unit mm or m.
+
+Everything is seeded (``seed``); the ground truth is returned in :class:`ScanTruth` and
+written as ``truth.json`` (+ ``truth.npz`` per-point labels) by
+:func:`write_simulated_scan`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.scan import Scan
+from ..units import normalize_unit, scale_to_mm
+from ..validation import as_faces, as_points, check_positive
+
+#: per-point labels of :attr:`ScanTruth.label`
+LABEL_OBJECT, LABEL_TABLE, LABEL_PLATE, LABEL_OUTLIER = 0, 1, 2, 3
+LABEL_NAMES = ("object", "table", "plate", "outlier")
+
+
+@dataclass(frozen=True)
+class ScannerConfig:
+    """Settings of :func:`simulate_scan` (lengths in mm, angles in degrees).
+
+    Attributes
+    ----------
+    n_views : int
+        Number of views (ignored when ``view_directions`` is given).
+    view_directions : tuple of (x, y, z) or None
+        Unit vectors from the object centre towards each camera (true frame).
+    elevation_deg : float
+        Elevation of the default views above the plane normal to ``up``.
+    up : (3,) float
+        The vertical of the true frame (table normal, load axis of the plates).
+    resolution : (int, int) or None
+        Rays per view (width, height); default from ``n_points``.
+    n_points : int or None
+        Target number of points of the scan (a random subset of the hits is kept
+        when there are more).
+    distance : float or None
+        Camera distance from the object centre; default 3 × the bounding radius.
+    noise : float
+        Noise standard deviation (mm) along the ray at depth ``distance``.
+    noise_depth_exponent : float
+        ``sigma(z) = noise * (z / distance) ** noise_depth_exponent``.
+    dropout : float
+        Probability of losing any one point.
+    grazing_deg : float
+        Hits whose incidence angle (to the surface normal) exceeds this are lost.
+    holes : int
+        Number of random blob holes on the object surface.
+    hole_radius : float or None
+        Hole radius (mm); default 8% of the bounding-box diagonal.
+    outliers : float
+        Outlier points added, as a fraction of the points kept.
+    table, plates : bool
+        Add a table plane / two compression plates.
+    face_labels : tuple of int or None
+        A label per face (e.g. the ribbon of each face).
+    transparent_labels : tuple of int
+        Labels of transparent faces (they drop out).
+    transparent_dropout : float
+        Probability that a hit on a transparent face is lost.
+    pose : "random", "identity" or a 4x4 nested tuple
+        ``T_scan_from_true``.
+    translation : float
+        Random translation range (± mm per axis).
+    offset : (3,) float
+        Added to the translation (e.g. 1e6 mm for float32 hard cases).
+    unit : {"mm", "m", "cm", "in"}
+        Unit of the scan file written by :func:`write_simulated_scan`.
+    seed : int
+    """
+
+    n_views: int = 4
+    view_directions: tuple | None = None
+    elevation_deg: float = 35.0
+    up: tuple = (0.0, 0.0, 1.0)
+    resolution: tuple | None = None
+    n_points: int | None = 30000
+    distance: float | None = None
+    noise: float = 0.05
+    noise_depth_exponent: float = 2.0
+    dropout: float = 0.0
+    grazing_deg: float = 80.0
+    holes: int = 0
+    hole_radius: float | None = None
+    outliers: float = 0.0
+    table: bool = False
+    plates: bool = False
+    face_labels: tuple | None = None
+    transparent_labels: tuple = ()
+    transparent_dropout: float = 0.95
+    pose: object = "random"
+    translation: float = 100.0
+    offset: tuple = (0.0, 0.0, 0.0)
+    unit: str = "mm"
+    seed: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class ScanTruth:
+    """Ground truth of a simulated scan.
+
+    Attributes
+    ----------
+    matrix : (4, 4) float
+        ``T_scan_from_true`` (mm): maps true-frame points to scan coordinates.
+    noise_sigma : float
+        ``config.noise`` (mm at depth ``distance``).
+    noise_model : str
+    unit : str
+        Unit of the scan file.
+    label : (n,) int
+        ``LABEL_OBJECT``, ``LABEL_TABLE``, ``LABEL_PLATE`` or ``LABEL_OUTLIER`` per point.
+    face_index : (n,) int
+        Object face hit by each point's ray (-1 for fixtures and outliers).
+    true_points : (n, 3) float
+        Noise-free points (true frame, mm); outliers are their own truth.
+    point_sigma : (n,) float
+        Noise standard deviation used for each point (mm).
+    view : (n,) int
+        View index of each point (-1 for outliers).
+    camera_positions : (v, 3) float
+        Camera centres (true frame, mm).
+    vertices, faces : the true surface (true frame, mm)
+    config : dict
+    """
+
+    matrix: np.ndarray
+    noise_sigma: float
+    noise_model: str
+    unit: str
+    label: np.ndarray
+    face_index: np.ndarray
+    true_points: np.ndarray
+    point_sigma: np.ndarray
+    view: np.ndarray
+    camera_positions: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    config: dict = field(default_factory=dict)
+
+    @property
+    def T_scan_from_true(self) -> np.ndarray:
+        return self.matrix
+
+    @property
+    def T_true_from_scan(self) -> np.ndarray:
+        R, t = self.matrix[:3, :3], self.matrix[:3, 3]
+        inv = np.eye(4)
+        inv[:3, :3] = R.T
+        inv[:3, 3] = -R.T @ t
+        return inv
+
+    @property
+    def is_outlier(self) -> np.ndarray:
+        return self.label == LABEL_OUTLIER
+
+    @property
+    def is_fixture(self) -> np.ndarray:
+        return (self.label == LABEL_TABLE) | (self.label == LABEL_PLATE)
+
+    @property
+    def is_object(self) -> np.ndarray:
+        return self.label == LABEL_OBJECT
+
+
+@dataclass(frozen=True, eq=False)
+class SimulatedScan:
+    """A simulated scan (``scan``: points in mm, scan frame) and its ``truth``."""
+
+    scan: Scan
+    truth: ScanTruth
+
+
+def random_rotation(rng) -> np.ndarray:
+    """A rotation matrix uniformly distributed on SO(3) (unit quaternion)."""
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _unit(v):
+    v = np.asarray(v, np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _basis(up):
+    up = _unit(up)
+    a = np.array([1.0, 0, 0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = _unit(np.cross(up, a))
+    e2 = np.cross(up, e1)
+    return e1, e2, up
+
+
+def _box(centre, half, axes):
+    """Triangles of an oriented box (8 vertices, 12 faces)."""
+    e = [axes[i] * half[i] for i in range(3)]
+    s = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
+                  [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float)
+    V = centre + s[:, :1] * e[0] + s[:, 1:2] * e[1] + s[:, 2:] * e[2]
+    F = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                  [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    return V, F
+
+
+def _fixtures(vc, up, cfg, radius):
+    """Table quad and plate boxes (centred coordinates). Returns list of (V, F, label)."""
+    e1, e2, up = _basis(up)
+    h = vc @ up
+    lo, hi = float(h.min()), float(h.max())
+    out = []
+    size = 4.0 * radius
+    gap = 1e-3 * radius
+    if cfg.plates:
+        thick = 0.05 * radius
+        centre_xy = vc.mean(0) - (vc.mean(0) @ up) * up
+        for level, sgn in ((lo, -1.0), (hi, 1.0)):
+            c = centre_xy + (level + sgn * (gap + thick)) * up
+            V, F = _box(c, (1.2 * radius, 1.2 * radius, thick), (e1, e2, up))
+            out.append((V, F, LABEL_PLATE))
+        lo = lo - 2 * (gap + thick)
+    if cfg.table:
+        z = lo - gap
+        c = z * up
+        quad = np.array([c - size * e1 - size * e2, c + size * e1 - size * e2,
+                         c + size * e1 + size * e2, c - size * e1 + size * e2])
+        out.append((quad, np.array([[0, 1, 2], [0, 2, 3]]), LABEL_TABLE))
+    return out
+
+
+def _view_directions(cfg, rng):
+    if cfg.view_directions is not None:
+        d = _unit(np.asarray(cfg.view_directions, np.float64).reshape(-1, 3))
+        return d
+    n = int(cfg.n_views)
+    if n < 1:
+        raise InputError(f"n_views: must be at least 1, got {cfg.n_views!r}")
+    e1, e2, up = _basis(cfg.up)
+    az = 2 * np.pi * (np.arange(n) / n) + rng.uniform(0, 2 * np.pi)
+    el = np.deg2rad(cfg.elevation_deg)
+    return (np.cos(el) * (np.cos(az)[:, None] * e1 + np.sin(az)[:, None] * e2)
+            + np.sin(el) * up[None, :])
+
+
+def _pose(cfg, rng):
+    if isinstance(cfg.pose, str):
+        if cfg.pose == "random":
+            T = np.eye(4)
+            T[:3, :3] = random_rotation(rng)
+            T[:3, 3] = rng.uniform(-cfg.translation, cfg.translation, 3)
+        elif cfg.pose == "identity":
+            T = np.eye(4)
+        else:
+            raise InputError(f"pose: unknown value {cfg.pose!r}; use 'random', 'identity' or a 4x4 matrix")
+    else:
+        T = np.array(cfg.pose, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise InputError(f"pose: expected a 4x4 matrix, got shape {T.shape}")
+        R = T[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+            raise InputError("pose: the 3x3 block is not a rotation")
+    T = T.copy()
+    T[:3, 3] += np.asarray(cfg.offset, np.float64).reshape(3)
+    return T
+
+
+def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **changes) -> SimulatedScan:
+    """Simulate a structured-light scan of the triangle surface ``(vertices, faces)``.
+
+    Parameters
+    ----------
+    vertices : (nv, 3) float
+        The true surface (mm, true frame).
+    faces : (m, 3) int
+    config : ScannerConfig, optional
+    **changes
+        Fields of :class:`ScannerConfig` to override.
+
+    Returns
+    -------
+    SimulatedScan
+        ``scan`` (points in mm in the scan frame, colours, ``unit`` = ``config.unit``)
+        and its :class:`ScanTruth`.
+    """
+    import open3d as o3d
+    from dataclasses import replace
+
+    cfg = config or ScannerConfig()
+    if changes:
+        cfg = replace(cfg, **changes)
+    V = as_points(vertices, "vertices")
+    F = as_faces(faces, len(V), "faces")
+    if len(F) == 0:
+        raise InputError("faces: the surface has no triangles")
+    unit = normalize_unit(cfg.unit, "unit")
+    noise = check_positive(cfg.noise, "noise", allow_zero=True)
+    for name in ("dropout", "transparent_dropout"):
+        p = float(getattr(cfg, name))
+        if not 0.0 <= p <= 1.0:
+            raise InputError(f"{name}: must be a probability in [0, 1], got {p!r}")
+    if float(cfg.outliers) < 0:
+        raise InputError(f"outliers: must be >= 0, got {cfg.outliers!r}")
+    labels_face = None
+    if cfg.face_labels is not None:
+        labels_face = np.asarray(cfg.face_labels).reshape(-1)
+        if len(labels_face) != len(F):
+            raise InputError(f"face_labels: expected {len(F)} labels (one per face), got {len(labels_face)}")
+    rng = np.random.default_rng(cfg.seed)
+
+    used = V[np.unique(F)]
+    centre = 0.5 * (used.min(0) + used.max(0))
+    vc = V - centre
+    radius = float(np.linalg.norm(used - centre, axis=1).max())
+    dist = float(cfg.distance) if cfg.distance is not None else 3.0 * radius
+    if dist <= radius:
+        raise InputError(f"distance: cameras at {dist:g} mm would sit inside the object "
+                         f"(bounding radius {radius:g} mm)")
+    up = _unit(cfg.up)
+
+    # scene geometry: object + fixtures, one combined float64 mesh with labels
+    parts = [(vc, F, LABEL_OBJECT)] + _fixtures(vc[np.unique(F)], up, cfg, radius)
+    allV, allF, face_lab, face_obj = [], [], [], []
+    off = 0
+    for Vp, Fp, lab in parts:
+        allV.append(Vp)
+        allF.append(Fp + off)
+        face_lab.append(np.full(len(Fp), lab))
+        face_obj.append(np.arange(len(Fp)) if lab == LABEL_OBJECT else np.full(len(Fp), -1))
+        off += len(Vp)
+    AV = np.vstack(allV)
+    AF = np.vstack(allF)
+    face_lab = np.concatenate(face_lab)
+    face_obj = np.concatenate(face_obj)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(AV.astype(np.float32)), o3d.core.Tensor(AF.astype(np.uint32)))
+
+    dirs_view = _view_directions(cfg, rng)
+    n_views = len(dirs_view)
+    if cfg.resolution is not None:
+        w, h = (int(x) for x in cfg.resolution)
+    else:
+        target = int(cfg.n_points or 30000)
+        side = int(np.clip(np.sqrt(6.0 * target / n_views), 32, 2048))
+        w, h = side, side
+    half = np.arctan(1.1 * radius / np.sqrt(dist ** 2 - radius ** 2))     # half field of view
+    tx = np.tan(half) * np.linspace(-1, 1, w)
+    ty = np.tan(half) * np.linspace(-1, 1, h)
+    gx, gy = np.meshgrid(tx, ty, indexing="xy")
+    gx, gy = gx.ravel(), gy.ravel()
+
+    pts, tru, sig, lab, fidx, vidx, nrm_dot = [], [], [], [], [], [], []
+    cams = []
+    for vi, dv in enumerate(dirs_view):
+        cam = dist * dv
+        cams.append(cam + centre)
+        fwd = -dv
+        ref = up if abs(fwd @ up) < 0.95 else _basis(up)[0]
+        right = _unit(np.cross(fwd, ref))
+        upv = np.cross(right, fwd)
+        d = _unit(fwd[None, :] + gx[:, None] * right[None, :] + gy[:, None] * upv[None, :])
+        rays = np.hstack([np.broadcast_to(cam, d.shape), d]).astype(np.float32)
+        ans = scene.cast_rays(o3d.core.Tensor(rays))
+        t = ans["t_hit"].numpy()
+        prim = ans["primitive_ids"].numpy().astype(np.int64)
+        hit = np.isfinite(t)
+        if not hit.any():
+            continue
+        d, prim = d[hit], prim[hit]
+        # float64 refinement onto the hit triangle's plane
+        a = AV[AF[prim, 0]]
+        nrm = np.cross(AV[AF[prim, 1]] - a, AV[AF[prim, 2]] - a)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True).clip(1e-300)
+        dn = np.einsum("ij,ij->i", nrm, d)
+        ok = np.abs(dn) > 1e-12
+        tt = np.einsum("ij,ij->i", nrm, a - cam) / np.where(ok, dn, 1.0)
+        tt = np.where(ok, tt, t[hit].astype(np.float64))
+        p_true = cam + tt[:, None] * d
+        cosang = np.abs(dn)
+        sigma = noise * (tt / dist) ** float(cfg.noise_depth_exponent)
+        p_noisy = p_true + (rng.normal(size=len(tt)) * sigma)[:, None] * d
+        pts.append(p_noisy); tru.append(p_true); sig.append(sigma)
+        lab.append(face_lab[prim]); fidx.append(face_obj[prim]); vidx.append(np.full(len(tt), vi))
+        nrm_dot.append(cosang)
+    cams = np.array(cams).reshape(-1, 3)
+    if not pts:
+        raise InputError("simulate_scan: no ray hit the surface (check view_directions/distance)")
+    P = np.vstack(pts); PT = np.vstack(tru); S = np.concatenate(sig)
+    LB = np.concatenate(lab); FI = np.concatenate(fidx); VI = np.concatenate(vidx)
+    COS = np.concatenate(nrm_dot)
+
+    keep = COS >= np.cos(np.deg2rad(cfg.grazing_deg))
+    if cfg.dropout > 0:
+        keep &= rng.random(len(P)) >= cfg.dropout
+    if labels_face is not None and len(cfg.transparent_labels):
+        transp = (LB == LABEL_OBJECT) & np.isin(labels_face[np.maximum(FI, 0)], list(cfg.transparent_labels))
+        keep &= ~(transp & (rng.random(len(P)) < cfg.transparent_dropout))
+    if cfg.holes > 0:
+        from scipy.spatial import cKDTree
+
+        diag = float(np.linalg.norm(used.max(0) - used.min(0)))
+        hr = float(cfg.hole_radius) if cfg.hole_radius is not None else 0.08 * diag
+        obj = np.flatnonzero(LB == LABEL_OBJECT)
+        if obj.size:
+            centres = PT[rng.choice(obj, size=min(int(cfg.holes), obj.size), replace=False)]
+            dmin, _ = cKDTree(centres).query(PT, k=1)
+            keep &= ~((LB == LABEL_OBJECT) & (dmin < hr))
+    P, PT, S, LB, FI, VI = P[keep], PT[keep], S[keep], LB[keep], FI[keep], VI[keep]
+    if cfg.n_points is not None and len(P) > int(cfg.n_points):
+        sel = np.sort(rng.choice(len(P), size=int(cfg.n_points), replace=False))
+        P, PT, S, LB, FI, VI = P[sel], PT[sel], S[sel], LB[sel], FI[sel], VI[sel]
+    n_out = int(round(float(cfg.outliers) * len(P)))
+    if n_out:
+        lo, hi = P.min(0), P.max(0)
+        pad = 0.1 * (hi - lo)
+        O = rng.uniform(lo - pad, hi + pad, size=(n_out, 3))
+        P = np.vstack([P, O]); PT = np.vstack([PT, O]); S = np.concatenate([S, np.zeros(n_out)])
+        LB = np.concatenate([LB, np.full(n_out, LABEL_OUTLIER)])
+        FI = np.concatenate([FI, np.full(n_out, -1)]); VI = np.concatenate([VI, np.full(n_out, -1)])
+        perm = rng.permutation(len(P))
+        P, PT, S, LB, FI, VI = P[perm], PT[perm], S[perm], LB[perm], FI[perm], VI[perm]
+    if len(P) == 0:
+        raise InputError("simulate_scan: every point was dropped (dropout/holes/transparency too strong)")
+
+    # colours: opaque vs transparent ribbons, fixtures grey, outliers random
+    col = np.tile([0.85, 0.25, 0.2], (len(P), 1))
+    if labels_face is not None:
+        is_t = (LB == LABEL_OBJECT) & np.isin(labels_face[np.maximum(FI, 0)], list(cfg.transparent_labels))
+        col[is_t] = [0.75, 0.85, 0.95]
+    col[LB == LABEL_TABLE] = [0.5, 0.5, 0.5]
+    col[LB == LABEL_PLATE] = [0.3, 0.3, 0.35]
+    col[LB == LABEL_OUTLIER] = rng.random((int((LB == LABEL_OUTLIER).sum()), 3))
+
+    T = _pose(cfg, rng)
+    # back to the true frame (un-centre), then into the scan frame
+    P_true_frame = P + centre
+    PT = PT + centre
+    P_scan = P_true_frame @ T[:3, :3].T + T[:3, 3]
+    scan = Scan(points=P_scan, colors=col, unit=unit)
+    cdict = asdict(cfg)
+    if cfg.face_labels is not None:
+        cdict["face_labels"] = f"{len(labels_face)} labels"
+    if cfg.view_directions is not None:
+        cdict["view_directions"] = np.asarray(cfg.view_directions, float).reshape(-1, 3).tolist()
+    cdict["pose"] = cfg.pose if isinstance(cfg.pose, str) else np.asarray(cfg.pose).tolist()
+    truth = ScanTruth(matrix=T, noise_sigma=noise,
+                      noise_model=f"sigma(z) = {noise:g} mm * (z / {dist:g} mm)^{cfg.noise_depth_exponent:g} along the ray",
+                      unit=unit, label=LB, face_index=FI, true_points=PT, point_sigma=S, view=VI,
+                      camera_positions=cams, vertices=V, faces=F, config=cdict)
+    return SimulatedScan(scan=scan, truth=truth)
+
+
+def write_simulated_scan(sim: SimulatedScan, folder, *, name: str = "scan.ply") -> dict:
+    """Write the scan (in its configured unit) and its ground truth into ``folder``.
+
+    Files: ``name`` (the scan; PLY without a unit comment when the unit is not mm, as a
+    real scanner's file), ``truth.json`` (pose, noise, unit, counts, file names),
+    ``truth.npz`` (per-point ``label``, ``face_index``, ``true_points`` (mm, true frame),
+    ``point_sigma``, ``view``) and ``true_surface.ply`` (the true surface, mm).
+
+    Returns
+    -------
+    dict of str -> Path
+    """
+    from ..files import write_bytes_atomic, write_json_atomic
+    from ..io import write_scan
+    import io as _io
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tr = sim.truth
+    s = 1.0 / scale_to_mm(tr.unit)
+    scan = sim.scan
+    out_scan = Scan(points=scan.points * s, colors=scan.colors, unit=tr.unit)
+    paths = {}
+    opts = {"unit_comment": tr.unit == "mm"} if name.endswith(".ply") else {}
+    paths["scan"] = write_scan(out_scan, folder / name, **opts)
+    paths["true_surface"] = write_scan(Scan(points=tr.vertices, faces=tr.faces), folder / "true_surface.ply")
+    buf = _io.BytesIO()
+    np.savez_compressed(buf, label=tr.label, face_index=tr.face_index, true_points=tr.true_points,
+                        point_sigma=tr.point_sigma, view=tr.view)
+    paths["truth_npz"] = write_bytes_atomic(folder / "truth.npz", buf.getvalue())
+    counts = {nm: int((tr.label == i).sum()) for i, nm in enumerate(LABEL_NAMES)}
+    doc = {
+        "simulator": "wovenscan.scanner.simulate_scan",
+        "scan_file": name,
+        "unit": tr.unit,
+        "matrix": tr.matrix.tolist(),
+        "T_scan_from_true": tr.matrix.tolist(),
+        "T_true_from_scan": tr.T_true_from_scan.tolist(),
+        "matrix_units": "mm (apply to points in mm; the scan file is in 'unit')",
+        "noise_sigma_mm": tr.noise_sigma,
+        "noise_model": tr.noise_model,
+        "n_points": int(len(tr.label)),
+        "counts": counts,
+        "true_surface_file": "true_surface.ply",
+        "per_point_file": "truth.npz",
+        "camera_positions_mm": tr.camera_positions.tolist(),
+        "config": tr.config,
+    }
+    paths["truth"] = write_json_atomic(folder / "truth.json", doc)
+    return paths
