@@ -25,7 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from wovenscan.pipeline.batch import batch  # noqa: E402
+from wovenscan.pipeline.executor import batch  # noqa: E402
 
 
 def flat_numbers(obj, prefix=""):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from wovenscan.cli import main
-from wovenscan.pipeline.batch import batch, find_scene_folders, run_tasks
+from wovenscan.pipeline.executor import batch, find_scene_folders, run_tasks
 
 FD_SCENE = """
 [prototype]
@@ -104,7 +104,7 @@ def test_dask_path_gives_same_metrics_as_local(tmp_path):
                                   dashboard_address=None) as cluster:
         remote = batch([dask_root], scheduler=cluster.scheduler_address, pictures=False)
     assert [Path(o.item).name for o in remote.outcomes] == [Path(o.item).name for o in local.outcomes]
-    assert [o.ok for o in remote.outcomes] == [True, False, True]
+    assert [o.ok for o in remote.outcomes] == [True, False, True], [o.error for o in remote.outcomes]
     assert remote.failed[0].error == local.failed[0].error.replace(str(local_root), str(dask_root))
     for a, b in zip(local.ok, remote.ok):
         ma, mb = a.value["metrics"], b.value["metrics"]

@@ -18,7 +18,7 @@ import pytest
 from wovenscan.errors import PipelineError
 from wovenscan.io import Scan, read_manifest, write_scan
 from wovenscan.pipeline.graph import StageOutput
-from wovenscan.pipeline.process import format_plan, process
+from wovenscan.pipeline.scene import format_plan, process
 from wovenscan.pipeline.stages import STAGES, plan_nodes
 
 MOD = __name__

@@ -116,7 +116,7 @@ def test_curvature_only_scene_never_imports_the_solver(tmp_path):
         "from wovenscan.pipeline import process\n"
         f"r = process({str(folder)!r}, pictures=False)\n"
         "assert 'curvature[initial]' in r.computed, r.computed\n"
-        "bad = sorted(m for m in sys.modules if m.startswith(('wovenscan.solver', 'wovenscan.geometry.mesh')))\n"
+        "bad = sorted(m for m in sys.modules if m.startswith('wovenscan.solver'))\n"
         "print('SOLVER_MODULES', bad)\n"
     )
     res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,

@@ -20,7 +20,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     import sys
 
-    from ..pipeline.batch import batch
+    from ..pipeline.executor import batch
 
     res = batch(args.roots, workers=args.workers, scheduler=args.scheduler, force=args.force,
                 pictures=not args.no_pictures, progress=not args.no_progress)

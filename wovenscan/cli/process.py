@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..pipeline.process import format_plan, process
+    from ..pipeline.scene import format_plan, process
 
     res = process(args.folder, out=args.out, force=args.force, dry_run=args.dry_run,
                   pictures=not args.no_pictures)

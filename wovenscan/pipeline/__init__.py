@@ -14,13 +14,13 @@ from __future__ import annotations
 import importlib
 
 _LAZY = {
-    "process": "wovenscan.pipeline.process",
-    "plan_scene": "wovenscan.pipeline.process",
-    "ProcessResult": "wovenscan.pipeline.process",
-    "batch": "wovenscan.pipeline.batch",
-    "run_tasks": "wovenscan.pipeline.batch",
-    "BatchResult": "wovenscan.pipeline.batch",
-    "TaskOutcome": "wovenscan.pipeline.batch",
+    "process": "wovenscan.pipeline.scene",
+    "plan_scene": "wovenscan.pipeline.scene",
+    "ProcessResult": "wovenscan.pipeline.scene",
+    "batch": "wovenscan.pipeline.executor",
+    "run_tasks": "wovenscan.pipeline.executor",
+    "BatchResult": "wovenscan.pipeline.executor",
+    "TaskOutcome": "wovenscan.pipeline.executor",
     "analyse_force_displacement": "wovenscan.pipeline.forcedisp",
     "ForceDisplacementResult": "wovenscan.pipeline.forcedisp",
     "read_force_displacement_csv": "wovenscan.pipeline.forcedisp",

@@ -468,13 +468,16 @@ def plot_force_displacement(result: ForceDisplacementResult, path, *, title: str
 
     Loading branches are solid, unloading dashed, one colour per cycle (paper Fig. 2c).
     """
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    # the object-oriented API (no pyplot state): safe in threads (Dask workers)
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     d, f = result.displacement, result.force
-    fig, ax = plt.subplots(figsize=(6.0, 4.2), dpi=120)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig = Figure(figsize=(6.0, 4.2), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    colors = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
     for c in result.cycles:
         col = colors[(c.index - 1) % len(colors)]
         a, b = c.loading
@@ -502,7 +505,6 @@ def plot_force_displacement(result: ForceDisplacementResult, path, *, title: str
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
-    plt.close(fig)
     return path
 
 

@@ -29,9 +29,11 @@ def curvature(inputs: dict, params: dict, ctx) -> StageOutput:
     scan = inputs["scan"].value
     res = estimate_curvature(scan, method=params.get("method", "quadric"),
                              radius=params.get("radius"))
+    # thickness is the ribbon thickness t; the bending thickness is t (woven) or 2t
     met = curvature_metrics(res, E=params["E"], thickness=params["thickness"],
-                            sigma_y=params["sigma_y"])
-    m = _plain(met)
+                            sigma_y=params["sigma_y"], woven=bool(params.get("woven", True)))
+    m = met.to_dict() if hasattr(met, "to_dict") else _plain(met)
+    m = _plain(m)
     m.update({"method": res.method, "radius_mm": float(res.radius_mm),
               "noise_mm": float(res.noise_mm), "n_points": int(len(res.H))})
     m.setdefault("units", {})
@@ -67,13 +69,22 @@ def curvature(inputs: dict, params: dict, ctx) -> StageOutput:
 
 
 def damage(inputs: dict, params: dict, ctx) -> StageOutput:
-    """P_norm from the initial and unloaded scans' curvature metrics."""
-    from ..curvature import damage as _damage
+    """P_norm from the initial and unloaded scans' curvature metrics (no recomputation).
 
-    ini = inputs["initial"].value
-    unl = inputs["unloaded"].value
-    res = _damage(ini["metrics"], unl["metrics"])
-    m = _plain(res)
-    m.setdefault("units", {"p_norm": "1"})
-    m["summary"] = [{"label": "P_norm (damage)", "value": float(res.p_norm), "unit": "1"}]
-    return StageOutput(value=res, metrics=m, warnings=list(getattr(res, "warnings", ()) or ()))
+    Raises (through the stage) when |H|^5%_initial is too small for the ratio to mean
+    anything (DESIGN.md, "Bad input").
+    """
+    from ..curvature.damage import p_norm_from_metrics
+
+    ini = inputs["initial"].value["metrics"]
+    unl = inputs["unloaded"].value["metrics"]
+    p, pstd, meaningful, flags = p_norm_from_metrics(
+        ini, unl, min_rel_initial=params.get("pnorm_min_rel_initial"), on_flat="raise")
+    m = {"p_norm": p, "p_norm_std": pstd, "meaningful": meaningful, "flags": list(flags),
+         "h_abs_top5_initial": float(ini.h_abs_top5_mean),
+         "h_abs_top5_unloaded": float(unl.h_abs_top5_mean), "h_yield": float(ini.h_yield),
+         "units": {"p_norm": "1", "p_norm_std": "1", "h_abs_top5_initial": "1/mm",
+                   "h_abs_top5_unloaded": "1/mm", "h_yield": "1/mm"}}
+    m["summary"] = [{"label": "P_norm (damage)", "value": p, "unit": "1"},
+                    {"label": "P_norm standard uncertainty", "value": pstd, "unit": "1"}]
+    return StageOutput(value=m, metrics=m, warnings=list(flags))

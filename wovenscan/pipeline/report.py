@@ -25,6 +25,7 @@ import os
 import platform
 import shutil
 import tempfile
+import threading
 from pathlib import Path
 from typing import Iterator
 
@@ -110,6 +111,10 @@ def _write_fields(art: dict, node_id: str, tmp: Path, warnings: list) -> list[st
     return files
 
 
+#: VTK rendering is not thread-safe: one picture at a time per process (Dask threads)
+_RENDER_LOCK = threading.Lock()
+
+
 def _write_maps(art: dict, maps: list, node_id: str, tmp: Path, warnings: list) -> list[dict]:
     from ..render import render_scalar_map
 
@@ -119,9 +124,10 @@ def _write_maps(art: dict, maps: list, node_id: str, tmp: Path, warnings: list) 
         field = m["field"]
         p = tmp / "maps" / f"{_safe(node_id)}_{_safe(field)}.png"
         try:
-            render_scalar_map(art["points"], art["scalars"][field], p, faces=art.get("faces"),
-                              title=m.get("title", ""), scalar_bar_title=m.get("unit", ""),
-                              clim=m.get("clim"), highlight_above=m.get("highlight_above"))
+            with _RENDER_LOCK:
+                render_scalar_map(art["points"], art["scalars"][field], p, faces=art.get("faces"),
+                                  title=m.get("title", ""), scalar_bar_title=m.get("unit", ""),
+                                  clim=m.get("clim"), highlight_above=m.get("highlight_above"))
             out.append({"file": _rel(p, tmp), "title": m.get("title", field),
                         "caption": m.get("caption", "")})
         except Exception as exc:  # a picture is not worth failing a run for
@@ -299,7 +305,7 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
         hook = ctx.hooks.get("before_swap")
         if hook is not None:  # tests: simulate an interruption after writing, before swap
             hook(tmp)
-        from .process import REPORT_KEY_FILE
+        from .scene import REPORT_KEY_FILE
 
         (tmp / REPORT_KEY_FILE).write_text((report_node.key if report_node else "") + "\n")
     return StageOutput(value={"metrics": doc}, metrics={})

@@ -131,8 +131,7 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
         params = {"method": opts.get("curvature_method", "quadric"),
                   "radius": opts.get("curvature_radius"),
                   "E": material["E"], "sigma_y": material["sigma_y"],
-                  "thickness": thickness_t * (1.0 if proto.woven else 2.0),
-                  "woven": bool(proto.woven)}
+                  "thickness": thickness_t, "woven": bool(proto.woven)}
         return add(Node(f"curvature[{name}]", S["curvature"], deps={"scan": pid}, params=params))
 
     def rest() -> str:

@@ -6,7 +6,7 @@ the same picklable ``fn`` is applied to every item either in local worker proces
 (``workers=0``), or on an existing Dask distributed cluster (``scheduler=ADDRESS``).
 A task that raises does not stop the others: its outcome records the error.
 
-:func:`batch` runs :func:`~wovenscan.pipeline.process.process` over scan folders.
+:func:`batch` runs :func:`~wovenscan.pipeline.scene.process` over scan folders.
 """
 
 from __future__ import annotations
@@ -209,7 +209,7 @@ class ProcessTask:
     pictures: bool = True
 
     def __call__(self, folder) -> dict:
-        from .process import process
+        from .scene import process
 
         res = process(folder, force=self.force, pictures=self.pictures)
         return {"folder": str(res.folder), "report": str(res.report),
@@ -230,7 +230,7 @@ def batch(roots, *, workers: int = 2, scheduler=None, force: bool = False,
     scheduler : str or dask.distributed.Client, optional
         Dask scheduler address: the same tasks run on that cluster.
     force, pictures : bool
-        Passed to :func:`~wovenscan.pipeline.process.process`.
+        Passed to :func:`~wovenscan.pipeline.scene.process`.
     progress : bool
         tqdm progress bar on stderr.
 
