@@ -379,6 +379,7 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         face_uv = np.take_along_axis(quv[qi], loc[:, :, None], axis=1)
         face_quad = qi
         vertices = X
+        vpatch, vuv = G.vert_patch, G.vert_uv
     else:
         cid = n_grid_vertices + np.arange(nq)
         cuv = quv.mean(axis=1)
@@ -388,6 +389,8 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         thc = alpha[G.quad_patch] + np.arctan2(cuv[:, 1], cuv[:, 0])
         Xc = _embed_points(corner.n, curve, G.quad_patch, cuv)
         vertices = np.concatenate([X, Xc])
+        vpatch = np.concatenate([G.vert_patch, G.quad_patch])
+        vuv = np.concatenate([G.vert_uv, cuv])
         r = np.concatenate([r, rc])
         theta = np.concatenate([theta, thc])
         nxt = np.array([1, 2, 3, 0])
@@ -413,6 +416,8 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
                         element, diagonal, extra, seed)
     meta["vertex_r"] = r
     meta["vertex_theta"] = theta
+    meta["vertex_patch"] = vpatch
+    meta["vertex_uv"] = vuv
     if meta_n5b8 is not None:
         meta["n5b8"] = meta_n5b8
     return SheetMesh(vertices=vertices, faces=faces, face_uv=face_uv, face_patch=face_patch,
@@ -439,6 +444,15 @@ def _corner_meta(corner, G, h, curve, faces, face_uv, face_region, face_patch, e
     far = [int(G.ids[p][-1, -1]) for p in range(n)]
     tips = [int(G.ids[s][-1, 0]) for s in range(n)]
     lay = ribbon_layout(corner)
+    boundary = []
+    for p in range(n):
+        I = G.ids[p]
+        U, V = G.grids[p].x, G.grids[(p - 1) % n].x
+        # CCW along the unit's outline: side a (u = L_{p,1}) upwards, then side b (v = L_{p,2})
+        boundary.append({"patch": p, "side": "a", "vertices": I[-1, :], "t": V.copy(),
+                         "length": float(V[-1])})
+        boundary.append({"patch": p, "side": "b", "vertices": I[::-1, -1], "t": U[-1] - U[::-1],
+                         "length": float(U[-1])})
     return {
         "kind": "corner", "topology": corner.name, "n": n, "h": h, "element": element,
         "diagonal": diagonal, "woven": corner.woven, "lbar": corner.lbar,
@@ -456,6 +470,7 @@ def _corner_meta(corner, G, h, curve, faces, face_uv, face_region, face_patch, e
                     "edges": lay.ribbon_edges, "patches": lay.ribbon_patches,
                     "length_needed": lay.ribbon_length_needed},
         "patch_angles": [patch_angle(n, p) for p in range(n)],
+        "boundary_edges": boundary,
     }
 
 
