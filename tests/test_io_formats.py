@@ -254,3 +254,21 @@ def test_npz_rejects_pickles_and_bad_shapes(tmp_path):
     np.savez(tmp_path / "s.npz", points=np.zeros((4, 2)))
     with pytest.raises(FormatError, match=r"s\.npz: \.npz array 'points' must be numeric \(n, 3\)"):
         read_scan(tmp_path / "s.npz")
+
+
+@pytest.mark.parametrize("face", ["f 1/1/1 2/2/1 3/3/1", "f 1/1 2/2 3/3", "f 1//1 2//1 3//1", "f 1/1/ 2/2/ 3/3/",
+                                  "f 1 2/2 3//1"])
+def test_obj_face_corner_forms(tmp_path, face):
+    p = tmp_path / "c.obj"
+    p.write_text(f"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n{face}\n")
+    r = read_scan(p, unit="mm")
+    np.testing.assert_array_equal(r.faces, [[0, 1, 2]])
+    if "//1" in face and " 1 " not in face:
+        np.testing.assert_array_equal(r.normals, np.tile([0, 0, 1.0], (3, 1)))
+
+
+def test_obj_bad_face_names_the_line(tmp_path):
+    p = tmp_path / "b.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n\nf 1 2 x3\n")
+    with pytest.raises(FormatError, match=r"b\.obj: line 5: bad face '1 2 x3'"):
+        read_scan(p, unit="mm")

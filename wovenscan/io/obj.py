@@ -10,6 +10,8 @@ warning and no colours.
 
 from __future__ import annotations
 
+import itertools
+import re
 from pathlib import Path
 
 import numpy as np
@@ -85,11 +87,50 @@ def sample_texture(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return out / float(np.iinfo(image.dtype).max if np.issubdtype(image.dtype, np.integer) else 1.0)
 
 
+def _face_indices(face_corners, face_lines, path):
+    """Vertex / texture / normal index of every face corner (0 where absent; 1-based or
+    negative as in the file)."""
+    flat = [c for corners in face_corners for c in corners]
+    if not flat:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    joined = " ".join(flat)
+    n = len(flat)
+    try:
+        if "/" not in joined:
+            vi = np.array(flat, dtype=np.int64)
+            return vi, np.zeros(n, np.int64), np.zeros(n, np.int64)
+        per_corner = set(map(str.count, flat, itertools.repeat("/")))
+        if len(per_corner) == 1 and per_corner <= {1, 2}:
+            k = per_corner.pop() + 1
+            # empty fields ("1//3", "1/2/") become 0, then every corner is k numbers
+            filled = re.sub(r"/(?=\s|$)", "/0", joined.replace("//", "/0/"))
+            toks = filled.replace("/", " ").split()
+            if len(toks) == n * k:
+                a = np.array(toks, dtype=np.int64).reshape(n, k)
+                vt = a[:, 1]
+                vn = a[:, 2] if k == 3 else np.zeros(n, np.int64)
+                return a[:, 0], vt, vn
+    except (ValueError, OverflowError):
+        pass
+    # irregular: corner by corner, for a precise message
+    fv, ft, fn = [], [], []
+    for corners, lineno in zip(face_corners, face_lines):
+        try:
+            for c in corners:
+                parts = c.split("/")
+                fv.append(int(parts[0]))
+                ft.append(int(parts[1]) if len(parts) > 1 and parts[1] else 0)
+                fn.append(int(parts[2]) if len(parts) > 2 and parts[2] else 0)
+        except (ValueError, OverflowError):
+            raise FormatError(f"{path}: line {lineno}: bad face {' '.join(corners)[:60]!r}") from None
+    return np.array(fv, np.int64), np.array(ft, np.int64), np.array(fn, np.int64)
+
+
 def read_obj(path, **_options) -> RawScan:
     path = Path(path)
     text = path.read_bytes().decode("utf-8", errors="replace")
     v, vt, vn = [], [], []
-    face_v, face_t, face_n, face_len, face_mat = [], [], [], [], []
+    face_corners, face_lines, face_mat = [], [], []
     mtllibs, material = [], None
     warns = []
     unit = None
@@ -111,20 +152,15 @@ def read_obj(path, **_options) -> RawScan:
             if len(corners) < 3:
                 warns.append(f"{path}: line {lineno}: face with fewer than 3 vertices ignored")
                 continue
-            try:
-                for c in corners:
-                    parts = c.split("/")
-                    face_v.append(int(parts[0]))
-                    face_t.append(int(parts[1]) if len(parts) > 1 and parts[1] else 0)
-                    face_n.append(int(parts[2]) if len(parts) > 2 and parts[2] else 0)
-            except ValueError:
-                raise FormatError(f"{path}: line {lineno}: bad face {line[:60]!r}") from None
-            face_len.append(len(corners))
+            face_corners.append(corners)
+            face_lines.append(lineno)
             face_mat.append(material)
         elif key == "mtllib":
             mtllibs.append(rest.strip())
         elif key == "usemtl":
             material = rest.strip()
+    face_v, face_t, face_n = _face_indices(face_corners, face_lines, path)
+    face_len = [len(c) for c in face_corners]
     V = _floats(v, path, "vertex", (3,))
     if V.shape[0] == 0:
         return RawScan(points=np.zeros((0, 3)), unit=unit, warnings=warns)

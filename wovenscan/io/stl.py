@@ -28,11 +28,17 @@ def _is_binary(data: bytes) -> bool:
 
 def _index(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(m, 3, 3) corner coordinates -> unique points (n, 3), faces (m, 3)."""
-    flat = tri.reshape(-1, 3)
+    flat = np.ascontiguousarray(tri.reshape(-1, 3)) + 0.0  # + 0.0: -0.0 and 0.0 are one corner
     if flat.shape[0] == 0:
         return flat, np.zeros((0, 3), np.int64)
-    pts, inv = np.unique(flat, axis=0, return_inverse=True)
-    return pts, inv.reshape(-1, 3).astype(np.int64)
+    order = np.lexsort((flat[:, 2], flat[:, 1], flat[:, 0]))
+    srt = flat[order]
+    new = np.ones(len(srt), bool)
+    new[1:] = np.any(srt[1:] != srt[:-1], axis=1)
+    ids = np.cumsum(new) - 1
+    inv = np.empty(len(flat), np.int64)
+    inv[order] = ids
+    return srt[new], inv.reshape(-1, 3)
 
 
 def read_stl(path, **_options) -> RawScan:
