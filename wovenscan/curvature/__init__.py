@@ -15,4 +15,4 @@ from .metrics import (MYLAR, CurvatureMetrics, bending_thickness, curvature_metr
                       render_curvature_map, top_mean, top_mean_area, yield_curvature)
 from .damage import (DamageResult, HistoryResult, damage, loading_history,  # noqa: F401
                      p_norm_from_metrics, plot_history)
-from . import regress, surfaces  # noqa: F401,E402
+from . import surfaces  # noqa: F401,E402  (regress: import wovenscan.curvature.regress)

@@ -118,7 +118,7 @@ def _overlap_mask(a: np.ndarray, b: np.ndarray, dmax: float) -> np.ndarray:
 
 def damage(initial, unloaded, *, radius: float | None = None, method: str = "quadric",
            matrix=None, register: bool = False, registration_config=None,
-           overlap: bool = True, overlap_factor: float = 3.0,
+           overlap: bool = True, overlap_distance: float | None = None,
            E: float = MYLAR["E"], thickness: float = MYLAR["thickness"],
            sigma_y: float = MYLAR["sigma_y"], woven: bool = True, h_yield: float | None = None,
            min_rel_initial: float | None = None, on_flat: str = "raise", seed: int = 0,
@@ -140,8 +140,11 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
         Register the unloaded scan to the initial one with
         :func:`wovenscan.registration.register` (ignored when ``matrix`` is given).
     overlap : bool
-        Compare only nodes within ``overlap_factor`` x the larger sampling spacing of
-        the other scan (the shared region).
+        Compare only the region both scans cover: nodes within ``overlap_distance`` of
+        the other scan.
+    overlap_distance : float, optional
+        mm; default the larger of 3 x the sampling spacing and 5% of the initial scan's
+        bounding-box diagonal (residual deformation after unloading stays inside).
     E, thickness, sigma_y, woven, h_yield :
         Yield threshold, see :func:`~wovenscan.curvature.curvature_metrics`.
     min_rel_initial : float, optional
@@ -186,7 +189,11 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
                             normals=nu, seed=seed, **estimator_options)
     mi = mu = None
     if overlap:
-        dmax = overlap_factor * max(ci.spacing_mm, cu.spacing_mm)
+        if overlap_distance is None:
+            diag = float(np.linalg.norm(pi.max(0) - pi.min(0)))
+            dmax = max(3.0 * max(ci.spacing_mm, cu.spacing_mm), 0.05 * diag)
+        else:
+            dmax = float(overlap_distance)
         mi = _overlap_mask(pi, pu, dmax)
         mu = _overlap_mask(pu, pi, dmax)
         if not mi.any() or not mu.any():

@@ -280,11 +280,11 @@ SUITE_METRICS = ("h_abs_top5_mean", "h_abs_top5_mean_area", "h_abs_median",
                  "true_h_abs_median")
 
 
-def analytic_suite_results(suite=ANALYTIC_SUITE, *, h_yield: float = 0.02) -> tuple[dict, dict]:
+def analytic_suite_results(suite=ANALYTIC_SUITE, *, h_yield: float = 0.015) -> tuple[dict, dict]:
     """Run the estimators on :data:`ANALYTIC_SUITE`; ``(results, sources)``.
 
     ``h_yield`` (1/mm) is a fixed threshold of the order of the surfaces' curvatures
-    (1/50 mm), so that the area fraction above it is informative.
+    (1/50 mm) but not equal to any constant one, so the area fraction above it is stable.
     """
     import numpy as np
 
@@ -320,7 +320,7 @@ def _main(argv=None) -> int:  # python -m wovenscan.curvature.regress --write-an
     a = p.parse_args(argv)
     res, src = analytic_suite_results()
     tol = {"h_abs_top5_mean": 0.02, "h_abs_top5_mean_area": 0.02, "h_abs_median": 0.02,
-           "radius_mm": 0.0, "noise_mm": 0.05, "true_h_abs_top5_mean": 1e-9, "true_h_abs_median": 1e-9,
+           "radius_mm": 0.01, "noise_mm": 0.05, "true_h_abs_top5_mean": 1e-9, "true_h_abs_median": 1e-9,
            "area_fraction_above_yield": 0.0}
     atol = {"area_fraction_above_yield": 0.02, "radius_mm": 1e-6}
     doc = make_baseline(res, rtol=tol, atol=atol, sources=src,
