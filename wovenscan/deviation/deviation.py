@@ -14,16 +14,20 @@ the scan has data where the node projects onto it:
 
 - mesh scan: unless the closest point lies on the scan's open boundary (a boundary
   edge or vertex) *and* the offset from the node to it has a tangential component
-  (relative to the closest face) larger than ``coverage_radius``;
+  (relative to the closest face) larger than ``coverage_radius``; a covered node whose
+  closest point is on the rim gets δ = its offset normal to the rim face (the rim face's
+  plane is extended by at most ``coverage_radius``, as the cloud model's local fit is);
 - point cloud: the node's foot point on the local model lies within
-  ``coverage_radius`` of a scan point.
+  ``coverage_radius`` of a scan point, and its neighbourhood is a patch rather than a
+  line of points (``spread >= MIN_SPREAD``: nodes far outside the scan's edge).
 
 Uncovered nodes get δ = NaN and are excluded from every statistic. Large deviations
 *along the normal* stay covered: only missing data is excluded.
 
 Reverse direction (scan → simulated surface, needs the reference's faces): the exact
 distance from every scan point (mesh scans: vertices) to the simulated mesh, with scan
-points beyond the simulated surface's boundary excluded by the same tangential rule.
+points beyond the simulated surface's boundary excluded (and those just beside it
+extended) by the same tangential rule.
 The symmetric Hausdorff distance is the larger of the two directed maxima.
 """
 
@@ -45,6 +49,9 @@ from .surface import SURFACE_MODELS, CloudSurface
 COVERAGE_SPACINGS = 3.0
 #: ... or in median scan edge lengths (meshes)
 COVERAGE_EDGES = 2.0
+#: point clouds: a node's k-neighbourhood must be a patch, not a line (PCA in-plane
+#: eigenvalue ratio; a half-disc beside a straight scan edge has about 0.4)
+MIN_SPREAD = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,8 +159,16 @@ def on_open_boundary(faces: np.ndarray, n_vertices: int, res: DistanceResult) ->
     return out
 
 
-def tangential_offset(points, res: DistanceResult, vertices, faces) -> np.ndarray:
-    """Length of the component of ``points - closest`` tangent to the closest face."""
+def tangential_offset(points, res: DistanceResult, vertices, faces):
+    """Tangential and normal components of ``points - closest`` relative to the closest face.
+
+    Returns
+    -------
+    tangential : (n,) float
+        Length of the component tangent to the face (the full offset for a degenerate face).
+    normal : (n,) float
+        Absolute normal component (``nan`` for a degenerate face).
+    """
     r = points - res.closest
     tri = vertices[faces[res.face]]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -163,7 +178,9 @@ def tangential_offset(points, res: DistanceResult, vertices, faces) -> np.ndarra
     rn = np.einsum("ij,ij->i", r, n)
     tang = np.linalg.norm(r - rn[:, None] * n, axis=1)
     tang[~ok] = np.linalg.norm(r[~ok], axis=1)
-    return tang
+    rn = np.abs(rn)
+    rn[~ok] = np.nan
+    return tang, rn
 
 
 def _as_surface(surface) -> Scan:
@@ -233,8 +250,14 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
         cr = check_positive(coverage_radius, "coverage_radius")
         res = MeshDistance(V, F).query(X)
         delta = res.distance.copy()
-        edge_gap = on_open_boundary(F, len(V), res) & (tangential_offset(X, res, V, F) > cr)
-        covered = ~edge_gap
+        at_rim = on_open_boundary(F, len(V), res)
+        tang, nrm = tangential_offset(X, res, V, F)
+        covered = ~(at_rim & (tang > cr))
+        # nodes just beside a hole or the scan's edge: the rim face's plane is extended
+        # (as the cloud model's local fit is), so δ is the normal offset, not the
+        # distance to the rim
+        ext = at_rim & covered & np.isfinite(nrm) & (tang > 0)
+        delta[ext] = nrm[ext]
         closest = res.closest
         scan_pts = V
     else:
@@ -245,7 +268,7 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
         cr = check_positive(coverage_radius, "coverage_radius")
         cres = cloud.query(X)
         delta = cres.distance.copy()
-        covered = cres.foot_gap <= cr
+        covered = (cres.foot_gap <= cr) & (cres.spread >= MIN_SPREAD)
         closest = cres.foot
         scan_pts = scan.points
     n_cov = int(covered.sum())
@@ -267,8 +290,12 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
         if len(RF) == 0:
             raise InputError("reference_faces: no triangles")
         rres = MeshDistance(X, RF).query(scan_pts)
-        beyond = on_open_boundary(RF, len(X), rres) & (tangential_offset(scan_pts, rres, X, RF) > cr)
+        rim = on_open_boundary(RF, len(X), rres)
+        rtang, rnrm = tangential_offset(scan_pts, rres, X, RF)
+        beyond = rim & (rtang > cr)
         rev = rres.distance.copy()
+        ext = rim & ~beyond & np.isfinite(rnrm) & (rtang > 0)
+        rev[ext] = rnrm[ext]
         rev[beyond] = np.nan
         n_rev = int((~beyond).sum())
         if n_rev:

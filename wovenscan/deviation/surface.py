@@ -46,6 +46,10 @@ class CloudDistanceResult:
         Distance from ``foot`` to the nearest scan point (large inside holes).
     neighbourhood_radius : (n,) float
         Distance from the query to its k-th nearest scan point.
+    spread : (n,) float
+        Ratio of the two in-plane PCA eigenvalues of the neighbourhood (1: a round
+        patch; near 0: the neighbours lie on a line, e.g. the scan's edge seen from a
+        node far outside it, where the local plane is undefined).
     model : str
     k : int
     """
@@ -55,6 +59,7 @@ class CloudDistanceResult:
     normal: np.ndarray
     foot_gap: np.ndarray
     neighbourhood_radius: np.ndarray
+    spread: np.ndarray
     model: str
     k: int
 
@@ -111,12 +116,13 @@ class CloudSurface:
         q_all = as_points(points, "points", allow_empty=True) - self.centre
         n = len(q_all)
         dist = np.empty(n); foot = np.empty((n, 3)); nrm = np.empty((n, 3)); rad = np.empty(n)
+        spread = np.empty(n)
         for s in range(0, n, chunk):
             e = min(n, s + chunk)
-            dist[s:e], foot[s:e], nrm[s:e], rad[s:e] = self._fit(q_all[s:e])
+            dist[s:e], foot[s:e], nrm[s:e], rad[s:e], spread[s:e] = self._fit(q_all[s:e])
         gap = self._tree.query(foot, k=1)[0] if n else np.zeros(0)
         return CloudDistanceResult(distance=dist, foot=foot + self.centre, normal=nrm,
-                                   foot_gap=gap, neighbourhood_radius=rad, model=self.model,
+                                   foot_gap=gap, neighbourhood_radius=rad, spread=spread, model=self.model,
                                    k=self.k)
 
     def _fit(self, q):
@@ -125,14 +131,15 @@ class CloudSurface:
         c = nb.mean(1)
         X = nb - c[:, None, :]
         cov = np.einsum("bki,bkj->bij", X, X)
-        _, evec = np.linalg.eigh(cov)                        # ascending eigenvalues
+        lam, evec = np.linalg.eigh(cov)                      # ascending eigenvalues
+        spread = lam[:, 1] / np.maximum(lam[:, 2], np.finfo(float).tiny)
         n = evec[:, :, 0]
         e1 = evec[:, :, 2]
         e2 = evec[:, :, 1]
         r = q - c
         hq = np.einsum("bi,bi->b", r, n)
         if self.model == "plane":
-            return np.abs(hq), q - hq[:, None] * n, n, dk[:, -1]
+            return np.abs(hq), q - hq[:, None] * n, n, dk[:, -1], spread
         u = np.einsum("bki,bi->bk", X, e1)
         v = np.einsum("bki,bi->bk", X, e2)
         h = np.einsum("bki,bi->bk", X, n)
@@ -156,7 +163,7 @@ class CloudSurface:
         # foot point: step back along the surface normal (-gu, -gv, 1)/sqrt(1+g2)
         nloc = (n - gu[:, None] * e1 - gv[:, None] * e2) / np.sqrt(1.0 + g2)[:, None]
         foot = q - (dh / np.sqrt(1.0 + g2))[:, None] * nloc
-        return dist, foot, nloc, dk[:, -1]
+        return dist, foot, nloc, dk[:, -1], spread
 
 
 def point_to_cloud_distance(points, surface_points, *, model: str = "quadric", k: int = 20) -> CloudDistanceResult:

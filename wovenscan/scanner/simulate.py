@@ -149,6 +149,8 @@ class ScanTruth:
         View index of each point (-1 for outliers).
     camera_positions : (v, 3) float
         Camera centres (true frame, mm).
+    hole_centres : (h, 3) float
+        Centres of the blob holes (true frame, mm); ``hole_radius`` their radius.
     vertices, faces : the true surface (true frame, mm)
     config : dict
     """
@@ -163,6 +165,8 @@ class ScanTruth:
     point_sigma: np.ndarray
     view: np.ndarray
     camera_positions: np.ndarray
+    hole_centres: np.ndarray
+    hole_radius: float
     vertices: np.ndarray
     faces: np.ndarray
     config: dict = field(default_factory=dict)
@@ -425,11 +429,12 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
     if labels_face is not None and len(cfg.transparent_labels):
         transp = (LB == LABEL_OBJECT) & np.isin(labels_face[np.maximum(FI, 0)], list(cfg.transparent_labels))
         keep &= ~(transp & (rng.random(len(P)) < cfg.transparent_dropout))
+    diag = float(np.linalg.norm(used.max(0) - used.min(0)))
+    hr = float(cfg.hole_radius) if cfg.hole_radius is not None else 0.08 * diag
+    centres = np.zeros((0, 3))
     if cfg.holes > 0:
         from scipy.spatial import cKDTree
 
-        diag = float(np.linalg.norm(used.max(0) - used.min(0)))
-        hr = float(cfg.hole_radius) if cfg.hole_radius is not None else 0.08 * diag
         obj = np.flatnonzero(LB == LABEL_OBJECT)
         if obj.size:
             centres = PT[rng.choice(obj, size=min(int(cfg.holes), obj.size), replace=False)]
@@ -476,7 +481,7 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
     truth = ScanTruth(matrix=T, noise_sigma=noise,
                       noise_model=f"sigma(z) = {noise:g} mm * (z / {dist:g} mm)^{cfg.noise_depth_exponent:g} along the ray",
                       unit=unit, label=LB, face_index=FI, true_points=PT, point_sigma=S, view=VI,
-                      camera_positions=cams, vertices=V, faces=F, config=cdict)
+                      camera_positions=cams, hole_centres=centres + centre, hole_radius=hr, vertices=V, faces=F, config=cdict)
     return SimulatedScan(scan=scan, truth=truth)
 
 
@@ -526,6 +531,8 @@ def write_simulated_scan(sim: SimulatedScan, folder, *, name: str = "scan.ply") 
         "true_surface_file": "true_surface.ply",
         "per_point_file": "truth.npz",
         "camera_positions_mm": tr.camera_positions.tolist(),
+        "hole_centres_mm": tr.hole_centres.tolist(),
+        "hole_radius_mm": tr.hole_radius,
         "config": tr.config,
     }
     paths["truth"] = write_json_atomic(folder / "truth.json", doc)
