@@ -442,7 +442,7 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None) -> LinearRe
 
 def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0=None,
                  tol: Tolerances = TOL, max_iter: int | None = None, line_search: bool = True,
-                 max_cuts: int = 10, monitor: tuple | None = None) -> SolveResult:
+                 max_cuts: int = 10, monitor: tuple | None = None, keep_states: bool = False) -> SolveResult:
     """Load-controlled Newton--Raphson: λ from 0 to 1 in ``n_steps`` steps.
 
     Each step runs Newton iterations with a backtracking (Armijo) line search on the
@@ -454,6 +454,8 @@ def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0
     ----------
     monitor : (node, dof) or None
         A DOF whose displacement and internal force are recorded per step.
+    keep_states : bool
+        Also record the full displacement vector of every accepted step (``path["u"]``).
     """
     _check_model(model, supports)
     sys = _System(model, supports, load)
@@ -469,6 +471,8 @@ def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0
     if mdof is not None:
         path["displacement"] = [float(u[mdof])]
         path["force"] = [0.0]
+    if keep_states:
+        path["u"] = [u.copy()]
     while lam < 1.0 - 1e-14:
         step = min(dlam, 1.0 - lam)
         lt = lam + step
@@ -483,6 +487,8 @@ def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0
             cuts = 0
             path["load_factor"].append(lam)
             path["iterations"].append(it)
+            if keep_states:
+                path["u"].append(u.copy())
             if mdof is not None:
                 ev = model.evaluate(u=u, stiffness=False)
                 path["displacement"].append(float(u[mdof]))
