@@ -66,6 +66,9 @@ class RegistrationConfig:
         In-plane turns per sign flip when two principal variances are equal.
     n_refine : int
         Number of best coarse hypotheses refined at the fine resolution.
+    refine_ratio : float
+        Only hypotheses whose coarse truncated residual is within this factor of the
+        best one's are refined further.
     max_iter : int
         Gauss-Newton iterations per fine stage.
     fit_distance : float or "auto"
@@ -100,6 +103,7 @@ class RegistrationConfig:
     pca_hypotheses: bool = True
     inplane_steps: int = 6
     n_refine: int = 3
+    refine_ratio: float = 1.5
     max_iter: int = 30
     fit_distance: object = "auto"
     crop_distance: object = None
@@ -518,7 +522,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     best = None
     chosen = []
     for h in coarse_res:
-        if len(chosen) >= int(cfg.n_refine):
+        if len(chosen) >= int(cfg.n_refine) or h[3] > cfg.refine_ratio * coarse_res[0][3]:
             break
         if any(rotation_angle(h[1][:3, :3] @ c[1][:3, :3].T) < np.radians(2.0)
                and np.linalg.norm(h[1][:3, 3] - c[1][:3, 3]) < cvox for c in chosen):
