@@ -1,0 +1,114 @@
+"""``wovenscan simulate``: bar-and-hinge rest shapes and linear stiffness of corners.
+
+    wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
+    wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--json]
+
+``rest`` writes ``DIR/rest_<topology>.ply`` (the rest shape with patch/region scalars)
+and ``DIR/rest_<topology>.json`` (energy, iterations, final residual, largest seam gap
+and seam strain, L̄, the starts tried). ``stiffness`` prints K_0, E_stretch, E_bend and
+the boundary conditions; ``--compare`` solves woven and continuous and prints
+K_cont/K_woven beside the paper's values (never used to tune anything).
+"""
+
+from __future__ import annotations
+
+import re
+
+HELP = "bar-and-hinge simulation of corners: self-morphing rest shape, linear stiffness K_0"
+
+#: the paper's reported values (Tu & Filipov), printed for comparison only
+PAPER = {"axial": {"ratio": 1.5, "e_stretch": 0.82}, "bending": {"ratio": 3.5, "e_stretch": 0.43}}
+
+
+def add_arguments(parser):
+    parser.add_argument("what", choices=["rest", "stiffness"], help="rest shape or linear stiffness")
+    parser.add_argument("corner", help="corner topology: bi2 .. bi8")
+    parser.add_argument("--h", type=float, default=5.0, help="target mesh size (mm), default 5")
+    parser.add_argument("--out", help="output folder (rest)")
+    parser.add_argument("--load", choices=["axial", "bending"], default="axial", help="load case (stiffness)")
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--woven", action="store_true", help="woven sheet (default)")
+    g.add_argument("--continuous", action="store_true", help="continuous counterpart (thickness 2t)")
+    g.add_argument("--compare", action="store_true", help="stiffness: woven and continuous, and their ratio")
+    parser.add_argument("--starts", type=int, default=None, help="rest: number of starts (default 1, 4 for n > 4)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the symmetry-breaking starts")
+    parser.add_argument("--E", type=float, default=4900.0, help="Young's modulus (MPa), default 4900 (Mylar)")
+    parser.add_argument("--nu", type=float, default=0.38, help="Poisson's ratio, default 0.38")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+
+def _topology(name: str) -> int:
+    from ..errors import InputError
+
+    m = re.fullmatch(r"(?i)bi([2-8])", name.strip())
+    if not m:
+        raise InputError(f"corner: expected bi2 .. bi8, got {name!r}")
+    return int(m.group(1))
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..errors import InputError
+    from ..files import to_json, write_json_atomic
+    from ..geometry import corner_mesh
+    from ..solver import linear_stiffness, rest_shape
+    from ..solver.model import SectionMaterial
+
+    n = _topology(args.corner)
+    mat = SectionMaterial(args.E, args.nu)
+    sheet = corner_mesh(n, h=args.h, woven=True)
+    if args.what == "rest":
+        if not args.out:
+            raise InputError("simulate rest: --out DIR is required")
+        out = Path(args.out)
+        r = rest_shape(sheet, n_starts=args.starts, seed=args.seed, material=mat,
+                       woven=False if args.continuous else None)
+        from ..geometry.export import export_sheet
+
+        ply = out / f"rest_bi{n}.ply"
+        out.mkdir(parents=True, exist_ok=True)
+        export_sheet(r.sheet, ply)
+        rec = {"topology": f"Bi{n}", "woven": not args.continuous, "h": args.h, "converged": r.converged,
+               "reason": r.reason, "energy": r.energy, "energy_parts": r.energy_parts,
+               "iterations": r.iterations, "residual": r.residual, "max_seam_gap": r.max_seam_gap,
+               "max_seam_strain": r.max_seam_strain, "max_edge_strain": r.max_edge_strain, "lbar": r.lbar,
+               "supports": r.supports, "candidates": r.candidates, "n_vertices": sheet.n_vertices,
+               "time_s": r.time_s, "ply": ply.name,
+               "units": {"energy": "N*mm", "residual": "N", "max_seam_gap": "mm", "lbar": "mm"},
+               "material": {"E": mat.E, "nu": mat.nu}}
+        write_json_atomic(out / f"rest_bi{n}.json", rec)
+        if args.json:
+            print(to_json(rec), end="")
+        else:
+            print(f"Bi{n} rest shape: energy {r.energy:.6g} N·mm, {r.iterations} Newton iterations, "
+                  f"residual {r.residual:.3g} N, max seam strain {r.max_seam_strain:.3g}, "
+                  f"L̄ {r.lbar:g} mm, converged={r.converged} -> {ply}")
+        return 0 if r.converged else 1
+    cases = [True, False] if args.compare else [not args.continuous]
+    res = {}
+    for wv in cases:
+        s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv)
+        res["woven" if wv else "continuous"] = {
+            "k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "displacement": s.displacement,
+            "P": s.P, "load_node": s.load_node, "direction": s.direction,
+            "boundary_conditions": s.boundary_conditions,
+            "rest_energy": s.rest.energy if s.rest else None}
+    rec = {"topology": f"Bi{n}", "load": args.load, "h": args.h, "results": res,
+           "units": {"k0": "N/mm", "displacement": "mm", "P": "N"}, "material": {"E": mat.E, "nu": mat.nu}}
+    if args.compare:
+        rec["k_cont_over_k_woven"] = res["continuous"]["k0"] / res["woven"]["k0"]
+        rec["paper"] = {"k_cont_over_k_woven": PAPER[args.load]["ratio"],
+                        "e_stretch_woven": PAPER[args.load]["e_stretch"]}
+    if args.json:
+        print(to_json(rec), end="")
+        return 0
+    for key, v in res.items():
+        print(f"Bi{n} {args.load} {key}: K_0 = {v['k0']:.6g} N/mm, E_stretch = {100 * v['e_stretch']:.1f}%, "
+              f"E_bend = {100 * v['e_bend']:.1f}%")
+    print(f"boundary conditions: {next(iter(res.values()))['boundary_conditions']}")
+    if args.compare:
+        p = PAPER[args.load]
+        print(f"K_cont/K_woven = {rec['k_cont_over_k_woven']:.3f} (paper ≈ {p['ratio']}); "
+              f"woven E_stretch = {100 * res['woven']['e_stretch']:.1f}% (paper ≈ {100 * p['e_stretch']:.0f}%)")
+    return 0
