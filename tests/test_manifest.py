@@ -45,7 +45,7 @@ def test_documented_example_is_valid(tmp_path):
     m = read_manifest(tmp_path)
     assert m.name == "bi3_woven" and m.folder == tmp_path.resolve()
     assert m.prototype.corner == "Bi3" and m.prototype.n == 3 and m.prototype.assembly is None
-    assert m.prototype.patch_lengths == [65.0, 65.0, 65.0]
+    assert m.prototype.patch_lengths == [[65.0, 65.0]] * 3
     assert m.prototype.ribbons == Ribbons(count=5, width=13.0, thickness=0.1905, gap=0.0, length=135.0)
     assert m.prototype.material == Material(E=4900.0, nu=0.38, sigma_y=98.0)
     assert m.prototype.thickness == 0.1905
@@ -58,14 +58,19 @@ def test_documented_example_is_valid(tmp_path):
     assert m.analyses == ["validation", "curvature", "damage", "stiffness", "force_displacement"]
     assert m.options["curvature_radius"] == 5.0 and m.options["load"] == "axial" and m.options["seed"] == 0
     assert set(m.options) == set(manifest_mod.OPTIONS)  # the example documents every option
+    assert m.options["load_cases"] == ["axial", "bending"] and m.options["max_levels"] == 2
     d = m.as_dict()
     assert d["scans"][0]["file"] == str(tmp_path.resolve() / "initial.ply")
 
 
 def test_defaults_and_assembly_given_as_corner(tmp_path):
     _write(tmp_path, '[prototype]\ncorner = "column8"\nwoven = false\n', files=())
+    (tmp_path / "b").mkdir()
+    _write(tmp_path / "b", '[prototype]\ncorner = "bi4"\npatch_lengths = 60\n', files=())
+    assert read_manifest(tmp_path / "b").prototype.patch_lengths == 60.0
     m = read_manifest(tmp_path / "scene.toml")
     assert m.prototype.corner is None and m.prototype.assembly == "column8"
+    assert m.prototype.patch_lengths is None
     assert m.prototype.ribbons == Ribbons() and m.prototype.material == Material()
     assert math.isclose(m.prototype.thickness, 2 * 0.1905)
     assert m.scans == [] and m.analyses == [] and m.force_displacement is None
@@ -101,7 +106,13 @@ def test_misspelled_key_suggests_close_match(tmp_path, text, msg):
     ('[prototype]\ncorner = "Bi3"\n[prototype.ribbons]\nwidth = -1\n',
      r"\[prototype\.ribbons\]: width must be positive \(mm\), got -1$"),
     ('[prototype]\ncorner = "Bi3"\n[prototype.material]\nnu = 0.5\n', r"nu must lie in \(-1, 0\.5\), got 0\.5"),
-    ('[prototype]\ncorner = "Bi3"\npatch_lengths = [65, 0]\n', r"patch_lengths must be a list of positive numbers"),
+    ('[prototype]\ncorner = "Bi3"\npatch_lengths = [65, 65, 65]\n',
+     r"patch_lengths must be one positive number or 3 rows \[L_i1, L_i2\] of positive numbers \(mm\), "
+     r"got \[65, 65, 65\]$"),
+    ('[prototype]\ncorner = "Bi3"\npatch_lengths = [[65, 65], [65, 0], [65, 65]]\n',
+     r"patch_lengths must be one positive number or 3 rows"),
+    ('[prototype]\ncorner = "Bi4"\npatch_lengths = [[65, 65], [65, 65]]\n',
+     r"patch_lengths has 2 rows; Bi4 needs 4 rows \[L_i1, L_i2\]$"),
     ('[prototype]\ncorner = "Bi3"\n[[scans]]\nfile = "initial.ply"\nstate = "loded"\n',
      r"\[\[scans\]\] #1 \('initial'\): unknown state 'loded' \(did you mean 'loaded'\?\); "
      r"use one of initial, loaded, unloaded$"),
@@ -124,6 +135,13 @@ def test_invalid_values(tmp_path, text, msg):
     _write(tmp_path, text)
     with pytest.raises(ManifestError, match=rf"^{tmp_path / 'scene.toml'}: .*{msg}"):
         read_manifest(tmp_path)
+
+
+def test_stage_prefixed_options_pass_through(tmp_path):
+    _write(tmp_path, '[prototype]\ncorner = "Bi4"\n[analyses]\nregister_max_iterations = 50\n'
+                     'preprocess_voxel = 0.5\nh = 4\n', files=())
+    m = read_manifest(tmp_path)
+    assert m.options == {"h": 4.0, "register_max_iterations": 50, "preprocess_voxel": 0.5}
 
 
 def test_scan_listed_but_missing(tmp_path):
@@ -206,3 +224,33 @@ def test_check_scene_counts_and_collects_problems(tmp_path, rng):
                                     "but the file ends after 29 (bytes missing)")
     assert chk.problems[1].endswith("curve.csv: force_column 'Force kN' is not a column "
                                     "(did you mean 'Force [kN]'?); columns: time, Displacement [mm], Force [kN]")
+
+
+def test_init_skips_obj_textures_and_entry_reads_in_mm(tmp_path, rng):
+    import cv2
+
+    d = tmp_path / "column8_woven"
+    d.mkdir()
+    (d / "m.mtl").write_text("newmtl a\nmap_Kd tex.png\n")
+    cv2.imwrite(str(d / "tex.png"), np.zeros((4, 4, 3), np.uint8))
+    (d / "initial.obj").write_text("# unit cm\nmtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\n"
+                                   "vt 0 1\nusemtl a\nf 1/1 2/2 3/3\n")
+    draft = starter_manifest(d)
+    (d / "scene.toml").write_text(draft.text)
+    m = read_manifest(d)
+    assert m.prototype.assembly == "column8" and [s.file.name for s in m.scans] == ["initial.obj"]
+    assert not any("tex.png" in n for n in draft.notes)
+    s = m.scans[0].read()
+    assert m.scans[0].unit == "cm" and s.points[1].tolist() == [10.0, 0.0, 0.0] and s.colors is not None
+
+
+def test_check_reports_incompatible_patch_lengths(tmp_path):
+    pytest.importorskip("wovenscan.geometry.corner")
+    _write(tmp_path, '[prototype]\ncorner = "Bi3"\npatch_lengths = [[65, 60], [65, 65], [65, 65]]\n', files=())
+    chk = check_scene(tmp_path)
+    assert not chk.ok
+    assert chk.problems == [f"{tmp_path / 'scene.toml'}: [prototype] patch_lengths: incompatible seam of Bi3: "
+                            "S3 (P3-P1): L_{3,1} = 65 mm but L_{1,2} = 60 mm (the compatibility condition "
+                            "needs L_{i,1} = L_{i+1,2})"]
+    (tmp_path / "scene.toml").write_text('[prototype]\ncorner = "Bi3"\npatch_lengths = [[65, 70], [60, 65], [70, 60]]\n')
+    assert check_scene(tmp_path).ok

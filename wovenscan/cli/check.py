@@ -21,11 +21,18 @@ def _summary(chk) -> str:
         f"gap {p.ribbons.gap:g} mm, pins {p.pins}",
         f"material:   E {p.material.E:g} MPa, nu {p.material.nu:g}, sigma_y {p.material.sigma_y:g} MPa",
     ]
-    if p.patch_lengths:
-        lines.append(f"patches:    {', '.join(f'{x:g}' for x in p.patch_lengths)} mm")
+    if isinstance(p.patch_lengths, float):
+        lines.append(f"patches:    every side {p.patch_lengths:g} mm")
+    elif p.patch_lengths:
+        rows = "; ".join(f"P{i + 1} {a:g} x {b:g}" for i, (a, b) in enumerate(p.patch_lengths))
+        lines.append(f"patches:    {rows} mm")
     lines.append(f"analyses:   {', '.join(m.analyses) or 'none'}"
                  + (f"; options {m.options}" if m.options else ""))
     for f in chk.files:
+        if f.role == "patch lengths":
+            lines.append(f"  [{'ok' if f.ok else 'ERROR'}] prototype: patch lengths "
+                         + ("compatible" if f.ok else "incompatible (see below)"))
+            continue
         counts = []
         if f.n_points is not None:
             counts.append(f"{f.n_points} {'rows' if f.role == 'force-displacement' else 'points'}")

@@ -11,8 +11,11 @@ Schema (every key; all tables but ``[prototype]`` optional; lengths in mm, modul
                               #     column_bi2, half_column, elbow, arm, open_bi7, open_bi8,
                               #     surface_I, metasurface);
                               #     an assembly name given as corner is accepted too
-    patch_lengths = [65.0, 65.0, 65.0]  # mm, optional: the seam lengths L_i (one per seam);
-                              #     default: derived from the ribbons by the geometry module
+    patch_lengths = [[65.0, 65.0], [65.0, 65.0], [65.0, 65.0]]
+                              # mm, optional: per patch i the sides [L_i1, L_i2] meeting at
+                              #     the centre (compatibility L_i1 = L_(i+1)2), n rows for Bi_n;
+                              #     or one number for every side; default: from the geometry
+                              #     module (65 mm: five 13 mm ribbons)
     woven = true              # true: woven ribbons (thickness t); false: continuous sheet (2t)
     pins = 0                  # split pins at the external crossings (0 = none)
 
@@ -58,15 +61,22 @@ Schema (every key; all tables but ``[prototype]`` optional; lengths in mm, modul
     wanted = ["validation", "curvature", "damage", "stiffness", "force_displacement"]
     # options (all optional):
     deviation_tolerance = 0.01  # discretization error allowed on the simulated shape, / L_bar
-    stiffness_tolerance = 0.02  # relative discretization error allowed on K_0
+    stiffness_tolerance = 0.05  # relative discretization error allowed on K_0
+    h = 5.0                     # mm, fixed mesh size of the simulated sheet (default: the
+                                #     coarsest size meeting the tolerances)
+    h_max = 10.0                # mm, coarsest mesh size tried (default L_bar / 10)
+    max_levels = 2              # mesh refinements tried to meet the tolerances
     curvature_radius = 5.0      # mm, neighbourhood radius of the curvature estimator
     curvature_method = "quadric" # quadric | cotan
-    h = 5.0                     # mm, target mesh size of the simulated sheet
+    pnorm_min_rel_initial = 0.05 # |H|^5%_initial below this x |H|_yield: P_norm refused
     linear_range = 10.0         # mm, displacement range of the linear K_0 fit
     coverage_radius = 2.0       # mm, a node farther than this from the scan is "uncovered"
     load = "axial"              # axial | bending (load case of the stiffness analysis)
+    load_cases = ["axial", "bending"]  # several load cases (overrides load)
     n_starts = 4                # rest-shape solver starts (symmetry breaking)
     seed = 0                    # random seed
+    # keys starting with preprocess_ or register_ go unchanged to the scan preprocessing
+    # and registration stages (e.g. register_max_iterations = 50)
 
 Analyses: ``validation`` (register each scan to the simulated rest shape, δ/L̄),
 ``curvature`` (|H| maps, |H|^5%), ``damage`` (P_norm; needs an initial and an unloaded
@@ -128,7 +138,8 @@ class Prototype:
 
     corner: str | None = None
     assembly: str | None = None
-    patch_lengths: list | None = None
+    #: mm: None (geometry default), one number for every side, or n rows [L_i1, L_i2]
+    patch_lengths: float | list | None = None
     woven: bool = True
     ribbons: Ribbons = field(default_factory=Ribbons)
     material: Material = field(default_factory=Material)
@@ -155,6 +166,12 @@ class ScanEntry:
     state: str
     displacement: float | None = None
     unit: str | None = None
+
+    def read(self, **options):
+        """``read_scan(self.file, unit=self.unit)``: the scan in mm."""
+        from .core import read_scan
+
+        return read_scan(self.file, unit=self.unit, **options)
 
 
 @dataclass(frozen=True)
@@ -216,10 +233,13 @@ _SCAN_KEYS = ("name", "file", "state", "displacement", "unit")
 _FD_KEYS = ("file", "displacement_column", "force_column", "displacement_unit", "force_unit")
 #: [analyses] options: key -> kind ("pos" positive number, "nonneg", "int", "str", "any")
 OPTIONS = {
-    "deviation_tolerance": "pos", "stiffness_tolerance": "pos", "curvature_radius": "pos",
-    "curvature_method": "str", "h": "pos", "linear_range": "pos", "coverage_radius": "pos",
-    "load": "any", "n_starts": "int", "seed": "int",
+    "deviation_tolerance": "pos", "stiffness_tolerance": "pos", "h": "pos", "h_max": "pos",
+    "max_levels": "int", "curvature_radius": "pos", "curvature_method": "str",
+    "pnorm_min_rel_initial": "pos", "linear_range": "pos", "coverage_radius": "pos",
+    "load": "str", "load_cases": "any", "n_starts": "int", "seed": "int",
 }
+#: [analyses] keys with these prefixes are passed on unchecked to the named stage
+OPTION_PREFIXES = ("preprocess_", "register_")
 _ANALYSES_KEYS = ("wanted",) + tuple(OPTIONS)
 
 
@@ -302,6 +322,26 @@ def known_assemblies() -> tuple:
         return KNOWN_ASSEMBLIES
 
 
+def _is_length(x) -> bool:
+    return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x) and x > 0
+
+
+def _patch_lengths(ctx: _Ctx, pl, n: int | None, w: str):
+    """None, one positive number, or n rows [L_i1, L_i2] of positive numbers (mm)."""
+    if pl is None:
+        return None
+    if _is_length(pl):
+        return float(pl)
+    shape = f"{n} rows [L_i1, L_i2]" if n else "rows [L_i1, L_i2]"
+    if not isinstance(pl, list) or not pl or not all(
+            isinstance(r, list) and len(r) == 2 and all(_is_length(x) for x in r) for r in pl):
+        raise ctx.err(w, f"patch_lengths must be one positive number or {shape} of positive "
+                         f"numbers (mm), got {pl!r}")
+    if n is not None and len(pl) != n:
+        raise ctx.err(w, f"patch_lengths has {len(pl)} rows; Bi{n} needs {n} rows [L_i1, L_i2]")
+    return [[float(a), float(b)] for a, b in pl]
+
+
 def _prototype(ctx: _Ctx, doc: dict) -> Prototype:
     if "prototype" not in doc:
         raise ctx.err("", "missing table [prototype] (corner = \"Bi3\" or assembly = \"column8\")")
@@ -328,13 +368,7 @@ def _prototype(ctx: _Ctx, doc: dict) -> Prototype:
         raise ctx.err(w, "give corner = \"Bi2\"..\"Bi8\" or assembly = NAME")
     if corner is not None and assembly is not None:
         raise ctx.err(w, f"give either corner ({corner!r}) or assembly ({assembly!r}), not both")
-    pl = p.get("patch_lengths")
-    if pl is not None:
-        if not isinstance(pl, list) or not pl or any(
-                isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0
-                for x in pl):
-            raise ctx.err(w, f"patch_lengths must be a list of positive numbers (mm), got {pl!r}")
-        pl = [float(x) for x in pl]
+    pl = _patch_lengths(ctx, p.get("patch_lengths"), int(corner[2:]) if corner else None, w)
     rib = ctx.table(p, "ribbons", w)
     wr = "[prototype.ribbons]"
     ctx.keys(rib, _RIBBON_KEYS, wr)
@@ -416,7 +450,7 @@ def _force_displacement(ctx: _Ctx, doc: dict, folder: Path, check_files: bool):
 def _analyses(ctx: _Ctx, doc: dict, scans: list, fd) -> tuple[list, dict]:
     a = ctx.table(doc, "analyses", "")
     w = "[analyses]"
-    ctx.keys(a, _ANALYSES_KEYS, w)
+    ctx.keys({k: v for k, v in a.items() if not k.startswith(OPTION_PREFIXES)}, _ANALYSES_KEYS, w)
     states = {s.state for s in scans}
     if "wanted" in a:
         wanted = a["wanted"]
@@ -456,6 +490,11 @@ def _analyses(ctx: _Ctx, doc: dict, scans: list, fd) -> tuple[list, dict]:
             options[k] = ctx.string(a, k, w)
         else:
             options[k] = a[k]
+    if "load_cases" in options:
+        lc = options["load_cases"]
+        if not isinstance(lc, list) or not lc or not all(isinstance(x, str) for x in lc):
+            raise ctx.err(w, f"load_cases must be a list of load names, got {lc!r}")
+    options.update({k: v for k, v in a.items() if k.startswith(OPTION_PREFIXES)})
     return wanted, options
 
 

@@ -279,6 +279,19 @@ def check_scene(folder) -> SceneCheck:
     """
     man = read_manifest(folder)
     out = SceneCheck(manifest=man)
+    proto = man.prototype
+    if proto.corner is not None and proto.patch_lengths is not None:
+        try:  # the edge-length compatibility condition L_i1 = L_(i+1)2, from the geometry module
+            from ..geometry.corner import solve_compatibility
+        except ImportError:
+            solve_compatibility = None
+        if solve_compatibility is not None:
+            fc = FileCheck(name="prototype", file=man.path, role="patch lengths", ok=True, format="toml")
+            try:
+                solve_compatibility(proto.n, proto.patch_lengths)
+            except WovenscanError as exc:
+                fc.ok, fc.problem = False, f"{man.path}: [prototype] " + " ".join(str(exc).split())
+            out.files.append(fc)
     for s in man.scans:
         fc = FileCheck(name=s.name, file=s.file, role=f"scan ({s.state})", ok=True)
         try:
