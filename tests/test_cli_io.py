@@ -145,3 +145,23 @@ def test_check_errors_exit_2(tmp_path, capsys):
     assert main(["check", str(d)]) == 2
     out, err = capsys.readouterr()
     assert "[ERROR] gone: scan (initial)" in out and "PLY file has no 'vertex' element" in err
+
+
+def test_info_on_depth_image_and_pts(tmp_path, capsys):
+    import cv2
+
+    depth = np.zeros((6, 8), np.uint16)
+    depth[1:5, 2:6] = 1000  # 16 valid pixels at 1000 mm
+    cv2.imwrite(str(tmp_path / "d.tif"), depth)
+    (tmp_path / "d.json").write_text('{"fx": 100, "fy": 100, "cx": 3.5, "cy": 2.5, "depth_scale": 1.0}')
+    assert main(["info", str(tmp_path / "d.tif"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_points"] == 16 and d["unit"] == "mm" and not d["unit_guessed"]
+    assert d["bounds_min"][2] == d["bounds_max"][2] == 1000.0
+    # columns 2..5 -> x = (col - 3.5) * 1000 / 100 in [-15, 15]
+    assert d["bounds_min"][0] == -15.0 and d["bounds_max"][0] == 15.0
+    (tmp_path / "p.pts").write_text("3\n0 0 0 1 255 0 0\n10 0 0 2 0 255 0\n0 10 0 3 0 0 255\n")
+    assert main(["info", str(tmp_path / "p.pts"), "--json", "--unit", "cm"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_points"] == 3 and d["has_colors"] and d["scalars"] == ["intensity"]
+    assert d["bounds_max"] == [100.0, 100.0, 0.0]
