@@ -9,7 +9,7 @@ import pytest
 
 from wovenscan.cli import main
 from wovenscan.io import Scan, write_scan
-from wovenscan.io.inspect import mesh_topology, scan_info
+from wovenscan.io.scaninfo import mesh_topology, scan_info
 
 
 def _octahedron() -> Scan:
@@ -156,7 +156,7 @@ def test_info_on_depth_image_and_pts(tmp_path, capsys):
     (tmp_path / "d.json").write_text('{"fx": 100, "fy": 100, "cx": 3.5, "cy": 2.5, "depth_scale": 1.0}')
     assert main(["info", str(tmp_path / "d.tif"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["n_points"] == 16 and d["unit"] == "mm" and not d["unit_guessed"]
+    assert d["n_points"] == 16 and d["unit"] == "mm" and not d["unit_guessed"] and d["format"] == "depth"
     assert d["bounds_min"][2] == d["bounds_max"][2] == 1000.0
     # columns 2..5 -> x = (col - 3.5) * 1000 / 100 in [-15, 15]
     assert d["bounds_min"][0] == -15.0 and d["bounds_max"][0] == 15.0

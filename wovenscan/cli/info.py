@@ -19,7 +19,7 @@ def _fmt_vec(v) -> str:
 
 
 def format_info(info) -> str:
-    """Human-readable text of a :class:`~wovenscan.io.inspect.ScanInfo`."""
+    """Human-readable text of a :class:`~wovenscan.io.scaninfo.ScanInfo`."""
     guess = " (guessed from the bounding box)" if info.unit_guessed else ""
     lines = [
         f"file:       {info.file}",
@@ -60,8 +60,8 @@ def run(args) -> int:
     import warnings
 
     from ..files import to_json
-    from ..io import read_scan
-    from ..io.inspect import scan_info
+    from ..io import FORMATS, read_scan
+    from ..io.scaninfo import scan_info
 
     t0 = time.perf_counter()
     with warnings.catch_warnings():  # the scan's warnings are part of the report below
@@ -71,7 +71,7 @@ def run(args) -> int:
     info = scan_info(scan)
     if args.json:
         d = info.as_dict()
-        d["format"] = args.fmt or scan.source.suffix.lower().lstrip(".")
+        d["format"] = FORMATS.for_path(scan.source, args.fmt).name
         d["read_seconds"] = t_read
         sys.stdout.write(to_json(d))
     else:

@@ -15,6 +15,7 @@ from .manifest import (  # noqa: F401
     read_manifest,
 )
 from .registry import FORMATS, FormatRegistry, FormatSpec, RawScan  # noqa: F401
+from .scaninfo import MeshTopology, ScanInfo, mesh_topology, scan_info  # noqa: F401
 from .scene import check_scene, starter_manifest  # noqa: F401
 from .scan import Scan  # noqa: F401
 
@@ -23,4 +24,5 @@ __all__ = [
     "read_scan", "write_scan", "probe_scan",
     "read_manifest", "SceneManifest", "Prototype", "Ribbons", "Material", "ScanEntry",
     "ForceDisplacementEntry", "check_scene", "starter_manifest",
+    "scan_info", "ScanInfo", "mesh_topology", "MeshTopology",
 ]

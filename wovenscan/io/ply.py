@@ -625,10 +625,5 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
         fh.write(buf.getvalue())
 
 
-def _write_ply_ascii(scan, path, **options):
-    options.setdefault("binary", False)
-    write_ply(scan, path, **options)
-
-
 FORMATS.register("ply", [".ply"], reader=read_ply, writer=write_ply, probe=probe_ply,
                  description="Stanford PLY (ascii / binary little and big endian), named vertex scalars")
