@@ -103,3 +103,46 @@ def test_mutated_valid_files(tmp_path, seeds, name, cuts):
     if not b:
         b = bytearray(b"\n")
     _try_read(tmp_path / f"m.{ext}", bytes(b))
+
+
+# --- scene.toml ------------------------------------------------------------------------------
+_KEYS = ["name", "description", "prototype", "scans", "force_displacement", "analyses", "corner",
+         "assembly", "patch_lengths", "woven", "pins", "ribbons", "material", "count", "width",
+         "thickness", "gap", "length", "E", "nu", "sigma_y", "file", "state", "displacement", "unit",
+         "displacement_column", "force_column", "force_unit", "wanted", "h", "load_cases", "register_x"]
+_scalars = st.one_of(st.booleans(), st.integers(-3, 10), st.floats(allow_nan=True, allow_infinity=True),
+                     st.sampled_from(["Bi3", "Bi9", "column8", "initial", "loaded", "mm", "x.ply", "", "damage"]))
+_values = st.recursive(_scalars, lambda kids: st.one_of(st.lists(kids, max_size=3),
+                                                       st.dictionaries(st.sampled_from(_KEYS), kids, max_size=4)),
+                       max_leaves=12)
+
+
+@FUZZ
+@given(doc=st.dictionaries(st.sampled_from(_KEYS), _values, max_size=6))
+def test_manifest_random_documents(tmp_path, doc):
+    from wovenscan.errors import ManifestError
+    from wovenscan.io import read_manifest
+    from wovenscan.io.toml_writer import dumps_toml
+
+    (tmp_path / "x.ply").write_bytes(b"ply\n")
+    try:
+        text = dumps_toml(doc)
+    except TypeError:
+        return  # e.g. a list mixing tables and values: not expressible by the writer
+    (tmp_path / "scene.toml").write_text(text)
+    try:
+        m = read_manifest(tmp_path)
+    except ManifestError:
+        return
+    assert m.prototype.corner or m.prototype.assembly
+
+
+@FUZZ
+@given(data=st.binary(max_size=200))
+def test_manifest_random_bytes(tmp_path, data):
+    from wovenscan.errors import ManifestError
+    from wovenscan.io import read_manifest
+
+    (tmp_path / "scene.toml").write_bytes(data)
+    with pytest.raises(ManifestError):
+        read_manifest(tmp_path)
