@@ -241,6 +241,12 @@ def test_depth_image_without_intrinsics(tmp_path):
     cv2.imwrite(str(tmp_path / "x.png"), np.ones((4, 4), np.uint16))
     with pytest.raises(ScanIOError, match=r"x\.png: depth image needs an intrinsics file"):
         read_scan(tmp_path / "x.png")
+    (tmp_path / "x.json").write_text('{"fx": 1, "fy": 1, "cx": 0, "cy": 0, "depth_scale": 1, "width": 5}')
+    with pytest.raises(ScanIOError, match=r"x\.png: image width is 4 pixels but x\.json says 5$"):
+        read_scan(tmp_path / "x.png")
+    (tmp_path / "x.json").write_text('{"fx": 1, "fy": 1, "cx": 0, "cy": 0, "depth_scale": 1, "unit": "mmm"}')
+    with pytest.raises(ScanIOError, match=r"x\.json: intrinsics unit: unknown unit 'mmm' \(did you mean 'mm'\?\)"):
+        read_scan(tmp_path / "x.png")
     (tmp_path / "x.json").write_text('{"fx": 1, "fy": 1, "cx": 0, "cy": 0, "depth_scal": 1}')
     with pytest.raises(ScanIOError, match=r"x\.json: unknown intrinsics key 'depth_scal' "
                                           r"\(did you mean 'depth_scale'\?\)"):

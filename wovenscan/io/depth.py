@@ -2,7 +2,8 @@
 
 The intrinsics file is JSON or TOML with keys ``fx``, ``fy``, ``cx``, ``cy`` (pixels) and
 ``depth_scale`` (length units per raw depth count), optional ``unit`` (the unit of
-``depth * depth_scale``; default ``"mm"``), optional ``dist`` (OpenCV distortion
+``depth * depth_scale``; default ``"mm"``), optional ``width`` / ``height`` (pixels,
+checked against the image), optional ``dist`` (OpenCV distortion
 coefficients k1 k2 p1 p2 [k3 ...]), optional ``min_depth`` / ``max_depth`` (raw counts
 outside are dropped). It is found as the ``intrinsics=`` option, else ``<stem>.json``,
 ``<stem>.toml``, ``intrinsics.json`` or ``intrinsics.toml`` beside the image.
@@ -21,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, ScanIOError
+from ..errors import FormatError, ScanIOError, UnitError
+from ..units import normalize_unit
 from ..validation import did_you_mean
 from .registry import FORMATS, RawScan
 
@@ -61,7 +63,15 @@ def read_intrinsics(path) -> dict:
         if k in ("fx", "fy", "depth_scale") and v <= 0:
             raise ScanIOError(f"{path}: intrinsics {k} must be positive, got {v!r}")
         out[k] = float(v)
-    out["unit"] = str(d.get("unit", "mm"))
+    try:
+        out["unit"] = normalize_unit(d.get("unit", "mm"), "unit")
+    except UnitError as exc:
+        raise ScanIOError(f"{path}: intrinsics {exc}") from None
+    for k in ("width", "height"):
+        if k in d:
+            if isinstance(d[k], bool) or not isinstance(d[k], int) or d[k] <= 0:
+                raise ScanIOError(f"{path}: intrinsics {k} must be a positive integer, got {d[k]!r}")
+            out[k] = int(d[k])
     dist = d.get("dist")
     if dist is not None:
         if not isinstance(dist, list) or len(dist) not in (4, 5, 8, 12, 14) or not all(
@@ -128,6 +138,9 @@ def read_depth(path, *, intrinsics=None, **_options) -> RawScan:
         if img.shape[2] != 1:
             raise FormatError(f"{path}: depth image must have one channel, it has {img.shape[2]}")
         img = img[:, :, 0]
+    for k, got in (("width", img.shape[1]), ("height", img.shape[0])):
+        if k in K and K[k] != got:
+            raise ScanIOError(f"{path}: image {k} is {got} pixels but {ipath.name} says {K[k]}")
     warns = []
     if img.dtype == np.uint8:
         warns.append(f"{path}: 8-bit image read as depth (expected 16-bit); check it is a depth image")
