@@ -221,3 +221,24 @@ def test_input_errors(folded_bi3):
     with pytest.raises(InputError, match=r"^RegistrationConfig.voxel: must be a finite positive number, "
                                          r"got -1$"):
         register(pts, ref, RegistrationConfig(voxel=-1))
+
+
+# ---------------------------------------------------------------- scanner simulator scans
+@pytest.mark.parametrize("n,fixtures", [(5, {"table": True, "outliers": 0.05}), (6, {})])
+def test_simulated_scan_of_saddle_corner(n, fixtures):
+    """Simulator scans (partial views, depth noise, table, outliers) of Bi5/Bi6 rest shapes."""
+    from wovenscan.registration import preprocess
+    from wovenscan.scanner import ScannerConfig, simulate_scan
+    from wovenscan.scanner.simulate import LABEL_OBJECT, LABEL_TABLE
+
+    m = corner_mesh(n, h=5.0)
+    ref = Scan(points=m.vertices, faces=m.faces)
+    sim = simulate_scan(m.vertices, m.faces, ScannerConfig(noise=NOISE, seed=3, **fixtures))
+    pre = preprocess(sim.scan, reference=ref)
+    if fixtures.get("table"):
+        table = sim.truth.label == LABEL_TABLE
+        assert table.sum() > 0 and np.isin(np.flatnonzero(table), pre.kept).mean() < 0.01
+    res = register(pre.scan, ref)
+    obj = sim.scan.points[sim.truth.label == LABEL_OBJECT]
+    deg, mm = best_equivalent(res, np.linalg.inv(sim.truth.matrix), obj)
+    assert deg < SYNTH_DEG and mm < SYNTH_REL * m.lbar, (deg, mm)

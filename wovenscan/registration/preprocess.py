@@ -58,6 +58,9 @@ class PreprocessConfig:
     plane_distance : float or "auto"
         RANSAC inlier distance; ``"auto"`` = size / 200.
     plane_min_fraction, plane_max_fraction : float
+    plane_flatness : float
+        A plane candidate counts only when the RMS distance of its inliers is below
+        ``plane_flatness x plane_distance`` (a flat fixture, not a band of a curved object).
     max_planes : int
     reference_distance : float, "auto" or None
         With a reference and an initial pose, remove points farther than this from the
@@ -82,6 +85,7 @@ class PreprocessConfig:
     remove_planes: bool = True
     plane_distance: object = "auto"
     plane_min_fraction: float = 0.15
+    plane_flatness: float = 0.15
     plane_max_fraction: float = 0.85
     max_planes: int = 3
     reference_distance: object = "auto"
@@ -293,7 +297,15 @@ def preprocess(scan, config: PreprocessConfig | None = None, *, reference: Scan 
                 skip = (f"the dominant plane holds {frac:.0%} of the remaining points: the object "
                         f"looks planar, kept")
                 break
-            extent = _extent(P[idx[inl]])
+            # a real plane's inliers sit within the noise of it; a curved band cut out of
+            # the object by the same slab spreads over the whole slab (RMS ~ dist / sqrt 3)
+            pin = P[idx[inl]]
+            thick = float(np.sqrt(np.mean((pin @ np.asarray(model[:3]) + model[3]) ** 2)))
+            if thick > cfg.plane_flatness * dist:
+                skip = (f"plane {k} candidate is a curved band (inlier RMS {thick:.3g} mm > "
+                        f"{cfg.plane_flatness:g} x {dist:.3g} mm): part of the object, kept")
+                break
+            extent = _extent(pin)
             if reference is not None and extent <= 1.2 * facet:
                 skip = (f"plane {k} (extent {extent:.4g} mm) is no larger than the reference's largest "
                         f"flat facet ({facet:.4g} mm): kept as part of the object")
