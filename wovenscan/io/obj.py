@@ -17,30 +17,27 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
+from .ply import _TokenLines, ascii_floats
 from .registry import FORMATS, RawScan
 
 
 def _floats(rows: list, path, what: str, width: tuple) -> np.ndarray:
+    """Numbers of ``rows`` (text lines without their keyword) as an ``(n, w)`` array, ``w``
+    the smallest count of numbers on a line."""
     if not rows:
         return np.zeros((0, width[0]))
-    try:
-        lens = {len(r) for r in rows}
-        if len(lens) == 1:
-            arr = np.array(rows, dtype=np.float64)
-        else:
-            w = min(lens)
-            arr = np.array([r[:w] for r in rows], dtype=np.float64)
-    except ValueError:
-        for i, r in enumerate(rows):
-            try:
-                [float(x) for x in r]
-            except ValueError:
-                raise FormatError(f"{path}: OBJ {what} {i + 1} has a non-numeric value "
-                                  f"({' '.join(r)[:40]!r})") from None
-        raise
-    if arr.shape[1] < width[0]:
-        raise FormatError(f"{path}: OBJ {what} lines need at least {width[0]} numbers, got {arr.shape[1]}")
-    return arr
+    body = "\n".join(rows).encode("utf-8", "replace")
+    vals = ascii_floats(body, path, f"OBJ {what} data")
+    lines = _TokenLines(body)
+    ntok = lines.ntok
+    if ntok.size != len(rows):  # a keyword line without numbers
+        raise FormatError(f"{path}: OBJ {what} lines need at least {width[0]} numbers, got 0")
+    w = int(ntok.min())
+    if w < width[0]:
+        raise FormatError(f"{path}: OBJ {what} lines need at least {width[0]} numbers, got {w}")
+    if np.all(ntok == w):
+        return vals.reshape(len(rows), w)
+    return vals[lines.first[:, None] + np.arange(w)]
 
 
 def _parse_mtl(mtl_path: Path) -> dict:
@@ -87,10 +84,10 @@ def sample_texture(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return out / float(np.iinfo(image.dtype).max if np.issubdtype(image.dtype, np.integer) else 1.0)
 
 
-def _face_indices(face_corners, face_lines, path):
+def _face_indices(flat: list, counts: np.ndarray, face_lines, path):
     """Vertex / texture / normal index of every face corner (0 where absent; 1-based or
-    negative as in the file)."""
-    flat = [c for corners in face_corners for c in corners]
+    negative as in the file). ``flat``: corner strings of all faces, ``counts``: corners
+    per face."""
     if not flat:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
     joined = " ".join(flat)
@@ -114,7 +111,9 @@ def _face_indices(face_corners, face_lines, path):
         pass
     # irregular: corner by corner, for a precise message
     fv, ft, fn = [], [], []
-    for corners, lineno in zip(face_corners, face_lines):
+    ends = np.cumsum(counts)
+    for end, cnt, lineno in zip(ends.tolist(), counts.tolist(), face_lines):
+        corners = flat[end - cnt:end]
         try:
             for c in corners:
                 parts = c.split("/")
@@ -129,38 +128,40 @@ def _face_indices(face_corners, face_lines, path):
 def read_obj(path, **_options) -> RawScan:
     path = Path(path)
     text = path.read_bytes().decode("utf-8", errors="replace")
-    v, vt, vn = [], [], []
-    face_corners, face_lines, face_mat = [], [], []
-    mtllibs, material = [], None
+    m = re.search(r"^# unit[ \t]+(\S+)", text, re.MULTILINE)
+    unit = m.group(1) if m else None
     warns = []
-    unit = None
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        if raw.startswith("# unit "):
-            unit = raw[7:].strip() or None
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        key, _, rest = line.partition(" ")
-        if key == "v":
-            v.append(rest.split())
-        elif key == "vt":
-            vt.append(rest.split())
-        elif key == "vn":
-            vn.append(rest.split())
-        elif key == "f":
-            corners = rest.split()
-            if len(corners) < 3:
-                warns.append(f"{path}: line {lineno}: face with fewer than 3 vertices ignored")
-                continue
-            face_corners.append(corners)
-            face_lines.append(lineno)
-            face_mat.append(material)
-        elif key == "mtllib":
-            mtllibs.append(rest.strip())
-        elif key == "usemtl":
-            material = rest.strip()
-    face_v, face_t, face_n = _face_indices(face_corners, face_lines, path)
-    face_len = [len(c) for c in face_corners]
+    lines = text.replace("\t", " ").splitlines()
+    if "#" in text:
+        lines = [ln if "#" not in ln else ln[:ln.index("#")] for ln in lines]
+    lines = [ln.strip() for ln in lines]
+    v = [ln[2:] for ln in lines if ln[:2] == "v "]
+    vt = [ln[3:] for ln in lines if ln[:3] == "vt "]
+    vn = [ln[3:] for ln in lines if ln[:3] == "vn "]
+    f_idx = [i for i, ln in enumerate(lines) if ln[:2] == "f " or ln == "f"]
+    mtllibs = [ln[7:].strip() for ln in lines if ln[:7] == "mtllib "]
+    u_idx = [i for i, ln in enumerate(lines) if ln[:7] == "usemtl " or ln == "usemtl"]
+    f_text = [lines[i][2:] for i in f_idx]
+    flat = "\n".join(f_text).split()
+    counts = np.fromiter(map(len, map(str.split, f_text)), dtype=np.int64, count=len(f_text))
+    small = counts < 3
+    if small.any():
+        for i in np.flatnonzero(small)[:5]:
+            warns.append(f"{path}: line {f_idx[i] + 1}: face with fewer than 3 vertices ignored")
+        if small.sum() > 5:
+            warns.append(f"{path}: {int(small.sum())} faces with fewer than 3 vertices ignored in all")
+        keep = np.repeat(~small, counts)
+        flat = [c for c, k in zip(flat, keep.tolist()) if k]
+        f_idx = [i for i, sm in zip(f_idx, small.tolist()) if not sm]
+        counts = counts[~small]
+    if u_idx:
+        names = [lines[i][7:].strip() for i in u_idx]
+        which = np.searchsorted(np.array(u_idx), np.array(f_idx, dtype=np.int64)) - 1
+        face_mat = [names[j] if j >= 0 else None for j in which.tolist()]
+    else:
+        face_mat = [None] * len(f_idx)
+    face_v, face_t, face_n = _face_indices(flat, counts, [i + 1 for i in f_idx], path)
+    face_len = counts.tolist()
     V = _floats(v, path, "vertex", (3,))
     if V.shape[0] == 0:
         return RawScan(points=np.zeros((0, 3)), unit=unit, warnings=warns)
