@@ -179,3 +179,32 @@ def test_ascii_face_rows_with_scalars_around_the_list(tmp_path, face_body):
     p = _write_raw(tmp_path / "s.ply", hdr, ("0 0 0\n1 0 0\n0 1 0\n1 1 0\n" + face_body).encode())
     r = read_scan(p, unit="mm")
     np.testing.assert_array_equal(r.faces, [[0, 1, 3], [0, 3, 2], [0, 1, 2]])
+
+
+@pytest.mark.shared_data
+def test_bunny_round_trip_binary_and_probe(bunny_dir, tmp_path):
+    s = read_scan(bunny_dir / "reconstruction" / "bun_zipper.ply", unit="m")
+    for name, opts in (("b.ply", {}), ("a.ply", {"binary": False}), ("b.npz", {}), ("b.vtp", {})):
+        r = read_scan(write_scan(s, tmp_path / name, **opts))
+        assert r.unit == "mm" and not r.unit_guessed
+        np.testing.assert_array_equal(r.points, s.points)
+        np.testing.assert_array_equal(r.faces, s.faces)
+        for k in ("confidence", "intensity"):
+            np.testing.assert_array_equal(r.scalars[k], s.scalars[k])
+    assert probe_ply(bunny_dir / "scans" / "bun000.ply") == {"n_points": 40256, "n_faces": None,
+                                                             "encoding": "ascii"}
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_all_bunny_files_match_open3d(bunny_dir):
+    o3d = pytest.importorskip("open3d")
+    files = sorted((bunny_dir / "scans").glob("*.ply")) + sorted((bunny_dir / "reconstruction").glob("*.ply"))
+    assert len(files) >= 10
+    for f in files:
+        s = read_scan(f, unit="m")
+        assert s.n_points == probe_ply(f)["n_points"]
+        ref = np.asarray(o3d.io.read_point_cloud(str(f)).points) * 1000.0  # open3d keeps ascii as double
+        assert ref.shape == s.points.shape, f.name
+        # we keep the declared float32 precision: difference within float32 rounding
+        np.testing.assert_allclose(s.points, ref, rtol=F32_RTOL, atol=1e-12, err_msg=f.name)
