@@ -161,6 +161,10 @@ def test_bi3_cone_reports_its_axis():
     assert any(s["order"] == 3 and abs(abs(s["axis"][2]) - 1) < 1e-2 for s in res.symmetries)
     # the surface itself is matched: every scan point lies on the cone
     assert res.rmse < 3 * NOISE and res.fitness > 0.99
+    # the 3-fold outline pins the spin; the true error stays inside the reported bound
+    assert g["resolved_by_boundary"] and g["boundary_bound_unit"] == "deg"
+    deg, _ = best_equivalent(res, T_true, moved)
+    assert deg < g["boundary_bound"], (deg, g["boundary_bound"])
 
 
 def test_flat_bi4_reports_in_plane_degeneracy():

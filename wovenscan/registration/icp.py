@@ -191,6 +191,10 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
     matrix : (4, 4) float
     resolved : (k,) bool
         Per degenerate direction (order of ``res.degenerate``).
+    bound : (k,) float
+        Smallest tested step (in the scaled units: mm, or mm of arc at the length ``L``)
+        that still costs ``min_drop`` of fitness on both sides: a conservative bound of
+        what the outline pins down (``inf`` where unresolved).
     iterations : int
     """
     T0 = res.matrix
@@ -198,7 +202,7 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
     Bd = res.hessian_eigenvectors[:, res.degenerate]
     k = Bd.shape[1]
     if k == 0:
-        return T0, np.zeros(0, bool), 0
+        return T0, np.zeros(0, bool), np.zeros(0), 0
 
     def move(T, a):
         th = Bd @ a
@@ -248,11 +252,18 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
             break
     f0 = fitness(T)
     resolved = np.zeros(k, bool)
+    uncertainty = np.full(k, np.inf)
     for j in range(k):
         e_j = np.zeros(k)
-        e_j[j] = 3.0 * fit_dist
-        drops = [f0 - fitness(move(T, s * e_j)) for s in (1.0, -1.0)]
-        resolved[j] = min(drops) >= min_drop
+        e_j[j] = 1.0
+        step = 3.0 * fit_dist
+        while step > fit_dist / 64:
+            drops = [f0 - fitness(move(T, s * step * e_j)) for s in (1.0, -1.0)]
+            if min(drops) < min_drop:
+                break
+            resolved[j] = True
+            uncertainty[j] = step
+            step /= 2.0
     if not resolved.all():
         # undo the motion along unresolved directions: project the total motion
         Tr = T @ np.linalg.inv(T0)
@@ -260,7 +271,7 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
         a_tot = Bd.T @ th
         a_tot[~resolved] = 0.0
         T = move(T0, a_tot)
-    return T, resolved, it
+    return T, resolved, uncertainty, it
 
 
 def _log_rot(R: np.ndarray) -> np.ndarray:

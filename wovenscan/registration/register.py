@@ -159,8 +159,13 @@ class RegistrationResult:
     unit_ratio : float
         Gross size ratio (reference / scan RMS radius) measured before registration.
     degenerate_directions : list of dict
-        Pose directions the data do not determine (kind, axis in the reference frame,
-        relative Hessian eigenvalue); empty when the pose is fully determined.
+        Pose directions the point-to-plane data do not determine (``kind`` rotation /
+        translation / mixed, ``axis`` in the centred reference frame, ``eigenvalue_rel``),
+        each with ``resolved_by_boundary`` (the outline pins it: point-to-point alignment
+        was applied along it) and ``boundary_bound`` (a conservative bound: a step this
+        large either way breaks the outline match; ``inf`` when unresolved, in which case
+        that component is the initial estimate, not a measurement). Empty when the pose is
+        fully determined.
     hessian_eigenvalues : (6,) float
         Relative eigenvalues of the final Gauss-Newton Hessian (ascending).
     symmetries : list of dict
@@ -563,11 +568,17 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     iters += ir.iterations
     degenerate = describe_degenerate(ir)
     if degenerate:
-        T2, resolved, it2 = resolve_degenerate(pts_final, ref.fine_tree, ref.fine, ir, max_dist=3.0 * voxel,
-                                               fit_dist=fit_d, min_drop=tol.reg_boundary_drop)
+        T2, resolved, unc, it2 = resolve_degenerate(pts_final, ref.fine_tree, ref.fine, ir,
+                                                    max_dist=3.0 * voxel, fit_dist=voxel,
+                                                    min_drop=tol.reg_boundary_drop)
         iters += it2
-        for g, rs in zip(degenerate, resolved):
+        for g, rs, u in zip(degenerate, resolved, unc):
             g["resolved_by_boundary"] = bool(rs)
+            # conservative bound of the outline fix: a step this large either way visibly breaks
+            # the outline match (mm along a translation, degrees about a rotation)
+            g["boundary_bound"] = (float(np.degrees(u / ir.length)) if g["kind"] == "rotation"
+                                   else float(u))
+            g["boundary_bound_unit"] = "deg" if g["kind"] == "rotation" else "mm"
         if resolved.any():
             ir2 = robust_point_to_plane(pts_final, ref.fine_tree, ref.fine, ref.fine_normals, T2,
                                         max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=cfg.max_iter,
