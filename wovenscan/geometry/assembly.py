@@ -184,9 +184,15 @@ class Assembly:
         h = check_positive(h, "h")
         self.check()
         sheets, X, v_off, rib_off, patch_off = [], [], [0], [0], [0]
+        cache = {}
         for k, u in enumerate(self.units):
-            s = corner_mesh(u.corner, h=h, woven=woven, extra_pins=extra_pins,
-                            seed=seed + k, element=element)
+            # identical units (same lengths and ribbons) share one mesh unless pins are random
+            key = (u.corner.n, u.corner.lengths.tobytes(), u.corner.groups)
+            s = cache.get(key) if not extra_pins else None
+            if s is None:
+                s = corner_mesh(u.corner, h=h, woven=woven, extra_pins=extra_pins,
+                                seed=seed + k, element=element)
+                cache[key] = s
             if u.place is not None:
                 x = np.asarray(u.place(s), dtype=np.float64)
             elif u.seam_dirs is not None:
@@ -311,9 +317,14 @@ class Assembly:
 
 def _max_strain(V, faces, face_uv) -> float:
     """Largest |3D edge length / rest length - 1| of a start embedding."""
-    l3 = np.linalg.norm(V[faces[:, [1, 2, 0]]] - V[faces], axis=2)
-    rest = np.linalg.norm(face_uv[:, [1, 2, 0]] - face_uv, axis=2)
-    return float(np.abs(l3 / rest - 1.0).max())
+    worst = 0.0
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        d3 = V[faces[:, a]] - V[faces[:, b]]
+        du = face_uv[:, a] - face_uv[:, b]
+        l3 = np.sqrt(np.einsum("ij,ij->i", d3, d3))
+        rest = np.sqrt(np.einsum("ij,ij->i", du, du))
+        worst = max(worst, float(np.abs(l3 / rest - 1.0).max()))
+    return worst
 
 
 # ===================================================================== construction

@@ -346,8 +346,26 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
     -------
     SheetMesh
         ``face_uv`` are the exact development coordinates of each face in its patch
-        frame; ``meta`` holds n, h, patch lengths, counts, region areas, seam vertices,
-        the embedding parameters and polar development coordinates of the vertices.
+        frame; ``centre`` is vertex 0; ``face_ribbons`` lists the ribbon ids of each face
+        (top first). ``meta`` keys: ``n, topology, h, element, woven, lbar,
+        patch_lengths, seam_lengths, length_source, thickness, shell_thickness,
+        n_vertices, n_faces, face_counts, region_areas, patch_areas, sector_angle_deg,
+        angle_defect_deg, embedding`` (parameters of the start shape), ``seam_vertices``
+        (per seam, from the centre outwards), ``seam_tips``, ``patch_far_corners``
+        (vertex ids, e.g. for supports), ``boundary_edges`` (per outer edge P<p>.a/b:
+        vertices, arc length t, length), ``ribbons`` (group, index, edges, patches of
+        every ribbon id), ``vertex_r, vertex_theta`` (polar development coordinates),
+        ``vertex_patch, vertex_uv`` (a patch frame of every vertex), ``n5b8`` (panels,
+        for ``element="n5b8"``).
+
+    Raises
+    ------
+    CompatibilityError
+        Incompatible patch lengths (the message names the seams).
+    GeometryError
+        Ribbons that do not fit their seam, an impossible embedding.
+    InputError
+        Bad parameters (the message names the parameter).
     """
     h = _check_h(h)
     corner = n if isinstance(n, Corner) else Corner.build(n, patch_lengths=patch_lengths,
