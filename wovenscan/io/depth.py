@@ -103,7 +103,7 @@ def depth_to_points(depth: np.ndarray, K: dict) -> tuple[np.ndarray, np.ndarray]
     import cv2
 
     d = np.asarray(depth, dtype=np.float64)
-    valid = d > 0
+    valid = np.isfinite(d) & (d > 0)  # 0 (integer images) or NaN (float images): no data
     if "min_depth" in K:
         valid &= d >= K["min_depth"]
     if "max_depth" in K:
