@@ -278,3 +278,14 @@ def test_obj_bad_face_names_the_line(tmp_path):
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n\nf 1 2 x3\n")
     with pytest.raises(FormatError, match=r"b\.obj: line 5: bad face '1 2 x3'"):
         read_scan(p, unit="mm")
+
+
+@pytest.mark.parametrize("ext", ["ply", "npz", "vtp", "csv", "xyz", "obj"])
+def test_write_in_another_unit(tmp_path, rng, ext):
+    s = Scan(points=rng.random((10, 3)) * 100.0, faces=[[0, 1, 2]])
+    p = write_scan(s, tmp_path / f"m.{ext}", unit="m")
+    r = read_scan(p)  # the file states its unit: no guess
+    assert r.unit == "m" and not r.unit_guessed
+    np.testing.assert_allclose(r.points, s.points, rtol=1e-15)
+    raw = read_scan(p, unit="mm")  # the numbers in the file are metres
+    np.testing.assert_allclose(raw.points, s.points / 1000.0, rtol=1e-15)

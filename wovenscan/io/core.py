@@ -6,6 +6,7 @@ import os
 import struct
 import warnings
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -149,7 +150,7 @@ def _finish(raw: RawScan, path: Path, unit: str | None, content_hash: str) -> Sc
                 unit_guessed=guessed, source=path, content_hash=content_hash, warnings=tuple(warns))
 
 
-def write_scan(scan: Scan, path, *, fmt: str | None = None, **options) -> Path:
+def write_scan(scan: Scan, path, *, fmt: str | None = None, unit: str | None = None, **options) -> Path:
     """Write ``scan`` (mm) to ``path`` atomically in a registered format.
 
     Parameters
@@ -158,6 +159,9 @@ def write_scan(scan: Scan, path, *, fmt: str | None = None, **options) -> Path:
     path : path-like
     fmt : str, optional
         Format name (default: from the extension).
+    unit : str, optional
+        Write coordinates in this unit (converted from mm) and state it in the file
+        (default mm). Normals, colours and scalars are written as they are.
     **options
         Passed to the writer (e.g. ``binary=False`` for ascii PLY, ``precision="float"``).
 
@@ -169,6 +173,12 @@ def write_scan(scan: Scan, path, *, fmt: str | None = None, **options) -> Path:
         raise ScanIOError(f"{path}: write_scan needs a Scan, got {type(scan).__name__}")
     path = Path(path)
     spec = FORMATS.for_path(path, fmt, mode="write")
+    if unit is not None:
+        unit = normalize_unit(unit, f"{path}: unit")
+        s = scale_to_mm(unit)
+        if s != 1.0:
+            scan = replace(scan, points=scan.points / s, content_hash="")
+        options["file_unit"] = unit
     try:
         with atomic_path(path) as tmp:
             spec.writer(scan, tmp, **options)

@@ -65,8 +65,8 @@ def read_npz(path, **_options) -> RawScan:
     return out
 
 
-def write_npz(scan, path, *, compressed: bool = True) -> None:
-    arrays = {"points": scan.points, "unit": np.array("mm")}
+def write_npz(scan, path, *, compressed: bool = True, file_unit: str = "mm") -> None:
+    arrays = {"points": scan.points, "unit": np.array(file_unit)}
     if scan.faces is not None:
         arrays["faces"] = scan.faces
     if scan.normals is not None:

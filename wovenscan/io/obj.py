@@ -262,12 +262,12 @@ def _texture_colors(path, mtllibs, face_mat, face_len, face_t, corner_v, uv_src,
     return colors
 
 
-def write_obj(scan, path, *, digits: int = 17) -> None:
+def write_obj(scan, path, *, digits: int = 17, file_unit: str = "mm") -> None:
     f = f"%.{int(digits)}g"
     import io
 
     buf = io.StringIO()
-    buf.write("# written by wovenscan\n# unit mm\n")
+    buf.write(f"# written by wovenscan\n# unit {file_unit}\n")
     if scan.colors is not None:
         np.savetxt(buf, np.column_stack([scan.points, scan.colors]), fmt=["v " + f] + [f] * 5)
     else:

@@ -102,11 +102,11 @@ def probe_off(path) -> dict:
     return {"n_points": nv, "n_faces": nf}
 
 
-def write_off(scan, path, *, digits: int = 17) -> None:
+def write_off(scan, path, *, digits: int = 17, file_unit: str = "mm") -> None:
     f = f"%.{int(digits)}g"
     buf = io.StringIO()
     faces = scan.faces if scan.faces is not None else np.zeros((0, 3), np.int64)
-    buf.write(f"OFF\n# written by wovenscan, unit mm\n{scan.n_points} {len(faces)} 0\n")
+    buf.write(f"OFF\n# written by wovenscan, unit {file_unit}\n{scan.n_points} {len(faces)} 0\n")
     np.savetxt(buf, scan.points, fmt=f)
     if len(faces):
         np.savetxt(buf, np.column_stack([np.full(len(faces), 3), faces]), fmt="%d")

@@ -146,7 +146,7 @@ def probe_pcd(path) -> dict:
     return {"n_points": npts, "n_faces": None, "encoding": enc}
 
 
-def write_pcd(scan, path, *, binary: bool = True) -> None:
+def write_pcd(scan, path, *, binary: bool = True, file_unit: str = "mm") -> None:
     cols = [("x", scan.points[:, 0]), ("y", scan.points[:, 1]), ("z", scan.points[:, 2])]
     if scan.normals is not None:
         cols += [(f"normal_{c}", scan.normals[:, j]) for j, c in enumerate("xyz")]
@@ -161,7 +161,7 @@ def write_pcd(scan, path, *, binary: bool = True) -> None:
     fields = [c[0] for c in cols] + (["rgb"] if rgb is not None else [])
     sizes = ["8"] * len(cols) + (["4"] if rgb is not None else [])
     types = ["F"] * len(cols) + (["U"] if rgb is not None else [])
-    head = ("# .PCD v0.7 - written by wovenscan, unit mm\nVERSION 0.7\n"
+    head = (f"# .PCD v0.7 - written by wovenscan, unit {file_unit}\nVERSION 0.7\n"
             f"FIELDS {' '.join(fields)}\nSIZE {' '.join(sizes)}\nTYPE {' '.join(types)}\n"
             f"COUNT {' '.join(['1'] * len(fields))}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
             f"POINTS {n}\nDATA {'binary' if binary else 'ascii'}\n")

@@ -548,7 +548,7 @@ def _safe_name(name: str) -> str:
 
 
 def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precision: str = "double",
-              ascii_digits: int = 17, unit_comment: bool = True) -> None:
+              ascii_digits: int = 17, unit_comment: bool = True, file_unit: str = "mm") -> None:
     """Write a :class:`~wovenscan.io.scan.Scan` (mm) to PLY.
 
     Parameters
@@ -564,7 +564,9 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
     ascii_digits : int
         Significant digits in ascii files (17 round-trips float64 exactly).
     unit_comment : bool
-        Write ``comment unit mm`` so that readers need not guess the unit.
+        Write ``comment unit <file_unit>`` so that readers need not guess the unit.
+    file_unit : str
+        Unit of ``scan.points`` as given (``write_scan(..., unit=)`` converts and sets it).
     """
     if byte_order not in "<>" or len(byte_order) != 1:
         raise FormatError(f"{path}: byte_order must be '<' or '>', got {byte_order!r}")
@@ -589,7 +591,7 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
     enc = "ascii" if not binary else ("binary_little_endian" if byte_order == "<" else "binary_big_endian")
     lines = ["ply", f"format {enc} 1.0", "comment written by wovenscan"]
     if unit_comment:
-        lines.append("comment unit mm")
+        lines.append(f"comment unit {file_unit}")
     lines.append(f"element vertex {n}")
     lines += [f"property {tname[c]} {nm}" for nm, c, _ in cols]
     faces = scan.faces if scan.faces is not None else np.zeros((0, 3), np.int64)

@@ -175,7 +175,8 @@ def read_pointlist(path, **_options) -> RawScan:
     return raw
 
 
-def write_csv(scan, path, *, delimiter: str = ",", digits: int = 17, header: bool = True) -> None:
+def write_csv(scan, path, *, delimiter: str = ",", digits: int = 17, header: bool = True,
+              file_unit: str = "mm") -> None:
     cols = [("x", scan.points[:, 0]), ("y", scan.points[:, 1]), ("z", scan.points[:, 2])]
     if scan.normals is not None:
         cols += [(c, scan.normals[:, j]) for j, c in enumerate(("nx", "ny", "nz"))]
@@ -189,7 +190,7 @@ def write_csv(scan, path, *, delimiter: str = ",", digits: int = 17, header: boo
         taken.add(nm)
         cols.append((nm, v))
     buf = io.StringIO()
-    buf.write("# unit mm\n")
+    buf.write(f"# unit {file_unit}\n")
     if header:
         buf.write(delimiter.join(c[0] for c in cols) + "\n")
     np.savetxt(buf, np.column_stack([c[1] for c in cols]), fmt=f"%.{int(digits)}g", delimiter=delimiter)
@@ -197,8 +198,9 @@ def write_csv(scan, path, *, delimiter: str = ",", digits: int = 17, header: boo
         fh.write(buf.getvalue())
 
 
-def write_xyz(scan, path, *, digits: int = 17) -> None:
-    write_csv(scan.__class__(points=scan.points), path, delimiter=" ", digits=digits, header=False)
+def write_xyz(scan, path, *, digits: int = 17, file_unit: str = "mm") -> None:
+    write_csv(scan.__class__(points=scan.points), path, delimiter=" ", digits=digits, header=False,
+              file_unit=file_unit)
 
 
 FORMATS.register("csv", [".csv"], reader=read_pointlist, writer=write_csv,

@@ -88,7 +88,7 @@ def probe_stl(path) -> dict:
     return {"n_points": len(s.points), "n_faces": len(s.faces), "encoding": "ascii"}
 
 
-def write_stl(scan, path, *, binary: bool = True) -> None:
+def write_stl(scan, path, *, binary: bool = True, file_unit: str = "mm") -> None:
     if scan.faces is None:
         raise FormatError(f"{path}: STL stores triangles only; this scan is a point cloud")
     tri = scan.points[scan.faces]
@@ -98,7 +98,7 @@ def write_stl(scan, path, *, binary: bool = True) -> None:
     if binary:
         arr = np.zeros(len(tri), _BIN_DT)
         arr["n"], arr["v"] = nrm, tri
-        header = b"wovenscan binary STL, unit mm".ljust(80, b" ")
+        header = f"wovenscan binary STL, unit {file_unit}".encode("ascii")[:80].ljust(80, b" ")
         with open(path, "wb") as fh:
             fh.write(header)
             fh.write(np.uint32(len(tri)).tobytes())

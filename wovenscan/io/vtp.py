@@ -11,7 +11,7 @@ from ..errors import FormatError, ScanIOError
 from .registry import FORMATS, RawScan
 
 
-def write_vtp(scan, path, *, binary: bool = True) -> None:
+def write_vtp(scan, path, *, binary: bool = True, file_unit: str = "mm") -> None:
     import pyvista as pv
 
     if scan.faces is not None:
@@ -27,7 +27,7 @@ def write_vtp(scan, path, *, binary: bool = True) -> None:
         poly.point_data["Normals"] = scan.normals
     if scan.colors is not None:
         poly.point_data["RGB"] = np.clip(np.round(scan.colors * 255), 0, 255).astype(np.uint8)
-    poly.field_data["unit"] = np.array(["mm"])
+    poly.field_data["unit"] = np.array([file_unit])
     poly.save(str(path), binary=binary)
 
 
