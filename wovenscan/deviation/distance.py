@@ -224,6 +224,22 @@ def _degenerate_pairs(px, py, pz, bx, by, bz, cx, cy, cz):
     return v, w, feat
 
 
+@dataclass
+class _Level:
+    """Triangles of one radius level: ids, bounds and the centroid KD-tree."""
+
+    ids: np.ndarray
+    rmax: float
+    tree: object
+    cen: np.ndarray
+    rad: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+    nz: np.ndarray
+    nc: np.ndarray
+    slab: np.ndarray
+
+
 class MeshDistance:
     """A reusable exact distance index over one triangle mesh.
 
@@ -258,6 +274,15 @@ class MeshDistance:
         rad = np.sqrt(np.max(np.stack([((a - cen) ** 2).sum(1), ((b - cen) ** 2).sum(1),
                                        ((c - cen) ** 2).sum(1)]), axis=0))
         self._radius = rad
+        # unit normals and the slab half-thickness of each triangle about its plane
+        # through the centroid (rounding / slivers): the pruning bound stays valid
+        nrm = np.cross(b - a, c - a)
+        nn = np.linalg.norm(nrm, axis=1)
+        ok = nn > 0
+        nrm[ok] /= nn[ok, None]
+        nrm[~ok] = 0.0
+        slab = np.max(np.abs(np.stack([((a - cen) * nrm).sum(1), ((b - cen) * nrm).sum(1),
+                                       ((c - cen) * nrm).sum(1)])), axis=0)
         # levels: r <= 2*median, then factors of 4
         med = float(np.median(rad))
         bound = 2.0 * med if med > 0 else float(rad.max())
@@ -274,13 +299,17 @@ class MeshDistance:
         for ids, rmax in order_levels:
             tree = cKDTree(cen[ids], leafsize=leafsize, balanced_tree=False, compact_nodes=False) \
                 if len(ids) > 16 else None
-            self._levels.append((ids, rmax, tree, cen[ids]))
+            lv = _Level(ids=ids, rmax=rmax, tree=tree, cen=cen[ids], rad=rad[ids],
+                        nx=np.ascontiguousarray(nrm[ids, 0]), ny=np.ascontiguousarray(nrm[ids, 1]),
+                        nz=np.ascontiguousarray(nrm[ids, 2]),
+                        nc=np.einsum("ij,ij->i", nrm[ids], cen[ids]), slab=slab[ids])
+            self._levels.append(lv)
 
     @property
     def levels(self) -> tuple:
-        return tuple((len(ids), rmax) for ids, rmax, _, _ in self._levels)
+        return tuple((len(lv.ids), lv.rmax) for lv in self._levels)
 
-    def query(self, points, *, chunk: int = 8192, k: int = 6, workers: int = 1) -> DistanceResult:
+    def query(self, points, *, chunk: int = 8192, k: int = 8, workers: int = 1) -> DistanceResult:
         """Exact closest points for ``points``.
 
         Parameters
@@ -357,36 +386,54 @@ class MeshDistance:
         bd2[qs] = d2[sel]; bface[qs] = fj[sel]; bv[qs] = v[sel]; bw[qs] = w[sel]; bfeat[qs] = feat[sel]
         return len(d2)
 
-    def _search(self, q, active, ids, rmax, tree, kk, first, workers, best):
+    def _lower_bound(self, lv, qa, j, dc):
+        """Lower bound on dist(q, T_j): the triangle lies in the slab |n.(x - c)| <= slab
+        and in the ball |x - c| <= r, so dist^2 >= max(|h| - slab, 0)^2 + max(rho - r, 0)^2
+        with h the normal and rho the tangential offset of q from the centroid c."""
+        h = qa[:, 0:1] * lv.nx[j] + qa[:, 1:2] * lv.ny[j] + qa[:, 2:3] * lv.nz[j] - lv.nc[j]
+        rho = np.sqrt(np.maximum(dc * dc - h * h, 0.0))
+        hn = np.maximum(np.abs(h) - lv.slab[j], 0.0)
+        g = np.maximum(rho - lv.rad[j], 0.0)
+        return np.sqrt(hn * hn + g * g)
+
+    def _search(self, q, active, lv, kk, first, skip_below, workers, best):
         """One KD fetch of ``kk`` centroids for queries ``active``; exact tests of the
-        candidates that survive the bound. Returns (pairs tested, unresolved mask)."""
+        candidates that survive the bound and were not fetched before (centroid distance
+        below ``skip_below``). Returns (pairs tested, unresolved mask, k-th distance)."""
         margin = self.margin
         pairs = 0
+        qa = q[active]
         if first:
-            dc, jj = tree.query(q[active], k=kk, workers=workers)
+            dc, jj = lv.tree.query(qa, k=kk, workers=workers)
         else:
             # one scalar bound for the block (cKDTree takes no per-query bound);
             # the per-query test below is what decides
-            ub = float(np.sqrt(best[0][active]).max() + rmax + 2 * margin)
-            dc, jj = tree.query(q[active], k=kk, distance_upper_bound=ub, workers=workers)
+            ub = float(np.sqrt(best[0][active]).max() + lv.rmax + 2 * margin)
+            dc, jj = lv.tree.query(qa, k=kk, distance_upper_bound=ub, workers=workers)
         dc = dc.reshape(len(active), kk)
         jj = jj.reshape(len(active), kk)
         found = np.isfinite(dc)
         if first:
             # the nearest centroid's triangle gives the first upper bound
             pairs += self._test(q, active, np.arange(len(active)), np.zeros(len(active), np.int64),
-                                ids[jj[:, 0]], 1, best)
+                                lv.ids[jj[:, 0]], 1, best)
         cur = np.sqrt(best[0][active])
         jsafe = np.where(found, jj, 0)
-        cand = found & (dc - self._radius[ids[jsafe]] - margin < cur[:, None])
+        dcs = np.where(found, dc, 0.0)
+        cand = found & (self._lower_bound(lv, qa, jsafe, dcs) - margin < cur[:, None])
         if first:
             cand[:, 0] = False
+        if skip_below is not None:
+            cand &= dc >= skip_below[:, None]
         r, col = np.nonzero(cand)
         if r.size:
-            pairs += self._test(q, active, r, col, ids[jj[r, col]], kk, best)
+            pairs += self._test(q, active, r, col, lv.ids[jj[r, col]], kk, best)
         cur = np.sqrt(best[0][active])
-        unresolved = found[:, -1] & (dc[:, -1] - rmax - margin < cur)
-        return pairs, unresolved
+        unresolved = found[:, -1] & (dc[:, -1] - lv.rmax - margin < cur)
+        # neighbours needed to resolve, assuming surface-like (2D) centroid density
+        need = kk * ((cur + lv.rmax) / np.maximum(dc[:, -1], 1e-300)) ** 2
+        k_next = int(np.clip(1.25 * need[unresolved].max(), 2 * kk, 16 * kk)) if unresolved.any() else 2 * kk
+        return pairs, unresolved, dc[:, -1], k_next
 
     def _query_block(self, q, k, workers):
         nq = len(q)
@@ -394,33 +441,40 @@ class MeshDistance:
                 np.zeros(nq), np.zeros(nq, np.int8))
         pairs = 0
         margin = self.margin
-        for li, (ids, rmax, tree, cen) in enumerate(self._levels):
-            if tree is None:                       # a few triangles: test all pairs
+        for li, lv in enumerate(self._levels):
+            ids = lv.ids
+            if lv.tree is None:                    # a few triangles: test all pairs
                 r = np.repeat(np.arange(nq), len(ids))
                 col = np.tile(np.arange(len(ids)), nq)
                 fj = ids[col]
                 if li > 0:
-                    dc = np.sqrt(((q[r] - cen[col]) ** 2).sum(1))
-                    keep = dc - self._radius[fj] - margin < np.sqrt(best[0][r])
+                    dc = np.sqrt(((q[r] - lv.cen[col]) ** 2).sum(1))
+                    keep = dc - lv.rad[col] - margin < np.sqrt(best[0][r])
                     r, col, fj = r[keep], col[keep], fj[keep]
                 pairs += self._test(q, np.arange(nq), r, col, fj, len(ids), best)
                 continue
             kk = min(k, len(ids))
             active = np.arange(nq)
+            skip = None
             first = li == 0
             while active.size:
                 step = max(1, _PAIR_BUDGET // kk)
-                unresolved = []
+                unresolved, lasts = [], []
+                k_next = 2 * kk
                 for s0 in range(0, active.size, step):
                     sub = active[s0:s0 + step]
-                    pairs_sub, unres = self._search(q, sub, ids, rmax, tree, kk, first, workers, best)
+                    sk = None if skip is None else skip[s0:s0 + step]
+                    pairs_sub, unres, last, kn = self._search(q, sub, lv, kk, first, sk, workers, best)
                     pairs += pairs_sub
                     unresolved.append(sub[unres])
+                    lasts.append(last[unres])
+                    k_next = max(k_next, kn)
                 first = False
                 if kk >= len(ids):
                     break
                 active = np.concatenate(unresolved)
-                kk = min(2 * kk, len(ids))
+                skip = np.concatenate(lasts)
+                kk = min(k_next, len(ids))
         bd2, bface, bv, bw, bfeat = best
         return bd2, bface, bv, bw, bfeat, pairs
 

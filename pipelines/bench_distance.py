@@ -1,0 +1,196 @@
+"""Benchmark: point-to-mesh distance, speed against error, ours vs peers in one run.
+
+    .venv/bin/python pipelines/bench_distance.py [--quick] [--queries N] [--workers W]
+
+Mesh: a woven-like height field (z = A sin(2πx/λ) sin(2πy/λ)) on a 200 × 200 mm square,
+2e5 triangles (``--quick``: 2e4). Queries: 1e6 points (``--quick``: 1e5) in two sets,
+``near`` (surface samples + normal noise of 1 mm, like a scan against a simulated shape)
+and ``box`` (uniform in the bounding box grown by 20 mm). Truth: float64 brute force over
+*all* triangles (a different algorithm from ours: plane projection + barycentric inside
+test, else the nearest edge) on a random subsample of the queries.
+
+Methods: ours (``wovenscan.deviation.MeshDistance``, exact float64), Open3D
+RaycastingScene ``compute_distance`` (float32), trimesh ``proximity.closest_point``
+(subsample: slow), nearest mesh vertex (KD-tree; the approximation the deviation code
+must never use), and, when installed, point-cloud-utils and libigl. Times exclude
+building the index (reported separately). Writes ``pipelines/results/distance.md`` and
+``distance.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def height_field(n_side: int, size: float = 200.0, amp: float = 4.0, lam: float = 26.0):
+    x, y = np.meshgrid(np.linspace(0, size, n_side), np.linspace(0, size, n_side), indexing="ij")
+    z = amp * np.sin(2 * np.pi * x / lam) * np.sin(2 * np.pi * y / lam)
+    V = np.stack([x.ravel(), y.ravel(), z.ravel()], 1)
+    idx = np.arange(n_side * n_side).reshape(n_side, n_side)
+    q = np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1)
+    F = np.vstack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    return V, F
+
+
+def queries(V, F, n, rng, kind):
+    if kind == "near":
+        a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        t = rng.choice(len(F), n, p=area / area.sum())
+        w = rng.dirichlet([1, 1, 1], n)
+        p = w[:, :1] * a[t] + w[:, 1:2] * b[t] + w[:, 2:] * c[t]
+        return p + rng.normal(size=(n, 3)) * 1.0
+    lo, hi = V.min(0) - 20, V.max(0) + 20
+    return rng.uniform(lo, hi, (n, 3))
+
+
+def _seg_d2(p, s0, s1):
+    d = s1 - s0
+    L2 = np.einsum("...i,...i->...", d, d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("...i,...i->...", p - s0, d) / L2
+    t = np.where(L2 > 0, np.clip(t, 0, 1), 0.0)
+    r = p - s0 - t[..., None] * d
+    return np.einsum("...i,...i->...", r, r)
+
+
+def brute_force(P, V, F, block=8):
+    """All-pairs float64 truth by plane projection + inside test, else nearest edge."""
+    a, b, c = V[F[:, 0]][None], V[F[:, 1]][None], V[F[:, 2]][None]
+    e1, e2 = b - a, c - a
+    n = np.cross(e1, e2)
+    n2 = np.einsum("...i,...i->...", n, n)
+    out = np.empty(len(P))
+    for s in range(0, len(P), block):
+        p = P[s:s + block, None, :]
+        r = p - a
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.einsum("...i,...i->...", np.cross(r, e2), n) / n2
+            v = np.einsum("...i,...i->...", np.cross(e1, r), n) / n2
+            h2 = np.einsum("...i,...i->...", r, n) ** 2 / n2
+        inside = (n2 > 0) & (u >= 0) & (v >= 0) & (u + v <= 1)
+        ed = np.minimum(np.minimum(_seg_d2(p, a, b), _seg_d2(p, b, c)), _seg_d2(p, c, a))
+        out[s:s + block] = np.sqrt(np.where(inside, np.minimum(h2, ed), ed).min(1))
+    return out
+
+
+def timed(fn, *a):
+    t = time.perf_counter()
+    r = fn(*a)
+    return r, time.perf_counter() - t
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2e4 triangles, 1e5 queries")
+    ap.add_argument("--queries", type=int, default=None)
+    ap.add_argument("--truth", type=int, default=None, help="brute-force subsample size")
+    ap.add_argument("--trimesh", type=int, default=None, help="trimesh subsample size")
+    ap.add_argument("--workers", type=int, default=-1, help="threads for our KD queries (-1 all)")
+    args = ap.parse_args(argv)
+    n_side = 101 if args.quick else 317
+    nq = args.queries or (100_000 if args.quick else 1_000_000)
+    n_truth = args.truth or (300 if args.quick else 400)
+    n_tm = args.trimesh or (2000 if args.quick else 5000)
+    rng = np.random.default_rng(0)
+    V, F = height_field(n_side)
+    print(f"mesh: {len(V)} vertices, {len(F)} triangles; {nq} queries per set; "
+          f"truth on {n_truth}; trimesh on {n_tm}; {os.cpu_count()} cores")
+
+    from scipy.spatial import cKDTree
+
+    from wovenscan.deviation import MeshDistance
+
+    rows = []
+    build = {}
+    idx, build["ours"] = timed(MeshDistance, V, F)
+    import open3d as o3d
+
+    def o3d_build():
+        sc = o3d.t.geometry.RaycastingScene()
+        sc.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+        sc.compute_distance(o3d.core.Tensor(np.zeros((1, 3), np.float32)))   # builds the BVH
+        return sc
+    scene, build["open3d"] = timed(o3d_build)
+    vtree, build["nearest-vertex"] = timed(cKDTree, V)
+    peers = {}
+    try:
+        import point_cloud_utils as pcu  # optional peer
+        peers["point-cloud-utils"] = lambda P: pcu.closest_points_on_mesh(
+            P.astype(np.float64), V, F.astype(np.int32))[0]
+    except ImportError:
+        print("point-cloud-utils not installed: skipped")
+    try:
+        import igl  # optional peer
+        peers["libigl"] = lambda P: np.sqrt(igl.point_mesh_squared_distance(P, V, F.astype(np.int64))[0])
+    except ImportError:
+        print("libigl not installed: skipped")
+    import trimesh
+    tm = trimesh.Trimesh(V, F, process=False)
+
+    for kind in ("near", "box"):
+        P = queries(V, F, nq, rng, kind)
+        sub = rng.choice(nq, n_truth, replace=False)
+        truth, t_truth = timed(brute_force, P[sub], V, F)
+        print(f"[{kind}] brute-force truth on {n_truth} queries: {t_truth:.1f} s")
+
+        def record(name, dist_sub, seconds, n, note=""):
+            err = np.abs(np.asarray(dist_sub, np.float64) - truth)
+            rows.append({"queries": kind, "method": name, "n": n, "seconds": seconds,
+                         "queries_per_s": n / seconds, "max_err_mm": float(err.max()),
+                         "median_err_mm": float(np.median(err)), "note": note})
+            print(f"  {name:28s} {n / seconds:12,.0f} q/s   max err {err.max():.3e} mm   "
+                  f"median {np.median(err):.3e} mm  {note}")
+
+        for w in sorted({1, args.workers}):
+            r, t = timed(lambda: idx.query(P, workers=w))
+            record(f"ours (workers={w})", r.distance[sub], t, nq,
+                   f"exact float64; {r.pairs_tested / nq:.2f} pair tests/query")
+        qs = o3d.core.Tensor(P.astype(np.float32))
+        d, t = timed(lambda: scene.compute_distance(qs).numpy())
+        record("open3d RaycastingScene", d[sub], t, nq, "float32, all threads")
+        d, t = timed(lambda: vtree.query(P, k=1, workers=-1)[0])
+        record("nearest vertex (KD-tree)", d[sub], t, nq, "approximation, never use")
+        for name, fn in peers.items():
+            d, t = timed(fn, P)
+            record(name, d[sub], t, nq, "float64")
+        # trimesh on a subsample that contains the truth subsample
+        tsub = np.concatenate([sub, rng.choice(nq, max(0, n_tm - n_truth), replace=False)])
+        (_, d, _), t = timed(trimesh.proximity.closest_point, tm, P[tsub])
+        record("trimesh proximity", d[:n_truth], t * 1.0, len(tsub), f"subsample of {len(tsub)}")
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    stem = "distance_quick" if args.quick else "distance"
+    with open(RESULTS / f"{stem}.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)
+    o3d_rate = {r["queries"]: r["queries_per_s"] for r in rows if r["method"].startswith("open3d")}
+    lines = [f"# Point-to-mesh distance: speed and error ({'quick' if args.quick else 'full'} run)", "",
+             f"Command: `.venv/bin/python pipelines/bench_distance.py{' --quick' if args.quick else ''}`  ",
+             f"Machine: {platform.machine()}, {os.cpu_count()} cores (shared with other jobs), "
+             f"{platform.python_version()}  ",
+             f"Mesh: height field, {len(V)} vertices, {len(F)} triangles. Queries per set: {nq}. "
+             f"Errors against a float64 brute force over all triangles on {n_truth} random queries.  ",
+             "Index build (s): " + ", ".join(f"{k} {v:.2f}" for k, v in build.items()), "",
+             "| queries | method | n | queries/s | × Open3D | max error (mm) | median error (mm) | note |",
+             "|---|---|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        lines.append(f"| {r['queries']} | {r['method']} | {r['n']} | {r['queries_per_s']:,.0f} | "
+                     f"{r['queries_per_s'] / o3d_rate[r['queries']]:.2f} | {r['max_err_mm']:.2e} | "
+                     f"{r['median_err_mm']:.2e} | {r['note']} |")
+    (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    print(f"-> {RESULTS / (stem + '.md')}")
+
+
+if __name__ == "__main__":
+    main()
