@@ -161,3 +161,21 @@ def test_unknown_assembly_name():
                                          r"'column8'\?\)"):
         assembly_mesh("colum8")
     assert "surface_I" in ASSEMBLY_NAMES
+
+
+def test_n5b8_assembly_and_smoothed_start():
+    m = assembly_mesh("half_column", h=13.0, element="n5b8")
+    P = m.meta["n5b8"]
+    assert m.n_faces == 4 * len(P["panels"])
+    chi, mx = euler_and_manifold(m)
+    assert chi == 1 and mx == 2
+    # every panel centre is the apex of its four triangles
+    np.testing.assert_array_equal(m.faces[:, 2].reshape(-1, 4), np.repeat(P["panel_centres"][:, None], 4, 1))
+    # the rotated column does not meet exactly at its mid loop: smoothing spreads the
+    # joint's correction into the units (lower strain than plain averaging), metric unchanged
+    raw = assembly_mesh("column8_rot45", h=13.0, smooth_start=False)
+    smooth = assembly_mesh("column8_rot45", h=13.0)
+    assert raw.meta["start_joint_gap"] > 1.0
+    assert smooth.meta["start_max_strain"] < 0.6 * raw.meta["start_max_strain"]
+    np.testing.assert_array_equal(raw.face_uv, smooth.face_uv)
+    np.testing.assert_array_equal(raw.faces, smooth.faces)

@@ -176,8 +176,14 @@ class Assembly:
 
     # ----------------------------------------------------------------- meshing
     def mesh(self, *, h: float = 5.0, woven: bool = True, extra_pins=0, seed: int = 0,
-             element: str = "tri") -> SheetMesh:
-        """Merged, conforming mesh of the whole assembly (checks every joint first)."""
+             element: str = "tri", smooth_start: bool = True) -> SheetMesh:
+        """Merged, conforming mesh of the whole assembly (checks every joint first).
+
+        The start embedding is the units' embeddings with joined vertices averaged; with
+        ``smooth_start`` the move of the joined vertices is spread harmonically into each
+        unit (its centre kept), so units whose placements do not meet exactly (the
+        rotated column, Bi2 tops) bend smoothly instead of kinking at the joint.
+        """
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
@@ -251,8 +257,16 @@ class Assembly:
         n_new = len(first_idx)
         Xall = np.concatenate(X)
         cnt = np.bincount(new, minlength=n_new).astype(np.float64)
-        V = np.stack([np.bincount(new, weights=Xall[:, c], minlength=n_new) for c in range(3)], axis=1)
-        V /= cnt[:, None]
+
+        def average(Xa):
+            V = np.stack([np.bincount(new, weights=Xa[:, c], minlength=n_new) for c in range(3)], axis=1)
+            return V / cnt[:, None]
+
+        V = average(Xall)
+        joint_gap = float(np.linalg.norm(Xall - V[new], axis=1).max()) if nv else 0.0
+        if smooth_start and joint_gap > 1e-9 * self.lbar:
+            Xall = self._smooth_units(sheets, Xall, V[new] - Xall, v_off, cnt[new] > 1)
+            V = average(Xall)
         faces, fuv, fpatch, freg, frib, rl, pins, funit, centres = [], [], [], [], [], [], [], [], []
         any_rib = all(s.face_ribbons is not None for s in sheets)
         for k, s in enumerate(sheets):
@@ -293,13 +307,54 @@ class Assembly:
             "region_areas": {names[c]: float(area[face_region == c].sum()) for c in names},
             "merged_vertices": int(nv - n_new), **self.meta,
         }
+        if element == "n5b8":
+            P = [s.meta["n5b8"] for s in sheets]
+            meta["n5b8"] = {
+                "panels": np.concatenate([new[p["panels"] + v_off[k]] for k, p in enumerate(P)]),
+                "panel_centres": np.concatenate([new[p["panel_centres"] + v_off[k]]
+                                                 for k, p in enumerate(P)]),
+                "panel_uv": np.concatenate([p["panel_uv"] for p in P]),
+                "panel_patch": np.concatenate([p["panel_patch"] + patch_off[k] for k, p in enumerate(P)]),
+                "panel_region": np.concatenate([p["panel_region"] for p in P]),
+            }
         meta["start_max_strain"] = _max_strain(V, faces, face_uv)
+        meta["start_joint_gap"] = joint_gap  # largest move of a joined vertex when averaged (mm)
         t0 = self.units[0].corner.thickness
         return SheetMesh(vertices=V, faces=faces, face_uv=face_uv,
                          face_patch=np.concatenate(fpatch), face_region=face_region,
                          ribbon_line_edges=rl, centre=-1, pins=np.unique(np.concatenate(pins)),
                          thickness=t0, woven=bool(woven), lbar=self.lbar, meta=meta,
                          face_ribbons=np.concatenate(frib) if any_rib else None)
+
+    @staticmethod
+    def _smooth_units(sheets, Xall, disp, v_off, joined):
+        """Harmonic extension (graph Laplacian) of the joined vertices' moves into every
+        unit, with the unit's centre fixed."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.linalg import splu
+
+        X = Xall.copy()
+        for k, s in enumerate(sheets):
+            sl = slice(v_off[k], v_off[k + 1])
+            d, fixed = disp[sl], joined[sl].copy()
+            if not fixed.any() or np.abs(d[fixed]).max() <= 0.0:
+                continue
+            fixed[s.centre] = True
+            d = np.where(joined[sl][:, None], d, 0.0)
+            n = s.n_vertices
+            e = np.concatenate([s.faces[:, [0, 1]], s.faces[:, [1, 2]], s.faces[:, [2, 0]]])
+            A = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+            A = ((A + A.T) > 0).astype(np.float64)
+            Lap = (coo_matrix((np.asarray(A.sum(axis=1)).ravel(), (np.arange(n), np.arange(n))),
+                              shape=(n, n)) - A).tocsr()
+            free = np.flatnonzero(~fixed)
+            fx = np.flatnonzero(fixed)
+            if len(free):
+                lu = splu(Lap[free][:, free].tocsc())
+                rhs = -(Lap[free][:, fx] @ d[fx])
+                d[free] = lu.solve(rhs)
+            X[sl] += d
+        return X
 
     @staticmethod
     def _chain_nodes(sheets, v_off, chain):
@@ -503,6 +558,7 @@ def loop_joints(units, upper, lower, *, shift: int = 0, kind: str = "loop", rtol
 
 # ===================================================================== builders
 _X, _Y, _Z = np.eye(3)
+ROT45_SIGN = 1.0
 
 
 def half_column_patches(x0, y0, z0, A, B, H, *, up: bool = True, side=None):
@@ -586,7 +642,7 @@ def column8(*, side: float = 65.0, height: float = 65.0, upper_side: float | Non
     if rotate45:
         # start shape: the upper half turned by 45 deg about the column axis
         c = np.array([side, side, 0.0])
-        R = _rot_z(math.pi / 4)
+        R = _rot_z(ROT45_SIGN * math.pi / 4)
         up = [replace(u, origin=(R @ (u.origin - c)) + c, seam_dirs=u.seam_dirs @ R.T) for u in up]
         units = up + low
     asm = Assembly(name=name, units=tuple(units), joints=tuple(ju + jl + jm),
@@ -654,15 +710,14 @@ def column_bi2(*, side: float = 65.0, height: float = 65.0, ridge_height: float 
     jl = detect_joints(low, offset=2)
     R_, V_ = 2 * side, rh
     bi2 = []
+    r = math.sqrt(max(V_ * V_ - side * side, 0.0)) or 0.5 * V_
     for k in range(2):
-        # seam 0: the ridge (length R_), seam 1: down the face (length V_)
+        # seam 0: the ridge (length R_), seam 1: down the middle of a face (length V_)
         corner = Corner(n=2, lengths=[[R_, V_], [V_, R_]],
                         groups=(default_ribbons(R_, ribbon_width), default_ribbons(V_, ribbon_width)))
-        # start: the Bi2 cone, apex up at the ridge end over the middle of face x=0 / x=2s
-        x = 0.0 if k == 0 else 2 * side
-        Rm = _bi2_rotation(k)
-        bi2.append(Unit(corner=corner, label=f"upper #{k + 1}", origin=np.array([x, side, height + rh]),
-                        rotation=Rm))
+        bi2.append(Unit(corner=corner, label=f"upper #{k + 1}",
+                        origin=np.array([-side if k == 0 else 3 * side, side, height + r]),
+                        place=_gable_start(k, side, height, r, R_, V_)))
     units = bi2 + low
     (loop_l,) = free_loops(low, jl, offset=2)
     # Bi2 k: outline P1.a (V), P1.b (R), P2.a (R), P2.b (V) [0-based patches 0, 1]
@@ -671,7 +726,7 @@ def column_bi2(*, side: float = 65.0, height: float = 65.0, ridge_height: float 
     jb = [Joint(a=((0, 0, "a"),), b=((1, 1, "b"),)), Joint(a=((1, 0, "a"),), b=((0, 1, "b"),))]
     upper_loop = [(0, 0, "b"), (0, 1, "a"), (1, 0, "b"), (1, 1, "a")]
     # start the lower loop at the middle of face x = 0 (where Bi2 #1's face seam lands)
-    loop_l = _start_lower_at(units, loop_l, np.array([side, 0.0]))
+    loop_l = _start_lower_at(units, loop_l, np.array([side, 2 * side]))
     jm = loop_joints(units, upper_loop, loop_l, kind="chain")
     asm = Assembly(name="column_bi2", units=tuple(units), joints=tuple(jb + jl + jm),
                    meta={"side": side, "height": height, "ridge_height": rh,
@@ -694,13 +749,37 @@ def _start_lower_at(units, loop, xy):
     return loop[k:] + loop[:k]
 
 
-def _bi2_rotation(k):
-    """Rotation of the Bi2 cone start for Bi2 #k: the cone (axis -z, seams at azimuth
-    0 and pi) tilted 30 deg about y so its ridge seam leans towards the column axis;
-    Bi2 #2 is turned by 180 deg about z."""
-    a = math.radians(-30.0)
-    Ry = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
-    return _rot_z(0.0 if k == 0 else math.pi) @ Ry
+def _gable_start(k, s, H, r, R, V):
+    """Start positions of Bi2 #k of :func:`column_bi2`: a pinched (gable) top. The ridge
+    (seam 0, length R = 2s) runs along x at height H + r from the ridge end beyond the
+    column face to the column's mid-plane; patch 0 blends from the ridge down to the back
+    half-rim, patch 1 to the front half-rim (rim points by arc length), so seams, ridge
+    and rim are placed at their rest lengths and the rest is a bilinear blend."""
+
+    def rim(w, back):
+        w = np.clip(w, 0.0, 2 * s)
+        yc = 2 * s if back else 0.0
+        first = w <= s                      # from the face middle (0, s) to the rim corner
+        x = np.where(first, 0.0, w - s)
+        y = np.where(first, s + (w if back else -w), yc)
+        return np.stack([x, y, np.full_like(w, H)], axis=1)
+
+    def ridge(w):
+        return np.stack([-s + w, np.full_like(w, s), np.full_like(w, H + r)], axis=1)
+
+    def place(sheet):
+        vp = np.asarray(sheet.meta["vertex_patch"])
+        uv = np.asarray(sheet.meta["vertex_uv"])
+        u, v = uv[:, 0], uv[:, 1]
+        w_r = np.where(vp == 0, u, v)                 # along the ridge
+        f = np.where(vp == 0, v, u) / V               # 0 at the ridge, 1 at the rim
+        X = (1 - f)[:, None] * ridge(w_r) + f[:, None] * np.where(
+            (vp == 0)[:, None], rim(w_r, True), rim(w_r, False))
+        if k == 1:  # Bi2 #2: turned by 180 deg about the column axis
+            X = np.stack([2 * s - X[:, 0], 2 * s - X[:, 1], X[:, 2]], axis=1)
+        return X
+
+    return place
 
 
 def polycube_patches(cells, size, *, skip_faces=()):
@@ -912,7 +991,7 @@ def build_assembly(name: str, **kwargs) -> Assembly:
 
 
 def assembly_mesh(name, *, h: float = 5.0, woven: bool = True, extra_pins=0, seed: int = 0,
-                  element: str = "tri", **kwargs) -> SheetMesh:
+                  element: str = "tri", smooth_start: bool = True, **kwargs) -> SheetMesh:
     """Mesh of a named assembly (or of an :class:`Assembly`) with exact rest metric.
 
     Parameters
@@ -925,4 +1004,5 @@ def assembly_mesh(name, *, h: float = 5.0, woven: bool = True, extra_pins=0, see
         Builder parameters (``side``, ``height``, ``upper_side``, ``pattern`` ...).
     """
     asm = name if isinstance(name, Assembly) else build_assembly(name, **kwargs)
-    return asm.mesh(h=h, woven=woven, extra_pins=extra_pins, seed=seed, element=element)
+    return asm.mesh(h=h, woven=woven, extra_pins=extra_pins, seed=seed, element=element,
+                    smooth_start=smooth_start)
