@@ -92,6 +92,9 @@ def main(argv=None):
         import small_gicp
     except ImportError:
         small_gicp = None
+    import os
+
+    load0 = os.getloadavg()[0]
     rng = np.random.default_rng(args.seed)
     ref_scan = read_scan(BUNNY / "reconstruction" / "bun_zipper.ply", unit="m")
     world = np.vstack([apply(bunny_truth(nm), read_scan(BUNNY / "scans" / nm, unit="m").points)
@@ -207,7 +210,8 @@ def main(argv=None):
         "",
         f"`{' '.join(['pipelines/bench_registration.py', *(argv if argv is not None else sys.argv[1:])])}` — "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {platform.processor() or platform.machine()}, "
-        f"{__import__('os').cpu_count()} CPUs (shared), open3d {o3d.__version__}"
+        f"{os.cpu_count()} CPUs (shared; 1-min load average {load0:.1f} at start, "
+        f"{os.getloadavg()[0]:.1f} at end), open3d {o3d.__version__}"
         + (f", small_gicp {getattr(small_gicp, '__version__', 'installed')}" if small_gicp else ", small_gicp absent"),
         "",
         f"Scan: bun000+bun045 in the world frame, {len(world)} points (real Cyberware noise), from {n} random "

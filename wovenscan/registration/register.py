@@ -178,6 +178,10 @@ class RegistrationResult:
         Scan points used in the fine refinement.
     time_s : float
     warnings : list of str
+    timings : dict
+        Seconds per phase: ``global_s`` (reference preparation unless prepared, scan
+        downsampling, FPFH+RANSAC and PCA hypotheses),
+        ``coarse_s``, ``fine_s``, ``final_s`` (final refinement, boundary, scale).
     """
 
     matrix: np.ndarray
@@ -199,6 +203,7 @@ class RegistrationResult:
     n_points: int
     time_s: float
     warnings: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
 
     @property
     def n_hypotheses(self) -> int:
@@ -221,7 +226,7 @@ class RegistrationResult:
             "equivalent_matrices": [m.tolist() for m in self.equivalent_matrices],
             "voxel_mm": self.voxel, "coarse_voxel_mm": self.coarse_voxel,
             "fit_distance_mm": self.fit_distance, "n_points": self.n_points,
-            "time_s": self.time_s, "warnings": list(self.warnings),
+            "time_s": self.time_s, "timings": dict(self.timings), "warnings": list(self.warnings),
             "units": {"matrix": "mm", "rmse": "mm", "voxel_mm": "mm"},
         }
 
@@ -504,6 +509,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         if cfg.pca_hypotheses:
             hyps.extend(_pca_hypotheses(S, ref, int(cfg.inplane_steps)))
 
+    tm = {"global_s": time.perf_counter() - t0}
     # --- coarse refinement and ranking ------------------------------------------------
     reg = o3d.pipelines.registration
     src_c = o3d_cloud(coarseS)
@@ -523,6 +529,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         coarse_res.append([tag, Tr, s_init, s_c, f_c, None])
     coarse_res.sort(key=lambda h: h[3])
 
+    tm["coarse_s"] = time.perf_counter() - t0 - sum(tm.values())
     # --- fine refinement of the best few ------------------------------------------------
     best = None
     chosen = []
@@ -549,6 +556,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
             best = (s_f, T, h[0])
     _, T, best_tag = best
 
+    tm["fine_s"] = time.perf_counter() - t0 - sum(tm.values())
     # --- optional crop (clamps, fixtures) and final refinement ------------------------
     pts_final = fineS
     if cfg.crop_distance is not None:
@@ -606,6 +614,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         warns.append(f"similarity scale diagnostic {scale:.6g} differs from 1 by more than "
                      f"{tol.reg_scale_rtol:g}: check the scan's unit / scanner calibration")
 
+    tm["final_s"] = time.perf_counter() - t0 - sum(tm.values())
     # --- quality ----------------------------------------------------------------------
     X = apply(T, pts_final)
     d, idx = ref.fine_tree.query(X, distance_upper_bound=fit_d, workers=-1)
@@ -658,4 +667,5 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         converged=bool(ir.converged), scale=float(scale), unit_ratio=float(ratio),
         degenerate_directions=degenerate, hessian_eigenvalues=ir.hessian_eigenvalues.copy(),
         symmetries=ref.symmetry_summaries, equivalent_matrices=equiv, voxel=voxel, coarse_voxel=cvox,
-        fit_distance=fit_d, n_points=len(pts_final), time_s=time.perf_counter() - t0, warnings=warns)
+        fit_distance=fit_d, n_points=len(pts_final), time_s=time.perf_counter() - t0, warnings=warns,
+        timings=tm)
