@@ -333,3 +333,35 @@ def test_inputs_are_not_mutated_and_errors_name_parameters():
         corner_mesh(3, h=-1)
     with pytest.raises(InputError, match=r"element: unknown value 'n5b9' \(did you mean 'n5b8'\?\)"):
         corner_mesh(3, element="n5b9")
+
+
+@pytest.mark.parametrize("kind", ["corner3", "corner5", "assembly"])
+def test_uniform_refine_halves_every_edge_and_keeps_everything_exact(kind):
+    from wovenscan.geometry import assembly_mesh, refine
+
+    s = {"corner3": lambda: corner_mesh(3, h=6.5),
+         "corner5": lambda: corner_mesh(5, h=6.5, embedding="folded"),
+         "assembly": lambda: assembly_mesh("half_column", h=13.0)}[kind]()
+    r = refine(s)
+
+    def euler(m):
+        e = np.unique(np.sort(np.concatenate([m.faces[:, [0, 1]], m.faces[:, [1, 2]],
+                                              m.faces[:, [2, 0]]]), axis=1), axis=0)
+        return m.n_vertices - len(e) + m.n_faces
+
+    assert euler(r) == euler(s) and r.n_faces == 4 * s.n_faces
+    _, _, rest0 = edges_with_lengths(s)
+    _, _, rest1 = edges_with_lengths(r)
+    assert sorted(set(np.round(rest1, 9))) == sorted(set(np.round(rest0 / 2, 9)))
+    assert uv_areas(r.face_uv).sum() == pytest.approx(uv_areas(s.face_uv).sum(), rel=1e-13)
+    sums = angle_sums(r)
+    if s.centre >= 0:
+        assert sums[r.centre] == pytest.approx(angle_sums(s)[s.centre], abs=ANGLE_ATOL)
+    # ribbon-line edges: twice as many, half as long, on the same lines
+    assert len(r.ribbon_line_edges) == 2 * len(s.ribbon_line_edges)
+    if kind != "corner3":   # folded starts stay exactly isometric after refinement
+        _, l3, rest = edges_with_lengths(r)
+        np.testing.assert_allclose(l3, rest, rtol=1e-12)
+    else:                   # new vertices sit on the cone: |x| = r
+        np.testing.assert_allclose(np.linalg.norm(r.vertices, axis=1), r.meta["vertex_r"],
+                                   rtol=1e-13, atol=1e-13)

@@ -11,3 +11,4 @@ from .assembly import (  # noqa: F401
     column_bi2, elbow, half_column, metasurface, open_corner,
 )
 from .export import export_sheet  # noqa: F401
+from .refine import refine  # noqa: F401
