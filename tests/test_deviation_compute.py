@@ -144,3 +144,18 @@ def test_outputs_round_trip(tmp_path, plane_case):
     import json
     doc = json.loads(files["json"].read_text())
     assert doc["lbar"] == LBAR and doc["max"] == pytest.approx(OFFSET / LBAR)
+
+
+def test_large_offset_gives_the_same_deviation(plane_case):
+    """1e6 mm coordinates (float32 trouble): the same δ statistics, mesh and cloud scans."""
+    Vr, Fr, scan = plane_case
+    off = np.array([1e6, -1e6, 1e6])
+    T = np.eye(4)
+    T[:3, 3] = off
+    for surf in (scan, Scan(points=scan.points)):
+        a = compute_deviation(Vr, surf, lbar=LBAR, reference_faces=Fr)
+        b = compute_deviation(Vr + off, surf.transformed(T), lbar=LBAR, reference_faces=Fr)
+        np.testing.assert_array_equal(a.covered, b.covered)
+        np.testing.assert_allclose(b.delta[b.covered], a.delta[a.covered], rtol=1e-9, atol=1e-9)
+        for key in ("max", "mean", "rms", "p95", "hausdorff", "coverage"):
+            assert getattr(b, key) == pytest.approx(getattr(a, key), rel=1e-8)
