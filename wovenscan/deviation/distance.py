@@ -10,18 +10,25 @@ difference vector ``p - closest`` (no expansion of a quadratic form, so no cance
 Degenerate triangles (zero area: repeated or collinear vertices) are handled as the
 union of their three edges.
 
-*Candidate search (exact, not heuristic)*: every triangle ``j`` has a centroid ``c_j``
-and a bounding radius ``r_j = max_i |v_i - c_j|``, so ``dist(q, T_j) >= |q - c_j| - r_j``.
+*Candidate search (exact, not heuristic)*: every triangle ``j`` has a centroid ``c_j``,
+a bounding radius ``r_j = max_i |v_i - c_j|``, a unit normal ``n_j`` and a slab
+half-thickness ``t_j = max_i |n_j . (v_i - c_j)|`` (zero up to rounding; it keeps slivers
+safe). With ``h = n_j . (q - c_j)`` and ``rho = sqrt(|q - c_j|^2 - h^2)``,
+
+    dist(q, T_j)^2 >= max(|h| - t_j, 0)^2 + max(rho - r_j, 0)^2 >= (|q - c_j| - r_j)^2.
+
 Triangles are grouped into levels by radius (level ``L`` holds ``r_j <= R_L``); each
 level has a :class:`scipy.spatial.cKDTree` of its centroids. For a query ``q``:
 
 1. the ``k`` nearest centroids of the main level are fetched; the triangle of the
    nearest one gives an upper bound ``d`` on the distance;
-2. every fetched triangle with ``|q - c_j| - r_j < d`` is tested exactly (``d`` shrinks);
+2. every fetched triangle whose lower bound (above) is below ``d`` is tested exactly
+   (``d`` shrinks);
 3. the query is *resolved* for a level when the ``k``-th fetched centroid satisfies
    ``|q - c_(k)| - R_L >= d``: no unfetched triangle of that level can be closer.
-   Unresolved queries are fetched again with ``2k`` neighbours (and a distance bound)
-   until resolved; the other levels are searched the same way with the final ``d``.
+   Unresolved queries are fetched again with more neighbours (only the newly fetched
+   ones are tested) until resolved; the other levels are searched the same way with
+   the running ``d``.
 
 A margin of ``1e-10`` times the bounding-box diagonal is added to every comparison, so
 rounding in the tree distances can only add candidates, never drop the true one.
@@ -391,7 +398,10 @@ class MeshDistance:
         and in the ball |x - c| <= r, so dist^2 >= max(|h| - slab, 0)^2 + max(rho - r, 0)^2
         with h the normal and rho the tangential offset of q from the centroid c."""
         h = qa[:, 0:1] * lv.nx[j] + qa[:, 1:2] * lv.ny[j] + qa[:, 2:3] * lv.nz[j] - lv.nc[j]
-        rho = np.sqrt(np.maximum(dc * dc - h * h, 0.0))
+        # rho^2 = dc^2 - h^2 cancels when q is far along the normal: lower it by a
+        # generous bound on its rounding error so that rho is never overestimated
+        slack = 1e-14 * (dc + self.diagonal) ** 2
+        rho = np.sqrt(np.maximum(dc * dc - h * h - slack, 0.0))
         hn = np.maximum(np.abs(h) - lv.slab[j], 0.0)
         g = np.maximum(rho - lv.rad[j], 0.0)
         return np.sqrt(hn * hn + g * g)
