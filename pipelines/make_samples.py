@@ -15,7 +15,7 @@ the scanner simulator (:func:`wovenscan.scanner.simulate_scan`) where available,
 from seeded area-uniform sampling with Gaussian noise and a random rigid pose. The
 loaded state is the rest shape under a prescribed smooth axial compression (not a
 mechanics solve); the unloaded woven corner recovers its rest shape, the continuous one
-keeps a plastic dent (a Gaussian bump of known amplitude). The force–displacement
+keeps a plastic crease (a Gaussian ridge of known amplitude, width and length). The force–displacement
 curves are synthetic with known K_0 (the simulated K_0 where the solver is available),
 hysteresis and permanent set (woven recovers; continuous keeps a 20 mm set, as in the
 paper's Fig. 2c).
@@ -57,7 +57,7 @@ def rest_shape(n: int, woven: bool, seed: int):
         res = solver.rest_shape(sheet, seed=seed)
         k0 = None
         try:
-            k0 = float(solver.linear_stiffness(res.sheet, load="axial").k0)
+            k0 = float(solver.linear_stiffness(res.sheet, load="axial", rest=res).k0)
         except Exception as exc:  # noqa: BLE001 - K_0 is optional for the samples
             print(f"  (no simulated K_0: {type(exc).__name__}: {exc})")
         return res.sheet.vertices, res.sheet.faces, float(res.sheet.lbar), "solver.rest_shape", k0
@@ -86,15 +86,52 @@ def compress(vertices: np.ndarray, delta: float) -> np.ndarray:
     return c + radial * bulge[:, None] + np.outer(lo + (z - lo) * s, axis)
 
 
-def dent(vertices: np.ndarray, *, amplitude: float, width: float, seed: int) -> tuple:
-    """Rest shape with a Gaussian dent (plastic damage) around a random node."""
+def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint subdivision (each triangle into four); the surface is unchanged."""
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    uniq, inv = np.unique(e, axis=0, return_inverse=True)
+    mid = 0.5 * (vertices[uniq[:, 0]] + vertices[uniq[:, 1]])
+    m = len(faces)
+    idx = len(vertices) + inv.reshape(3, m).T  # midpoints of edges 01, 12, 20
+    a, b, c = faces.T
+    ab, bc, ca = idx.T
+    new = np.concatenate([np.column_stack([a, ab, ca]), np.column_stack([ab, b, bc]),
+                          np.column_stack([ca, bc, c]), np.column_stack([ab, bc, ca])])
+    return np.vstack([vertices, mid]), new
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    vn = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    return vn / np.linalg.norm(vn, axis=1, keepdims=True).clip(1e-300)
+
+
+def crease(vertices: np.ndarray, faces: np.ndarray, *, amplitude: float, width: float,
+           length: float, seed: int) -> tuple:
+    """The shape with a plastic crease: a Gaussian ridge along a line on one patch.
+
+    The ridge (displacement ``amplitude * exp(-(d/width)^2)`` along the normal, ``d`` the
+    distance to the line, tapered beyond ``length/2`` along it) mimics the permanent
+    buckle a continuous corner keeps after overload. The mesh is subdivided once first
+    so the ridge is resolved.
+    """
+    V, F = subdivide(vertices, faces)
     rng = np.random.default_rng(seed)
-    c = vertices.mean(0)
-    r = np.linalg.norm(vertices - c, axis=1)
-    centre = int(rng.choice(np.flatnonzero((r > np.percentile(r, 40)) & (r < np.percentile(r, 70)))))
-    d = np.linalg.norm(vertices - vertices[centre], axis=1)
-    direction = (vertices[centre] - c) / np.linalg.norm(vertices[centre] - c)
-    return vertices - amplitude * np.exp(-(d / width) ** 2)[:, None] * direction, centre
+    c = V.mean(0)
+    r = np.linalg.norm(V - c, axis=1)
+    centre = int(rng.choice(np.flatnonzero((r > np.percentile(r, 40)) & (r < np.percentile(r, 60)))))
+    N = vertex_normals(V, F)
+    radial = V[centre] - c
+    u = np.cross(N[centre], radial)
+    u /= np.linalg.norm(u)
+    X = V - V[centre]
+    along = X @ u
+    across = np.linalg.norm(X - np.outer(along, u), axis=1)
+    w = np.exp(-(across / width) ** 2) * np.exp(-(np.abs(along) / (0.5 * length)) ** 6)
+    return V + amplitude * w[:, None] * N, F, centre
 
 
 def random_pose(rng) -> np.ndarray:
@@ -115,12 +152,15 @@ def scan_of(vertices, faces, *, n_points: int, noise: float, seed: int) -> tuple
     try:
         from wovenscan.scanner import ScannerConfig, simulate_scan  # type: ignore  # noqa: F401
 
-        sim = simulate_scan(vertices, faces, ScannerConfig(n_points=n_points, noise=noise, seed=seed))
+        cfg = ScannerConfig(n_points=n_points, noise=noise, seed=seed)
+        sim = simulate_scan(vertices, faces, cfg)
         truth = {"simulator": "wovenscan.scanner.simulate_scan",
-                 "T_scan_from_true": np.asarray(sim.truth.matrix).tolist()
-                 if hasattr(sim.truth, "matrix") else None,
-                 "noise_sigma_mm": noise}
-        return sim.scan, truth
+                 "T_scan_from_true": np.asarray(sim.truth.matrix).tolist(),
+                 "noise_sigma_mm": float(sim.truth.noise_sigma),
+                 "noise_model": str(sim.truth.noise_model),
+                 "scanner": {"n_views": cfg.n_views, "elevation_deg": cfg.elevation_deg,
+                             "n_points": n_points, "seed": seed}}
+        return Scan(points=sim.scan.points), truth
     except ImportError:
         pass
     rng = np.random.default_rng(seed)
@@ -212,19 +252,18 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
     (folder / "truth").mkdir(parents=True)
     V, F, lbar, source, k0 = rest_shape(n, woven, seed)
     noise = 0.05
-    shapes = {"initial": V, "loaded": compress(V, DELTA)}
-    imposed = {}
-    if woven:
-        shapes["unloaded"] = V.copy()
-        imposed = {"damage": "none (woven corner recovers its rest shape)"}
-    else:
-        dented, centre = dent(V, amplitude=3.0, width=8.0, seed=seed)
-        shapes["unloaded"] = dented
-        imposed = {"damage": "Gaussian dent", "amplitude_mm": 3.0, "width_mm": 8.0,
-                   "centre_vertex": int(centre)}
+    shapes = {"initial": V, "loaded": compress(V, DELTA), "unloaded": V.copy()}
+    imposed = {"damage": "none (woven corner recovers its rest shape)"}
+    meshes = {k: (v, F) for k, v in shapes.items()}
+    if not woven:
+        Vc, Fc, centre = crease(V, F, amplitude=2.0, width=3.0, length=50.0, seed=seed)
+        meshes["unloaded"] = (Vc, Fc)
+        imposed = {"damage": "plastic crease: Gaussian ridge along a line on one patch",
+                   "amplitude_mm": 2.0, "width_mm": 3.0, "length_mm": 50.0,
+                   "centre": Vc[centre].tolist()}
     files = {"initial": "initial.ply", "loaded": "loaded_10mm.ply", "unloaded": "unloaded.ply"}
-    for i, (state, verts) in enumerate(shapes.items()):
-        scan, truth = scan_of(verts, F, n_points=n_points, noise=noise, seed=seed * 10 + i)
+    for i, (state, (verts, faces)) in enumerate(meshes.items()):
+        scan, truth = scan_of(verts, faces, n_points=n_points, noise=noise, seed=seed * 10 + i)
         write_scan(scan, folder / files[state], precision="float")
         truth.update({"state": state, "shape_source": source, "lbar_mm": lbar,
                       "n_points": scan.n_points, "mesh_h_mm": H_MESH})
@@ -236,12 +275,15 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
         write_text_atomic(folder / "truth" / f"{state}.json", to_json(truth))
     np.savez_compressed(folder / "truth" / "rest_shape.npz", vertices=V.astype(np.float32),
                         faces=F.astype(np.int32))
-    k_fd = k0 if k0 else (1.0 if woven else 1.5)
+    # the record uses a nominal K_0 of a Mylar corner of this size (continuous 1.5 x woven,
+    # the paper's axial ratio); the simulated K_0 is kept in the truth for comparison
+    k_fd = 0.5 if woven else 0.75
     rec = fd_curve(k_fd, woven, seed, cycles=2 if woven else 1)
     lines = ["Time (s),Displacement (mm),Force (N)"] + [f"{a:.1f},{b:.4f},{c:.5f}" for a, b, c in rec]
     write_text_atomic(folder / "force_displacement.csv", "\n".join(lines) + "\n")
     write_text_atomic(folder / "truth" / "force_displacement.json", to_json(
-        {"k0_N_per_mm": k_fd, "k0_source": "solver.linear_stiffness (axial)" if k0 else "nominal",
+        {"k0_N_per_mm": k_fd, "k0_source": "nominal (woven 0.5 N/mm, continuous 1.5 x)",
+         "k0_simulated_N_per_mm": k0,
          "permanent_set_mm": 0.0 if woven else 20.0, "cycles": 2 if woven else 1}))
     desc = (f"Bi{n} {'woven' if woven else 'continuous'} corner: simulated shape ({source}), "
             f"simulated scans, synthetic force-displacement record")

@@ -103,14 +103,15 @@ def _solve(proto: dict, h: float, params: dict):
 def _k0(rest, load, material) -> float:
     from .. import solver
 
-    return float(solver.linear_stiffness(rest.sheet, load=load, material=material).k0)
+    return float(solver.linear_stiffness(rest.sheet, load=load, material=material, rest=rest).k0)
 
 
 def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     """Self-morphed rest shape on the coarsest mesh meeting the scene's tolerance.
 
     With ``params["h"]`` the mesh size is fixed (no estimate). Otherwise the levels
-    ``h0, h0/2, ...`` (``h0 = h_max`` or L̄/4) are solved until the Richardson estimate of
+    ``h0, h0/2, ...`` (``h0 = h_max`` or L̄/10, at most ``max_levels``, default 2 to keep a
+    scene within a minute) are solved until the Richardson estimate of
     the discretisation error of the requested quantity meets its tolerance: the shape
     (max node-to-surface distance /L̄ against ``deviation_tolerance``) for validation,
     K_0 (relative, against ``stiffness_tolerance``) for stiffness-only scenes.
@@ -123,7 +124,7 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
         rest = _solve(proto, h, params)
     else:
         lbar = float(build_sheet(proto, 20.0).lbar)
-        h0 = float(params.get("h_max") or lbar / 4.0)
+        h0 = float(params.get("h_max") or lbar / 10.0)
         memo: dict = {}
 
         def evaluate(hh):
@@ -144,12 +145,14 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
 
             adaptive = choose_mesh_size(
                 evaluate, lambda a, b: abs(k_of(a) - k_of(b)) / abs(k_of(b)),
-                h0=h0, tol=float(params.get("stiffness_tolerance") or 0.05), max_levels=3)
+                h0=h0, tol=float(params.get("stiffness_tolerance") or 0.05),
+                max_levels=int(params.get("max_levels") or 2))
             quantity = "K_0 (relative)"
         else:
-            adaptive = choose_mesh_size(evaluate, shape_distance, h0=h0,
+            adaptive = choose_mesh_size(evaluate, lambda a, b: shape_distance(a.sheet, b.sheet),
+                                        h0=h0,
                                         tol=float(params.get("deviation_tolerance") or 0.01),
-                                        max_levels=3)
+                                        max_levels=int(params.get("max_levels") or 2))
             quantity = "shape (max node distance / L̄)"
         h, rest = adaptive.h, adaptive.value
         warnings += adaptive.warnings
@@ -183,7 +186,8 @@ def stiffness(inputs: dict, params: dict, ctx) -> StageOutput:
     from .. import solver
 
     rest = inputs["rest"].value
-    res = solver.linear_stiffness(rest["sheet"], load=params["load"], material=params.get("material"))
+    res = solver.linear_stiffness(rest["sheet"], load=params["load"], material=params.get("material"),
+                                  rest=rest["result"])
     m = {"load": params["load"], "k0": float(res.k0), "e_stretch": float(res.e_stretch),
          "e_bend": float(res.e_bend), "h": float(rest["h"]),
          "boundary_conditions": str(getattr(res, "boundary_conditions", "")),

@@ -89,15 +89,15 @@ def deviation(inputs: dict, params: dict, ctx) -> StageOutput:
     rest = inputs["rest"].value
     sheet = rest["sheet"]
     res = compute_deviation(sheet.vertices, reg["scan"], lbar=float(sheet.lbar),
-                            coverage_radius=params.get("coverage_radius"))
+                            coverage_radius=params.get("coverage_radius"),
+                            reference_faces=sheet.faces)
     delta = np.asarray(res.delta, dtype=np.float64)
     delta_rel = np.asarray(res.delta_rel, dtype=np.float64)
-    m = {"max": float(res.max), "mean": float(res.mean), "rms": float(res.rms),
-         "p95": float(res.p95), "hausdorff": float(res.hausdorff),
-         "coverage": float(res.coverage), "lbar": float(res.lbar),
-         "units": {"max": "1 (delta/L_bar)", "mean": "1 (delta/L_bar)", "rms": "1 (delta/L_bar)",
-                   "p95": "1 (delta/L_bar)", "hausdorff": "1 (/L_bar)", "coverage": "1",
-                   "lbar": "mm"}}
+    m = dict(res.summary())
+    rel = "1 (delta/L_bar)"
+    m["units"] = {"max": rel, "mean": rel, "rms": rel, "p95": rel, "hausdorff": "1 (/L_bar)",
+                  "hausdorff_forward": "1 (/L_bar)", "hausdorff_reverse": "1 (/L_bar)",
+                  "coverage": "1", "lbar": "mm", "coverage_radius_mm": "mm"}
     m["summary"] = [
         {"label": "max δ/L̄", "value": m["max"], "unit": "1"},
         {"label": "mean δ/L̄", "value": m["mean"], "unit": "1"},

@@ -128,8 +128,13 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
 
     def curvature(name: str) -> str:
         pid = scan_chain(name)
-        params = {"method": opts.get("curvature_method", "quadric"),
-                  "radius": opts.get("curvature_radius"),
+        # one radius for every scan of the scene, so |H| of different states (and hence
+        # P_norm) compare like with like; default 0.4 x the ribbon width (5.2 mm for
+        # the paper's 13 mm ribbons), the scale of the ribbons' local buckling
+        radius = opts.get("curvature_radius")
+        if radius is None:
+            radius = round(0.4 * float(proto.ribbons.width), 6)
+        params = {"method": opts.get("curvature_method", "quadric"), "radius": float(radius),
                   "E": material["E"], "sigma_y": material["sigma_y"],
                   "thickness": thickness_t, "woven": bool(proto.woven)}
         return add(Node(f"curvature[{name}]", S["curvature"], deps={"scan": pid}, params=params))
