@@ -190,3 +190,20 @@ def test_inputs_are_not_mutated(rng):
     V0, F0, P0 = V.copy(), F.copy(), P.copy()
     point_to_mesh_distance(P, V, F)
     assert np.array_equal(V, V0) and np.array_equal(F, F0) and np.array_equal(P, P0)
+
+
+def test_far_queries_over_tiny_triangles_stay_exact(rng):
+    """Rounding in the pruning bounds scales with distance^2 / triangle size: far queries
+    over micrometre triangles must still find the true closest triangle."""
+    n = 25
+    x, y = np.meshgrid(np.linspace(0, 0.024, n), np.linspace(0, 0.024, n), indexing="ij")
+    z = 1e-4 * np.sin(400 * x) * np.cos(300 * y)
+    V = np.stack([x.ravel(), y.ravel(), z.ravel()], 1)
+    idx = np.arange(n * n).reshape(n, n)
+    q = np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1)
+    F = np.vstack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    P = np.column_stack([rng.uniform(-0.01, 0.035, 400), rng.uniform(-0.01, 0.035, 400),
+                         rng.choice([-1, 1], 400) * 10 ** rng.uniform(-3, 3, 400)])
+    res = point_to_mesh_distance(P, V, F)
+    truth = reference_distance(P, V, F)
+    np.testing.assert_allclose(res.distance, truth, rtol=1e-12, atol=1e-15)
