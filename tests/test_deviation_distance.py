@@ -102,7 +102,6 @@ def test_points_on_vertices_edges_and_faces_have_zero_distance_and_right_feature
 
 def test_plane_grid_analytic_distance(rng):
     """A triangulated square [0, 10]^2 in z = 0: distance to a rectangle in closed form."""
-    box = trimesh.creation.box  # noqa: F841  (trimesh only for the grid below)
     n = 21
     x, y = np.meshgrid(np.linspace(0, 10, n), np.linspace(0, 10, n), indexing="ij")
     V = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], 1)
