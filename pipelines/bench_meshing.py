@@ -190,6 +190,10 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer sizes, one repeat")
     args = ap.parse_args(argv)
     repeat = 1 if args.quick else 3
+    try:
+        load0 = " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        load0 = "n/a"
     ribbons = RibbonGroup()
     hs = [6.5, 1.625, 0.65] if args.quick else [6.5, 3.25, 1.625, 1.0, 0.65, 0.5, 0.325, 0.25]
     # warm-up (imports, first calls) so the timings below are steady-state
@@ -218,7 +222,8 @@ def main(argv=None):
     near = min(bi3, key=lambda r: abs(r["h_mm"] - 0.5))
     md = [f"# Meshing benchmark ({'quick' if args.quick else 'full'})", "",
           f"Machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-          f"best of {repeat} run(s). Times in seconds (wall).", "",
+          f"best of {repeat} run(s), load average at the start {load0}. Times in seconds (wall); "
+          f"the machine is shared, so absolute times are noisy.", "",
           to_markdown(rows, cols), "", "Scaling:", *expo, "",
           f"Bi3 at h = {near['h_mm']} mm: {near['nodes']} nodes, {near['seconds']:.3f} s "
           f"(target: ~10^5 nodes in < 2 s).", "",

@@ -368,6 +368,9 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         Bad parameters (the message names the parameter).
     """
     h = _check_h(h)
+    if isinstance(n, Corner) and (patch_lengths is not None or ribbons is not None):
+        raise InputError("corner_mesh: give either a Corner or n with patch_lengths/ribbons, "
+                         "not both")
     corner = n if isinstance(n, Corner) else Corner.build(n, patch_lengths=patch_lengths,
                                                           ribbons=ribbons, woven=woven)
     if isinstance(n, Corner) and bool(woven) != corner.woven:
