@@ -61,8 +61,8 @@ class ScannerConfig:
     resolution : (int, int) or None
         Rays per view (width, height); default from ``n_points``.
     n_points : int or None
-        Target number of points of the scan (a random subset of the hits is kept
-        when there are more).
+        Target number of surface and fixture points (a random subset of the hits is
+        kept when there are more); outliers are added on top.
     distance : float or None
         Camera distance from the object centre; default 3 × the bounding radius.
     noise : float
