@@ -179,3 +179,20 @@ def test_n5b8_assembly_and_smoothed_start():
     assert smooth.meta["start_max_strain"] < 0.6 * raw.meta["start_max_strain"]
     np.testing.assert_array_equal(raw.face_uv, smooth.face_uv)
     np.testing.assert_array_equal(raw.faces, smooth.faces)
+
+
+def test_elbow_is_two_half_columns_two_bi5_and_one_bi4():
+    from wovenscan.geometry.assembly import elbow
+
+    e = build_assembly("elbow")
+    assert e.summary()["unit_counts"] == {"Bi3": 8, "Bi5": 2, "Bi4": 1}
+    labels = [u.label for u in e.units]
+    assert labels.count("half-column z") == labels.count("half-column x") == 4
+    arm = build_assembly("arm")
+    assert arm.summary()["unit_counts"] == {"Bi3": 4, "Bi5": 2, "Bi4": 1}
+    # the arm's free boundary is the removed cap's loop: 8 edges, 4 * 130 mm
+    m = assembly_mesh("arm", h=13.0)
+    bv = boundary_vertices(m.faces)
+    assert np.allclose(m.vertices[bv, 2], 3 * 65.0)
+    poly = elbow(reading="polycube")
+    assert poly.summary()["unit_counts"] == {"Bi3": 10, "Bi4": 4, "Bi5": 2}

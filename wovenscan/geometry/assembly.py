@@ -817,35 +817,83 @@ def polycube_patches(cells, size, *, skip_faces=()):
     return patches
 
 
+def _rotate_patches(patches, R, t):
+    R = np.asarray(R, dtype=np.float64)
+    return [(R @ c + t, R @ a, R @ b, la, lb) for c, a, b, la, lb in patches]
+
+
+def elbow_patches(side: float):
+    """Patches of the paper's elbow link (edge ``2*side`` square tube bent 90 deg):
+
+    - half-column "z" (4 Bi3): cap at ``z = 4s``, walls down to ``z = 3s``;
+    - half-column "x" (4 Bi3): cap at ``x = 4s``, walls back to ``x = 3s``;
+    - two Bi5 at the inner bend ``(2s, 0|2s, 2s)``: a quarter of each leg's inner wall,
+      the whole side face of the bend and the two side walls up to the caps;
+    - one Bi4 at the middle of the outer bend edge ``(0, s, 0)``: the outer walls of both
+      legs up to the caps (four 65 x 195 mm patches at the default size).
+    The outer bend corners ``(0, 0|2s, 0)`` are junctions of three patch corners (+90 deg).
+    """
+    s = side
+    out = half_column_patches(0, 0, 3 * s, 2 * s, 2 * s, s, up=True)          # leg along z
+    Ry = np.array([[0, 0, 1.0], [0, 1, 0], [-1, 0, 0]])                       # +z -> +x
+    out += _rotate_patches(half_column_patches(0, 0, 0, 2 * s, 2 * s, s, up=True), Ry,
+                           np.array([3 * s, 0.0, 2 * s]))                     # leg along x
+    for yc, sy in ((0.0, 1.0), (2 * s, -1.0)):
+        c = np.array([2 * s, yc, 2 * s])
+        side_out = -sy * _Y
+        out += [_quad(c, _X, sy * _Y, s, s, _Z),            # x-leg's inner (top) wall
+                _quad(c, _Z, sy * _Y, s, s, _X),            # z-leg's inner wall
+                _quad(c, -_X, -_Z, 2 * s, 2 * s, side_out),  # the bend's side face
+                _quad(c, _X, -_Z, s, 2 * s, side_out),       # x-leg's side wall
+                _quad(c, -_X, _Z, 2 * s, s, side_out)]       # z-leg's side wall
+    c = np.array([0.0, s, 0.0])
+    for sy in (-1.0, 1.0):
+        out.append(_quad(c, sy * _Y, _Z, s, 3 * s, -_X))     # outer wall of the z-leg
+        out.append(_quad(c, sy * _Y, _X, s, 3 * s, -_Z))     # outer wall of the x-leg
+    return out
+
+
 def elbow(*, side: float = 65.0, ribbon_width: float = DEFAULT_RIBBON_WIDTH,
-          remove_cap: bool = False) -> Assembly:
-    """Elbow link: an L of three cubes (edge ``2*side``). Our reading of the paper's
-    "two half-columns joined by two Bi5 and one Bi4": the two legs end in half-columns
-    (4 Bi3 each), the inner bend has two Bi5, the outer bend two Bi3 and the bend's
-    straight edges Bi4 units. ``remove_cap``: the arm (the 4 Bi3 of one leg's end removed,
-    leaving an open loop there)."""
+          remove_cap: bool = False, reading: str = "paper") -> Assembly:
+    """Elbow link: two half-columns joined by two Bi5 and one Bi4 (see
+    :func:`elbow_patches`); ``remove_cap``: the arm (the half-column at the end of the
+    z-leg removed, leaving its open loop, where the arm is fixed to its support).
+
+    ``reading="polycube"``: the alternative L of three cubes with a unit at every
+    lattice vertex (10 Bi3, 4 Bi4, 2 Bi5).
+    """
+    from ..validation import check_choice
+
     side = check_positive(side, "side")
-    cells = [(0, 0, 0), (1, 0, 0), (0, 0, 1)]
-    units = units_from_patches(polycube_patches(cells, 2 * side), ribbon_width=ribbon_width)
-    if remove_cap:
-        top = 2 * (2 * side)
-        units = [u for u in units if not abs(u.origin[2] - top) < 1e-6]
-    zend, xend = 4 * side, 4 * side
+    reading = check_choice(reading, ("paper", "polycube"), "reading")
+    if reading == "paper":
+        patches = elbow_patches(side)
+        zend, xend = 4 * side, 4 * side
+    else:
+        patches = polycube_patches([(0, 0, 0), (1, 0, 0), (0, 0, 1)], 2 * side)
+        zend, xend = 4 * side, 4 * side
+    units = units_from_patches(patches, ribbon_width=ribbon_width)
     labelled = []
     for u in units:
         o = u.origin
-        if abs(o[0] - xend) < 1e-6:
+        if u.corner.n == 3 and abs(o[0] - xend) < 1e-6:
             lab = "half-column x"
-        elif abs(o[2] - zend) < 1e-6:
+        elif u.corner.n == 3 and abs(o[2] - zend) < 1e-6:
             lab = "half-column z"
         elif u.corner.n == 5:
             lab = "inner bend"
         else:
             lab = "bend"
         labelled.append(replace(u, label=lab))
+    if remove_cap:
+        labelled = [u for u in labelled if u.label != "half-column z"]
+    # order: half-column z, half-column x, Bi5, the rest
+    rank = {"half-column z": 0, "half-column x": 1, "inner bend": 2, "bend": 3}
+    labelled.sort(key=lambda u: rank[u.label])
     joints = detect_joints(labelled)
     name = "arm" if remove_cap else "elbow"
-    asm = Assembly(name=name, units=tuple(labelled), joints=tuple(joints), meta={"side": side})
+    asm = Assembly(name=name, units=tuple(labelled), joints=tuple(joints),
+                   meta={"side": side, "reading": reading})
     asm.check()
     return asm
 
