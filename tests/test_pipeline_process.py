@@ -143,3 +143,69 @@ def test_curvature_and_damage_metrics_against_cylinders(tmp_path):
     assert (res / "nodes" / "curvature_unloaded.ply").is_file()
     html = (res / "report.html").read_text()
     assert "maps/curvature_initial_h_abs.png" in html and "P_norm" in html
+
+
+VALIDATION_SCENE = """
+[prototype]
+corner = "Bi3"
+woven = true
+
+[[scans]]
+name = "initial"
+file = "initial.ply"
+state = "initial"
+unit = "mm"
+
+[[scans]]
+name = "unloaded"
+file = "unloaded.ply"
+state = "unloaded"
+unit = "mm"
+
+[analyses]
+wanted = ["validation", "stiffness"]
+h = 6.5
+"""
+
+
+@needs_solver
+def test_validation_scene_deviation_against_simulated_scans(tmp_path):
+    """Scans simulated from the solver's own rest shape: δ ≈ scanner noise; a bump of
+    known height b in the unloaded scan shows up as max δ ≈ b."""
+    from wovenscan import solver
+    from wovenscan.geometry import corner_mesh
+    from wovenscan.pipeline import process
+    from wovenscan.scanner import ScannerConfig, simulate_scan
+
+    rest = solver.rest_shape(corner_mesh(3, h=6.5))
+    V, F = rest.sheet.vertices, rest.sheet.faces
+    folder = tmp_path / "val"
+    folder.mkdir()
+    cfg = ScannerConfig(n_points=6000, noise=0.02, seed=4)
+    write_scan(simulate_scan(V, F, cfg).scan, folder / "initial.ply")
+    # a bump of height b = 2 mm along the normal at a mid-patch node (width >> mesh size)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    vn = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(vn, F[:, k], fn)
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    r = np.linalg.norm(V - V[rest.sheet.centre], axis=1)
+    i = int(np.argmin(np.abs(r - 40.0)))
+    w = np.exp(-(np.linalg.norm(V - V[i], axis=1) / 10.0) ** 2)
+    b = 2.0
+    write_scan(simulate_scan(V + b * w[:, None] * vn[i], F,
+                             ScannerConfig(n_points=6000, noise=0.02, seed=5)).scan,
+               folder / "unloaded.ply")
+    (folder / "scene.toml").write_text(VALIDATION_SCENE)
+    res = process(folder, pictures=False)
+    ids = [e.id for e in res.plan]
+    assert ids[0] == "rest_shape" and "stiffness[axial]" in ids
+    assert not any(i.startswith("curvature") for i in ids)
+    m = res.metrics["metrics"]
+    lbar = m["rest_shape"]["lbar"]
+    assert m["rest_shape"]["h"] == 6.5 and m["rest_shape"]["adaptive"] is None
+    assert m["deviation[initial]"]["coverage"] > 0.9
+    assert m["deviation[initial]"]["p95"] * lbar < 0.15  # noise 0.02 mm (x depth factor)
+    assert m["deviation[unloaded]"]["max"] * lbar == pytest.approx(b, rel=0.2)
+    assert m["stiffness[axial]"]["k0"] > 0
+    assert (folder / "results" / "nodes" / "deviation_unloaded.ply").is_file()
