@@ -105,12 +105,17 @@ class ConeCurve:
         scale = self.theta_total / S[-1]  # absorbs the (rounding-level) length mismatch
         Ss = S * scale
         j = np.clip(np.searchsorted(Ss, theta, side="right") - 1, 0, _N_PANELS - 1)
-        frac = (theta - Ss[j]) / (Ss[j + 1] - Ss[j])
-        phi = edges[j] + frac * (edges[j + 1] - edges[j])
-        for _ in range(3):
-            f = (S[j] + self.arclength(edges[j], phi)) * scale - theta
-            phi = phi - f / (self.speed(phi) * scale)
-        return phi
+        # cubic Hermite guess (d phi / d theta = 1 / speed known at the panel edges): error
+        # ~ (panel width)^4 (< 1e-9 rad); one Newton step on the exact arc length then
+        # reaches rounding (quadratic convergence)
+        dth = Ss[j + 1] - Ss[j]
+        t = (theta - Ss[j]) / dth
+        m = 1.0 / (self.speed(edges) * scale)
+        t2, t3 = t * t, t * t * t
+        phi = ((2 * t3 - 3 * t2 + 1) * edges[j] + (t3 - 2 * t2 + t) * dth * m[j]
+               + (-2 * t3 + 3 * t2) * edges[j + 1] + (t3 - t2) * dth * m[j + 1])
+        f = (S[j] + self.arclength(edges[j], phi)) * scale - theta
+        return phi - f / (self.speed(phi) * scale)
 
     def theta_of_phi(self, phi) -> np.ndarray:
         """Arc length from ``phi = 0`` (the inverse of :meth:`phi_of_theta`)."""
