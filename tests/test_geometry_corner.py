@@ -365,3 +365,45 @@ def test_uniform_refine_halves_every_edge_and_keeps_everything_exact(kind):
     else:                   # new vertices sit on the cone: |x| = r
         np.testing.assert_allclose(np.linalg.norm(r.vertices, axis=1), r.meta["vertex_r"],
                                    rtol=1e-13, atol=1e-13)
+
+
+def test_compatibility_solver_properties():
+    """Random partial specifications: the solution satisfies every seam, keeps every given
+    value, fills the rest from the other side of its seam or the default, and a changed
+    value on one side of a fully given seam is always reported with that seam's name."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    @settings(max_examples=60, deadline=None, derandomize=True)
+    @given(n=st.integers(2, 8), data=st.data())
+    def check(n, data):
+        seams = data.draw(st.lists(st.floats(10, 200), min_size=n, max_size=n))
+        full = np.stack([seams, np.roll(seams, 1)], axis=1)
+        mask = np.array(data.draw(st.lists(st.booleans(), min_size=2 * n, max_size=2 * n))).reshape(n, 2)
+        given_L = np.where(mask, full, np.nan)
+        sol = solve_compatibility(n, given_L, default=77.0)
+        L = sol.lengths
+        np.testing.assert_array_equal(L[:, 0], np.roll(L[:, 1], -1))
+        np.testing.assert_array_equal(L[mask], full[mask])
+        for s in range(n):
+            known = mask[s, 0] or mask[(s + 1) % n, 1]
+            assert L[s, 0] == (full[s, 0] if known else 77.0)
+        s = data.draw(st.integers(0, n - 1))
+        bad = full.copy()
+        bad[s, 0] *= 1.01
+        with pytest.raises(CompatibilityError, match=rf"S{s + 1} \(P{s + 1}-P{(s + 1) % n + 1}\)"):
+            solve_compatibility(n, bad)
+
+    check()
+
+
+def test_manifest_ribbons_object_is_accepted():
+    from wovenscan.io import Ribbons
+
+    c = Corner.build(3, ribbons=Ribbons(count=4, width=15.0, thickness=0.2, gap=1.0))
+    assert all(g.count == 4 and g.width == 15.0 and g.gap == 1.0 and g.thickness == 0.2
+               for g in c.groups)
+    s = corner_mesh(3, h=5.0, ribbons={"count": 4, "width": 15.0, "gap": 1.0})
+    assert s.meta["ribbon_groups"][0]["width"] == 15.0
+    with pytest.raises(InputError, match=r"ribbons: unknown key\(s\) 'colour'"):
+        corner_mesh(3, ribbons={"colour": "red"})
