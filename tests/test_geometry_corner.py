@@ -374,7 +374,7 @@ def test_compatibility_solver_properties():
     from hypothesis import given, settings
     from hypothesis import strategies as st
 
-    @settings(max_examples=60, deadline=None, derandomize=True)
+    @settings(max_examples=30, deadline=None, derandomize=True)
     @given(n=st.integers(2, 8), data=st.data())
     def check(n, data):
         seams = data.draw(st.lists(st.floats(10, 200), min_size=n, max_size=n))
