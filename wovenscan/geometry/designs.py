@@ -14,9 +14,12 @@ piece becomes one rectangular half-column. The rule is spelled out by options:
   that keep the x and y loading axes (``"d2"``: identity, flip x, flip y, turn 180 deg),
   or under all symmetries of the square (``"d4"``, square grids only).
 
-Counts for the 4 x 4 grid (:func:`design_counts`): runs/min 2: 434 (76 up to D4,
-122 up to D2); see ``pipelines/results/metasurface_designs.md`` for the table. None of
-the readings gives the paper's 99; we use ``shapes="runs", min_size=2,
+Counts for the 4 x 4 grid (:func:`design_counts`): runs, min 2: 434 (151 up to D2, 76
+up to D4); rectangles, min 2: 1208 (397, 201); with single squares allowed 50128 /
+70878; see ``pipelines/results/meshing_designs.md``. Further readings tried (runs plus
+2 x 2 blocks: 849; pieces with one side <= 2: 1183; runs of length 2-3: 184; of length
+2 only: 36; each also up to D2/D4) do not give 99 either. None of the readings gives
+the paper's 99; we use ``shapes="runs", min_size=2,
 symmetry="none"`` (434) as the default reading, since the paper's text describes
 straight, non-intersecting lines and no isolated squares and says nothing about
 symmetry.
