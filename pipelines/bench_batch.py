@@ -80,7 +80,8 @@ def make_root(root: Path, samples: list[Path], copies: int, analyses) -> list[Pa
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="one copy, curvature+FD analyses")
+    ap.add_argument("--quick", action="store_true",
+                    help="curvature, damage and force-displacement analyses only (no solver)")
     ap.add_argument("--copies", type=int, default=2)
     ap.add_argument("--analyses", nargs="*", default=None)
     ap.add_argument("--samples", default=str(REPO / "data" / "samples"))
@@ -90,7 +91,7 @@ def main(argv=None) -> int:
     if not samples:
         print(f"no sample folders under {args.samples}; run pipelines/make_samples.py")
         return 2
-    copies = 1 if args.quick else args.copies
+    copies = args.copies
     analyses = args.analyses
     if args.quick and analyses is None:
         analyses = ["curvature", "damage", "force_displacement"]
@@ -102,7 +103,9 @@ def main(argv=None) -> int:
         print(f"{n} scan folders ({', '.join(s.name for s in samples)} x {copies}); "
               f"analyses: {analyses or 'as in scene.toml'}; cores: {os.cpu_count()}")
         results = {}
+        loads = {}
         for label, kw in (("local, 1 worker", {"workers": 1}), ("local, 2 workers", {"workers": 2})):
+            loads[label] = os.getloadavg()[0]
             t0 = time.perf_counter()
             results[label] = batch(folders, force=True, pictures=False, **kw)
             results[label].seconds = time.perf_counter() - t0
@@ -112,6 +115,7 @@ def main(argv=None) -> int:
 
             with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cluster:
+                loads["Dask LocalCluster, 2 workers"] = os.getloadavg()[0]
                 t0 = time.perf_counter()
                 res = batch(folders, scheduler=cluster.scheduler_address, force=True,
                             pictures=False)
@@ -127,6 +131,8 @@ def main(argv=None) -> int:
                          "seconds": round(res.seconds, 2),
                          "folders_per_s": round(n / res.seconds, 3),
                          "speedup_vs_1": round(ref.seconds / res.seconds, 2),
+                         "task_s_sum": round(sum(o.seconds for o in res.outcomes), 1),
+                         "loadavg_1min_at_start": round(loads[label], 2),
                          "max_metric_diff_vs_1": max_difference(ref, res)})
         for label, res in results.items():
             for o in res.failed:
@@ -137,7 +143,13 @@ def main(argv=None) -> int:
     md = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(str(r[k]) for k in head) + " |" for r in rows]
     note = (f"\n{n} folders, analyses {analyses or 'as in scene.toml'}, force=True, no PNG maps; "
-            f"machine: {os.cpu_count()} cores (shared). Target: >= 1.8x on 2 workers.\n")
+            f"machine: {os.cpu_count()} cores (shared). Target: >= 1.8x on 2 workers.\n"
+            f"task_s_sum: total wall time of the tasks on their workers (grows when the cores "
+            f"are contended); loadavg_1min_at_start: the machine's load before each run "
+            f"(a load above the core count means other processes compete for the cores, "
+            f"and the speed-up measured is then a lower bound).\n"
+            f"max_metric_diff_vs_1: largest absolute difference of any number in the "
+            f"metrics from the one-worker run.\n")
     text = "# Batch throughput (pipelines/bench_batch.py)\n\n" + "\n".join(md) + "\n" + note
     (out / "batch.md").write_text(text)
     with open(out / "batch.csv", "w", newline="") as fh:

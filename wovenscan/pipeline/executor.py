@@ -11,7 +11,9 @@ A task that raises does not stop the others: its outcome records the error.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -62,6 +64,26 @@ def _call(fn: Callable, item) -> tuple:
         return True, fn(item), "", time.perf_counter() - t0
     except Exception as exc:  # the outcome records it; other tasks go on
         return False, None, _one_line(exc), time.perf_counter() - t0
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+@contextlib.contextmanager
+def _thread_limits(threads: int):
+    """Worker processes inherit ``threads`` BLAS/OpenMP threads each (so ``workers``
+    processes do not oversubscribe the cores); variables the user set are kept."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    try:
+        for k in _THREAD_VARS:
+            if saved[k] is None:
+                os.environ[k] = str(int(threads))
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -122,7 +144,8 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
                     done(i, _call(fn, it))
             else:
                 ctx = multiprocessing.get_context("spawn")
-                with ProcessPoolExecutor(max_workers=min(workers, n), mp_context=ctx) as ex:
+                with _thread_limits(max(1, (os.cpu_count() or 1) // min(workers, n))), \
+                        ProcessPoolExecutor(max_workers=min(workers, n), mp_context=ctx) as ex:
                     futs = {ex.submit(_call, fn, it): i for i, it in enumerate(items)}
                     for fut in as_completed(futs):
                         i = futs[fut]

@@ -62,8 +62,9 @@ def curvature(inputs: dict, params: dict, ctx) -> StageOutput:
         artifacts={"fields": {"points": pts, "faces": faces,
                               "scalars": {"H": np.asarray(res.H, dtype=np.float64),
                                           "h_abs": h_abs, "above_yield": above}},
-                   "maps": [{"field": "h_abs", "title": "|H| (red: above |H|_yield)",
-                             "unit": "|H| (1/mm)", "highlight_above": h_yield
+                   # ASCII titles: VTK's bundled font has no Greek letters
+                   "maps": [{"field": "h_abs", "title": f"abs(H), red: above H_yield = {h_yield:.3g} 1/mm",
+                             "unit": "abs(H) 1/mm", "highlight_above": h_yield
                              if np.isfinite(h_yield) else None,
                              "clim": (0.0, clim_hi) if clim_hi > 0 else None}]})
 

@@ -111,5 +111,5 @@ def deviation(inputs: dict, params: dict, ctx) -> StageOutput:
         value=res, metrics=m, warnings=warn,
         artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
                               "scalars": {"delta": delta, "delta_rel": delta_rel}},
-                   "maps": [{"field": "delta_rel", "title": "deviation δ/L̄",
-                             "unit": "δ/L̄"}]})
+                   "maps": [{"field": "delta_rel", "title": "deviation delta / L_bar (grey: no scan data)",
+                             "unit": "delta/L_bar"}]})
