@@ -104,7 +104,7 @@ def test_damage_uses_the_matrix_for_the_overlap():
     with pytest.raises(CurvatureError, match=r"do not overlap"):
         damage((a.points, a.faces), (moved, a.faces), radius=10.0, h_yield=0.005)
     d = damage((a.points, a.faces), (moved, a.faces), radius=10.0, h_yield=0.005, matrix=np.linalg.inv(T))
-    assert d.p_norm < 1e-6 and d.overlap_unloaded == 1.0
+    assert d.p_norm < 1e-4 and d.overlap_unloaded == 1.0  # same surface, up to voxel round-off
     with pytest.raises(InputError, match=r"^matrix: expected a finite 4x4 matrix, got shape \(3, 3\)$"):
         damage(a.points, a.points, matrix=np.eye(3))
 

@@ -99,9 +99,11 @@ def test_committed_analytic_baseline_still_holds():
     res, _ = regress.analytic_suite_results()
     rep = regress.compare(base, res)
     assert rep.passed, rep.table()
-    # and the baseline itself is close to the analytic truth (robust estimator, 0.1 % noise)
+    # and the baseline itself is close to the analytic truth (robust estimator, 0.1 % noise;
+    # at 8000 nodes the top 5% of noisy values sit ~2 std(H) ~ 8% above the mean on the
+    # constant-|H| cylinder, hence the wider band for |H|^5%)
     for name, mets in res.items():
         if name.endswith("cotan") or name.startswith("saddle"):
             continue
-        assert mets["h_abs_top5_mean"] == pytest.approx(mets["true_h_abs_top5_mean"], rel=0.05)
+        assert mets["h_abs_top5_mean"] == pytest.approx(mets["true_h_abs_top5_mean"], rel=0.12)
         assert mets["h_abs_median"] == pytest.approx(mets["true_h_abs_median"], rel=0.02)

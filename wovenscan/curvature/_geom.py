@@ -104,10 +104,12 @@ def median_spacing(points: np.ndarray, tree: cKDTree | None = None) -> float:
     return float(np.median(d1)) if d1.size else 0.0
 
 
-def pca_normals(points: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.ndarray, np.ndarray]:
+def pca_normals(points: np.ndarray, tree: cKDTree, k: int = 16,
+                idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Unoriented PCA normals ``(n, 3)`` from k nearest neighbours, and their index array."""
-    k = int(min(k, len(points)))
-    _, idx = tree.query(points, k=k)
+    if idx is None:
+        k = int(min(k, len(points)))
+        _, idx = tree.query(points, k=k)
     nb = points[idx]  # (n, k, 3)
     d = nb - nb.mean(axis=1, keepdims=True)
     cov = np.einsum("nki,nkj->nij", d, d)

@@ -23,10 +23,11 @@ Two estimators, one entry point :func:`estimate_curvature`:
     Wendland-type ``(1 - (d/r)^2)^2``.
 
     On large inputs fits are made at *fit centres*, a voxel subsample of spacing
-    ``r / 4`` (every node when that spacing is below the sampling spacing), and carried
+    ``r / 2.5`` (every node when that leaves under ~2 nodes per centre), and carried
     to every node by Gaussian-weighted interpolation from the nearest centres; the
-    fitted field is smooth on the scale ``r`` so this costs little accuracy and keeps the
-    work at about ``50 n`` pairs independent of ``r``.
+    fitted field is smooth on the scale ``r`` so this costs little accuracy. Neighbourhoods
+    expected to hold more than ``max_neighbours`` (200) points use a seeded random subset
+    of the points; with both, the work is bounded independently of ``r``.
 
 ``"cotan"`` (fast, one-ring)
     The cotangent Laplace–Beltrami operator with mixed Voronoi areas (Meyer, Desbrun,
@@ -68,9 +69,8 @@ METHODS = ("quadric", "cotan")
 
 #: neighbourhoods larger than this are thinned (seeded) for speed; the variance model
 #: (and hence the automatic radius and H_std) accounts for it
-DEFAULT_MAX_NEIGHBOURS = 400
+DEFAULT_MAX_NEIGHBOURS = 200
 
-_TRIU = np.triu_indices(6)
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +114,8 @@ class CurvatureResult:
         For an automatic radius: ``radius_mm``, ``bias``, ``std``, ``rmse`` per candidate.
     elapsed_s : float
     warnings : tuple of str
+    timings : dict
+        CPU seconds (``time.process_time``) per phase of the quadric estimator.
     """
 
     H: np.ndarray
@@ -136,6 +138,7 @@ class CurvatureResult:
     radius_scan: list = field(default_factory=list)
     elapsed_s: float = 0.0
     warnings: tuple = ()
+    timings: dict = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -155,6 +158,7 @@ class CurvatureResult:
             "neighbours_median": self.neighbours_median,
             "radius_scan": self.radius_scan,
             "elapsed_s": self.elapsed_s,
+            "timings_cpu_s": dict(self.timings),
             "warnings": list(self.warnings),
         }
 
@@ -199,8 +203,11 @@ def _unpack_surface(surface, normals=None):
     return pts, faces, nrm, name
 
 
-def _reference_normals(pts, faces, nrm, tree):
-    """Oriented normals: given ones, mesh winding, or PCA + spanning-tree orientation."""
+def _reference_normals(pts, faces, nrm, tree, knn=None):
+    """Oriented normals: given ones, mesh winding, or PCA + spanning-tree orientation.
+
+    ``knn`` : optional ``(n, k >= 12)`` neighbour indices (self first) to reuse.
+    """
     if nrm is not None:
         return nrm
     if faces is not None:
@@ -213,7 +220,7 @@ def _reference_normals(pts, faces, nrm, tree):
             s = np.sign(np.einsum("ij,ij->i", pn[bad], vn[good[j]]))
             vn[bad] = pn[bad] * np.where(s == 0, 1, s)[:, None]
         return vn
-    pn, idx = _geom.pca_normals(pts, tree, k=12)
+    pn, idx = _geom.pca_normals(pts, tree, k=12, idx=None if knn is None else knn[:, :12])
     return _geom.orient_normals(pts, pn, idx)
 
 
@@ -221,12 +228,18 @@ def _reference_normals(pts, faces, nrm, tree):
 # the batched quadric fit
 
 
-def _sym6(flat: np.ndarray) -> np.ndarray:
-    """(B, 21) upper-triangle sums -> (B, 6, 6) symmetric matrices."""
-    M = np.empty((flat.shape[0], 6, 6))
-    M[:, _TRIU[0], _TRIU[1]] = flat
-    M[:, _TRIU[1], _TRIU[0]] = flat
-    return M
+# monomials u^a v^b of the quadric basis phi = [1, u, v, u^2, uv, v^2]
+_PHI_AB = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+# the 15 moments u^a v^b, a + b <= 4, that make up the normal matrix
+_MOM_AB = tuple((a, d - a) for d in range(5) for a in range(d, -1, -1))
+_MOM_INDEX = {ab: k for k, ab in enumerate(_MOM_AB)}
+_PHI_ROWS = [_MOM_INDEX[ab] for ab in _PHI_AB]
+#: fitted tangent-plane tilt (|grad f|) above which a fit is repeated in the refined frame
+_REFINE_TILT = 0.01
+#: the initial PCA frame of large neighbourhoods uses every _PCA_STRIDE-th pair
+_PCA_STRIDE = 4
+_M_FROM_MOM = np.array([[_MOM_INDEX[(pa + qa, pb + qb)] for (qa, qb) in _PHI_AB]
+                        for (pa, pb) in _PHI_AB])
 
 
 def _dot_rows(dT, e, ii):
@@ -234,20 +247,42 @@ def _dot_rows(dT, e, ii):
     return dT[0] * e[:, 0][ii] + dT[1] * e[:, 1][ii] + dT[2] * e[:, 2][ii]
 
 
+def _monomials(u, v):
+    """Rows ``u^a v^b`` for every (a, b) in :data:`_MOM_AB` -> (15, m)."""
+    m = len(u)
+    up = [np.ones(m), u, u * u]
+    up += [up[2] * u, up[2] * up[2]]
+    vp = [np.ones(m), v, v * v]
+    vp += [vp[2] * v, vp[2] * vp[2]]
+    out = np.empty((len(_MOM_AB), m))
+    for k, (a, b) in enumerate(_MOM_AB):
+        if a == 0:
+            out[k] = vp[b]
+        elif b == 0:
+            out[k] = up[a]
+        else:
+            np.multiply(up[a], vp[b], out=out[k])
+    return out
+
+
 def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=True,
                   weight="wendland", want_var=False, min_neighbours=10,
-                  block_pairs=400_000, density=None, max_neighbours=None, seed=0):
+                  block_pairs=500_000, density=None, max_neighbours=None, want_residual=False,
+                  seed=0):
     """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
 
-    Keys: ``H, k1, k2, normal, n_nb, offset, ssr_dof, var_factor, valid`` where
-    ``offset`` is the tangential centroid offset / r, ``ssr_dof`` the residual variance
-    (uniform-weight estimate: SSR / (sum w - 6) scaled by the weights) and
+    Keys: ``H, k1, k2, normal, n_nb, ssr_dof, var_factor, valid`` where ``ssr_dof`` is
+    the weighted residual variance (SSR / sum w, times n_eff / (n_eff - 6)) and
     ``var_factor`` the standard deviation of H per unit noise sigma (if ``want_var``).
+
+    Every neighbourhood sum is a weighted segment sum over (centre, neighbour) pairs
+    (``np.bincount``); the normal matrix is assembled from the 15 moments
+    ``sum w u^a v^b`` (a + b <= 4) and the 6x6 systems are solved batched.
     """
     r = float(radius)
     C = points[centre_idx]
     nc = len(C)
-    out = {k: np.full(nc, np.nan) for k in ("H", "k1", "k2", "offset", "ssr_dof", "var_factor")}
+    out = {k: np.full(nc, np.nan) for k in ("H", "k1", "k2", "ssr_dof", "var_factor")}
     out["normal"] = np.full((nc, 3), np.nan)
     out["n_nb"] = np.zeros(nc)
     if density is None:
@@ -256,7 +291,7 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
     npts = points
     ref_n = ref_normals
     if max_neighbours is not None and est_nb > max_neighbours:
-        # thin the neighbour set (seeded): cost per fit bounded, the variance model
+        # thin the neighbour set (seeded): cost per fit bounded; the variance model
         # below sees the thinned set, so H_std stays honest
         keep = np.random.default_rng(seed).random(len(points)) < max_neighbours / est_nb
         npts = points[keep]
@@ -264,75 +299,93 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
         tree = cKDTree(npts)
         est_nb = float(max_neighbours)
     bsize = int(max(1, min(nc, block_pairs // est_nb)))
+    eye6 = np.eye(6)
     for s0 in range(0, nc, bsize):  # blocks of centres bound the memory, not a per-node loop
         sl = slice(s0, min(nc, s0 + bsize))
         Cb = C[sl]
-        nb_ = len(Cb)
+        B = len(Cb)
         pr = cKDTree(Cb).sparse_distance_matrix(tree, r, output_type="ndarray")
         ii = np.ascontiguousarray(pr["i"])
         jj = np.ascontiguousarray(pr["j"])
         dist = np.ascontiguousarray(pr["v"])
         del pr
         m = len(ii)
-        # per-pair arrays are kept as rows (k, m): column access of (m, k) is slow
+        # per-pair arrays are rows (k, m); sums over pairs are weighted bincounts
         dT = npts.T[:, jj] - Cb.T[:, ii]
-        if weight == "uniform":
-            w = np.ones(m)
-        else:
-            w = (1.0 - (dist / r) ** 2) ** 2
-        ST = sparse.csr_matrix((w, (ii, np.arange(m))), shape=(nb_, m)).T  # (m, B)
+        w = np.ones(m) if weight == "uniform" else (1.0 - (dist / r) ** 2) ** 2
 
-        def ssum(rows):  # weighted segment sums of (k, m) rows -> (B, k)
-            return np.asarray(rows @ ST).T
+        def ssum(rows, wt=w):
+            return np.stack([np.bincount(ii, weights=wt * row, minlength=B) for row in rows], axis=1)
 
-        cnt = np.bincount(ii, minlength=nb_).astype(float)
-        sw = np.bincount(ii, weights=w, minlength=nb_)
+        cnt = np.bincount(ii, minlength=B).astype(float)
+        sw = np.bincount(ii, weights=w, minlength=B)
         ok = cnt >= min_neighbours
-        # --- pass 0: weighted PCA normal, oriented by the neighbourhood's summed
-        # reference normals (robust to single flipped normals on noisy meshes) -------
-        swd = np.where(sw > 0, sw, 1)
-        mu = ssum(dT) / swd[:, None]
-        dd = np.empty((6, m))
-        for k, (ka, kb) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-            np.multiply(dT[ka], dT[kb], out=dd[k])
-        cv = ssum(dd) / swd[:, None]
-        cov = np.empty((nb_, 3, 3))
-        for k, (ka, kb) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        # initial frame: weighted PCA normal of the neighbourhood, oriented by the
+        # summed reference normals (robust to single flipped normals on noisy input)
+        # (on every _PCA_STRIDE-th pair for large neighbourhoods: the frame only has to be
+        # roughly tangent, pass 2 and the exact H formula take care of the rest)
+        stride = _PCA_STRIDE if est_nb >= 8 * _PCA_STRIDE * min_neighbours else 1
+        ps = slice(None, None, stride)
+        iip, dTp, wp = ii[ps], dT[:, ps], w[ps]
+        swp = np.bincount(iip, weights=wp, minlength=B)
+        swd = np.where(swp > 0, swp, 1.0)
+
+        def psum(rows):
+            return np.stack([np.bincount(iip, weights=wp * row, minlength=B) for row in rows], axis=1)
+
+        mu = psum(dTp) / swd[:, None]
+        pairs6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+        cv = psum([dTp[ka] * dTp[kb] for ka, kb in pairs6]) / swd[:, None]
+        cov = np.empty((B, 3, 3))
+        for k, (ka, kb) in enumerate(pairs6):
             cov[:, ka, kb] = cov[:, kb, ka] = cv[:, k] - mu[:, ka] * mu[:, kb]
-        cov[~ok] = np.eye(3)
+        cov[~ok | (swp <= 0)] = np.eye(3)
         nrm = np.linalg.eigh(cov)[1][:, :, 0]
-        nref = ssum(ref_n.T[:, jj])
+        nref = psum(ref_n.T[:, jj[ps]])
         sgn = np.sign(np.einsum("ij,ij->i", nrm, nref))
         nrm *= np.where(sgn == 0, 1.0, sgn)[:, None]
-        # --- pass 1: quadric in the PCA frame; pass 2: in the frame refined by it -----
         e3 = -nrm  # fit axis: H > 0 where the surface bends away from the normal
-        phiT = np.empty((6, m))
-        prodT = np.empty((21, m))
-        for it in range(2):
+        # pass 1 in that frame; pass 2 in the frame refined by the fitted gradient, for
+        # the centres whose fitted tangent plane is tilted by more than _REFINE_TILT
+        # (one-sided neighbourhoods at open edges; interior PCA frames are already
+        # tangent to O(sigma / (r sqrt(N))) and the H formula is exact for the tilt)
+        e1, e2 = _geom.tangent_frames(e3)
+        x = _dot_rows(dT, e1, ii)
+        y = _dot_rows(dT, e2, ii)
+        z = _dot_rows(dT, e3, ii)
+        mono = _monomials(x / r, y / r)
+        phiT = mono[_PHI_ROWS]
+        M = ssum(mono)[:, _M_FROM_MOM]
+        M[~ok] = eye6
+        M += eye6[None] * (1e-12 * np.trace(M, axis1=1, axis2=2))[:, None, None]
+        b = ssum(phiT * z)
+        c = np.linalg.solve(M, b[:, :, None])[:, :, 0]
+        fx, fy = c[:, 1] / r, c[:, 2] / r
+        need = ok & (np.hypot(fx, fy) > _REFINE_TILT)
+        if need.any():
+            g = e3 - fx[:, None] * e1 - fy[:, None] * e2
+            e3 = np.where(need[:, None], g / np.linalg.norm(g, axis=1, keepdims=True), e3)
             e1, e2 = _geom.tangent_frames(e3)
-            x = _dot_rows(dT, e1, ii)
-            y = _dot_rows(dT, e2, ii)
-            z = _dot_rows(dT, e3, ii)
-            phiT[0] = 1.0
-            np.multiply(x, 1.0 / r, out=phiT[1])
-            np.multiply(y, 1.0 / r, out=phiT[2])
-            np.multiply(phiT[1], phiT[1], out=phiT[3])
-            np.multiply(phiT[1], phiT[2], out=phiT[4])
-            np.multiply(phiT[2], phiT[2], out=phiT[5])
-            for k, (ka, kb) in enumerate(zip(*_TRIU)):
-                np.multiply(phiT[ka], phiT[kb], out=prodT[k])
-            M = _sym6(ssum(prodT))
-            M[~ok] = np.eye(6)
-            M += np.eye(6)[None] * (1e-12 * np.trace(M, axis1=1, axis2=2))[:, None, None]
-            b = ssum(phiT * z)
-            c = np.linalg.solve(M, b[:, :, None])[:, :, 0]
-            if it == 0:
-                fx, fy = c[:, 1] / r, c[:, 2] / r
-                g = e3 - fx[:, None] * e1 - fy[:, None] * e2
-                e3 = g / np.linalg.norm(g, axis=1, keepdims=True)
+            sel = np.flatnonzero(need[ii])
+            iis = ii[sel]
+            dTs = dT[:, sel]
+            x[sel] = _dot_rows(dTs, e1, iis)
+            y[sel] = _dot_rows(dTs, e2, iis)
+            z[sel] = _dot_rows(dTs, e3, iis)
+            mono_s = _monomials(x[sel] / r, y[sel] / r)
+            mono[:, sel] = mono_s
+            phiT = mono[_PHI_ROWS]
+            ws = w[sel]
+
+            def ssum_s(rows):
+                return np.stack([np.bincount(iis, weights=ws * row, minlength=B) for row in rows], axis=1)
+
+            Mn = ssum_s(mono_s)[:, _M_FROM_MOM]
+            Mn += eye6[None] * (1e-12 * np.trace(Mn, axis1=1, axis2=2))[:, None, None]
+            M[need] = Mn[need]
+            b[need] = ssum_s(mono_s[_PHI_ROWS] * z[sel])[need]
+            c[need] = np.linalg.solve(M[need], b[need][:, :, None])[:, :, 0]
         nrm = -e3
-        off = mu - np.einsum("ij,ij->i", mu, nrm)[:, None] * nrm
-        out["offset"][sl] = np.linalg.norm(off, axis=1) / r
         if correction:
             # one fixed-point pass: the quartic Monge term from the uncorrected fit
             fxx, fxy, fyy = 2 * c[:, 3] / r**2, c[:, 4] / r**2, 2 * c[:, 5] / r**2
@@ -347,13 +400,14 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
             zc = z - q4
         else:
             zc = z
-        res = zc - np.einsum("ji,ij->i", phiT, c[ii])
-        ssr = np.bincount(ii, weights=w * res * res, minlength=nb_)
-        # effective dof for weighted LS: sum w - tr(hat) ~ sum w - 6 (sum w^2 / sum w ...)
-        sw2 = np.bincount(ii, weights=w * w, minlength=nb_)
-        neff = sw * sw / np.where(sw2 > 0, sw2, 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out["ssr_dof"][sl] = np.where(neff > 7, ssr / np.where(sw > 0, sw, 1) * neff / (neff - 6), np.nan)
+        sw2 = np.bincount(ii, weights=w * w, minlength=B)
+        if want_residual:
+            res = zc - np.einsum("ji,ij->i", phiT, c[ii])
+            ssr = np.bincount(ii, weights=w * res * res, minlength=B)
+            neff = sw * sw / np.where(sw2 > 0, sw2, 1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out["ssr_dof"][sl] = np.where(neff > 7, ssr / np.where(sw > 0, sw, 1) * neff / (neff - 6),
+                                              np.nan)
         fx, fy = c[:, 1] / r, c[:, 2] / r
         fxx, fxy, fyy = 2 * c[:, 3] / r**2, c[:, 4] / r**2, 2 * c[:, 5] / r**2
         g2 = 1 + fx * fx + fy * fy
@@ -361,11 +415,13 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
         K = (fxx * fyy - fxy * fxy) / (g2 * g2)
         disc = np.sqrt(np.maximum(H * H - K, 0.0))
         if want_var:
-            M2 = _sym6(np.asarray(prodT @ sparse.csr_matrix((w * w, (ii, np.arange(m))), shape=(nb_, m)).T).T)
-            gv = np.zeros((nb_, 6))
+            # Cov(c) = sigma^2 M^-1 M2 M^-1 with M2 = sum w^2 phi phi^T, approximated by
+            # M2 ~ (sum w^2 / sum w) M (exact for uniform weights); H ~ (c3 + c5) / r^2
+            gv = np.zeros((B, 6))
             gv[:, 3] = gv[:, 5] = 1.0 / r**2
             yv = np.linalg.solve(M, gv[:, :, None])[:, :, 0]
-            out["var_factor"][sl] = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", yv, M2, yv), 0))
+            q = np.einsum("ni,ni->n", yv, gv) * sw2 / np.where(sw > 0, sw, 1)
+            out["var_factor"][sl] = np.sqrt(np.maximum(q, 0))
         H[~ok] = np.nan
         out["H"][sl] = H
         out["k1"][sl] = H + disc
@@ -393,7 +449,7 @@ def estimate_noise(points, normals, tree, spacing, *, max_nodes=2000, seed=0) ->
     rng = np.random.default_rng(seed)
     idx = np.sort(rng.choice(n, size=min(n, max_nodes), replace=False))
     r0 = 3.5 * spacing
-    fit = _quadric_fits(points, tree, idx, normals, r0, correction=False, weight="uniform",
+    fit = _quadric_fits(points, tree, idx, normals, r0, correction=False, weight="uniform", want_residual=True,
                         density=_density(points, tree, seed=seed))
     s2 = fit["ssr_dof"]
     good = np.isfinite(s2) & (fit["n_nb"] >= 12)
@@ -417,12 +473,12 @@ def _density(points, tree, *, k=12, max_nodes=2000, seed=0):
 
 
 def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, correction=True,
-                  r_min_factor=4.0, ratio=1.5, r_max=None, n_probe=400, pair_budget=120_000,
+                  r_min_factor=4.0, ratio=1.5, r_max=None, n_probe=300, pair_budget=80_000,
                   max_neighbours=DEFAULT_MAX_NEIGHBOURS, seed=0):
     """Radius (mm) of least estimated RMS error of H, and the table of candidates.
 
-    For ``r_k = r_min_factor * h * ratio^k`` up to ``r_max`` (default the smaller of
-    60 h and a sixth of the bounding-box diagonal) fits are made at a seeded random
+    For ``r_k = r_min_factor * h * ratio^k`` (at least ~30 neighbours) up to ``r_max``
+    (default a sixth of the bounding-box diagonal) fits are made at a seeded random
     subsample of interior nodes (fewer at larger radii, at most ``pair_budget`` pairs
     per radius). The variance is the model variance ``(sigma * var_factor)^2``; the
     squared bias at ``r_k`` is estimated from the mean squared change of H between
@@ -433,7 +489,7 @@ def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, corre
     rng = np.random.default_rng(seed)
     diag = float(np.linalg.norm(points.max(0) - points.min(0)))
     if r_max is None:
-        r_max = min(60.0 * spacing, diag / 6.0)
+        r_max = diag / 6.0
     r0 = r_min_factor * spacing
     cand = np.arange(n) if boundary is None else np.flatnonzero(~boundary)
     if len(cand) == 0:
@@ -444,10 +500,11 @@ def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, corre
     radii = [r0]
     while radii[-1] * ratio <= r_max:
         radii.append(radii[-1] * ratio)
-    Hs, Vs = [], []
+    Hs, Vs, thinned = [], [], []
     m_prev = None
     for r in radii:
         nb = dens * np.pi * r * r
+        thinned.append(max_neighbours is not None and nb > max_neighbours)
         if max_neighbours is not None:
             nb = min(nb, max_neighbours)
         m = int(np.clip(pair_budget / nb, 60, n_probe))
@@ -463,7 +520,12 @@ def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, corre
     for k in range(1, len(radii)):
         m = len(Hs[k])
         dH = Hs[k] - Hs[k - 1][:m]
-        dv = Vs[k - 1][:m] - Vs[k]
+        # variance of the difference: nested neighbourhoods (no thinning) share their
+        # points, var(dH) ~ var_{k-1} - var_k; thinned ones use independent subsets
+        if thinned[k] or thinned[k - 1]:
+            dv = Vs[k - 1][:m] + Vs[k]
+        else:
+            dv = Vs[k - 1][:m] - Vs[k]
         ok = np.isfinite(dH) & np.isfinite(dv)
         if not ok.any():
             b2[k] = np.inf
@@ -483,6 +545,19 @@ def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, corre
 
 # ----------------------------------------------------------------------------------
 # public entry point
+
+
+class _Ticker:
+    """CPU time per phase: ``tick("name")`` closes the phase that ran since the last tick."""
+
+    def __init__(self):
+        self.times: dict = {}
+        self._t = time.process_time()
+
+    def __call__(self, name: str) -> None:
+        t = time.process_time()
+        self.times[name] = self.times.get(name, 0.0) + (t - self._t)
+        self._t = t
 
 
 def estimate_curvature(surface, *, method: str = "quadric", radius: float | None = None,
@@ -511,8 +586,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         Subtract the quartic Monge term of constant-curvature surfaces (see module doc).
     weight : {"wendland", "uniform"}
     centre_spacing : float, optional
-        Spacing (mm) of the fit centres; default ``radius / 4`` (every node when that is
-        below the sampling spacing). ``0`` forces a fit at every node.
+        Spacing (mm) of the fit centres; default ``radius / 2.5`` (every node when that
+        leaves under ~2 nodes per centre). ``0`` forces a fit at every node.
     boundary_offset_rel : float, optional
         Cloud boundary test threshold (default ``TOL.curv_boundary_offset_rel``).
     max_neighbours : int or None
@@ -545,19 +620,26 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         noise = check_positive(noise, "noise", allow_zero=True)
     off_rel = TOL.curv_boundary_offset_rel if boundary_offset_rel is None else float(boundary_offset_rel)
     warn: list[str] = []
+    tick = _Ticker()
     tree = cKDTree(pts)
     spacing = _geom.median_spacing(pts, tree)
     if not spacing > 0:
         raise CurvatureError(f"{name}: all points coincide; no surface to measure")
-    ref = _reference_normals(pts, faces, nrm, tree)
+    tick("tree+spacing")
+    knn_d = knn = None
+    if faces is None:  # one k-NN query serves the cloud's normals, boundary and areas
+        knn_d, knn = tree.query(pts, k=min(32, n))
+    ref = _reference_normals(pts, faces, nrm, tree, knn)
+    tick("normals")
     if faces is not None:
         boundary = _geom.mesh_boundary_vertices(faces, n)
         area, cot = _geom.mixed_voronoi_areas(pts, faces)
     else:
-        _, idx = tree.query(pts, k=min(32, n))
-        boundary = _geom.cloud_boundary(pts, ref, idx, off_rel)
-        area = _geom.cloud_areas(pts, tree)
+        boundary = _geom.cloud_boundary(pts, ref, knn, off_rel)
+        kk = min(12, knn_d.shape[1] - 1)
+        area = np.pi * knn_d[:, kk] ** 2 / max(kk, 1)
         cot = None
+    tick("boundary+areas")
     if noise is None:
         noise = estimate_noise(pts, ref, tree, spacing, seed=seed)
     if method == "cotan":
@@ -575,19 +657,22 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
             noise_mm=float(noise), method=method, points=pts, faces=faces, n_centres=n,
             neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
 
+    tick("noise")
     scan_table: list = []
     if radius is None:
         radius, scan_table = choose_radius(pts, tree, ref, spacing, noise, boundary=boundary,
                                            correction=correction, max_neighbours=max_neighbours,
                                            seed=seed)
+    tick("radius")
     if radius < 2.0 * spacing:
         warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
                     f"({spacing:.4g} mm): fits may be underdetermined")
-    cs = radius / 3.0 if centre_spacing is None else float(centre_spacing)
+    cs = radius / 2.5 if centre_spacing is None else float(centre_spacing)
     dens = _density(pts, tree, seed=seed)
     centres = np.arange(n)
     if cs > 0 and cs * cs * dens > 2.0:  # at least ~2 nodes per centre cell
         centres = _geom.voxel_subsample(pts, cs)
+    tick("centres")
     fit = _quadric_fits(pts, tree, centres, ref, radius, correction=correction, weight=weight,
                         want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed)
     # sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
@@ -601,13 +686,14 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
                             weight=weight, want_var=True, density=dens,
                             max_neighbours=max_neighbours, seed=seed)
         got = sub["valid"]
-        for key in ("H", "k1", "k2", "offset", "ssr_dof", "var_factor", "n_nb", "normal"):
+        for key in ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal"):
             fit[key][bad[got]] = sub[key][got]
         fit["valid"][bad[got]] = True
         grown += int(got.sum())
     if grown:
         warn.append(f"{grown} fit(s) had fewer than 10 neighbours within {radius:.4g} mm and "
                     f"used a larger radius (up to {radius * 1.5**3:.4g} mm)")
+    tick("fits")
     if len(centres) == n:
         H, k1, k2 = fit["H"], fit["k1"], fit["k2"]
         vf = fit["var_factor"]
@@ -629,6 +715,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
             return np.einsum("nk,nk->n", wgt, a[good][j]) / wsum
 
         H, k1, k2, vf = interp(fit["H"]), interp(fit["k1"]), interp(fit["k2"]), interp(fit["var_factor"])
+    tick("interpolation")
     valid = np.isfinite(H)
     if (~valid).any():
         warn.append(f"{int((~valid).sum())} node(s) without a valid fit (fewer than 10 neighbours "
@@ -639,7 +726,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=area, normals=ref, boundary=boundary, valid=valid,
         H_std=noise * vf, radius_mm=float(radius), spacing_mm=spacing, noise_mm=float(noise),
         method=method, points=pts, faces=faces, n_centres=len(centres),
-        neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table,
+        neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
         elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
 
 
