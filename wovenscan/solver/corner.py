@@ -268,7 +268,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
 
 
 def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, woven: bool | None = None,
-                     rest: RestShapeResult | None | bool = True, P: float = 1.0) -> StiffnessResult:
+                     rest: RestShapeResult | None | bool = True, P: float = 1.0,
+                     prestress: bool = True) -> StiffnessResult:
     """Linear stiffness K_0 of a corner under the paper's load cases (module docstring).
 
     Parameters
@@ -283,6 +284,8 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         woven setting) or False (use ``sheet.vertices`` as they are).
     P : float
         Load magnitude (N); K_0 does not depend on it (linear analysis).
+    prestress : bool
+        Include the initial-stress terms of the rest state in the tangent (default).
     """
     check_choice(load, ("axial", "bending"), "load")
     coerce_material(material)
@@ -325,7 +328,7 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
     d = d / np.linalg.norm(d)
     f = nodal_load(len(x), [node], P * d)
     t1 = time.perf_counter()
-    lin = linear_solve(model, sup, f)
+    lin = linear_solve(model, sup, f, prestress=prestress)
     times["linear_solve"] = time.perf_counter() - t1
     times.update(lin.times)
     delta = float(lin.u.reshape(-1, 3)[node] @ d)

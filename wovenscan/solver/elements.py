@@ -88,7 +88,7 @@ def edge_strain(xa: np.ndarray, xb: np.ndarray, rest: np.ndarray, measure: str =
 
 def group_energy(x: np.ndarray, nodes: np.ndarray, pairs: np.ndarray, rest: np.ndarray,
                  C: np.ndarray, measure: str = "engineering", *, stress_law=None,
-                 hessian: bool = True):
+                 hessian: bool = True, geometric: bool = True):
     """Energy of groups of coupled edge strains (bars: 1 edge; CST triangles: 3 edges).
 
     Parameters
@@ -109,6 +109,9 @@ def group_energy(x: np.ndarray, nodes: np.ndarray, pairs: np.ndarray, rest: np.n
         derivative and the energy density per unit ``C`` (energy ``C·w(e)``, force
         ``C·s(e)``); None means linear (``w = e²/2``).
     hessian : bool
+    geometric : bool
+        Include the stress (geometric) part of the Hessian; False gives the material
+        stiffness only.
 
     Returns
     -------
@@ -145,7 +148,10 @@ def group_energy(x: np.ndarray, nodes: np.ndarray, pairs: np.ndarray, rest: np.n
     grad = np.einsum("mki,mk->mi", B, s)
     if not hessian:
         return energy, grad, None, e
-    hess = np.einsum("mki,mkl,mlj->mij", B, Ct, B)
+    Bt = np.transpose(B, (0, 2, 1))
+    hess = np.matmul(Bt * Ct[:, 0, 0][:, None, None], B) if q == 1 else np.matmul(np.matmul(Bt, Ct), B)
+    if not geometric:
+        return energy, grad, hess, e
     h5 = hess.reshape(m, p, 3, p, 3)
     for k, (a, b) in enumerate(pairs):
         blk = s[:, k, None, None] * d2s[k]
@@ -266,9 +272,9 @@ def dihedral(xj, xk, xi, xl, *, hessian: bool = True):
     Pm = _EYE3 - 2.0 * m[:, :, None] * m[:, None, :] / s[:, None, None]
     Pn = _EYE3 - 2.0 * nn[:, :, None] * nn[:, None, :] / t[:, None, None]
     Jdi = (m / s[:, None])[:, :, None] * gLa[:, None, :] \
-        + (La / s)[:, None, None] * np.einsum("nab,nbj->naj", Pm, Jm)
+        + (La / s)[:, None, None] * np.matmul(Pm, Jm)
     Jdl = -((nn / t[:, None])[:, :, None] * gLa[:, None, :]
-            + (La / t)[:, None, None] * np.einsum("nab,nbj->naj", Pn, Jn))
+            + (La / t)[:, None, None] * np.matmul(Pn, Jn))
     gA = np.zeros((n_h, 4, 3))
     gA[:, 2] = a / La2[:, None]
     gA[:, 1] = (rij - 2.0 * A[:, None] * a) / La2[:, None]
@@ -374,7 +380,7 @@ _TRI_EDGE_LOCAL = np.array([[0, 1, 2, 3], [1, 2, 0, 4], [2, 0, 1, 5]])
 
 
 def coupled_hinge_energy(x: np.ndarray, nodes: np.ndarray, mask: np.ndarray, theta0: np.ndarray,
-                         C: np.ndarray, *, hessian: bool = True):
+                         C: np.ndarray, *, hessian: bool = True, geometric: bool = True):
     """Bending energy of triangles from the dihedral angles of their three edges.
 
     Each triangle (v0, v1, v2) with the opposite vertices (o0, o1, o2) of its
@@ -409,7 +415,8 @@ def coupled_hinge_energy(x: np.ndarray, nodes: np.ndarray, mask: np.ndarray, the
     for k in range(3):
         loc = _TRI_EDGE_LOCAL[k]
         nk = nodes[:, loc]
-        t, g, H = dihedral(x[nk[:, 0]], x[nk[:, 1]], x[nk[:, 2]], x[nk[:, 3]], hessian=hessian)
+        t, g, H = dihedral(x[nk[:, 0]], x[nk[:, 1]], x[nk[:, 2]], x[nk[:, 3]],
+                           hessian=hessian and geometric)
         mk = mask[:, k]
         th[:, k] = t
         dofs = (3 * loc[:, None] + np.arange(3)).reshape(-1)
@@ -421,7 +428,9 @@ def coupled_hinge_energy(x: np.ndarray, nodes: np.ndarray, mask: np.ndarray, the
     grad = np.einsum("mki,mk->mi", G, M)
     if not hessian:
         return energy, grad, None, th
-    hess = np.einsum("mki,mkl,mlj->mij", G, C, G)
+    hess = np.matmul(np.matmul(np.transpose(G, (0, 2, 1)), C), G)
+    if not geometric:
+        return energy, grad, hess, th
     for k, (dofs, H) in enumerate(Hs):
         hess[:, dofs[:, None], dofs[None, :]] += (M[:, k] * mask[:, k])[:, None, None] * H
     return energy, grad, hess, th

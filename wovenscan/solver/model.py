@@ -226,7 +226,8 @@ class Model:
         return self._pattern
 
     # ------------------------------------------------------------------------------
-    def evaluate(self, x=None, *, u=None, stiffness: bool = True, split: bool = False) -> Evaluation:
+    def evaluate(self, x=None, *, u=None, stiffness: bool = True, split: bool = False,
+                 geometric: bool = True) -> Evaluation:
         """Energy, internal force and (optionally) tangent stiffness.
 
         Parameters
@@ -237,6 +238,9 @@ class Model:
             Assemble the tangent stiffness.
         split : bool
             Also return the stretching (bars + membranes) and bending (hinges) parts.
+        geometric : bool
+            Include the stress (initial-stress / geometric) terms of the tangent; False
+            gives the material stiffness of the current geometry only.
         """
         if x is None:
             x = self.x0 if u is None else self.x0 + np.asarray(u, float).reshape(-1, 3)
@@ -257,21 +261,24 @@ class Model:
                 nodes = s.nodes[rows]
                 if name == "bars":
                     e, g, H, _ = el.group_energy(x, nodes, _BAR_PAIRS, s.rest[rows, None], s.C[rows, None, None],
-                                                 s.measure, stress_law=el.bar_law(s.law), hessian=stiffness)
+                                                 s.measure, stress_law=el.bar_law(s.law), hessian=stiffness,
+                                                 geometric=geometric)
                 elif name == "membranes":
                     e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
-                                                 hessian=stiffness)
+                                                 hessian=stiffness, geometric=geometric)
                 elif name == "plates":
                     e, g, H, _ = el.coupled_hinge_energy(x, nodes, s.mask[rows], s.theta0[rows], s.C[rows],
-                                                         hessian=stiffness)
+                                                         hessian=stiffness, geometric=geometric)
                 else:
                     th, dth, d2th = el.dihedral(x[nodes[:, 0]], x[nodes[:, 1]], x[nodes[:, 2]], x[nodes[:, 3]],
-                                                hessian=stiffness)
+                                                hessian=stiffness and geometric)
                     theta_all[rows] = th
                     M, dM, e = _hinge_moments(s, rows, th)
                     g = M[:, None] * dth
                     if stiffness:
-                        H = dM[:, None, None] * dth[:, :, None] * dth[:, None, :] + M[:, None, None] * d2th
+                        H = dM[:, None, None] * dth[:, :, None] * dth[:, None, :]
+                        if geometric:
+                            H = H + M[:, None, None] * d2th
                 parts[name] += float(e.sum())
                 dofs = (3 * nodes[:, :, None] + np.arange(3)).reshape(len(nodes), -1)
                 force += np.bincount(dofs.reshape(-1), weights=g.reshape(-1), minlength=3 * n)

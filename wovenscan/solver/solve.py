@@ -252,7 +252,8 @@ def _factor_solve(K: sp.csr_matrix, b: np.ndarray):
     factorization is inaccurate (indefinite tangents near limit points), it falls
     back to COLAMD with partial pivoting.
     """
-    Kc = K.tocsc()
+    # K is symmetric: its CSR arrays are its CSC arrays (no conversion)
+    Kc = sp.csc_matrix((K.data, K.indices, K.indptr), shape=K.shape) if sp.isspmatrix_csr(K) else K.tocsc()
     x = None
     try:
         lu = spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
@@ -354,10 +355,12 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
         alpha = 1.0
         du_n = float(np.linalg.norm(d))
         accepted = False
-        for _ in range(30 if line_search else 1):
+        K_n = None
+        for ls_it in range(30 if line_search else 1):
             un = u.copy()
             un[free] += alpha * d
-            ev_n, g_n, _, pot_n = sys.eval(un, lam, stiffness=False)
+            # the full step is usually accepted: evaluate the tangent with it
+            ev_n, g_n, K_n, pot_n = sys.eval(un, lam, stiffness=(ls_it == 0))
             rn_n = float(np.linalg.norm(g_n[free]))
             ok_pot = np.isfinite(pot_n) and pot_n <= pot + 1e-4 * alpha * slope + 1e-12 * abs(pot)
             ok_res = np.isfinite(rn_n) and rn_n < rn
@@ -378,7 +381,10 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
             return u, True, it, "converged"
         if not np.isfinite(rn):
             return u, False, it, "residual became non-finite"
-        ev, g, K, pot = sys.eval(u, lam)
+        if K_n is None:
+            ev, g, K, pot = sys.eval(u, lam)
+        else:
+            K = K_n
     return u, False, max_iter, f"no convergence in {max_iter} Newton iterations (residual {rn:.3e} N)"
 
 
@@ -397,13 +403,14 @@ def _check_model(model: Model, sup: Supports):
 
 
 # ================================================================================ solvers
-def linear_solve(model: Model, supports: Supports, load, *, u0=None) -> LinearResult:
+def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: bool = True) -> LinearResult:
     """Linear analysis with the tangent stiffness at ``x0 + u0`` (default the reference).
 
     Solves ``K_ff u_f = f_f − K_fp u_p`` (prescribed values from ``supports.value``) and
     splits the stored energy ½uᵀKu into stretching (bars + membranes) and bending
     (hinges). Where the state carries prestress the geometric terms are included in
-    the tangent (and so in the split).
+    the tangent (and so in the split) unless ``prestress=False`` (material stiffness of
+    the current geometry only).
     """
     import time
 
@@ -411,7 +418,7 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None) -> LinearRe
     t0 = time.perf_counter()
     sys = _System(model, supports, load)
     u_ref = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1)
-    ev = model.evaluate(u=u_ref, stiffness=True, split=True)
+    ev = model.evaluate(u=u_ref, stiffness=True, split=True, geometric=prestress)
     t1 = time.perf_counter()
     ks = sys.ks
     K = ev.K + sp.diags(ks) if ks.any() else ev.K

@@ -1,0 +1,198 @@
+"""Benchmark of the bar-and-hinge solver.
+
+1. Linear stiffness solve of a woven Bi3 (axial load, three corners clamped) on meshes
+   from ~10³ to ~10⁵ nodes: time of each stage and peak memory (tracemalloc, numpy
+   allocations), with two sparse direct solvers on the same K_0 (ours: SuperLU in
+   symmetric mode with minimum degree on Aᵀ+A; peer: scipy.sparse.linalg.spsolve with
+   its default COLAMD ordering), and their agreement.
+2. (optional, ``--merlin PATH``) MERLIN2 v1.1 as a peer on its GMiura example
+   (GMiura_FreeformOri.obj, N5B8 auto calibration, displacement control, 200 steps)
+   under GNU Octave, against wovenscan's MERLIN2-compatible N5B8 model on the same
+   OBJ: force--displacement path (max relative difference per step) and time per
+   Newton iteration. MERLIN2's code is read from PATH (a checkout), never copied.
+
+Usage: ``python pipelines/bench_solver.py [--quick] [--merlin PATH/TO/MERLIN2_v1.1]``
+Writes ``pipelines/results/solver_scaling.{md,csv}`` (and ``solver_merlin.{md,csv}``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from wovenscan.geometry import corner_mesh  # noqa: E402
+from wovenscan.solver import linear_stiffness, make_supports, nodal_load, sheet_model  # noqa: E402
+from wovenscan.solver.solve import _factor_solve  # noqa: E402
+
+RESULTS = ROOT / "pipelines" / "results"
+
+
+def scaling(hs):
+    rows = []
+    for h in hs:
+        sheet = corner_mesh(3, h=h)
+        tracemalloc.start()
+        t0 = time.perf_counter()
+        st = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
+        total = time.perf_counter() - t0
+        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+        tracemalloc.stop()
+        # the peer solver on the same reduced matrix
+        model = sheet_model(sheet)
+        sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
+        ev = model.evaluate(geometric=False)
+        Kff = model.pattern.reduce(ev.K, sup.free)
+        f = nodal_load(sheet.n_vertices, [st.load_node], st.direction)[sup.free]
+        t1 = time.perf_counter()
+        u_peer = spla.spsolve(Kff.tocsc(), f)
+        t_peer = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        u_ours = _factor_solve(Kff, f)
+        t_ours = time.perf_counter() - t1
+        k_peer = 1.0 / float(f @ u_peer)
+        rows.append({"h_mm": h, "nodes": sheet.n_vertices, "dofs_free": len(sup.free),
+                     "k0_N_per_mm": st.k0, "e_stretch": st.e_stretch,
+                     "t_total_s": total, "t_build_assemble_s": st.times["evaluate_assemble"],
+                     "t_factor_solve_s": st.times["factor_solve"], "peak_MiB": peak,
+                     "t_ours_solve_s": t_ours, "t_spsolve_colamd_s": t_peer,
+                     "k0_rel_diff_vs_spsolve": abs(st.k0 - k_peer) / k_peer,
+                     "residual_ours": float(np.linalg.norm(Kff @ u_ours - f) / np.linalg.norm(f)),
+                     "residual_spsolve": float(np.linalg.norm(Kff @ u_peer - f) / np.linalg.norm(f))})
+        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
+              flush=True)
+    return rows
+
+
+OCTAVE_DRIVER = r"""
+addpath('{merlin}');
+[Node, Panel] = ReadOBJ('{obj}');
+Supp = [8,1,1,1; 2,0,1,1; 59,1,0,1];
+Load = [59, 0, -30, 0];
+AnalyInputOpt = struct('ModelType','N5B8','MaterCalib','auto','ModElastic',1e3,'Poisson',0.3, ...
+  'Thickness',0.25,'LScaleFactor',2,'LoadType','Displacement','DispStep',{steps});
+[truss, angles, AnalyInputOpt] = PrepareData(Node,Panel,Supp,Load,AnalyInputOpt);
+truss.U0 = zeros(3*size(truss.Node,1),1);
+t0 = tic; [Uhis,Fhis] = PathAnalysis(truss,angles,AnalyInputOpt); el = toc(t0);
+M = [Uhis(59*3-1,:)', Fhis];
+save('-ascii', '{out}/merlin_path.txt', 'M');
+fid = fopen('{out}/merlin_time.txt','w'); fprintf(fid, '%.6f %d\n', el, size(truss.Node,1)); fclose(fid);
+"""
+
+
+def run_merlin(merlin_dir, obj, steps, work):
+    """Run MERLIN2's PathAnalysis on GMiura under octave (CRLF stripped in a temp copy)."""
+    import shutil
+    import subprocess
+
+    src = Path(merlin_dir)
+    code = work / "merlin"
+    code.mkdir()
+    for f in src.glob("*.m"):
+        (code / f.name).write_bytes(f.read_bytes().replace(b"\r\n", b"\n"))
+    objc = work / "gmiura.obj"
+    objc.write_bytes(Path(obj).read_bytes().replace(b"\r\n", b"\n"))
+    drv = work / "drive.m"
+    drv.write_text(OCTAVE_DRIVER.format(merlin=code, obj=objc, steps=steps, out=work))
+    if shutil.which("octave") is None:
+        raise SystemExit("octave not found (apt-get install -y octave)")
+    t0 = time.perf_counter()
+    p = subprocess.run(["octave", "--no-gui", "--quiet", str(drv)], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    iters = p.stdout.count("iter =")
+    M = np.loadtxt(work / "merlin_path.txt")
+    el, nn = np.loadtxt(work / "merlin_time.txt")
+    return {"disp": M[:, 0], "force": M[:, 1], "time": float(el), "iterations": iters, "nodes": int(nn),
+            "wall": wall}
+
+
+def merlin_compare(merlin_dir, obj, steps=200):
+    import tempfile
+
+    from wovenscan.solver import displacement_control
+    from wovenscan.solver.inputs import merlin_n5b8, read_obj_panels
+
+    obj = obj or str(Path(merlin_dir) / "GMiura_FreeformOri.obj")
+    V, P = read_obj_panels(obj)
+    t0 = time.perf_counter()
+    m = merlin_n5b8(V, P, E=1e3, nu=0.3, t=0.25, ls=2.0)
+    sup = make_supports(m.n_nodes, clamp=[7], fix=[(1, 1), (1, 2), (58, 0), (58, 2)],
+                        prescribed=[(58, 1, -30.0)])
+    r = displacement_control(m, sup, n_steps=steps)
+    t_ours = time.perf_counter() - t0
+    ours = {"disp": r.path["displacement"][1:], "force": -r.path["force"][1:]}
+    rows = [{"code": "wovenscan (N5B8 compatible)", "nodes": m.n_nodes, "steps": r.steps,
+             "newton_iterations": r.iterations, "time_s": t_ours, "ms_per_iteration": 1e3 * t_ours / r.iterations,
+             "max_rel_force_diff_vs_merlin": float("nan"), "final_force": float(ours["force"][-1])}]
+    if merlin_dir:
+        with tempfile.TemporaryDirectory() as tmp:
+            mr = run_merlin(merlin_dir, obj, steps, Path(tmp))
+        # compare at MERLIN's converged displacements inside our range
+        d = mr["disp"]
+        inside = (d <= ours["disp"].max() + 1e-12) & (d >= ours["disp"].min() - 1e-12)
+        fi = np.interp(-d[inside], -ours["disp"], ours["force"])
+        scale = np.maximum(np.abs(mr["force"][inside]), 1e-3 * np.abs(mr["force"]).max())
+        rel = np.abs(fi - mr["force"][inside]) / scale
+        rows[0]["max_rel_force_diff_vs_merlin"] = float(rel.max())
+        rows.append({"code": "MERLIN2 v1.1 (octave)", "nodes": mr["nodes"], "steps": len(d),
+                     "newton_iterations": mr["iterations"], "time_s": mr["time"],
+                     "ms_per_iteration": 1e3 * mr["time"] / max(mr["iterations"], 1),
+                     "max_rel_force_diff_vs_merlin": 0.0, "final_force": float(mr["force"][-1])})
+        rows[0]["speedup_per_iteration"] = rows[1]["ms_per_iteration"] / rows[0]["ms_per_iteration"]
+        rows[1]["speedup_per_iteration"] = 1.0
+        np.savetxt(RESULTS / "solver_merlin_path.csv",
+                   np.column_stack([d[inside], mr["force"][inside], fi]), delimiter=",",
+                   header="displacement_mm,force_merlin,force_wovenscan", comments="")
+    for row in rows:
+        print(row, flush=True)
+    write_table(rows, "solver_merlin", "GMiura (MERLIN2 example): wovenscan N5B8-compatible vs MERLIN2",
+                f"Displacement control, {steps} steps, node 59 to -30 in y; both codes in the same run "
+                "on the same machine (2 shared cores, heavily loaded: absolute times are inflated).")
+
+
+def write_table(rows, stem, title, notes=""):
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    keys = list(rows[0].keys())
+    with open(RESULTS / f"{stem}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)  # noqa: E731
+    lines = [f"# {title}", "", notes, "", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
+    (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small meshes only")
+    ap.add_argument("--merlin", help="path to a MERLIN2_v1.1 checkout folder (runs it under octave)")
+    ap.add_argument("--gmiura", help="GMiura_FreeformOri.obj (default: inside --merlin)")
+    ap.add_argument("--max-nodes", type=float, default=6e4, help="largest mesh of the scaling run")
+    args = ap.parse_args(argv)
+    hs = [10.0, 5.0, 2.5] if args.quick else [h for h, n in ((10.0, 331), (5.0, 1261), (2.5, 2791), (1.25, 10981),
+                                                            (0.7, 3.5e4), (0.5, 5.1e4), (0.35, 1.0e5))
+                                               if n <= args.max_nodes]
+    rows = scaling(hs)
+    import platform
+
+    notes = (f"Machine: {platform.processor() or platform.machine()}, numpy {np.__version__}; "
+             "woven Bi3, axial load, material stiffness of the initial embedding (rest=False, prestress=False), "
+             "times are wall-clock of one run; peak memory from tracemalloc (numpy allocations).")
+    write_table(rows, "solver_scaling", "Linear stiffness solve of a Bi3: time and memory vs mesh size", notes)
+    if args.merlin or args.gmiura:
+        merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
