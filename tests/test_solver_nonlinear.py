@@ -106,3 +106,34 @@ def test_bad_supports_raise():
     free = make_supports(3)
     res = newton_solve(mod, free, f)  # rigid-body modes: singular tangent
     assert not res.converged and "singular" in res.reason
+
+
+def test_linear_supports_springs_prescribed_and_distributed_loads():
+    from wovenscan.solver import distributed_load, linear_solve
+
+    mod, sup, f, L0 = _truss()
+    k_truss = 2 * EA * H0 ** 2 / L0 ** 3  # apex vertical stiffness of the unloaded truss
+    ks = 7.0
+    sp_sup = make_supports(3, clamp=[0, 1], fix=[(2, 0), (2, 2)], springs=[(2, 1, ks)])
+    r = linear_solve(mod, sp_sup, f)
+    assert r.u[7] == pytest.approx(-1.0 / (k_truss + ks), rel=1e-12)
+    pr = make_supports(3, clamp=[0, 1], fix=[(2, 2)], prescribed=[(2, 1, -0.01)])
+    r = linear_solve(mod, pr, np.zeros(9))
+    assert r.u[7] == -0.01 and r.reactions[7] == pytest.approx(-0.01 * k_truss, rel=1e-12)
+    # lumped distributed loads keep the resultant
+    sh = rect_sheet(4.0, 2.0, 4, 2)
+    fz = distributed_load(sh.vertices, sh.faces, traction=[0, 0, -0.5]).reshape(-1, 3)
+    assert fz.sum(0) == pytest.approx([0, 0, -0.5 * 8.0])
+    fp = distributed_load(sh.vertices, sh.faces, pressure=0.25).reshape(-1, 3)
+    assert fp.sum(0) == pytest.approx([0, 0, 0.25 * 8.0])
+
+
+def test_material_tangent_equals_full_tangent_at_a_stress_free_state(rng):
+    sh = rect_sheet(3.0, 2.0, 3, 2, thickness=0.1, z=lambda x, y: 0.1 * x * y)
+    mod = sheet_model(sh)  # rest metric flat, embedding curved: prestressed
+    flat = mod.evaluate(np.column_stack([sh.vertices[:, :2], np.zeros(sh.n_vertices)]))
+    flat_m = mod.evaluate(np.column_stack([sh.vertices[:, :2], np.zeros(sh.n_vertices)]), geometric=False)
+    assert np.allclose(flat.K.toarray(), flat_m.K.toarray(), atol=1e-10)
+    curved = mod.evaluate()
+    curved_m = mod.evaluate(geometric=False)
+    assert np.abs(curved.K.toarray() - curved_m.K.toarray()).max() > 1e-6

@@ -7,7 +7,8 @@ Public API
 - :func:`linear_solve`, :func:`newton_solve`, :func:`displacement_control`,
   :func:`arc_length`, :func:`minimize_energy` -- solvers (results: :class:`SolveResult`,
   :class:`LinearResult`);
-- :func:`rest_shape`, :func:`linear_stiffness` -- corners (self-morphing rest shapes, K_0).
+- :func:`rest_shape`, :func:`linear_stiffness` -- corners (self-morphing rest shapes, K_0);
+- :func:`read_obj_panels`, :func:`read_fold`, :func:`fold_model`, :func:`merlin_n5b8` -- inputs.
 """
 
 from .model import (BarSet, HingeSet, MembraneSet, Model, PlateSet, SectionMaterial,  # noqa: F401
@@ -16,6 +17,8 @@ from .sheetmodel import sheet_model  # noqa: F401
 from .solve import (LinearResult, SolveResult, Supports, arc_length, displacement_control,  # noqa: F401
                     distributed_load, linear_solve, make_supports, minimize_energy, newton_solve,
                     nodal_load)
+
+from .inputs import FoldPattern, fold_model, merlin_n5b8, read_fold, read_obj_panels  # noqa: F401
 
 try:  # corner-level API (needs the geometry module's meshes at call time only)
     from .corner import RestShapeResult, StiffnessResult, linear_stiffness, rest_shape  # noqa: F401
