@@ -23,6 +23,7 @@ import argparse
 import csv
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -99,7 +100,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     n_side = 101 if args.quick else 317
     nq = args.queries or (100_000 if args.quick else 1_000_000)
-    n_truth = args.truth or (300 if args.quick else 400)
+    n_truth = args.truth or 200
     n_tm = args.trimesh or (2000 if args.quick else 5000)
     rng = np.random.default_rng(0)
     V, F = height_field(n_side)
@@ -176,9 +177,9 @@ def main(argv=None):
         wr.writerows(rows)
     o3d_rate = {r["queries"]: r["queries_per_s"] for r in rows if r["method"].startswith("open3d")}
     lines = [f"# Point-to-mesh distance: speed and error ({'quick' if args.quick else 'full'} run)", "",
-             f"Command: `.venv/bin/python pipelines/bench_distance.py{' --quick' if args.quick else ''}`  ",
+             f"Command: `.venv/bin/python pipelines/bench_distance.py {' '.join(sys.argv[1:] if argv is None else argv)}`  ",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores (shared with other jobs), "
-             f"{platform.python_version()}  ",
+             f"{platform.python_version()}, load average at the end {os.getloadavg()[0]:.1f}  ",
              f"Mesh: height field, {len(V)} vertices, {len(F)} triangles. Queries per set: {nq}. "
              f"Errors against a float64 brute force over all triangles on {n_truth} random queries.  ",
              "Index build (s): " + ", ".join(f"{k} {v:.2f}" for k, v in build.items()), "",

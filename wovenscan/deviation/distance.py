@@ -26,8 +26,9 @@ level has a :class:`scipy.spatial.cKDTree` of its centroids. For a query ``q``:
    (``d`` shrinks);
 3. the query is *resolved* for a level when the ``k``-th fetched centroid satisfies
    ``|q - c_(k)| - R_L >= d``: no unfetched triangle of that level can be closer.
-   Unresolved queries are fetched again with more neighbours (only the newly fetched
-   ones are tested) until resolved; the other levels are searched the same way with
+   Unresolved queries fetch every centroid within ``d + R_L`` at once (a per-query
+   ball; those fetched before are skipped), or, where that ball would be huge, more
+   nearest neighbours until resolved; the other levels are searched the same way with
    the running ``d``.
 
 A margin of ``1e-10`` times the bounding-box diagonal is added to every comparison, so
@@ -39,6 +40,7 @@ All work is done in coordinates centred on the mesh bounding box, so meshes plac
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,6 +59,9 @@ FEATURE_NAMES = ("face", "vertex0", "vertex1", "vertex2", "edge01", "edge12", "e
 _MARGIN_REL = 1e-10
 #: at most this many (query, neighbour) slots per KD fetch (bounds memory)
 _PAIR_BUDGET = 1 << 18
+#: unresolved queries whose ball is estimated to hold at most this many centroids are
+#: resolved by one ball enumeration; larger ones keep growing their k-NN fetch
+_BALL_MAX = 4096
 
 
 @dataclass(frozen=True, eq=False)
@@ -442,8 +447,47 @@ class MeshDistance:
         unresolved = found[:, -1] & (dc[:, -1] - lv.rmax - margin < cur)
         # neighbours needed to resolve, assuming surface-like (2D) centroid density
         need = kk * ((cur + lv.rmax) / np.maximum(dc[:, -1], 1e-300)) ** 2
-        k_next = int(np.clip(1.25 * need[unresolved].max(), 2 * kk, 16 * kk)) if unresolved.any() else 2 * kk
-        return pairs, unresolved, dc[:, -1], k_next
+        return pairs, unresolved, dc[:, -1], need
+
+    def _ball_search(self, q, active, lv, skip_below, workers, best):
+        """Exact enumeration for unresolved queries: every centroid within
+        ``d + R_L`` (a per-query ball) that was not fetched before is bounded and, if it
+        survives, tested. Resolves the queries for this level in one tree traversal."""
+        margin = self.margin
+        qa = q[active]
+        cur = np.sqrt(best[0][active])
+        lists = lv.tree.query_ball_point(qa, cur + lv.rmax + 2 * margin, workers=workers)
+        lens = np.fromiter(map(len, lists), np.int64, len(lists))
+        total = int(lens.sum())
+        if total == 0:
+            return 0
+        j = np.fromiter(itertools.chain.from_iterable(lists), np.int64, total)
+        rows = np.repeat(np.arange(len(active)), lens)
+        d = qa[rows] - lv.cen[j]
+        dc = np.sqrt(np.einsum("ij,ij->i", d, d))
+        keep = dc >= skip_below[rows] - margin      # ties at the k-th distance: retest
+        rows, j, dc = rows[keep], j[keep], dc[keep]
+        lb = self._lower_bound(lv, qa[rows], j[:, None], dc[:, None])[:, 0]
+        keep = lb - margin < cur[rows]
+        rows, j = rows[keep], j[keep]
+        if rows.size == 0:
+            return 0
+        return self._test_sparse(q, active[rows], lv.ids[j], best)
+
+    def _test_sparse(self, q, qi, fj, best):
+        """Exact tests of pairs (q[qi], face fj), any number per query; keep the best."""
+        d2, v, w, feat = _pair_kernel(q[qi], fj, self._tri)
+        order = np.lexsort((d2, qi))
+        qs = qi[order]
+        first = np.ones(len(qs), bool)
+        first[1:] = qs[1:] != qs[:-1]
+        sel = order[first]
+        qs = qi[sel]
+        bd2, bface, bv, bw, bfeat = best
+        better = d2[sel] < bd2[qs]
+        sel, qs = sel[better], qs[better]
+        bd2[qs] = d2[sel]; bface[qs] = fj[sel]; bv[qs] = v[sel]; bw[qs] = w[sel]; bfeat[qs] = feat[sel]
+        return len(d2)
 
     def _query_block(self, q, k, workers):
         nq = len(q)
@@ -469,22 +513,33 @@ class MeshDistance:
             first = li == 0
             while active.size:
                 step = max(1, _PAIR_BUDGET // kk)
-                unresolved, lasts = [], []
-                k_next = 2 * kk
+                unresolved, lasts, needs = [], [], []
                 for s0 in range(0, active.size, step):
                     sub = active[s0:s0 + step]
                     sk = None if skip is None else skip[s0:s0 + step]
-                    pairs_sub, unres, last, kn = self._search(q, sub, lv, kk, first, sk, workers, best)
+                    pairs_sub, unres, last, need = self._search(q, sub, lv, kk, first, sk, workers, best)
                     pairs += pairs_sub
                     unresolved.append(sub[unres])
                     lasts.append(last[unres])
-                    k_next = max(k_next, kn)
+                    needs.append(need[unres])
                 first = False
                 if kk >= len(ids):
                     break
                 active = np.concatenate(unresolved)
                 skip = np.concatenate(lasts)
-                kk = min(k_next, len(ids))
+                need = np.concatenate(needs)
+                # queries whose ball is of modest size: one exact ball enumeration
+                ball = need <= _BALL_MAX
+                if ball.any():
+                    ba, bs, bn = active[ball], skip[ball], need[ball]
+                    csum = np.cumsum(bn)
+                    starts = np.searchsorted(csum, np.arange(0, csum[-1], _PAIR_BUDGET), side="right")
+                    bounds = np.unique(np.concatenate([[0], starts, [len(ba)]]))
+                    for s0, s1 in zip(bounds[:-1], bounds[1:]):
+                        pairs += self._ball_search(q, ba[s0:s1], lv, bs[s0:s1], workers, best)
+                active, skip, need = active[~ball], skip[~ball], need[~ball]
+                if active.size:
+                    kk = min(int(np.clip(1.25 * need.max(), 2 * kk, 16 * kk)), len(ids))
         bd2, bface, bv, bw, bfeat = best
         return bd2, bface, bv, bw, bfeat, pairs
 
