@@ -49,7 +49,7 @@ def test_register_command_writes_transform_and_scan(case):
     # the folded Bi3 is the cube corner: facets x = 0, y = 0, z = 0 (0..65 mm)
     assert reg.n_points >= 0.95 * scan.n_points
     assert np.max(np.min(np.abs(reg.points), axis=1)) < 6 * 0.02
-    assert doc["hypotheses"]["count"] >= 4 and doc["fitness"] > 0.95
+    assert doc["hypotheses"]["count"] >= 2 and doc["fitness"] > 0.95
 
 
 def test_register_command_wrong_unit_is_one_line_exit_2(case, capsys):

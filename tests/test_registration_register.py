@@ -50,7 +50,7 @@ def test_bunny_scan_from_random_pose(bunny, name, seed):
     assert deg < BUNNY_DEG and mm < BUNNY_MM, (deg, mm)
     assert res.fitness > 0.95 and res.rmse < 0.5 and not res.degenerate_directions
     assert abs(res.scale - 1.0) < 0.01  # similarity diagnostic: the unit is right
-    assert res.n_hypotheses >= 4 and res.hypotheses[0].score_fine is not None
+    assert res.n_hypotheses >= 2 and res.hypotheses[0].score_fine is not None
 
 
 @pytest.mark.shared_data

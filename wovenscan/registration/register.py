@@ -69,6 +69,10 @@ class RegistrationConfig:
     refine_ratio : float
         Only hypotheses whose coarse truncated residual is within this factor of the
         best one's are refined further.
+    consensus : int
+        Stop trying further hypotheses once this many independent ones (fitness >= 0.8)
+        agree after coarse refinement (within 2 degrees and one coarse voxel); ``0``
+        tries them all. The skipped ones are not listed in ``hypotheses``.
     max_iter : int
         Gauss-Newton iterations per fine stage.
     fit_distance : float or "auto"
@@ -104,6 +108,7 @@ class RegistrationConfig:
     inplane_steps: int = 6
     n_refine: int = 3
     refine_ratio: float = 1.5
+    consensus: int = 2
     max_iter: int = 30
     fit_distance: object = "auto"
     crop_distance: object = None
@@ -180,8 +185,8 @@ class RegistrationResult:
     warnings : list of str
     timings : dict
         Seconds per phase: ``global_s`` (reference preparation unless prepared, scan
-        downsampling, FPFH+RANSAC and PCA hypotheses),
-        ``coarse_s``, ``fine_s``, ``final_s`` (final refinement, boundary, scale).
+        downsampling, FPFH+RANSAC and PCA hypotheses with their coarse ICP),
+        ``fine_s``, ``final_s`` (final refinement, boundary, scale).
     """
 
     matrix: np.ndarray
@@ -262,6 +267,11 @@ class PreparedReference:
     @property
     def symmetry_transforms(self) -> list:
         return [G for _, group in self.symmetries for G in group]
+
+
+def _same_pose(A, B, tol_t, tol_deg=2.0) -> bool:
+    return (rotation_angle(A[:3, :3] @ B[:3, :3].T) < np.radians(tol_deg)
+            and float(np.linalg.norm(A[:3, 3] - B[:3, 3])) < tol_t)
 
 
 def replace_ir(old, new):
@@ -485,17 +495,21 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     if len(coarseS) < 10 or len(fineS) < 10:
         raise RegistrationError(f"register: the scan has too few points at the working resolution "
                                 f"({len(coarseS)} at {cvox:.4g} mm)")
-    hyps = []  # (tag, T)
-    if cfg.init is not None:
-        Ti = np.asarray(cfg.init, dtype=np.float64).reshape(4, 4)
-        # centred: p_ref_c = T (p_scan) - c_r, p_scan = p_c/s0 + c_s
-        Tc = homogeneous(np.eye(3), -ref.centre) @ Ti @ homogeneous(np.eye(3), c_s) @ np.diag([1 / s0] * 3 + [1])
-        hyps.append(("init", Tc))
-    else:
+    # Hypotheses are generated lazily (a RANSAC draw costs as much as refining it) and
+    # each is refined on the coarse clouds at once, so that agreeing draws end the search.
+    reg = o3d.pipelines.registration
+    tm = {}
+
+    def _hypotheses():
+        if cfg.init is not None:
+            Ti = np.asarray(cfg.init, dtype=np.float64).reshape(4, 4)
+            # centred: p_ref_c = T (p_scan) - c_r, p_scan = p_c/s0 + c_s
+            yield "init", (homogeneous(np.eye(3), -ref.centre) @ Ti @ homogeneous(np.eye(3), c_s)
+                           @ np.diag([1 / s0] * 3 + [1]))
+            return
         coarseS_n = estimate_normals(coarseS, 2.5 * cvox, orient="centroid")
         src_pc, src_f = _fpfh(coarseS, coarseS_n, cvox)
         tgt_pc = o3d_cloud(ref.coarse, ref.coarse_normals)
-        reg = o3d.pipelines.registration
         for k in range(int(cfg.n_ransac)):
             o3d.utility.random.seed(int(cfg.seed) + k)
             with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
@@ -505,19 +519,19 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
                     [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
                      reg.CorrespondenceCheckerBasedOnDistance(1.5 * cvox)],
                     reg.RANSACConvergenceCriteria(int(cfg.ransac_iterations), float(cfg.ransac_confidence)))
-            hyps.append((f"ransac#{k}", np.asarray(res.transformation).copy()))
+            yield f"ransac#{k}", np.asarray(res.transformation).copy()
         if cfg.pca_hypotheses:
-            hyps.extend(_pca_hypotheses(S, ref, int(cfg.inplane_steps)))
+            yield from _pca_hypotheses(S, ref, int(cfg.inplane_steps))
 
-    tm = {"global_s": time.perf_counter() - t0}
     # --- coarse refinement and ranking ------------------------------------------------
-    reg = o3d.pipelines.registration
     src_c = o3d_cloud(coarseS)
     tgt_c = o3d_cloud(ref.coarse, ref.coarse_normals)
     tau_c = 2.0 * cvox
     iters = 0
     coarse_res = []
-    for tag, T in hyps:
+    n_tried = 0
+    for tag, T in _hypotheses():
+        n_tried += 1
         s_init, _ = _truncated(ref.coarse_tree, apply(T, coarseS), tau_c)
         Tr = T
         for dist in (3.0 * cvox, 1.5 * cvox):
@@ -527,9 +541,15 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
             iters += 15
         s_c, f_c = _truncated(ref.coarse_tree, apply(Tr, coarseS), tau_c)
         coarse_res.append([tag, Tr, s_init, s_c, f_c, None])
+        if cfg.consensus and len(coarse_res) >= cfg.consensus:
+            # independent hypotheses that agree after refinement: stop the search
+            best_c = min(coarse_res, key=lambda h: h[3])
+            agree = [h for h in coarse_res if h[4] >= 0.8 and _same_pose(h[1], best_c[1], cvox)]
+            if len(agree) >= cfg.consensus:
+                break
+    tm["global_s"] = time.perf_counter() - t0
     coarse_res.sort(key=lambda h: h[3])
 
-    tm["coarse_s"] = time.perf_counter() - t0 - sum(tm.values())
     # --- fine refinement of the best few ------------------------------------------------
     best = None
     chosen = []
@@ -601,9 +621,9 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     if cfg.estimate_scale:
         scale = ir.scale * s0
     else:
-        sub = pts_final[rng.permutation(len(pts_final))[:5000]]
+        sub = pts_final[rng.permutation(len(pts_final))[:3000]]
         sr = robust_point_to_plane(sub, ref.fine_tree, ref.fine, ref.fine_normals, T,
-                                   max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=8,
+                                   max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=6,
                                    rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
                                    estimate_scale=True)
         scale = sr.scale
@@ -622,7 +642,9 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     fitness = float(ok.mean())
     rp = np.einsum("ij,ij->i", X[ok] - ref.fine[idx[ok]], ref.fine_normals[idx[ok]])
     rmse = float(np.sqrt(np.mean(rp**2))) if ok.any() else float("inf")
-    dr, _ = cKDTree(X).query(ref.fine, distance_upper_bound=fit_d, workers=-1)
+    # coverage of the reference, estimated on at most 20000 of its samples (random order)
+    dr, _ = cKDTree(X).query(ref.fine[:: max(1, len(ref.fine) // 20000)], distance_upper_bound=fit_d,
+                             workers=-1)
     overlap = float(np.isfinite(dr).mean())
     unresolved = [g for g in degenerate if not g["resolved_by_boundary"]]
     if degenerate:
@@ -646,7 +668,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         raise RegistrationError(
             f"register: registration rejected: fitness {fitness:.3f} (min {tol.min_fitness:g}: fraction "
             f"of scan points within fit_distance {fit_d:.4g} mm of the reference), inlier RMSE "
-            f"{rmse:.4g} mm (max {rmse_max:.4g} mm), best of {len(hyps)} hypotheses: wrong object, "
+            f"{rmse:.4g} mm (max {rmse_max:.4g} mm), best of {n_tried} hypotheses: wrong object, "
             f"too little overlap or wrong unit? (a scan expected to deviate more from its reference "
             f"needs a larger fit_distance)")
 
