@@ -441,8 +441,10 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         Points in mm (preprocess first to remove tables/outliers; the robust kernel
         tolerates a few percent of outliers).
     reference : Scan, SheetMesh-like (``vertices``, ``faces``), (m, 3) array_like or PreparedReference
-        The target shape, mesh or point cloud, mm.
+        The target shape, mesh or point cloud, mm. A :class:`PreparedReference` fixes the
+        resolutions (``voxel``, ``coarse_voxel``) and the symmetries it was prepared with.
     config : RegistrationConfig, optional
+        Default: the prepared reference's config, else ``RegistrationConfig()``.
 
     Returns
     -------
