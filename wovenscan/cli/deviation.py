@@ -34,6 +34,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--model", default="quadric", choices=("quadric", "plane"),
                         help="surface model for point-cloud scans (default quadric)")
     parser.add_argument("--no-png", action="store_true", help="skip the PNG map")
+    parser.add_argument("--view", default="iso", choices=("iso", "xy", "xz", "yz"),
+                        help="camera of the PNG map (default iso)")
 
 
 def _lbar(args, reference_path):
@@ -130,7 +132,7 @@ def run(args) -> int:
                                       "reference_unit": args.reference_unit}},
     }
     write_deviation_outputs(res, ref.points, ref.faces, out, stem="deviation", summary_extra=extra,
-                            picture=not args.no_png, title=Path(args.scan).stem)
+                            picture=not args.no_png, title=Path(args.scan).stem, view=args.view)
     print(f"max δ/L̄ = {res.max:.4g}, mean = {res.mean:.4g}, RMS = {res.rms:.4g}, p95 = {res.p95:.4g}, "
           f"Hausdorff/L̄ = {res.hausdorff:.4g}, coverage = {100 * res.coverage:.1f}% "
           f"(L̄ = {lbar:.4g} mm, {res.surface_model}) -> {out / 'deviation.json'}")

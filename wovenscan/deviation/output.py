@@ -27,7 +27,7 @@ def deviation_scan(result: DeviationResult, nodes, faces=None):
 
 def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, stem: str = "deviation",
                             summary_extra: dict | None = None, picture: bool = True,
-                            title: str = "deviation") -> dict:
+                            title: str = "deviation", view: str = "iso") -> dict:
     """Write ``<stem>.json``, ``<stem>_nodes.ply``, ``<stem>_nodes.vtp`` and ``<stem>_map.png``.
 
     Parameters
@@ -42,7 +42,10 @@ def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, st
     summary_extra : dict, optional
         Extra keys for the JSON summary (e.g. provenance).
     picture : bool
-        Render the PNG map (off-screen pyvista; colour bar in δ/L̄).
+        Render the PNG map (off-screen pyvista; colour bar in δ/L̄, written
+        ``delta/Lbar`` because the renderer's font has no Greek letters).
+    view : {"iso", "xy", "xz", "yz"}
+        Camera of the PNG map.
 
     Returns
     -------
@@ -71,6 +74,7 @@ def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, st
         hi = float(finite.max()) if finite.size else 1.0
         out["png"] = render_scalar_map(
             scan.points, result.delta_rel, folder / f"{stem}_map.png", faces=scan.faces,
-            title=f"{title}: max δ/L̄ = {result.max:.3g}, coverage {100 * result.coverage:.1f}%",
-            scalar_bar_title="δ/L̄", clim=(0.0, hi if hi > 0 else 1.0), cmap="viridis")
+            title=f"{title}: max delta/Lbar = {result.max:.3g}, coverage {100 * result.coverage:.1f}% "
+                  f"(grey: no scan data)",
+            scalar_bar_title="delta/Lbar", clim=(0.0, hi if hi > 0 else 1.0), cmap="viridis", view=view)
     return out
