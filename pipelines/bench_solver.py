@@ -159,6 +159,30 @@ def merlin_compare(merlin_dir, obj, steps=200):
                 "on the same machine (2 shared cores, heavily loaded: absolute times are inflated).")
 
 
+def science(h=5.0):
+    """Bi3 K_cont/K_woven and E_stretch beside the paper's values (printed, never tuned)."""
+    from wovenscan.solver import rest_shape
+
+    sheet = corner_mesh(3, h=h)
+    rest = {wv: rest_shape(sheet, woven=wv) for wv in (True, False)}
+    paper = {"axial": (1.5, 0.82), "bending": (3.5, 0.43)}
+    rows = []
+    for load in ("axial", "bending"):
+        kw = linear_stiffness(sheet, load=load, woven=True, rest=rest[True])
+        kc = linear_stiffness(sheet, load=load, woven=False, rest=rest[False])
+        rows.append({"load": load, "h_mm": h, "nodes": sheet.n_vertices, "K0_woven_N_per_mm": kw.k0,
+                     "K0_cont_N_per_mm": kc.k0, "K_cont_over_K_woven": kc.k0 / kw.k0,
+                     "paper_ratio": paper[load][0], "E_stretch_woven": kw.e_stretch,
+                     "paper_E_stretch": paper[load][1], "E_stretch_cont": kc.e_stretch})
+        print(rows[-1], flush=True)
+    write_table(rows, "solver_science", "Bi3 linear stiffness: woven vs continuous, beside the paper",
+                "Rest shapes self-morphed (3-2-1 supports), then linear analysis with the tangent at the "
+                "rest state; three outer corners clamped; axial: 1 N at the centre along the axis; "
+                "bending: 1 N at the middle of patch P1 along its normal. Paper values are printed for "
+                "comparison only; nothing is tuned to them.")
+    return rows
+
+
 def write_table(rows, stem, title, notes=""):
     RESULTS.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0].keys())
@@ -189,6 +213,7 @@ def main(argv=None):
              "woven Bi3, axial load, material stiffness of the initial embedding (rest=False, prestress=False), "
              "times are wall-clock of one run; peak memory from tracemalloc (numpy allocations).")
     write_table(rows, "solver_scaling", "Linear stiffness solve of a Bi3: time and memory vs mesh size", notes)
+    science(10.0 if args.quick else 5.0)
     if args.merlin or args.gmiura:
         merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40)
     return 0
