@@ -22,7 +22,7 @@ Peers (optional imports; a missing one is listed as unavailable):
 - CloudCompare ``-CURV MEAN``: used when a ``CloudCompare`` executable is on PATH.
 
 Writes ``pipelines/results/curvature_bench.md``, ``.csv`` and ``curvature_pareto.png``
-(time per 1e5 vertices vs median error). The machine's load average is recorded:
+(CPU time per 1e5 vertices vs median error). The machine's load average is recorded:
 timings on a shared machine are noisy; compare rows of one run only.
 """
 
@@ -62,9 +62,10 @@ def errors(H, surf):
 
 
 def timed(fn):
-    t = time.perf_counter()
+    """Run ``fn``; return its value and (wall s, CPU s of this process, all threads)."""
+    t, c = time.perf_counter(), time.process_time()
     out = fn()
-    return out, time.perf_counter() - t
+    return out, (time.perf_counter() - t, time.process_time() - c)
 
 
 def run_ours(surf, **kw):
@@ -119,12 +120,13 @@ def peers(surf, radius, spacing, rng):
         import trimesh
 
         tm = trimesh.Trimesh(v, f, process=False)
-        sub = np.sort(rng.choice(len(v), size=min(1000, len(v)), replace=False))
+        sub = np.sort(rng.choice(len(v), size=min(300, len(v)), replace=False))
         Hs, dt = timed(lambda: trimesh.curvature.discrete_mean_curvature_measure(tm, v[sub], radius)
                        / (np.pi * radius**2))
         H = np.full(len(v), np.nan)
         H[sub] = Hs
-        out[f"trimesh discrete_mean_curvature_measure (r={radius:.3g}mm)"] = (H, dt * len(v) / len(sub), "*")
+        out[f"trimesh discrete_mean_curvature_measure (r={radius:.3g}mm)"] = (
+            H, (dt[0] * len(v) / len(sub), dt[1] * len(v) / len(sub)), "*")
     except ImportError:
         out["trimesh discrete_mean_curvature_measure"] = None
     if shutil.which("CloudCompare") is None and shutil.which("cloudcompare") is None:
@@ -155,14 +157,16 @@ def main(argv=None):
         allm.update(peers(surf, res.radius_mm, res.spacing_mm, rng))
         for meth, val in allm.items():
             if val is None:
-                rows.append(dict(surface=name, method=meth, n=n, time_s=np.nan, time_per_1e5=np.nan,
-                                 median=np.nan, p95=np.nan, top5=np.nan, valid=np.nan, note="unavailable"))
+                rows.append(dict(surface=name, method=meth, n=n, wall_s=np.nan, cpu_s=np.nan,
+                                 cpu_per_1e5=np.nan, median=np.nan, p95=np.nan, top5=np.nan, valid=np.nan,
+                                 note="unavailable"))
                 continue
-            Hm, t, note = val
+            Hm, (tw, tc), note = val
             e = errors(Hm, surf)
-            rows.append(dict(surface=name, method=meth, n=n, time_s=t, time_per_1e5=t * 1e5 / n, note=note,
-                             **e))
-            print(f"{name:8s} {meth:58s} t={t:8.2f}s{note:1s} med={e['median']:9.4f} p95={e['p95']:9.4f} "
+            rows.append(dict(surface=name, method=meth, n=n, wall_s=tw, cpu_s=tc, cpu_per_1e5=tc * 1e5 / n,
+                             note=note, **e))
+            print(f"{name:8s} {meth:58s} wall={tw:8.2f}s cpu={tc:8.2f}s{note:1s} med={e['median']:9.4f} "
+                  f"p95={e['p95']:9.4f} "
                   f"top5={e['top5']:7.3f} valid={e['valid']:.3f}", flush=True)
         print(f"{name:8s} ours: r = {res.radius_mm:.3g} mm, h = {res.spacing_mm:.3g} mm, "
               f"sigma = {res.noise_mm:.3g} mm (true {surf.noise:.3g})", flush=True)
@@ -178,15 +182,17 @@ def main(argv=None):
              f"{f' --n {a.n}' if a.n else ''}`. Load average {load0:.1f} -> {load1:.1f} on "
              f"{os.cpu_count()} cores (shared machine: times are noisy; compare within this table).",
              "Error = |H - H_true| / scale over nodes with a value (global sign aligned); top5 = "
-             "|H|^5% estimated / true. `*` = time extrapolated from a 1000-node subsample.", "",
-             "| surface | method | time [s] | s per 1e5 vertices | median err | p95 err | top5 ratio | valid |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
+             "|H|^5% estimated / true. `*` = time extrapolated from a 300-node subsample. "
+             "CPU = process CPU time over all threads (less sensitive to the machine's load than wall time).",
+             "",
+             "| surface | method | wall [s] | CPU [s] | CPU s per 1e5 vertices | median err | p95 err | top5 ratio | valid |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if r["note"] == "unavailable":
-            lines.append(f"| {r['surface']} | {r['method']} | n/a | n/a | n/a | n/a | n/a | not installed |")
+            lines.append(f"| {r['surface']} | {r['method']} | n/a | n/a | n/a | n/a | n/a | n/a | not installed |")
             continue
-        lines.append(f"| {r['surface']} | {r['method']} | {r['time_s']:.2f}{r['note']} | {r['time_per_1e5']:.2f} | "
-                     f"{r['median']:.4f} | {r['p95']:.4f} | {r['top5']:.3f} | {r['valid']:.3f} |")
+        lines.append(f"| {r['surface']} | {r['method']} | {r['wall_s']:.2f}{r['note']} | {r['cpu_s']:.2f}{r['note']} | "
+                     f"{r['cpu_per_1e5']:.2f} | {r['median']:.4f} | {r['p95']:.4f} | {r['top5']:.3f} | {r['valid']:.3f} |")
     (OUT / "curvature_bench.md").write_text("\n".join(lines) + "\n")
     pareto(rows, OUT / "curvature_pareto.png", n, a.noise)
     print(f"wrote {OUT / 'curvature_bench.md'}, .csv, curvature_pareto.png")
@@ -204,14 +210,14 @@ def pareto(rows, path, n, noise):
     cmap = plt.get_cmap("tab10")
     markers = {"sphere": "o", "cylinder": "s", "torus": "^", "saddle": "D"}
     for i, m in enumerate(meths):
-        pts = [(r["time_per_1e5"], r["median"], r["surface"]) for r in rows if r["method"] == m
+        pts = [(r["cpu_per_1e5"], r["median"], r["surface"]) for r in rows if r["method"] == m
                and np.isfinite(r["median"])]
         for t, e, s in pts:
             ax.scatter(t, max(e, 1e-5), color=cmap(i % 10), marker=markers.get(s, "o"),
                        edgecolor="k" if m.startswith("ours") else "none", s=50 if m.startswith("ours") else 30)
         ax.scatter([], [], color=cmap(i % 10), label=m)
     # Pareto front over all (method, surface) points: lowest error at each time
-    pts = sorted((r["time_per_1e5"], r["median"]) for r in rows if np.isfinite(r["median"]))
+    pts = sorted((r["cpu_per_1e5"], r["median"]) for r in rows if np.isfinite(r["median"]))
     front, best = [], np.inf
     for t, e in pts:
         if e < best:
@@ -221,7 +227,7 @@ def pareto(rows, path, n, noise):
         ax.step(*zip(*front), where="post", color="gray", lw=1, ls="--", label="Pareto front")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("time per 1e5 vertices [s]")
+    ax.set_xlabel("CPU time per 1e5 vertices [s]")
     ax.set_ylabel("median relative error of H")
     ax.set_title(f"Mean curvature, n = {n}, noise = {noise:g} x radius (markers: o sphere, s cylinder, "
                  f"^ torus, D saddle)", fontsize=8)
