@@ -206,11 +206,14 @@ def pareto(rows, path, n, noise):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.5, 5), dpi=130)
-    meths = sorted({r["method"] for r in rows if r["note"] != "unavailable"})
+    def family(m):  # one colour per method, whatever its per-surface parameters
+        return m.split(" (")[0] if not m.startswith("ours") else m
+
+    meths = sorted({family(r["method"]) for r in rows if r["note"] != "unavailable"})
     cmap = plt.get_cmap("tab10")
     markers = {"sphere": "o", "cylinder": "s", "torus": "^", "saddle": "D"}
     for i, m in enumerate(meths):
-        pts = [(r["cpu_per_1e5"], r["median"], r["surface"]) for r in rows if r["method"] == m
+        pts = [(r["cpu_per_1e5"], r["median"], r["surface"]) for r in rows if family(r["method"]) == m
                and np.isfinite(r["median"])]
         for t, e, s in pts:
             ax.scatter(t, max(e, 1e-5), color=cmap(i % 10), marker=markers.get(s, "o"),
