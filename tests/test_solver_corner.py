@@ -96,3 +96,14 @@ def test_other_corners_rest_shapes(n):
     if n > 4:
         assert len(r.candidates) == 3
         assert r.energy <= min(c["energy"] for c in r.candidates if c["converged"]) + 1e-9
+
+
+@pytest.mark.slow
+def test_assembly_rest_shape_column8():
+    from wovenscan.geometry.assembly import assembly_mesh
+
+    sheet = assembly_mesh("column8", h=20)
+    r = rest_shape(sheet)
+    assert r.converged, r.reason
+    assert r.max_edge_strain < 1e-2
+    assert r.max_seam_gap < TOL.seam_gap_rtol * sheet.lbar
