@@ -107,3 +107,54 @@ def test_committed_analytic_baseline_still_holds():
             continue
         assert mets["h_abs_top5_mean"] == pytest.approx(mets["true_h_abs_top5_mean"], rel=0.12)
         assert mets["h_abs_median"] == pytest.approx(mets["true_h_abs_median"], rel=0.02)
+
+
+def _samples_unchanged(base_path):
+    """(True, "") when every sample scan still has the SHA-256 its baseline records."""
+    import re
+
+    from wovenscan.files import file_hash
+
+    doc = json.loads(base_path.read_text())
+    for name, entry in doc["datasets"].items():
+        m = re.match(r"(\S+) sha256=([0-9a-f]{64})", entry.get("source", ""))
+        if not m:
+            continue
+        f = REPO / "data" / m.group(1)
+        if not f.is_file() or file_hash(f) != m.group(2):
+            return False, f"{f} changed since {base_path.name} was written (regenerate it, see data/baselines/README.md)"
+    return True, ""
+
+
+@pytest.mark.slow
+def test_committed_samples_baseline_still_holds():
+    path = BASELINES / "curvature_samples.json"
+    ok, why = _samples_unchanged(path)
+    if not ok:
+        pytest.skip(why)
+    res, _ = regress.samples_results(REPO / "data" / "samples")
+    rep = regress.compare(path, res)
+    assert rep.passed, rep.table()
+
+
+def test_samples_baseline_is_well_formed():
+    base = regress.load_baseline(BASELINES / "curvature_samples.json")
+    assert any(k.endswith("/damage") for k in base) and any(k.endswith("/initial") for k in base)
+    for name, specs in base.items():
+        if name.endswith("/initial"):
+            # |H|_yield recorded matches the definition sigma_y / (E h) for some h = t or 2t
+            hy = specs["h_yield"].value
+            assert hy == pytest.approx(98.0 / (4900.0 * 0.1905)) or hy == pytest.approx(98.0 / (4900.0 * 0.381))
+
+
+def test_subset_compares_only_present_datasets(tmp_path, capsys):
+    doc = regress.make_baseline({"a": {"m": 1.0}, "b": {"m": 2.0}})
+    b = write(tmp_path, "base.json", doc)
+    r = write(tmp_path, "r.json", {"dataset": "a", "m": 1.0})
+    assert not regress.compare(b, r).passed  # dataset b missing
+    assert regress.compare(b, r, subset=True).passed
+    assert main(["regress", "--subset", str(b), str(r)]) == 0
+    other = write(tmp_path, "o.json", {"dataset": "zzz", "m": 1.0})
+    capsys.readouterr()
+    assert main(["regress", "--subset", str(b), str(other)]) == 2
+    assert "none of its datasets (zzz) is in the baseline" in capsys.readouterr().err

@@ -14,6 +14,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("baseline", metavar="BASELINE", help="baseline JSON file")
     parser.add_argument("results", metavar="RESULTS",
                         help="results JSON (same layout, or a curvature.json/damage.json) or a folder")
+    parser.add_argument("--subset", action="store_true",
+                        help="compare only the baseline datasets present in RESULTS")
     parser.add_argument("--json", default=None, metavar="PATH", help="also write the report as JSON")
     parser.add_argument("--write-baseline", default=None, metavar="PATH",
                         help="write a baseline from RESULTS with BASELINE's tolerances")
@@ -23,7 +25,7 @@ def run(args) -> int:
     from ..curvature import regress
     from ..files import write_json_atomic
 
-    rep = regress.compare(args.baseline, args.results)
+    rep = regress.compare(args.baseline, args.results, subset=args.subset)
     print(rep.table())
     if args.json:
         write_json_atomic(args.json, rep.to_dict())

@@ -127,6 +127,7 @@ def orient_normals(points: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> 
     centroid on average (outward for closed, convex-ish shapes).
     """
     n = len(points)
+    idx = idx[:, : min(idx.shape[1], 9)]  # 8 nearest neighbours make the spanning graph
     k = idx.shape[1]
     rows = np.repeat(np.arange(n), k - 1)
     cols = idx[:, 1:].ravel()
@@ -166,17 +167,23 @@ def orient_normals(points: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> 
 
 
 def cloud_boundary(points: np.ndarray, normals: np.ndarray, idx: np.ndarray,
-                   offset_rel: float) -> np.ndarray:
+                   offset_rel: float, dist: np.ndarray | None = None) -> np.ndarray:
     """Boundary flag of a point cloud by the neighbourhood-centroid offset test.
 
     A node is on the boundary when the tangential offset of its k-NN centroid exceeds
     ``offset_rel`` times the k-NN radius (about 0 inside, 4/(3 pi) = 0.42 on a straight
-    edge for uniform sampling).
+    edge for uniform sampling). ``dist`` are the k-NN distances (sorted, as from
+    ``cKDTree.query``); without them the radius is recomputed.
     """
-    nb = points[idx]
-    d = nb - points[:, None, :]
-    rad = np.linalg.norm(d, axis=2).max(axis=1)
-    off = d.mean(axis=1)
+    k = idx.shape[1]
+    cen = np.zeros_like(points)
+    for c in range(k):  # k column gathers (k ~ 32), not a loop over nodes
+        cen += points[idx[:, c]]
+    off = cen / k - points
+    if dist is None:
+        rad = np.sqrt(np.max(np.sum((points[idx] - points[:, None, :]) ** 2, axis=2), axis=1))
+    else:
+        rad = dist[:, -1]
     off -= np.einsum("ij,ij->i", off, normals)[:, None] * normals
     return np.linalg.norm(off, axis=1) > offset_rel * np.where(rad > 0, rad, np.inf)
 
@@ -204,7 +211,9 @@ def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def voxel_subsample(points: np.ndarray, size: float) -> np.ndarray:
     """Indices of one point per voxel of edge ``size`` (the point nearest the voxel mean)."""
     key = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    _, inv = np.unique(key, axis=0, return_inverse=True)
+    dims = key.max(axis=0) + 1
+    flat = key[:, 0] + dims[0] * (key[:, 1] + dims[1] * key[:, 2])
+    _, inv = np.unique(flat, return_inverse=True)
     inv = inv.ravel()
     nv = inv.max() + 1
     cnt = np.bincount(inv, minlength=nv)

@@ -635,7 +635,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         boundary = _geom.mesh_boundary_vertices(faces, n)
         area, cot = _geom.mixed_voronoi_areas(pts, faces)
     else:
-        boundary = _geom.cloud_boundary(pts, ref, knn, off_rel)
+        boundary = _geom.cloud_boundary(pts, ref, knn, off_rel, knn_d)
         kk = min(12, knn_d.shape[1] - 1)
         area = np.pi * knn_d[:, kk] ** 2 / max(kk, 1)
         cot = None

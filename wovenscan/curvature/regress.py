@@ -212,14 +212,23 @@ def load_results(path) -> dict:
     return {name: _numeric_metrics(data, str(path))}
 
 
-def compare(baseline, results) -> RegressionReport:
-    """Compare results to a baseline (paths or already-loaded dicts)."""
+def compare(baseline, results, *, subset: bool = False) -> RegressionReport:
+    """Compare results to a baseline (paths or already-loaded dicts).
+
+    ``subset=True`` compares only the baseline datasets that appear in the results
+    (otherwise a dataset absent from the results fails as "missing").
+    """
     bpath = str(baseline) if isinstance(baseline, (str, Path)) else "<baseline>"
     rpath = str(results) if isinstance(results, (str, Path)) else "<results>"
     base = load_baseline(baseline) if isinstance(baseline, (str, Path)) else baseline
     res = load_results(results) if isinstance(results, (str, Path)) else results
+    if subset and not set(base) & set(res):
+        raise RegressionError(f"{rpath}: none of its datasets ({', '.join(sorted(res)) or 'none'}) "
+                              f"is in the baseline {bpath}")
     rows = []
     for ds, specs in base.items():
+        if subset and ds not in res:
+            continue
         got = res.get(ds, {})
         for m, spec in specs.items():
             if m not in got or not math.isfinite(got[m]):
@@ -311,13 +320,78 @@ def analytic_suite_results(suite=ANALYTIC_SUITE, *, h_yield: float = 0.015) -> t
     return out, src
 
 
+#: metrics kept in the sample-data baselines, with (rtol, atol)
+SAMPLE_TOLERANCES = {
+    "h_abs_top5_mean": (0.03, 0.0), "h_abs_top5_mean_area": (0.03, 0.0), "h_abs_median": (0.03, 0.0),
+    "area_fraction_above_yield": (0.0, 0.01), "h_yield": (1e-9, 0.0), "radius_mm": (0.01, 0.0),
+    "noise_mm": (0.05, 0.0), "p_norm": (0.0, 0.05),
+}
+
+
+def samples_results(root) -> tuple[dict, dict]:
+    """Curvature and damage metrics of the bundled sample scenes under ``root``.
+
+    For every folder with a ``scene.toml``: the initial and unloaded scans (material,
+    thickness and woven/continuous from the manifest), each with
+    :func:`~wovenscan.curvature.estimate_curvature` (quadric, automatic radius chosen on
+    the initial scan, seed 0) and :func:`~wovenscan.curvature.curvature_metrics`, and
+    P_norm with :func:`~wovenscan.curvature.damage` after registration
+    (``wovenscan.registration.register``). Datasets: ``<folder>/initial``,
+    ``<folder>/unloaded``, ``<folder>/damage``. Returns ``(results, sources)``; the
+    sources record the scan files' SHA-256.
+    """
+    from ..files import file_hash
+    from ..io import read_manifest, read_scan
+    from .damage import damage
+
+    root = Path(root)
+    out, src = {}, {}
+    for scene in sorted(root.glob("*/scene.toml")):
+        man = read_manifest(scene.parent)
+        byst = {e.state: e for e in man.scans}
+        if "initial" not in byst or "unloaded" not in byst:
+            continue
+        mat = man.prototype.material
+        kw = dict(E=mat.E, sigma_y=mat.sigma_y, thickness=man.prototype.ribbons.thickness,
+                  woven=man.prototype.woven)
+        ini = read_scan(byst["initial"].file, unit=byst["initial"].unit)
+        unl = read_scan(byst["unloaded"].file, unit=byst["unloaded"].unit)
+        d = damage(ini, unl, register=True, on_flat="flag", **kw)
+        name = scene.parent.name
+        for state, met, cur in (("initial", d.initial, d.curvature_initial),
+                                ("unloaded", d.unloaded, d.curvature_unloaded)):
+            out[f"{name}/{state}"] = {
+                "h_abs_top5_mean": met.h_abs_top5_mean, "h_abs_top5_mean_area": met.h_abs_top5_mean_area,
+                "h_abs_median": met.h_abs_median, "area_fraction_above_yield": met.area_fraction_above_yield,
+                "h_yield": met.h_yield, "radius_mm": cur.radius_mm, "noise_mm": cur.noise_mm}
+            rel = Path(byst[state].file).resolve().relative_to(root.resolve().parent).as_posix()
+            src[f"{name}/{state}"] = (f"{rel} "
+                                      f"sha256={file_hash(byst[state].file)}")
+        out[f"{name}/damage"] = {"p_norm": d.p_norm}
+        src[f"{name}/damage"] = ("wovenscan.curvature.damage(initial, unloaded, register=True) "
+                                 f"p_norm_std={d.p_norm_std:.3g}")
+    return out, src
+
+
 def _main(argv=None) -> int:  # python -m wovenscan.curvature.regress --write-analytic PATH
     import argparse
 
     p = argparse.ArgumentParser(prog="python -m wovenscan.curvature.regress")
-    p.add_argument("--write-analytic", metavar="PATH", required=True,
-                   help="write the analytic-suite baseline to PATH")
+    p.add_argument("--write-analytic", metavar="PATH", help="write the analytic-suite baseline to PATH")
+    p.add_argument("--write-samples", metavar="PATH", help="write the sample-data baseline to PATH")
+    p.add_argument("--samples", metavar="DIR", default="data/samples", help="sample scenes (default data/samples)")
     a = p.parse_args(argv)
+    if a.write_samples:
+        res, src = samples_results(a.samples)
+        rtol = {m: t[0] for m, t in SAMPLE_TOLERANCES.items()}
+        atol = {m: t[1] for m, t in SAMPLE_TOLERANCES.items()}
+        doc = make_baseline(res, rtol=rtol, atol=atol, sources=src,
+                            description="Curvature/damage metrics of the bundled sample scenes; regenerate "
+                                        "with python -m wovenscan.curvature.regress --write-samples PATH "
+                                        "(after the samples change)")
+        write_baseline(a.write_samples, doc)
+    if not a.write_analytic:
+        return 0
     res, src = analytic_suite_results()
     tol = {"h_abs_top5_mean": 0.02, "h_abs_top5_mean_area": 0.02, "h_abs_median": 0.02,
            "radius_mm": 0.01, "noise_mm": 0.05, "true_h_abs_top5_mean": 1e-9, "true_h_abs_median": 1e-9,
