@@ -251,6 +251,10 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
         shutil.rmtree(folder)
     (folder / "truth").mkdir(parents=True)
     V, F, lbar, source, k0 = rest_shape(n, woven, seed)
+    # quantise to 1e-6 mm: the solver's last-bit round-off (threaded sparse LU) must not
+    # change which rays the scanner simulator keeps, so the files are byte-reproducible
+    V = np.round(V, 6)
+    k0 = float(f"{k0:.9g}") if k0 else k0
     noise = 0.05
     shapes = {"initial": V, "loaded": compress(V, DELTA), "unloaded": V.copy()}
     imposed = {"damage": "none (woven corner recovers its rest shape)"}

@@ -94,15 +94,23 @@ def test_find_scene_folders_skips_results_and_hidden(tmp_path):
     assert find_scene_folders([folders[0]]) == [folders[0]]
 
 
-def test_dask_path_gives_same_metrics_as_local(tmp_path):
+def test_dask_path_gives_same_metrics_as_local(tmp_path, capsys):
     distributed = pytest.importorskip("dask.distributed")
     local_root, dask_root = tmp_path / "local", tmp_path / "dask"
     three_folders(local_root)
     shutil.copytree(local_root, dask_root)
     local = batch([local_root], workers=0, pictures=False)
+    cli_root = tmp_path / "cli"
+    shutil.copytree(local_root, cli_root)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                   dashboard_address=None) as cluster:
         remote = batch([dask_root], scheduler=cluster.scheduler_address, pictures=False)
+        # the CLI's --scheduler sends the same tasks to the cluster
+        assert main(["batch", str(cli_root), "--scheduler", cluster.scheduler_address,
+                     "--no-pictures", "--no-progress"]) == 1
+    assert (cli_root / "a_bi3" / "results" / "metrics.json").is_file()
+    assert json.loads((cli_root / "c_cont" / "results" / "metrics.json").read_text())["metrics"] == \
+        local.ok[1].value["metrics"]["metrics"]
     assert [Path(o.item).name for o in remote.outcomes] == [Path(o.item).name for o in local.outcomes]
     assert [o.ok for o in remote.outcomes] == [True, False, True], [o.error for o in remote.outcomes]
     assert remote.failed[0].error == local.failed[0].error.replace(str(local_root), str(dask_root))
@@ -112,3 +120,13 @@ def test_dask_path_gives_same_metrics_as_local(tmp_path):
         assert ma["provenance"]["inputs"] == mb["provenance"]["inputs"]
         assert [s["key"] for s in ma["provenance"]["stages"].values()] == \
             [s["key"] for s in mb["provenance"]["stages"].values()]
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path):
+    pytest.importorskip("dask.distributed")
+    from wovenscan.errors import PipelineError
+
+    fd_scene(tmp_path / "a", 1.0, 2.0)
+    with pytest.raises(PipelineError, match=r"^batch: cannot connect to the Dask scheduler "
+                                            r"'tcp://127\.0\.0\.1:9'"):
+        run_tasks(_sqrt, [1.0], scheduler="tcp://127.0.0.1:9", connect_timeout=2)

@@ -96,7 +96,8 @@ def _progress(total: int, desc: str, enabled: bool):
 
 
 def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None,
-              progress: bool = False, desc: str = "") -> list[TaskOutcome]:
+              progress: bool = False, desc: str = "",
+              connect_timeout: float = 20.0) -> list[TaskOutcome]:
     """Apply ``fn`` to every item in parallel; outcomes in the order of ``items``.
 
     Parameters
@@ -114,10 +115,17 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
         Show a tqdm progress bar on stderr.
     desc : str
         Progress bar label.
+    connect_timeout : float
+        Seconds to wait for the Dask scheduler.
 
     Returns
     -------
     outcomes : list of TaskOutcome
+
+    Raises
+    ------
+    PipelineError
+        The Dask scheduler cannot be reached.
     """
     items = list(items)
     n = len(items)
@@ -136,7 +144,7 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
         if n == 0:
             return []
         if scheduler is not None:
-            _run_dask(fn, items, scheduler, done)
+            _run_dask(fn, items, scheduler, done, connect_timeout)
         else:
             workers = int(check_positive(workers, "workers", allow_zero=True))
             if workers == 0:
@@ -160,7 +168,7 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
     return out  # type: ignore[return-value]
 
 
-def _run_dask(fn, items, scheduler, done) -> None:
+def _run_dask(fn, items, scheduler, done, connect_timeout: float = 20.0) -> None:
     try:
         from dask.distributed import Client, as_completed as dask_completed
     except ImportError:  # pragma: no cover - dask is the "cluster" extra
@@ -168,7 +176,7 @@ def _run_dask(fn, items, scheduler, done) -> None:
                             "(pip install 'wovenscan[cluster]')") from None
     own = not isinstance(scheduler, Client)
     try:
-        client = Client(scheduler, timeout="20s") if own else scheduler
+        client = Client(scheduler, timeout=f"{float(connect_timeout)}s") if own else scheduler
     except Exception as exc:
         raise PipelineError(f"batch: cannot connect to the Dask scheduler {scheduler!r} "
                             f"({_one_line(exc)})") from None

@@ -18,6 +18,7 @@ and compares repeated cycles with the first one. Units: mm, N, N/mm, N·mm.
 from __future__ import annotations
 
 import csv
+import threading
 import warnings as _warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -462,12 +463,22 @@ def analyse_force_displacement(displacement, force, *, linear_range: float = 10.
                     "zero_force_rel": zero_force_rel, "min_fit_points": min_fit_points})
 
 
+#: matplotlib (its mathtext parser in particular) is not thread-safe: one plot at a time
+_PLOT_LOCK = threading.Lock()
+
+
 def plot_force_displacement(result: ForceDisplacementResult, path, *, title: str = "",
                             label: str = "") -> Path:
     """Plot the record by cycle with the K_0 line and the linear range (PNG, atomic).
 
     Loading branches are solid, unloading dashed, one colour per cycle (paper Fig. 2c).
+    Safe to call from several threads (Dask workers): plots are drawn one at a time.
     """
+    with _PLOT_LOCK:
+        return _plot(result, path, title=title, label=label)
+
+
+def _plot(result: ForceDisplacementResult, path, *, title: str, label: str) -> Path:
     # the object-oriented API (no pyplot state): safe in threads (Dask workers)
     import matplotlib as mpl
     from matplotlib.backends.backend_agg import FigureCanvasAgg
