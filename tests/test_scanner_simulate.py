@@ -158,3 +158,31 @@ def test_bad_config_messages():
         simulate_scan(V, F, ScannerConfig(unit="mx"))
     with pytest.raises(InputError, match=r"pose: unknown value 'randm'"):
         simulate_scan(V, F, ScannerConfig(pose="randm"))
+
+
+def test_mesh_scans_triangulate_each_range_image():
+    from wovenscan.deviation import compute_deviation
+
+    true = trimesh.creation.icosphere(5)
+    Vt, Ft = true.vertices * 30.0, true.faces
+    sigma = 0.02
+    sim = simulate_scan(Vt, Ft, ScannerConfig(n_points=15000, noise=sigma, mesh=True, outliers=0.01,
+                                              seed=12))
+    scan, tr = sim.scan, sim.truth
+    assert scan.is_mesh
+    f = scan.faces
+    # faces join points of one view, never outliers; oriented towards their camera
+    assert (tr.view[f] == tr.view[f[:, :1]]).all()
+    assert not (tr.label[f] == LABEL_OUTLIER).any()
+    P = to_true(sim)
+    n = np.cross(P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]])
+    cam = tr.camera_positions[tr.view[f[:, 0]]]
+    assert (np.einsum("ij,ij->i", n, cam - P[f].mean(1)) > 0).all()
+    # deviation of a sphere 0.5 mm outside, against the mesh scan: within the noise
+    ref = trimesh.creation.icosphere(3)
+    res = compute_deviation(ref.vertices * 30.5, scan.transformed(tr.T_true_from_scan), lbar=30.0,
+                            reference_faces=ref.faces)
+    assert res.surface_model == "mesh"
+    c = res.covered
+    assert abs(np.mean(res.delta[c]) - 0.5) < sigma
+    assert np.abs(res.delta[c] - 0.5).max() < 5 * sigma      # Gaussian tail over ~400 nodes

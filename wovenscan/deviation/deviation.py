@@ -15,8 +15,9 @@ the scan has data where the node projects onto it:
 - mesh scan: unless the closest point lies on the scan's open boundary (a boundary
   edge or vertex) *and* the offset from the node to it has a tangential component
   (relative to the closest face) larger than ``coverage_radius``; a covered node whose
-  closest point is on the rim gets δ = its offset normal to the rim face (the rim face's
-  plane is extended by at most ``coverage_radius``, as the cloud model's local fit is);
+  closest point is on the rim (with a tangential gap) gets δ from the point-cloud
+  surface model fitted to the scan's vertices, which extends the surface across the gap
+  (at most ``coverage_radius``) instead of counting the gap as deviation;
 - point cloud: the node's foot point on the local model lies within
   ``coverage_radius`` of a scan point, and its neighbourhood is a patch rather than a
   line of points (``spread >= MIN_SPREAD``: nodes far outside the scan's edge).
@@ -229,6 +230,12 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     -------
     DeviationResult
 
+    Notes
+    -----
+    The scan must be registered and cleaned first (``wovenscan.registration``):
+    fixtures left in it (table, plates, clamps) are surfaces like any other, and nodes
+    the scanner never saw would be measured against them.
+
     Raises
     ------
     InputError
@@ -253,11 +260,17 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
         at_rim = on_open_boundary(F, len(V), res)
         tang, nrm = tangential_offset(X, res, V, F)
         covered = ~(at_rim & (tang > cr))
-        # nodes just beside a hole or the scan's edge: the rim face's plane is extended
-        # (as the cloud model's local fit is), so δ is the normal offset, not the
-        # distance to the rim
-        ext = at_rim & covered & np.isfinite(nrm) & (tang > 0)
-        delta[ext] = nrm[ext]
+        # nodes just beside a hole or the scan's edge: the distance to the rim would
+        # count the tangential gap as deviation; the local surface fit of the scan's
+        # vertices (the point-cloud model) extends the surface across the gap instead
+        ext = at_rim & covered & (tang > 0)
+        if ext.any():
+            used = V[np.unique(F)]          # isolated vertices are not surface samples
+            if len(used) >= k:
+                delta[ext] = CloudSurface(used, model=surface_model, k=k).query(X[ext]).distance
+            else:
+                ok = ext & np.isfinite(nrm)
+                delta[ok] = nrm[ok]
         closest = res.closest
         scan_pts = V
     else:

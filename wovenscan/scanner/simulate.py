@@ -95,6 +95,13 @@ class ScannerConfig:
         Added to the translation (e.g. 1e6 mm for float32 hard cases).
     unit : {"mm", "m", "cm", "in"}
         Unit of the scan file written by :func:`write_simulated_scan`.
+    mesh : bool
+        Also triangulate each view's range image (a mesh scan, views not merged;
+        ``n_points`` then only sets the resolution, no subsampling). Outliers stay
+        isolated vertices.
+    mesh_max_edge_factor : float
+        A range-image triangle is dropped when an edge exceeds this many pixel
+        footprints at its depth (depth discontinuities, grazing surfaces).
     seed : int
     """
 
@@ -121,6 +128,8 @@ class ScannerConfig:
     translation: float = 100.0
     offset: tuple = (0.0, 0.0, 0.0)
     unit: str = "mm"
+    mesh: bool = False
+    mesh_max_edge_factor: float = 6.0
     seed: int = 0
 
 
@@ -299,6 +308,34 @@ def _pose(cfg, rng):
     return T
 
 
+def _range_image_faces(P, PT, LB, VI, PX, cams, w, h, max_edge_per_depth):
+    """Triangulate each view's range image: 2x2 pixel blocks whose corners were all kept,
+    hit the same kind of geometry and are not split by a depth jump (every edge shorter
+    than ``max_edge_per_depth`` x depth). Faces are oriented towards their camera."""
+    out = []
+    for vi in range(len(cams)):
+        sel = np.flatnonzero(VI == vi)
+        if sel.size < 3:
+            continue
+        grid = np.full(w * h, -1, np.int64)
+        grid[PX[sel]] = sel
+        G = grid.reshape(h, w)
+        a, b, c, d = G[:-1, :-1].ravel(), G[:-1, 1:].ravel(), G[1:, :-1].ravel(), G[1:, 1:].ravel()
+        tri = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
+        tri = tri[(tri >= 0).all(1)]
+        if not len(tri):
+            continue
+        tri = tri[(LB[tri] == LB[tri[:, :1]]).all(1)]
+        depth = np.linalg.norm(PT[tri] - cams[vi], axis=2).max(1)
+        e = np.stack([np.linalg.norm(P[tri[:, i]] - P[tri[:, (i + 1) % 3]], axis=1) for i in range(3)], 1)
+        tri = tri[e.max(1) <= max_edge_per_depth * depth]
+        n = np.cross(P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]])
+        flip = np.einsum("ij,ij->i", n, cams[vi] - P[tri].mean(1)) < 0
+        tri[flip] = tri[flip][:, [0, 2, 1]]
+        out.append(tri)
+    return np.vstack(out) if out else np.zeros((0, 3), np.int64)
+
+
 def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **changes) -> SimulatedScan:
     """Simulate a structured-light scan of the triangle surface ``(vertices, faces)``.
 
@@ -375,7 +412,8 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         w, h = (int(x) for x in cfg.resolution)
     else:
         target = int(cfg.n_points or 30000)
-        side = int(np.clip(np.sqrt(6.0 * target / n_views), 32, 2048))
+        # point clouds: cast more rays and subsample; meshes keep every hit
+        side = int(np.clip(np.sqrt((2.0 if cfg.mesh else 6.0) * target / n_views), 32, 2048))
         w, h = side, side
     half = np.arctan(1.1 * radius / np.sqrt(dist ** 2 - radius ** 2))     # half field of view
     tx = np.tan(half) * np.linspace(-1, 1, w)
@@ -383,7 +421,7 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
     gx, gy = np.meshgrid(tx, ty, indexing="xy")
     gx, gy = gx.ravel(), gy.ravel()
 
-    pts, tru, sig, lab, fidx, vidx, nrm_dot = [], [], [], [], [], [], []
+    pts, tru, sig, lab, fidx, vidx, nrm_dot, pix = [], [], [], [], [], [], [], []
     cams = []
     for vi, dv in enumerate(dirs_view):
         cam = dist * dv
@@ -415,12 +453,14 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         p_noisy = p_true + (rng.normal(size=len(tt)) * sigma)[:, None] * d
         pts.append(p_noisy); tru.append(p_true); sig.append(sigma)
         lab.append(face_lab[prim]); fidx.append(face_obj[prim]); vidx.append(np.full(len(tt), vi))
+        pix.append(np.flatnonzero(hit))
         nrm_dot.append(cosang)
     cams = np.array(cams).reshape(-1, 3)
     if not pts:
         raise InputError("simulate_scan: no ray hit the surface (check view_directions/distance)")
     P = np.vstack(pts); PT = np.vstack(tru); S = np.concatenate(sig)
     LB = np.concatenate(lab); FI = np.concatenate(fidx); VI = np.concatenate(vidx)
+    PX = np.concatenate(pix)
     COS = np.concatenate(nrm_dot)
 
     keep = COS >= np.cos(np.deg2rad(cfg.grazing_deg))
@@ -440,10 +480,10 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
             centres = PT[rng.choice(obj, size=min(int(cfg.holes), obj.size), replace=False)]
             dmin, _ = cKDTree(centres).query(PT, k=1)
             keep &= ~((LB == LABEL_OBJECT) & (dmin < hr))
-    P, PT, S, LB, FI, VI = P[keep], PT[keep], S[keep], LB[keep], FI[keep], VI[keep]
-    if cfg.n_points is not None and len(P) > int(cfg.n_points):
+    P, PT, S, LB, FI, VI, PX = P[keep], PT[keep], S[keep], LB[keep], FI[keep], VI[keep], PX[keep]
+    if cfg.n_points is not None and len(P) > int(cfg.n_points) and not cfg.mesh:
         sel = np.sort(rng.choice(len(P), size=int(cfg.n_points), replace=False))
-        P, PT, S, LB, FI, VI = P[sel], PT[sel], S[sel], LB[sel], FI[sel], VI[sel]
+        P, PT, S, LB, FI, VI, PX = P[sel], PT[sel], S[sel], LB[sel], FI[sel], VI[sel], PX[sel]
     n_out = int(round(float(cfg.outliers) * len(P)))
     if n_out:
         lo, hi = P.min(0), P.max(0)
@@ -452,8 +492,9 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         P = np.vstack([P, O]); PT = np.vstack([PT, O]); S = np.concatenate([S, np.zeros(n_out)])
         LB = np.concatenate([LB, np.full(n_out, LABEL_OUTLIER)])
         FI = np.concatenate([FI, np.full(n_out, -1)]); VI = np.concatenate([VI, np.full(n_out, -1)])
+        PX = np.concatenate([PX, np.full(n_out, -1)])
         perm = rng.permutation(len(P))
-        P, PT, S, LB, FI, VI = P[perm], PT[perm], S[perm], LB[perm], FI[perm], VI[perm]
+        P, PT, S, LB, FI, VI, PX = P[perm], PT[perm], S[perm], LB[perm], FI[perm], VI[perm], PX[perm]
     if len(P) == 0:
         raise InputError("simulate_scan: every point was dropped (dropout/holes/transparency too strong)")
 
@@ -471,7 +512,12 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
     P_true_frame = P + centre
     PT = PT + centre
     P_scan = P_true_frame @ T[:3, :3].T + T[:3, 3]
-    scan = Scan(points=P_scan, colors=col, unit=unit)
+    faces_out = None
+    if cfg.mesh:
+        pitch = 2.0 * np.tan(half) / (max(w, h) - 1)
+        faces_out = _range_image_faces(P_true_frame, PT, LB, VI, PX, cams, w, h,
+                                       float(cfg.mesh_max_edge_factor) * pitch)
+    scan = Scan(points=P_scan, faces=faces_out, colors=col, unit=unit)
     cdict = asdict(cfg)
     if cfg.face_labels is not None:
         cdict["face_labels"] = f"{len(labels_face)} labels"
@@ -506,7 +552,7 @@ def write_simulated_scan(sim: SimulatedScan, folder, *, name: str = "scan.ply") 
     tr = sim.truth
     s = 1.0 / scale_to_mm(tr.unit)
     scan = sim.scan
-    out_scan = Scan(points=scan.points * s, colors=scan.colors, unit=tr.unit)
+    out_scan = Scan(points=scan.points * s, faces=scan.faces, colors=scan.colors, unit=tr.unit)
     paths = {}
     opts = {"unit_comment": tr.unit == "mm"} if name.endswith(".ply") else {}
     paths["scan"] = write_scan(out_scan, folder / name, **opts)
