@@ -23,7 +23,7 @@ Two estimators, one entry point :func:`estimate_curvature`:
     Wendland-type ``(1 - (d/r)^2)^2``.
 
     On large inputs fits are made at *fit centres*, a voxel subsample of spacing
-    ``r / 2.5`` (every node when that leaves under ~2 nodes per centre), and carried
+    ``r / 4`` (every node when that leaves under ~2 nodes per centre), and carried
     to every node by Gaussian-weighted interpolation from the nearest centres; the
     fitted field is smooth on the scale ``r`` so this costs little accuracy. Neighbourhoods
     expected to hold more than ``max_neighbours`` (200) points use a seeded random subset
@@ -116,6 +116,8 @@ class CurvatureResult:
     warnings : tuple of str
     timings : dict
         CPU seconds (``time.process_time``) per phase of the quadric estimator.
+    n_one_sided_wide : int
+        Fit centres at open edges that kept a wider (``one_sided_grow``) fit.
     """
 
     H: np.ndarray
@@ -139,6 +141,7 @@ class CurvatureResult:
     elapsed_s: float = 0.0
     warnings: tuple = ()
     timings: dict = field(default_factory=dict)
+    n_one_sided_wide: int = 0
 
     @property
     def n(self) -> int:
@@ -155,6 +158,7 @@ class CurvatureResult:
             "n_valid": int(self.valid.sum()),
             "n_boundary": int(self.boundary.sum()),
             "n_centres": self.n_centres,
+            "n_one_sided_wide": self.n_one_sided_wide,
             "neighbours_median": self.neighbours_median,
             "radius_scan": self.radius_scan,
             "elapsed_s": self.elapsed_s,
@@ -236,6 +240,9 @@ _MOM_INDEX = {ab: k for k, ab in enumerate(_MOM_AB)}
 _PHI_ROWS = [_MOM_INDEX[ab] for ab in _PHI_AB]
 #: fitted tangent-plane tilt (|grad f|) above which a fit is repeated in the refined frame
 _REFINE_TILT = 0.01
+#: tangential centroid offset / r above which a neighbourhood counts as one-sided
+#: (0 for a full disc, about 0.35 for a half disc with the Wendland weights)
+_ONE_SIDED_OFFSET = 0.1
 #: the initial PCA frame of large neighbourhoods uses every _PCA_STRIDE-th pair
 _PCA_STRIDE = 4
 _M_FROM_MOM = np.array([[_MOM_INDEX[(pa + qa, pb + qb)] for (qa, qb) in _PHI_AB]
@@ -282,7 +289,7 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
     r = float(radius)
     C = points[centre_idx]
     nc = len(C)
-    out = {k: np.full(nc, np.nan) for k in ("H", "k1", "k2", "ssr_dof", "var_factor")}
+    out = {k: np.full(nc, np.nan) for k in ("H", "k1", "k2", "ssr_dof", "var_factor", "offset")}
     out["normal"] = np.full((nc, 3), np.nan)
     out["n_nb"] = np.zeros(nc)
     if density is None:
@@ -427,6 +434,8 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
         out["k1"][sl] = H + disc
         out["k2"][sl] = H - disc
         out["normal"][sl] = nrm
+        off = mu - np.einsum("ij,ij->i", mu, nrm)[:, None] * nrm
+        out["offset"][sl] = np.linalg.norm(off, axis=1) / r
         out["n_nb"][sl] = cnt
     out["valid"] = np.isfinite(out["H"])
     return out
@@ -564,7 +573,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
                        normals=None, noise: float | None = None, correction: bool = True,
                        weight: str = "wendland", centre_spacing: float | None = None,
                        boundary_offset_rel: float | None = None,
-                       max_neighbours: int | None = DEFAULT_MAX_NEIGHBOURS, seed: int = 0) -> CurvatureResult:
+                       max_neighbours: int | None = DEFAULT_MAX_NEIGHBOURS,
+                       one_sided_grow: float = 1.5, seed: int = 0) -> CurvatureResult:
     """Estimate mean and principal curvatures at every node of a mesh or point cloud.
 
     Parameters
@@ -586,13 +596,18 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         Subtract the quartic Monge term of constant-curvature surfaces (see module doc).
     weight : {"wendland", "uniform"}
     centre_spacing : float, optional
-        Spacing (mm) of the fit centres; default ``radius / 2.5`` (every node when that
+        Spacing (mm) of the fit centres; default ``radius / 4`` (every node when that
         leaves under ~2 nodes per centre). ``0`` forces a fit at every node.
     boundary_offset_rel : float, optional
         Cloud boundary test threshold (default ``TOL.curv_boundary_offset_rel``).
     max_neighbours : int or None
         Neighbourhoods expected to hold more points are thinned by a seeded random
         subset of the points (cost bound); ``None`` uses every neighbour.
+    one_sided_grow : float
+        Fits whose neighbourhood centroid is offset tangentially by more than
+        ``_ONE_SIDED_OFFSET`` x r (open edges) are repeated at ``one_sided_grow`` x r;
+        the wider fit is kept where its model variance is lower and it agrees with the
+        narrow fit within 2 standard deviations. ``1`` disables it.
     seed : int
         Seed of the subsamples used for the noise and radius estimates.
 
@@ -667,7 +682,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     if radius < 2.0 * spacing:
         warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
                     f"({spacing:.4g} mm): fits may be underdetermined")
-    cs = radius / 2.5 if centre_spacing is None else float(centre_spacing)
+    cs = radius / 4.0 if centre_spacing is None else float(centre_spacing)
     dens = _density(pts, tree, seed=seed)
     centres = np.arange(n)
     if cs > 0 and cs * cs * dens > 2.0:  # at least ~2 nodes per centre cell
@@ -686,13 +701,30 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
                             weight=weight, want_var=True, density=dens,
                             max_neighbours=max_neighbours, seed=seed)
         got = sub["valid"]
-        for key in ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal"):
+        for key in ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal", "offset"):
             fit[key][bad[got]] = sub[key][got]
         fit["valid"][bad[got]] = True
         grown += int(got.sum())
     if grown:
         warn.append(f"{grown} fit(s) had fewer than 10 neighbours within {radius:.4g} mm and "
                     f"used a larger radius (up to {radius * 1.5**3:.4g} mm)")
+    # one-sided neighbourhoods (open edges) hold fewer points and fit worse: refit them
+    # at a larger radius and keep the wider fit where its model variance is smaller and
+    # it agrees with the narrow one within 2 standard deviations (no bias detected)
+    n_wide = 0
+    if one_sided_grow and one_sided_grow > 1:
+        cand = np.flatnonzero(fit["valid"] & (fit["offset"] > _ONE_SIDED_OFFSET))
+        if cand.size:
+            sub = _quadric_fits(pts, tree, centres[cand], ref, radius * one_sided_grow,
+                                correction=correction, weight=weight, want_var=True, density=dens,
+                                max_neighbours=max_neighbours, seed=seed)
+            vs = fit["var_factor"][cand]
+            vb = sub["var_factor"]
+            agree = np.abs(sub["H"] - fit["H"][cand]) <= 2.0 * noise * vs
+            take = sub["valid"] & (vb < vs) & agree
+            for key in ("H", "k1", "k2", "var_factor", "n_nb", "normal"):
+                fit[key][cand[take]] = sub[key][take]
+            n_wide = int(take.sum())
     tick("fits")
     if len(centres) == n:
         H, k1, k2 = fit["H"], fit["k1"], fit["k2"]
@@ -727,6 +759,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         H_std=noise * vf, radius_mm=float(radius), spacing_mm=spacing, noise_mm=float(noise),
         method=method, points=pts, faces=faces, n_centres=len(centres),
         neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
+        n_one_sided_wide=n_wide,
         elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
 
 
