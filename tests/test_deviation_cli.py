@@ -28,7 +28,8 @@ def surfaces(tmp_path_factory):
 def test_scansim_then_deviation(tmp_path, surfaces, capsys, unit):
     sim_dir = tmp_path / "sim"
     rc = main(["scansim", str(surfaces / "true.ply"), "--out", str(sim_dir), "--views", "5",
-               "--noise", str(SIGMA), "--points", "20000", "--holes", "2", "--unit", unit, "--seed", "4"])
+               "--noise", str(SIGMA), "--points", "20000", "--holes", "2", "--unit", unit, "--seed", "4"]
+              + (["--mesh"] if unit == "m" else []))
     assert rc == 0
     truth = json.loads((sim_dir / "truth.json").read_text())
     assert truth["unit"] == unit

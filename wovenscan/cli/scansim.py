@@ -32,6 +32,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--offset", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
                         help="extra translation (mm), e.g. 1e6 0 0")
     parser.add_argument("--unit", default="mm", help="unit of the written scan (mm or m, ...)")
+    parser.add_argument("--mesh", action="store_true",
+                        help="triangulate each view's range image (a mesh scan)")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
 
 
@@ -49,10 +51,11 @@ def run(args) -> int:
                         noise=args.noise, dropout=args.dropout, holes=args.holes,
                         hole_radius=args.hole_radius, outliers=args.outliers, table=args.table,
                         plates=args.plates, pose=args.pose, translation=args.translation,
-                        offset=tuple(args.offset), unit=args.unit, seed=args.seed)
+                        offset=tuple(args.offset), unit=args.unit, mesh=args.mesh, seed=args.seed)
     sim = simulate_scan(surf.points, surf.faces, cfg)
     files = write_simulated_scan(sim, Path(args.out))
     counts = ", ".join(f"{int((sim.truth.label == i).sum())} {nm}" for i, nm in enumerate(LABEL_NAMES))
-    print(f"{sim.scan.n_points} points ({counts}), unit {sim.truth.unit} -> {files['scan']} "
+    tri = f", {sim.scan.n_faces} triangles" if sim.scan.is_mesh else ""
+    print(f"{sim.scan.n_points} points ({counts}){tri}, unit {sim.truth.unit} -> {files['scan']} "
           f"+ {files['truth'].name}")
     return 0
