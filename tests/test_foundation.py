@@ -81,3 +81,14 @@ def test_atomic_write_keeps_old_on_failure(tmp_path):
 
 def test_error_hierarchy():
     assert issubclass(InputError, WovenscanError) and issubclass(InputError, ValueError)
+
+
+def test_atomic_write_gives_umask_permissions(tmp_path):
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        p = write_text_atomic(tmp_path / "r.json", "{}")
+    finally:
+        os.umask(mask)
+    assert (p.stat().st_mode & 0o777) == 0o644

@@ -55,6 +55,12 @@ def render_scalar_map(
     os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
     import pyvista as pv
 
+    if not os.environ.get("DISPLAY"):
+        # VTK tries X first and logs "bad X server connection" before falling back to
+        # EGL/OSMesa; without a display that warning is noise.
+        from vtkmodules.vtkCommonCore import vtkLogger
+
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
     pts = as_points(points, "points")
     vals = as_scalar_field(values, len(pts), "values")
     if faces is not None and len(faces):
