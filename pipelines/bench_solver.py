@@ -201,7 +201,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="small meshes only")
     ap.add_argument("--merlin", help="path to a MERLIN2_v1.1 checkout folder (runs it under octave)")
     ap.add_argument("--gmiura", help="GMiura_FreeformOri.obj (default: inside --merlin)")
-    ap.add_argument("--max-nodes", type=float, default=6e4, help="largest mesh of the scaling run")
+    ap.add_argument("--max-nodes", type=float, default=4e4,
+                    help="largest mesh of the scaling run (1.1e5 adds the 10^5-node case)")
     args = ap.parse_args(argv)
     hs = [10.0, 5.0, 2.5] if args.quick else [h for h, n in ((10.0, 331), (5.0, 1261), (2.5, 2791), (1.25, 10981),
                                                             (0.7, 3.5e4), (0.5, 5.1e4), (0.35, 1.0e5))
