@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, ScanIOError, SolverError
+from ..errors import FormatError, ScanIOError
 from . import elements as el
 from .model import BarSet, HingeSet, Model, bending_modulus, model_from_mesh
 
