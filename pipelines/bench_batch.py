@@ -22,6 +22,12 @@ import tempfile
 import time
 from pathlib import Path
 
+# one thread per worker process in every configuration (incl. the Dask workers, which
+# inherit the environment): "1 worker" is then one core, and the speed-up measures the
+# executor's process parallelism, not BLAS/OpenMP threads inside a stage
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
@@ -45,21 +51,64 @@ def flat_numbers(obj, prefix=""):
 
 
 def max_difference(ref, other) -> float:
-    worst = 0.0
+    return worst_difference(ref, other)[0]
+
+
+def worst_difference(ref, other) -> tuple:
+    """(largest absolute difference, metric path) between two batches' metrics."""
+    worst, where = 0.0, ""
     for a, b in zip(ref.outcomes, other.outcomes):
         if a.ok != b.ok:
-            return float("inf")
+            return float("inf"), f"{a.item}: ok differs"
         if not a.ok:
             continue
         fa, fb = flat_numbers(a.value["metrics"]["metrics"]), flat_numbers(b.value["metrics"]["metrics"])
         if fa.keys() != fb.keys():
-            return float("inf")
+            return float("inf"), f"{a.item}: metric keys differ"
         for k in fa:
             x, y = fa[k], fb[k]
             if x != x and y != y:  # both NaN
                 continue
-            worst = max(worst, abs(x - y))
-    return worst
+            if abs(x - y) > worst:
+                worst, where = abs(x - y), f"{Path(a.item).name}{k}"
+    return worst, where
+
+
+def cpu_task(seed: int) -> float:
+    """Control task: ~1 s of single-threaded numpy work (no I/O, no imports)."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    a = rng.random((200, 200))
+    acc = 0.0
+    for _ in range(60):
+        acc += float(np.linalg.eigvalsh(a + a.T)[-1])
+    return acc
+
+
+def control_rows(n_tasks: int) -> list[dict]:
+    """The executor on a pure CPU-bound task: the scaling the machine allows right now."""
+    from wovenscan.pipeline.executor import run_tasks
+
+    rows, ref, ref_vals = [], None, None
+    for label, kw in (("control (CPU task), 1 worker", {"workers": 1}),
+                      ("control (CPU task), 2 workers", {"workers": 2})):
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        out = run_tasks(cpu_task, list(range(n_tasks)), **kw)
+        dt = time.perf_counter() - t0
+        vals = [o.value for o in out]
+        if ref is None:
+            ref, ref_vals = dt, vals
+        rows.append({"executor": label, "folders": n_tasks, "failed": sum(not o.ok for o in out),
+                     "seconds": round(dt, 2), "folders_per_s": round(n_tasks / dt, 3),
+                     "speedup_vs_1": round(ref / dt, 2),
+                     "task_s_sum": round(sum(o.seconds for o in out), 1),
+                     "loadavg_1min_at_start": round(load, 2),
+                     "max_metric_diff_vs_1": max(abs(a - b) for a, b in zip(vals, ref_vals)),
+                     "worst_metric": ""})
+        print(f"  {label}: {dt:.1f} s")
+    return rows
 
 
 def make_root(root: Path, samples: list[Path], copies: int, analyses) -> list[Path]:
@@ -86,6 +135,8 @@ def main(argv=None) -> int:
     ap.add_argument("--analyses", nargs="*", default=None)
     ap.add_argument("--samples", default=str(REPO / "data" / "samples"))
     ap.add_argument("--out", default=str(REPO / "pipelines" / "results"))
+    ap.add_argument("--control-tasks", type=int, default=8,
+                    help="CPU-bound control tasks run through the same executor (0: none)")
     args = ap.parse_args(argv)
     samples = sorted(p for p in Path(args.samples).iterdir() if (p / "scene.toml").is_file())
     if not samples:
@@ -133,7 +184,10 @@ def main(argv=None) -> int:
                          "speedup_vs_1": round(ref.seconds / res.seconds, 2),
                          "task_s_sum": round(sum(o.seconds for o in res.outcomes), 1),
                          "loadavg_1min_at_start": round(loads[label], 2),
-                         "max_metric_diff_vs_1": max_difference(ref, res)})
+                         "max_metric_diff_vs_1": max_difference(ref, res),
+                         "worst_metric": worst_difference(ref, res)[1]})
+        if args.control_tasks:
+            rows += control_rows(args.control_tasks)
         for label, res in results.items():
             for o in res.failed:
                 print(f"  FAILED ({label}) {o.item}: {o.error}")

@@ -77,3 +77,32 @@ def test_shape_distance_is_rigid_invariant_and_sees_shape_change():
     w = np.exp(-(np.linalg.norm(a.vertices - a.vertices[i], axis=1) / 12.0) ** 2)
     bumped = a.with_vertices(a.vertices + b * w[:, None] * n[i])
     assert shape_distance(a, bumped) * a.lbar == pytest.approx(b, rel=0.15)
+
+
+@pytest.mark.slow
+def test_stiffness_scene_chooses_coarsest_h_from_two_solver_levels(tmp_path):
+    """Real solver: the reported estimate is the Richardson estimate of K_0 from the two
+    levels (recomputed here independently), and the chosen h is the coarsest meeting it."""
+    pytest.importorskip("wovenscan.solver")
+    from wovenscan import solver
+    from wovenscan.geometry import corner_mesh
+    from wovenscan.pipeline import process
+
+    k = {}
+    for h in (6.5, 3.25):
+        rest = solver.rest_shape(corner_mesh(3, h=h))
+        k[h] = solver.linear_stiffness(rest.sheet, load="axial", rest=rest).k0
+    est = abs(k[6.5] - k[3.25]) / abs(k[3.25]) / (1 - 0.5)  # first order assumed
+    for tol, h_expected in ((2 * est, 6.5), (0.3 * est, 3.25)):
+        folder = tmp_path / f"tol{tol:.4f}"
+        folder.mkdir()
+        (folder / "scene.toml").write_text(
+            '[prototype]\ncorner = "Bi3"\n\n[analyses]\nwanted = ["stiffness"]\n'
+            f"stiffness_tolerance = {tol!r}\n")
+        r = process(folder, pictures=False)
+        m = r.metrics["metrics"]
+        ad = m["rest_shape"]["adaptive"]
+        assert m["rest_shape"]["h"] == h_expected
+        assert ad["levels"][0]["estimate"] == pytest.approx(est, rel=1e-6)
+        assert m["stiffness[axial]"]["k0"] == pytest.approx(k[h_expected], rel=1e-6)
+        assert ad["met"] is (h_expected == 6.5)
