@@ -7,10 +7,13 @@ import pytest
 import trimesh
 
 from wovenscan.deviation import FEATURE_NAMES, MeshDistance, point_to_mesh_distance
+from wovenscan.deviation.distance import FEATURE_FACE
 from wovenscan.errors import InputError
 
 #: distances agree with the independent truth to this many times the mesh scale
 EXACT_RTOL = 1e-12
+#: both search backends must pass every exactness test
+BACKENDS = ["numba", "numpy"]
 
 
 def _segment_d2(p, s0, s1):
@@ -62,11 +65,12 @@ def special_points(V, F, rng):
     return np.vstack([on_vertices, on_edges, on_faces])
 
 
-def test_matches_brute_force_on_random_meshes_with_degenerate_triangles(rng):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_matches_brute_force_on_random_meshes_with_degenerate_triangles(rng, backend):
     for trial in range(3):
         V, F = random_mesh(rng)
         P = np.vstack([rng.normal(size=(400, 3)) * 15.0, special_points(V, F, rng)])
-        res = point_to_mesh_distance(P, V, F)
+        res = point_to_mesh_distance(P, V, F, backend=backend)
         truth = reference_distance(P, V, F)
         scale = np.abs(V).max()
         np.testing.assert_allclose(res.distance, truth, rtol=0, atol=EXACT_RTOL * scale)
@@ -79,28 +83,30 @@ def test_matches_brute_force_on_random_meshes_with_degenerate_triangles(rng):
                                    atol=1e-11 * scale)
 
 
-def test_points_on_vertices_edges_and_faces_have_zero_distance_and_right_feature(rng):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_points_on_vertices_edges_and_faces_have_zero_distance_and_right_feature(rng, backend):
     V, F = trimesh.creation.icosphere(2).vertices * 20.0, trimesh.creation.icosphere(2).faces
-    res_v = point_to_mesh_distance(V, V, F)
+    res_v = point_to_mesh_distance(V, V, F, backend=backend)
     assert res_v.distance.max() < 1e-12 * 20
     # a vertex feature, or (rounding) an edge whose closest point is that end vertex
     is_vertex = np.isin(res_v.feature, [1, 2, 3]) | (res_v.barycentric.max(1) > 1 - 1e-12)
     assert is_vertex.all()
     np.testing.assert_allclose(res_v.closest, V, atol=1e-12 * 20)
     mids = 0.5 * (V[F[:, 0]] + V[F[:, 1]])
-    res_e = point_to_mesh_distance(mids, V, F)
+    res_e = point_to_mesh_distance(mids, V, F, backend=backend)
     assert res_e.distance.max() < 1e-12 * 20
     on_edge = np.isin(res_e.feature, [4, 5, 6]) | (res_e.barycentric.min(1) < 1e-12)
     assert on_edge.all()
     np.testing.assert_allclose(res_e.closest, mids, atol=1e-12 * 20)
     cen = V[F].mean(1)
-    res_f = point_to_mesh_distance(cen, V, F)
+    res_f = point_to_mesh_distance(cen, V, F, backend=backend)
     assert res_f.distance.max() < 1e-12 * 20
     assert np.all(res_f.feature == 0) and np.array_equal(res_f.face, np.arange(len(F)))
     assert FEATURE_NAMES[0] == "face"
 
 
-def test_plane_grid_analytic_distance(rng):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_plane_grid_analytic_distance(rng, backend):
     """A triangulated square [0, 10]^2 in z = 0: distance to a rectangle in closed form."""
     n = 21
     x, y = np.meshgrid(np.linspace(0, 10, n), np.linspace(0, 10, n), indexing="ij")
@@ -112,11 +118,12 @@ def test_plane_grid_analytic_distance(rng):
     dx = np.maximum(0, np.maximum(-P[:, 0], P[:, 0] - 10))
     dy = np.maximum(0, np.maximum(-P[:, 1], P[:, 1] - 10))
     truth = np.sqrt(dx ** 2 + dy ** 2 + P[:, 2] ** 2)
-    res = point_to_mesh_distance(P, V, F)
+    res = point_to_mesh_distance(P, V, F, backend=backend)
     np.testing.assert_allclose(res.distance, truth, rtol=0, atol=1e-12 * 10)
 
 
-def test_inside_convex_polyhedron_is_min_plane_distance(rng):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_inside_convex_polyhedron_is_min_plane_distance(rng, backend):
     """Inside a convex mesh, the distance is the smallest distance to a face plane."""
     m = trimesh.creation.icosphere(3)
     V, F = m.vertices * 30.0, m.faces
@@ -127,7 +134,7 @@ def test_inside_convex_polyhedron_is_min_plane_distance(rng):
     off = np.einsum("ij,ij->i", n, V[F[:, 0]])
     truth = (off[None, :] - P @ n.T).min(1)
     assert truth.min() > 0
-    res = point_to_mesh_distance(P, V, F)
+    res = point_to_mesh_distance(P, V, F, backend=backend)
     np.testing.assert_allclose(res.distance, truth, rtol=0, atol=1e-12 * 30)
 
 
@@ -139,19 +146,23 @@ def test_mixed_triangle_sizes_use_several_levels_and_stay_exact(rng):
     V2, F2 = big.vertices + [0, 0, -20.0], big.faces + len(V1)
     V, F = np.vstack([V1, V2]), np.vstack([F1, F2])
     P = rng.uniform(-60, 60, size=(1500, 3))
-    res = MeshDistance(V, F).query(P, chunk=256)
+    truth = reference_distance(P, V, F)
+    res = MeshDistance(V, F, backend="numpy").query(P, chunk=256)
     assert len(res.levels) >= 2
-    np.testing.assert_allclose(res.distance, reference_distance(P, V, F), rtol=0, atol=1e-12 * 100)
+    np.testing.assert_allclose(res.distance, truth, rtol=0, atol=1e-12 * 100)
+    res = MeshDistance(V, F, backend="numba").query(P)
+    np.testing.assert_allclose(res.distance, truth, rtol=0, atol=1e-12 * 100)
 
 
-def test_large_offset_keeps_precision(rng):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_large_offset_keeps_precision(rng, backend):
     """1e6 mm offset: same distances to ~1e-9 relative (float32 would lose millimetres)."""
     m = trimesh.creation.icosphere(3)
     V, F = m.vertices * 40.0, m.faces
     P = m.sample(3000, seed=1) * 40.0 + rng.normal(size=(3000, 3)) * 2.0
-    base = point_to_mesh_distance(P, V, F).distance
+    base = point_to_mesh_distance(P, V, F, backend=backend).distance
     off = np.array([1e6, -1e6, 1e6])
-    shifted = point_to_mesh_distance(P + off, V + off, F)
+    shifted = point_to_mesh_distance(P + off, V + off, F, backend=backend)
     keep = base > 0.1
     np.testing.assert_allclose(shifted.distance[keep], base[keep], rtol=1e-9)
     np.testing.assert_allclose(shifted.distance, base, rtol=0, atol=1e-8)
@@ -181,6 +192,13 @@ def test_empty_query_and_bad_input():
         point_to_mesh_distance([[0, 0, 0], [np.nan, 0, 0]], V, F)
     with pytest.raises(InputError, match=r"points: expected shape \(n, 3\), got \(2,\)"):
         point_to_mesh_distance([0.0, 1.0], V, F)
+    with pytest.raises(InputError, match=r"^backend: unknown value 'numbaa' \(did you mean 'numba'\?\); "
+                                         r"choose from auto, numba, numpy$"):
+        point_to_mesh_distance(np.zeros((1, 3)), V, F, backend="numbaa")
+    with pytest.raises(InputError, match=r"^workers: expected -1 \(all cores\) or a positive integer, got 0$"):
+        point_to_mesh_distance(np.zeros((1, 3)), V, F, workers=0)
+    for backend in BACKENDS:
+        assert point_to_mesh_distance(np.zeros((0, 3)), V, F, backend=backend).closest.shape == (0, 3)
 
 
 def test_inputs_are_not_mutated(rng):
@@ -203,6 +221,66 @@ def test_far_queries_over_tiny_triangles_stay_exact(rng):
     F = np.vstack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
     P = np.column_stack([rng.uniform(-0.01, 0.035, 400), rng.uniform(-0.01, 0.035, 400),
                          rng.choice([-1, 1], 400) * 10 ** rng.uniform(-3, 3, 400)])
-    res = point_to_mesh_distance(P, V, F)
     truth = reference_distance(P, V, F)
-    np.testing.assert_allclose(res.distance, truth, rtol=1e-12, atol=1e-15)
+    for backend in BACKENDS:
+        res = point_to_mesh_distance(P, V, F, backend=backend)
+        np.testing.assert_allclose(res.distance, truth, rtol=1e-12, atol=1e-15)
+
+
+def _wavy_sheet(n=60):
+    x, y = np.meshgrid(np.linspace(0, 30, n), np.linspace(0, 30, n), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), 2.0 * np.sin(x.ravel() / 3.0) * np.cos(y.ravel() / 4.0)], 1)
+    idx = np.arange(n * n).reshape(n, n)
+    q = np.stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()], 1)
+    return V, np.vstack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+
+
+def test_backends_agree_bit_for_bit(rng):
+    """The compiled BVH and the numpy/KD path run the same kernel on the same centred
+    data and both contain the true closest face: identical distances, and identical
+    closest points and faces wherever the closest face is unique."""
+    V, F = _wavy_sheet()
+    V = V + [1e6, 2e5, -3e5]
+    P = np.vstack([rng.uniform(V.min(0) - 5, V.max(0) + 5, (4000, 3)),
+                   V[rng.choice(len(V), 500)] + rng.normal(size=(500, 3)) * 0.3])
+    a = MeshDistance(V, F, backend="numba").query(P, workers=-1)
+    b = MeshDistance(V, F, backend="numpy").query(P)
+    np.testing.assert_array_equal(a.distance, b.distance)
+    same = a.face == b.face
+    # a different face only on a tie (equal bits above), at a shared vertex or edge, where
+    # the numba backend takes the lowest index
+    assert np.all(a.face[~same] < b.face[~same])
+    assert np.all(a.feature[~same] != FEATURE_FACE) and np.all(b.feature[~same] != FEATURE_FACE)
+    np.testing.assert_array_equal(a.closest[same], b.closest[same])
+    np.testing.assert_array_equal(a.barycentric[same], b.barycentric[same])
+    np.testing.assert_array_equal(a.feature[same], b.feature[same])
+    np.testing.assert_allclose(a.closest, b.closest, rtol=0, atol=1e-12 * 1e6)
+
+
+def test_numba_ties_go_to_the_lowest_face_index():
+    """A query exactly at a mesh vertex is at distance 0 from every incident face (the
+    kernel gives exactly 0 there): the reported face is the lowest incident index."""
+    m = trimesh.creation.icosphere(2)
+    V, F = m.vertices * 20.0, m.faces
+    res = point_to_mesh_distance(V, V, F, backend="numba")
+    lowest = np.full(len(V), len(F))
+    np.minimum.at(lowest, F.ravel(), np.repeat(np.arange(len(F)), 3))
+    assert np.all(res.distance == 0.0)
+    np.testing.assert_array_equal(res.face, lowest)
+
+
+def test_numba_result_does_not_depend_on_threads_or_query_order(rng):
+    V, F = _wavy_sheet(40)
+    P = rng.uniform(V.min(0) - 3, V.max(0) + 3, (3000, 3))
+    idx = MeshDistance(V, F, backend="numba")
+    a = idx.query(P, workers=1)
+    b = idx.query(P, workers=-1)
+    perm = rng.permutation(len(P))
+    c = idx.query(P[perm], workers=2)
+    for name in ("distance", "face", "closest", "barycentric", "feature"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        np.testing.assert_array_equal(getattr(a, name)[perm], getattr(c, name))
+    # a few queries (below one work block) take the unsorted path: same answers
+    d = idx.query(P[:7])
+    np.testing.assert_array_equal(d.distance, a.distance[:7])
+    assert idx.n_bvh_nodes > 0 and a.levels == ()

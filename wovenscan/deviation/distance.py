@@ -36,6 +36,17 @@ rounding in the tree distances can only add candidates, never drop the true one.
 
 All work is done in coordinates centred on the mesh bounding box, so meshes placed at
 1e6 mm keep their sub-micrometre precision.
+
+Backends
+--------
+``backend="numba"`` (the default, ``"auto"``, whenever numba is installed) replaces the
+KD-tree candidate search above by a compiled bounding-volume hierarchy over the
+triangles (:mod:`wovenscan.deviation._bvh`): per query, a depth-first traversal with
+axis-aligned-box pruning (provable: the box contains the node's triangles; the same
+margin) and the same exact Ericson test at the leaves, in the same centred coordinates,
+run in parallel over queries. ``backend="numpy"`` is the vectorized numpy/cKDTree path.
+Both return the same distances (the same bits for the same face); on exact ties the
+numba backend returns the lowest face index.
 """
 
 from __future__ import annotations
@@ -47,7 +58,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
-from ..validation import as_faces, as_points
+from ..validation import as_faces, as_points, check_choice
 
 #: feature codes of :attr:`DistanceResult.feature`
 FEATURE_FACE = 0
@@ -62,6 +73,34 @@ _PAIR_BUDGET = 1 << 18
 #: unresolved queries whose ball is estimated to hold at most this many centroids are
 #: resolved by one ball enumeration; larger ones keep growing their k-NN fetch
 _BALL_MAX = 4096
+#: accepted values of ``backend``
+BACKENDS = ("auto", "numba", "numpy")
+
+
+def _resolve_backend(backend):
+    check_choice(backend, BACKENDS, "backend")
+    if backend == "numpy":
+        return "numpy"
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        if backend == "numba":
+            raise InputError("backend: 'numba' requested but numba is not installed "
+                             "(pip install numba, or use backend='numpy')") from None
+        return "numpy"
+    return "numba"
+
+
+def _num_threads(workers):
+    """numba thread count for ``workers`` (``-1`` or ``None``: all, else 1..cores)."""
+    import numba
+    top = numba.config.NUMBA_NUM_THREADS
+    if workers is None or workers == -1:
+        return top
+    w = int(workers)
+    if w < 1:
+        raise InputError(f"workers: expected -1 (all cores) or a positive integer, got {workers!r}")
+    return min(w, top)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,9 +176,11 @@ class _TriangleData:
         t.ax, t.ay, t.az = (np.ascontiguousarray(a[:, i]) for i in range(3))
         t.bx, t.by, t.bz = (np.ascontiguousarray(ab[:, i]) for i in range(3))
         t.cx, t.cy, t.cz = (np.ascontiguousarray(ac[:, i]) for i in range(3))
-        t.ab2 = np.einsum("ij,ij->i", ab, ab)
-        t.ac2 = np.einsum("ij,ij->i", ac, ac)
-        t.abac = np.einsum("ij,ij->i", ab, ac)
+        # the same sums, in the same order, as the kernel's dot products: a query exactly
+        # at a vertex then lands in that vertex's region with distance exactly zero
+        t.ab2 = t.bx * t.bx + t.by * t.by + t.bz * t.bz
+        t.ac2 = t.cx * t.cx + t.cy * t.cy + t.cz * t.cz
+        t.abac = t.bx * t.cx + t.by * t.cy + t.bz * t.cz
         cross2 = np.einsum("ij,ij->i", *(2 * [np.cross(ab, ac)]))
         bc = ac - ab
         longest2 = np.maximum(np.maximum(t.ab2, t.ac2), np.einsum("ij,ij->i", bc, bc))
@@ -261,7 +302,11 @@ class MeshDistance:
     faces : (m, 3) int
         At least one triangle.
     leafsize : int
-        Leaf size of the centroid KD-trees.
+        Leaf size of the centroid KD-trees (``numpy`` backend).
+    backend : {"auto", "numba", "numpy"}
+        ``"numba"``: compiled BVH traversal (see the module docstring); ``"numpy"``:
+        vectorized cKDTree candidate search; ``"auto"`` (default): numba when
+        installed. All give the same exact distances.
 
     Examples
     --------
@@ -269,7 +314,8 @@ class MeshDistance:
     >>> res = idx.query(points)                      # doctest: +SKIP
     """
 
-    def __init__(self, vertices, faces, *, leafsize: int = 16):
+    def __init__(self, vertices, faces, *, leafsize: int = 16, backend: str = "auto"):
+        self.backend = _resolve_backend(backend)
         v = as_points(vertices, "vertices")
         f = as_faces(faces, len(v), "faces")
         if len(f) == 0:
@@ -282,6 +328,10 @@ class MeshDistance:
         a, b, c = vc[f[:, 0]], vc[f[:, 1]], vc[f[:, 2]]
         self.n_faces = len(f)
         self._tri = _TriangleData.from_abc(a, b - a, c - a)
+        self._levels = []
+        if self.backend == "numba":
+            self._build_bvh(a, b, c)
+            return
         cen = (a + b + c) / 3.0
         rad = np.sqrt(np.max(np.stack([((a - cen) ** 2).sum(1), ((b - cen) ** 2).sum(1),
                                        ((c - cen) ** 2).sum(1)]), axis=0))
@@ -317,9 +367,28 @@ class MeshDistance:
                         nc=np.einsum("ij,ij->i", nrm[ids], cen[ids]), slab=slab[ids])
             self._levels.append(lv)
 
+    def _build_bvh(self, a, b, c):
+        from . import _bvh
+        lo = np.minimum(np.minimum(a, b), c)
+        hi = np.maximum(np.maximum(a, b), c)
+        cen = (a + b + c) / 3.0
+        box, first, count, perm = _bvh.build(lo, hi, cen, _bvh.LEAF_SIZE)
+        t = self._tri
+        T = np.stack([t.ax, t.ay, t.az, t.bx, t.by, t.bz, t.cx, t.cy, t.cz,
+                      t.ab2, t.ac2, t.abac], axis=1)
+        self._bvh = (box, first, count, perm, np.ascontiguousarray(T[perm]),
+                     np.ascontiguousarray(t.degenerate[perm]), np.ascontiguousarray(T[:, :9]))
+
     @property
     def levels(self) -> tuple:
+        """(number of triangles, radius bound) of each KD search level (``numpy``
+        backend; empty for ``numba``)."""
         return tuple((len(lv.ids), lv.rmax) for lv in self._levels)
+
+    @property
+    def n_bvh_nodes(self) -> int:
+        """Number of BVH nodes (``numba`` backend; 0 for ``numpy``)."""
+        return len(self._bvh[0]) if self.backend == "numba" else 0
 
     def query(self, points, *, chunk: int = 8192, k: int = 8, workers: int = 1) -> DistanceResult:
         """Exact closest points for ``points``.
@@ -328,17 +397,21 @@ class MeshDistance:
         ----------
         points : (n, 3) float
         chunk : int
-            Queries processed per vectorized block (memory ~ ``chunk * k`` pairs).
+            Queries processed per vectorized block (memory ~ ``chunk * k`` pairs;
+            ``numpy`` backend).
         k : int
-            Initial number of centroid neighbours fetched per query.
+            Initial number of centroid neighbours fetched per query (``numpy`` backend).
         workers : int
-            Threads for the KD-tree queries (``-1``: all cores).
+            Threads: for the compiled traversal (``numba``) or the KD-tree queries
+            (``numpy``); ``-1``: all cores.
 
         Returns
         -------
         DistanceResult
         """
         pts = as_points(points, "points", allow_empty=True)
+        if self.backend == "numba":
+            return self._query_numba(pts, workers)
         n = len(pts)
         d2 = np.empty(n)
         face = np.empty(n, np.int64)
@@ -364,6 +437,9 @@ class MeshDistance:
             inv = np.empty_like(order)
             inv[order] = np.arange(n)
             d2, face, v, w, feat = d2[inv], face[inv], v[inv], w[inv], feat[inv]
+        return self._result(d2, face, v, w, feat, pairs)
+
+    def _result(self, d2, face, v, w, feat, pairs):
         t = self._tri
         closest = np.stack([t.ax[face] + v * t.bx[face] + w * t.cx[face],
                             t.ay[face] + v * t.by[face] + w * t.cy[face],
@@ -371,6 +447,42 @@ class MeshDistance:
         bary = np.stack([1.0 - v - w, v, w], axis=1)
         return DistanceResult(distance=np.sqrt(d2), closest=closest, face=face, barycentric=bary,
                               feature=feat, pairs_tested=int(pairs), levels=self.levels)
+
+    def _query_numba(self, pts, workers):
+        import warnings
+
+        import numba
+
+        from . import _bvh
+        n = len(pts)
+        nthreads = _num_threads(workers)
+        if n == 0:
+            z = np.empty(0)
+            return self._result(z, np.empty(0, np.int64), z, z, np.empty(0, np.int8), 0)
+        box, first, count, perm, T, deg, tri = self._bvh
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        with warnings.catch_warnings():
+            # numba probes its threading layers once; an old TBB is skipped with a warning
+            warnings.filterwarnings("ignore", message=".*TBB.*")
+            old = numba.get_num_threads()
+            numba.set_num_threads(nthreads)
+            try:
+                if n > _bvh.BLOCK:
+                    # visit queries along a Morton curve of their bounding box: neighbouring
+                    # queries share tree nodes in cache and warm-start each other
+                    lo = pts.min(0)
+                    ext = float((pts.max(0) - lo).max())
+                    scale = 1023.0 / ext if ext > 0 else 0.0
+                    order = np.argsort(_bvh.morton_codes(pts, lo, scale))
+                else:
+                    order = np.arange(n)
+                dist, face, closest, bary, feat, pairs = _bvh.query(
+                    pts, self.centre, order, box, first, count, perm, T, deg, tri,
+                    self.margin, _bvh.BLOCK)
+            finally:
+                numba.set_num_threads(old)
+        return DistanceResult(distance=dist, closest=closest, face=face, barycentric=bary,
+                              feature=feat, pairs_tested=int(pairs.sum()), levels=self.levels)
 
     # -- internals ----------------------------------------------------------------
     def _test(self, q, active, r, col, fj, ncols, best):
@@ -544,7 +656,8 @@ class MeshDistance:
         return bd2, bface, bv, bw, bfeat, pairs
 
 
-def point_to_mesh_distance(points, vertices, faces, *, chunk: int = 8192, workers: int = 1) -> DistanceResult:
+def point_to_mesh_distance(points, vertices, faces, *, chunk: int = 8192, workers: int = 1,
+                           backend: str = "auto") -> DistanceResult:
     """Exact float64 distances from points to a triangle mesh.
 
     Parameters
@@ -554,9 +667,11 @@ def point_to_mesh_distance(points, vertices, faces, *, chunk: int = 8192, worker
     vertices : (nv, 3) float
     faces : (m, 3) int
     chunk : int
-        Queries per vectorized block.
+        Queries per vectorized block (``numpy`` backend).
     workers : int
-        Threads for the KD-tree queries.
+        Threads (``-1``: all cores).
+    backend : {"auto", "numba", "numpy"}
+        See :class:`MeshDistance`.
 
     Returns
     -------
@@ -569,4 +684,4 @@ def point_to_mesh_distance(points, vertices, faces, *, chunk: int = 8192, worker
     provably cannot be closer (see the module docstring). Never a nearest-vertex
     approximation.
     """
-    return MeshDistance(vertices, faces).query(points, chunk=chunk, workers=workers)
+    return MeshDistance(vertices, faces, backend=backend).query(points, chunk=chunk, workers=workers)

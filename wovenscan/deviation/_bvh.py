@@ -1,0 +1,313 @@
+"""Compiled (numba) bounding-volume hierarchy for exact point-to-triangle distances.
+
+Internal module of :mod:`wovenscan.deviation.distance` (the ``"numba"`` backend).
+
+Build
+-----
+Top-down median split: a node's triangles (index range of a permutation) are sorted
+(stable) by centroid along the longest axis of their centroid box and split at the
+middle index, down to leaves of at most ``leaf_size`` triangles. Nodes are stored flat;
+the two children of an internal node are adjacent (``left``, ``left + 1``). Node boxes
+are the exact (min/max, no rounding) bounds of the triangles' centred vertices.
+
+Query
+-----
+One query per iteration of a ``prange`` loop over blocks of spatially sorted queries.
+Per query: the closest face of the previous query in the block is tested first (a
+bound), then a depth-first traversal, nearer child first, prunes a node when its box
+squared distance exceeds ``(sqrt(best) + margin)^2``. The box contains every triangle
+of the node, so the box distance is a lower bound on each triangle's distance; the
+margin (relative to the mesh size, far above rounding) means rounding can only keep
+extra nodes, never drop the closest triangle. Leaves run the exact Ericson region test
+with the same operations, in the same order, as the numpy kernel of ``distance.py``, so
+both backends give the same bits for the same face. Ties (equal squared distance) go to
+the lowest face index, so the answer does not depend on the traversal order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+#: triangles per leaf
+LEAF_SIZE = 4
+#: queries per prange work item (sequential inside: warm start from the previous query)
+BLOCK = 64
+#: traversal stack entries per query (depth-first with nearer child first grows the
+#: stack by at most one entry per level; the median split keeps depth ~ log2(m))
+_STACK = 128
+
+
+@njit(cache=True)
+def build(lo, hi, cen, leaf_size):
+    """BVH over triangles with boxes ``lo``/``hi`` (m, 3) and centroids ``cen`` (m, 3).
+
+    Returns ``(box (nn, 6), first (nn,), count (nn,), perm (m,))``: for a leaf
+    ``count > 0`` and its triangles are ``perm[first:first + count]``; for an internal
+    node ``count == 0`` and its children are ``first`` and ``first + 1``.
+    """
+    m = cen.shape[0]
+    perm = np.arange(m)
+    maxn = max(1, 2 * m)
+    box = np.empty((maxn, 6))
+    first = np.zeros(maxn, np.int64)
+    count = np.zeros(maxn, np.int64)
+    st_node = np.empty(4 * _STACK, np.int64)
+    st_s = np.empty(4 * _STACK, np.int64)
+    st_e = np.empty(4 * _STACK, np.int64)
+    sp = 0
+    st_node[0] = 0
+    st_s[0] = 0
+    st_e[0] = m
+    sp = 1
+    nn = 1
+    while sp > 0:
+        sp -= 1
+        node = st_node[sp]
+        s = st_s[sp]
+        e = st_e[sp]
+        b0 = np.inf; b1 = np.inf; b2 = np.inf
+        b3 = -np.inf; b4 = -np.inf; b5 = -np.inf
+        c0 = np.inf; c1 = np.inf; c2 = np.inf
+        c3 = -np.inf; c4 = -np.inf; c5 = -np.inf
+        for k in range(s, e):
+            j = perm[k]
+            b0 = min(b0, lo[j, 0]); b1 = min(b1, lo[j, 1]); b2 = min(b2, lo[j, 2])
+            b3 = max(b3, hi[j, 0]); b4 = max(b4, hi[j, 1]); b5 = max(b5, hi[j, 2])
+            c0 = min(c0, cen[j, 0]); c1 = min(c1, cen[j, 1]); c2 = min(c2, cen[j, 2])
+            c3 = max(c3, cen[j, 0]); c4 = max(c4, cen[j, 1]); c5 = max(c5, cen[j, 2])
+        box[node, 0] = b0; box[node, 1] = b1; box[node, 2] = b2
+        box[node, 3] = b3; box[node, 4] = b4; box[node, 5] = b5
+        if e - s <= leaf_size:
+            first[node] = s
+            count[node] = e - s
+            continue
+        ex = c3 - c0; ey = c4 - c1; ez = c5 - c2
+        axis = 0
+        if ey > ex and ey >= ez:
+            axis = 1
+        elif ez > ex and ez > ey:
+            axis = 2
+        sub = perm[s:e].copy()
+        keys = np.empty(e - s)
+        for k in range(e - s):
+            keys[k] = cen[sub[k], axis]
+        order = np.argsort(keys, kind="mergesort")
+        for k in range(e - s):
+            perm[s + k] = sub[order[k]]
+        mid = (s + e) // 2
+        left = nn
+        nn += 2
+        first[node] = left
+        count[node] = 0
+        st_node[sp] = left + 1; st_s[sp] = mid; st_e[sp] = e
+        sp += 1
+        st_node[sp] = left; st_s[sp] = s; st_e[sp] = mid
+        sp += 1
+    return box[:nn].copy(), first[:nn].copy(), count[:nn].copy(), perm
+
+
+@njit(cache=True, inline="always")
+def _box_d2(box, nd, qx, qy, qz):
+    dx = max(box[nd, 0] - qx, 0.0, qx - box[nd, 3])
+    dy = max(box[nd, 1] - qy, 0.0, qy - box[nd, 4])
+    dz = max(box[nd, 2] - qz, 0.0, qz - box[nd, 5])
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True)
+def _degenerate(px, py, pz, bx, by, bz, cx, cy, cz):
+    """Zero-area triangle: closest point on its three edges; returns (v, w, feature)."""
+    best = np.inf
+    bv = 0.0; bw = 0.0; bf = 0
+    for seg in range(3):
+        if seg == 0:      # A -> B
+            s0x = 0.0; s0y = 0.0; s0z = 0.0
+            sdx = bx; sdy = by; sdz = bz
+            v0 = 0.0; w0 = 0.0; dv = 1.0; dw = 0.0
+            code = 4; f0 = 1; f1 = 2
+        elif seg == 1:    # B -> C
+            s0x = bx; s0y = by; s0z = bz
+            sdx = cx - bx; sdy = cy - by; sdz = cz - bz
+            v0 = 1.0; w0 = 0.0; dv = -1.0; dw = 1.0
+            code = 5; f0 = 2; f1 = 3
+        else:             # C -> A
+            s0x = cx; s0y = cy; s0z = cz
+            sdx = -cx; sdy = -cy; sdz = -cz
+            v0 = 0.0; w0 = 1.0; dv = 0.0; dw = -1.0
+            code = 6; f0 = 3; f1 = 1
+        len2 = sdx * sdx + sdy * sdy + sdz * sdz
+        ux = px - s0x; uy = py - s0y; uz = pz - s0z
+        t = 0.0
+        if len2 > 0:
+            t = (ux * sdx + uy * sdy + uz * sdz) / len2
+            t = min(max(t, 0.0), 1.0)
+        rx = ux - t * sdx; ry = uy - t * sdy; rz = uz - t * sdz
+        d2 = rx * rx + ry * ry + rz * rz
+        if d2 < best:
+            best = d2
+            bv = v0 + t * dv
+            bw = w0 + t * dw
+            bf = code
+            if t == 0.0:
+                bf = f0
+            elif t == 1.0:
+                bf = f1
+    return bv, bw, bf
+
+
+@njit(cache=True, inline="always")
+def _triangle(T, deg, j, qx, qy, qz):
+    """Exact squared distance and (v, w, feature) from q to triangle ``j`` of ``T``.
+
+    ``T[j]`` = (a, ab, ac, |ab|^2, |ac|^2, ab.ac) in centred coordinates; the same
+    operations in the same order as ``distance._pair_kernel``.
+    """
+    ax = T[j, 0]; ay = T[j, 1]; az = T[j, 2]
+    bx = T[j, 3]; by = T[j, 4]; bz = T[j, 5]
+    cx = T[j, 6]; cy = T[j, 7]; cz = T[j, 8]
+    ab2 = T[j, 9]; ac2 = T[j, 10]; abac = T[j, 11]
+    px = qx - ax; py = qy - ay; pz = qz - az
+    d1 = bx * px + by * py + bz * pz
+    d2 = cx * px + cy * py + cz * pz
+    d3 = d1 - ab2
+    d4 = d2 - abac
+    d5 = d1 - abac
+    d6 = d2 - ac2
+    vc = d1 * d4 - d3 * d2
+    vb = d5 * d2 - d1 * d6
+    va = d3 * d6 - d5 * d4
+    if d1 <= 0 and d2 <= 0:
+        v = 0.0; w = 0.0; f = 1
+    elif d3 >= 0 and d4 <= d3:
+        v = 1.0; w = 0.0; f = 2
+    elif vc <= 0 and d1 >= 0 and d3 <= 0:
+        v = d1 / (d1 - d3); w = 0.0; f = 4
+    elif d6 >= 0 and d5 <= d6:
+        v = 0.0; w = 1.0; f = 3
+    elif vb <= 0 and d2 >= 0 and d6 <= 0:
+        v = 0.0; w = d2 / (d2 - d6); f = 6
+    else:
+        e43 = d4 - d3
+        e56 = d5 - d6
+        if va <= 0 and e43 >= 0 and e56 >= 0:
+            t = e43 / (e43 + e56)
+            v = 1.0 - t; w = t; f = 5
+        else:
+            denom = va + vb + vc
+            v = vb / denom; w = vc / denom; f = 0
+    if deg[j] or not (np.isfinite(v) and np.isfinite(w)):
+        v, w, f = _degenerate(px, py, pz, bx, by, bz, cx, cy, cz)
+    rx = px - v * bx - w * cx
+    ry = py - v * by - w * cy
+    rz = pz - v * bz - w * cz
+    return rx * rx + ry * ry + rz * rz, v, w, f
+
+
+@njit(parallel=True, cache=True)
+def morton_codes(pts, lo, scale):
+    """30-bit Morton (Z-order) codes of ``pts`` (n, 3) quantised as ``(p - lo) * scale``
+    to 0..1023 per axis."""
+    n = pts.shape[0]
+    out = np.empty(n, np.int64)
+    for i in prange(n):
+        code = 0
+        for ax in range(3):
+            k = int((pts[i, ax] - lo[ax]) * scale)
+            k = min(max(k, 0), 1023)
+            x = k
+            x = (x | (x << 16)) & 0x030000FF
+            x = (x | (x << 8)) & 0x0300F00F
+            x = (x | (x << 4)) & 0x030C30C3
+            x = (x | (x << 2)) & 0x09249249
+            code |= x << ax
+        out[i] = code
+    return out
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, block):
+    """Closest points on the mesh for the rows ``order`` of ``pts`` (n, 3).
+
+    Queries are visited in the sequence ``order`` (ideally spatially sorted) and worked
+    on in centred coordinates ``pts - centre``; ``T``/``deg`` are in BVH (permuted)
+    order, ``tri`` (m, 9) = (a, ab, ac) centred in original face order. Outputs are at
+    the queries' original rows: ``(distance, face, closest, barycentric, feature,
+    pairs)``.
+    """
+    n = pts.shape[0]
+    out_d = np.empty(n)
+    out_face = np.empty(n, np.int64)
+    out_c = np.empty((n, 3))
+    out_b = np.empty((n, 3))
+    out_f = np.empty(n, np.int8)
+    out_pairs = np.empty(n, np.int64)
+    nblocks = (n + block - 1) // block
+    for bi in prange(nblocks):
+        st_node = np.empty(_STACK, np.int64)
+        st_d = np.empty(_STACK)
+        prev = -1
+        i1 = min(n, (bi + 1) * block)
+        for ii in range(bi * block, i1):
+            i = order[ii]
+            qx = pts[i, 0] - centre[0]; qy = pts[i, 1] - centre[1]; qz = pts[i, 2] - centre[2]
+            best = np.inf
+            bj = -1
+            bface = np.iinfo(np.int64).max
+            bv = 0.0; bw = 0.0; bf = 0
+            pairs = 0
+            bound = np.inf
+            if prev >= 0:
+                d2, v, w, f = _triangle(T, deg, prev, qx, qy, qz)
+                pairs += 1
+                best = d2; bj = prev; bface = perm[prev]; bv = v; bw = w; bf = f
+                r = np.sqrt(best) + margin
+                bound = r * r
+            st_node[0] = 0
+            st_d[0] = _box_d2(box, 0, qx, qy, qz)
+            sp = 1
+            while sp > 0:
+                sp -= 1
+                nd = st_node[sp]
+                if st_d[sp] > bound:
+                    continue
+                c = count[nd]
+                if c > 0:
+                    s = first[nd]
+                    for j in range(s, s + c):
+                        if j == prev:
+                            continue
+                        d2, v, w, f = _triangle(T, deg, j, qx, qy, qz)
+                        pairs += 1
+                        fid = perm[j]
+                        if d2 < best or (d2 == best and fid < bface):
+                            best = d2; bj = j; bface = fid; bv = v; bw = w; bf = f
+                            r = np.sqrt(best) + margin
+                            bound = r * r
+                else:
+                    lch = first[nd]
+                    dl = _box_d2(box, lch, qx, qy, qz)
+                    dr = _box_d2(box, lch + 1, qx, qy, qz)
+                    if dl <= dr:
+                        if dr <= bound:
+                            st_node[sp] = lch + 1; st_d[sp] = dr; sp += 1
+                        if dl <= bound:
+                            st_node[sp] = lch; st_d[sp] = dl; sp += 1
+                    else:
+                        if dl <= bound:
+                            st_node[sp] = lch; st_d[sp] = dl; sp += 1
+                        if dr <= bound:
+                            st_node[sp] = lch + 1; st_d[sp] = dr; sp += 1
+            out_d[i] = np.sqrt(best)
+            out_face[i] = bface
+            # as numpy: a + v*ab + w*ac, then + centre; barycentrics (1 - v - w, v, w)
+            for ax in range(3):
+                out_c[i, ax] = (tri[bface, ax] + bv * tri[bface, 3 + ax]
+                                + bw * tri[bface, 6 + ax]) + centre[ax]
+            out_b[i, 0] = 1.0 - bv - bw
+            out_b[i, 1] = bv
+            out_b[i, 2] = bw
+            out_f[i] = bf
+            out_pairs[i] = pairs
+            prev = bj
+    return out_d, out_face, out_c, out_b, out_f, out_pairs
