@@ -196,7 +196,7 @@ def _edge_strains(sheet: SheetMesh, x):
 
 
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
-               woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 200,
+               woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
                tol=TOL) -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
@@ -214,6 +214,9 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         Override ``sheet.woven``.
     amplitude : float
         Perturbation amplitude of extra starts, relative to L̄.
+    max_iter : int
+        Newton iterations per start (the strongly saddle-shaped Bi7/Bi8 need several
+        hundred from the geometry's embedding; Bi7 at h = 15 mm converged in 581).
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
