@@ -9,11 +9,13 @@ and ``box`` (uniform in the bounding box grown by 20 mm). Truth: float64 brute f
 *all* triangles (a different algorithm from ours: plane projection + barycentric inside
 test, else the nearest edge) on a random subsample of the queries.
 
-Methods: ours (``wovenscan.deviation.MeshDistance``, exact float64), Open3D
+Methods: ours (``wovenscan.deviation.MeshDistance``, exact float64; default compiled
+numba BVH backend, and the numpy/cKDTree backend on a subsample), Open3D
 RaycastingScene ``compute_distance`` (float32), trimesh ``proximity.closest_point``
 (subsample: slow), nearest mesh vertex (KD-tree; the approximation the deviation code
 must never use), and, when installed, point-cloud-utils and libigl. Times exclude
-building the index (reported separately). Writes ``pipelines/results/distance.md`` and
+building the index and the first (JIT cache-loading) call, both reported separately.
+Writes ``pipelines/results/distance.md`` and
 ``distance.csv``.
 """
 
@@ -96,7 +98,9 @@ def main(argv=None):
     ap.add_argument("--queries", type=int, default=None)
     ap.add_argument("--truth", type=int, default=None, help="brute-force subsample size")
     ap.add_argument("--trimesh", type=int, default=None, help="trimesh subsample size")
-    ap.add_argument("--workers", type=int, default=-1, help="threads for our KD queries (-1 all)")
+    ap.add_argument("--workers", type=int, default=-1, help="threads for ours (-1 all)")
+    ap.add_argument("--numpy-queries", type=int, default=None,
+                    help="subsample size for our numpy backend (0: skip)")
     args = ap.parse_args(argv)
     n_side = 101 if args.quick else 317
     nq = args.queries or (100_000 if args.quick else 1_000_000)
@@ -114,6 +118,10 @@ def main(argv=None):
     rows = []
     build = {}
     idx, build["ours"] = timed(MeshDistance, V, F)
+    # first call: loads (or, on a fresh checkout, compiles) the numba kernels
+    _, build["ours first call"] = timed(lambda: idx.query(V[:1000] + 0.1, workers=args.workers))
+    idx_np, build["ours numpy backend"] = timed(lambda: MeshDistance(V, F, backend="numpy"))
+    n_np = nq // 5 if args.numpy_queries is None else args.numpy_queries
     import open3d as o3d
 
     def o3d_build():
@@ -155,7 +163,13 @@ def main(argv=None):
         for w in sorted({1, args.workers}):
             r, t = timed(lambda: idx.query(P, workers=w))
             record(f"ours (workers={w})", r.distance[sub], t, nq,
-                   f"exact float64; {r.pairs_tested / nq:.2f} pair tests/query")
+                   f"exact float64, numba BVH; {r.pairs_tested / nq:.2f} pair tests/query")
+        if n_np:
+            # the numpy backend on a subsample that contains the truth subsample
+            nsub = np.concatenate([sub, np.setdiff1d(np.arange(min(nq, n_np)), sub)])[:max(n_np, n_truth)]
+            r, t = timed(lambda: idx_np.query(P[nsub], workers=args.workers))
+            record(f"ours numpy backend (workers={args.workers})", r.distance[:n_truth], t, len(nsub),
+                   f"exact float64, cKDTree; subsample of {len(nsub)}")
         qs = o3d.core.Tensor(P.astype(np.float32))
         d, t = timed(lambda: scene.compute_distance(qs).numpy())
         record("open3d RaycastingScene", d[sub], t, nq, "float32, all threads")
