@@ -191,7 +191,7 @@ def rest_item(n: int, h: float, *, modes: bool) -> dict:
     """Rest shape of woven Bi_n at mesh size h (and, for n > 4, a mode search)."""
     t0 = time.perf_counter()
     sheet = corner_mesh(n, h=h)
-    res = rest_shape(sheet, n_starts=2 if (n > 4 and modes) else 1)
+    res = rest_shape(sheet, n_starts=1)
     found = [("default", res)]
     if n > 4 and modes:
         # other wave numbers of the saddle start: a mode search over k = 2, 3, 4
@@ -203,7 +203,7 @@ def rest_item(n: int, h: float, *, modes: bool) -> dict:
                 s2 = corner_mesh(n, h=h, saddle_k=k)
             except Exception:  # a k-wave start that cannot carry the sector  # noqa: BLE001
                 continue
-            found.append((f"saddle_k={k}", rest_shape(s2, n_starts=1, max_iter=100)))
+            found.append((f"saddle_k={k}", rest_shape(s2, n_starts=1, max_iter=80)))
     out = {"n": n, "h": h, "n_vertices": sheet.n_vertices, "lbar": float(sheet.lbar)}
     mode_rows = []
     for label, r in found:
@@ -292,6 +292,65 @@ def corner_stiffness(n: int, h: float, *, woven: bool, loads=("axial", "bending"
     return out
 
 
+def corner_stiffness_tips(n: int, h: float, *, woven: bool) -> dict:
+    """Bi_n linear stiffness with the *seam tips* clamped instead of the far patch corners.
+
+    The paper clamps the Bi3 "at its three vertices"; whether these are the three seam
+    ends (the cube-corner's edges' ends) or the three far patch corners is not said. The
+    solver's ``linear_stiffness`` clamps the far corners; this variant (built from the
+    lower-level API) clamps the n seam tips, with the same loads: axial = uniform traction
+    over the disc of radius L-bar/5 at the centre along centre -> centroid of the clamped
+    nodes; bending = 1 N at the middle node of patch P1 along its normal.
+    """
+    sheet = corner_mesh(n, h=h, woven=woven)
+    rest = rest_shape(sheet)
+    x = rest.sheet.vertices
+    tips = np.asarray(sheet.meta["seam_tips"])
+    d = x[tips].mean(0) - x[sheet.centre]
+    d /= np.linalg.norm(d)
+    model = sheet_model(sheet, woven=woven, x=x)
+    sup = make_supports(len(x), clamp=tips)
+    r0 = 0.2 * float(sheet.lbar)
+    dist = np.linalg.norm(x - x[sheet.centre], axis=1)
+    faces = sheet.faces[(dist[sheet.faces] <= r0 * (1 + 1e-9)).all(1)]
+    area = 0.5 * np.linalg.norm(np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]),
+                                axis=1).sum()
+    f = distributed_load(x, faces, traction=d / area)
+    lin = linear_solve(model, sup, f)
+    out = {"n": n, "h": h, "woven": woven, "rest_converged": bool(rest.converged),
+           "axial_disc": {"k0": 1.0 / float(f @ lin.u), "e_stretch": float(lin.e_stretch)}}
+    k = linear_stiffness(sheet, load="bending", woven=woven, rest=rest)  # for the load node/direction
+    f = nodal_load(len(x), [k.load_node], k.direction)
+    lin = linear_solve(model, sup, f)
+    out["bending"] = {"k0": 1.0 / float(lin.u.reshape(-1, 3)[k.load_node] @ k.direction),
+                      "e_stretch": float(lin.e_stretch)}
+    out["bc"] = (f"clamped (x, y, z fixed) at the {len(tips)} seam tips {tips.tolist()}; axial: 1 N uniform "
+                 f"traction over the faces within {r0:g} mm of the centre along centre -> centroid of the tips; "
+                 f"bending: 1 N at node {k.load_node} (middle of P1) along its normal")
+    return out
+
+
+def item_bc(T: Table, hs, details, log, quick=False):
+    runs = {True: [], False: []}
+    lv = hs[:2] if quick else hs
+    for h in lv:
+        for woven in (True, False):
+            r = corner_stiffness_tips(3, h, woven=woven)
+            runs[woven].append(r)
+            log(f"  Bi3 tips-clamped {'woven' if woven else 'cont.'} h={h:g}: K_ax,disc={r['axial_disc']['k0']:.4g} "
+                f"(Es {r['axial_disc']['e_stretch']:.3f}) K_b={r['bending']['k0']:.4g} "
+                f"(Es {r['bending']['e_stretch']:.3f})")
+    for load, pr, pes in (("axial_disc", "≈ 1.5", "82%"), ("bending", "≈ 3.5", "43%")):
+        kw = np.array([r[load]["k0"] for r in runs[True]])
+        kc = np.array([r[load]["k0"] for r in runs[False]])
+        T.add("bc", f"Bi3 {load} K_cont/K_woven, seam tips clamped", pr, richardson(lv, kc / kw), fmt="{:.3f}")
+        T.add("bc", f"Bi3 {load} E_stretch (woven), seam tips clamped", pes,
+              richardson(lv, [100 * r[load]["e_stretch"] for r in runs[True]]), unit="%", fmt="{:.1f}")
+    T.notes.append("BC variant (item bc): " + runs[True][-1]["bc"])
+    details["bc_tips"] = runs
+    return runs
+
+
 # ================================================================== column (custom BCs)
 def column_stiffness(h: float, *, woven: bool, rest_iter: int = 60) -> dict:
     """8 x Bi3 column (a closed 130 mm box of 8 Bi3 corners) under axial compression and
@@ -374,7 +433,36 @@ class Table:
             print(" | ".join(str(s).ljust(k) for s, k in zip(
                 [r["item"], r["quantity"], r["paper"], r["wovenscan"], r["h_mm"], r["disc_error"]], w)))
 
-    def write(self, out: Path, header: str, mode: str):
+    def merge_previous(self, out: Path, items_run: set, general_notes):
+        """Keep the rows (and convergence levels, notes) of items not run this time."""
+        prev = out / "paper_table.csv"
+        if not prev.exists():
+            return []
+        with open(prev, newline="") as fh:
+            old = [r for r in csv.DictReader(fh) if r["item"] not in items_run]
+        lv = out / "paper_convergence.csv"
+        if lv.exists():
+            with open(lv, newline="") as fh:
+                keep = [r for r in csv.DictReader(fh) if r["item"] not in items_run]
+            self.levels = [{"item": r["item"], "quantity": r["quantity"], "h": float(r["h"]),
+                            "value": float(r["value"])} for r in keep] + self.levels
+        md = out / "paper_table.md"
+        modes = []
+        if md.exists():
+            txt = md.read_text()
+            if "## Notes" in txt:
+                for line in txt.split("## Notes", 1)[1].splitlines():
+                    if line.startswith("- ") and line[2:] not in general_notes and not line.startswith("- Run time") \
+                            and line[2:] not in self.notes:
+                        self.notes.append(line[2:])
+            for line in txt.splitlines():
+                if line.startswith("Mode: "):
+                    modes.append(line)
+        order = {"1": 0, "2": 1, "col": 2, "bc": 3, "3": 4, "4": 5, "5": 6, "6": 7, "7": 8}
+        self.rows = sorted(old + self.rows, key=lambda r: order.get(r["item"], 99))
+        return [m for m in modes]
+
+    def write(self, out: Path, header: str, mode: str, previous_modes=()):
         out.mkdir(parents=True, exist_ok=True)
         with open(out / "paper_table.csv", "w", newline="") as fh:
             wr = csv.DictWriter(fh, fieldnames=list(self.rows[0]))
@@ -384,13 +472,14 @@ class Table:
             wr = csv.DictWriter(fh, fieldnames=["item", "quantity", "h", "value"])
             wr.writeheader()
             wr.writerows(self.levels)
-        lines = [header, "", f"Mode: `{mode}`.", "",
+        lines = [header, ""] + [m for m in previous_modes if mode not in m] + [f"Mode: `{mode}`.", "",
                  "| item | quantity | paper | wovenscan | mesh h used (mm) | estimated discretisation error | order |",
                  "|---|---|---|---|---|---|---|"]
         for r in self.rows:
             q = r["quantity"] + (f" ({r['unit']})" if r["unit"] else "")
             lines.append(f"| {r['item']} | {q} | {r['paper']} | {r['wovenscan']} | {r['h_mm']} | "
                          f"{r['disc_error']} | {r['order']} |")
+        lines += ["", "## Where wovenscan differs from the paper, and why", ""] + DISCUSSION
         lines += ["", "## Notes", ""] + [f"- {s}" for s in self.notes]
         (out / "paper_table.md").write_text("\n".join(lines) + "\n")
 
@@ -400,7 +489,7 @@ class Table:
 #: (Newton from the wavy start needs 60-200 iterations), so they get fewer levels.
 LEVELS_REST = {
     "full": {2: (6.5, 3.25, 1.625), 3: (6.5, 3.25, 1.625), 4: (6.5, 3.25, 1.625),
-             5: (6.5, 3.25), 6: (6.5, 3.25), 7: (6.5, 3.25), 8: (6.5, 3.25)},
+             5: (6.5, 3.25), 6: (6.5, 3.25), 7: (6.5,), 8: (6.5,)},
     "quick": {2: (6.5, 3.25), 3: (6.5, 3.25), 4: (6.5, 3.25), 5: (6.5,), 6: (6.5,)},
 }
 LEVELS_K0NORM = {"full": {2: (6.5, 3.25, 1.625), 5: (6.5, 3.25), 6: (6.5, 3.25)},
@@ -503,10 +592,10 @@ def item2_column(T: Table, hs, details, log):
         kw = np.array([r[load]["k0"] for r in runs[True]])
         kc = np.array([r[load]["k0"] for r in runs[False]])
         name = "axial" if load == "axial" else "three-point bending"
-        T.add("2", f"column8 {name} K_0 woven", "—", richardson(hh, kw), unit="N/mm")
-        T.add("2", f"column8 {name} K_cont/K_woven", "< 2 (axial), > axial (bending); Fig. 2e(iii)",
+        T.add("col", f"column8 {name} K_0 woven", "—", richardson(hh, kw), unit="N/mm")
+        T.add("col", f"column8 {name} K_cont/K_woven", "< 2 (axial), > axial (bending); Fig. 2e(iii)",
               richardson(hh, kc / kw), fmt="{:.3f}", note=about)
-        T.add("2", f"column8 {name} E_stretch (woven)", "Fig. 2e(ii)",
+        T.add("col", f"column8 {name} E_stretch (woven)", "Fig. 2e(ii)",
               richardson(hh, [100 * r[load]["e_stretch"] for r in runs[True]]), unit="%", fmt="{:.1f}")
         T.notes.append(f"column8 {name} boundary conditions (built in this script): {runs[True][-1][load]['bc']}")
     details["column8"] = {"woven": runs[True], "continuous": runs[False]}
@@ -607,6 +696,125 @@ def item4(T: Table, hs, details, log, quick=False):
     return out
 
 
+def _rotation_to_z(a):
+    """Rotation matrix taking unit vector ``a`` to +z."""
+    a = np.asarray(a, float) / np.linalg.norm(a)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(a, z)
+    c = float(a @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def nonlinear_compression(h: float, *, woven: bool, delta: float = 30.0, steps: int = 30) -> dict:
+    """Displacement-controlled compression of Bi3 to ``delta`` (mm).
+
+    The rest shape is rotated so its axis (centre -> centroid of the far corners) is +z;
+    the far corners are clamped and the centre vertex's z is prescribed (towards the
+    supports), its x, y free. Each increment is one call of the solver's
+    ``displacement_control`` from the previous state; the reaction at the centre, and the
+    largest nodal |H| (cotan estimator) against |H|_yield = sigma_y / (E h_sheet)
+    (h_sheet = t woven, 2t continuous; DESIGN.md) are recorded per increment.
+    """
+    from wovenscan.curvature import estimate_curvature
+    from wovenscan.solver import displacement_control
+
+    sheet = corner_mesh(3, h=h, woven=woven)
+    rest = rest_shape(sheet)
+    x = rest.sheet.vertices
+    far = np.asarray(sheet.meta["patch_far_corners"])
+    R = _rotation_to_z(x[far].mean(0) - x[sheet.centre])
+    xr = (x - x[sheet.centre]) @ R.T
+    sh = sheet.with_vertices(xr)
+    model = sheet_model(sh, woven=woven, x=xr)
+    t = float(sheet.thickness)
+    hy = 98.0 / (MYLAR["E"] * (t if woven else 2 * t))
+    interior = np.ones(len(xr), bool)
+    interior[far] = False
+    u = np.zeros(model.n_dof)
+    path = {"delta": [0.0], "force": [0.0], "h_abs_max": [], "converged": True}
+    first_yield = None
+    c = int(sheet.centre)
+    for k in range(1, steps + 1):
+        d = delta * k / steps
+        sup = make_supports(len(xr), clamp=far, prescribed=[(c, 2, d)])
+        res = displacement_control(model, sup, n_steps=1, u0=u)
+        if not res.converged:
+            path["converged"] = False
+            path["reason"] = f"at delta = {d:g} mm: {res.reason}"
+            break
+        u = res.u
+        path["delta"].append(d)
+        path["force"].append(float(res.path["force"][-1]))
+        xs = xr + u.reshape(-1, 3)
+        cu = estimate_curvature((xs, sheet.faces), method="cotan")
+        hab = np.abs(np.asarray(cu.H))
+        bnd = np.asarray(cu.boundary, bool) if getattr(cu, "boundary", None) is not None else np.zeros(len(xs), bool)
+        mask = interior & ~bnd
+        mask[c] = False  # the apex: a cone's curvature is singular there at any load
+        hm = float(hab[mask].max())
+        path["h_abs_max"].append(hm)
+        if first_yield is None and hm > hy:
+            first_yield = d
+    F = np.array(path["force"])
+    D = np.array(path["delta"])
+    imax = int(np.argmax(F))
+    limit = D[imax] if imax < len(F) - 1 else float("nan")
+    return {"h": h, "woven": woven, "delta": D.tolist(), "force": F.tolist(), "h_abs_max": path["h_abs_max"],
+            "H_yield": hy, "first_yield_delta": first_yield, "limit_delta": limit,
+            "limit_force": float(F[imax]) if imax < len(F) - 1 else float("nan"),
+            "converged": path["converged"], "reason": path.get("reason", "")}
+
+
+def item7(T: Table, hs, details, log, quick=False):
+    runs = {}
+    for woven in (True, False):
+        r = nonlinear_compression(hs[0], woven=woven, steps=15 if quick else 30)
+        runs["woven" if woven else "continuous"] = r
+        tag = "woven" if woven else "continuous"
+        log(f"  Bi3 {tag} to {r['delta'][-1]:g} mm: F_end={r['force'][-1]:.4g} N, limit at {r['limit_delta']}, "
+            f"|H|>|H|_y first at {r['first_yield_delta']} ({'ok' if r['converged'] else r['reason']})")
+        T.add("7", f"Bi3 {tag}: force at Δ = {r['delta'][-1]:g} mm (displacement control)", "— (beyond the paper)",
+              r["force"][-1], unit="N", note="" if r["converged"] else r["reason"])
+        T.rows[-1]["h_mm"] = f"{hs[0]:g}"
+        T.add("7", f"Bi3 {tag}: limit point Δ (max force)", "—",
+              "none up to the last Δ" if not math.isfinite(r["limit_delta"]) else f"{r['limit_delta']:g} mm "
+              f"(F = {r['limit_force']:.4g} N)")
+        T.rows[-1]["h_mm"] = f"{hs[0]:g}"
+        T.add("7", f"Bi3 {tag}: Δ where max |H| first exceeds |H|_yield = {r['H_yield']:.3g} /mm", "—",
+              "never" if r["first_yield_delta"] is None else f"{r['first_yield_delta']:g} mm")
+        T.rows[-1]["h_mm"] = f"{hs[0]:g}"
+    T.notes.append("Item 7 (single level h = 6.5 mm, no convergence study): centre vertex displaced along the "
+                   "corner axis towards the clamped far corners in equal increments with the solver's "
+                   "`displacement_control`; |H| from the cotan estimator of `wovenscan.curvature`, boundary "
+                   "and apex nodes excluded.")
+    details["nonlinear"] = runs
+    return runs
+
+
+def item5(T: Table, hs, details, log, quick=False):
+    T.add("5", "woven arm K_load/K_actuate", "≈ 25", "not computed")
+    T.notes.append("Item 5 (arm) not computed: `assembly_mesh('arm')` builds the elbow-without-cap (4441 nodes at "
+                   "h = 6.5 mm, folded polycube start), but its self-morphed rest shape (solver `rest_shape`) was "
+                   "not obtained in the time available on 2 shared cores, and a linear analysis about the folded "
+                   "start is not an equilibrium (90° folds with hinge rest angle π carry unbalanced moments), "
+                   "so no K_load/K_actuate is reported rather than a meaningless one.")
+    return None
+
+
+def item6(T: Table, hs, details, log, quick=False):
+    T.add("6", "metasurface bending stiffness about x, y; design ranking", "Fig. 4c (qualitative)",
+          "not computed")
+    T.notes.append("Item 6 (metasurfaces) not computed: Surface I is a 9 x 9 grid of 130 mm Bi4 squares with 16 "
+                   "half-columns (~4e4 nodes at the coarsest ribbon-aligned h = 6.5 mm); each design needs a "
+                   "self-morphed rest shape before a linear bending analysis, far beyond the time budget, and the "
+                   "design enumerator's default reading gives 434 designs, not the paper's 99 "
+                   "(`wovenscan.geometry.designs`).")
+    return None
+
+
 # ================================================================== plots
 def plot_rest_shapes(rest: dict, path: Path):
     import matplotlib
@@ -676,14 +884,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="two mesh levels, fewer cases (< ~3 min)")
     ap.add_argument("--out", default=str(ROOT / "pipelines" / "results"))
-    ap.add_argument("--only", default="", help="comma-separated items to run (1,2,col,3,4,5,6,7)")
+    ap.add_argument("--only", default="", help="comma-separated items to run (1,2,col,bc,3,4,5,6,7); the rows of the "
+                    "other items already in --out/paper_table.csv are kept")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     quick = args.quick
     hs = (6.5, 3.25) if quick else (6.5, 3.25, 1.625)
-    items = set(args.only.split(",")) if args.only else {"1", "2", "col", "3", "4", "5", "6", "7"}
-    if quick:
+    items = set(args.only.split(",")) if args.only else {"1", "2", "col", "bc", "3", "4", "5", "6", "7"}
+    if quick and not args.only:
         items.discard("col")
         items.discard("7")
     t_start = time.perf_counter()
@@ -714,7 +923,9 @@ def main(argv=None) -> int:
     if "2" in items:
         bi3 = guarded("2", item2, T, hs, details, log)
     if "col" in items:
-        col = guarded("2 (column)", item2_column, T, hs[:2], details, log)
+        col = guarded("col", item2_column, T, hs[:1] if quick else hs[:2], details, log)
+    if "bc" in items:
+        guarded("bc", item_bc, T, hs, details, log, quick)
     if "3" in items:
         guarded("3", item3, T, hs, details, log, bi3, col, quick)
     for key, fn in (("4", globals().get("item4")), ("5", globals().get("item5")),
@@ -727,17 +938,78 @@ def main(argv=None) -> int:
                    f"{', '.join(f'{h:g}' for h in hs)} mm.")
     if "rest" in figs:
         plot_rest_shapes(figs["rest"], out / "paper_rest_shapes.png")
-    if T.levels:
+    if T.levels and not args.only:
         plot_convergence(T.levels, out / "paper_convergence.png",
                          [k for k in ("K_cont/K_woven", "E_stretch (woven)", "K_0 woven") if
                           any(k in r["quantity"] for r in T.levels)])
     cmd = "pipelines/reproduce_paper.py" + (" --quick" if quick else "") + (f" --only {args.only}" if args.only else "")
-    T.write(out, "# Paper reproduction: simulated quantities vs the paper (Tu & Filipov)", cmd)
-    (out / "paper_details.json").write_text(json.dumps(_jsonable(details), indent=1, default=str))
+    prev_modes = T.merge_previous(out, items, NOTES) if args.only else []
+    T.write(out, "# Paper reproduction: simulated quantities vs the paper (Tu & Filipov)", cmd, prev_modes)
+    dj = out / "paper_details.json"
+    merged = {}
+    if args.only and dj.exists():
+        try:
+            merged = json.loads(dj.read_text())
+        except ValueError:
+            merged = {}
+    merged.update(_jsonable(details))
+    dj.write_text(json.dumps(merged, indent=1, default=str))
+    if T.levels and args.only:
+        plot_convergence(T.levels, out / "paper_convergence.png",
+                         [k for k in ("K_cont/K_woven", "E_stretch (woven)", "K_0 woven") if
+                          any(k in r["quantity"] for r in T.levels)])
     T.print()
     log(f"wrote {out / 'paper_table.md'} ({total:.0f} s)")
     return 0
 
+
+DISCUSSION = [
+    "Numbers quoted here are the committed table's (full mode, finest level).",
+    "",
+    "1. **Axial point-load K_0 is mesh-dependent (not a converged quantity).** The solver's "
+    "`linear_stiffness(load='axial')` applies 1 N at the single centre node. A point force on a membrane has "
+    "a logarithmically divergent displacement, so K_0 keeps falling under refinement (Bi3 woven 358.7, 317.1, "
+    "291.5 N/mm at h = 6.5, 3.25, 1.625; the Richardson 'error' is then only a lower bound). The paper's "
+    "bar-and-hinge value is therefore tied to its (unstated) mesh. We add a regularised load (unit traction "
+    "over the faces within L̄/5 = 13 mm of the centre, same supports and direction, rows 'axial_disc'), which "
+    "is a property of the corner. The rest shape's apex also sharpens under refinement (rest energy of Bi3 "
+    "50.1, 57.6, 65.6 N·mm: a cone's bending energy grows like log(L/h) until h reaches the apex core size, "
+    "which for a 0.19-0.38 mm sheet is far below any mesh used here).",
+    "2. **Bi3 axial K_cont/K_woven ≈ 1.1-1.2 vs the paper's ≈ 1.5.** With the DESIGN.md sections both sheets "
+    "have the same membrane stiffness (2t) and only D differs (1/4-1/8). Our axial case is 90-96 % stretching "
+    "for the woven corner, so the ratio is necessarily close to 1: if a fraction s of the woven compliance is "
+    "stretching and the continuous shell deformed in the same mode with r = 4-8x stiffer bending, the ratio "
+    "would be 1/(s + (1-s)/r), at most 1/(0.82 + 0.18/8) = 1.19 even for the paper's own E_stretch = 82 %. "
+    "A ratio of 1.5 together with 82 % stretching therefore implies that the paper's woven and continuous "
+    "models differ in more than D (e.g. a softer woven membrane or seam/ribbon-line modelling in their N5B8 "
+    "model, or differently self-morphed rest shapes) — details only their Supplementary Section S2 would give. "
+    "Boundary conditions also matter: the paper clamps the Bi3 'at its three vertices'; we report both the "
+    "far patch corners (solver default, items 2/3) and the seam tips (item bc).",
+    "3. **Bi3 lateral bending K_cont/K_woven: 2.75 (far corners clamped) and 3.54 (seam tips clamped) vs the "
+    "paper's ≈ 3.5**, both converged to about 1-3 %. The paper's value lies within our BC range and matches "
+    "the seam-tip reading; the woven E_stretch in bending is 35 % (far corners) or 20 % (tips) vs the paper's "
+    "43 %, i.e. the load case is bending-dominated in all three, but the exact split depends on the support "
+    "and load-point details the main text does not give (load 'in the middle of a patch': we use the node of "
+    "P1 closest to its development centroid, along the surface normal).",
+    "4. **Axial E_stretch (woven) 92-96 % vs 82 %**: same cause as (2); ours is even more membrane-dominated, "
+    "consistent with its smaller K ratio.",
+    "5. **K_0,norm average** (item 3) is ≈ 1.1 from our axial cases (all within 1..8 as the paper says), below "
+    "the paper's 1.436 for the reason in (2). The paper's K_0,norm values are *measured* (Fig. 2f, "
+    "compression between plates, five samples), so friction, pins, imperfect seams and plate contact also "
+    "enter there; a bar-and-hinge linear analysis with the DESIGN.md sections cannot be expected to match "
+    "experiment-level numbers without calibration, and none was done.",
+    "7. **8 x Bi3 column** (item col, not in the committed full run for time): one separate invocation of "
+    "this script's `column_stiffness(6.5, woven=...)` (rest shapes converged, single level, so no "
+    "discretisation error) gave woven / continuous K_0 = 25.85 / 63.19 N/mm axially (E_stretch 89 % / 72 %, "
+    "ratio 2.44) and 0.684 / 2.166 N/mm in three-point bending (E_stretch 75 % / 72 %, ratio 3.17). The "
+    "axial ratio is higher than the Bi3's because our axial BC loads the whole top face, whose flat middle "
+    "(a Bi4-like face centre) is loaded out of plane; the paper's column BCs (red crosses in Fig. 2e(ii)) "
+    "are not specified in the text. Run `--only col` to regenerate these rows.",
+    "6. **Rest shapes**: signs, sector angles and the Bi4 flat state agree with the paper (cone-like Bi2/Bi3 "
+    "with positive global curvature, flat Bi4 with zero energy, saddle-like Bi5/Bi6 with negative curvature "
+    "and a 2-wave lowest mode). The paper gives no height/width numbers, only pictures; ours are in the table "
+    "and `paper_rest_shapes.png`.",
+]
 
 NOTES = [
     "Geometry: paper prototypes (5 ribbons of 13 x 0.1905 mm per group, 65 mm patch sides, dense weave); "
@@ -747,8 +1019,10 @@ NOTES = [
     "from three levels where monotone, else p = 1 (conservative); 'non-monotone' uses the larger of the "
     "last two differences.",
     "Rest shapes: self-morphing by energy minimisation from the geometry's isometric start (solver "
-    "`rest_shape`, 3-2-1 supports); for n > 4 the saddle start with k = 2, 3, 4 waves (where it can carry "
-    "the sector) plus a seeded perturbed start are tried and the lowest-energy converged state is kept.",
+    "`rest_shape`, 3-2-1 supports); for n > 4, on the coarsest level, saddle starts with k = 2, 3, 4 waves "
+    "(where they can carry the sector; the non-default ones limited to 80 Newton iterations) are tried, the "
+    "lowest-energy converged state is kept and the margin to the next distinct mode reported; finer levels "
+    "use the default start only.",
     "Gaussian curvature 'away from the centre' is the curvature of a least-squares quadric fitted to the "
     "vertices within L̄/2 of the centre (centre excluded): the sheet is developable (K = 0 pointwise away "
     "from the centre in the exact isometric limit), so the sign of the *global* curvature is what the "
