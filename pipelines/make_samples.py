@@ -241,7 +241,14 @@ force_unit = "N"
 
 [analyses]
 wanted = {wanted}
-"""
+{extra}"""
+
+#: per-sample [analyses] options
+EXTRA_OPTIONS = {
+    # the saddle-like Bi5 needs 4 solver starts; the adaptive second level (h = 3.25 mm,
+    # 4 starts) takes minutes, so the sample fixes the coarse mesh to stay within a minute
+    "bi5_woven": "h = 6.5  # mm: fixed solver mesh (adaptive refinement of Bi5 takes minutes)\n",
+}
 
 
 def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_points: int,
@@ -293,7 +300,7 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
             f"simulated scans, synthetic force-displacement record")
     write_text_atomic(folder / "scene.toml", SCENE.format(
         seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false",
-        wanted=json.dumps(wanted)))
+        wanted=json.dumps(wanted), extra=EXTRA_OPTIONS.get(name, "")))
     size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     return {"name": name, "source": source, "bytes": size, "k0": k_fd}
 
