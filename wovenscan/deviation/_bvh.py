@@ -17,8 +17,9 @@ Per query: the closest face of the previous query in the block is tested first (
 bound), then a depth-first traversal, nearer child first, prunes a node when its box
 squared distance exceeds ``(sqrt(best) + margin)^2``. The box contains every triangle
 of the node, so the box distance is a lower bound on each triangle's distance; the
-margin (relative to the mesh size, far above rounding) means rounding can only keep
-extra nodes, never drop the closest triangle. Leaves run the exact Ericson region test
+margin (relative to the mesh size) and a relative slack of 1e-12 on the radius (both far
+above rounding, at any distance) mean rounding can only keep extra nodes, never drop a
+triangle whose computed distance is the smallest. Leaves run the exact Ericson region test
 with the same operations, in the same order, as the numpy kernel of ``distance.py``, so
 both backends give the same bits for the same face. Ties (equal squared distance) go to
 the lowest face index, so the answer does not depend on the traversal order.
@@ -33,6 +34,10 @@ from numba import njit, prange
 LEAF_SIZE = 4
 #: queries per prange work item (sequential inside: warm start from the previous query)
 BLOCK = 64
+#: relative slack on the pruning radius: the computed box and triangle squared
+#: distances carry a relative rounding error of a few 1e-16 each (plus an absolute one
+#: covered by the margin), so a node is dropped only when it is provably farther
+_REL = 1.0 + 1e-12
 #: traversal stack entries per query (depth-first with nearer child first grows the
 #: stack by at most one entry per level; the median split keeps depth ~ log2(m))
 _STACK = 128
@@ -204,13 +209,13 @@ def _triangle(T, deg, j, qx, qy, qz):
     return rx * rx + ry * ry + rz * rz, v, w, f
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def morton_codes(pts, lo, scale):
     """30-bit Morton (Z-order) codes of ``pts`` (n, 3) quantised as ``(p - lo) * scale``
     to 0..1023 per axis."""
     n = pts.shape[0]
     out = np.empty(n, np.int64)
-    for i in prange(n):
+    for i in range(n):
         code = 0
         for ax in range(3):
             k = int((pts[i, ax] - lo[ax]) * scale)
@@ -261,7 +266,7 @@ def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, bloc
                 d2, v, w, f = _triangle(T, deg, prev, qx, qy, qz)
                 pairs += 1
                 best = d2; bj = prev; bface = perm[prev]; bv = v; bw = w; bf = f
-                r = np.sqrt(best) + margin
+                r = np.sqrt(best) * _REL + margin
                 bound = r * r
             st_node[0] = 0
             st_d[0] = _box_d2(box, 0, qx, qy, qz)
@@ -282,7 +287,7 @@ def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, bloc
                         fid = perm[j]
                         if d2 < best or (d2 == best and fid < bface):
                             best = d2; bj = j; bface = fid; bv = v; bw = w; bf = f
-                            r = np.sqrt(best) + margin
+                            r = np.sqrt(best) * _REL + margin
                             bound = r * r
                 else:
                     lch = first[nd]
