@@ -15,6 +15,8 @@ RaycastingScene ``compute_distance`` (float32), trimesh ``proximity.closest_poin
 (subsample: slow), nearest mesh vertex (KD-tree; the approximation the deviation code
 must never use), and, when installed, point-cloud-utils and libigl. Times exclude
 building the index and the first (JIT cache-loading) call, both reported separately.
+Ours and Open3D are timed alternately ``--reps`` times (best of each reported), so that
+both see the same (shared-machine) load.
 Writes ``pipelines/results/distance.md`` and
 ``distance.csv``.
 """
@@ -99,6 +101,8 @@ def main(argv=None):
     ap.add_argument("--truth", type=int, default=None, help="brute-force subsample size")
     ap.add_argument("--trimesh", type=int, default=None, help="trimesh subsample size")
     ap.add_argument("--workers", type=int, default=-1, help="threads for ours (-1 all)")
+    ap.add_argument("--reps", type=int, default=3,
+                    help="alternating timings of ours and Open3D (best of each is reported)")
     ap.add_argument("--numpy-queries", type=int, default=None,
                     help="subsample size for our numpy backend (0: skip)")
     args = ap.parse_args(argv)
@@ -160,19 +164,32 @@ def main(argv=None):
             print(f"  {name:28s} {n / seconds:12,.0f} q/s   max err {err.max():.3e} mm   "
                   f"median {np.median(err):.3e} mm  {note}")
 
-        for w in sorted({1, args.workers}):
-            r, t = timed(lambda: idx.query(P, workers=w))
-            record(f"ours (workers={w})", r.distance[sub], t, nq,
-                   f"exact float64, numba BVH; {r.pairs_tested / nq:.2f} pair tests/query")
+        # ours and Open3D timed alternately, best of --reps each: on a shared machine
+        # the load changes within a run, and interleaving exposes both to the same load
+        qs = o3d.core.Tensor(P.astype(np.float32))
+        ws = sorted({1, args.workers})
+        best = {w: np.inf for w in ws}
+        best_o3d = np.inf
+        out = {}
+        for _ in range(args.reps):
+            for w in ws:
+                out[w], t = timed(lambda: idx.query(P, workers=w))
+                best[w] = min(best[w], t)
+            d_o3d, t = timed(lambda: scene.compute_distance(qs).numpy())
+            best_o3d = min(best_o3d, t)
+        for w in ws:
+            r = out[w]
+            record(f"ours (workers={w})", r.distance[sub], best[w], nq,
+                   f"exact float64, numba BVH; {r.pairs_tested / nq:.2f} pair tests/query; "
+                   f"best of {args.reps}")
+        record("open3d RaycastingScene", d_o3d[sub], best_o3d, nq,
+               f"float32, all threads; best of {args.reps}")
         if n_np:
             # the numpy backend on a subsample that contains the truth subsample
             nsub = np.concatenate([sub, np.setdiff1d(np.arange(min(nq, n_np)), sub)])[:max(n_np, n_truth)]
             r, t = timed(lambda: idx_np.query(P[nsub], workers=args.workers))
             record(f"ours numpy backend (workers={args.workers})", r.distance[:n_truth], t, len(nsub),
                    f"exact float64, cKDTree; subsample of {len(nsub)}")
-        qs = o3d.core.Tensor(P.astype(np.float32))
-        d, t = timed(lambda: scene.compute_distance(qs).numpy())
-        record("open3d RaycastingScene", d[sub], t, nq, "float32, all threads")
         d, t = timed(lambda: vtree.query(P, k=1, workers=-1)[0])
         record("nearest vertex (KD-tree)", d[sub], t, nq, "approximation, never use")
         for name, fn in peers.items():
