@@ -492,8 +492,8 @@ LEVELS_REST = {
              5: (6.5, 3.25), 6: (6.5, 3.25), 7: (6.5,), 8: (6.5,)},
     "quick": {2: (6.5, 3.25), 3: (6.5, 3.25), 4: (6.5, 3.25), 5: (6.5,), 6: (6.5,)},
 }
-LEVELS_K0NORM = {"full": {2: (6.5, 3.25, 1.625), 5: (6.5, 3.25), 6: (6.5, 3.25)},
-                 "quick": {2: (6.5, 3.25), 5: (6.5,), 6: (6.5,)}}
+LEVELS_K0NORM = {"full": {2: (6.5, 3.25, 1.625), 3: (6.5, 3.25, 1.625), 5: (6.5, 3.25), 6: (6.5, 3.25)},
+                 "quick": {2: (6.5, 3.25), 3: (6.5, 3.25), 5: (6.5,), 6: (6.5,)}}
 def item1(T: Table, hs, details, figs, log, quick=False):
     """Rest shapes Bi2..Bi8 (levels per n: LEVELS_REST)."""
     lv = LEVELS_REST["quick" if quick else "full"]
@@ -542,7 +542,11 @@ def item1(T: Table, hs, details, figs, log, quick=False):
                                                       for m in x["modes"]) for x in r))
             else:
                 T.add("1", f"Bi{n} energy margin over the next mode", "—",
-                      "only one mode found (all starts fell into the same mode)")
+                      "no second converged mode",
+                      note="starts tried: " + "; ".join(
+                          f"h={x['h']:g}: " + ", ".join(f"{m['start']}→{m['waves']}w E={m['energy']:.4g}"
+                                                      f"{'' if m['converged'] else ' (not converged)'}"
+                                                      for m in x["modes"]) for x in rs if len(x["modes"]) > 1))
     details["rest_shapes"] = {f"Bi{n}": [{k: v for k, v in r.items() if k not in ("vertices", "faces", "axis")}
                                         for r in res[n]] for n in ns}
     figs["rest"] = {n: res[n][-1] for n in ns}
@@ -835,10 +839,10 @@ def plot_rest_shapes(rest: dict, path: Path):
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
         ax.set_zlim(-lim, lim)
-        ax.set_title(f"Bi{n}: {n * 90}°, H/W={r['height_over_width']:.2f}"
+        ax.set_title(f"Bi{n} (h = {r['h']:g} mm): {n * 90}°, H/W={r['height_over_width']:.2f}"
                      + (f", {r['waves']}-wave" if n > 4 else ""), fontsize=9)
         ax.set_axis_off()
-    fig.suptitle(f"Self-morphed rest shapes (woven, h = {rest[ns[0]]['h']:g} mm), colour = height along the axis")
+    fig.suptitle("Self-morphed rest shapes (woven, finest level), colour = height along the axis")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -849,6 +853,8 @@ def plot_convergence(levels: list, path: Path, keys):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if not keys:
+        return
     fig, axs = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6))
     axs = np.atleast_1d(axs)
     for ax, key in zip(axs, keys):
@@ -998,14 +1004,28 @@ DISCUSSION = [
     "compression between plates, five samples), so friction, pins, imperfect seams and plate contact also "
     "enter there; a bar-and-hinge linear analysis with the DESIGN.md sections cannot be expected to match "
     "experiment-level numbers without calibration, and none was done.",
-    "7. **8 x Bi3 column** (item col, not in the committed full run for time): one separate invocation of "
+    "6. **8 x Bi3 column** (item col, not in the committed full run for time): one separate invocation of "
     "this script's `column_stiffness(6.5, woven=...)` (rest shapes converged, single level, so no "
     "discretisation error) gave woven / continuous K_0 = 25.85 / 63.19 N/mm axially (E_stretch 89 % / 72 %, "
     "ratio 2.44) and 0.684 / 2.166 N/mm in three-point bending (E_stretch 75 % / 72 %, ratio 3.17). The "
     "axial ratio is higher than the Bi3's because our axial BC loads the whole top face, whose flat middle "
     "(a Bi4-like face centre) is loaded out of plane; the paper's column BCs (red crosses in Fig. 2e(ii)) "
     "are not specified in the text. Run `--only col` to regenerate these rows.",
-    "6. **Rest shapes**: signs, sector angles and the Bi4 flat state agree with the paper (cone-like Bi2/Bi3 "
+    "8. **Sensitivities (item 4, quick levels 6.5/3.25 mm)**. Ribbon density: 10 x 6.5 mm ribbons on the "
+    "same patches lower the woven K_0 (axial disc load 364.5 -> 333.2 N/mm, bending 0.714 -> 0.711 N/mm): "
+    "'slightly lower', as the paper reports. Pins: the prototype already has 27 split-pin nodes; adding 2, 6 "
+    "or all internal crossings moves the bending ratio only between 2.49 and 2.76 and the axial one between "
+    "1.21 and 1.25, non-monotonically and within about the discretisation error: in this model a pin only "
+    "gives the hinges at one node the continuous D, and it also changes the self-morphed rest shape. The "
+    "paper's pin effect (woven-type -> continuum-type behaviour) concerns local ribbon buckling at large "
+    "deformation, which a linear analysis cannot show. Materials: K_0/E is the same within 2-3 % for Mylar, "
+    "wood and steel and K_cont/K_woven is unchanged (1.21-1.22 axial, 2.76 bending) — the only effect in a "
+    "linear elastic model is through ν; the paper's material study is about plastic damage.",
+    "9. **Axial K_0 under the disc load is not cleanly convergent either** (non-monotone, error 5-27 N/mm on "
+    "370-410 N/mm): the rest shape near the apex keeps changing with h (see 1), and the axial load is "
+    "carried right there. The bending case, loaded in the middle of a patch, converges (ratio 2.749 ± 0.005, "
+    "observed order 2).",
+    "7. **Rest shapes**: signs, sector angles and the Bi4 flat state agree with the paper (cone-like Bi2/Bi3 "
     "with positive global curvature, flat Bi4 with zero energy, saddle-like Bi5/Bi6 with negative curvature "
     "and a 2-wave lowest mode). The paper gives no height/width numbers, only pictures; ours are in the table "
     "and `paper_rest_shapes.png`.",
