@@ -472,13 +472,13 @@ class Table:
             wr = csv.DictWriter(fh, fieldnames=["item", "quantity", "h", "value"])
             wr.writeheader()
             wr.writerows(self.levels)
-        lines = [header, ""] + [m for m in previous_modes if mode not in m] + [f"Mode: `{mode}`.", "",
-                 "| item | quantity | paper | wovenscan | mesh h used (mm) | estimated discretisation error | order |",
-                 "|---|---|---|---|---|---|---|"]
+        lines = [header, ""] + [m for m in previous_modes if m != f"Mode: `{mode}`."] + [f"Mode: `{mode}`.", "",
+                 "| item | quantity | paper | wovenscan | mesh h used (mm) | estimated discretisation error | order | note |",
+                 "|---|---|---|---|---|---|---|---|"]
         for r in self.rows:
             q = r["quantity"] + (f" ({r['unit']})" if r["unit"] else "")
             lines.append(f"| {r['item']} | {q} | {r['paper']} | {r['wovenscan']} | {r['h_mm']} | "
-                         f"{r['disc_error']} | {r['order']} |")
+                         f"{r['disc_error']} | {r['order']} | {r.get('note', '')} |")
         lines += ["", "## Where wovenscan differs from the paper, and why", ""] + DISCUSSION
         lines += ["", "## Notes", ""] + [f"- {s}" for s in self.notes]
         (out / "paper_table.md").write_text("\n".join(lines) + "\n")
@@ -640,7 +640,8 @@ def item3(T: Table, hs, details, log, bi3_runs=None, column_runs=None, quick=Fal
         errs = np.array([c["error"] for c in rat.values()])
         T.add("3", f"average K_0,norm of continuous ({', '.join(rat)}), axial {label}", "1.436",
               float(vals.mean()), fmt="{:.3f}")
-        T.rows[-1]["disc_error"] = f"{np.sqrt(np.nansum(errs ** 2)) / len(errs):.2g}"
+        T.rows[-1]["disc_error"] = (f"{np.sqrt(np.sum(errs ** 2)) / len(errs):.2g}" if np.isfinite(errs).all()
+                                    else "n/a (single-level parts)")
         T.rows[-1]["h_mm"] = ", ".join(sorted({f"{c['h']:g}" for c in rat.values()}))
     details["k0_norm"] = {"point": ratios, "disc": ratios_disc}
     return ratios
@@ -1004,6 +1005,14 @@ DISCUSSION = [
     "compression between plates, five samples), so friction, pins, imperfect seams and plate contact also "
     "enter there; a bar-and-hinge linear analysis with the DESIGN.md sections cannot be expected to match "
     "experiment-level numbers without calibration, and none was done.",
+    "5b. **Bi5/Bi6 axial K_0,norm is ill-conditioned in this model** (it can even fall below 1, e.g. Bi5 "
+    "at h = 3.25: woven 349 vs continuous 285 N/mm, while at 6.5 mm: 206 vs 580). The solver's axial load "
+    "acts along centre -> centroid of the clamped far corners; for a 2-wave saddle those corners lie "
+    "alternately above and below the centre, so the direction (and which saddle orientation the woven and "
+    "the continuous sheet self-morph into) varies between meshes and between the two sheets. The paper "
+    "compresses Bi5/Bi6 between plates (contact), which fixes the direction; a faithful comparison needs that "
+    "load case (plates/contact or a prescribed direction), missing from the solver's `linear_stiffness`. The "
+    "Bi5/Bi6 rows and the average that includes them are therefore not a test of the model.",
     "6. **8 x Bi3 column** (item col, not in the committed full run for time): one separate invocation of "
     "this script's `column_stiffness(6.5, woven=...)` (rest shapes converged, single level, so no "
     "discretisation error) gave woven / continuous K_0 = 25.85 / 63.19 N/mm axially (E_stretch 89 % / 72 %, "
@@ -1028,7 +1037,22 @@ DISCUSSION = [
     "7. **Rest shapes**: signs, sector angles and the Bi4 flat state agree with the paper (cone-like Bi2/Bi3 "
     "with positive global curvature, flat Bi4 with zero energy, saddle-like Bi5/Bi6 with negative curvature "
     "and a 2-wave lowest mode). The paper gives no height/width numbers, only pictures; ours are in the table "
-    "and `paper_rest_shapes.png`.",
+    "and `paper_rest_shapes.png`. The solved sector angle drifts 1-2° from n·90° at the finest levels: the "
+    "bars next to the singular apex stretch slightly as the apex sharpens. Bi7/Bi8 were solved at one level "
+    "only (cost); their quadric K is near zero because their modes are not 2-wave saddles (a 3-wave monkey "
+    "saddle has no quadratic part; the wave counter reads the Bi7 state as 1-wave and Bi8 as 4-wave), so for "
+    "them the negative concentrated curvature is shown by the sector angle (> 360°) only. Energy margins: "
+    "the alternative k = 3, 4 wave starts of Bi5/Bi6 did not converge within their 80 Newton iterations "
+    "(stopped at 2.4-4x the energy of the 2-wave state, see paper_details.json), so no margin over a second "
+    "*converged* mode is reported. One earlier run under heavy machine load reported Bi6 (h = 3.25) and Bi7 as "
+    "not converged after 200 iterations while this run converged: the solver's Newton path is sensitive at "
+    "the margin (a solver-side robustness issue to report).",
+    "10. **Item 7 (nonlinear, h = 6.5 mm only)**: the continuous Bi3 reaches Δ = 30 mm with a limit point "
+    "(maximum force 492 N at Δ = 24 mm) and its max |H| exceeds |H|_yield = σ_y/(E·2t) already at Δ = 2 mm; "
+    "the woven Bi3's displacement control stopped at Δ = 6 mm (Newton step cutting exhausted near 8 mm, "
+    "probably the onset of local ribbon buckling, which needs the arc-length solver) with max |H| below its "
+    "|H|_yield = σ_y/(E t) up to there. Qualitatively the paper's story (the continuous shell yields early, "
+    "the woven one does not), but unconverged in h and incomplete for the woven corner.",
 ]
 
 NOTES = [
