@@ -83,16 +83,21 @@ def scene(folder: Path, wanted, *, r_initial=40.0, r_unloaded=40.0, n=3000, wove
 def test_cli_process_force_displacement_scene_and_noop_rerun(tmp_path, capsys):
     folder = scene(tmp_path / "fd", ["force_displacement"])
     assert main(["process", str(folder), "--no-pictures"]) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert "ran 2 of 2 stage(s)" in out
+    # the stage progress bar goes to stderr, the report path to stdout
+    assert "stages" in captured.err and "2/2" in captured.err
     assert out.strip().endswith(f"report: {folder / 'results' / 'report.html'}")
     m = json.loads((folder / "results" / "metrics.json").read_text())
     fd = m["metrics"]["force_displacement"]
     assert fd["k0"] == pytest.approx(2.0, rel=1e-9)
     # loading 2d up to 20 mm, unloading 1.5d: enclosed area = (2 - 1.5) * 20^2 / 2
     assert fd["energy_dissipated"] == pytest.approx(100.0, rel=1e-6)
-    assert main(["process", str(folder), "--no-pictures"]) == 0
-    assert "nothing to do: all 2 stage(s) up to date" in capsys.readouterr().out
+    assert main(["process", str(folder), "--no-pictures", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "nothing to do: all 2 stage(s) up to date" in captured.out
+    assert "stages" not in captured.err
     assert main(["process", str(folder), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "force_displacement  cached" in out

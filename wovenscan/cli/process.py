@@ -13,13 +13,14 @@ def add_arguments(parser) -> None:
                         help="print the plan (stages, cached or not) and stop")
     parser.add_argument("--no-pictures", action="store_true",
                         help="skip the PNG maps (plots and per-node files are still written)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
     from ..pipeline.scene import format_plan, process
 
     res = process(args.folder, out=args.out, force=args.force, dry_run=args.dry_run,
-                  pictures=not args.no_pictures)
+                  pictures=not args.no_pictures, progress=not args.no_progress)
     if args.dry_run:
         print(format_plan(res))
         return 0

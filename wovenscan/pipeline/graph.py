@@ -237,8 +237,12 @@ class ExecutionRecord:
 
 
 def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = False,
-            skip: Callable[[Node], bool] | None = None) -> ExecutionRecord:
+            skip: Callable[[Node], bool] | None = None,
+            progress: bool = False) -> ExecutionRecord:
     """Run a keyed plan: reuse cached nodes, run the others in order.
+
+    With ``progress=True`` a tqdm bar on stderr counts the stages that run (the caller
+    asks for it; library callers get no output by default).
 
     Cached values are loaded only when a node that must run needs them (or when
     ``skip`` says a node is up to date, nothing is loaded for it at all).
@@ -271,12 +275,28 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
                                                  ctx, cache, rec)
         return rec.outputs[node_id]
 
-    for node in nodes:
-        if must_run[node.id]:
-            inputs = {k: get(v) for k, v in node.deps.items()}
-            rec.outputs[node.id] = _run_node(node, inputs, ctx, cache, rec)
-        else:
-            rec.reused.append(node.id)
+    bar = None
+    n_run = sum(must_run.values())
+    if progress and n_run:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_run, desc="stages", unit="stage", file=sys.stderr, leave=False)
+    try:
+        for node in nodes:
+            if must_run[node.id]:
+                if bar is not None:
+                    bar.set_postfix_str(node.id, refresh=True)
+                inputs = {k: get(v) for k, v in node.deps.items()}
+                rec.outputs[node.id] = _run_node(node, inputs, ctx, cache, rec)
+                if bar is not None:
+                    bar.update(1)
+            else:
+                rec.reused.append(node.id)
+    finally:
+        if bar is not None:
+            bar.close()
     ctx.hooks["get"] = get
     return rec
 

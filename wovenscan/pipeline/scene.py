@@ -100,7 +100,8 @@ def plan_scene(folder, *, out=None, manifest=None, stages=None, cache_dir=None,
 
 
 def process(folder, *, out=None, force: bool = False, dry_run: bool = False, manifest=None,
-            stages=None, cache_dir=None, pictures: bool = True) -> ProcessResult:
+            stages=None, cache_dir=None, pictures: bool = True,
+            progress: bool = False) -> ProcessResult:
     """Process one scan folder: read its manifest, run the stages it needs, write results.
 
     Parameters
@@ -121,6 +122,8 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
         Cache location (default ``folder/.wovenscan-cache``, or ``$WOVENSCAN_CACHE_DIR``).
     pictures : bool
         Render PNG maps (deviation, curvature); plots are always drawn.
+    progress : bool
+        Show a tqdm bar of the stages being run on stderr.
 
     Returns
     -------
@@ -138,7 +141,7 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
     res = ProcessResult(folder=ctx.folder, out=ctx.out_dir, plan=plan, dry_run=dry_run)
     if dry_run:
         return res
-    rec = execute(nodes, cache, ctx, force=force)
+    rec = execute(nodes, cache, ctx, force=force, progress=progress)
     res.computed, res.reused, res.seconds = rec.computed, rec.reused, rec.seconds
     report_out = rec.outputs.get("report")
     if report_out is not None:
