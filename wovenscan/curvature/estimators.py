@@ -273,9 +273,49 @@ def _monomials(u, v):
 
 
 def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=True,
-                  weight="wendland", want_var=False, min_neighbours=10,
-                  block_pairs=500_000, density=None, max_neighbours=None, want_residual=False,
-                  seed=0):
+                  weight="wendland", want_var=False, min_neighbours=10, density=None,
+                  max_neighbours=None, want_residual=False, seed=0, backend="numba"):
+    """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
+
+    Same keys and arithmetic as :func:`_quadric_fits_numpy` (the batched reference);
+    ``backend="numba"`` (default) runs the compiled per-centre kernel of
+    :mod:`wovenscan.curvature._kernels` over a uniform grid (no pair arrays), with the
+    initial PCA frame from every neighbour. ``"numpy"`` calls the reference.
+    """
+    if backend == "numpy":
+        return _quadric_fits_numpy(points, tree, centre_idx, ref_normals, radius, correction=correction,
+                                   weight=weight, want_var=want_var, min_neighbours=min_neighbours,
+                                   density=density, max_neighbours=max_neighbours,
+                                   want_residual=want_residual, seed=seed)
+    from . import _kernels
+
+    r = float(radius)
+    C = np.ascontiguousarray(points[centre_idx])
+    if density is None:
+        density = _density(points, tree)
+    est_nb = max(8.0, density * np.pi * r * r)
+    npts, ref_n = points, ref_normals
+    if max_neighbours is not None and est_nb > max_neighbours:
+        # the same seeded thinning as the reference
+        keep = np.random.default_rng(seed).random(len(points)) < max_neighbours / est_nb
+        npts, ref_n = points[keep], ref_normals[keep]
+    order, start, lo, dims, size = _kernels.build_grid(npts, r, max(4 * len(npts), 1 << 16))
+    res = _kernels.fit_centres(C, np.ascontiguousarray(npts[order]), np.ascontiguousarray(ref_n[order]),
+                               start, r, weight == "uniform", bool(correction), bool(want_var),
+                               bool(want_residual), int(min_neighbours), _REFINE_TILT, _M_FROM_MOM,
+                               lo, dims, float(size))
+    out = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
+    out["normal"] = np.ascontiguousarray(res[:, 7:10])
+    if not want_var:
+        out["var_factor"][:] = np.nan
+    out["valid"] = np.isfinite(out["H"])
+    return out
+
+
+def _quadric_fits_numpy(points, tree, centre_idx, ref_normals, radius, *, correction=True,
+                        weight="wendland", want_var=False, min_neighbours=10,
+                        block_pairs=500_000, density=None, max_neighbours=None, want_residual=False,
+                        seed=0, pca_stride=None):
     """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
 
     Keys: ``H, k1, k2, normal, n_nb, ssr_dof, var_factor, valid`` where ``ssr_dof`` is
@@ -331,7 +371,7 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
         # summed reference normals (robust to single flipped normals on noisy input)
         # (on every _PCA_STRIDE-th pair for large neighbourhoods: the frame only has to be
         # roughly tangent, pass 2 and the exact H formula take care of the rest)
-        stride = _PCA_STRIDE if est_nb >= 8 * _PCA_STRIDE * min_neighbours else 1
+        stride = pca_stride or (_PCA_STRIDE if est_nb >= 8 * _PCA_STRIDE * min_neighbours else 1)
         ps = slice(None, None, stride)
         iip, dTp, wp = ii[ps], dT[:, ps], w[ps]
         swp = np.bincount(iip, weights=wp, minlength=B)
