@@ -106,3 +106,58 @@ def test_stiffness_scene_chooses_coarsest_h_from_two_solver_levels(tmp_path):
         assert ad["levels"][0]["estimate"] == pytest.approx(est, rel=1e-6)
         assert m["stiffness[axial]"]["k0"] == pytest.approx(k[h_expected], rel=1e-6)
         assert ad["met"] is (h_expected == 6.5)
+
+
+def test_prolong_is_exact_for_the_folded_embedding():
+    """The folded start maps every patch rigidly (affine in the development), so the
+    coarse shape interpolated onto the finer mesh equals the finer mesh's own fold."""
+    from wovenscan.geometry import corner_mesh
+    from wovenscan.pipeline.impl_model import prolong
+
+    for n in (3, 5):
+        coarse = corner_mesh(n, h=13.0, embedding="folded")
+        fine = corner_mesh(n, h=6.5, embedding="folded")
+        X = prolong(coarse, fine)
+        assert X.shape == fine.vertices.shape
+        np.testing.assert_allclose(X, fine.vertices, rtol=0, atol=1e-9 * fine.lbar)
+        # and a non-nested mesh size (levels need not be nested)
+        other = corner_mesh(n, h=5.0, embedding="folded")
+        np.testing.assert_allclose(prolong(coarse, other), other.vertices, rtol=0,
+                                   atol=1e-9 * other.lbar)
+
+
+def test_finer_levels_start_from_the_coarser_shape_with_one_start(monkeypatch):
+    """The adaptive rest shape solves the coarsest level with the solver's own starts and
+    every finer level once, from the coarser solution carried onto the finer mesh."""
+    import types
+
+    from wovenscan import solver
+    from wovenscan.pipeline import impl_model
+
+    calls = []
+
+    def fake_rest_shape(sheet, **kw):
+        calls.append({"h": sheet.meta["h"], "n_starts": kw.get("n_starts"),
+                      "vertices": sheet.vertices.copy(), "sheet": sheet})
+        # a "solved" shape: the start bent by a smooth field (so levels differ a little)
+        V = sheet.vertices + 0.01 * np.sin(sheet.vertices[:, [1, 2, 0]] / 20.0)
+        return types.SimpleNamespace(sheet=sheet.with_vertices(V), energy=1.0, iterations=3,
+                                     residual=0.0, max_seam_gap=0.0, converged=True,
+                                     candidates=[{}])
+
+    monkeypatch.setattr(solver, "rest_shape", fake_rest_shape)
+    params = {"prototype": {"corner": "Bi5", "woven": True}, "h": None, "h_max": 13.0,
+              "deviation_tolerance": 1e-12, "target": "deviation", "seed": 0,
+              "max_levels": 3}
+    out = impl_model.rest_shape({}, params, None)
+    assert [c["h"] for c in calls] == [13.0, 6.5, 3.25]
+    assert [c["n_starts"] for c in calls] == [None, 1, 1]
+    for prev, cur in zip(calls, calls[1:]):
+        solved_prev = prev["sheet"].vertices + 0.01 * np.sin(prev["sheet"].vertices[:, [1, 2, 0]] / 20.0)
+        expect = impl_model.prolong(prev["sheet"].with_vertices(solved_prev), cur["sheet"])
+        np.testing.assert_array_equal(cur["vertices"], expect)
+    solves = out.metrics["solves"]
+    assert [s["start"] for s in solves] == ["solver default starts"] + \
+        ["prolonged from the coarser level"] * 2
+    assert set(out.artifacts["timings"]) == {"solve h=13 mm", "solve h=6.5 mm",
+                                             "solve h=3.25 mm"}

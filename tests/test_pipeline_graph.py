@@ -255,3 +255,71 @@ def test_missing_scan_file_names_stage(tmp_path):
     (folder / "loaded.ply").unlink()
     with pytest.raises(PipelineError, match=r"^stage load\[loaded\]: input file .*loaded\.ply not found$"):
         process(folder, manifest=m, stages=registry(), pictures=False)
+
+
+# ---- cache keys include the source code each stage depends on ----------------------
+def _edited(monkeypatch, fragment: str):
+    """Pretend every source file whose path contains ``fragment`` was edited (its hash
+    changes); real files are untouched."""
+    import wovenscan.pipeline.codehash as ch
+
+    real = ch.source_hash
+    monkeypatch.setattr(ch, "source_hash", lambda p: real(p) + ("#edited" if fragment in
+                                                              Path(p).as_posix() else ""))
+
+
+def _keys(folder):
+    from wovenscan.pipeline.graph import Cache, compute_keys
+
+    nodes = plan_nodes(read_manifest(folder))
+    compute_keys(nodes, Cache(folder / "cache"))
+    return {n.id: n.key for n in nodes}
+
+
+ALL = ("validation", "curvature", "damage", "stiffness", "force_displacement")
+
+
+def test_editing_the_solver_changes_only_model_keys(tmp_path, monkeypatch):
+    folder = make_scene(tmp_path / "s", wanted=ALL)
+    before = _keys(folder)
+    assert _keys(folder) == before  # deterministic
+    _edited(monkeypatch, "wovenscan/solver/")
+    after = _keys(folder)
+    changed = {k for k in before if before[k] != after[k]}
+    # the rest shape, everything fed by it (register, deviation, stiffness) and the report
+    assert changed == {"rest_shape", "stiffness[axial]", "register[initial]",
+                       "register[unloaded]", "deviation[initial]", "deviation[unloaded]",
+                       "report"}
+
+
+def test_editing_curvature_code_changes_curvature_not_solver_keys(tmp_path, monkeypatch):
+    folder = make_scene(tmp_path / "s", wanted=ALL)
+    before = _keys(folder)
+    _edited(monkeypatch, "wovenscan/curvature/")
+    after = _keys(folder)
+    changed = {k for k in before if before[k] != after[k]}
+    assert changed == {"curvature[initial]", "curvature[loaded]", "curvature[unloaded]",
+                       "damage[unloaded]", "report"}
+
+
+def test_load_does_not_depend_on_registration_code_in_the_same_module(tmp_path, monkeypatch):
+    # load and preprocess live in one module; only preprocess imports the registration
+    folder = make_scene(tmp_path / "s", wanted=("curvature",))
+    before = _keys(folder)
+    _edited(monkeypatch, "wovenscan/registration/preprocess")
+    after = _keys(folder)
+    assert before["load[initial]"] == after["load[initial]"]
+    assert before["preprocess[initial]"] != after["preprocess[initial]"]
+
+
+def test_edited_module_recomputes_only_dependants_on_the_next_run(tmp_path, monkeypatch):
+    folder = make_scene(tmp_path / "s")
+    reg = registry()
+    process(folder, stages=reg, pictures=False)
+    assert process(folder, stages=reg, pictures=False).noop
+    _edited(monkeypatch, "wovenscan/pipeline/forcedisp.py")
+    r = process(folder, stages=reg, pictures=False)
+    assert sorted(r.computed) == ["force_displacement", "report"]
+    # the forcedisp edit stays in place; the solver's code reaches no stage of this scene
+    _edited(monkeypatch, "wovenscan/solver/")
+    assert process(folder, stages=reg, pictures=False).noop

@@ -7,7 +7,8 @@ never imports :mod:`wovenscan.solver`.
 
 A plan is a topologically ordered list of :class:`Node` (stage instances, e.g.
 ``curvature[initial]``). Every node's cache key hashes its stage name and version, the
-package version, its parameters, the content hashes of its source files and the keys of
+package version, its parameters, the content hashes of its source files, the hash of the source code its
+implementation depends on (:mod:`~wovenscan.pipeline.codehash`) and the keys of
 the nodes it depends on; so changing one scan changes exactly the keys of the nodes that
 depend on it. Results are pickled under ``CACHE/<stage>/<key>/`` (written into a
 temporary folder and renamed, so a cache entry is either complete or absent).
@@ -29,6 +30,7 @@ from typing import Any, Callable
 
 from .. import __version__
 from ..errors import PipelineError, WovenscanError
+from . import codehash
 from ..files import file_hash
 
 #: bump to invalidate every cache entry written by older pipeline code
@@ -122,6 +124,7 @@ class Node:
     key: str = ""
     cached: bool = False
     source_hashes: dict = field(default_factory=dict)
+    code_hash: str = ""
 
 
 @dataclass
@@ -144,9 +147,13 @@ def compute_keys(nodes: list[Node], cache: "Cache", *, hash_cache: dict | None =
     """Fill every node's ``key`` (and ``cached``) in plan order.
 
     Source files are hashed by content (SHA-256); ``hash_cache`` memoises
-    ``(path, size, mtime_ns) -> hash`` within a process.
+    ``(path, size, mtime_ns) -> hash`` within a process. The key also holds the hash of
+    the source code the stage's implementation depends on
+    (:func:`~wovenscan.pipeline.codehash.stage_code_hash`), so editing a module
+    recomputes exactly the stages whose code reaches it.
     """
     keys: dict[str, str] = {}
+    code: dict[str, str] = {}
     hash_cache = {} if hash_cache is None else hash_cache
     for node in nodes:
         src = {}
@@ -165,8 +172,12 @@ def compute_keys(nodes: list[Node], cache: "Cache", *, hash_cache: dict | None =
         if missing:
             raise PipelineError(f"stage {node.id}: depends on {missing} which come later "
                                 f"in the plan (plan is not topologically ordered)")
+        if node.stage.impl not in code:
+            code[node.stage.impl] = codehash.stage_code_hash(node.stage.impl)
+        node.code_hash = code[node.stage.impl]
         payload = {"stage": node.stage.name, "stage_version": node.stage.version,
                    "format": CACHE_FORMAT, "package_version": __version__,
+                   "code": node.code_hash,
                    "params": node.params, "sources": src,
                    "deps": {k: keys[v] for k, v in sorted(node.deps.items())}}
         node.key = hashlib.sha256(_canonical(payload).encode()).hexdigest()[:32]
@@ -208,7 +219,8 @@ class Cache:
                 pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
             meta = {"node": node.id, "stage": node.stage.name, "key": node.key,
                     "params": node.params, "sources": node.source_hashes,
-                    "deps": node.deps, "package_version": __version__, "seconds": seconds}
+                    "deps": node.deps, "package_version": __version__,
+                    "code": node.code_hash, "seconds": seconds}
             (tmp / "meta.json").write_text(_canonical(meta) + "\n")
             if final.exists():  # a broken entry (no meta.json): replace it
                 shutil.rmtree(final, ignore_errors=True)

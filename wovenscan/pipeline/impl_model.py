@@ -90,14 +90,94 @@ def shape_distance(coarse, fine, *, iterations: int = 50) -> float:
     return float(min(d_aligned, d_identity) / scale)
 
 
-def _solve(proto: dict, h: float, params: dict):
+def prolong(coarse, fine) -> np.ndarray:
+    """The coarse sheet's shape carried onto the fine sheet's vertices, ``(n_fine, 3)``.
+
+    Both sheets triangulate the same flat development (``face_uv`` per patch, the same
+    patch frames at every ``h``); every fine vertex is located (by its patch and
+    development coordinates ``meta["vertex_uv"]``) in a coarse triangle of the same
+    patch, and the coarse vertices' 3D positions are interpolated linearly
+    (barycentric weights; a vertex just outside every triangle, by round-off on the
+    boundary, takes the nearest triangle's clamped weights). Exact for shapes that are
+    affine in the development on every patch (e.g. the ``folded`` embedding).
+
+    Parameters
+    ----------
+    coarse : SheetMesh
+        Solved coarse sheet (its ``vertices`` are carried over).
+    fine : SheetMesh
+        Finer sheet of the same prototype (needs ``meta["vertex_patch"]`` and
+        ``meta["vertex_uv"]``).
+
+    Returns
+    -------
+    X : (n_fine, 3) float64
+    """
+    from scipy.spatial import cKDTree
+
+    meta = fine.meta if isinstance(fine.meta, dict) else {}
+    if "vertex_patch" not in meta or "vertex_uv" not in meta:
+        raise PipelineError("stage rest_shape: the fine sheet has no vertex_patch/vertex_uv "
+                            "in meta; cannot carry the coarse shape over")
+    vp = np.asarray(meta["vertex_patch"], dtype=np.int64)
+    vuv = np.asarray(meta["vertex_uv"], dtype=np.float64)
+    Xc = np.asarray(coarse.vertices, dtype=np.float64)
+    Fc, UVc, Pc = np.asarray(coarse.faces), np.asarray(coarse.face_uv), np.asarray(coarse.face_patch)
+    out = np.full((len(vp), 3), np.nan)
+    for p in np.unique(vp):
+        q_idx = np.flatnonzero(vp == p)
+        fs = np.flatnonzero(Pc == p)
+        if not len(fs):
+            raise PipelineError(f"stage rest_shape: patch {int(p)} of the fine sheet has no "
+                                f"faces in the coarse sheet")
+        T = UVc[fs]                                   # (k, 3, 2)
+        tree = cKDTree(T.mean(1))
+        kn = min(8, len(fs))
+        _, cand = tree.query(vuv[q_idx], k=kn)
+        cand = cand.reshape(len(q_idx), kn)           # (q, kn) local face ids
+        A, B, C = T[cand, 0], T[cand, 1], T[cand, 2]  # (q, kn, 2)
+        Q = vuv[q_idx][:, None, :]
+        v0, v1, v2 = B - A, C - A, Q - A
+        det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+        det = np.where(np.abs(det) > 0, det, 1e-300)
+        b1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / det
+        b2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / det
+        bary = np.stack([1.0 - b1 - b2, b1, b2], axis=-1)   # (q, kn, 3)
+        best = np.argmax(bary.min(-1), axis=1)
+        rows = np.arange(len(q_idx))
+        w = np.clip(bary[rows, best], 0.0, None)
+        w /= w.sum(1, keepdims=True)
+        tri = Fc[fs[cand[rows, best]]]                # (q, 3) coarse vertex ids
+        out[q_idx] = np.einsum("qk,qkd->qd", w, Xc[tri])
+    return out
+
+
+def _solve(proto: dict, h: float, params: dict, *, start=None, log: list | None = None):
+    """Rest shape at mesh size ``h``; with ``start`` (a solved coarser sheet) one solve
+    from that shape carried onto the new mesh (its mode is kept), else the solver's
+    default starts."""
+    import time
+
     from .. import solver
 
+    t0 = time.perf_counter()
     sheet = build_sheet(proto, h, seed=int(params.get("seed", 0)))
     kw = {"seed": int(params.get("seed", 0)), "material": proto.get("material")}
-    if params.get("n_starts") is not None:
+    if start is not None:
+        sheet = sheet.with_vertices(prolong(start, sheet))
+        kw["n_starts"] = 1
+    elif params.get("n_starts") is not None:
         kw["n_starts"] = int(params["n_starts"])
-    return solver.rest_shape(sheet, **kw)
+    res = solver.rest_shape(sheet, **kw)
+    if log is None:
+        return res
+    log.append({"h": float(h), "seconds": time.perf_counter() - t0,
+                "n_vertices": int(sheet.n_vertices),
+                "iterations": int(getattr(res, "iterations", -1)),
+                "n_starts": int(kw.get("n_starts") or len(getattr(res, "candidates", ()) or [0])),
+                "start": "prolonged from the coarser level" if start is not None
+                else "solver default starts", "converged": bool(res.converged)})
+    return res
 
 
 def _k0(rest, load, material) -> float:
@@ -119,17 +199,23 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     proto = params["prototype"]
     warnings: list[str] = []
     adaptive = None
+    solves: list[dict] = []  # every solve: h, seconds, iterations, starts
     if params.get("h") is not None:
         h = float(params["h"])
-        rest = _solve(proto, h, params)
+        rest = _solve(proto, h, params, log=solves)
     else:
         lbar = float(build_sheet(proto, 20.0).lbar)
         h0 = float(params.get("h_max") or lbar / 10.0)
         memo: dict = {}
+        carry = params.get("prolong", True)
 
         def evaluate(hh):
+            # finer levels start from the finest coarser level solved so far (its mode
+            # carried over, one start); the coarsest level tries the solver's starts
             if hh not in memo:
-                memo[hh] = _solve(proto, hh, params)
+                coarser = [k for k in memo if k > hh]
+                start = memo[min(coarser)].sheet if (carry and coarser) else None
+                memo[hh] = _solve(proto, hh, params, start=start, log=solves)
             return memo[hh]
 
         if params.get("target") == "stiffness":
@@ -166,6 +252,7 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
          "max_seam_gap": float(getattr(rest, "max_seam_gap", np.nan)),
          "converged": bool(getattr(rest, "converged", True)),
          "adaptive": None if adaptive is None else dict(adaptive.to_dict(), quantity=quantity),
+         "solves": [{k: v for k, v in d.items() if k != "seconds"} for d in solves],
          "units": {"h": "mm", "lbar": "mm", "energy": "N*mm", "residual": "N",
                    "max_seam_gap": "mm"}}
     m["summary"] = [{"label": "solver mesh size h", "value": h, "unit": "mm"},
@@ -178,7 +265,9 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     return StageOutput(value={"sheet": sheet, "result": rest, "h": h}, metrics=m,
                        warnings=warnings,
                        artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
-                                             "scalars": {"radius": r}}})
+                                             "scalars": {"radius": r}},
+                                  "timings": {f"solve h={d['h']:g} mm": d["seconds"]
+                                              for d in solves}})
 
 
 def stiffness(inputs: dict, params: dict, ctx) -> StageOutput:

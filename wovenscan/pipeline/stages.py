@@ -37,8 +37,9 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
           impl=_P + "impl_scan:preprocess",
           description="clean the scan (outliers, duplicates, downsampling)"),
     Stage("rest_shape", inputs=(), outputs=("sheet", "energy", "h", "error_estimate"),
-          impl=_P + "impl_model:rest_shape",
-          description="simulate the self-morphed rest shape (adaptive mesh size)"),
+          impl=_P + "impl_model:rest_shape", version="2",
+          description="simulate the self-morphed rest shape (adaptive mesh size; finer "
+                      "levels start from the coarser level's shape)"),
     Stage("stiffness", inputs=("rest",), outputs=("k0", "e_stretch", "e_bend"),
           impl=_P + "impl_model:stiffness", description="linear stiffness K_0 of the rest shape"),
     Stage("register", inputs=("scan", "rest"), outputs=("matrix", "scan"),
