@@ -323,3 +323,20 @@ def test_edited_module_recomputes_only_dependants_on_the_next_run(tmp_path, monk
     # the forcedisp edit stays in place; the solver's code reaches no stage of this scene
     _edited(monkeypatch, "wovenscan/solver/")
     assert process(folder, stages=reg, pictures=False).noop
+
+
+def test_stage_times_recorded_in_provenance(tmp_path):
+    folder = make_scene(tmp_path / "s")
+    r = process(folder, stages=registry(), pictures=False)
+    st = r.metrics["provenance"]["stages"]
+    for nid, secs in r.seconds.items():
+        if nid != "report":
+            assert st[nid]["seconds"] == pytest.approx(secs) and "seconds_cached_run" not in st[nid]
+    # a run that reuses every stage but rewrites the report reports the cached times
+    write_scan(Scan(points=sphere_cap(800, 60.0, seed=11)), folder / "loaded.ply")
+    r2 = process(folder, stages=registry(), pictures=False)
+    st2 = r2.metrics["provenance"]["stages"]
+    assert st2["curvature[initial]"]["seconds"] == pytest.approx(st["curvature[initial]"]["seconds"])
+    assert st2["curvature[initial]"]["seconds_cached_run"] is True
+    assert st2["curvature[loaded]"]["seconds"] == pytest.approx(r2.seconds["curvature[loaded]"])
+    assert "seconds (when computed)" in (folder / "results" / "report.html").read_text()

@@ -198,6 +198,13 @@ class Cache:
     def has(self, node: Node) -> bool:
         return self.enabled and (self.entry(node) / "meta.json").is_file()
 
+    def meta(self, node: Node) -> dict:
+        """The entry's ``meta.json`` (``{}`` when absent or unreadable)."""
+        try:
+            return json.loads((self.entry(node) / "meta.json").read_text())
+        except (OSError, ValueError):
+            return {}
+
     def load(self, node: Node) -> StageOutput:
         path = self.entry(node) / "value.pkl"
         try:
@@ -268,6 +275,8 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
     by_id = {n.id: n for n in nodes}
     ctx.nodes = by_id
     ctx.hooks["computed"] = rec.computed
+    ctx.hooks["seconds"] = rec.seconds
+    ctx.hooks["cache"] = cache
     must_run = {}
     # a node runs if forced, not cached, or (transitively) any dependency runs
     for node in nodes:

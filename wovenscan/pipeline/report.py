@@ -186,7 +186,8 @@ def _html(doc: dict, pictures: list[dict], summary: list[dict]) -> str:
     files = "\n".join(f"<li><a href=\"{e(f)}\">{e(f)}</a></li>" for f in doc["files"])
     stages = "\n".join(
         f"<tr><td>{e(k)}</td><td><code>{e(v['key'][:12])}</code></td>"
-        f"<td>{'computed' if v.get('computed') else 'reused'}</td></tr>"
+        f"<td>{'computed' if v.get('computed') else 'reused'}</td>"
+        f"<td class=num>{'' if v.get('seconds') is None else format(v['seconds'], '.2f')}</td></tr>"
         for k, v in doc["provenance"]["stages"].items())
     inputs = "\n".join(f"<tr><td>{e(k)}</td><td><code>{e(v[:16])}</code></td></tr>"
                        for k, v in doc["provenance"]["inputs"].items())
@@ -219,9 +220,26 @@ written {e(doc['provenance']['created_utc'])}. Numbers: <a href="metrics.json">m
 <h2>Files</h2><ul>{files}</ul>
 <h2>Provenance</h2>
 <table><tr><th>input</th><th>sha256</th></tr>{inputs}</table>
-<table><tr><th>stage</th><th>cache key</th><th>this run</th></tr>{stages}</table>
+<table><tr><th>stage</th><th>cache key</th><th>this run</th><th>seconds (when computed)</th></tr>{stages}</table>
 </body></html>
 """
+
+
+def _timing(node, so, ctx) -> dict:
+    """``seconds`` (wall time of the stage when it was computed: in this run, or the
+    cached entry's record) and the stage's own finer ``timings``, where known."""
+    secs = (ctx.hooks.get("seconds") or {}).get(node.id)
+    out = {}
+    if secs is None and ctx.hooks.get("cache") is not None:
+        secs = ctx.hooks["cache"].meta(node).get("seconds")
+        if secs is not None:
+            out["seconds_cached_run"] = True
+    if secs is not None:
+        out["seconds"] = float(secs)
+    fine = ((so.artifacts or {}).get("timings") if so is not None else None)
+    if fine:
+        out["timings"] = {str(k): float(v) for k, v in fine.items()}
+    return out
 
 
 def report(inputs: dict, params: dict, ctx) -> StageOutput:
@@ -279,8 +297,9 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "inputs": src,
             "parameters": params.get("options", {}),
-            "stages": {n.id: {"stage": n.stage.name, "key": n.key, "params": n.params,
-                              "computed": n.id in computed}
+            "stages": {n.id: dict({"stage": n.stage.name, "key": n.key, "params": n.params,
+                                   "computed": n.id in computed},
+                                  **_timing(n, inputs.get(n.id), ctx))
                        for n in nodes.values() if n.id != "report"},
             "report_key": report_node.key if report_node is not None else "",
         },
