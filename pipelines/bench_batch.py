@@ -25,13 +25,14 @@ from pathlib import Path
 # one thread per worker process in every configuration (incl. the Dask workers, which
 # inherit the environment): "1 worker" is then one core, and the speed-up measures the
 # executor's process parallelism, not BLAS/OpenMP threads inside a stage
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+           "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from wovenscan.pipeline.executor import batch  # noqa: E402
+from wovenscan.pipeline.executor import LocalPool, batch, estimate_folder, warm_imports  # noqa: E402
 
 
 def flat_numbers(obj, prefix=""):
@@ -135,6 +136,8 @@ def main(argv=None) -> int:
     ap.add_argument("--analyses", nargs="*", default=None)
     ap.add_argument("--samples", default=str(REPO / "data" / "samples"))
     ap.add_argument("--out", default=str(REPO / "pipelines" / "results"))
+    ap.add_argument("--given-order", action="store_true",
+                    help="also time 2 cold workers with the folders in the order found")
     ap.add_argument("--control-tasks", type=int, default=8,
                     help="CPU-bound control tasks run through the same executor (0: none)")
     args = ap.parse_args(argv)
@@ -147,6 +150,7 @@ def main(argv=None) -> int:
     if args.quick and analyses is None:
         analyses = ["curvature", "damage", "force_displacement"]
     rows = []
+    load_start = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
         tmp = Path(tmp)
         folders = make_root(tmp / "root", samples, copies, analyses)
@@ -155,33 +159,50 @@ def main(argv=None) -> int:
               f"analyses: {analyses or 'as in scene.toml'}; cores: {os.cpu_count()}")
         results = {}
         loads = {}
-        for label, kw in (("local, 1 worker", {"workers": 1}), ("local, 2 workers", {"workers": 2})):
+        refs = {}
+        est = [estimate_folder(f, force=True, pictures=False) for f in folders]
+        modules = tuple(sorted({m for e in est for m in e.modules}))
+        print("  estimated costs (s): " + ", ".join(f"{f.name} {e.cost:.1f}"
+                                                    for f, e in zip(folders, est)))
+
+        def timed(label, ref, **kw):
             loads[label] = os.getloadavg()[0]
             t0 = time.perf_counter()
             results[label] = batch(folders, force=True, pictures=False, **kw)
             results[label].seconds = time.perf_counter() - t0
+            refs[label] = ref
             print(f"  {label}: {results[label].seconds:.1f} s")
+
+        # cold: the worker processes start (and import) inside the timed call
+        timed("local, 1 worker, cold", "local, 1 worker, cold", workers=1)
+        timed("local, 2 workers, cold", "local, 1 worker, cold", workers=2)
+        if args.given_order:
+            timed("local, 2 workers, cold, given order", "local, 1 worker, cold", workers=2,
+                  order="given")
+        # warm: workers started and their imports done before the clock starts (as for a
+        # running Dask cluster), then the same batch
+        for w in (1, 2):
+            with LocalPool(w, modules=modules) as pool:
+                pool.warm()
+                timed(f"local, {w} worker{'s' if w > 1 else ''}, warm", "local, 1 worker, warm",
+                      pool=pool)
         try:
-            from dask.distributed import LocalCluster
+            from dask.distributed import Client, LocalCluster
 
             with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cluster:
-                loads["Dask LocalCluster, 2 workers"] = os.getloadavg()[0]
-                t0 = time.perf_counter()
-                res = batch(folders, scheduler=cluster.scheduler_address, force=True,
-                            pictures=False)
-                res.seconds = time.perf_counter() - t0
-                results["Dask LocalCluster, 2 workers"] = res
-                print(f"  Dask LocalCluster, 2 workers: {res.seconds:.1f} s "
-                      f"(cluster start not included)")
+                with Client(cluster.scheduler_address) as c:
+                    c.run(warm_imports, modules)  # warm workers, like the local warm pool
+                timed("Dask LocalCluster, 2 workers, warm", "local, 1 worker, warm",
+                      scheduler=cluster.scheduler_address)
         except ImportError:
             print("  dask.distributed not installed: LocalCluster path skipped")
-        ref = results["local, 1 worker"]
+        ref = results["local, 1 worker, cold"]
         for label, res in results.items():
             rows.append({"executor": label, "folders": n, "failed": len(res.failed),
                          "seconds": round(res.seconds, 2),
                          "folders_per_s": round(n / res.seconds, 3),
-                         "speedup_vs_1": round(ref.seconds / res.seconds, 2),
+                         "speedup_vs_1": round(results[refs[label]].seconds / res.seconds, 2),
                          "task_s_sum": round(sum(o.seconds for o in res.outcomes), 1),
                          "loadavg_1min_at_start": round(loads[label], 2),
                          "max_metric_diff_vs_1": max_difference(ref, res),
@@ -198,13 +219,21 @@ def main(argv=None) -> int:
     md += ["| " + " | ".join(str(r[k]) for k in head) + " |" for r in rows]
     note = (f"\n{n} folders, analyses {analyses or 'as in scene.toml'}, force=True, no PNG maps; "
             f"machine: {os.cpu_count()} cores (shared). Target: >= 1.8x on 2 workers.\n"
+            f"Folders are handed out longest first (estimated cost); one BLAS/OpenMP/numba "
+            f"thread per worker. cold: the workers start and import inside the timed call; "
+            f"warm: started and imports done before the clock starts (a Dask cluster's start "
+            f"is never timed); speedup_vs_1 compares with the 1-worker run of the same kind "
+            f"(the Dask row with the warm 1-worker run).\n"
             f"task_s_sum: total wall time of the tasks on their workers (grows when the cores "
             f"are contended); loadavg_1min_at_start: the machine's load before each run "
             f"(a load above the core count means other processes compete for the cores, "
             f"and the speed-up measured is then a lower bound).\n"
             f"max_metric_diff_vs_1: largest absolute difference of any number in the "
             f"metrics from the one-worker run.\n")
-    text = "# Batch throughput (pipelines/bench_batch.py)\n\n" + "\n".join(md) + "\n" + note
+    load_end = os.getloadavg()
+    head_line = (f"Load average (1, 5, 15 min) at start {tuple(round(x, 2) for x in load_start)}, "
+                 f"at end {tuple(round(x, 2) for x in load_end)}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.\n\n")
+    text = "# Batch throughput (pipelines/bench_batch.py)\n\n" + head_line + "\n".join(md) + "\n" + note
     (out / "batch.md").write_text(text)
     with open(out / "batch.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=head)

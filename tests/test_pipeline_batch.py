@@ -130,3 +130,102 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path):
     with pytest.raises(PipelineError, match=r"^batch: cannot connect to the Dask scheduler "
                                             r"'tcp://127\.0\.0\.1:9'"):
         run_tasks(_sqrt, [1.0], scheduler="tcp://127.0.0.1:9", connect_timeout=2)
+
+
+# ---- scheduling: longest first, warm workers, cost estimates -------------------------
+from wovenscan.pipeline.executor import LocalPool, estimate_folder, lpt_order  # noqa: E402
+
+_RAN: list = []
+
+
+def _record(x):
+    _RAN.append(x)
+    return x * 2
+
+
+def _started_at(item):
+    import time
+
+    return item, time.time()
+
+
+def _imported(_):
+    import sys
+
+    return "wovenscan.curvature" in sys.modules, "wovenscan.solver" in sys.modules
+
+
+def test_lpt_order_longest_first_ties_stable():
+    assert lpt_order([1.0, 5.0, 3.0, 5.0]) == [1, 3, 2, 0]
+    assert lpt_order([]) == []
+    assert lpt_order([None, float("nan"), 2.0]) == [2, 0, 1]  # unknown costs last
+
+
+def test_lpt_makespan_beats_given_order_on_two_workers():
+    """Graham's example: given order [1, 1, 2] on 2 workers gives makespan 3, LPT 2."""
+    def makespan(costs, order, m=2):
+        load = [0.0] * m
+        for i in order:
+            k = load.index(min(load))
+            load[k] += costs[i]
+        return max(load)
+
+    costs = [1.0, 1.0, 2.0]
+    assert makespan(costs, range(3)) == 3.0
+    assert makespan(costs, lpt_order(costs)) == 2.0
+
+
+def test_run_tasks_runs_longest_first_and_returns_in_item_order():
+    _RAN.clear()
+    out = run_tasks(_record, [1, 2, 3, 4], workers=0, costs=[0.1, 9.0, 3.0, 5.0])
+    assert _RAN == [2, 4, 3, 1]
+    assert [o.value for o in out] == [2, 4, 6, 8]
+    from wovenscan.errors import InputError
+
+    with pytest.raises(InputError, match=r"^costs: expected 4 values \(one per item\), got 2$"):
+        run_tasks(_record, [1, 2, 3, 4], workers=0, costs=[1, 2])
+
+
+def test_warm_pool_imports_once_and_hands_out_longest_first():
+    with LocalPool(1, modules=("wovenscan.curvature",)) as pool:
+        pool.warm()
+        (ok,) = run_tasks(_imported, [0], pool=pool)
+        assert ok.value == (True, False)  # warmed what it was asked to, nothing more
+        out = run_tasks(_started_at, ["a", "b", "c"], pool=pool, costs=[1.0, 3.0, 2.0])
+    started = [o.value[0] for o in sorted(out, key=lambda o: o.value[1])]
+    assert started == ["b", "c", "a"]
+    assert [o.item for o in out] == ["a", "b", "c"]
+
+
+def test_dask_hands_out_longest_first(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    _RAN.clear()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        out = run_tasks(_record, [1, 2, 3, 4, 5], scheduler=cluster.scheduler_address,
+                        costs=[1.0, 5.0, 2.0, 4.0, 3.0])
+    assert _RAN == [2, 4, 5, 3, 1]
+    assert [o.value for o in out] == [2, 4, 6, 8, 10]
+
+
+def test_estimate_folder_ranks_and_uses_recorded_times(tmp_path):
+    fd = fd_scene(tmp_path / "fd", 1.0, 2.0)
+    bi = {}
+    for n in (3, 5):
+        f = tmp_path / f"bi{n}"
+        f.mkdir()
+        (f / "scene.toml").write_text(f'[prototype]\ncorner = "Bi{n}"\n\n[analyses]\n'
+                                      f'wanted = ["stiffness"]\n')
+        bi[n] = estimate_folder(f)
+    e_fd = estimate_folder(fd)
+    assert bi[5].cost > bi[3].cost > e_fd.cost > 0
+    assert "wovenscan.solver" in bi[5].modules and "wovenscan.solver" not in e_fd.modules
+    assert e_fd.source == "model" and e_fd.stages == ["force_displacement", "report"]
+    r = batch([fd], workers=0, pictures=False)
+    secs = r.ok[0].value["metrics"]["provenance"]["stages"]["force_displacement"]["seconds"]
+    again = estimate_folder(fd, pictures=False)  # everything cached: nothing to run
+    assert again.stages == [] and again.cost == pytest.approx(0.5)
+    forced = estimate_folder(fd, force=True, pictures=False)
+    assert forced.source == "mixed"  # recorded stage time + the report's model
+    assert forced.cost == pytest.approx(0.5 + secs + 1.0)
+    assert estimate_folder(tmp_path / "missing").source == "unplanned"

@@ -12,6 +12,9 @@ def add_arguments(parser) -> None:
                         help="local worker processes (default 2; 0 = in this process)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="send the tasks to this Dask scheduler (e.g. tcp://host:8786)")
+    parser.add_argument("--order", choices=("longest-first", "given"), default="longest-first",
+                        help="hand folders out by decreasing estimated cost (default) or in "
+                             "the order found")
     parser.add_argument("--force", action="store_true", help="recompute every stage")
     parser.add_argument("--no-pictures", action="store_true", help="skip the PNG maps")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -23,7 +26,7 @@ def run(args) -> int:
     from ..pipeline.executor import batch
 
     res = batch(args.roots, workers=args.workers, scheduler=args.scheduler, force=args.force,
-                pictures=not args.no_pictures, progress=not args.no_progress)
+                pictures=not args.no_pictures, progress=not args.no_progress, order=args.order)
     for o in res.ok:
         v = o.value
         state = f"ran {len(v['computed'])} stage(s)" if v["computed"] else "up to date"

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from ..errors import InputError, PipelineError, WovenscanError
-from ..validation import check_positive
+from ..validation import check_choice, check_positive
 
 
 @dataclass
@@ -67,13 +67,14 @@ def _call(fn: Callable, item) -> tuple:
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 @contextlib.contextmanager
 def _thread_limits(threads: int):
-    """Worker processes inherit ``threads`` BLAS/OpenMP threads each (so ``workers``
-    processes do not oversubscribe the cores); variables the user set are kept."""
+    """Worker processes inherit ``threads`` BLAS/OpenMP/numba threads each (so
+    ``workers`` processes do not oversubscribe the cores); variables the user set are
+    kept."""
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     try:
         for k in _THREAD_VARS:
@@ -84,6 +85,97 @@ def _thread_limits(threads: int):
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
+
+
+#: third-party modules a warm worker imports once at start-up (where installed)
+WARM_THIRD_PARTY = ("numpy", "scipy.sparse", "scipy.sparse.linalg", "scipy.spatial",
+                    "scipy.linalg", "matplotlib.figure", "matplotlib.backends.backend_agg")
+
+
+def warm_imports(modules=()) -> list:
+    """Worker initializer: import ``modules`` (and :data:`WARM_THIRD_PARTY`) once.
+
+    A module that fails to import is skipped (the task that needs it reports the
+    error itself). Returns the modules imported.
+    """
+    import importlib
+
+    done = []
+    for m in tuple(WARM_THIRD_PARTY) + tuple(modules):
+        try:
+            importlib.import_module(m)
+            done.append(m)
+        except Exception:  # noqa: BLE001 - warming is best effort
+            pass
+    if "matplotlib.backends.backend_agg" in done:
+        try:  # the first text drawn loads the font cache: do it here, not in a task
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            fig = Figure(figsize=(1, 1))
+            FigureCanvasAgg(fig)
+            fig.add_subplot().set_title("warm")
+            fig.canvas.draw()
+        except Exception:  # noqa: BLE001
+            pass
+    return done
+
+
+def _noop(_):
+    return None
+
+
+class LocalPool:
+    """Warm local worker processes, reusable across :func:`run_tasks` calls.
+
+    Every worker imports ``modules`` once when it starts (:func:`warm_imports`), with
+    BLAS/OpenMP/numba threads limited to ``cores // workers`` each. Use as a context
+    manager; :meth:`warm` starts all workers and waits until they are ready (so a
+    throughput measurement can exclude the start-up, as for a running Dask cluster).
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes (>= 1).
+    modules : iterable of str
+        Modules each worker imports at start-up.
+    """
+
+    def __init__(self, workers: int = 2, modules=()):
+        self.workers = int(check_positive(workers, "workers"))
+        self.modules = tuple(modules)
+        ctx = multiprocessing.get_context("spawn")
+        with _thread_limits(max(1, (os.cpu_count() or 1) // self.workers)):
+            self.executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
+                                                initializer=warm_imports,
+                                                initargs=(self.modules,))
+            # spawn every worker now, while the thread limits are in the environment
+            self._started = [self.executor.submit(_noop, i) for i in range(self.workers)]
+
+    def warm(self) -> "LocalPool":
+        """Wait until every worker has started and run its initializer."""
+        for f in self._started:
+            f.result()
+        return self
+
+    def close(self) -> None:
+        self.executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> "LocalPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def lpt_order(costs) -> list[int]:
+    """Indices in longest-processing-time-first order (ties keep the given order).
+
+    Handing the longest tasks out first lets the short ones fill the gaps at the end
+    (Graham's LPT rule: makespan within 4/3 of the optimum on identical workers).
+    """
+    costs = [float(c) if c is not None and c == c else 0.0 for c in costs]
+    return sorted(range(len(costs)), key=lambda i: (-costs[i], i))
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -97,7 +189,8 @@ def _progress(total: int, desc: str, enabled: bool):
 
 def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None,
               progress: bool = False, desc: str = "",
-              connect_timeout: float = 20.0) -> list[TaskOutcome]:
+              connect_timeout: float = 20.0, costs=None, pool: LocalPool | None = None,
+              warm_modules=()) -> list[TaskOutcome]:
     """Apply ``fn`` to every item in parallel; outcomes in the order of ``items``.
 
     Parameters
@@ -117,10 +210,18 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
         Progress bar label.
     connect_timeout : float
         Seconds to wait for the Dask scheduler.
+    costs : sequence of float, optional
+        Estimated cost of every item: tasks are handed out longest first
+        (:func:`lpt_order`), locally and on Dask (as priorities). Default: given order.
+    pool : LocalPool, optional
+        Run on these (warm) local workers instead of starting a pool for this call.
+    warm_modules : iterable of str
+        Modules the workers of a pool started here import once at start-up.
 
     Returns
     -------
     outcomes : list of TaskOutcome
+        In the order of ``items`` whatever order they ran in.
 
     Raises
     ------
@@ -143,18 +244,24 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
     try:
         if n == 0:
             return []
+        if costs is not None and len(list(costs)) != n:
+            raise InputError(f"costs: expected {n} values (one per item), got {len(list(costs))}")
+        order = lpt_order(costs) if costs is not None else list(range(n))
         if scheduler is not None:
-            _run_dask(fn, items, scheduler, done, connect_timeout)
+            _run_dask(fn, items, scheduler, done, connect_timeout, order=order,
+                      warm_modules=warm_modules)
         else:
             workers = int(check_positive(workers, "workers", allow_zero=True))
-            if workers == 0:
-                for i, it in enumerate(items):
-                    done(i, _call(fn, it))
+            if workers == 0 and pool is None:
+                for i in order:
+                    done(i, _call(fn, items[i]))
             else:
-                ctx = multiprocessing.get_context("spawn")
-                with _thread_limits(max(1, (os.cpu_count() or 1) // min(workers, n))), \
-                        ProcessPoolExecutor(max_workers=min(workers, n), mp_context=ctx) as ex:
-                    futs = {ex.submit(_call, fn, it): i for i, it in enumerate(items)}
+                own = pool is None
+                if own:
+                    pool = LocalPool(min(workers, n), modules=warm_modules)
+                try:
+                    ex = pool.executor
+                    futs = {ex.submit(_call, fn, items[i]): i for i in order}
                     for fut in as_completed(futs):
                         i = futs[fut]
                         try:
@@ -162,13 +269,17 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
                         except Exception as exc:  # worker died (killed, out of memory)
                             res = (False, None, f"worker failed: {_one_line(exc)}", 0.0)
                         done(i, res)
+                finally:
+                    if own:
+                        pool.close()
     finally:
         if bar is not None:
             bar.close()
     return out  # type: ignore[return-value]
 
 
-def _run_dask(fn, items, scheduler, done, connect_timeout: float = 20.0) -> None:
+def _run_dask(fn, items, scheduler, done, connect_timeout: float = 20.0, *, order=None,
+              warm_modules=()) -> None:
     try:
         from dask.distributed import Client, as_completed as dask_completed
     except ImportError:  # pragma: no cover - dask is the "cluster" extra
@@ -181,8 +292,16 @@ def _run_dask(fn, items, scheduler, done, connect_timeout: float = 20.0) -> None
         raise PipelineError(f"batch: cannot connect to the Dask scheduler {scheduler!r} "
                             f"({_one_line(exc)})") from None
     try:
-        futs = client.map(_call, [fn] * len(items), items, pure=False)
-        index = {f.key: i for i, f in enumerate(futs)}
+        order = list(range(len(items))) if order is None else list(order)
+        if warm_modules:
+            client.run(warm_imports, tuple(warm_modules))
+        # submitted in the given (longest-first) order, with matching priorities: the
+        # scheduler hands out the highest priority first
+        futs, index = [], {}
+        for rank, i in enumerate(order):
+            f = client.submit(_call, fn, items[i], pure=False, priority=len(order) - rank)
+            futs.append(f)
+            index[f.key] = i
         for fut in dask_completed(futs):
             i = index[fut.key]
             try:
@@ -248,8 +367,129 @@ class ProcessTask:
                 "metrics": res.metrics}
 
 
+@dataclass
+class FolderEstimate:
+    """What :func:`estimate_folder` expects a folder's ``process`` call to cost.
+
+    Attributes
+    ----------
+    cost : float
+        Rough seconds on one core (the last run's recorded stage times where the
+        results folder has them, else a per-stage model); only the relative sizes
+        matter (they order the tasks).
+    stages : list of str
+        Node ids expected to run.
+    modules : tuple of str
+        Modules those stages import (for warm workers).
+    source : str
+        ``"recorded"``, ``"model"`` or ``"mixed"`` (per-node mix), or ``"unplanned"``.
+    """
+
+    cost: float
+    stages: list = field(default_factory=list)
+    modules: tuple = ()
+    source: str = "model"
+
+
+def _corner_n(params: dict) -> int:
+    proto = params.get("prototype") or {}
+    try:
+        return int(str(proto.get("corner") or "Bi4")[2:])
+    except ValueError:
+        return 4
+
+
+def _model_cost(node, scan_factor: float) -> float:
+    """Per-stage cost model (s, one core, quiet machine; measured on the bundled samples:
+    2e4-point scans, Bi2..Bi5 rest shapes): a ranking, not a prediction."""
+    name = node.stage.name
+    if name == "rest_shape":
+        n = _corner_n(node.params)
+        starts = node.params.get("n_starts") or (4 if n > 4 else 1)
+        per_start = 0.1 * n ** 2.5  # at h = L/10: Bi2 0.6, Bi3 1.6, Bi5 5.6 s per start
+        h = node.params.get("h")
+        if h is not None:
+            return per_start * starts * (6.5 / max(float(h), 0.1)) ** 2
+        # adaptive: the coarse level's starts, and the finer level (4x the nodes) from
+        # the prolonged coarse shape, ~2.7 starts' worth (Bi5: 22 s + 15 s)
+        return per_start * (starts + 2.7 * (int(node.params.get("max_levels") or 2) - 1))
+    if name == "stiffness":
+        return 1.0
+    if name == "report":
+        return 1.0 + (4.0 if node.params.get("pictures") else 0.0)
+    base = {"load": 0.05, "preprocess": 0.3, "curvature": 0.6, "register": 1.0,
+            "deviation": 0.3, "damage": 0.01, "force_displacement": 0.2}.get(name, 0.5)
+    return base * (scan_factor if name in ("load", "preprocess", "curvature", "register",
+                                           "deviation") else 1.0)
+
+
+def estimate_folder(folder, *, force: bool = False, pictures: bool = True) -> FolderEstimate:
+    """Expected cost and imports of processing one folder (for scheduling; never raises).
+
+    The folder's plan is built and keyed (:func:`~wovenscan.pipeline.scene.plan_scene`:
+    no stage runs); every node that would run is costed by its recorded time in the
+    last run's ``results/metrics.json`` (provenance ``stages[id].seconds``) where
+    present, else by a per-stage model scaled by the scan's file size.
+    """
+    import json
+
+    from . import codehash
+    from .scene import plan_scene
+
+    try:
+        nodes, cache, ctx = plan_scene(folder, pictures=pictures)
+    except Exception:  # noqa: BLE001 - a broken folder fails fast in its task
+        return FolderEstimate(cost=0.0, source="unplanned")
+    recorded = {}
+    try:
+        doc = json.loads((ctx.out_dir / "metrics.json").read_text())
+        recorded = {k: float(v["seconds"]) for k, v in doc["provenance"]["stages"].items()
+                    if isinstance(v, dict) and v.get("seconds") is not None}
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    run: dict[str, bool] = {}
+    for n in nodes:
+        run[n.id] = force or not n.cached or any(run[d] for d in n.deps.values())
+    sizes = {}
+    for n in nodes:
+        for p in n.sources.values():
+            try:
+                sizes[n.id] = Path(p).stat().st_size
+            except OSError:
+                pass
+    cost, used, stages, modules = 0.5, set(), [], set()
+    for n in nodes:
+        if not run[n.id]:
+            continue
+        stages.append(n.id)
+        scan = n.id[n.id.find("["):] if "[" in n.id else ""
+        factor = sizes.get(f"load{scan}", 240_000) / 240_000
+        if n.id in recorded:
+            cost += recorded[n.id]
+            used.add("recorded")
+        else:
+            cost += _model_cost(n, factor)
+            used.add("model")
+        mod = n.stage.impl.partition(":")[0]
+        modules.add(mod)
+        for f in codehash.code_closure(n.stage.impl):
+            try:
+                rel = Path(f).resolve().relative_to(codehash._ROOT.parent).with_suffix("")
+            except ValueError:
+                continue
+            parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+            modules.add(".".join(parts))
+        if n.stage.name in ("preprocess", "register"):
+            modules.add("open3d")
+        if n.stage.name == "report":
+            modules.add("pyvista")
+    source = "mixed" if len(used) > 1 else (used.pop() if used else "model")
+    return FolderEstimate(cost=cost, stages=stages, modules=tuple(sorted(modules)), source=source)
+
+
 def batch(roots, *, workers: int = 2, scheduler=None, force: bool = False,
-          pictures: bool = True, progress: bool = False) -> BatchResult:
+          pictures: bool = True, progress: bool = False, order: str = "longest-first",
+          pool: LocalPool | None = None) -> BatchResult:
     """Process many scan folders; failed folders do not stop the others.
 
     Parameters
@@ -264,17 +504,30 @@ def batch(roots, *, workers: int = 2, scheduler=None, force: bool = False,
         Passed to :func:`~wovenscan.pipeline.scene.process`.
     progress : bool
         tqdm progress bar on stderr.
+    order : {"longest-first", "given"}
+        ``"longest-first"``: folders are handed out by decreasing estimated cost
+        (:func:`estimate_folder`), and the workers import the modules the folders'
+        stages need once at start-up; ``"given"``: in the order found.
+    pool : LocalPool, optional
+        Warm local workers to use (instead of starting ``workers`` for this call).
 
     Returns
     -------
     BatchResult
+        Outcomes in the order the folders were found, whatever order they ran in.
     """
+    check_choice(order, ("longest-first", "given"), "order")
     roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
     if not roots:
         raise InputError("batch: no folders given")
     folders = find_scene_folders(roots)
     t0 = time.perf_counter()
+    costs, modules = None, ()
+    if order == "longest-first":
+        est = [estimate_folder(f, force=force, pictures=pictures) for f in folders]
+        costs = [e.cost for e in est]
+        modules = tuple(sorted({m for e in est for m in e.modules}))
     outcomes = run_tasks(ProcessTask(force=force, pictures=pictures), [str(f) for f in folders],
                          workers=workers, scheduler=scheduler, progress=progress,
-                         desc="scan folders")
+                         desc="scan folders", costs=costs, pool=pool, warm_modules=modules)
     return BatchResult(outcomes=outcomes, seconds=time.perf_counter() - t0)
