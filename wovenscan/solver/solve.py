@@ -244,36 +244,18 @@ def _spring_diag(sup: Supports) -> np.ndarray:
     return sup.spring.reshape(-1)
 
 
-def _factor_solve(K: sp.csr_matrix, b: np.ndarray):
-    """Direct sparse solve; b may be (n,) or (n, k).
+def _factor_solve(K: sp.csr_matrix, b: np.ndarray, *, coords=None, dof_node=None, info: bool = False):
+    """Direct sparse solve; b may be (n,) or (n, k) (see :func:`wovenscan.solver.linalg.solve`).
 
-    SuperLU in symmetric mode (minimum degree on Aᵀ+A, diagonal pivots): an order of
-    magnitude less fill than the default for these stiffness matrices. Where that
-    factorization is inaccurate (indefinite tangents near limit points), it falls
-    back to COLAMD with partial pivoting.
+    Without ``coords``: SuperLU in symmetric mode (minimum degree on Aᵀ+A, diagonal
+    pivots), falling back to COLAMD with partial pivoting where that factorization is
+    inaccurate (indefinite tangents near limit points). With node ``coords`` (n, 3)
+    and ``dof_node`` (node of each row of K) and at least ``linalg.ND_MIN_DOFS`` rows:
+    a nested-dissection multifrontal Cholesky first (positive definite K).
     """
-    # K is symmetric: its CSR arrays are its CSC arrays (no conversion)
-    Kc = sp.csc_matrix((K.data, K.indices, K.indptr), shape=K.shape) if sp.isspmatrix_csr(K) else K.tocsc()
-    x = None
-    try:
-        lu = spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
-        x = lu.solve(b)
-        bn = np.linalg.norm(b)
-        if not np.all(np.isfinite(x)) or np.linalg.norm(Kc @ x - b) > 1e-8 * max(bn, 1e-300):
-            x = None
-    except RuntimeError:
-        x = None
-    if x is None:
-        try:
-            lu = spla.splu(Kc, permc_spec="COLAMD")
-        except RuntimeError as exc:  # singular
-            raise SolverError(f"stiffness matrix is singular ({exc}); check the supports "
-                              "(rigid-body modes or mechanisms)") from None
-        x = lu.solve(b)
-    if not np.all(np.isfinite(x)):
-        raise SolverError("stiffness matrix is singular (non-finite solution); check the supports")
-    return x
+    from . import linalg
+
+    return linalg.solve(K, b, coords=coords, dof_node=dof_node, info=info)
 
 
 class _System:
@@ -431,7 +413,8 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
     if ks.any():
         Kff = (Kff + sp.diags(ks[free])).tocsr()
     t2 = time.perf_counter()
-    uf = _factor_solve(Kff, b)
+    # node coordinates give the nested-dissection ordering of large systems
+    uf, sinfo = _factor_solve(Kff, b, coords=model.x0 + u_ref.reshape(-1, 3), dof_node=free // 3, info=True)
     t3 = time.perf_counter()
     u = up.copy()
     u[free] = uf
@@ -444,7 +427,8 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
     return LinearResult(u=u, compliance=float(sys.f @ u), energy_stretch=es, energy_bend=eb,
                         e_stretch=es / tot if tot > 0 else float("nan"),
                         e_bend=eb / tot if tot > 0 else float("nan"), reactions=reactions, residual=res,
-                        times={"evaluate_assemble": t1 - t0, "reduce": t2 - t1, "factor_solve": t3 - t2})
+                        times={"evaluate_assemble": t1 - t0, "reduce": t2 - t1, "factor_solve": t3 - t2,
+                               **{f"factor_{k}": v for k, v in sinfo.times.items()}})
 
 
 def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0=None,

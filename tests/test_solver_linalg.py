@@ -1,0 +1,152 @@
+"""Nested-dissection ordering and the multifrontal Cholesky against independent truths
+(SuperLU on the same matrix, residuals, the separator property of the ordering)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from wovenscan.errors import SolverError
+from wovenscan.geometry import corner_mesh
+from wovenscan.solver import linalg, linear_solve, make_supports, nodal_load, sheet_model
+
+#: agreement of two direct solves of the same well-conditioned system
+AGREE_RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def bi3_system():
+    """Reduced stiffness of a woven Bi3 (h = 5 mm), three corners clamped."""
+    sheet = corner_mesh(3, h=5.0)
+    model = sheet_model(sheet)
+    sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
+    K = model.pattern.reduce(model.evaluate(geometric=False).K, sup.free)
+    return sheet, model, sup, K
+
+
+def grid_laplacian(n, dofs=3):
+    """(n×n)-node grid, 5-point Laplacian + identity, Kronecker 3 DOFs per node; coords."""
+    T = sp.diags([-np.ones(n - 1), 2.0 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1])
+    A = sp.kron(T, sp.identity(n)) + sp.kron(sp.identity(n), T) + 0.1 * sp.identity(n * n)
+    B = np.array([[2.0, 0.5, 0.1], [0.5, 1.5, 0.2], [0.1, 0.2, 1.0]])[:dofs, :dofs]
+    K = sp.kron(A, B).tocsr()
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    coords = np.column_stack([j.ravel(), i.ravel(), np.zeros(n * n)]).astype(float)
+    return K, coords, np.repeat(np.arange(n * n), dofs)
+
+
+def test_postorder_numbers_a_complete_tree():
+    depth = 4
+    lev = np.concatenate([np.full(1 << l, l) for l in range(depth + 1)])
+    idx = np.concatenate([np.arange(1 << l) for l in range(depth + 1)])
+    key = linalg._postorder(lev, idx, depth)
+    assert np.array_equal(np.sort(key), np.arange(2 ** (depth + 1) - 1))  # a bijection
+    # every child comes right before its subtree's end, and before its parent
+    parent = linalg._postorder(np.maximum(lev - 1, 0), idx >> 1, depth)
+    assert np.all(key[lev > 0] < parent[lev > 0])
+    assert key[0] == 2 ** (depth + 1) - 2  # the root is last
+    l2, i2 = linalg._decode_keys(key, depth)
+    assert np.array_equal(l2, lev) and np.array_equal(i2, idx)
+
+
+def test_dissection_separates_the_matrix_graph(bi3_system):
+    """Two nodes coupled by an element lie in tree nodes of which one is an ancestor of
+    the other (the property that makes the multifrontal elimination exact)."""
+    sheet, _, sup, K = bi3_system
+    dof_node = sup.free // 3
+    used, local = np.unique(dof_node, return_inverse=True)
+    G = linalg.node_graph(K, local, len(used))
+    assert abs(G - G.T).sum() == 0
+    key, depth = linalg.dissection_tree(sheet.vertices[used], G, leaf=16)
+    assert depth >= 5
+    lev, idx = linalg._decode_keys(key, depth)
+    C = G.tocoo()
+    li, pi, lj, pj = lev[C.row], idx[C.row], lev[C.col], idx[C.col]
+
+    def anc(la, pa, lb, pb):
+        return (la <= lb) & ((pb >> np.maximum(lb - la, 0)) == pa)
+
+    assert np.all(anc(li, pi, lj, pj) | anc(lj, pj, li, pi))
+    order = linalg.nested_dissection(sheet.vertices[used], G, leaf=16)
+    assert np.array_equal(np.sort(order), np.arange(len(used)))
+    perm = linalg.dof_permutation(order, local)
+    assert np.array_equal(np.sort(perm), np.arange(K.shape[0]))
+    same = local[perm][1:] == local[perm][:-1]  # DOFs of a node stay adjacent
+    assert same.sum() == K.shape[0] - len(used)
+
+
+def test_multifrontal_cholesky_matches_superlu_on_a_bi3(bi3_system):
+    sheet, _, sup, K = bi3_system
+    rng = np.random.default_rng(0)
+    b = rng.normal(size=(K.shape[0], 2))
+    ref = spla.splu(K.tocsc()).solve(b)
+    fac = linalg.factorize(K, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd")
+    assert fac.method == "multifrontal-nd"
+    x = fac.solve(b)
+    assert np.linalg.norm(x - ref) / np.linalg.norm(ref) < AGREE_RTOL
+    assert np.linalg.norm(K @ x - b) / np.linalg.norm(b) < 1e-10  # cond(K) ~ 1e9: SuperLU gives ~1e-11
+    assert 0 < fac.fill < K.shape[0] * (K.shape[0] + 1) // 2  # sparse, not dense
+    x1 = fac.solve(b[:, 0])
+    assert x1.shape == (K.shape[0],) and np.allclose(x1, x[:, 0], rtol=0, atol=1e-12 * np.abs(x).max())
+
+
+def test_nd_fill_grows_like_n_log_n_on_grids():
+    """Nested dissection on an n×n grid: fill O(N log N) (N = n²); a band ordering
+    would give O(N^1.5). Doubling n (4× the nodes) must give less than 4·(1 + log 4 /
+    log N) ≈ 6 times the fill; O(N^1.5) would give 8."""
+    fills = []
+    for n in (24, 48):
+        K, coords, dn = grid_laplacian(n)
+        fac = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", leaf=16)
+        b = np.ones(K.shape[0])
+        assert np.linalg.norm(K @ fac.solve(b) - b) / np.linalg.norm(b) < 1e-12
+        fills.append(fac.fill)
+    assert fills[1] / fills[0] < 6.0, fills
+
+
+def test_linear_stiffness_same_with_nested_dissection(bi3_system, monkeypatch):
+    """K_0 of a Bi3 through the multifrontal path equals the SuperLU path to 1e-9."""
+    sheet, model, sup, _ = bi3_system
+    node = int(sheet.centre)
+    f = nodal_load(sheet.n_vertices, [node], [0.0, 0.0, -1.0])
+    r_mmd = linear_solve(model, sup, f, prestress=False)
+    monkeypatch.setattr(linalg, "ND_MIN_DOFS", 0)
+    r_nd = linear_solve(model, sup, f, prestress=False)
+    assert "factor_potrf" in r_nd.times and "factor_potrf" not in r_mmd.times
+    k_mmd, k_nd = 1.0 / r_mmd.compliance, 1.0 / r_nd.compliance
+    assert abs(k_nd - k_mmd) / k_mmd < AGREE_RTOL
+    assert r_nd.residual < 1e-10
+    assert abs(r_nd.e_stretch - r_mmd.e_stretch) < 1e-9
+
+
+def test_indefinite_matrix_falls_back_to_pivoting():
+    K, coords, dn = grid_laplacian(12)
+    K = (K - 2.0 * sp.identity(K.shape[0])).tocsr()  # symmetric indefinite, nonsingular
+    with pytest.raises(SolverError, match="not positive definite"):
+        linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd")
+    b = np.arange(K.shape[0], dtype=float)
+    x, info = linalg.solve(K, b, coords=coords, dof_node=dn, ordering="nd", info=True)
+    assert info.tried and info.tried[0].startswith("nd: ")
+    assert np.linalg.norm(K @ x - b) / np.linalg.norm(b) < 1e-10
+    with pytest.raises(SolverError, match="singular"):
+        linalg.solve(sp.csr_matrix((3, 3)), np.ones(3))
+
+
+def test_bad_arguments():
+    K, coords, dn = grid_laplacian(4)
+    with pytest.raises(SolverError, match="ordering: unknown value 'metis'"):
+        linalg.factorize(K, ordering="metis")
+    with pytest.raises(SolverError, match="ordering 'nd': needs coords"):
+        linalg.factorize(K, ordering="nd")
+    with pytest.raises(SolverError, match="dof_node: expected 48 entries"):
+        linalg.factorize(K, coords=coords, dof_node=dn[:-1], ordering="nd")
+    with pytest.raises(SolverError, match="dof_node: node index out of range"):
+        linalg.factorize(K, coords=coords[:3], dof_node=dn, ordering="nd")
+
+
+def test_blas_threads_restores_the_thread_count():
+    handles = linalg._openblas_handles()
+    before = [g() for _, g in handles]
+    with linalg.blas_threads(1):
+        assert all(g() == 1 for _, g in handles)
+    assert [g() for _, g in handles] == before
