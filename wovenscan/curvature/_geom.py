@@ -20,21 +20,23 @@ def face_normals_areas(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarra
     return nrm, 0.5 * area2
 
 
-def mesh_vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def mesh_vertex_normals(points: np.ndarray, faces: np.ndarray, closed: bool | None = None) -> np.ndarray:
     """Area-weighted vertex normals ``(n, 3)`` following the face winding.
 
     A closed mesh wound inward (negative signed volume) is flipped so that the normals
-    point outward. Vertices without faces get the zero vector.
+    point outward. Vertices without faces get the zero vector. ``closed`` (whether the
+    mesh has no boundary edge) is computed when not given.
     """
+    from . import _kernels
+
     n = len(points)
-    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
-    cr = np.cross(b - a, c - a)  # 2 * area * normal
-    fl = faces.ravel()
-    vn = np.stack([np.bincount(fl, weights=np.repeat(cr[:, k], 3), minlength=n) for k in range(3)], 1)
-    if len(mesh_boundary_edges(faces)) == 0:
-        signed_volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
-        if signed_volume < 0:
-            vn = -vn
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    vn = _kernels.vertex_normals_faces(P, F, n)
+    if closed is None:
+        closed = len(mesh_boundary_edges(faces)) == 0
+    if closed and _kernels.signed_volume(P, F) < 0:
+        vn = -vn
     norm = np.linalg.norm(vn, axis=1)
     return vn / np.where(norm > 0, norm, 1.0)[:, None]
 
@@ -51,10 +53,13 @@ def mesh_boundary_edges(faces: np.ndarray) -> np.ndarray:
     return np.stack([once // nv, once % nv], 1)
 
 
-def mesh_boundary_vertices(faces: np.ndarray, n: int) -> np.ndarray:
-    """Boolean mask ``(n,)`` of vertices on a boundary edge (or used by no face)."""
+def mesh_boundary_vertices(faces: np.ndarray, n: int, edges: np.ndarray | None = None) -> np.ndarray:
+    """Boolean mask ``(n,)`` of vertices on a boundary edge (or used by no face).
+
+    ``edges``: the result of :func:`mesh_boundary_edges` when already computed.
+    """
     mask = np.zeros(n, dtype=bool)
-    be = mesh_boundary_edges(faces)
+    be = mesh_boundary_edges(faces) if edges is None else edges
     mask[be.ravel()] = True
     used = np.zeros(n, dtype=bool)
     used[faces.ravel()] = True
@@ -71,7 +76,18 @@ def mixed_voronoi_areas(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
         to the obtuse vertex and a quarter to each other vertex.
     cot : (m, 3) float
         ``cot[f, k]`` is the cotangent of the angle of face ``f`` at its corner ``k``.
+
+    Computed by a compiled loop over faces (:func:`._kernels.mixed_voronoi`);
+    :func:`_mixed_voronoi_areas_numpy` is the vectorized reference.
     """
+    from . import _kernels
+
+    return _kernels.mixed_voronoi(np.ascontiguousarray(points, dtype=np.float64),
+                                  np.ascontiguousarray(faces, dtype=np.int64), len(points))
+
+
+def _mixed_voronoi_areas_numpy(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorized reference of :func:`mixed_voronoi_areas` (same return values)."""
     n = len(points)
     P = [points[faces[:, k]] for k in range(3)]
     # edge opposite corner k: from corner k+1 to k+2

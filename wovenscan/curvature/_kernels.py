@@ -36,10 +36,7 @@ def build_grid(points: np.ndarray, cell: float, max_cells: int):
     dims = (np.floor(ext / size) + 1).astype(np.int64)
     key = np.minimum(np.floor((points - lo) / size).astype(np.int64), dims - 1)
     flat = key[:, 0] + dims[0] * (key[:, 1] + dims[1] * key[:, 2])
-    order = np.argsort(flat, kind="stable")
-    counts = np.bincount(flat, minlength=int(np.prod(dims)))
-    start = np.zeros(len(counts) + 1, dtype=np.int64)
-    np.cumsum(counts, out=start[1:])
+    order, start = _counting_sort(flat, int(np.prod(dims)))
     return order, start, lo.astype(np.float64), dims, size
 
 
@@ -316,4 +313,164 @@ def fit_centres(C, P, Nref, order_start, r, uniform, correction, want_var, want_
         ox, oy, oz = mu[0] - dot * nx, mu[1] - dot * ny, mu[2] - dot * nz
         out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
         out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
+    return out
+
+
+# ----------------------------------------------------------------------------------
+# mesh helpers (serial loops over faces, scatter-added to vertices)
+
+
+@njit(cache=True)
+def vertex_normals_faces(P, F, n):
+    """Sum over faces of the un-normalised face normal (2 x area x normal) per vertex."""
+    vn = np.zeros((n, 3))
+    for f in range(F.shape[0]):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        ux, uy, uz = P[b, 0] - P[a, 0], P[b, 1] - P[a, 1], P[b, 2] - P[a, 2]
+        vx, vy, vz = P[c, 0] - P[a, 0], P[c, 1] - P[a, 1], P[c, 2] - P[a, 2]
+        cx = uy * vz - uz * vy
+        cy = uz * vx - ux * vz
+        cz = ux * vy - uy * vx
+        for v in (a, b, c):
+            vn[v, 0] += cx
+            vn[v, 1] += cy
+            vn[v, 2] += cz
+    return vn
+
+
+@njit(cache=True)
+def mixed_voronoi(P, F, n):
+    """Mixed Voronoi areas (n,) and corner cotangents (m, 3), as ``_geom.mixed_voronoi_areas``."""
+    m = F.shape[0]
+    cot = np.empty((m, 3))
+    area = np.zeros(n)
+    for f in range(m):
+        # corner k: u = P[k+1] - P[k], v = P[k+2] - P[k]
+        crn = np.empty(3)
+        l2 = np.empty(3)  # squared length of the edge opposite corner k
+        fa2 = 0.0
+        for k in range(3):
+            i0, i1, i2 = F[f, k], F[f, (k + 1) % 3], F[f, (k + 2) % 3]
+            ux, uy, uz = P[i1, 0] - P[i0, 0], P[i1, 1] - P[i0, 1], P[i1, 2] - P[i0, 2]
+            vx, vy, vz = P[i2, 0] - P[i0, 0], P[i2, 1] - P[i0, 1], P[i2, 2] - P[i0, 2]
+            cx = uy * vz - uz * vy
+            cy = uz * vx - ux * vz
+            cz = ux * vy - uy * vx
+            cr = np.sqrt(cx * cx + cy * cy + cz * cz)
+            dot = ux * vx + uy * vy + uz * vz
+            cot[f, k] = dot / cr if cr > 0 else 0.0 * dot
+            if k == 0:
+                fa2 = cr
+            wx, wy, wz = P[i2, 0] - P[i1, 0], P[i2, 1] - P[i1, 1], P[i2, 2] - P[i1, 2]
+            l2[k] = wx * wx + wy * wy + wz * wz
+        obt = cot[f, 0] < 0 or cot[f, 1] < 0 or cot[f, 2] < 0
+        for k in range(3):
+            v = F[f, k]
+            if obt:
+                area[v] += 0.5 * fa2 / 4.0 * (2.0 if cot[f, k] < 0 else 1.0)
+            else:
+                # edges k->k+1 (length^2 l2[k+2], opposite corner k+2) and k->k+2 (l2[k+1])
+                area[v] += (l2[(k + 2) % 3] * cot[f, (k + 2) % 3] + l2[(k + 1) % 3] * cot[f, (k + 1) % 3]) / 8.0
+    return area, cot
+
+
+@njit(cache=True)
+def signed_volume(P, F):
+    """Signed volume enclosed by a triangle mesh (sum of a . (b x c) / 6)."""
+    s = 0.0
+    for f in range(F.shape[0]):
+        a, b, c = P[F[f, 0]], P[F[f, 1]], P[F[f, 2]]
+        s += a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2]) \
+            + a[2] * (b[0] * c[1] - b[1] * c[0])
+    return s / 6.0
+
+
+@njit(cache=True)
+def _counting_sort(flat, ncell):
+    """Stable order of ``flat`` (cell keys in [0, ncell)) and the cell start offsets."""
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(flat.shape[0]):
+        start[flat[i] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(flat.shape[0], dtype=np.int64)
+    for i in range(flat.shape[0]):
+        c = flat[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return order, start
+
+
+@njit(cache=True, parallel=True)
+def knn_interpolate(Q, S, V, start, lo, dims, size, k, scale):
+    """Gaussian-weighted mean of the values ``V`` (m, nv) at the ``k`` nearest of the
+    grid-sorted sites ``S`` (m, 3) to each query ``Q`` (n, 3), with weights
+    ``exp(-(d / scale)^2)`` (the nearest one at least 1e-300).
+
+    The search widens ring by ring until the k-th distance is inside the searched
+    block, so the neighbours are the exact k nearest (ties in any order).
+    """
+    n = Q.shape[0]
+    nv = V.shape[1]
+    out = np.empty((n, nv))
+    kk = min(k, S.shape[0])
+    maxring = max(dims[0], max(dims[1], dims[2]))
+    for i in prange(n):
+        qx, qy, qz = Q[i, 0], Q[i, 1], Q[i, 2]
+        ix = min(max(int(np.floor((qx - lo[0]) / size)), 0), dims[0] - 1)
+        iy = min(max(int(np.floor((qy - lo[1]) / size)), 0), dims[1] - 1)
+        iz = min(max(int(np.floor((qz - lo[2]) / size)), 0), dims[2] - 1)
+        bd = np.full(kk, np.inf)
+        bj = np.full(kk, -1, dtype=np.int64)
+        ring = 1
+        while True:
+            for t in range(kk):
+                bd[t] = np.inf
+                bj[t] = -1
+            x0, x1 = max(ix - ring, 0), min(ix + ring, dims[0] - 1)
+            y0, y1 = max(iy - ring, 0), min(iy + ring, dims[1] - 1)
+            z0, z1 = max(iz - ring, 0), min(iz + ring, dims[2] - 1)
+            for gz in range(z0, z1 + 1):
+                for gy in range(y0, y1 + 1):
+                    base = dims[0] * (gy + dims[1] * gz)
+                    for q in range(start[base + x0], start[base + x1 + 1]):
+                        dx = S[q, 0] - qx
+                        dy = S[q, 1] - qy
+                        dz = S[q, 2] - qz
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 < bd[kk - 1]:
+                            t = kk - 1
+                            while t > 0 and bd[t - 1] > d2:
+                                bd[t] = bd[t - 1]
+                                bj[t] = bj[t - 1]
+                                t -= 1
+                            bd[t] = d2
+                            bj[t] = q
+            # distance from the query to the outside of the searched block
+            gx = min(qx - (lo[0] + x0 * size) if x0 > 0 else np.inf,
+                     (lo[0] + (x1 + 1) * size) - qx if x1 < dims[0] - 1 else np.inf)
+            gy_ = min(qy - (lo[1] + y0 * size) if y0 > 0 else np.inf,
+                      (lo[1] + (y1 + 1) * size) - qy if y1 < dims[1] - 1 else np.inf)
+            gz_ = min(qz - (lo[2] + z0 * size) if z0 > 0 else np.inf,
+                      (lo[2] + (z1 + 1) * size) - qz if z1 < dims[2] - 1 else np.inf)
+            g = min(gx, min(gy_, gz_))
+            if (bj[kk - 1] >= 0 and bd[kk - 1] <= g * g) or ring > maxring:
+                break
+            ring += 1
+        wsum = 0.0
+        for c in range(nv):
+            out[i, c] = 0.0
+        for t in range(kk):
+            j = bj[t]
+            if j < 0:
+                continue
+            w = np.exp(-bd[t] / (scale * scale))
+            if t == 0:
+                w = max(w, 1e-300)
+            wsum += w
+            for c in range(nv):
+                out[i, c] += w * V[j, c]
+        for c in range(nv):
+            out[i, c] /= wsum
     return out

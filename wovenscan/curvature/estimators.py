@@ -207,15 +207,16 @@ def _unpack_surface(surface, normals=None):
     return pts, faces, nrm, name
 
 
-def _reference_normals(pts, faces, nrm, tree, knn=None):
+def _reference_normals(pts, faces, nrm, tree, knn=None, closed=None):
     """Oriented normals: given ones, mesh winding, or PCA + spanning-tree orientation.
 
-    ``knn`` : optional ``(n, k >= 12)`` neighbour indices (self first) to reuse.
+    ``knn`` : optional ``(n, k >= 12)`` neighbour indices (self first) to reuse;
+    ``closed`` : whether the mesh has no boundary edge, when known.
     """
     if nrm is not None:
         return nrm
     if faces is not None:
-        vn = _geom.mesh_vertex_normals(pts, faces)
+        vn = _geom.mesh_vertex_normals(pts, faces, closed=closed)
         bad = np.linalg.norm(vn, axis=1) == 0
         if bad.any():  # isolated vertices: PCA normal, oriented by the nearest good one
             pn, _ = _geom.pca_normals(pts, tree, k=12)
@@ -684,10 +685,12 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     knn_d = knn = None
     if faces is None:  # one k-NN query serves the cloud's normals, boundary and areas
         knn_d, knn = tree.query(pts, k=min(32, n))
-    ref = _reference_normals(pts, faces, nrm, tree, knn)
+    bedges = _geom.mesh_boundary_edges(faces) if faces is not None else None
+    ref = _reference_normals(pts, faces, nrm, tree, knn,
+                             closed=None if bedges is None else len(bedges) == 0)
     tick("normals")
     if faces is not None:
-        boundary = _geom.mesh_boundary_vertices(faces, n)
+        boundary = _geom.mesh_boundary_vertices(faces, n, edges=bedges)
         area, cot = _geom.mixed_voronoi_areas(pts, faces)
     else:
         boundary = _geom.cloud_boundary(pts, ref, knn, off_rel, knn_d)
@@ -773,20 +776,9 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         good = fit["valid"]
         if not good.any():
             raise CurvatureError(f"{name}: no valid quadric fit at radius {radius:.4g} mm")
-        cidx = centres[good]
-        ct = cKDTree(pts[cidx])
-        kk = min(8, len(cidx))
-        dist, j = ct.query(pts, k=kk)
-        if kk == 1:
-            dist, j = dist[:, None], j[:, None]
-        wgt = np.exp(-((dist / cs) ** 2))
-        wgt[:, 0] = np.maximum(wgt[:, 0], 1e-300)
-        wsum = wgt.sum(axis=1)
-
-        def interp(a):
-            return np.einsum("nk,nk->n", wgt, a[good][j]) / wsum
-
-        H, k1, k2, vf = interp(fit["H"]), interp(fit["k1"]), interp(fit["k2"]), interp(fit["var_factor"])
+        H, k1, k2, vf = _interpolate(pts, pts[centres[good]],
+                                     np.stack([fit[k][good] for k in ("H", "k1", "k2", "var_factor")], 1),
+                                     cs).T
     tick("interpolation")
     valid = np.isfinite(H)
     if (~valid).any():
@@ -801,6 +793,28 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
         n_one_sided_wide=n_wide,
         elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+
+
+def _interpolate(points, sites, values, scale, k=8):
+    """Values ``(m, nv)`` at ``sites`` carried to ``points``: Gaussian weights
+    ``exp(-(d / scale)^2)`` over the ``k`` nearest sites (compiled grid search)."""
+    from . import _kernels
+
+    order, start, lo, dims, size = _kernels.build_grid(sites, 2.0 * scale, max(8 * len(sites), 1 << 12))
+    return _kernels.knn_interpolate(points, np.ascontiguousarray(sites[order]),
+                                    np.ascontiguousarray(values[order]), start, lo, dims, float(size),
+                                    int(k), float(scale))
+
+
+def _interpolate_kdtree(points, sites, values, scale, k=8):
+    """cKDTree reference of :func:`_interpolate`."""
+    kk = min(k, len(sites))
+    dist, j = cKDTree(sites).query(points, k=kk)
+    if kk == 1:
+        dist, j = dist[:, None], j[:, None]
+    wgt = np.exp(-((dist / scale) ** 2))
+    wgt[:, 0] = np.maximum(wgt[:, 0], 1e-300)
+    return np.einsum("nk,nkv->nv", wgt, values[j]) / wgt.sum(axis=1)[:, None]
 
 
 def _cotan(pts, faces, normals, area, cot):
