@@ -224,3 +224,70 @@ def test_plate_energy_exact_for_constant_curvature(pattern):
         e, _, _, _ = el.coupled_hinge_energy(x, pl.nodes, pl.mask, pl.theta0, pl.C, hessian=False)
         ref = 0.5 * A * D * (np.trace(Kc) ** 2 - 2 * (1 - nu) * np.linalg.det(Kc))
         assert np.allclose(e[interior], ref, rtol=1e-5)
+
+
+# ------------------------------------------------------------ numba kernels = numpy reference
+KERNEL_RTOL = 1e-12  # numba kernels vs the numpy reference (same formulas, round-off only)
+
+
+def _rel(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+def _kernel_models(rng):
+    from wovenscan.solver.inputs import merlin_n5b8
+
+    out = [_small_model(rng, "plate"), _small_model(rng, "hinge")]
+    sh = rect_sheet(3.0, 2.0, 3, 2, thickness=0.1)
+    m = sheet_model(sh, material={"E": 1000.0, "nu": 0.3}, strain="engineering")
+    out.append((m, m.x0 + 0.1 * rng.normal(size=m.x0.shape)))
+    # MERLIN2-style: Ogden bars, super-linear bending and enhanced-law folds
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0.3], [1, 2, 0], [0, 2, 0]], float)
+    mm = merlin_n5b8(V, [np.array([0, 1, 2, 3]), np.array([3, 2, 4, 5])], E=1e3, nu=0.3, t=0.25)
+    out.append((mm, mm.x0 + 0.2 * rng.normal(size=mm.x0.shape)))
+    return out
+
+
+@pytest.mark.parametrize("geometric", [True, False])
+def test_numba_kernels_equal_numpy_reference(geometric, rng):
+    for mod, x in _kernel_models(rng):
+        a = mod.evaluate(x, split=True, geometric=geometric, backend="numpy")
+        b = mod.evaluate(x, split=True, geometric=geometric, backend="numba")
+        assert _rel(b.energy, a.energy) < KERNEL_RTOL
+        for k in a.parts:
+            assert abs(a.parts[k] - b.parts[k]) <= KERNEL_RTOL * max(abs(a.energy), 1e-300)
+        assert _rel(b.force, a.force) < KERNEL_RTOL
+        assert _rel(b.K.toarray(), a.K.toarray()) < KERNEL_RTOL
+        for part in ("stretch", "bend"):
+            assert np.abs(b.K_parts[part].toarray() - a.K_parts[part].toarray()).max() \
+                <= KERNEL_RTOL * np.abs(a.K.toarray()).max()
+        if a.theta is not None:
+            assert _rel(b.theta, a.theta) < KERNEL_RTOL
+        c = mod.evaluate(x, stiffness=False, backend="numba")
+        assert c.K is None and _rel(c.force, a.force) < KERNEL_RTOL
+    with pytest.raises(Exception, match="backend"):
+        mod.evaluate(x, backend="fortran")
+
+
+@pytest.mark.parametrize("theta", [0.02, np.pi - 1e-9, np.pi, 2.5, 2 * np.pi - 0.02])
+@pytest.mark.parametrize("law", [0, 1, 2])
+def test_numba_hinge_near_flat_and_folded(theta, law, rng):
+    """One hinge near flat / fully folded: numba = numpy, and finite differences pass."""
+    pts = _hinge_points(theta, rng)
+    mod = Model(pts, hinges=HingeSet(np.array([[0, 1, 2, 3]]), np.array([np.pi - 0.3]), np.array([2.0]),
+                                     law=np.array([law])))
+    a = mod.evaluate(pts, backend="numpy")
+    b = mod.evaluate(pts, backend="numba")
+    # (this construction gives θ or 2π − θ depending on the wing order)
+    assert min(abs(b.theta[0] - theta), abs(b.theta[0] - (2 * np.pi - theta))) < 1e-9
+    assert b.theta[0] == pytest.approx(a.theta[0], abs=1e-13)
+    assert _rel(b.force, a.force) < KERNEL_RTOL and _rel(b.K.toarray(), a.K.toarray()) < KERNEL_RTOL
+
+    def fun(xx):
+        ev = mod.evaluate(xx.reshape(-1, 3), backend="numba")
+        return ev.energy, ev.force, ev.K.toarray()
+
+    if law != 2:  # the super-linear law's tangent is floored (not exact) near Δθ = 0 by design
+        eg, eh = _fd_check(fun, pts.reshape(-1))
+        assert eg < FD_RTOL and eh < FD_RTOL

@@ -137,3 +137,62 @@ def test_material_tangent_equals_full_tangent_at_a_stress_free_state(rng):
     curved = mod.evaluate()
     curved_m = mod.evaluate(geometric=False)
     assert np.abs(curved.K.toarray() - curved_m.K.toarray()).max() > 1e-6
+
+
+# ----------------------------------------------- fast path: reusable LDLᵀ, numba kernels
+def _miura(nx=4, ny=4):
+    """A small Miura-ori (planar parallelogram panels) as OBJ-like panels."""
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    V = np.stack([i + 0.3 * (j % 2), j * 1.0, 0.4 * (i % 2)], -1).reshape(-1, 3).astype(float)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    P = [np.array([idx[a, b], idx[a + 1, b], idx[a + 1, b + 1], idx[a, b + 1]])
+         for a in range(nx - 1) for b in range(ny - 1)]
+    return V, P
+
+
+def test_supernodal_ldl_matches_dense_solve(rng):
+    import scipy.sparse as sp
+
+    from wovenscan.solver._kernels import SupernodalLDL, SymmetricLDL
+    from wovenscan.solver.solve import _fill_reducing_order
+
+    n = 60
+    A = sp.random(n, n, density=0.08, random_state=np.random.RandomState(3)) + sp.eye(n)
+    A = (A + A.T).tocsr()
+    for shift in (5.0, -1.3):  # positive definite, then indefinite (non-singular)
+        K = (A + shift * sp.eye(n)).tocsr()
+        K.sort_indices()
+        Kd = K.toarray()
+        assert np.linalg.matrix_rank(Kd) == n
+        b = rng.normal(size=(n, 2))
+        ref = np.linalg.solve(Kd, b)
+        for cls in (SymmetricLDL, SupernodalLDL):
+            ldl = cls(K.indptr, K.indices, _fill_reducing_order(K))
+            x = ldl.solve(K.data, b)
+            assert x is not None and np.abs(x - ref).max() < 1e-10 * np.abs(ref).max()
+            assert ldl.matches(K.indptr, K.indices.copy())
+    # a zero pivot without pivoting: the solver reports it (None) instead of a wrong answer
+    Z = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    assert SupernodalLDL(Z.indptr, Z.indices, np.arange(2)).solve(Z.data, np.ones(2)) is None
+
+
+def test_fast_path_reproduces_reference_path(monkeypatch):
+    """Displacement control of a Miura-ori in the MERLIN2-compatible mode: numba kernels with
+    the reusable LDLᵀ give the path of the numpy reference with the sparse LU solver."""
+    from wovenscan.solver import solve as solve_mod
+    from wovenscan.solver.inputs import merlin_n5b8
+
+    V, P = _miura()
+    runs = {}
+    for name in ("fast", "reference"):
+        m = merlin_n5b8(V, P, E=1e3, nu=0.3, t=0.25)
+        if name == "reference":
+            m.backend = "numpy"
+            monkeypatch.setattr(solve_mod, "LDL_MAX_DOF", 0)
+        sup = make_supports(m.n_nodes, clamp=[0], fix=[(3, 1), (3, 2), (15, 2)], prescribed=[(15, 0, -0.8)])
+        runs[name] = displacement_control(m, sup, n_steps=8)
+    a, b = runs["fast"], runs["reference"]
+    assert a.converged and b.converged
+    assert np.abs(b.path["force"]).max() > 1e-3
+    assert np.abs(a.path["force"] - b.path["force"]).max() < 1e-8 * np.abs(b.path["force"]).max()
+    assert a.iterations == b.iterations

@@ -199,9 +199,13 @@ class Model:
     meta: dict = field(default_factory=dict)
     plates: PlateSet | None = None
 
+    #: default evaluation backend ("numba" kernels or the "numpy" reference)
+    backend = "numba"
+
     def __post_init__(self):
         self.x0 = np.ascontiguousarray(np.asarray(self.x0, dtype=np.float64).reshape(-1, 3))
         self._pattern = None
+        self._klayout = None
 
     @property
     def n_nodes(self) -> int:
@@ -227,7 +231,7 @@ class Model:
 
     # ------------------------------------------------------------------------------
     def evaluate(self, x=None, *, u=None, stiffness: bool = True, split: bool = False,
-                 geometric: bool = True) -> Evaluation:
+                 geometric: bool = True, backend: str | None = None) -> Evaluation:
         """Energy, internal force and (optionally) tangent stiffness.
 
         Parameters
@@ -241,10 +245,20 @@ class Model:
         geometric : bool
             Include the stress (initial-stress / geometric) terms of the tangent; False
             gives the material stiffness of the current geometry only.
+        backend : {"numba", "numpy"}, optional
+            ``numba`` (default, :data:`Model.backend`): fused compiled kernels that
+            scatter straight into the CSR arrays (:mod:`wovenscan.solver._kernels`);
+            ``numpy``: the vectorized reference implementation
+            (:mod:`wovenscan.solver.elements`). Both give the same result to round-off.
         """
         if x is None:
             x = self.x0 if u is None else self.x0 + np.asarray(u, float).reshape(-1, 3)
-        x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
+        x = np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, 3))
+        backend = self.backend if backend is None else backend
+        if backend == "numba":
+            return self._evaluate_kernels(x, stiffness, split, geometric)
+        if backend != "numpy":
+            raise SolverError(f"backend: unknown evaluation backend {backend!r}; choose 'numba' or 'numpy'")
         n = len(x)
         force = np.zeros(3 * n)
         parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0}
@@ -297,6 +311,86 @@ class Model:
         return Evaluation(energy=sum(parts.values()), parts=parts, force=force, K=K, K_parts=K_parts,
                           theta=theta_all)
 
+    def kernel_layout(self):
+        """CSR structure of the full stiffness and the index maps of the kernels.
+
+        Returns
+        -------
+        rowpos : (n_blocks, 3) int64
+            Position in the CSR ``data`` of entry (r, 0) of node-pair block q (entries
+            (r, 1), (r, 2) follow it).
+        bmaps : list of (m_f, p_f²) int64
+            Block of each node pair of each element, per family (order of :meth:`families`).
+        indices, indptr : int32 arrays of the full 3n × 3n CSR matrix (sorted).
+        """
+        lay = getattr(self, "_klayout", None)
+        pat = self.pattern
+        if lay is None or lay[0] is not pat:
+            nb = pat.n_blocks
+            tmpl = pat.to_csr(np.arange(1, 9 * nb + 1, dtype=np.float64).reshape(nb, 3, 3))
+            inv9 = np.empty(9 * nb, np.int64)
+            inv9[tmpl.data.astype(np.int64) - 1] = np.arange(tmpl.nnz)
+            rowpos = np.ascontiguousarray(inv9.reshape(nb, 3, 3)[:, :, 0])
+            bmaps = [np.ascontiguousarray(mp, dtype=np.int64) for mp in pat.maps]
+            lay = (pat, rowpos, bmaps, tmpl.indices, tmpl.indptr)
+            self._klayout = lay
+        return lay[1:]
+
+    def _evaluate_kernels(self, x, stiffness, split, geometric, raw=False) -> Evaluation:
+        from . import _kernels as kn
+
+        n = len(x)
+        n3 = 3 * n
+        force = np.zeros(n3)
+        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0}
+        theta_all = None
+        if stiffness:
+            rowpos, bmaps, indices, indptr = self.kernel_layout()
+            ds = np.zeros(len(indices))
+            db = np.zeros(len(indices)) if split else ds
+        else:
+            rowpos, ds, db = _NO_I2, _NO_F, _NO_F
+        for fam, (name, s) in enumerate(self.families()):
+            bmap = bmaps[fam] if stiffness else _NO_I2
+            nodes = np.ascontiguousarray(s.nodes, dtype=np.int64)
+            if name == "bars":
+                if s.law not in ("linear", "ogden"):
+                    raise ValueError(f"bar law: unknown law {s.law!r}")
+                if s.measure not in ("engineering", "green"):
+                    raise ValueError(f"measure: unknown strain measure {s.measure!r}")
+                e = kn.bars_kernel(x, nodes, _f64(s.rest), _f64(s.C), s.measure == "green",
+                                   kn.BAR_OGDEN if s.law == "ogden" else kn.BAR_LINEAR, stiffness, geometric,
+                                   force, ds, rowpos, bmap)
+            elif name == "membranes":
+                if s.measure not in ("engineering", "green"):
+                    raise ValueError(f"measure: unknown strain measure {s.measure!r}")
+                e = kn.membranes_kernel(x, nodes, _f64(s.rest), _f64(s.C), s.measure == "green", stiffness,
+                                        geometric, force, ds, rowpos, bmap)
+            elif name == "plates":
+                e = kn.plates_kernel(x, nodes, np.ascontiguousarray(s.mask, dtype=np.bool_), _f64(s.theta0),
+                                     _f64(s.C), stiffness, geometric, force, db, rowpos, bmap)
+            else:
+                theta_all = np.empty(len(s))
+                e = kn.hinges_kernel(x, nodes, _f64(s.theta0), _f64(s.k), np.ascontiguousarray(s.law, np.int64),
+                                     _f64(s.theta1), _f64(s.theta2), stiffness, geometric, force, db, rowpos, bmap,
+                                     theta_all)
+            parts[name] += float(e)
+        K = K_parts = None
+        if raw:
+            # for the solvers: the CSR data of the full tangent (structure: kernel_layout)
+            return Evaluation(energy=sum(parts.values()), parts=parts, force=force, theta=theta_all), \
+                (ds if stiffness else None)
+        if stiffness:
+            shape = (n3, n3)
+            if split:
+                K_parts = {"stretch": sp.csr_matrix((ds, indices, indptr), shape=shape),
+                           "bend": sp.csr_matrix((db, indices, indptr), shape=shape)}
+                K = sp.csr_matrix((ds + db, indices, indptr), shape=shape)
+            else:
+                K = sp.csr_matrix((ds, indices, indptr), shape=shape)
+        return Evaluation(energy=sum(parts.values()), parts=parts, force=force, K=K, K_parts=K_parts,
+                          theta=theta_all)
+
     def energy(self, x=None, *, u=None) -> float:
         return self.evaluate(x, u=u, stiffness=False).energy
 
@@ -312,7 +406,19 @@ class Model:
         m = Model(np.asarray(x0, float).reshape(-1, 3), self.bars, self.membranes, self.hinges, dict(self.meta),
                   self.plates)
         m._pattern = self._pattern
+        m.backend = self.backend
+        if getattr(self, "_klayout", None) is not None:
+            m._klayout = self._klayout
         return m
+
+
+_NO_I = np.zeros(0, np.int64)
+_NO_I2 = np.zeros((0, 0), np.int64)
+_NO_F = np.zeros(0)
+
+
+def _f64(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _hinge_moments(s: HingeSet, rows, th):

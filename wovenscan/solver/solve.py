@@ -272,21 +272,104 @@ class _System:
             raise SolverError(f"load: expected {model.n_dof} entries (3 per node), got {self.f.shape[0]}")
         if len(self.free) == 0:
             raise SolverError("supports: every DOF is fixed; nothing to solve")
+        self.has_springs = bool(self.ks.any())
+        self.ks_free = self.ks[self.free]
+        self._diag_pos = None
+        self._last_K = None
+        self._last_ldl = None
 
     def eval(self, u, lam, stiffness=True, split=False):
-        ev = self.model.evaluate(u=u, stiffness=stiffness, split=split)
-        g = ev.force + self.ks * u - lam * self.f
+        model = self.model
+        if model.backend == "numba" and not split:
+            # fused kernels: the full tangent's CSR data only, reduced by one gather
+            x = np.ascontiguousarray(model.x0 + u.reshape(-1, 3))
+            ev, data = model._evaluate_kernels(x, stiffness, False, True, raw=True)
+        else:
+            ev = model.evaluate(u=u, stiffness=stiffness, split=split)
+            data = ev.K.data if stiffness else None
+        g = ev.force + self.ks * u - lam * self.f if self.has_springs else ev.force - lam * self.f
         Kff = None
         if stiffness:
-            Kff = self.model.pattern.reduce(ev.K, self.free)
-            if self.ks.any():
-                Kff = (Kff + sp.diags(self.ks[self.free])).tocsr()
-        pot = ev.energy + 0.5 * float(self.ks @ (u * u)) - lam * float(self.f @ u)
+            sel, ind, ptr, nf = model.pattern.reduction(self.free)
+            Kff = sp.csr_matrix((data[sel], ind, ptr), shape=(nf, nf))
+            self._last_K = Kff
+            if self.has_springs:
+                if self._diag_pos is None:
+                    self._diag_pos = _diagonal_positions(Kff)
+                Kff.data[self._diag_pos] += self.ks_free
+        pot = ev.energy - lam * float(self.f @ u)
+        if self.has_springs:
+            pot += 0.5 * float(self.ks @ (u * u))
         return ev, g, Kff, pot
+
+    def solve(self, K: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+        """Solve ``K x = b`` on the free DOFs.
+
+        Systems up to :data:`LDL_MAX_DOF` unknowns use :class:`~wovenscan.solver._kernels.SupernodalLDL`
+        with the ordering and symbolic analysis of the first call reused for every later
+        matrix of the same pattern (the model's pattern keeps it between solves); a zero
+        pivot or a residual above 1e-8·‖b‖ falls back to the pivoting sparse solver.
+        """
+        if K.shape[0] <= LDL_MAX_DOF:
+            if K is self._last_K and self._last_ldl is not None:
+                ldl = self._last_ldl  # a tangent of this system: structure already checked
+            else:
+                ldl = _ldl_for(self.model, self.free, K)
+                if K is self._last_K:
+                    self._last_ldl = ldl
+            if ldl is not None:
+                x = ldl.solve(K.data, b)
+                if x is not None:
+                    return x
+        return _factor_solve(K, b)
 
     def scale(self, lam):
         fn = float(np.linalg.norm(lam * self.f[self.free]))
         return fn
+
+
+#: largest number of free DOFs solved with the reusable LDLᵀ (above it: sparse LU)
+LDL_MAX_DOF = 6000
+
+
+def _diagonal_positions(K: sp.csr_matrix) -> np.ndarray:
+    """Positions of the diagonal entries in ``K.data`` (all present, sorted indices)."""
+    rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+    pos = np.flatnonzero(K.indices == rows)
+    if len(pos) != K.shape[0]:
+        raise SolverError("internal: stiffness pattern lacks diagonal entries")
+    return pos
+
+
+def _ldl_for(model: Model, free: np.ndarray, K: sp.csr_matrix):
+    """The cached :class:`SymmetricLDL` of this pattern (built on first use), or None."""
+    from ._kernels import SupernodalLDL
+
+    pat = model.pattern
+    cache = pat.__dict__.setdefault("_ldl_cache", {})
+    key = (K.shape[0], K.nnz, hash(free.tobytes()))
+    ldl = cache.get(key)
+    if ldl is not None and ldl.matches(K.indptr, K.indices):
+        return ldl
+    perm = _fill_reducing_order(K)
+    ldl = SupernodalLDL(K.indptr, K.indices, perm)
+    if len(cache) > 8:
+        cache.clear()
+    cache[key] = ldl
+    return ldl
+
+
+def _fill_reducing_order(K: sp.csr_matrix) -> np.ndarray:
+    """Minimum-degree ordering on Aᵀ+A (SuperLU's, from one symmetric-mode factorisation);
+    reverse Cuthill--McKee where that factorisation fails."""
+    Kc = sp.csc_matrix((K.data, K.indices, K.indptr), shape=K.shape)
+    try:
+        lu = spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        return np.argsort(lu.perm_c)
+    except RuntimeError:
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        return np.asarray(reverse_cuthill_mckee(K.tocsr(), symmetric_mode=True), np.int64)
 
 
 def _converged(rn, du_n, fscale, ref_len, tol: Tolerances):
@@ -314,7 +397,7 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
         if _converged(rn, np.inf, fsc, ref, tol) and it > 1 or rn <= tol.force_floor:
             return u, True, it - 1, "converged"
         try:
-            d = -_factor_solve(K, g[free])
+            d = -sys.solve(K, g[free])
         except SolverError as exc:
             return u, False, it - 1, str(exc)
         slope = float(g[free] @ d)
@@ -325,7 +408,7 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
             for _ in range(20):
                 Kr = K + sp.identity(K.shape[0], format="csr") * mu
                 try:
-                    d = -_factor_solve(Kr, g[free])
+                    d = -sys.solve(Kr, g[free])
                 except SolverError:
                     d = None
                 if d is not None and float(g[free] @ d) < 0:
@@ -590,7 +673,7 @@ def arc_length(model: Model, supports: Supports, load, *, max_increments: int = 
             ev, g, K, _ = sys.eval(u, lam)
             R = -g[free]
             try:
-                sol = _factor_solve(K, np.stack([sys.f[free], R], axis=1))
+                sol = sys.solve(K, np.stack([sys.f[free], R], axis=1))
             except SolverError as exc:
                 return _finish(sys, u, lam, False, str(exc), iters, history, path, inc)
             dup, dur = sol[:, 0], sol[:, 1]

@@ -1,0 +1,926 @@
+"""Fused numba kernels of the bar-and-hinge model and a small sparse LDLᵀ solver.
+
+The numpy implementation in :mod:`wovenscan.solver.elements` is the reference; the
+kernels here compute exactly the same quantities (tests compare them to 1e-12) but
+fuse, per element family, the energy, the internal force and the tangent stiffness and
+scatter them straight into the global force vector and the ``data`` array of the
+model's CSR matrix through a precomputed index map (no per-iteration COO build, no
+sorting, no temporary ``(m, 3p, 3p)`` arrays). They run serially (the systems that
+Newton iterations solve many times are small; the scatter is a race in parallel).
+
+Index map of the stiffness: element ``e`` of a family with ``p`` nodes owns node-pair
+blocks ``bmap[e, a*p + b]`` (block ids of :class:`~wovenscan.solver.assembly.BlockPattern`);
+entry ``(r, c)`` of block ``q`` sits at ``data[rowpos[q, r] + c]`` (the three columns of a
+block are consecutive in its CSR rows).
+
+The sparse solver (:class:`SymmetricLDL`) is an up-looking LDLᵀ factorisation without
+pivoting (T. Davis's LDL algorithm) with the fill-reducing ordering and the symbolic
+analysis (elimination tree, column counts) computed once per sparsity pattern and
+reused for every later numeric factorisation. Without pivoting it is as stable as the
+symmetric-mode SuperLU it replaces for small systems (which also pivots on the
+diagonal only); callers check the residual and fall back to a pivoting solver.
+
+All kernels are compiled with ``cache=True`` (first-call compile time is paid once per
+machine and reported separately by the benchmark).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, uint64
+
+_TWO_PI = 2.0 * np.pi
+LAW_LINEAR, LAW_ENHANCED, LAW_SUPERLINEAR = 0, 1, 2
+BAR_LINEAR, BAR_OGDEN = 0, 1
+
+
+# ================================================================== scatter helpers
+@njit(cache=True, inline="always")
+def _scatter(data, rowpos, bmap, e, p, H):
+    for a in range(p):
+        for b in range(p):
+            q = bmap[e, a * p + b]
+            for r in range(3):
+                o = rowpos[q, r]
+                i = 3 * a + r
+                j = 3 * b
+                data[o] += H[i, j]
+                data[o + 1] += H[i, j + 1]
+                data[o + 2] += H[i, j + 2]
+
+
+# ======================================================================= dihedral
+@njit(cache=True, inline="always")
+def _cross_add(W, row0, col0, v0, v1, v2, sgn):
+    """W[row0:row0+3, col0:col0+3] += sgn * [v]x."""
+    W[row0 + 0, col0 + 1] -= sgn * v2
+    W[row0 + 0, col0 + 2] += sgn * v1
+    W[row0 + 1, col0 + 0] += sgn * v2
+    W[row0 + 1, col0 + 2] -= sgn * v0
+    W[row0 + 2, col0 + 0] -= sgn * v1
+    W[row0 + 2, col0 + 1] += sgn * v0
+
+
+@njit(cache=True)
+def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
+    """θ of one hinge (axis j→k, wings i, l); gradient into ``g[go]`` (12,), Hessian into
+    ``H[ho]`` (12, 12); ``ws`` is a (12, 12) float workspace. Same formulas as
+    :func:`wovenscan.solver.elements.dihedral`.
+    """
+    a0 = x[nk, 0] - x[nj, 0]
+    a1 = x[nk, 1] - x[nj, 1]
+    a2 = x[nk, 2] - x[nj, 2]
+    r0 = x[ni, 0] - x[nj, 0]
+    r1 = x[ni, 1] - x[nj, 1]
+    r2 = x[ni, 2] - x[nj, 2]
+    q0 = x[nk, 0] - x[nl, 0]
+    q1 = x[nk, 1] - x[nl, 1]
+    q2 = x[nk, 2] - x[nl, 2]
+    m0 = r1 * a2 - r2 * a1
+    m1 = r2 * a0 - r0 * a2
+    m2 = r0 * a1 - r1 * a0
+    n0 = a1 * q2 - a2 * q1
+    n1 = a2 * q0 - a0 * q2
+    n2 = a0 * q1 - a1 * q0
+    c0 = m1 * n2 - m2 * n1
+    c1 = m2 * n0 - m0 * n2
+    c2 = m0 * n1 - m1 * n0
+    La2 = a0 * a0 + a1 * a1 + a2 * a2
+    La = np.sqrt(La2)
+    s = m0 * m0 + m1 * m1 + m2 * m2
+    t = n0 * n0 + n1 * n1 + n2 * n2
+    cosv = m0 * n0 + m1 * n1 + m2 * n2
+    sinv = (c0 * a0 + c1 * a1 + c2 * a2) / La
+    theta = np.arctan2(sinv, cosv)
+    if theta < 0.0:
+        theta += _TWO_PI
+    if theta >= _TWO_PI:
+        theta -= _TWO_PI
+    A = (r0 * a0 + r1 * a1 + r2 * a2) / La2
+    Bc = (q0 * a0 + q1 * a1 + q2 * a2) / La2
+    fi = La / s
+    fl = -La / t
+    di0, di1, di2 = m0 * fi, m1 * fi, m2 * fi
+    dl0, dl1, dl2 = n0 * fl, n1 * fl, n2 * fl
+    g[go, 6] = di0
+    g[go, 7] = di1
+    g[go, 8] = di2
+    g[go, 9] = dl0
+    g[go, 10] = dl1
+    g[go, 11] = dl2
+    g[go, 0] = (A - 1.0) * di0 - Bc * dl0
+    g[go, 1] = (A - 1.0) * di1 - Bc * dl1
+    g[go, 2] = (A - 1.0) * di2 - Bc * dl2
+    g[go, 3] = (Bc - 1.0) * dl0 - A * di0
+    g[go, 4] = (Bc - 1.0) * dl1 - A * di1
+    g[go, 5] = (Bc - 1.0) * dl2 - A * di2
+    if not want_H:
+        return theta
+    # ws rows: 0-2 Jm, 3-5 Jn, 6-8 Jdi, 9 gLa, 10 gA, 11 gB
+    for r in range(12):
+        for c in range(12):
+            ws[r, c] = 0.0
+    _cross_add(ws, 0, 0, a0, a1, a2, 1.0)
+    _cross_add(ws, 0, 0, r0, r1, r2, -1.0)
+    _cross_add(ws, 0, 3, r0, r1, r2, 1.0)
+    _cross_add(ws, 0, 6, a0, a1, a2, -1.0)
+    _cross_add(ws, 3, 0, q0, q1, q2, 1.0)
+    _cross_add(ws, 3, 3, a0, a1, a2, 1.0)
+    _cross_add(ws, 3, 3, q0, q1, q2, -1.0)
+    _cross_add(ws, 3, 9, a0, a1, a2, -1.0)
+    ws[9, 0] = -a0 / La
+    ws[9, 1] = -a1 / La
+    ws[9, 2] = -a2 / La
+    ws[9, 3] = a0 / La
+    ws[9, 4] = a1 / La
+    ws[9, 5] = a2 / La
+    ws[10, 6] = a0 / La2
+    ws[10, 7] = a1 / La2
+    ws[10, 8] = a2 / La2
+    ws[10, 3] = (r0 - 2.0 * A * a0) / La2
+    ws[10, 4] = (r1 - 2.0 * A * a1) / La2
+    ws[10, 5] = (r2 - 2.0 * A * a2) / La2
+    ws[10, 0] = -(ws[10, 6] + ws[10, 3])
+    ws[10, 1] = -(ws[10, 7] + ws[10, 4])
+    ws[10, 2] = -(ws[10, 8] + ws[10, 5])
+    ws[11, 9] = -a0 / La2
+    ws[11, 10] = -a1 / La2
+    ws[11, 11] = -a2 / La2
+    ws[11, 3] = (q0 + a0 - 2.0 * Bc * a0) / La2
+    ws[11, 4] = (q1 + a1 - 2.0 * Bc * a1) / La2
+    ws[11, 5] = (q2 + a2 - 2.0 * Bc * a2) / La2
+    ws[11, 0] = (-q0 + 2.0 * Bc * a0) / La2
+    ws[11, 1] = (-q1 + 2.0 * Bc * a1) / La2
+    ws[11, 2] = (-q2 + 2.0 * Bc * a2) / La2
+    # Jdi = (m/s) gLaᵀ + (La/s)(Jm − 2 m (mᵀJm)/s); Jdl = −((n/t) gLaᵀ + (La/t)(Jn − 2 n (nᵀJn)/t))
+    ms_ = (m0 / s, m1 / s, m2 / s)
+    nt_ = (n0 / t, n1 / t, n2 / t)
+    mv = (m0, m1, m2)
+    nv = (n0, n1, n2)
+    dI = (di0, di1, di2)
+    dL = (dl0, dl1, dl2)
+    Lt = La / t
+    for c in range(12):
+        mJ = m0 * ws[0, c] + m1 * ws[1, c] + m2 * ws[2, c]
+        nJ = n0 * ws[3, c] + n1 * ws[4, c] + n2 * ws[5, c]
+        gl = ws[9, c]
+        gA = ws[10, c]
+        gB = ws[11, c]
+        for r in range(3):
+            jdi = ms_[r] * gl + fi * (ws[r, c] - 2.0 * mv[r] * mJ / s)
+            jdl = -(nt_[r] * gl + Lt * (ws[3 + r, c] - 2.0 * nv[r] * nJ / t))
+            H[ho, r, c] = dI[r] * gA + (A - 1.0) * jdi - dL[r] * gB - Bc * jdl
+            H[ho, 3 + r, c] = dL[r] * gB + (Bc - 1.0) * jdl - dI[r] * gA - A * jdi
+            H[ho, 6 + r, c] = jdi
+            H[ho, 9 + r, c] = jdl
+    for r in range(12):
+        for c in range(r + 1, 12):
+            v = 0.5 * (H[ho, r, c] + H[ho, c, r])
+            H[ho, r, c] = v
+            H[ho, c, r] = v
+    return theta
+
+
+@njit(cache=True, inline="always")
+def _hinge_law(code, th, th0, k, t1, t2):
+    d = th - th0
+    if code == LAW_LINEAR:
+        return k * d, k, 0.5 * k * d * d
+    if code == LAW_SUPERLINEAR:
+        ad = abs(d)
+        sg = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+        M = sg * ad ** (4.0 / 3.0) * k
+        dM = max(4.0 / 3.0 * ad ** (1.0 / 3.0) * k, 0.001 * k)
+        return M, dM, 3.0 / 7.0 * ad ** (7.0 / 3.0) * k
+    # enhanced
+    if th < t1:
+        c = np.pi / (2.0 * t1)
+        z = c * (th - t1)
+        base = t1 - th0
+        cz = np.cos(z)
+        return (k * base + k * np.tan(z) / c, k / (cz * cz),
+                0.5 * k * base * base + k * base * (th - t1) - k / (c * c) * np.log(cz))
+    if th > t2:
+        c = np.pi / (2.0 * (_TWO_PI - t2))
+        z = c * (th - t2)
+        base = t2 - th0
+        cz = np.cos(z)
+        return (k * base + k * np.tan(z) / c, k / (cz * cz),
+                0.5 * k * base * base + k * base * (th - t2) - k / (c * c) * np.log(cz))
+    return k * d, k, 0.5 * k * d * d
+
+
+# ========================================================================= families
+@njit(cache=True)
+def bars_kernel(x, nodes, rest, C, green, law, want_K, geometric, force, data, rowpos, bmap):
+    """Bars: energy ``C·w(e)``; returns the total energy, adds forces and stiffness."""
+    H = np.empty((6, 6))
+    energy = 0.0
+    for e in range(nodes.shape[0]):
+        a = nodes[e, 0]
+        b = nodes[e, 1]
+        d0 = x[a, 0] - x[b, 0]
+        d1 = x[a, 1] - x[b, 1]
+        d2 = x[a, 2] - x[b, 2]
+        L = rest[e]
+        l2 = d0 * d0 + d1 * d1 + d2 * d2
+        if green:
+            inv = 1.0 / (L * L)
+            eps = 0.5 * (l2 * inv - 1.0)
+            f = inv
+            l = 0.0
+        else:
+            l = np.sqrt(l2)
+            eps = l / L - 1.0
+            f = 1.0 / (l * L)
+        de0 = d0 * f
+        de1 = d1 * f
+        de2 = d2 * f
+        c = C[e]
+        if law == BAR_OGDEN:
+            lam = np.sqrt(2.0 * eps + 1.0)
+            sv = (lam ** 3 - 1.0 / lam) / 4.0
+            dsv = (3.0 * lam + lam ** -3) / 4.0
+            wv = ((lam ** 5 - 1.0) / 5.0 - (lam - 1.0)) / 4.0
+        else:
+            sv = eps
+            dsv = 1.0
+            wv = 0.5 * eps * eps
+        s = c * sv
+        energy += c * wv
+        force[3 * a] += s * de0
+        force[3 * a + 1] += s * de1
+        force[3 * a + 2] += s * de2
+        force[3 * b] -= s * de0
+        force[3 * b + 1] -= s * de1
+        force[3 * b + 2] -= s * de2
+        if not want_K:
+            continue
+        ct = c * dsv
+        de = (de0, de1, de2)
+        for r in range(3):
+            for q in range(3):
+                v = ct * de[r] * de[q]
+                if geometric:
+                    if green:
+                        g2 = f if r == q else 0.0
+                    else:
+                        u_r = de[r] * L
+                        u_q = de[q] * L
+                        g2 = ((1.0 if r == q else 0.0) - u_r * u_q) / (L * l)
+                    v += s * g2
+                H[r, q] = v
+                H[r, 3 + q] = -v
+                H[3 + r, q] = -v
+                H[3 + r, 3 + q] = v
+        _scatter(data, rowpos, bmap, e, 2, H)
+    return energy
+
+
+@njit(cache=True)
+def membranes_kernel(x, nodes, rest, C, green, want_K, geometric, force, data, rowpos, bmap):
+    """CST-coupled edge triangles: energy ½ eᵀ C e over the edges (0,1), (1,2), (2,0)."""
+    H = np.empty((9, 9))
+    B = np.empty((3, 9))
+    eps = np.empty(3)
+    sv = np.empty(3)
+    d2 = np.empty((3, 3, 3))
+    energy = 0.0
+    for e in range(nodes.shape[0]):
+        for q in range(9):
+            B[0, q] = 0.0
+            B[1, q] = 0.0
+            B[2, q] = 0.0
+        for k in range(3):
+            pa = k
+            pb = (k + 1) % 3
+            na = nodes[e, pa]
+            nb = nodes[e, pb]
+            d0 = x[na, 0] - x[nb, 0]
+            d1 = x[na, 1] - x[nb, 1]
+            d2_ = x[na, 2] - x[nb, 2]
+            L = rest[e, k]
+            l2 = d0 * d0 + d1 * d1 + d2_ * d2_
+            if green:
+                f = 1.0 / (L * L)
+                eps[k] = 0.5 * (l2 * f - 1.0)
+                for r in range(3):
+                    for q in range(3):
+                        d2[k, r, q] = f if r == q else 0.0
+            else:
+                l = np.sqrt(l2)
+                eps[k] = l / L - 1.0
+                f = 1.0 / (l * L)
+                u = (d0 / l, d1 / l, d2_ / l)
+                for r in range(3):
+                    for q in range(3):
+                        d2[k, r, q] = ((1.0 if r == q else 0.0) - u[r] * u[q]) / (L * l)
+            B[k, 3 * pa] = d0 * f
+            B[k, 3 * pa + 1] = d1 * f
+            B[k, 3 * pa + 2] = d2_ * f
+            B[k, 3 * pb] = -d0 * f
+            B[k, 3 * pb + 1] = -d1 * f
+            B[k, 3 * pb + 2] = -d2_ * f
+        en = 0.0
+        for k in range(3):
+            sv[k] = C[e, k, 0] * eps[0] + C[e, k, 1] * eps[1] + C[e, k, 2] * eps[2]
+            en += eps[k] * sv[k]
+        energy += 0.5 * en
+        for p in range(3):
+            n_ = nodes[e, p]
+            for r in range(3):
+                q = 3 * p + r
+                force[3 * n_ + r] += B[0, q] * sv[0] + B[1, q] * sv[1] + B[2, q] * sv[2]
+        if not want_K:
+            continue
+        # H = Bᵀ C B
+        for i in range(9):
+            cb0 = C[e, 0, 0] * B[0, i] + C[e, 1, 0] * B[1, i] + C[e, 2, 0] * B[2, i]
+            cb1 = C[e, 0, 1] * B[0, i] + C[e, 1, 1] * B[1, i] + C[e, 2, 1] * B[2, i]
+            cb2 = C[e, 0, 2] * B[0, i] + C[e, 1, 2] * B[1, i] + C[e, 2, 2] * B[2, i]
+            for j in range(9):
+                H[i, j] = cb0 * B[0, j] + cb1 * B[1, j] + cb2 * B[2, j]
+        if geometric:
+            for k in range(3):
+                pa = k
+                pb = (k + 1) % 3
+                for r in range(3):
+                    for q in range(3):
+                        v = sv[k] * d2[k, r, q]
+                        H[3 * pa + r, 3 * pa + q] += v
+                        H[3 * pb + r, 3 * pb + q] += v
+                        H[3 * pa + r, 3 * pb + q] -= v
+                        H[3 * pb + r, 3 * pa + q] -= v
+        _scatter(data, rowpos, bmap, e, 3, H)
+    return energy
+
+
+@njit(cache=True)
+def hinges_kernel(x, nodes, theta0, k, law, theta1, theta2, want_K, geometric, force, data, rowpos, bmap,
+                  theta_out):
+    """Rotational springs across edges; returns the total energy, writes θ into theta_out."""
+    g2 = np.empty((1, 12))
+    Hth = np.empty((1, 12, 12))
+    H = np.empty((12, 12))
+    ws = np.empty((12, 12))
+    energy = 0.0
+    for e in range(nodes.shape[0]):
+        th = _dihedral(x, nodes[e, 0], nodes[e, 1], nodes[e, 2], nodes[e, 3], g2, 0, Hth, 0,
+                       want_K and geometric, ws)
+        theta_out[e] = th
+        M, dM, W = _hinge_law(law[e], th, theta0[e], k[e], theta1[e], theta2[e])
+        energy += W
+        for p in range(4):
+            n_ = nodes[e, p]
+            for r in range(3):
+                force[3 * n_ + r] += M * g2[0, 3 * p + r]
+        if not want_K:
+            continue
+        for i in range(12):
+            gi = dM * g2[0, i]
+            for j in range(12):
+                v = gi * g2[0, j]
+                if geometric:
+                    v += M * Hth[0, i, j]
+                H[i, j] = v
+        _scatter(data, rowpos, bmap, e, 4, H)
+    return energy
+
+
+@njit(cache=True)
+def plates_kernel(x, nodes, mask, theta0, C, want_K, geometric, force, data, rowpos, bmap):
+    """Coupled hinges of triangles (rotation-free plate): energy ½ δᵀ C δ."""
+    loc = np.array([[0, 1, 2, 3], [1, 2, 0, 4], [2, 0, 1, 5]])
+    g = np.empty((3, 12))
+    Hth = np.empty((3, 12, 12))
+    ws = np.empty((12, 12))
+    H = np.empty((18, 18))
+    G = np.empty((3, 18))
+    dl = np.empty(3)
+    M = np.empty(3)
+    energy = 0.0
+    for e in range(nodes.shape[0]):
+        for k in range(3):
+            for q in range(18):
+                G[k, q] = 0.0
+            if mask[e, k]:
+                th = _dihedral(x, nodes[e, loc[k, 0]], nodes[e, loc[k, 1]], nodes[e, loc[k, 2]],
+                               nodes[e, loc[k, 3]], g, k, Hth, k, want_K and geometric, ws)
+                dl[k] = th - theta0[e, k]
+                for p in range(4):
+                    for r in range(3):
+                        G[k, 3 * loc[k, p] + r] = g[k, 3 * p + r]
+            else:
+                dl[k] = 0.0
+        en = 0.0
+        for k in range(3):
+            M[k] = C[e, k, 0] * dl[0] + C[e, k, 1] * dl[1] + C[e, k, 2] * dl[2]
+            en += dl[k] * M[k]
+        energy += 0.5 * en
+        for p in range(6):
+            n_ = nodes[e, p]
+            for r in range(3):
+                q = 3 * p + r
+                force[3 * n_ + r] += G[0, q] * M[0] + G[1, q] * M[1] + G[2, q] * M[2]
+        if not want_K:
+            continue
+        for i in range(18):
+            cg0 = C[e, 0, 0] * G[0, i] + C[e, 1, 0] * G[1, i] + C[e, 2, 0] * G[2, i]
+            cg1 = C[e, 0, 1] * G[0, i] + C[e, 1, 1] * G[1, i] + C[e, 2, 1] * G[2, i]
+            cg2 = C[e, 0, 2] * G[0, i] + C[e, 1, 2] * G[1, i] + C[e, 2, 2] * G[2, i]
+            for j in range(18):
+                H[i, j] = cg0 * G[0, j] + cg1 * G[1, j] + cg2 * G[2, j]
+        if geometric:
+            for k in range(3):
+                if not mask[e, k]:
+                    continue
+                mk = M[k]
+                for p in range(4):
+                    for r in range(3):
+                        ii = 3 * loc[k, p] + r
+                        for p2 in range(4):
+                            for r2 in range(3):
+                                H[ii, 3 * loc[k, p2] + r2] += mk * Hth[k, 3 * p + r, 3 * p2 + r2]
+        _scatter(data, rowpos, bmap, e, 6, H)
+    return energy
+
+
+# ====================================================================== sparse LDLᵀ
+@njit(cache=True)
+def ldl_symbolic(n, Ap, Ai, P, Pinv):
+    """Elimination tree and column counts of L for P A Pᵀ (A symmetric, full CSC)."""
+    parent = np.empty(n, np.int64)
+    lnz = np.zeros(n, np.int64)
+    flag = np.empty(n, np.int64)
+    for k in range(n):
+        parent[k] = -1
+        flag[k] = k
+        kk = P[k]
+        for p in range(Ap[kk], Ap[kk + 1]):
+            i = Pinv[Ai[p]]
+            if i < k:
+                while flag[i] != k:
+                    if parent[i] == -1:
+                        parent[i] = k
+                    lnz[i] += 1
+                    flag[i] = k
+                    i = parent[i]
+    Lp = np.zeros(n + 1, np.int64)
+    for k in range(n):
+        Lp[k + 1] = Lp[k] + lnz[k]
+    return parent, Lp
+
+
+@njit(cache=True)
+def ldl_numeric(n, Ap, Ai, Ax, P, Pinv, parent, Lp, Li, Lx, D):
+    """Numeric LDLᵀ of P A Pᵀ into (Lp, Li, Lx, D); returns n on success, else the
+    index of the first zero or non-finite pivot."""
+    Y = np.zeros(n)
+    pattern = np.empty(n, np.int64)
+    flag = np.empty(n, np.int64)
+    lnz = np.zeros(n, np.int64)
+    for k in range(n):
+        Y[k] = 0.0
+        top = n
+        flag[k] = k
+        lnz[k] = 0
+        kk = P[k]
+        for p in range(Ap[kk], Ap[kk + 1]):
+            i = Pinv[Ai[p]]
+            if i <= k:
+                Y[i] += Ax[p]
+                ln = 0
+                while flag[i] != k:
+                    pattern[ln] = i
+                    ln += 1
+                    flag[i] = k
+                    i = parent[i]
+                while ln > 0:
+                    top -= 1
+                    ln -= 1
+                    pattern[top] = pattern[ln]
+        D[k] = Y[k]
+        Y[k] = 0.0
+        while top < n:
+            i = pattern[top]
+            top += 1
+            yi = Y[i]
+            Y[i] = 0.0
+            p2 = Lp[i] + lnz[i]
+            for p in range(Lp[i], p2):
+                Y[Li[p]] -= Lx[p] * yi
+            lki = yi / D[i]
+            D[k] -= lki * yi
+            Li[p2] = k
+            Lx[p2] = lki
+            lnz[i] += 1
+        if D[k] == 0.0 or not np.isfinite(D[k]):
+            return k
+    return n
+
+
+@njit(cache=True)
+def ldl_solve(n, Lp, Li, Lx, D, P, b, x):
+    """x = A⁻¹ b with the factors of P A Pᵀ; b, x are (n, r)."""
+    y = np.empty(n)
+    for col in range(b.shape[1]):
+        for k in range(n):
+            y[k] = b[P[k], col]
+        for j in range(n):
+            yj = y[j]
+            for p in range(Lp[j], Lp[j + 1]):
+                y[Li[p]] -= Lx[p] * yj
+        for j in range(n):
+            y[j] /= D[j]
+        for j in range(n - 1, -1, -1):
+            s = y[j]
+            for p in range(Lp[j], Lp[j + 1]):
+                s -= Lx[p] * y[Li[p]]
+            y[j] = s
+        for k in range(n):
+            x[P[k], col] = y[k]
+
+
+@njit(cache=True)
+def csr_residual_norm2(n, Ap, Ai, Ax, x, b):
+    """‖A x − b‖² and ‖b‖² for a CSR matrix and (n, r) x, b."""
+    rr = 0.0
+    bb = 0.0
+    for col in range(b.shape[1]):
+        for i in range(n):
+            s = -b[i, col]
+            for p in range(Ap[i], Ap[i + 1]):
+                s += Ax[p] * x[Ai[p], col]
+            rr += s * s
+            bb += b[i, col] * b[i, col]
+    return rr, bb
+
+
+class SymmetricLDL:
+    """Reusable LDLᵀ of symmetric matrices sharing one sparsity pattern.
+
+    Parameters
+    ----------
+    indptr, indices : CSR (= CSC, the matrix being symmetric) structure, sorted.
+    perm : (n,) int
+        Fill-reducing ordering (row ``perm[k]`` of A becomes row ``k``).
+
+    The symbolic analysis is done here, once; :meth:`solve` runs the numeric
+    factorisation and the triangular solves. It returns None (and the caller falls back
+    to a pivoting solver) when a pivot is zero or not finite, or the relative residual
+    exceeds ``rtol``.
+    """
+
+    def __init__(self, indptr, indices, perm):
+        self.indptr = np.ascontiguousarray(indptr, dtype=np.int64)
+        self.indices = np.ascontiguousarray(indices, dtype=np.int64)
+        self._seen = (indices, indptr)  # the caller's arrays last matched (identity check)
+        self.n = len(self.indptr) - 1
+        self.P = np.ascontiguousarray(perm, dtype=np.int64)
+        self.Pinv = np.empty(self.n, np.int64)
+        self.Pinv[self.P] = np.arange(self.n)
+        self.parent, self.Lp = ldl_symbolic(self.n, self.indptr, self.indices, self.P, self.Pinv)
+        nnz = int(self.Lp[-1])
+        self.Li = np.empty(nnz, np.int64)
+        self.Lx = np.empty(nnz)
+        self.D = np.empty(self.n)
+
+    @property
+    def nnz_L(self) -> int:
+        return int(self.Lp[-1]) + self.n
+
+    def matches(self, indptr, indices) -> bool:
+        if indices is self._seen[0] and indptr is self._seen[1]:
+            return True
+        ok = (len(indptr) == len(self.indptr) and len(indices) == len(self.indices)
+              and np.array_equal(indices, self.indices) and np.array_equal(indptr, self.indptr))
+        if ok:
+            self._seen = (indices, indptr)
+        return ok
+
+    def solve(self, data, b, rtol=1e-8):
+        b2 = np.ascontiguousarray(b, dtype=np.float64).reshape(self.n, -1)
+        ok = ldl_numeric(self.n, self.indptr, self.indices, data, self.P, self.Pinv, self.parent, self.Lp,
+                         self.Li, self.Lx, self.D)
+        if ok != self.n:
+            return None
+        x = np.empty_like(b2)
+        ldl_solve(self.n, self.Lp, self.Li, self.Lx, self.D, self.P, b2, x)
+        rr, bb = csr_residual_norm2(self.n, self.indptr, self.indices, data, x, b2)
+        if not np.isfinite(rr) or rr > (rtol * rtol) * max(bb, 1e-300):
+            return None
+        return x.reshape(np.shape(b))
+
+
+# ============================================================ supernodal LDLᵀ
+@njit(cache=True)
+def ldl_structure(n, Ap, Ai, P, Pinv, parent, Lp):
+    """Row indices (ascending) of every column of L (strictly below the diagonal)."""
+    Li = np.empty(Lp[n], np.int64)
+    flag = np.empty(n, np.int64)
+    lnz = np.zeros(n, np.int64)
+    for k in range(n):
+        flag[k] = k
+        kk = P[k]
+        for p in range(Ap[kk], Ap[kk + 1]):
+            i = Pinv[Ai[p]]
+            if i < k:
+                while flag[i] != k:
+                    Li[Lp[i] + lnz[i]] = k
+                    lnz[i] += 1
+                    flag[i] = k
+                    i = parent[i]
+    # rows are appended in increasing k: each column's list is sorted
+    return Li
+
+
+@njit(cache=True)
+def supernodes(n, parent, Lp):
+    """Fundamental supernodes: first column of each (and n at the end)."""
+    cnt = Lp[1:] - Lp[:-1]
+    starts = [0]
+    for j in range(1, n):
+        if not (parent[j - 1] == j and cnt[j - 1] == cnt[j] + 1):
+            starts.append(j)
+    starts.append(n)
+    out = np.empty(len(starts), np.int64)
+    for i in range(len(starts)):
+        out[i] = starts[i]
+    return out
+
+
+@njit(cache=True)
+def amalgamate(n, sstart, parent, Lp):
+    """Relaxed supernodes: merge a supernode with the next one when that one is its parent
+    (columns contiguous after a postorder) and the explicit zeros of the merged block
+    stay few (more dense work, fewer indirect updates)."""
+    cnt = Lp[1:] - Lp[:-1]
+    ns = len(sstart) - 1
+    out = [0]
+    f = sstart[0]
+    l = sstart[1] - 1
+    true = 0
+    for j in range(f, l + 1):
+        true += cnt[j] + 1
+    for s in range(1, ns):
+        f2 = sstart[s]
+        l2 = sstart[s + 1] - 1
+        true2 = 0
+        for j in range(f2, l2 + 1):
+            true2 += cnt[j] + 1
+        if parent[l] == f2:
+            nc = l2 - f + 1
+            nr = nc + cnt[l2]
+            trap = nc * nr - nc * (nc - 1) // 2
+            zeros = trap - true - true2
+            if nc <= 4:
+                ok = True
+            elif nc <= 16:
+                ok = zeros <= 0.5 * trap
+            elif nc <= 48:
+                ok = zeros <= 0.2 * trap
+            else:
+                ok = zeros <= 0.05 * trap
+            if ok:
+                l = l2
+                true += true2
+                continue
+        out.append(f2)
+        f = f2
+        l = l2
+        true = true2
+    out.append(n)
+    res = np.empty(len(out), np.int64)
+    for i in range(len(out)):
+        res[i] = out[i]
+    return res
+
+
+@njit(cache=True)
+def etree_postorder(n, parent):
+    """A postorder of the elimination forest (children before parents, subtrees contiguous)."""
+    head = np.full(n, -1, np.int64)
+    nxt = np.full(n, -1, np.int64)
+    for j in range(n - 1, -1, -1):
+        p = parent[j]
+        if p != -1:
+            nxt[j] = head[p]
+            head[p] = j
+    post = np.empty(n, np.int64)
+    stack = np.empty(n, np.int64)
+    k = 0
+    for root in range(n):
+        if parent[root] != -1:
+            continue
+        top = 0
+        stack[0] = root
+        while top >= 0:
+            v = stack[top]
+            c = head[v]
+            if c == -1:
+                top -= 1
+                post[k] = v
+                k += 1
+            else:
+                head[v] = nxt[c]
+                top += 1
+                stack[top] = c
+    return post
+
+
+@njit(cache=True)
+def snode_layout(n, sstart, Lp, Li):
+    """Row lists of supernodes (own columns, then the rows below) and value offsets."""
+    ns = len(sstart) - 1
+    rptr = np.zeros(ns + 1, np.int64)
+    xptr = np.zeros(ns + 1, np.int64)
+    for s in range(ns):
+        f = sstart[s]
+        l = sstart[s + 1] - 1
+        nc = l - f + 1
+        nr = nc + (Lp[l + 1] - Lp[l])
+        rptr[s + 1] = rptr[s] + nr
+        xptr[s + 1] = xptr[s] + nr * nc
+    rows = np.empty(rptr[ns], np.int64)
+    snode_of = np.empty(n, np.int64)
+    for s in range(ns):
+        f = sstart[s]
+        l = sstart[s + 1] - 1
+        q = rptr[s]
+        for j in range(f, l + 1):
+            rows[q] = j
+            q += 1
+            snode_of[j] = s
+        for p in range(Lp[l], Lp[l + 1]):
+            rows[q] = Li[p]
+            q += 1
+    return rptr, xptr, rows, snode_of
+
+
+@njit(cache=True)
+def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, X, D):
+    """Left-looking supernodal LDLᵀ (no pivoting) of P A Pᵀ. Values of supernode s are
+    stored column-major in ``X[xptr[s]:xptr[s+1]]`` (nr × nc, unit diagonal implied).
+    Returns n on success, else the first column with a zero or non-finite pivot."""
+    ns = len(sstart) - 1
+    rmap = np.full(n, -1, np.int64)
+    head = np.full(ns, -1, np.int64)
+    nxt = np.full(ns, -1, np.int64)
+    ptr = np.zeros(ns, np.int64)          # position (in rows of d) of d's next target row
+    maxnr = 0
+    for s in range(ns):
+        maxnr = max(maxnr, rptr[s + 1] - rptr[s])
+    W = np.empty(maxnr * maxnr)
+    for s in range(ns):
+        f = sstart[s]
+        nc = sstart[s + 1] - f
+        r0 = rptr[s]
+        nr = rptr[s + 1] - r0
+        x0 = xptr[s]
+        for q in range(nr * nc):
+            X[x0 + q] = 0.0
+        for q in range(nr):
+            rmap[rows[r0 + q]] = q
+        # assemble A (lower part of the columns f..f+nc-1 of P A Pᵀ)
+        for c in range(nc):
+            j = f + c
+            kk = P[j]
+            for p in range(Ap[kk], Ap[kk + 1]):
+                i = Pinv[Ai[p]]
+                if i >= j:
+                    X[x0 + c * nr + rmap[i]] += Ax[p]
+        # updates from descendant supernodes d whose next target row lies in s
+        d = head[s]
+        head[s] = -1
+        while d != -1:
+            dn = nxt[d]
+            rd0 = rptr[d]
+            nrd = rptr[d + 1] - rd0
+            ncd = sstart[d + 1] - sstart[d]
+            xd = xptr[d]
+            p1 = ptr[d]
+            p2 = p1
+            lim = f + nc
+            while p2 < nrd and rows[rd0 + p2] < lim:
+                p2 += 1
+            m = nrd - p1          # rows affected (>= f)
+            k2 = p2 - p1          # of which columns of s
+            for q in range(m * k2):
+                W[q] = 0.0
+            fd = sstart[d]
+            um = uint64(m)
+            for c in range(k2):
+                # unsigned offsets: no negative-index wraparound, so LLVM vectorises
+                wcu = uint64(c * m)
+                ucu = uint64(c)
+                for k in range(ncd):
+                    au = uint64(xd + k * nrd + p1)
+                    wu = X[au + ucu] * D[fd + k]
+                    for ru in range(ucu, um):
+                        W[wcu + ru] += X[au + ru] * wu
+            for c in range(k2):
+                tc = rows[rd0 + p1 + c] - f
+                base = x0 + tc * nr
+                wc = c * m
+                for r in range(c, m):
+                    X[base + rmap[rows[rd0 + p1 + r]]] -= W[wc + r]
+            ptr[d] = p2
+            if p2 < nrd:
+                t = snode_of[rows[rd0 + p2]]
+                nxt[d] = head[t]
+                head[t] = d
+            d = dn
+        # dense LDLᵀ of the supernode's columns
+        unr = uint64(nr)
+        for c in range(nc):
+            colc = x0 + c * nr
+            ucolc = uint64(colc)
+            ucd = uint64(c)
+            for k in range(c):
+                ad = uint64(x0 + k * nr)
+                wd = X[ad + ucd] * D[f + k]
+                for rd in range(ucd, unr):
+                    X[ucolc + rd] -= X[ad + rd] * wd
+            dj = X[colc + c]
+            if dj == 0.0 or not np.isfinite(dj):
+                return f + c
+            D[f + c] = dj
+            inv = 1.0 / dj
+            X[colc + c] = 1.0
+            for r in range(c + 1, nr):
+                X[colc + r] *= inv
+        for q in range(nr):
+            rmap[rows[r0 + q]] = -1
+        if nr > nc:
+            ptr[s] = nc
+            t = snode_of[rows[r0 + nc]]
+            nxt[s] = head[t]
+            head[t] = s
+    return n
+
+
+@njit(cache=True)
+def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
+    """x = A⁻¹ b from the supernodal factors; b, x are (n, r)."""
+    ns = len(sstart) - 1
+    y = np.empty(n)
+    for col in range(b.shape[1]):
+        for k in range(n):
+            y[k] = b[P[k], col]
+        for s in range(ns):
+            f = sstart[s]
+            nc = sstart[s + 1] - f
+            r0 = rptr[s]
+            nr = rptr[s + 1] - r0
+            x0 = xptr[s]
+            for c in range(nc):
+                yj = y[f + c]
+                if yj != 0.0:
+                    colc = x0 + c * nr
+                    for r in range(c + 1, nr):
+                        y[rows[r0 + r]] -= X[colc + r] * yj
+        for j in range(n):
+            y[j] /= D[j]
+        for s in range(ns - 1, -1, -1):
+            f = sstart[s]
+            nc = sstart[s + 1] - f
+            r0 = rptr[s]
+            nr = rptr[s + 1] - r0
+            x0 = xptr[s]
+            for c in range(nc - 1, -1, -1):
+                colc = x0 + c * nr
+                acc = y[f + c]
+                for r in range(c + 1, nr):
+                    acc -= X[colc + r] * y[rows[r0 + r]]
+                y[f + c] = acc
+        for k in range(n):
+            x[P[k], col] = y[k]
+
+
+class SupernodalLDL(SymmetricLDL):
+    """:class:`SymmetricLDL` with the supernodal numeric factorisation (dense blocks of
+    columns sharing one row structure; same factors, fewer indirect accesses)."""
+
+    def __init__(self, indptr, indices, perm):
+        super().__init__(indptr, indices, perm)
+        # postorder the elimination tree (same fill) so that supernodes can be amalgamated
+        post = etree_postorder(self.n, self.parent)
+        super().__init__(indptr, indices, self.P[post])
+        self.Li = ldl_structure(self.n, self.indptr, self.indices, self.P, self.Pinv, self.parent, self.Lp)
+        self.sstart = amalgamate(self.n, supernodes(self.n, self.parent, self.Lp), self.parent, self.Lp)
+        self.rptr, self.xptr, self.rows, self.snode_of = snode_layout(self.n, self.sstart, self.Lp, self.Li)
+        self.X = np.empty(int(self.xptr[-1]))
+        self.Lx = None
+
+    def solve(self, data, b, rtol=1e-8):
+        b2 = np.ascontiguousarray(b, dtype=np.float64).reshape(self.n, -1)
+        ok = snode_numeric(self.n, self.indptr, self.indices, data, self.P, self.Pinv, self.sstart, self.rptr,
+                           self.xptr, self.rows, self.snode_of, self.X, self.D)
+        if ok != self.n:
+            return None
+        x = np.empty_like(b2)
+        snode_solve(self.n, self.P, self.sstart, self.rptr, self.xptr, self.rows, self.X, self.D, b2, x)
+        rr, bb = csr_residual_norm2(self.n, self.indptr, self.indices, data, x, b2)
+        if not np.isfinite(rr) or rr > (rtol * rtol) * max(bb, 1e-300):
+            return None
+        return x.reshape(np.shape(b))
