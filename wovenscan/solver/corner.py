@@ -14,15 +14,22 @@ Rest shape (self-morphing)
 
 Linear stiffness
     Linear analysis with the tangent stiffness at the rest shape (prestress included)
-    under a unit load P = 1 N, K_0 = P / δ with δ the load point's displacement along
-    the load. Supports: the n outer patch corners (the far corners of the patches,
-    the "three vertices" of a Bi3) clamped (x, y, z fixed).
+    under a load of resultant P = 1 N, K_0 = P / δ with δ the work-conjugate
+    displacement along the load. Supports: the n outer patch corners (the far corners
+    of the patches, the "three vertices" of a Bi3) clamped (x, y, z fixed) -- for the
+    axial load together with every vertex within ``support_radius`` of them.
 
-    - ``axial``: the load acts at the centre vertex along the corner's axis, the unit
-      vector from the centre to the centroid of the clamped corners (compression);
+    - ``axial``: the load acts around the centre vertex along the corner's axis, the
+      unit vector from the centre to the centroid of the outer corners (compression);
       for a flat Bi4 (centroid at the centre) the mean surface normal at the centre.
-    - ``bending``: the load acts at the vertex of patch P1 closest to the centroid of
-      its development ("the middle of a patch"), along the surface normal there.
+      By default it is a uniform contact pressure on the vertices within
+      ``load_radius`` = 0.1 L̄ of the centre (a compression plate on the apex), and the
+      clamps reach 0.1 L̄ around each corner, so that K_0 converges under refinement
+      (point loads and point supports on a membrane do not); see
+      :func:`linear_stiffness` for the rigid-plate and point-load options.
+    - ``bending``: a point load at the vertex of patch P1 closest to the centroid of
+      its development ("the middle of a patch"), along the surface normal there;
+      corner vertices clamped alone.
 """
 
 from __future__ import annotations
@@ -68,9 +75,20 @@ class RestShapeResult:
     supports : str
         The 3-2-1 supports used.
     candidates : list of dict
-        Every start tried: ``start``, ``energy``, ``converged``, ``iterations``,
-        ``residual``, ``max_edge_strain``.
+        Every start tried: ``start`` (index), ``label`` ("embedding", "perturbed",
+        "saddle k=3" ...), ``energy``, ``converged``, ``iterations``, ``residual``,
+        ``max_edge_strain``, ``reason``, ``waves`` (dominant number of waves of the
+        height around the centre of the state reached, 0 where not measured).
     lbar : float
+    modes : list of dict
+        Distinct converged states, lowest energy first: ``energy``, ``waves``,
+        ``starts`` (labels of the starts that reached it). Two states are the same
+        when their energies agree to ``1e-6`` relative and their wave numbers agree.
+    energy_margin : float
+        (E_next − E_best) / E_best over the next distinct converged state (NaN when
+        only one was found).
+    wave_margin : float
+        The same over the lowest converged state with a different wave number.
     """
 
     sheet: SheetMesh
@@ -87,6 +105,9 @@ class RestShapeResult:
     candidates: list = field(default_factory=list)
     lbar: float = float("nan")
     time_s: float = 0.0
+    modes: list = field(default_factory=list)
+    energy_margin: float = float("nan")
+    wave_margin: float = float("nan")
 
 
 @dataclass
@@ -96,18 +117,34 @@ class StiffnessResult:
     Attributes
     ----------
     k0 : float
-        K_0 = P/δ (N/mm).
+        K_0 (N/mm): the load's resultant over the work-conjugate displacement along the
+        load direction (see :func:`linear_stiffness`).
     e_stretch, e_bend : float
         Energy fractions (stretching = bars/membranes, bending = hinges).
     boundary_conditions : str
+        Supports and load, in words (the load model and radius included).
     load : str
+        "axial" or "bending".
     load_node : int
+        The vertex the load is centred on.
     direction : (3,) float
+        Unit load direction.
     displacement : float
-        δ (mm) under P.
+        δ (mm) under P: the load point's displacement ("point"), the load-weighted mean
+        displacement of the loaded nodes ("disc") or the plate's displacement ("plate"),
+        all along ``direction``.
     P : float
+        Load resultant (N).
     woven : bool
     rest : RestShapeResult or None
+    load_model : str
+        "plate", "disc" or "point".
+    load_radius : float
+        Radius (mm) of the loaded region around ``load_node`` (0 for "point").
+    load_nodes : (k,) int
+        The loaded vertices.
+    support_radius : float
+        Radius (mm) of the clamped patch around each outer corner (0: the corner alone).
     """
 
     k0: float
@@ -122,6 +159,10 @@ class StiffnessResult:
     woven: bool
     rest: RestShapeResult | None = None
     times: dict = field(default_factory=dict)
+    load_model: str = "point"
+    load_radius: float = 0.0
+    load_nodes: np.ndarray | None = None
+    support_radius: float = 0.0
 
 
 def _vertex_normals(x, faces):
@@ -195,9 +236,76 @@ def _edge_strains(sheet: SheetMesh, x):
     return strain, seam
 
 
+def _wave_number(sheet: SheetMesh, x, kmax: int = 5) -> int:
+    """Dominant number of waves of the height around the centre (along the centre's
+    vertex normal) for vertices at development radius 0.4..0.8 L̄; 0 where the sheet has
+    no centre or no development radii (``meta["vertex_r"]``)."""
+    meta = sheet.meta if isinstance(sheet.meta, dict) else {}
+    r_dev = meta.get("vertex_r")
+    if sheet.centre < 0 or r_dev is None or len(r_dev) != len(x) or not np.isfinite(sheet.lbar):
+        return 0
+    r_dev = np.asarray(r_dev, float)
+    sel = (r_dev > 0.4 * sheet.lbar) & (r_dev < 0.8 * sheet.lbar)
+    if sel.sum() < 2 * kmax + 1:
+        return 0
+    a = _vertex_normals(x, sheet.faces)[sheet.centre]
+    t = np.eye(3)[int(np.argmin(np.abs(a)))]
+    e1 = np.cross(a, t)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    rr = x[sel] - x[sheet.centre]
+    z = rr @ a
+    z = z - z.mean()
+    phi = np.arctan2(rr @ e2, rr @ e1)
+    amps = [abs(np.mean(z * np.exp(-1j * k * phi))) for k in range(1, kmax + 1)]
+    return int(np.argmax(amps)) + 1
+
+
+def _wave_starts(sheet: SheetMesh, waves, seed: int) -> list:
+    """k-wave saddle re-embeddings of a corner mesh: [(label, (n, 3) array or the
+    reason it cannot be built)]; the sheet's own wave number is skipped."""
+    from ..errors import GeometryError, InputError
+    from ..geometry.embed import cone_curve, embed_polar
+
+    meta = sheet.meta if isinstance(sheet.meta, dict) else {}
+    n = int(meta.get("n", 0))
+    r, th = meta.get("vertex_r"), meta.get("vertex_theta")
+    if n <= 4 or r is None or th is None or len(r) != sheet.n_vertices:
+        raise SolverError(f"waves: k-wave saddle starts need a saddle-like corner mesh (n > 4) from "
+                          f"corner_mesh with its development polar coordinates; got n = {n}")
+    emb = meta.get("embedding") or {}
+    own = int(emb["k"]) if emb.get("kind") == "saddle" and emb.get("k") is not None else None
+    out = []
+    for k in waves:
+        k = int(k)
+        if k == own:
+            continue
+        try:
+            curve = cone_curve(n, embedding="saddle", saddle_k=k, seed=seed)
+        except (GeometryError, InputError) as exc:
+            out.append((f"saddle k={k}", str(exc)))
+            continue
+        out.append((f"saddle k={k}", embed_polar(np.asarray(r, float), np.asarray(th, float), curve)))
+    return out
+
+
+def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
+    """Group converged candidates into distinct states (energy within ``rtol`` and the
+    same wave number = the same state); lowest energy first."""
+    modes = []
+    for c in sorted((c for c in candidates if c["converged"]), key=lambda c: c["energy"]):
+        for m in modes:
+            if m["waves"] == c["waves"] and abs(m["energy"] - c["energy"]) <= rtol * max(abs(m["energy"]), 1e-300):
+                m["starts"].append(c["label"])
+                break
+        else:
+            modes.append({"energy": float(c["energy"]), "waves": int(c["waves"]), "starts": [c["label"]]})
+    return modes
+
+
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
-               tol=TOL) -> RestShapeResult:
+               tol=TOL, waves=None) -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
     Parameters
@@ -205,7 +313,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
     sheet : SheetMesh
         Mesh with its initial embedding and flat rest metric.
     n_starts : int, optional
-        Number of starts; default 1 for n ≤ 4 and 4 for the saddle-like n > 4.
+        Number of starts from the embedding (the first unperturbed, the others with
+        random out-of-plane bumps); default 1 for n ≤ 4 and 4 for the saddle-like n > 4.
     seed : int
         Seed of the symmetry-breaking perturbations.
     material : optional
@@ -216,7 +325,15 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         Perturbation amplitude of extra starts, relative to L̄.
     max_iter : int
         Newton iterations per start (the strongly saddle-shaped Bi7/Bi8 need several
-        hundred from the geometry's embedding; Bi7 at h = 15 mm converged in 581).
+        hundred from the geometry's embedding; Bi7 at h = 15 mm converged in 581; the
+        3- and 4-wave starts of Bi5 at h = 6.5 mm in 265-310). A start that stops
+        reports why in its candidate's ``reason``.
+    waves : iterable of int, optional
+        Extra starts for saddle-like corner meshes (n > 4): the corner re-embedded as a
+        k-wave saddle for each k (exactly isometric as a smooth surface, like the
+        geometry's own start; k that cannot carry the sector are listed as skipped
+        candidates). The result's ``modes``, ``energy_margin`` and ``wave_margin``
+        compare the distinct converged states.
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
@@ -227,6 +344,7 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
     n_starts = int(n_starts)
     if n_starts < 1:
         raise SolverError(f"n_starts: must be >= 1, got {n_starts}")
+    extra = _wave_starts(sheet, waves, seed) if waves is not None else []
     model = sheet_model(sheet, material=material, woven=woven)
     x0 = sheet.vertices
     lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x0, axis=0)))
@@ -234,10 +352,21 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
     sup = make_supports(len(x0), clamp=clamp, fix=fix)
     rng = np.random.default_rng(seed)
     nrm = _vertex_normals(x0, sheet.faces)
-    candidates, best = [], None
-    for s in range(n_starts):
-        u0 = np.zeros(model.n_dof)
-        if s > 0:
+    starts = [("embedding" if s == 0 else f"perturbed {s}", None) for s in range(n_starts)] + extra
+    candidates, results, best = [], [], None
+    for s, (label, X) in enumerate(starts):
+        if isinstance(X, str):  # a k-wave start that cannot be built
+            candidates.append({"start": s, "label": label, "energy": float("nan"), "converged": False,
+                               "iterations": 0, "residual": float("nan"), "max_edge_strain": float("nan"),
+                               "reason": f"skipped: {X}", "waves": 0})
+            results.append(None)
+            continue
+        m_s, sup_s, u0 = model, sup, np.zeros(model.n_dof)
+        if X is not None:  # a re-embedded start: its own reference and 3-2-1 supports
+            m_s = sheet_model(sheet, material=material, woven=woven, x=X)
+            c_s, f_s, _ = supports_321(X, sheet.centre)
+            sup_s = make_supports(len(X), clamp=c_s, fix=f_s)
+        elif s > 0:
             # smooth random out-of-plane field: a few Gaussian bumps of size ~ L̄/2
             centres = x0[rng.choice(len(x0), size=4, replace=False)]
             amp = rng.normal(size=4)
@@ -246,33 +375,64 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
             field_ *= amplitude * lbar / max(np.abs(field_).max(), 1e-300)
             u0 = (nrm * field_[:, None]).reshape(-1)
             u0[sup.fixed_dofs] = 0.0
-        res = minimize_energy(model, sup, u0=u0, tol=tol, max_iter=max_iter)
+        res = minimize_energy(m_s, sup_s, u0=u0, tol=tol, max_iter=max_iter)
         strain, seam = _edge_strains(sheet, res.x)
-        cand = {"start": s, "energy": res.energy, "converged": res.converged, "iterations": res.iterations,
+        cand = {"start": s, "label": label, "energy": res.energy, "converged": res.converged,
+                "iterations": res.iterations,
                 "residual": res.residual_history[-1] if res.residual_history else float("nan"),
-                "max_edge_strain": float(strain.max()), "reason": res.reason}
+                "max_edge_strain": float(strain.max()), "reason": res.reason,
+                "waves": _wave_number(sheet, res.x) if n_topo > 4 else 0}
         candidates.append(cand)
+        results.append((res, strain, seam, s))
         if res.converged and (best is None or res.energy < best[0].energy - 1e-12 * abs(best[0].energy)):
-            best = (res, strain, seam, s)
+            best = results[-1]
     if best is None:  # nothing converged: report the lowest-energy attempt, flagged
-        s = int(np.argmin([c["energy"] for c in candidates]))
-        res = minimize_energy(model, sup, u0=None, tol=tol, max_iter=max_iter)
-        strain, seam = _edge_strains(sheet, res.x)
-        best = (res, strain, seam, s)
+        tried = [r for r in results if r is not None]
+        best = min(tried, key=lambda r: r[0].energy)
     res, strain, seam, s = best
+    modes = _distinct_modes(candidates)
+    margin = (modes[1]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if len(modes) > 1 else float("nan")
+    other = [m for m in modes[1:] if modes and m["waves"] != modes[0]["waves"]]
+    wmargin = (other[0]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if other else float("nan")
+    n_tot = len(starts)
     return RestShapeResult(sheet=sheet.with_vertices(res.x), energy=res.energy, energy_parts=res.energy_parts,
                            iterations=res.iterations,
                            residual=float(res.residual_history[-1]) if res.residual_history else float("nan"),
                            max_seam_gap=0.0, max_seam_strain=float(strain[seam].max()) if seam.any() else 0.0,
                            max_edge_strain=float(strain.max()), converged=res.converged,
-                           reason=res.reason + (f" (start {s} of {n_starts})" if n_starts > 1 else ""),
+                           reason=res.reason + (f" (start {s} of {n_tot}: {starts[s][0]})" if n_tot > 1 else ""),
                            supports=text, candidates=candidates, lbar=lbar,
-                           time_s=time.perf_counter() - t0)
+                           time_s=time.perf_counter() - t0, modes=modes, energy_margin=float(margin),
+                           wave_margin=float(wmargin))
+
+
+#: default radius of the loaded region of the axial load, relative to L̄ (6.5 mm for the
+#: paper's 65 mm patches: half a 13 mm ribbon width)
+LOAD_RADIUS_LBAR = 0.1
+
+
+def _rotation_to_z(d: np.ndarray) -> np.ndarray:
+    """Rotation matrix R with R d = e_z (d a unit vector)."""
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(d, z)
+    c = float(d @ z)
+    s = float(np.linalg.norm(v))
+    if s < 1e-14:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    k = v / s
+    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
+
+
+def _nodal_areas(x, faces):
+    area = 0.5 * np.linalg.norm(np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]), axis=1)
+    return np.bincount(faces.reshape(-1), weights=np.repeat(area / 3.0, 3), minlength=len(x))
 
 
 def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, woven: bool | None = None,
                      rest: RestShapeResult | None | bool = True, P: float = 1.0,
-                     prestress: bool = True) -> StiffnessResult:
+                     prestress: bool = True, load_model: str | None = None,
+                     load_radius: float | None = None, support_radius: float | None = None) -> StiffnessResult:
     """Linear stiffness K_0 of a corner under the paper's load cases (module docstring).
 
     Parameters
@@ -286,11 +446,46 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         The rest shape to linearise about: a result, True (solve it here with the same
         woven setting) or False (use ``sheet.vertices`` as they are).
     P : float
-        Load magnitude (N); K_0 does not depend on it (linear analysis).
+        Load resultant (N); K_0 does not depend on it (linear analysis).
     prestress : bool
         Include the initial-stress terms of the rest state in the tangent (default).
+    load_model : {"disc", "plate", "point"}, optional
+        How the load is applied around the load vertex (the centre for "axial", the
+        middle of patch P1 for "bending"). Default "disc" for "axial" -- a compression
+        plate pressing on the apex, modelled as a uniform contact pressure over the
+        patch of radius ``load_radius`` around it -- and "point" for "bending".
+
+        - ``"disc"``: a uniform traction of resultant P along the load direction on the
+          vertices within ``load_radius`` (3-D distance) of the load vertex, lumped by
+          nodal area (one third of each incident triangle); K_0 = P / δ̄ with δ̄ the
+          load-weighted mean displacement along the direction (P² / fᵀu).
+        - ``"plate"``: a rigid, frictionless plate (kinematic coupling): the same
+          vertices get one displacement δ along the direction and are free across it;
+          K_0 = F/δ with F the resultant of their reactions along the direction.
+          Solved by elimination (a prescribed displacement in a frame rotated so that
+          the direction is z), never a penalty. The rigid edge concentrates the contact
+          force: measured on a woven Bi3 (rest=False, radii 6.5 mm), K_0 rose 513 →
+          518 → 527 → 532 N/mm at h = 5, 2.5, 1.25, 0.7 mm, while "disc" gave
+          474 → 504 → 502 → 501 N/mm.
+        - ``"point"``: P at the load vertex alone; K_0 = P/δ. A membrane point load is
+          singular: K_0 keeps falling as the mesh is refined (420 → 402 → 374 → 357
+          N/mm on the same meshes).
+
+        With radii below the mesh spacing (only the load vertex inside) all three give
+        the same K_0.
+    load_radius : float, optional
+        Radius (mm) of the loaded patch; default ``LOAD_RADIUS_LBAR`` · L̄ (6.5 mm on the
+        paper's 65 mm patches). Ignored for "point".
+    support_radius : float, optional
+        Radius (mm) of the clamped patch around each outer patch corner: every vertex
+        within it of a corner is clamped (x, y, z fixed), as in a clamp's jaws. 0 clamps
+        the corner vertices alone -- point supports, singular for a membrane like a
+        point load. Default ``LOAD_RADIUS_LBAR`` · L̄ for "axial" and 0 for "bending".
     """
     check_choice(load, ("axial", "bending"), "load")
+    if load_model is None:
+        load_model = "disc" if load == "axial" else "point"
+    check_choice(load_model, ("plate", "disc", "point"), "load_model")
     coerce_material(material)
     times = {}
     t0 = time.perf_counter()
@@ -304,17 +499,24 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
     else:
         rest, x = None, sheet.vertices
     times["rest_shape"] = time.perf_counter() - t0
-    model = sheet_model(sheet, material=material, woven=woven, x=x)
-    corners = _outer_corners(sheet)
-    if len(corners) < 2:
+    far = _outer_corners(sheet)
+    if len(far) < 2:
         raise SolverError("sheet: fewer than two outer corners found; cannot support the corner")
-    sup = make_supports(len(x), clamp=corners)
+    lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x, axis=0)))
+    r_default = LOAD_RADIUS_LBAR * lbar if load == "axial" else 0.0
+    s_radius = r_default if support_radius is None else float(support_radius)
+    if not np.isfinite(s_radius) or s_radius < 0:
+        raise SolverError(f"support_radius: must be a finite length >= 0 (mm), got {support_radius!r}")
+    corners = far
+    if s_radius > 0:
+        dist = np.min(np.linalg.norm(x[:, None, :] - x[far][None], axis=2), axis=1)
+        corners = np.flatnonzero(dist <= s_radius)
     nrm = _vertex_normals(x, sheet.faces)
     if load == "axial":
         if sheet.centre < 0:
             raise SolverError("sheet: no centre vertex; the axial load needs one")
         node = int(sheet.centre)
-        d = x[corners].mean(0) - x[node]
+        d = x[far].mean(0) - x[node]
         if np.linalg.norm(d) < 1e-6 * max(float(sheet.lbar), 1.0):
             d = nrm[node]
         where = "centre vertex"
@@ -329,17 +531,59 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         d = nrm[node]
         where = "middle of patch P1"
     d = d / np.linalg.norm(d)
-    f = nodal_load(len(x), [node], P * d)
+    if load_model == "point":
+        radius = 0.0
+        nodes = np.array([node], np.int64)
+    else:
+        radius = LOAD_RADIUS_LBAR * lbar if load_radius is None else float(load_radius)
+        if not np.isfinite(radius) or radius < 0:
+            raise SolverError(f"load_radius: must be a finite length >= 0 (mm), got {load_radius!r}")
+        nodes = np.flatnonzero(np.linalg.norm(x - x[node], axis=1) <= radius)
+        if np.isin(nodes, corners).any():
+            raise SolverError(f"load_radius: {radius:g} mm reaches a clamped corner; use a smaller radius")
     t1 = time.perf_counter()
-    lin = linear_solve(model, sup, f, prestress=prestress)
+    if load_model == "plate":
+        # rotate so that the load direction is +z; the plate prescribes u_z = δ
+        R = _rotation_to_z(d)
+        xr = x @ R.T
+        model = sheet_model(sheet, material=material, woven=woven, x=xr)
+        delta0 = 1.0  # mm (linear: any value)
+        sup = make_supports(len(x), clamp=corners, prescribed=[(int(v), 2, delta0) for v in nodes])
+        lin = linear_solve(model, sup, np.zeros(3 * len(x)), prestress=prestress)
+        F = float(lin.reactions.reshape(-1, 3)[nodes, 2].sum())
+        if not F > 0:
+            raise SolverError(f"linear_stiffness: non-positive plate force {F:g} N for a {delta0:g} mm "
+                              "displacement (unstable rest state or mechanism)")
+        k0 = F / delta0
+        delta = P / k0
+        how = (f"a rigid frictionless plate (kinematic coupling: equal displacement along the load) on the "
+               f"{len(nodes)} vertices within {radius:g} mm of node {node} ({where}), resultant {P:g} N")
+    else:
+        model = sheet_model(sheet, material=material, woven=woven, x=x)
+        sup = make_supports(len(x), clamp=corners)
+        if load_model == "point":
+            w = np.ones(1)
+        else:
+            w = _nodal_areas(x, sheet.faces)[nodes]
+        f = nodal_load(len(x), nodes, (P * w / w.sum())[:, None] * d[None, :])
+        lin = linear_solve(model, sup, f, prestress=prestress)
+        delta = float(f @ lin.u) / P
+        if not delta > 0:
+            raise SolverError(f"linear_stiffness: non-positive displacement {delta:g} mm along the load "
+                              "(unstable rest state or mechanism)")
+        k0 = P / delta
+        how = (f"{P:g} N at node {node} ({where})" if load_model == "point" else
+               f"{P:g} N as a uniform traction (lumped by nodal area) on the {len(nodes)} vertices within "
+               f"{radius:g} mm of node {node} ({where})")
     times["linear_solve"] = time.perf_counter() - t1
     times.update(lin.times)
-    delta = float(lin.u.reshape(-1, 3)[node] @ d)
-    if not delta > 0:
-        raise SolverError(f"linear_stiffness: non-positive displacement {delta:g} mm along the load "
-                          "(unstable rest state or mechanism)")
-    bc = (f"clamped (x, y, z fixed) at the {len(corners)} outer patch corners {corners.tolist()}; "
-          f"{P:g} N at node {node} ({where}) along ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})")
-    return StiffnessResult(k0=P / delta, e_stretch=lin.e_stretch, e_bend=lin.e_bend, boundary_conditions=bc,
+    sup_txt = (f"the {len(far)} outer patch corners {far.tolist()}" if s_radius == 0 else
+               f"the {len(corners)} vertices within {s_radius:g} mm of the {len(far)} outer patch corners "
+               f"{far.tolist()}")
+    bc = (f"clamped (x, y, z fixed) at {sup_txt}; "
+          f"load model '{load_model}': {how} along ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})")
+    return StiffnessResult(k0=k0, e_stretch=lin.e_stretch, e_bend=lin.e_bend, boundary_conditions=bc,
                            load=load, load_node=node, direction=d, displacement=delta, P=P,
-                           woven=bool(model.meta.get("woven")), rest=rest, times=times)
+                           woven=bool(model.meta.get("woven")), rest=rest, times=times,
+                           load_model=load_model, load_radius=radius, load_nodes=nodes,
+                           support_radius=s_radius)
