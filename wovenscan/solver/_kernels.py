@@ -758,7 +758,7 @@ def snode_layout(n, sstart, Lp, Li):
 
 
 @njit(cache=True)
-def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, X, D):
+def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, amap, X, D):
     """Left-looking supernodal LDLᵀ (no pivoting) of P A Pᵀ. Values of supernode s are
     stored column-major in ``X[xptr[s]:xptr[s+1]]`` (nr × nc, unit diagonal implied).
     Returns n on success, else the first column with a zero or non-finite pivot."""
@@ -781,14 +781,14 @@ def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, X,
             X[x0 + q] = 0.0
         for q in range(nr):
             rmap[rows[r0 + q]] = q
-        # assemble A (lower part of the columns f..f+nc-1 of P A Pᵀ)
+        # assemble A (lower part of the columns f..f+nc-1 of P A Pᵀ) through the
+        # precomputed positions amap (-1: upper part, skipped)
         for c in range(nc):
-            j = f + c
-            kk = P[j]
+            kk = P[f + c]
             for p in range(Ap[kk], Ap[kk + 1]):
-                i = Pinv[Ai[p]]
-                if i >= j:
-                    X[x0 + c * nr + rmap[i]] += Ax[p]
+                t = amap[p]
+                if t >= 0:
+                    X[t] += Ax[p]
         # updates from descendant supernodes d whose next target row lies in s
         d = head[s]
         head[s] = -1
@@ -860,6 +860,31 @@ def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, X,
 
 
 @njit(cache=True)
+def snode_assembly_map(n, Ap, Ai, P, Pinv, sstart, rptr, xptr, rows):
+    """Position in the supernodal storage of every entry of A (lower part of P A Pᵀ), -1 else."""
+    amap = np.full(Ap[n], -1, np.int64)
+    rmap = np.full(n, -1, np.int64)
+    ns = len(sstart) - 1
+    for s in range(ns):
+        f = sstart[s]
+        nc = sstart[s + 1] - f
+        r0 = rptr[s]
+        nr = rptr[s + 1] - r0
+        for q in range(nr):
+            rmap[rows[r0 + q]] = q
+        for c in range(nc):
+            j = f + c
+            kk = P[j]
+            for p in range(Ap[kk], Ap[kk + 1]):
+                i = Pinv[Ai[p]]
+                if i >= j:
+                    amap[p] = xptr[s] + c * nr + rmap[i]
+        for q in range(nr):
+            rmap[rows[r0 + q]] = -1
+    return amap
+
+
+@njit(cache=True)
 def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
     """x = A⁻¹ b from the supernodal factors; b, x are (n, r)."""
     ns = len(sstart) - 1
@@ -911,11 +936,13 @@ class SupernodalLDL(SymmetricLDL):
         self.rptr, self.xptr, self.rows, self.snode_of = snode_layout(self.n, self.sstart, self.Lp, self.Li)
         self.X = np.empty(int(self.xptr[-1]))
         self.Lx = None
+        self.amap = snode_assembly_map(self.n, self.indptr, self.indices, self.P, self.Pinv, self.sstart,
+                                       self.rptr, self.xptr, self.rows)
 
     def solve(self, data, b, rtol=1e-8):
         b2 = np.ascontiguousarray(b, dtype=np.float64).reshape(self.n, -1)
         ok = snode_numeric(self.n, self.indptr, self.indices, data, self.P, self.Pinv, self.sstart, self.rptr,
-                           self.xptr, self.rows, self.snode_of, self.X, self.D)
+                           self.xptr, self.rows, self.snode_of, self.amap, self.X, self.D)
         if ok != self.n:
             return None
         x = np.empty_like(b2)

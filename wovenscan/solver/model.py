@@ -336,6 +336,43 @@ class Model:
             self._klayout = lay
         return lay[1:]
 
+    _KERNEL_FIELDS = {"bars": ("nodes", "rest", "C", "measure", "law"),
+                      "membranes": ("nodes", "rest", "C", "measure"),
+                      "plates": ("nodes", "mask", "theta0", "C"),
+                      "hinges": ("nodes", "theta0", "k", "law", "theta1", "theta2")}
+
+    def _kernel_args(self):
+        """Per family: (name, set, kernel arguments as contiguous typed arrays). Cached; the
+        cache is rebuilt whenever a set or one of its arrays is replaced."""
+        fams = self.families()
+        key = [(s, tuple(getattr(s, f) for f in self._KERNEL_FIELDS[name])) for name, s in fams]
+        cached = getattr(self, "_kargs", None)
+        if cached is not None and len(cached[0]) == len(key) and all(
+                a[0] is b[0] and all(p is q for p, q in zip(a[1], b[1])) for a, b in zip(cached[0], key)):
+            return cached[1]
+        from . import _kernels as kn
+
+        out = []
+        for name, s in fams:
+            nodes = np.ascontiguousarray(s.nodes, dtype=np.int64)
+            if name in ("bars", "membranes") and s.measure not in ("engineering", "green"):
+                raise ValueError(f"measure: unknown strain measure {s.measure!r}")
+            if name == "bars":
+                if s.law not in ("linear", "ogden"):
+                    raise ValueError(f"bar law: unknown law {s.law!r}")
+                args = (nodes, _f64(s.rest), _f64(s.C), s.measure == "green",
+                        kn.BAR_OGDEN if s.law == "ogden" else kn.BAR_LINEAR)
+            elif name == "membranes":
+                args = (nodes, _f64(s.rest), _f64(s.C), s.measure == "green")
+            elif name == "plates":
+                args = (nodes, np.ascontiguousarray(s.mask, dtype=np.bool_), _f64(s.theta0), _f64(s.C))
+            else:
+                args = (nodes, _f64(s.theta0), _f64(s.k), np.ascontiguousarray(s.law, np.int64), _f64(s.theta1),
+                        _f64(s.theta2))
+            out.append((name, s, args))
+        self._kargs = (key, out)
+        return out
+
     def _evaluate_kernels(self, x, stiffness, split, geometric, raw=False) -> Evaluation:
         from . import _kernels as kn
 
@@ -350,30 +387,17 @@ class Model:
             db = np.zeros(len(indices)) if split else ds
         else:
             rowpos, ds, db = _NO_I2, _NO_F, _NO_F
-        for fam, (name, s) in enumerate(self.families()):
+        for fam, (name, s, args) in enumerate(self._kernel_args()):
             bmap = bmaps[fam] if stiffness else _NO_I2
-            nodes = np.ascontiguousarray(s.nodes, dtype=np.int64)
             if name == "bars":
-                if s.law not in ("linear", "ogden"):
-                    raise ValueError(f"bar law: unknown law {s.law!r}")
-                if s.measure not in ("engineering", "green"):
-                    raise ValueError(f"measure: unknown strain measure {s.measure!r}")
-                e = kn.bars_kernel(x, nodes, _f64(s.rest), _f64(s.C), s.measure == "green",
-                                   kn.BAR_OGDEN if s.law == "ogden" else kn.BAR_LINEAR, stiffness, geometric,
-                                   force, ds, rowpos, bmap)
+                e = kn.bars_kernel(x, *args, stiffness, geometric, force, ds, rowpos, bmap)
             elif name == "membranes":
-                if s.measure not in ("engineering", "green"):
-                    raise ValueError(f"measure: unknown strain measure {s.measure!r}")
-                e = kn.membranes_kernel(x, nodes, _f64(s.rest), _f64(s.C), s.measure == "green", stiffness,
-                                        geometric, force, ds, rowpos, bmap)
+                e = kn.membranes_kernel(x, *args, stiffness, geometric, force, ds, rowpos, bmap)
             elif name == "plates":
-                e = kn.plates_kernel(x, nodes, np.ascontiguousarray(s.mask, dtype=np.bool_), _f64(s.theta0),
-                                     _f64(s.C), stiffness, geometric, force, db, rowpos, bmap)
+                e = kn.plates_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap)
             else:
                 theta_all = np.empty(len(s))
-                e = kn.hinges_kernel(x, nodes, _f64(s.theta0), _f64(s.k), np.ascontiguousarray(s.law, np.int64),
-                                     _f64(s.theta1), _f64(s.theta2), stiffness, geometric, force, db, rowpos, bmap,
-                                     theta_all)
+                e = kn.hinges_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap, theta_all)
             parts[name] += float(e)
         K = K_parts = None
         if raw:

@@ -258,6 +258,31 @@ def _factor_solve(K: sp.csr_matrix, b: np.ndarray, *, coords=None, dof_node=None
     return linalg.solve(K, b, coords=coords, dof_node=dof_node, info=info)
 
 
+class _Tangent:
+    """Free-DOF tangent as CSR arrays; the scipy matrix is built only where one is needed
+    (saves the constructor's checks in every Newton iteration)."""
+
+    __slots__ = ("data", "indices", "indptr", "shape", "_csr")
+
+    def __init__(self, data, indices, indptr, n):
+        self.data, self.indices, self.indptr, self.shape = data, indices, indptr, (n, n)
+        self._csr = None
+
+    def tocsr(self) -> sp.csr_matrix:
+        if self._csr is None:
+            self._csr = sp.csr_matrix((self.data, self.indices, self.indptr), shape=self.shape)
+        return self._csr
+
+    def diagonal(self):
+        return self.tocsr().diagonal()
+
+    def __add__(self, other):
+        return self.tocsr() + other
+
+    def __matmul__(self, x):
+        return self.tocsr() @ x
+
+
 class _System:
     """Residual and tangent on the free DOFs for u = (u_free, u_fixed)."""
 
@@ -291,7 +316,7 @@ class _System:
         Kff = None
         if stiffness:
             sel, ind, ptr, nf = model.pattern.reduction(self.free)
-            Kff = sp.csr_matrix((data[sel], ind, ptr), shape=(nf, nf))
+            Kff = _Tangent(data[sel], ind, ptr, nf)
             self._last_K = Kff
             if self.has_springs:
                 if self._diag_pos is None:
@@ -321,7 +346,7 @@ class _System:
                 x = ldl.solve(K.data, b)
                 if x is not None:
                     return x
-        return _factor_solve(K, b)
+        return _factor_solve(K.tocsr() if isinstance(K, _Tangent) else K, b)
 
     def scale(self, lam):
         fn = float(np.linalg.norm(lam * self.f[self.free]))
@@ -347,7 +372,7 @@ def _ldl_for(model: Model, free: np.ndarray, K: sp.csr_matrix):
 
     pat = model.pattern
     cache = pat.__dict__.setdefault("_ldl_cache", {})
-    key = (K.shape[0], K.nnz, hash(free.tobytes()))
+    key = (K.shape[0], len(K.indices), hash(free.tobytes()))
     ldl = cache.get(key)
     if ldl is not None and ldl.matches(K.indptr, K.indices):
         return ldl
