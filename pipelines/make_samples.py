@@ -15,10 +15,18 @@ the scanner simulator (:func:`wovenscan.scanner.simulate_scan`) where available,
 from seeded area-uniform sampling with Gaussian noise and a random rigid pose. The
 loaded state is the rest shape under a prescribed smooth axial compression (not a
 mechanics solve); the unloaded woven corner recovers its rest shape, the continuous one
-keeps a plastic crease (a Gaussian ridge of known amplitude, width and length). The force–displacement
-curves are synthetic with known K_0 (the simulated K_0 where the solver is available),
-hysteresis and permanent set (woven recovers; continuous keeps a 20 mm set, as in the
-paper's Fig. 2c).
+keeps a plastic crease (a Gaussian ridge of known amplitude, width and length).
+
+The force–displacement record (:func:`fd_curve`) starts from the sample's own simulated
+model: its initial slope is the linear K_0 of the simulated rest shape
+(:func:`wovenscan.solver.linear_stiffness`, axial point load at the centre, the n outer
+corners clamped, mesh h = 5 mm), so the report's simulated/measured K_0 ratio compares
+the pipeline's model (at its adaptive h) with the model the record came from. Beyond
+the linear range (Δ > 10 mm) the curve is a documented phenomenological model, not a
+simulation: softening, densification, a hysteresis loop on unloading and the permanent
+set (woven recovers fully; continuous buckles at 20 mm and keeps a 20 mm set, as in the
+paper's Fig. 2c), plus seeded Gaussian force noise of σ = 0.3 % of the peak force. The
+truth file (``truth/force_displacement.json``) records K_0, σ, the set and the model.
 """
 
 from __future__ import annotations
@@ -181,28 +189,59 @@ def scan_of(vertices, faces, *, n_points: int, noise: float, seed: int) -> tuple
     return Scan(points=pts), truth
 
 
-def fd_curve(k0: float, woven: bool, seed: int, *, cycles: int) -> np.ndarray:
-    """Synthetic test record (Fig. 2c-like): columns time (s), displacement (mm), force (N)."""
+#: force noise of the synthetic test record, relative to its peak force
+FD_NOISE_REL = 0.003
+#: the linear range of the record (mm): F = K_0 Δ exactly up to here (before noise)
+FD_LINEAR = 10.0
+
+
+def fd_curve(k0: float, woven: bool, seed: int, *, cycles: int) -> tuple[np.ndarray, dict]:
+    """Synthetic test record (Fig. 2c-like) with initial slope ``k0`` (N/mm).
+
+    Loading: ``F = k0 Δ`` up to ``FD_LINEAR``; then softer (woven: slope 0.35 k0;
+    continuous: 0.6 k0, buckling at 20 mm with a falling branch of slope -0.4 k0);
+    densification ``c k0 (Δ - 30)²`` after 30 mm (c = 0.08 woven, 0.12 continuous), to
+    Δ = 40 mm. Unloading: woven ``F_up(Δ) (0.55 + 0.45 (Δ/40)²)`` (a hysteresis loop,
+    back to zero force at Δ = 0: no set); continuous a linear spring-back from the peak
+    to zero force at Δ = 20 mm (the permanent set), then zero force. Repeated cycles:
+    woven identical; continuous at 0.98 of the force. Noise: Gaussian, σ =
+    ``FD_NOISE_REL`` × peak force, seeded.
+
+    Returns
+    -------
+    record : (m, 3) float64
+        Columns time (s), displacement (mm), force (N).
+    truth : dict
+        ``noise_sigma_N``, ``peak_force_N`` (noise-free), ``permanent_set_mm``,
+        ``linear_range_mm``, ``unloading_slope_at_set`` (N/mm: slope of the unloading
+        branch where it reaches zero force).
+    """
     rng = np.random.default_rng(seed)
     up = np.linspace(0.0, 40.0, 401)
+    L = FD_LINEAR
     if woven:  # linear to 10 mm, then softer but monotonic, densification after 30 mm
-        f_up = np.where(up <= 10, k0 * up, k0 * 10 + 0.35 * k0 * (up - 10))
+        f_up = np.where(up <= L, k0 * up, k0 * L + 0.35 * k0 * (up - L))
         f_up = f_up + np.where(up > 30, 0.08 * k0 * (up - 30) ** 2, 0.0)
         down = up[::-1]
         f_down = np.interp(down, up, f_up) * (0.55 + 0.45 * (down / 40.0) ** 2)
+        set_mm, slope_set = 0.0, 0.55 * k0
     else:  # linear, global buckling at 20 mm (force drops), densification, 20 mm set
-        f_up = np.where(up <= 10, k0 * up, k0 * 10 + 0.6 * k0 * (up - 10))
+        f_up = np.where(up <= L, k0 * up, k0 * L + 0.6 * k0 * (up - L))
         f_up = np.where(up > 20, k0 * 16 - 0.4 * k0 * (up - 20), f_up)
         f_up = f_up + np.where(up > 30, 0.12 * k0 * (up - 30) ** 2, 0.0)
         down = up[::-1]
         f_down = np.clip(f_up[-1] * (down - 20.0) / 20.0, 0.0, None)  # elastic springback
+        set_mm, slope_set = 20.0, f_up[-1] / 20.0
     one_d = np.concatenate([up, down[1:]])
     one_f = np.concatenate([f_up, f_down[1:]])
     d = np.concatenate([one_d] + [one_d[1:]] * (cycles - 1))
     f = np.concatenate([one_f] + [one_f[1:] * (0.98 if not woven else 1.0)] * (cycles - 1))
-    f = f + rng.normal(0.0, 0.003 * f.max(), f.shape)
+    sigma = FD_NOISE_REL * float(f.max())
+    f = f + rng.normal(0.0, sigma, f.shape)
     t = np.arange(len(d)) * 0.1
-    return np.column_stack([t, d, f])
+    return np.column_stack([t, d, f]), {"noise_sigma_N": sigma, "peak_force_N": float(one_f.max()),
+                                        "permanent_set_mm": set_mm, "linear_range_mm": L,
+                                        "unloading_slope_at_set": float(slope_set)}
 
 
 SCENE = """# bundled sample scene, generated by pipelines/make_samples.py (seed {seed})
@@ -243,12 +282,9 @@ force_unit = "N"
 wanted = {wanted}
 {extra}"""
 
-#: per-sample [analyses] options
-EXTRA_OPTIONS = {
-    # the saddle-like Bi5 needs 4 solver starts; the adaptive second level (h = 3.25 mm,
-    # 4 starts) takes minutes, so the sample fixes the coarse mesh to stay within a minute
-    "bi5_woven": "h = 6.5  # mm: fixed solver mesh (adaptive refinement of Bi5 takes minutes)\n",
-}
+#: per-sample [analyses] options (none: every sample uses the adaptive solver mesh; the
+#: Bi5's finer level starts from the coarse level's shape, so it stays within a minute)
+EXTRA_OPTIONS: dict = {}
 
 
 def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_points: int,
@@ -286,23 +322,35 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
         write_text_atomic(folder / "truth" / f"{state}.json", to_json(truth))
     np.savez_compressed(folder / "truth" / "rest_shape.npz", vertices=V.astype(np.float32),
                         faces=F.astype(np.int32))
-    # the record uses a nominal K_0 of a Mylar corner of this size (continuous 1.5 x woven,
-    # the paper's axial ratio); the simulated K_0 is kept in the truth for comparison
-    k_fd = 0.5 if woven else 0.75
-    rec = fd_curve(k_fd, woven, seed, cycles=2 if woven else 1)
-    lines = ["Time (s),Displacement (mm),Force (N)"] + [f"{a:.1f},{b:.4f},{c:.5f}" for a, b, c in rec]
+    # the record's initial slope is the sample's own simulated K_0 (see the docstring)
+    if not k0:
+        raise SystemExit(f"{name}: no simulated K_0 (solver unavailable); cannot make the "
+                         f"force-displacement record")
+    cycles = 2 if woven else 1
+    rec, fd_truth = fd_curve(k0, woven, seed, cycles=cycles)
+    lines = ["Time (s),Displacement (mm),Force (N)"] + [f"{a:.1f},{b:.4f},{c:.4f}" for a, b, c in rec]
     write_text_atomic(folder / "force_displacement.csv", "\n".join(lines) + "\n")
     write_text_atomic(folder / "truth" / "force_displacement.json", to_json(
-        {"k0_N_per_mm": k_fd, "k0_source": "nominal (woven 0.5 N/mm, continuous 1.5 x)",
-         "k0_simulated_N_per_mm": k0,
-         "permanent_set_mm": 0.0 if woven else 20.0, "cycles": 2 if woven else 1}))
+        {"k0_N_per_mm": k0,
+         "k0_source": f"simulated: solver.linear_stiffness(load='axial') of the rest shape "
+                      f"(corner_mesh h={H_MESH:g} mm, seed {seed})",
+         "noise_sigma_N": float(f"{fd_truth['noise_sigma_N']:.9g}"),
+         "noise_model": f"Gaussian force noise, sigma = {FD_NOISE_REL:g} x peak force, "
+                        f"seed {seed}",
+         "peak_force_N": float(f"{fd_truth['peak_force_N']:.9g}"),
+         "linear_range_mm": FD_LINEAR,
+         "permanent_set_mm": fd_truth["permanent_set_mm"], "cycles": cycles,
+         "unloading_slope_at_set_N_per_mm": float(f"{fd_truth['unloading_slope_at_set']:.9g}"),
+         "model": "make_samples.fd_curve: F = K_0 * displacement up to the linear range, "
+                  "then a phenomenological softening/buckling, densification, hysteresis "
+                  "and permanent-set model (not simulated)"}))
     desc = (f"Bi{n} {'woven' if woven else 'continuous'} corner: simulated shape ({source}), "
             f"simulated scans, synthetic force-displacement record")
     write_text_atomic(folder / "scene.toml", SCENE.format(
         seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false",
         wanted=json.dumps(wanted), extra=EXTRA_OPTIONS.get(name, "")))
     size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
-    return {"name": name, "source": source, "bytes": size, "k0": k_fd}
+    return {"name": name, "source": source, "bytes": size, "k0": k0}
 
 
 def main(argv=None) -> int:

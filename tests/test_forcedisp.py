@@ -168,3 +168,38 @@ def test_plot_writes_png(tmp_path):
     out = plot_force_displacement(r, tmp_path / "fd.png", title="Bi3 woven")
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+# ---- the bundled samples' records: the analysis recovers their recorded truth --------
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+SAMPLES = Path(__file__).resolve().parents[1] / "data" / "samples"
+SAMPLE_NAMES = sorted(p.parent.parent.name for p in SAMPLES.glob("*/truth/force_displacement.json"))
+
+
+@pytest.mark.parametrize("name", SAMPLE_NAMES)
+def test_bundled_sample_record_recovers_its_truth(name):
+    """K_0 within 4 standard errors of the least-squares slope given the recorded noise σ
+    (se = σ / sqrt(Σ (Δ - mean Δ)²) over the fitted samples); cycles and permanent set."""
+    folder = SAMPLES / name
+    truth = json.loads((folder / "truth" / "force_displacement.json").read_text())
+    assert "simulated" in truth["k0_source"]  # the record comes from the sample's model
+    data = read_force_displacement_csv(folder / "force_displacement.csv",
+                                       "Displacement (mm)", "Force (N)")
+    r = analyse_force_displacement(data.displacement, data.force,
+                                   linear_range=truth["linear_range_mm"])
+    d = data.displacement
+    first_turn = int(np.argmax(d))  # the first loading branch ends at the first peak
+    fit = d[:first_turn + 1][d[:first_turn + 1] - d[0] <= truth["linear_range_mm"] + 1e-9]
+    se = truth["noise_sigma_N"] / np.sqrt(((fit - fit.mean()) ** 2).sum())
+    assert abs(r.k0 - truth["k0_N_per_mm"]) <= 4 * se
+    assert r.n_cycles == truth["cycles"]
+    assert r.r2 > 0.99
+    # permanent set: where the unloading force falls to zero_force_rel x peak (2 %); the
+    # spring-back reaches that level within (level + 4σ) / slope of the true set, plus
+    # one sample spacing
+    spacing = float(np.median(np.abs(np.diff(d))))
+    slope = truth["unloading_slope_at_set_N_per_mm"]
+    tol = (0.02 * truth["peak_force_N"] + 4 * truth["noise_sigma_N"]) / slope + spacing
+    assert abs(r.permanent_set - truth["permanent_set_mm"]) <= tol
