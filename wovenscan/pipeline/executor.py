@@ -6,7 +6,14 @@ the same picklable ``fn`` is applied to every item either in local worker proces
 (``workers=0``), or on an existing Dask distributed cluster (``scheduler=ADDRESS``).
 A task that raises does not stop the others: its outcome records the error.
 
-:func:`batch` runs :func:`~wovenscan.pipeline.scene.process` over scan folders.
+Scheduling: with ``costs`` the tasks are handed out longest first (LPT), locally and on
+Dask (as task priorities), so a long task does not start last and leave one worker
+busy alone at the end. Local workers are warm: each imports the modules the tasks need
+once, at start-up (:class:`LocalPool`, reusable across calls), with BLAS/OpenMP/numba
+threads limited to ``cores // workers``.
+
+:func:`batch` runs :func:`~wovenscan.pipeline.scene.process` over scan folders, with
+costs and modules from :func:`estimate_folder`.
 """
 
 from __future__ import annotations
