@@ -11,7 +11,7 @@
    OBJ: force--displacement path (max relative difference per step) and time per
    Newton iteration. MERLIN2's code is read from PATH (a checkout), never copied.
 
-Usage: ``python pipelines/bench_solver.py [--quick] [--merlin PATH/TO/MERLIN2_v1.1]``
+Usage: ``python pipelines/bench_solver.py [--quick] [--merlin PATH/TO/MERLIN2_v1.1 [--merlin-only]]``
 Writes ``pipelines/results/solver_scaling.{md,csv}`` (and ``solver_merlin.{md,csv}``).
 """
 
@@ -82,21 +82,26 @@ AnalyInputOpt = struct('ModelType','N5B8','MaterCalib','auto','ModElastic',1e3,'
   'Thickness',0.25,'LScaleFactor',2,'LoadType','Displacement','DispStep',{steps});
 [truss, angles, AnalyInputOpt] = PrepareData(Node,Panel,Supp,Load,AnalyInputOpt);
 truss.U0 = zeros(3*size(truss.Node,1),1);
-t0 = tic; [Uhis,Fhis] = PathAnalysis(truss,angles,AnalyInputOpt); el = toc(t0);
+c0 = cputime; t0 = tic; [Uhis,Fhis] = PathAnalysis(truss,angles,AnalyInputOpt); el = toc(t0); ec = cputime - c0;
 M = [Uhis(59*3-1,:)', Fhis];
 save('-ascii', '{out}/merlin_path.txt', 'M');
-fid = fopen('{out}/merlin_time.txt','w'); fprintf(fid, '%.6f %d\n', el, size(truss.Node,1)); fclose(fid);
+fid = fopen('{out}/merlin_time.txt','w'); fprintf(fid, '%.6f %d %.6f\n', el, size(truss.Node,1), ec); fclose(fid);
 """
 
 
 def run_merlin(merlin_dir, obj, steps, work):
-    """Run MERLIN2's PathAnalysis on GMiura under octave (CRLF stripped in a temp copy)."""
+    """Run MERLIN2's PathAnalysis on GMiura under octave (CRLF stripped in a temp copy).
+
+    Returns the path, the wall-clock and CPU time of ``PathAnalysis`` alone (octave's
+    ``tic/toc`` and ``cputime``; start-up and ``PrepareData`` excluded) and the Newton
+    iterations (MERLIN2 prints one ``iter =`` line per iteration).
+    """
     import shutil
     import subprocess
 
     src = Path(merlin_dir)
     code = work / "merlin"
-    code.mkdir()
+    code.mkdir(exist_ok=True)
     for f in src.glob("*.m"):
         (code / f.name).write_bytes(f.read_bytes().replace(b"\r\n", b"\n"))
     objc = work / "gmiura.obj"
@@ -108,55 +113,131 @@ def run_merlin(merlin_dir, obj, steps, work):
     t0 = time.perf_counter()
     p = subprocess.run(["octave", "--no-gui", "--quiet", str(drv)], capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"octave failed ({p.returncode}): {p.stderr[-2000:]}")
     iters = p.stdout.count("iter =")
     M = np.loadtxt(work / "merlin_path.txt")
-    el, nn = np.loadtxt(work / "merlin_time.txt")
-    return {"disp": M[:, 0], "force": M[:, 1], "time": float(el), "iterations": iters, "nodes": int(nn),
-            "wall": wall}
+    el, nn, ec = np.loadtxt(work / "merlin_time.txt")
+    return {"disp": M[:, 0], "force": M[:, 1], "time": float(el), "cpu": float(ec), "iterations": iters,
+            "nodes": int(nn), "wall": wall}
 
 
-def merlin_compare(merlin_dir, obj, steps=200):
-    import tempfile
+def run_ours(obj, steps, backend="numba"):
+    """wovenscan's MERLIN2-compatible N5B8 model of the same OBJ, displacement control.
 
+    Returns the path, the build time, the solve's wall-clock and CPU time and the Newton
+    iterations. The first call in a process also pays the loading (or, on a fresh
+    machine, the compilation) of the numba kernels; :func:`merlin_compare` times that
+    separately with a warm-up run.
+    """
     from wovenscan.solver import displacement_control
     from wovenscan.solver.inputs import merlin_n5b8, read_obj_panels
 
-    obj = obj or str(Path(merlin_dir) / "GMiura_FreeformOri.obj")
     V, P = read_obj_panels(obj)
     t0 = time.perf_counter()
     m = merlin_n5b8(V, P, E=1e3, nu=0.3, t=0.25, ls=2.0)
+    m.backend = backend
     sup = make_supports(m.n_nodes, clamp=[7], fix=[(1, 1), (1, 2), (58, 0), (58, 2)],
                         prescribed=[(58, 1, -30.0)])
-    r = displacement_control(m, sup, n_steps=steps)
-    t_ours = time.perf_counter() - t0
-    ours = {"disp": r.path["displacement"][1:], "force": -r.path["force"][1:]}
-    rows = [{"code": "wovenscan (N5B8 compatible)", "nodes": m.n_nodes, "steps": r.steps,
-             "newton_iterations": r.iterations, "time_s": t_ours, "ms_per_iteration": 1e3 * t_ours / r.iterations,
-             "max_rel_force_diff_vs_merlin": float("nan"), "final_force": float(ours["force"][-1])}]
-    if merlin_dir:
-        with tempfile.TemporaryDirectory() as tmp:
-            mr = run_merlin(merlin_dir, obj, steps, Path(tmp))
+    from wovenscan.solver import solve as solve_mod
+
+    ldl_max = solve_mod.LDL_MAX_DOF
+    if backend == "numpy":
+        solve_mod.LDL_MAX_DOF = 0  # the previous path: numpy kernels and the sparse LU solver
+    try:
+        t1 = time.perf_counter()
+        c1 = time.process_time()
+        r = displacement_control(m, sup, n_steps=steps)
+        t2 = time.perf_counter()
+        c2 = time.process_time()
+    finally:
+        solve_mod.LDL_MAX_DOF = ldl_max
+    if not r.converged:
+        raise SystemExit(f"wovenscan GMiura run did not converge: {r.reason}")
+    return {"disp": r.path["displacement"][1:], "force": -r.path["force"][1:], "time": t2 - t1, "cpu": c2 - c1,
+            "build": t1 - t0, "iterations": r.iterations, "steps": r.steps, "nodes": m.n_nodes}
+
+
+def merlin_compare(merlin_dir, obj, steps=200, repeats=2):
+    """GMiura in both codes, timed alternately (ours, MERLIN2, ours, MERLIN2, ...) in one run.
+
+    Per code the fastest of ``repeats`` runs is reported (wall-clock and CPU time per
+    Newton iteration, both of the path analysis alone); the numpy reference backend of
+    wovenscan with the sparse LU solver (the previous implementation's path) is timed in
+    the same rounds. The first-call
+    time (numba kernels loaded from the cache, or compiled on a fresh machine) is
+    measured once, before the rounds, and reported separately.
+    """
+    import os
+    import tempfile
+
+    obj = obj or str(Path(merlin_dir) / "GMiura_FreeformOri.obj")
+    load0 = os.getloadavg()
+    # first call in this process: numba kernels loaded from the on-disk cache (or compiled)
+    from wovenscan.solver.inputs import merlin_n5b8, read_obj_panels
+
+    t0 = time.perf_counter()
+    V, P = read_obj_panels(obj)
+    mw = merlin_n5b8(V, P, E=1e3, nu=0.3, t=0.25, ls=2.0)
+    mw.evaluate()
+    run_ours(obj, 2)
+    t_first = time.perf_counter() - t0
+    runs = {"numba": [], "numpy": [], "merlin": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(max(int(repeats), 1)):
+            runs["numba"].append(run_ours(obj, steps, "numba"))
+            runs["numpy"].append(run_ours(obj, steps, "numpy"))
+            if merlin_dir:
+                runs["merlin"].append(run_merlin(merlin_dir, obj, steps, Path(tmp)))
+            print(f"round {rep + 1}: " + ", ".join(
+                f"{k} {1e3 * v[-1]['time'] / v[-1]['iterations']:.3f} ms/it" for k, v in runs.items() if v),
+                flush=True)
+    load1 = os.getloadavg()
+
+    def best(rs):
+        return min(rs, key=lambda r: r["time"] / r["iterations"]), min(r["cpu"] / r["iterations"] for r in rs)
+
+    rows = []
+    labels = {"numba": "wovenscan (N5B8 compatible, numba kernels + LDL)",
+              "numpy": "wovenscan (N5B8 compatible, numpy reference + SuperLU: previous path)",
+              "merlin": "MERLIN2 v1.1 (octave)"}
+    for key in ("numba", "numpy", "merlin"):
+        if not runs[key]:
+            continue
+        r, cpu_it = best(runs[key])
+        rows.append({"code": labels[key], "nodes": r["nodes"], "steps": r.get("steps", len(r["disp"])),
+                     "newton_iterations": r["iterations"], "time_s": r["time"],
+                     "ms_per_iteration": 1e3 * r["time"] / r["iterations"], "cpu_ms_per_iteration": 1e3 * cpu_it,
+                     "first_call_s": t_first if key == "numba" else float("nan"),
+                     "max_rel_force_diff_vs_merlin": float("nan"), "final_force": float(r["force"][-1])})
+    ours = best(runs["numba"])[0]
+    if runs["merlin"]:
+        mr = best(runs["merlin"])[0]
         # compare at MERLIN's converged displacements inside our range
         d = mr["disp"]
         inside = (d <= ours["disp"].max() + 1e-12) & (d >= ours["disp"].min() - 1e-12)
-        fi = np.interp(-d[inside], -ours["disp"], ours["force"])
         scale = np.maximum(np.abs(mr["force"][inside]), 1e-3 * np.abs(mr["force"]).max())
-        rel = np.abs(fi - mr["force"][inside]) / scale
-        rows[0]["max_rel_force_diff_vs_merlin"] = float(rel.max())
-        rows.append({"code": "MERLIN2 v1.1 (octave)", "nodes": mr["nodes"], "steps": len(d),
-                     "newton_iterations": mr["iterations"], "time_s": mr["time"],
-                     "ms_per_iteration": 1e3 * mr["time"] / max(mr["iterations"], 1),
-                     "max_rel_force_diff_vs_merlin": 0.0, "final_force": float(mr["force"][-1])})
-        rows[0]["speedup_per_iteration"] = rows[1]["ms_per_iteration"] / rows[0]["ms_per_iteration"]
-        rows[1]["speedup_per_iteration"] = 1.0
+        for row, key in zip(rows, [k for k in ("numba", "numpy", "merlin") if runs[k]]):
+            rr = best(runs[key])[0]
+            fi = np.interp(-d[inside], -rr["disp"], rr["force"])
+            row["max_rel_force_diff_vs_merlin"] = float((np.abs(fi - mr["force"][inside]) / scale).max())
+        m_row = rows[-1]
+        for row in rows:
+            row["speedup_per_iteration"] = m_row["ms_per_iteration"] / row["ms_per_iteration"]
+            row["cpu_speedup_per_iteration"] = m_row["cpu_ms_per_iteration"] / row["cpu_ms_per_iteration"]
+        fi = np.interp(-d[inside], -ours["disp"], ours["force"])
         np.savetxt(RESULTS / "solver_merlin_path.csv",
                    np.column_stack([d[inside], mr["force"][inside], fi]), delimiter=",",
                    header="displacement_mm,force_merlin,force_wovenscan", comments="")
     for row in rows:
         print(row, flush=True)
     write_table(rows, "solver_merlin", "GMiura (MERLIN2 example): wovenscan N5B8-compatible vs MERLIN2",
-                f"Displacement control, {steps} steps, node 59 to -30 in y; both codes in the same run "
-                "on the same machine (2 shared cores, heavily loaded: absolute times are inflated).")
+                f"Displacement control, {steps} steps, node 59 to -30 in y. All codes timed alternately in the "
+                f"same run ({max(int(repeats), 1)} rounds, fastest shown) on the same machine (2 cores shared "
+                f"with other jobs: load average {load0[0]:.1f} at the start, {load1[0]:.1f} at the end). Times "
+                "are of the path analysis alone (MERLIN2: PathAnalysis under tic/toc and cputime; wovenscan: "
+                "displacement_control); first_call_s is the one-off loading of the cached numba kernels (or "
+                "their compilation on a fresh machine) in this process, not counted per iteration.")
 
 
 def science(h=5.0):
@@ -203,7 +284,14 @@ def main(argv=None):
     ap.add_argument("--gmiura", help="GMiura_FreeformOri.obj (default: inside --merlin)")
     ap.add_argument("--max-nodes", type=float, default=4e4,
                     help="largest mesh of the scaling run (1.1e5 adds the 10^5-node case)")
+    ap.add_argument("--merlin-only", action="store_true",
+                    help="only the MERLIN2 comparison (skip the scaling and science tables)")
+    ap.add_argument("--merlin-repeats", type=int, default=2,
+                    help="rounds of the alternating MERLIN2 / wovenscan timing (fastest reported)")
     args = ap.parse_args(argv)
+    if args.merlin_only:
+        merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)
+        return 0
     hs = [10.0, 5.0, 2.5] if args.quick else [h for h, n in ((10.0, 331), (5.0, 1261), (2.5, 2791), (1.25, 10981),
                                                             (0.7, 3.5e4), (0.5, 5.1e4), (0.35, 1.0e5))
                                                if n <= args.max_nodes]
@@ -216,7 +304,7 @@ def main(argv=None):
     write_table(rows, "solver_scaling", "Linear stiffness solve of a Bi3: time and memory vs mesh size", notes)
     science(10.0 if args.quick else 5.0)
     if args.merlin or args.gmiura:
-        merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40)
+        merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)
     return 0
 
 
