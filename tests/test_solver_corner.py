@@ -107,3 +107,72 @@ def test_assembly_rest_shape_column8():
     assert r.converged, r.reason
     assert r.max_edge_strain < 1e-2
     assert r.max_seam_gap < TOL.seam_gap_rtol * sheet.lbar
+
+
+# ----------------------------------------------------------------- load models (axial)
+def _k0(sheet, **kw):
+    return linear_stiffness(sheet, load="axial", rest=False, prestress=False, **kw)
+
+
+def test_load_models_agree_when_only_the_load_vertex_is_loaded():
+    """Radii below the mesh spacing: disc = plate = point load (the plate is solved
+    through a rotated frame and a prescribed displacement, the others by a load)."""
+    sheet = corner_mesh(3, h=5.0)
+    ks = {lm: _k0(sheet, load_model=lm, load_radius=0.5, support_radius=0.0) for lm in ("point", "disc", "plate")}
+    assert all(len(k.load_nodes) == 1 for k in ks.values())
+    for lm in ("disc", "plate"):
+        assert ks[lm].k0 == pytest.approx(ks["point"].k0, rel=1e-9)
+        assert ks[lm].e_stretch == pytest.approx(ks["point"].e_stretch, rel=1e-9)
+
+
+def test_rigid_plate_is_stiffer_than_uniform_pressure():
+    """Of all load distributions with the same resultant on a patch, the one giving
+    equal displacements (the rigid plate) has the least compliance fᵀK⁻¹f."""
+    sheet = corner_mesh(3, h=5.0)
+    disc, plate = _k0(sheet, load_model="disc"), _k0(sheet, load_model="plate")
+    assert len(disc.load_nodes) == len(plate.load_nodes) > 1
+    assert plate.k0 > disc.k0
+    assert "rigid frictionless plate" in plate.boundary_conditions
+    assert "within 6.5 mm" in disc.boundary_conditions  # 0.1 L̄ with L̄ = 65 mm
+
+
+def test_axial_k0_converges_with_the_disc_load_and_not_with_a_point_load():
+    """Under h → h/2 → h/4 the default (disc load, clamped patches) K_0 changes by less
+    each time (observed order ≥ 1); the point load with point supports (a membrane
+    singularity) does not settle: its change does not halve."""
+    hs = (5.0, 2.5, 1.25)
+    disc, point = [], []
+    for h in hs:
+        sheet = corner_mesh(3, h=h)
+        disc.append(_k0(sheet).k0)
+        point.append(_k0(sheet, load_model="point", support_radius=0.0).k0)
+    d_disc = np.abs(np.diff(disc))
+    d_point = np.abs(np.diff(point))
+    order_disc = np.log2(d_disc[0] / d_disc[1])
+    order_point = np.log2(d_point[0] / d_point[1])
+    assert order_disc >= 1.0, (disc, order_disc)
+    assert order_point < 1.0, (point, order_point)
+    assert d_disc[1] / disc[-1] < 0.01  # the last refinement moves K_0 by < 1 %
+
+
+def test_load_radius_errors():
+    sheet = corner_mesh(3, h=10.0)
+    with pytest.raises(SolverError, match="load_radius: must be a finite length >= 0"):
+        _k0(sheet, load_radius=-1.0)
+    with pytest.raises(SolverError, match="load_radius: 200 mm reaches a clamped corner"):
+        _k0(sheet, load_radius=200.0)
+    with pytest.raises(SolverError, match="support_radius: must be a finite length"):
+        _k0(sheet, support_radius=float("nan"))
+    with pytest.raises(Exception, match="load_model: unknown value 'ring'"):
+        _k0(sheet, load_model="ring")
+
+
+def test_cli_stiffness_load_model_options(capsys):
+    assert main(["simulate", "stiffness", "bi3", "--h", "20", "--json", "--load-model", "plate",
+                 "--load-radius", "8", "--support-radius", "3"]) == 0
+    rec = json.loads(capsys.readouterr().out)["results"]["woven"]
+    assert rec["load_model"] == "plate" and rec["load_radius"] == 8.0 and rec["support_radius"] == 3.0
+    assert rec["n_load_nodes"] >= 1 and "within 8 mm" in rec["boundary_conditions"]
+    assert main(["simulate", "stiffness", "bi3", "--h", "20", "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)["results"]["woven"]
+    assert rec["load_model"] == "disc" and rec["load_radius"] == pytest.approx(6.5)

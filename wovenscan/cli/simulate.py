@@ -2,11 +2,15 @@
 
     wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
     wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--json]
+        [--load-model disc|plate|point] [--load-radius MM] [--support-radius MM]
 
 ``rest`` writes ``DIR/rest_<topology>.ply`` (the rest shape with patch/region scalars)
 and ``DIR/rest_<topology>.json`` (energy, iterations, final residual, largest seam gap
 and seam strain, L̄, the starts tried). ``stiffness`` prints K_0, E_stretch, E_bend and
-the boundary conditions; ``--compare`` solves woven and continuous and prints
+the boundary conditions (the load model and radii included; defaults in
+:func:`wovenscan.solver.linear_stiffness`: axial = uniform contact pressure within
+0.1 L̄ of the apex with the corners clamped within 0.1 L̄, bending = point load and
+point clamps); ``--compare`` solves woven and continuous and prints
 K_cont/K_woven beside the paper's values (never used to tune anything).
 """
 
@@ -35,6 +39,14 @@ def add_arguments(parser):
     parser.add_argument("--E", type=float, default=4900.0, help="Young's modulus (MPa), default 4900 (Mylar)")
     parser.add_argument("--nu", type=float, default=0.38, help="Poisson's ratio, default 0.38")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.add_argument("--load-model", choices=["disc", "plate", "point"], default=None,
+                        help="stiffness: uniform contact pressure on a disc, rigid frictionless plate, or point "
+                             "load (default: disc for axial, point for bending)")
+    parser.add_argument("--load-radius", type=float, default=None,
+                        help="stiffness: radius of the loaded patch (mm), default 0.1 L̄")
+    parser.add_argument("--support-radius", type=float, default=None,
+                        help="stiffness: radius of the clamped patch at each outer corner (mm); "
+                             "default 0.1 L̄ for axial, 0 (corner vertex alone) for bending")
 
 
 def _topology(name: str) -> int:
@@ -88,14 +100,17 @@ def run(args) -> int:
     cases = [True, False] if args.compare else [not args.continuous]
     res = {}
     for wv in cases:
-        s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv)
+        s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv, load_model=args.load_model,
+                             load_radius=args.load_radius, support_radius=args.support_radius)
         res["woven" if wv else "continuous"] = {
             "k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "displacement": s.displacement,
             "P": s.P, "load_node": s.load_node, "direction": s.direction,
-            "boundary_conditions": s.boundary_conditions,
+            "boundary_conditions": s.boundary_conditions, "load_model": s.load_model,
+            "load_radius": s.load_radius, "support_radius": s.support_radius,
+            "n_load_nodes": int(len(s.load_nodes)),
             "rest_energy": s.rest.energy if s.rest else None}
     rec = {"topology": f"Bi{n}", "load": args.load, "h": args.h, "results": res,
-           "units": {"k0": "N/mm", "displacement": "mm", "P": "N"}, "material": {"E": mat.E, "nu": mat.nu}}
+           "units": {"k0": "N/mm", "displacement": "mm", "P": "N", "load_radius": "mm", "support_radius": "mm"}, "material": {"E": mat.E, "nu": mat.nu}}
     if args.compare:
         rec["k_cont_over_k_woven"] = res["continuous"]["k0"] / res["woven"]["k0"]
         rec["paper"] = {"k_cont_over_k_woven": PAPER[args.load]["ratio"],
