@@ -188,53 +188,34 @@ def wave_number(sheet, x, axis, kmax: int = 5) -> tuple[int, float]:
 
 # ================================================================== item 1: rest shapes
 def rest_item(n: int, h: float, *, modes: bool) -> dict:
-    """Rest shape of woven Bi_n at mesh size h (and, for n > 4, a mode search)."""
+    """Rest shape of woven Bi_n at mesh size h (and, for n > 4, a mode search: the
+    solver's multi-start with k = 2, 3, 4-wave saddle starts, each to convergence)."""
     t0 = time.perf_counter()
     sheet = corner_mesh(n, h=h)
-    res = rest_shape(sheet, n_starts=1)
-    found = [("default", res)]
-    if n > 4 and modes:
-        # other wave numbers of the saddle start: a mode search over k = 2, 3, 4
-        kdef = 2 if n <= 6 else 3
-        for k in (2, 3, 4):
-            if k == kdef:
-                continue
-            try:
-                s2 = corner_mesh(n, h=h, saddle_k=k)
-            except Exception:  # a k-wave start that cannot carry the sector  # noqa: BLE001
-                continue
-            found.append((f"saddle_k={k}", rest_shape(s2, n_starts=1, max_iter=80)))
+    r = rest_shape(sheet, n_starts=1, waves=(2, 3, 4) if (n > 4 and modes) else None)
     out = {"n": n, "h": h, "n_vertices": sheet.n_vertices, "lbar": float(sheet.lbar)}
-    mode_rows = []
-    for label, r in found:
-        x = r.sheet.vertices
-        ax = corner_axis(r.sheet, x)
-        k, dom = wave_number(r.sheet, x, ax) if n > 4 else (0, float("nan"))
-        mode_rows.append({"start": label, "energy": float(r.energy), "converged": bool(r.converged),
-                          "waves": k, "dominance": dom, "reason": r.reason})
-    best = min((m for m in zip(found, mode_rows) if m[1]["converged"]), key=lambda m: m[1]["energy"],
-               default=(found[0], mode_rows[0]))
-    (label, r), mrow = best
+    mode_rows = [{"start": c["label"], "energy": float(c["energy"]), "converged": bool(c["converged"]),
+                  "waves": int(c["waves"]), "iterations": int(c["iterations"]), "reason": c["reason"]}
+                 for c in r.candidates]
     x = r.sheet.vertices
     ax = corner_axis(r.sheet, x)
     hgt, wid = height_width(x, ax)
     K = quadric_gaussian_curvature(x, sheet.centre, ax, 0.5 * sheet.lbar)
+    kept = r.modes[0] if r.modes else {"waves": wave_number(r.sheet, x, ax)[0] if n > 4 else 0,
+                                       "starts": [mode_rows[0]["start"]]}
     out.update({
         "converged": bool(r.converged), "reason": r.reason, "energy": float(r.energy),
         "max_edge_strain": float(r.max_edge_strain),
         "sector_angle_deg": centre_angle_sum(x, sheet.faces, sheet.centre),
         "K_fit_L2": K * float(sheet.lbar) ** 2,
         "height_over_width": hgt / wid, "height": hgt, "width": wid,
-        "mode_start": label, "waves": mrow["waves"], "modes": mode_rows,
+        "mode_start": "/".join(kept["starts"]), "waves": int(kept["waves"]) if n > 4 else 0,
+        "modes": mode_rows, "distinct_modes": r.modes,
         "vertices": x, "faces": sheet.faces, "axis": ax, "time_s": time.perf_counter() - t0,
     })
-    if n > 4:
-        # energy margin of the lowest-energy mode over the next *distinct* mode found
-        conv = [m for m in mode_rows if m["converged"]]
-        e_best = mrow["energy"]
-        others = [m["energy"] for m in conv if m["waves"] != mrow["waves"]]
-        out["next_mode_energy"] = min(others) if others else float("nan")
-        out["energy_margin_rel"] = (min(others) - e_best) / e_best if others else float("nan")
+    if n > 4 and modes:
+        out["energy_margin_rel"] = float(r.energy_margin)
+        out["wave_margin_rel"] = float(r.wave_margin)
     return out
 
 
@@ -529,24 +510,26 @@ def item1(T: Table, hs, details, figs, log, quick=False):
         T.add("1", f"Bi{n} rest-shape energy", "—", richardson([r["h"] for r in rs], [r["energy"] for r in rs]),
               unit="N·mm")
         if n > 4:
-            r = [x for x in rs if "energy_margin_rel" in x and math.isfinite(x.get("energy_margin_rel", float("nan")))]
             last = rs[-1]
             T.add("1", f"Bi{n} lowest-energy mode (waves around the centre)", "— (saddle-like)",
                   f"{last['waves']}-wave (start {last['mode_start']})")
-            if r:
-                T.add("1", f"Bi{n} energy margin over the next mode, (E2 − E1)/E1", "—",
-                      richardson([x["h"] for x in r], [x["energy_margin_rel"] for x in r]), fmt="{:.3g}",
-                      note="modes found: " + "; ".join(
-                          f"h={x['h']:g}: " + ", ".join(f"{m['start']}→{m['waves']}w E={m['energy']:.4g}"
-                                                      f"{'' if m['converged'] else ' (not conv.)'}"
-                                                      for m in x["modes"]) for x in r))
-            else:
-                T.add("1", f"Bi{n} energy margin over the next mode", "—",
-                      "no second converged mode",
-                      note="starts tried: " + "; ".join(
-                          f"h={x['h']:g}: " + ", ".join(f"{m['start']}→{m['waves']}w E={m['energy']:.4g}"
-                                                      f"{'' if m['converged'] else ' (not converged)'}"
-                                                      for m in x["modes"]) for x in rs if len(x["modes"]) > 1))
+            for x in rs:
+                if "energy_margin_rel" not in x:
+                    continue
+                starts = ", ".join(f"{m['start']}→{m['waves']}w E={m['energy']:.4g}"
+                                   f"{'' if m['converged'] else ' (not converged: ' + m['reason'] + ')'}"
+                                   f" [{m['iterations']} it]" for m in x["modes"])
+                nd = len(x["distinct_modes"])
+                for key, what in (("energy_margin_rel", "next distinct converged state"),
+                                  ("wave_margin_rel", "lowest converged state with another wave number")):
+                    v = x[key]
+                    T.add("1", f"Bi{n} energy margin over the {what}, (E2 − E1)/E1", "—",
+                          f"{v:.3g}" if math.isfinite(v) else
+                          ("none: no start converged" if nd == 0 else
+                           "none: every converged start reached the same state" if nd == 1 else
+                           "none: all converged states have the same wave number"),
+                          note=f"h={x['h']:g}, {nd} distinct converged state(s); starts: {starts}")
+                    T.rows[-1]["h_mm"] = f"{x['h']:g}"
     details["rest_shapes"] = {f"Bi{n}": [{k: v for k, v in r.items() if k not in ("vertices", "faces", "axis")}
                                         for r in res[n]] for n in ns}
     figs["rest"] = {n: res[n][-1] for n in ns}
@@ -799,25 +782,343 @@ def item7(T: Table, hs, details, log, quick=False):
     return runs
 
 
+# ================================================================== item 5: the woven arm
+#: load directions at the arm's end (the x-leg's cap): the paper's "vertical load" (a hanging
+#: weight, the support is on top) and its actuation "by pulling a string attached to the end
+#: upward and diagonally" (our reading: up and back towards the support, in the arm's plane);
+#: the other diagonal and the extreme (eigen-) directions are reported too
+ARM_DIRECTIONS = {
+    "load (vertical, -z)": (0.0, 0.0, -1.0),
+    "actuate (up and back, (-x+z)/sqrt2)": (-1.0, 0.0, 1.0),
+    "actuate alt. (up and out, (x+z)/sqrt2)": (1.0, 0.0, 1.0),
+}
+
+
+def _boundary_nodes(faces):
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    ue, cnt = np.unique(e, axis=0, return_counts=True)
+    return np.unique(ue[cnt == 1])
+
+
+def arm_stiffness(levels: int = 2, *, woven: bool = True, max_iter: int = 400, log=None) -> list:
+    """Linear stiffness of the woven arm (elbow link without the z-leg's cap) at
+    ``levels`` mesh levels h = 6.5, 3.25, ... (each level the uniform refinement of the
+    previous one, warm-started from its rest shape).
+
+    Boundary conditions: the open loop where the cap was removed (z = 3 s = 195 mm, the
+    end "rigidly connected to a solid cylinder support on top") is clamped (x, y, z
+    fixed) at its designed positions both while self-morphing and in the linear analysis.
+    Rest shape: energy minimisation (solver ``minimize_energy``) from the geometry's
+    folded polycube start with that loop clamped. Loads: a unit force spread uniformly
+    over the faces of the far end's cap (the x-leg's cap, x = 4 s = 260 mm), along each
+    direction of :data:`ARM_DIRECTIONS` and along x, y, z; K = P^2 / (f . u).
+    From the x, y, z solves the 3 x 3 compliance C_ij = f_i . u_j of the cap gives the
+    stiffness along any direction, K(d) = 1 / (d^T C d), and the stiffest / softest
+    directions (eigenvectors of C).
+    """
+    from wovenscan.geometry import refine
+    from wovenscan.solver import minimize_energy
+
+    design = assembly_mesh("arm", h=6.5, woven=woven)
+    sheet = design
+    out = []
+    for lev in range(levels):
+        t0 = time.perf_counter()
+        if lev > 0:
+            design = refine(design)
+            sheet = refine(sheet)          # midpoints of the previous rest shape: warm start
+        x0 = design.vertices
+        loop = _boundary_nodes(design.faces)
+        ztop = x0[:, 2].max()
+        loop = loop[np.abs(x0[loop, 2] - ztop) < 1e-6]
+        xs = sheet.vertices.copy()
+        xs[loop] = x0[loop]
+        sheet = sheet.with_vertices(xs)
+        model = sheet_model(sheet, woven=woven)
+        sup = make_supports(len(xs), clamp=loop)
+        res = minimize_energy(model, sup, max_iter=max_iter)
+        x = res.x
+        t_rest = time.perf_counter() - t0
+        h = 6.5 / 2 ** lev
+        row = {"h": h, "n_vertices": int(len(x)), "rest_converged": bool(res.converged),
+               "rest_reason": res.reason, "rest_iterations": int(res.iterations),
+               "rest_energy": float(res.energy), "rest_time_s": t_rest}
+        if log:
+            log(f"  arm h={h:g} ({len(x)} nodes): rest {res.reason} in {res.iterations} it, "
+                f"E={res.energy:.4g} N mm ({t_rest:.0f} s)")
+        sheet = sheet.with_vertices(x)
+        cap = np.flatnonzero((np.abs(x0[design.faces, 0] - x0[:, 0].max()) < 1e-6).all(1))
+        fc = design.faces[cap]
+        area = 0.5 * np.linalg.norm(np.cross(x[fc[:, 1]] - x[fc[:, 0]], x[fc[:, 2]] - x[fc[:, 0]]), axis=1).sum()
+        for key, xx, pre in (("", x, True), (" [material tangent]", x, False),
+                             (" [designed geometry]", x0, False)):
+            mr = sheet_model(sheet, woven=woven, x=xx)
+            F = [distributed_load(xx, fc, traction=np.eye(3)[i] / area) for i in range(3)]
+            U = np.stack([linear_solve(mr, sup, F[i], prestress=pre).u for i in range(3)], axis=1)
+            ev = mr.evaluate(u=np.zeros(mr.n_dof), stiffness=True, split=True, geometric=pre)
+            Ks, Kb = ev.K_parts["stretch"], ev.K_parts["bend"]
+            C = np.array([[float(F[i] @ U[:, j]) for j in range(3)] for i in range(3)])
+            C = 0.5 * (C + C.T)
+            lam, vec = np.linalg.eigh(C)
+            row["compliance" + key] = C.tolist()
+            for name, d in list(ARM_DIRECTIONS.items()) + [("stiffest", vec[:, 0]), ("softest", vec[:, -1])]:
+                d = np.asarray(d, float) / np.linalg.norm(d)
+                u = U @ d
+                es, eb = 0.5 * float(u @ (Ks @ u)), 0.5 * float(u @ (Kb @ u))
+                row[name + key] = {"k0": 1.0 / float(d @ C @ d), "e_stretch": es / (es + eb),
+                                   "direction": d.tolist()}
+        row["time_s"] = time.perf_counter() - t0
+        row["bc"] = (f"clamped (x, y, z fixed): the {len(loop)} nodes of the open loop z = {ztop:g} mm "
+                     f"(support), in self-morphing and in the linear analysis; unit load uniform over the "
+                     f"{len(fc)} faces of the end cap x = {x0[:, 0].max():g} mm; K = P^2 / (f . u)")
+        if log:
+            log("  arm h={:g}: ".format(h) + ", ".join(f"{k}: K={v['k0']:.4g} Es={v['e_stretch']:.3f}"
+                                                     for k, v in row.items() if isinstance(v, dict))
+                + f" ({row['time_s']:.0f} s)")
+        out.append(row)
+    return out
+
+
 def item5(T: Table, hs, details, log, quick=False):
-    T.add("5", "woven arm K_load/K_actuate", "≈ 25", "not computed")
-    T.notes.append("Item 5 (arm) not computed: `assembly_mesh('arm')` builds the elbow-without-cap (4441 nodes at "
-                   "h = 6.5 mm, folded polycube start), but its self-morphed rest shape (solver `rest_shape`) was "
-                   "not obtained in the time available on 2 shared cores, and a linear analysis about the folded "
-                   "start is not an equilibrium (90° folds with hinge rest angle π carry unbalanced moments), "
-                   "so no K_load/K_actuate is reported rather than a meaningless one.")
-    return None
+    """The woven arm: K_load/K_actuate and the energy split of both (see arm_stiffness)."""
+    runs = arm_stiffness(1 if quick else 2, log=log)
+    hh = [r["h"] for r in runs]
+    names = list(ARM_DIRECTIONS)
+    conv = all(r["rest_converged"] for r in runs)
+    tag = "" if conv else "rest shape NOT converged: " + "; ".join(
+        f"h={r['h']:g}: {r['rest_reason']}" for r in runs if not r["rest_converged"])
+    for key, what in (("", "tangent with the rest state's prestress"), (" [material tangent]", "material tangent"),
+                      (" [designed geometry]", "material tangent about the designed (folded) geometry")):
+        for name in names + ["stiffest", "softest"]:
+            d = np.round(runs[-1][name + key]["direction"], 3).tolist()
+            tg = "" if "designed" in key else tag
+            T.add("5", f"woven arm K_0, {name}{key}", "—", richardson(hh, [r[name + key]["k0"] for r in runs]),
+                  unit="N/mm", note=(tg + f" direction {d}" if name in ("stiffest", "softest") else tg))
+            T.add("5", f"woven arm E_stretch, {name}{key}", "S > B (load), B > S (actuate); Fig. 5b",
+                  richardson(hh, [100 * r[name + key]["e_stretch"] for r in runs]), unit="%", fmt="{:.1f}")
+        for name in names[1:]:
+            T.add("5", f"woven arm K_load/K_actuate, actuate = {name}{key}", "≈ 25",
+                  richardson(hh, [r[names[0] + key]["k0"] / r[name + key]["k0"] for r in runs]), fmt="{:.3g}",
+                  note="" if "designed" in key else tag)
+        T.add("5", f"woven arm K_stiffest/K_softest over all end-load directions{key}",
+              "— (bound on any direction pair)",
+              richardson(hh, [r["stiffest" + key]["k0"] / r["softest" + key]["k0"] for r in runs]), fmt="{:.3g}",
+              note=what)
+    T.notes.append("Item 5 (arm) boundary conditions (built in this script from `minimize_energy`, "
+                   "`make_supports`, `distributed_load`, `linear_solve`): " + runs[-1]["bc"] + ". Geometry: "
+                   "`assembly_mesh('arm')` = the elbow link (65 mm Bi3 half-columns, two Bi5 and one Bi4 at the "
+                   "bend) with the z-leg's half-column removed; support on top (z up), the x-leg horizontal. "
+                   "Levels: h = 6.5 mm and its uniform refinement(s), each warm-started from the previous rest "
+                   "shape. Rest: " + "; ".join(f"h={r['h']:g}: {r['n_vertices']} nodes, {r['rest_reason']} in "
+                                               f"{r['rest_iterations']} iterations, E = {r['rest_energy']:.4g} N·mm"
+                                               for r in runs) + ". K along any direction d from the 3 x 3 cap "
+                   "compliance C (unit loads along x, y, z): K = 1/(d^T C d); 'stiffest'/'softest' are C's "
+                   "eigenvectors; E_stretch from the stretching/bending parts of the same tangent (with prestress "
+                   "the geometric terms can make the stretching part negative). '[material tangent]' rows drop the "
+                   "prestress (initial-stress) terms of the self-morphed state; '[designed geometry]' rows "
+                   "linearise about the designed folded box geometry (material tangent, the same approximation "
+                   "as item 6), i.e. without self-morphing.")
+    details["arm"] = runs
+    return runs
+
+
+# ================================================================== item 6: metasurfaces
+#: mesh of the design search: one 65 mm ribbon per patch side (a homogenised weave: the
+#: whole patch is the two-layer overlap, ribbon lines on the patch edges) on a 32.5 mm grid,
+#: and its uniform refinement (16.25 mm) for the error estimate; Surface I is also solved
+#: with two 32.5 mm ribbons per side at h = 16.25 mm (the ribbon-model sensitivity)
+META_RIBBON, META_H = 65.0, 32.5
+#: number of bins of the bending-mode curves across the span
+META_BINS = 36
+
+
+def _target_curves():
+    """Target bending modes (Fig. 4c, our reading of its pictures): xi in [0, 1] across
+    the span, deflection normalised to 1 at its maximum.
+
+    - "II": flexible about y with the smooth three-point-bending curve of a simply
+      supported beam (3 xi - 4 xi^3 for xi <= 1/2, mirrored), almost rigid about x;
+    - "III": flexible about y with a piecewise mode, a flat middle third
+      (min(1, 3 xi, 3 (1 - xi))), almost rigid about x.
+    """
+    xi = (np.arange(META_BINS) + 0.5) / META_BINS
+    s = np.minimum(xi, 1 - xi)
+    return xi, {"II (smooth, flexible about y, rigid about x)": 3 * s - 4 * s ** 3,
+                "III (flat middle third, flexible about y, rigid about x)": np.minimum(1.0, 3 * s)}
+
+
+def _mode_curve(x0, w, axis, L):
+    """Mean deflection (along -z) of all nodes in each of META_BINS bins across the span."""
+    b = np.clip((x0[:, axis] / L * META_BINS).astype(int), 0, META_BINS - 1)
+    cnt = np.bincount(b, minlength=META_BINS)
+    return np.bincount(b, weights=w, minlength=META_BINS) / np.maximum(cnt, 1)
+
+
+def metasurface_bending(sheet, *, woven: bool = True) -> dict:
+    """Bending stiffness of a metasurface about x and about y (linear, unit load).
+
+    Bending about y (span along x): every substrate node (z = 0) on the edges x = 0 and
+    x = L_x fixed in z (the paper's "nodes fixed in the z direction"), plus x, y at the
+    corner (0, 0) and x at (0, L_y) against in-plane rigid motion (the edge x = L_x
+    slides: simply supported); a unit load along -z spread equally over the top-most
+    node of every row of the centreline x = L_x / 2 (the paper's "uniformly distributed
+    centerline load"); K = P^2 / (f . u). Bending about x: the same with x and y swapped.
+    The analysis is linearised about the designed geometry (flat substrate, box
+    half-columns) with the material tangent (``prestress=False``): see the table notes.
+    """
+    x = sheet.vertices
+    n = len(x)
+    L = x.max(0)
+    tol = 1e-6
+    model = sheet_model(sheet, woven=woven, x=x)
+    out = {"n_vertices": int(n)}
+    for ax in (0, 1):
+        o = 1 - ax
+        about = "xy"[o]
+        flat = np.abs(x[:, 2]) < tol
+        e0 = np.flatnonzero(flat & (np.abs(x[:, ax]) < tol))
+        e1 = np.flatnonzero(flat & (np.abs(x[:, ax] - L[ax]) < tol))
+        a = int(e0[np.argmin(x[e0, o])])
+        b = int(e0[np.argmax(x[e0, o])])
+        fix = [(int(i), 2) for i in np.r_[e0, e1]] + [(a, ax), (a, o), (b, ax)]
+        sup = make_supports(n, fix=fix)
+        xc = 0.5 * L[ax]
+        dline = np.abs(x[:, ax] - xc)
+        line = np.flatnonzero(dline < dline.min() + tol)
+        key = np.round(x[line, o], 6)
+        order = np.lexsort((-x[line, 2], key))
+        first = np.r_[True, key[order][1:] != key[order][:-1]]
+        top = line[order][first]
+        f = np.zeros(3 * n)
+        f[3 * top + 2] = -1.0 / len(top)
+        lin = linear_solve(model, sup, f, prestress=False)
+        w = -lin.u.reshape(-1, 3)[:, 2]
+        out[about] = {"k0": 1.0 / float(f @ lin.u), "e_stretch": float(lin.e_stretch),
+                      "curve": _mode_curve(x, w, ax, L[ax]).tolist(), "load_nodes": int(len(top))}
+    return out
+
+
+def metasurface_task(item: dict) -> dict:
+    """One metasurface evaluation (module level so the batch executor can pickle it):
+    ``item`` = {"pattern": 0/1 rows, "ribbon": mm, "h": mm, "refine": k}."""
+    from wovenscan.geometry import refine
+
+    t0 = time.perf_counter()
+    P = np.asarray(item["pattern"], dtype=int)
+    sheet = assembly_mesh("metasurface", pattern=P, h=item["h"], woven=True, ribbon_width=item["ribbon"])
+    for _ in range(int(item.get("refine", 0))):
+        sheet = refine(sheet)
+    r = metasurface_bending(sheet)
+    r["h"] = item["h"] / 2 ** int(item.get("refine", 0))
+    r["ribbon"] = item["ribbon"]
+    r["time_s"] = time.perf_counter() - t0
+    return r
+
+
+def metasurface_score(r: dict, target: np.ndarray) -> float:
+    """Deviation of a simulated pair of bending modes from a target: both curves scaled
+    by the largest deflection about y (the flexible direction), then
+    sqrt(mean((w_y - T)^2) + mean(w_x^2)) -- the shape error about y plus the residual
+    flexibility about x (the target is rigid about x). 0 = perfect match."""
+    wy = np.asarray(r["y"]["curve"])
+    wx = np.asarray(r["x"]["curve"])
+    s = np.abs(wy).max()
+    return float(np.sqrt(np.mean((wy / s - target) ** 2) + np.mean((wx / s) ** 2)))
+
+
+def _pattern_str(P) -> str:
+    return "/".join("".join(str(int(v)) for v in row) for row in np.asarray(P))
 
 
 def item6(T: Table, hs, details, log, quick=False):
-    T.add("6", "metasurface bending stiffness about x, y; design ranking", "Fig. 4c (qualitative)",
-          "not computed")
-    T.notes.append("Item 6 (metasurfaces) not computed: Surface I is a 9 x 9 grid of 130 mm Bi4 squares with 16 "
-                   "half-columns (~4e4 nodes at the coarsest ribbon-aligned h = 6.5 mm); each design needs a "
-                   "self-morphed rest shape before a linear bending analysis, far beyond the time budget, and the "
-                   "design enumerator's default reading gives 434 designs, not the paper's 99 "
-                   "(`wovenscan.geometry.designs`).")
-    return None
+    """Metasurfaces: bending stiffness about x and y of Surface I and of the enumerated
+    designs; ranking by similarity of the bending modes to the Fig. 4c targets, run
+    through the batch executor (``wovenscan.pipeline.executor.run_tasks``)."""
+    from wovenscan.geometry.assembly import SURFACE_I
+    from wovenscan.geometry.designs import enumerate_designs
+    from wovenscan.pipeline.executor import run_tasks
+
+    xi, targets = _target_curves()
+    ds = enumerate_designs(4, 4, shapes="runs", min_size=2, symmetry="d2")
+    n_eval = ds.count if not quick else min(ds.count, 12)
+    items = [{"pattern": ds.pattern(i).tolist(), "ribbon": META_RIBBON, "h": META_H, "refine": 0}
+             for i in range(n_eval)]
+    surf = {"pattern": SURFACE_I.tolist(), "ribbon": META_RIBBON, "h": META_H, "refine": 0}
+    t0 = time.perf_counter()
+    outs = run_tasks(metasurface_task, [surf] + items, workers=2, progress=False)
+    t_batch = time.perf_counter() - t0
+    failed = [o for o in outs if not o.ok]
+    log(f"  metasurfaces: {len(outs)} tasks through run_tasks (2 workers) in {t_batch:.0f} s, "
+        f"{len(failed)} failed")
+    res = [o.value if o.ok else None for o in outs]
+    rs = res[0]
+    # refined level (h/2) for Surface I and the three best designs per target: error estimate
+    ranking = {}
+    for tname, tgt in targets.items():
+        sc = [(metasurface_score(r, tgt), i) for i, r in enumerate(res[1:]) if r is not None]
+        sc.sort()
+        ranking[tname] = sc
+    top = sorted({i for sc in ranking.values() for _, i in sc[:3]})
+    fine_items = [dict(surf, refine=1)] + [dict(items[i], refine=1) for i in top] + \
+        [{"pattern": SURFACE_I.tolist(), "ribbon": META_RIBBON / 2, "h": META_H / 2, "refine": 0}]
+    t1 = time.perf_counter()
+    fouts = run_tasks(metasurface_task, fine_items, workers=2, progress=False)
+    log(f"  metasurfaces: {len(fine_items)} refined tasks in {time.perf_counter() - t1:.0f} s")
+    fres = [o.value if o.ok else None for o in fouts]
+    fine = {i: fres[1 + k] for k, i in enumerate(top)}
+    hh = [META_H, META_H / 2]
+    for about in ("x", "y"):
+        vals = [rs[about]["k0"]] + ([fres[0][about]["k0"]] if fres[0] else [])
+        T.add("6", f"Surface I bending stiffness about {about} (centreline load, edges simply supported)",
+              "flexible about x and y (Fig. 4c(i))", richardson(hh[:len(vals)], vals), unit="N/mm",
+              note=f"E_stretch {100 * rs[about]['e_stretch']:.2g} %")
+    if fres[-1] is not None:
+        T.add("6", "Surface I K about y, ribbon model 2 x 32.5 mm per side at h = 16.25 (vs 1 x 65 mm)", "—",
+              fres[-1]["y"]["k0"], unit="N/mm")
+        T.rows[-1]["h_mm"] = f"{META_H / 2:g}"
+    T.add("6", "designs evaluated (4 x 4 runs of >= 2 squares, up to the x/y mirrors)", "99 (paper's reading)",
+          f"{len(res) - 1 - sum(r is None for r in res[1:])} of {ds.count} ({ds.count_all} before the mirror "
+          f"reduction)")
+    kx = np.array([r["x"]["k0"] for r in res[1:] if r is not None])
+    ky = np.array([r["y"]["k0"] for r in res[1:] if r is not None])
+    T.add("6", "range of K_x/K_y over the designs (about x / about y)", "tailorable (Fig. 4c)",
+          f"{(kx / ky).min():.3g} .. {(kx / ky).max():.3g}")
+    for tname, sc in ranking.items():
+        best_s, bi = sc[0]
+        rb, fb = res[1 + bi], fine.get(bi)
+        conv = richardson(hh, [best_s, metasurface_score(fb, targets[tname])]) if fb else best_s
+        T.add("6", f"best design for target {tname}: mode deviation", "— (Fig. 4c: Surface II / III)", conv,
+              fmt="{:.3f}", note=f"design {bi}: {_pattern_str(items[bi]['pattern'])}; K_x/K_y = "
+              f"{rb['x']['k0'] / rb['y']['k0']:.3g}; runners-up: " + ", ".join(
+                  f"{j} ({s:.3f})" for s, j in sc[1:3]) + "; Surface I: "
+              f"{metasurface_score(rs, targets[tname]):.3f}")
+        same = all(fine.get(j) for _, j in sc[:3])
+        if same:
+            fs = sorted((metasurface_score(fine[j], targets[tname]), j) for _, j in sc[:3])
+            T.add("6", f"target {tname}: top-3 order unchanged at h = {META_H / 2:g}", "—",
+                  "yes" if [j for _, j in fs] == [j for _, j in sc[:3]] else
+                  "no: " + ", ".join(f"{j} ({s:.3f})" for s, j in fs))
+    T.notes.append(" ".join((
+        "Item 6 (metasurfaces): Surface I and every design of `enumerate_designs(4, 4, shapes='runs', "
+        "min_size=2, symmetry='d2')` (mirror images in x or y have the same bending responses and scores, since "
+        "the supports, loads and targets are mirror-symmetric) as `assembly_mesh('metasurface', pattern=...)` "
+        f"(9 x 9 squares of 130 mm, half-columns 65 mm high), evaluated in one batch of "
+        f"`wovenscan.pipeline.executor.run_tasks` (2 local workers, {t_batch:.0f} s). Model: woven sections, "
+        f"one {META_RIBBON:g} mm ribbon per patch side on a {META_H:g} mm grid (a homogenised weave, chosen for "
+        "cost: 1.9e3 nodes instead of 4e4 for the 13 mm ribbons at 6.5 mm), linear analysis about the designed "
+        "geometry with the material tangent: the substrate squares are flat and stress-free there, only the "
+        "half-column folds differ from a self-morphed state (not computed for cost). "
+        + metasurface_bending.__doc__.split("\n\n")[1].replace("\n", " ").replace("    ", " ")
+        + " Score: " + metasurface_score.__doc__.split(":", 1)[1].replace("\n", " ").replace("    ", " ")
+        + " Targets: " + _target_curves.__doc__.split("pictures):", 1)[1]).split()))
+    details["metasurfaces"] = {"surface_I": rs, "surface_I_fine": fres[0], "surface_I_ribbon_32.5": fres[-1],
+                               "designs": [{"index": i, "pattern": _pattern_str(it["pattern"]),
+                                            **({k: v for k, v in r.items()} if r else {"failed": True})}
+                                           for i, (it, r) in enumerate(zip(items, res[1:]))],
+                               "fine": {str(i): fine[i] for i in fine},
+                               "ranking": {t: [(s, i) for s, i in sc[:10]] for t, sc in ranking.items()},
+                               "batch_time_s": t_batch, "failed": [str(o.error) for o in failed]}
+    return ranking
 
 
 # ================================================================== plots
@@ -887,21 +1188,61 @@ def _jsonable(o):
     return o
 
 
+def merge_runs(dirs, out: Path) -> Table:
+    """Combine the tables of several runs (each its own ``--out`` folder, e.g. run in
+    parallel with different ``--only``) into ``out``: rows, convergence levels, notes,
+    modes and details in the order given; each run's mode line says which rows it made."""
+    T = Table()
+    modes, details = [], {}
+    for d in map(Path, dirs):
+        with open(d / "paper_table.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        T.rows += rows
+        with open(d / "paper_convergence.csv", newline="") as fh:
+            T.levels += [{"item": r["item"], "quantity": r["quantity"], "h": float(r["h"]),
+                          "value": float(r["value"])} for r in csv.DictReader(fh)]
+        txt = (d / "paper_table.md").read_text()
+        items = sorted({r["item"] for r in rows}, key=lambda i: ITEM_ORDER.get(i, 99))
+        modes += [line[:-1] + f" (items {', '.join(items)})." for line in txt.splitlines()
+                  if line.startswith("Mode: ")]
+        for line in txt.split("## Notes", 1)[1].splitlines():
+            note = " ".join(line[2:].split())
+            if line.startswith("- ") and note not in T.notes:
+                T.notes.append(note)
+        if (d / "paper_details.json").exists():
+            details.update(json.loads((d / "paper_details.json").read_text()))
+        for png in d.glob("paper_*.png"):
+            (out / png.name).write_bytes(png.read_bytes())
+    T.rows.sort(key=lambda r: ITEM_ORDER.get(r["item"], 99))
+    T.write(out, "# Paper reproduction: simulated quantities vs the paper (Tu & Filipov)",
+            "merged", [m.replace("Mode: ", "Run: ", 1) for m in modes])
+    (out / "paper_details.json").write_text(json.dumps(details, indent=1, default=str))
+    return T
+
+
+ITEM_ORDER = {"1": 0, "2": 1, "col": 2, "bc": 3, "3": 4, "4": 5, "5": 6, "6": 7, "7": 8}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="two mesh levels, fewer cases (< ~3 min)")
     ap.add_argument("--out", default=str(ROOT / "pipelines" / "results"))
     ap.add_argument("--only", default="", help="comma-separated items to run (1,2,col,bc,3,4,5,6,7); the rows of the "
                     "other items already in --out/paper_table.csv are kept")
+    ap.add_argument("--merge-from", default="", help="comma-separated --out folders of earlier runs: combine "
+                    "their tables into --out (no computation)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.merge_from:
+        merge_runs(args.merge_from.split(","), out).print()
+        return 0
     quick = args.quick
     hs = (6.5, 3.25) if quick else (6.5, 3.25, 1.625)
     items = set(args.only.split(",")) if args.only else {"1", "2", "col", "bc", "3", "4", "5", "6", "7"}
-    if quick and not args.only:
-        items.discard("col")
-        items.discard("7")
+    if quick and not args.only:  # the assemblies and the nonlinear item run only on request (--only)
+        for it in ("col", "5", "6", "7"):
+            items.discard(it)
     t_start = time.perf_counter()
 
     def log(msg):
@@ -1063,10 +1404,12 @@ NOTES = [
     "from three levels where monotone, else p = 1 (conservative); 'non-monotone' uses the larger of the "
     "last two differences.",
     "Rest shapes: self-morphing by energy minimisation from the geometry's isometric start (solver "
-    "`rest_shape`, 3-2-1 supports); for n > 4, on the coarsest level, saddle starts with k = 2, 3, 4 waves "
-    "(where they can carry the sector; the non-default ones limited to 80 Newton iterations) are tried, the "
-    "lowest-energy converged state is kept and the margin to the next distinct mode reported; finer levels "
-    "use the default start only.",
+    "`rest_shape`, 3-2-1 supports); for n > 4, on the coarsest level, `rest_shape(waves=(2, 3, 4))` also "
+    "starts from the corner re-embedded as k = 2, 3, 4-wave saddles (where they can carry the sector), each "
+    "run to convergence (up to 1000 Newton iterations, the stop reason recorded); the lowest-energy converged "
+    "state is kept, the distinct converged states (energy within 1e-6 relative and same wave number = same "
+    "state) are listed, and the margins over the next distinct state and over the lowest state with another "
+    "wave number are reported; finer levels use the default start only.",
     "Gaussian curvature 'away from the centre' is the curvature of a least-squares quadric fitted to the "
     "vertices within L̄/2 of the centre (centre excluded): the sheet is developable (K = 0 pointwise away "
     "from the centre in the exact isometric limit), so the sign of the *global* curvature is what the "

@@ -44,12 +44,39 @@ def test_sign_of_gaussian_curvature_by_n(solved):
     assert abs(K) * sheet.lbar ** 2 > 1e-2  # clearly curved, not a flat-sheet round-off
 
 
+def _angle_sum_strain_bound(sheet, x):
+    """First-order bound (deg) on |angle sum at the centre - n*90| from the strains of the
+    edges of the faces at the centre: with alpha the development angle at the centre,
+    a, b its edges and c the opposite one, d alpha = sum of (d alpha / d ln l) * strain
+    with d/d ln a = (b cos a - a)/(b sin a), d/d ln b = (a cos a - b)/(a sin a),
+    d/d ln c = c^2/(a b sin a); returns (bound, largest strain of those edges)."""
+    fs = np.flatnonzero((sheet.faces == sheet.centre).any(1))
+    tot, emax = 0.0, 0.0
+    for f in fs:
+        k = int(np.argmax(sheet.faces[f] == sheet.centre))
+        idx = [sheet.faces[f][(k + j) % 3] for j in range(3)]
+        uv = [sheet.face_uv[f][(k + j) % 3] for j in range(3)]
+        L = lambda p, q: float(np.linalg.norm(p - q))  # noqa: E731
+        a, b, c = L(uv[0], uv[1]), L(uv[0], uv[2]), L(uv[1], uv[2])
+        la, lb, lc = L(x[idx[0]], x[idx[1]]), L(x[idx[0]], x[idx[2]]), L(x[idx[1]], x[idx[2]])
+        al = np.arccos((a * a + b * b - c * c) / (2 * a * b))
+        ea, eb, ec = la / a - 1, lb / b - 1, lc / c - 1
+        tot += (abs((b * np.cos(al) - a) / (b * np.sin(al))) * abs(ea)
+                + abs((a * np.cos(al) - b) / (a * np.sin(al))) * abs(eb) + c * c / (a * b * np.sin(al)) * abs(ec))
+        emax = max(emax, abs(ea), abs(eb), abs(ec))
+    return np.degrees(tot), emax
+
+
 def test_sector_angle_and_angle_defect_by_n(solved):
-    """The solved 3D angle sum at the centre is n*90 deg (nearly isometric patches), so
+    """The solved 3D angle sum at the centre is n*90 deg up to the (small) strain of the
+    faces there (nearly isometric patches: the membrane is far stiffer than bending), so
     the concentrated angle defect 360 - n*90 has the sign of 4 - n."""
     n, sheet, r = solved
-    s = rp.centre_angle_sum(r.sheet.vertices, sheet.faces, sheet.centre)
-    assert s == pytest.approx(90.0 * n, abs=0.5)
+    x = r.sheet.vertices
+    s = rp.centre_angle_sum(x, sheet.faces, sheet.centre)
+    bound, emax = _angle_sum_strain_bound(sheet, x)
+    assert emax < 0.01                          # nearly isometric at the apex
+    assert abs(s - 90.0 * n) <= 1.5 * bound + 1e-6  # 1.5: room for the second-order terms
     assert np.sign(360.0 - s) == np.sign(4 - n)
 
 
