@@ -1,10 +1,11 @@
 """Benchmark of the bar-and-hinge solver.
 
 1. Linear stiffness solve of a woven Bi3 (axial load, three corners clamped) on meshes
-   from ~10³ to ~10⁵ nodes: time of each stage and peak memory (tracemalloc, numpy
-   allocations), with two sparse direct solvers on the same K_0 (ours: SuperLU in
-   symmetric mode with minimum degree on Aᵀ+A; peer: scipy.sparse.linalg.spsolve with
-   its default COLAMD ordering), and their agreement.
+   from ~10³ to ~10⁵ nodes, each run in a fresh process (peak RSS): ours (nested-
+   dissection multifrontal Cholesky) and, alternately on the same reduced matrix, the
+   previous SuperLU minimum-degree path, CHOLMOD via cholespy (when installed) and
+   scipy's spsolve; time per stage, factor size and K_0 agreement
+   (``--max-nodes 1.1e5`` adds the 10⁵-node case, ``--scaling-only``).
 2. (optional, ``--merlin PATH``) MERLIN2 v1.1 as a peer on its GMiura example
    (GMiura_FreeformOri.obj, N5B8 auto calibration, displacement control, 200 steps)
    under GNU Octave, against wovenscan's MERLIN2-compatible N5B8 model on the same
@@ -19,9 +20,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -37,40 +38,121 @@ from wovenscan.solver.solve import _factor_solve  # noqa: E402
 RESULTS = ROOT / "pipelines" / "results"
 
 
-def scaling(hs):
-    rows = []
-    for h in hs:
-        sheet = corner_mesh(3, h=h)
-        tracemalloc.start()
+SCALING_METHODS = ("wovenscan-nd", "superlu-mmd", "cholmod-cholespy", "spsolve-colamd")
+
+
+def _scaling_worker(h, method):
+    """One (mesh size, solver) measurement in a fresh process; returns a dict.
+
+    "wovenscan-nd" also times the whole ``linear_stiffness`` call (default axial load:
+    disc contact pressure within 0.1 L̄, clamped corner patches). Every method solves
+    the same reduced stiffness (point load at the centre along the axis) and reports
+    K_0 = 1/(fᵀu), the relative residual and the process's peak RSS.
+    """
+    import resource
+
+    from wovenscan.solver import linalg
+
+    # warm-up (numba kernels loaded from their cache) outside the timings
+    warm = corner_mesh(3, h=20.0)
+    linear_stiffness(warm, load="axial", rest=False, prestress=False)
+    wm = sheet_model(warm)
+    wsup = make_supports(warm.n_vertices, clamp=warm.meta["patch_far_corners"])
+    wK = wm.pattern.reduce(wm.evaluate(geometric=False).K, wsup.free)
+    linalg.factorize(wK, coords=warm.vertices, dof_node=wsup.free // 3, ordering="nd")
+    t0 = time.perf_counter()
+    sheet = corner_mesh(3, h=h)
+    t_mesh = time.perf_counter() - t0
+    row = {"h_mm": h, "nodes": sheet.n_vertices, "method": method}
+    if method == "wovenscan-nd":
         t0 = time.perf_counter()
         st = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
-        total = time.perf_counter() - t0
-        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
-        tracemalloc.stop()
-        # the peer solver on the same reduced matrix
-        model = sheet_model(sheet)
-        sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
-        ev = model.evaluate(geometric=False)
-        Kff = model.pattern.reduce(ev.K, sup.free)
-        f = nodal_load(sheet.n_vertices, [st.load_node], st.direction)[sup.free]
-        t1 = time.perf_counter()
-        u_peer = spla.spsolve(Kff.tocsc(), f)
-        t_peer = time.perf_counter() - t1
-        t1 = time.perf_counter()
-        u_ours = _factor_solve(Kff, f)
-        t_ours = time.perf_counter() - t1
-        k_peer = 1.0 / float(f @ u_peer)
-        rows.append({"h_mm": h, "nodes": sheet.n_vertices, "dofs_free": len(sup.free),
-                     "k0_N_per_mm": st.k0, "e_stretch": st.e_stretch,
-                     "t_total_s": total, "t_build_assemble_s": st.times["evaluate_assemble"],
-                     "t_factor_solve_s": st.times["factor_solve"], "peak_MiB": peak,
-                     "t_ours_solve_s": t_ours, "t_spsolve_colamd_s": t_peer,
-                     "k0_rel_diff_vs_spsolve": abs(st.k0 - k_peer) / k_peer,
-                     "residual_ours": float(np.linalg.norm(Kff @ u_ours - f) / np.linalg.norm(f)),
-                     "residual_spsolve": float(np.linalg.norm(Kff @ u_peer - f) / np.linalg.norm(f))})
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
-              flush=True)
-    return rows
+        row.update({"t_linear_stiffness_s": time.perf_counter() - t0, "k0_disc_N_per_mm": st.k0,
+                    "t_assemble_s": st.times["evaluate_assemble"], "t_reduce_s": st.times["reduce"],
+                    "t_order_s": st.times.get("factor_order", float("nan")),
+                    "t_factor_solve_in_ls_s": st.times["factor_solve"]})
+    t0 = time.perf_counter()
+    model = sheet_model(sheet)
+    sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
+    ev = model.evaluate(geometric=False)
+    Kff = model.pattern.reduce(ev.K, sup.free)
+    t_build = time.perf_counter() - t0
+    d = sheet.vertices[sheet.meta["patch_far_corners"]].mean(0) - sheet.vertices[sheet.centre]
+    f = nodal_load(sheet.n_vertices, [sheet.centre], d / np.linalg.norm(d))[sup.free]
+    t0 = time.perf_counter()
+    fill = -1
+    if method == "wovenscan-nd":
+        fac = linalg.factorize(Kff, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd")
+        u = fac.solve(f)
+        fill = fac.fill
+    elif method == "superlu-mmd":
+        fac = linalg.factorize(Kff, ordering="mmd")
+        u = fac.solve(f)
+        fill = fac.fill
+    elif method == "cholmod-cholespy":
+        from cholespy import CholeskySolverD, MatrixType
+
+        K = Kff.tocsr()
+        K.sort_indices()
+        ch = CholeskySolverD(K.shape[0], K.indptr.astype(np.int32), K.indices.astype(np.int32),
+                             np.ascontiguousarray(K.data), MatrixType.CSR)
+        u = np.zeros_like(f)
+        ch.solve(f, u)
+    else:
+        u = spla.spsolve(Kff.tocsc(), f)
+    t_solve = time.perf_counter() - t0
+    row.update({"dofs_free": len(sup.free), "nnz_per_row": Kff.nnz / Kff.shape[0], "t_mesh_s": t_mesh,
+                "t_model_assemble_s": t_build, "t_solve_s": t_solve, "factor_nnz": fill,
+                "k0_point_N_per_mm": 1.0 / float(f @ u),
+                "residual": float(np.linalg.norm(Kff @ u - f) / np.linalg.norm(f)),
+                "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+    return row
+
+
+def scaling(hs, methods=SCALING_METHODS, peer_max_nodes=1.2e5, timeout=1800):
+    """Bi3 linear solve from ~10³ to ~10⁵ nodes: ours and the peers alternately, each in a
+    fresh process (peak RSS per run), on the same reduced stiffness; K_0 agreement."""
+    import json
+    import os
+    import subprocess
+
+    approx_nodes = {10.0: 331, 5.0: 1261, 2.5: 2791, 1.25: 10981, 0.7: 30301, 0.5: 51091, 0.35: 108871}
+    rows = []
+    for h in hs:
+        ref = None
+        for method in methods:
+            limit = min(peer_max_nodes, 1.2e4) if method == "spsolve-colamd" else peer_max_nodes  # COLAMD LU fills
+            if method != "wovenscan-nd" and approx_nodes.get(h, 0) > limit:
+                continue
+            if method == "cholmod-cholespy":
+                try:
+                    import cholespy  # noqa: F401
+                except ImportError:
+                    continue
+            cmd = [sys.executable, __file__, "--scaling-worker", f"{h}", method]
+            try:
+                p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
+            except subprocess.TimeoutExpired:
+                print(f"h={h} {method}: timed out after {timeout} s", flush=True)
+                continue
+            if p.returncode != 0:
+                print(f"h={h} {method}: failed: {p.stderr.strip().splitlines()[-1:]}", flush=True)
+                continue
+            row = json.loads(p.stdout.strip().splitlines()[-1])
+            row["load_1min"] = os.getloadavg()[0]
+            if method == "wovenscan-nd":
+                ref = row
+            if ref is not None:
+                row["k0_rel_diff_vs_ours"] = abs(row["k0_point_N_per_mm"] - ref["k0_point_N_per_mm"]) / ref[
+                    "k0_point_N_per_mm"]
+                row["solve_time_vs_ours"] = row["t_solve_s"] / ref["t_solve_s"]
+            rows.append(row)
+            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+                  flush=True)
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    return [{k: r.get(k, float("nan")) for k in keys} for r in rows]
 
 
 OCTAVE_DRIVER = r"""
@@ -288,20 +370,43 @@ def main(argv=None):
                     help="only the MERLIN2 comparison (skip the scaling and science tables)")
     ap.add_argument("--merlin-repeats", type=int, default=2,
                     help="rounds of the alternating MERLIN2 / wovenscan timing (fastest reported)")
+    ap.add_argument("--methods", help=f"scaling: comma-separated subset of {','.join(SCALING_METHODS)}")
+    ap.add_argument("--peer-max-nodes", type=float, default=1.2e5,
+                    help="scaling: largest mesh on which the peer solvers run (they are slow at 10^5)")
+    ap.add_argument("--scaling-only", action="store_true", help="only the scaling table")
+    ap.add_argument("--scaling-worker", nargs=2, metavar=("H", "METHOD"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.scaling_worker:
+        import json
+
+        print(json.dumps(_scaling_worker(float(args.scaling_worker[0]), args.scaling_worker[1])))
+        return 0
     if args.merlin_only:
         merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)
         return 0
     hs = [10.0, 5.0, 2.5] if args.quick else [h for h, n in ((10.0, 331), (5.0, 1261), (2.5, 2791), (1.25, 10981),
-                                                            (0.7, 3.5e4), (0.5, 5.1e4), (0.35, 1.0e5))
+                                                            (0.7, 3.0e4), (0.5, 5.1e4), (0.35, 1.09e5))
                                                if n <= args.max_nodes]
-    rows = scaling(hs)
+    methods = tuple(args.methods.split(",")) if args.methods else SCALING_METHODS
+    load0 = os.getloadavg()
+    rows = scaling(hs, methods, peer_max_nodes=args.peer_max_nodes)
     import platform
 
-    notes = (f"Machine: {platform.processor() or platform.machine()}, numpy {np.__version__}; "
-             "woven Bi3, axial load, material stiffness of the initial embedding (rest=False, prestress=False), "
-             "times are wall-clock of one run; peak memory from tracemalloc (numpy allocations).")
+    notes = (f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores shared with other "
+             f"jobs; load average (1, 5, 15 min) at start {load0[0]:.1f}, {load0[1]:.1f}, {load0[2]:.1f} and at "
+             f"end {os.getloadavg()[0]:.1f} (per row: load_1min); numpy {np.__version__}. Woven Bi3, material "
+             "stiffness of the initial embedding (rest=False, prestress=False), three corners clamped, unit load "
+             "at the centre along the axis. Each row is one run in a fresh process, methods alternating per size: "
+             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg, one BLAS thread); "
+             "superlu-mmd = the previous path (SuperLU, minimum degree on A^T+A, symmetric mode); "
+             "cholmod-cholespy = CHOLMOD through the cholespy wheel (peer, not a dependency); spsolve-colamd = "
+             "scipy's default. t_solve_s = ordering + factorisation + one solve on the same reduced matrix; "
+             "t_linear_stiffness_s (ours) = the whole linear_stiffness call with its default disc load; "
+             "factor_nnz = nonzeros of L (ours) or L+U (SuperLU); peak_rss_MiB = the process's peak resident "
+             "memory (mesh, model, matrix and factor together).")
     write_table(rows, "solver_scaling", "Linear stiffness solve of a Bi3: time and memory vs mesh size", notes)
+    if args.scaling_only:
+        return 0
     science(10.0 if args.quick else 5.0)
     if args.merlin or args.gmiura:
         merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)

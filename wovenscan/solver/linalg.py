@@ -68,7 +68,8 @@ def node_graph(K: sp.spmatrix, dof_node: np.ndarray, n_nodes: int) -> sp.csr_mat
     return G
 
 
-def nested_dissection(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES) -> np.ndarray:
+def nested_dissection(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES,
+                      axes: int = 2) -> np.ndarray:
     """Nested-dissection ordering of the nodes of a mesh (see :func:`dissection_tree`).
 
     Returns
@@ -76,16 +77,17 @@ def nested_dissection(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEA
     order : (n,) int
         ``order[k]`` is the node eliminated k-th.
     """
-    key, _ = dissection_tree(coords, graph, leaf=leaf)
+    key, _ = dissection_tree(coords, graph, leaf=leaf, axes=axes)
     return np.argsort(key, kind="stable")
 
 
-def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES):
+def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES, axes: int = 2):
     """Nested-dissection tree of the nodes of a mesh.
 
-    Every part is split at the median of its nodes' projection on the part's principal
-    axis (largest eigenvector of the coordinate covariance); the vertex separator is
-    the set of nodes on the upper side with a graph neighbour on the lower side. The
+    Every part is split at the median of its nodes' projection on one of its principal
+    axes (eigenvectors of the coordinate covariance, the ``axes`` largest tried); the
+    vertex separator is the set of nodes of one half with a graph neighbour in the
+    other, and per part the axis and half giving the smallest separator are kept. The
     two halves are ordered first (recursively), their separator last. All parts of one
     level are split together with array operations (no loop over nodes or parts).
 
@@ -97,6 +99,8 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
         Symmetric adjacency of the matrix graph (two nodes coupled by an element).
     leaf : int
         Parts smaller than this are not split further.
+    axes : int
+        Principal axes tried per split (1..3).
 
     Returns
     -------
@@ -145,16 +149,36 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
                 C[:, a, b] = C[:, b, a] = np.bincount(lab, weights=d[:, a] * d[:, b], minlength=nparts)
         C += np.eye(3) * 1e-30
         _, vec = np.linalg.eigh(C)
-        axis = vec[:, :, 2]
-        proj = np.einsum("ij,ij->i", d, axis[lab])
-        o = np.lexsort((proj, lab))
         start = np.concatenate([[0], np.cumsum(cnt.astype(np.int64))])[:-1]
-        rank = np.empty(len(idx), np.int64)
-        rank[o] = np.arange(len(idx)) - start[lab[o]]
-        upper = rank >= (cnt[lab] // 2)
+        # try the `axes` principal directions; keep, per part, the smallest separator
+        best_size = np.full(nparts, np.iinfo(np.int64).max)
+        best_side = np.zeros(len(idx), np.int8)
+        for ax in range(axes):
+            axis = vec[:, :, 2 - ax]
+            proj = np.einsum("ij,ij->i", d, axis[lab])
+            o = np.lexsort((proj, lab))
+            rank = np.empty(len(idx), np.int64)
+            rank[o] = np.arange(len(idx)) - start[lab[o]]
+            side = np.zeros(n, np.int8)
+            side[idx] = np.where(rank >= (cnt[lab] // 2), 1, -1)  # 0: not active
+            # separator: the nodes of one side with a neighbour on the other side in the
+            # same part; the smaller of the two sides' candidate sets
+            cut = (side[ei] == 1) & (side[ej] == -1) & (label[ei] == label[ej])
+            up = np.zeros(n, bool)
+            up[ei[cut]] = True
+            lo = np.zeros(n, bool)
+            lo[ej[cut]] = True
+            n_up = np.bincount(label[up], minlength=nparts)
+            n_lo = np.bincount(label[lo], minlength=nparts)
+            flip = n_lo < n_up  # per part: take the lower side's boundary as separator
+            size = np.minimum(n_up, n_lo)
+            better = size < best_size
+            best_size = np.where(better, size, best_size)
+            sd = side[idx] * np.where(flip[lab], -1, 1).astype(np.int8)  # separator side is +1
+            take = better[lab]
+            best_side[take] = sd[take]
         side = np.zeros(n, np.int8)
-        side[idx] = np.where(upper, 1, -1)  # 0: not active
-        # separator: upper-side nodes with a lower-side neighbour in the same part
+        side[idx] = best_side
         cut = (side[ei] == 1) & (side[ej] == -1) & (label[ei] == label[ej])
         sep = np.zeros(n, bool)
         sep[ei[cut]] = True
