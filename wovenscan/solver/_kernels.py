@@ -61,7 +61,7 @@ def _cross_add(W, row0, col0, v0, v1, v2, sgn):
     W[row0 + 2, col0 + 1] += sgn * v0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={'contract'})
 def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
     """θ of one hinge (axis j→k, wings i, l); gradient into ``g[go]`` (12,), Hessian into
     ``H[ho]`` (12, 12); ``ws`` is a (12, 12) float workspace. Same formulas as
@@ -355,7 +355,7 @@ def membranes_kernel(x, nodes, rest, C, green, want_K, geometric, force, data, r
     return energy
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={'contract'})
 def hinges_kernel(x, nodes, theta0, k, law, theta1, theta2, want_K, geometric, force, data, rowpos, bmap,
                   theta_out):
     """Rotational springs across edges; returns the total energy, writes θ into theta_out."""

@@ -345,11 +345,10 @@ class Model:
         """Per family: (name, set, kernel arguments as contiguous typed arrays). Cached; the
         cache is rebuilt whenever a set or one of its arrays is replaced."""
         fams = self.families()
-        key = [(s, tuple(getattr(s, f) for f in self._KERNEL_FIELDS[name])) for name, s in fams]
         cached = getattr(self, "_kargs", None)
-        if cached is not None and len(cached[0]) == len(key) and all(
-                a[0] is b[0] and all(p is q for p, q in zip(a[1], b[1])) for a, b in zip(cached[0], key)):
+        if cached is not None and _same_sets(cached[0], fams):
             return cached[1]
+        key = [(s, [getattr(s, f) for f in self._KERNEL_FIELDS[name]]) for name, s in fams]
         from . import _kernels as kn
 
         out = []
@@ -439,6 +438,21 @@ class Model:
 _NO_I = np.zeros(0, np.int64)
 _NO_I2 = np.zeros((0, 0), np.int64)
 _NO_F = np.zeros(0)
+
+
+def _same_sets(saved, fams) -> bool:
+    """Whether the element sets (and the arrays the kernels read) are the saved objects."""
+    if len(saved) != len(fams):
+        return False
+    for (s0, vals), (name, s) in zip(saved, fams):
+        if s0 is not s:
+            return False
+        i = 0
+        for f in Model._KERNEL_FIELDS[name]:
+            if getattr(s, f) is not vals[i]:
+                return False
+            i += 1
+    return True
 
 
 def _f64(a):

@@ -354,7 +354,7 @@ class _System:
 
 
 #: largest number of free DOFs solved with the reusable LDLᵀ (above it: sparse LU)
-LDL_MAX_DOF = 6000
+LDL_MAX_DOF = 40000
 
 
 def _diagonal_positions(K: sp.csr_matrix) -> np.ndarray:
