@@ -88,9 +88,14 @@ def test_stiffness_scene_chooses_coarsest_h_from_two_solver_levels(tmp_path):
     from wovenscan.geometry import corner_mesh
     from wovenscan.pipeline import process
 
+    from wovenscan.pipeline.impl_model import prolong
+
     k = {}
-    for h in (6.5, 3.25):
-        rest = solver.rest_shape(corner_mesh(3, h=h))
+    coarse = solver.rest_shape(corner_mesh(3, h=6.5))
+    fine = corner_mesh(3, h=3.25)  # the finer level starts from the coarse shape
+    rests = {6.5: coarse,
+             3.25: solver.rest_shape(fine.with_vertices(prolong(coarse.sheet, fine)), n_starts=1)}
+    for h, rest in rests.items():
         k[h] = solver.linear_stiffness(rest.sheet, load="axial", rest=rest).k0
     est = abs(k[6.5] - k[3.25]) / abs(k[3.25]) / (1 - 0.5)  # first order assumed
     for tol, h_expected in ((2 * est, 6.5), (0.3 * est, 3.25)):
