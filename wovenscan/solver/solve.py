@@ -501,6 +501,12 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
     (hinges). Where the state carries prestress the geometric terms are included in
     the tangent (and so in the split) unless ``prestress=False`` (material stiffness of
     the current geometry only).
+
+    Large systems (``linalg.ND_MIN_DOFS`` free DOFs or more) are factorised by the
+    nested-dissection multifrontal Cholesky of :mod:`wovenscan.solver.linalg`, ordered
+    from the node coordinates; smaller ones by SuperLU (minimum degree, symmetric
+    mode). Either falls back to partial pivoting where the residual check fails.
+    ``times`` holds the stages (``factor_*``: ordering and factorisation phases).
     """
     import time
 
