@@ -105,6 +105,15 @@ def test_cli_process_force_displacement_scene_and_noop_rerun(tmp_path, capsys):
     assert "1 of 2 stage(s) to run" in out
     assert main(["process", str(folder), "--dry-run", "--no-pictures"]) == 0
     assert "0 of 2 stage(s) to run" in capsys.readouterr().out
+    # --timings lists every stage that ran, slowest first, with the times in metrics.json
+    assert main(["process", str(folder), "--no-progress", "--force", "--timings"]) == 0
+    lines = [ln.split() for ln in capsys.readouterr().out.splitlines() if ln.startswith("  ")]
+    assert sorted(ln[2] for ln in lines) == ["force_displacement", "report"]
+    secs = [float(ln[0]) for ln in lines]
+    assert secs == sorted(secs, reverse=True)
+    m = json.loads((folder / "results" / "metrics.json").read_text())
+    rec = m["provenance"]["stages"]["force_displacement"]["seconds"]
+    assert float(next(ln[0] for ln in lines if ln[2] == "force_displacement")) == pytest.approx(rec, abs=0.006)
 
 
 def test_cli_process_bad_folder_is_one_line(tmp_path, capsys):

@@ -14,6 +14,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-pictures", action="store_true",
                         help="skip the PNG maps (plots and per-node files are still written)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--timings", action="store_true",
+                        help="print the wall time of every stage that ran, slowest first")
 
 
 def run(args) -> int:
@@ -29,6 +31,9 @@ def run(args) -> int:
         secs = sum(res.seconds.values())
         print(f"ran {len(res.computed)} of {n} stage(s) in {secs:.1f} s "
               f"({len(res.reused)} reused from the cache)")
+        if getattr(args, "timings", False):
+            for nid, t in sorted(res.seconds.items(), key=lambda kv: -kv[1]):
+                print(f"  {t:8.2f} s  {nid}")
     else:
         print(f"nothing to do: all {n} stage(s) up to date")
     for w in res.metrics.get("warnings", [])[:20]:
