@@ -153,12 +153,8 @@ def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
     ws[11, 1] = (-q1 + 2.0 * Bc * a1) / La2
     ws[11, 2] = (-q2 + 2.0 * Bc * a2) / La2
     # Jdi = (m/s) gLaᵀ + (La/s)(Jm − 2 m (mᵀJm)/s); Jdl = −((n/t) gLaᵀ + (La/t)(Jn − 2 n (nᵀJn)/t))
-    ms_ = (m0 / s, m1 / s, m2 / s)
-    nt_ = (n0 / t, n1 / t, n2 / t)
-    mv = (m0, m1, m2)
-    nv = (n0, n1, n2)
-    dI = (di0, di1, di2)
-    dL = (dl0, dl1, dl2)
+    ims = 1.0 / s
+    int_ = 1.0 / t
     Lt = La / t
     for c in range(12):
         mJ = m0 * ws[0, c] + m1 * ws[1, c] + m2 * ws[2, c]
@@ -166,13 +162,24 @@ def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
         gl = ws[9, c]
         gA = ws[10, c]
         gB = ws[11, c]
-        for r in range(3):
-            jdi = ms_[r] * gl + fi * (ws[r, c] - 2.0 * mv[r] * mJ / s)
-            jdl = -(nt_[r] * gl + Lt * (ws[3 + r, c] - 2.0 * nv[r] * nJ / t))
-            H[ho, r, c] = dI[r] * gA + (A - 1.0) * jdi - dL[r] * gB - Bc * jdl
-            H[ho, 3 + r, c] = dL[r] * gB + (Bc - 1.0) * jdl - dI[r] * gA - A * jdi
-            H[ho, 6 + r, c] = jdi
-            H[ho, 9 + r, c] = jdl
+        jdi = m0 * ims * gl + fi * (ws[0, c] - 2.0 * m0 * mJ * ims)
+        jdl = -(n0 * int_ * gl + Lt * (ws[3, c] - 2.0 * n0 * nJ * int_))
+        H[ho, 0, c] = di0 * gA + (A - 1.0) * jdi - dl0 * gB - Bc * jdl
+        H[ho, 3, c] = dl0 * gB + (Bc - 1.0) * jdl - di0 * gA - A * jdi
+        H[ho, 6, c] = jdi
+        H[ho, 9, c] = jdl
+        jdi = m1 * ims * gl + fi * (ws[1, c] - 2.0 * m1 * mJ * ims)
+        jdl = -(n1 * int_ * gl + Lt * (ws[4, c] - 2.0 * n1 * nJ * int_))
+        H[ho, 1, c] = di1 * gA + (A - 1.0) * jdi - dl1 * gB - Bc * jdl
+        H[ho, 4, c] = dl1 * gB + (Bc - 1.0) * jdl - di1 * gA - A * jdi
+        H[ho, 7, c] = jdi
+        H[ho, 10, c] = jdl
+        jdi = m2 * ims * gl + fi * (ws[2, c] - 2.0 * m2 * mJ * ims)
+        jdl = -(n2 * int_ * gl + Lt * (ws[5, c] - 2.0 * n2 * nJ * int_))
+        H[ho, 2, c] = di2 * gA + (A - 1.0) * jdi - dl2 * gB - Bc * jdl
+        H[ho, 5, c] = dl2 * gB + (Bc - 1.0) * jdl - di2 * gA - A * jdi
+        H[ho, 8, c] = jdi
+        H[ho, 11, c] = jdl
     for r in range(12):
         for c in range(r + 1, 12):
             v = 0.5 * (H[ho, r, c] + H[ho, c, r])

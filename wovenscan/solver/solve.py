@@ -21,6 +21,7 @@ Solvers
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -397,6 +398,11 @@ def _fill_reducing_order(K: sp.csr_matrix) -> np.ndarray:
         return np.asarray(reverse_cuthill_mckee(K.tocsr(), symmetric_mode=True), np.int64)
 
 
+def _norm(v) -> float:
+    """Euclidean norm of a 1-D float array (``np.linalg.norm`` without its overhead)."""
+    return math.sqrt(float(v @ v))
+
+
 def _converged(rn, du_n, fscale, ref_len, tol: Tolerances):
     lim = tol.force_rtol * fscale + tol.force_floor
     return rn <= lim or (du_n <= tol.disp_rtol * ref_len and rn <= 1e3 * lim)
@@ -415,17 +421,18 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
     if fscale is None:
         fscale = max(sys.scale(lam), 0.0)
     ev, g, K, pot = sys.eval(u, lam)
-    rn = float(np.linalg.norm(g[free]))
+    gf = g[free]
+    rn = _norm(gf)
     history.append(rn)
     fsc = fscale
     for it in range(1, max_iter + 1):
         if _converged(rn, np.inf, fsc, ref, tol) and it > 1 or rn <= tol.force_floor:
             return u, True, it - 1, "converged"
         try:
-            d = -sys.solve(K, g[free])
+            d = -sys.solve(K, gf)
         except SolverError as exc:
             return u, False, it - 1, str(exc)
-        slope = float(g[free] @ d)
+        slope = float(gf @ d)
         if energy_descent and slope >= 0:
             # not a descent direction: regularise (Levenberg–Marquardt style)
             diag = np.abs(K.diagonal()).mean()
@@ -433,17 +440,17 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
             for _ in range(20):
                 Kr = K + sp.identity(K.shape[0], format="csr") * mu
                 try:
-                    d = -sys.solve(Kr, g[free])
+                    d = -sys.solve(Kr, gf)
                 except SolverError:
                     d = None
-                if d is not None and float(g[free] @ d) < 0:
+                if d is not None and float(gf @ d) < 0:
                     break
                 mu *= 10.0
             else:
-                d = -g[free] / max(diag, 1e-300)
-            slope = float(g[free] @ d)
+                d = -gf / max(diag, 1e-300)
+            slope = float(gf @ d)
         alpha = 1.0
-        du_n = float(np.linalg.norm(d))
+        du_n = _norm(d)
         accepted = False
         K_n = None
         for ls_it in range(30 if line_search else 1):
@@ -451,7 +458,8 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
             un[free] += alpha * d
             # the full step is usually accepted: evaluate the tangent with it
             ev_n, g_n, K_n, pot_n = sys.eval(un, lam, stiffness=(ls_it == 0))
-            rn_n = float(np.linalg.norm(g_n[free]))
+            gf_n = g_n[free]
+            rn_n = _norm(gf_n)
             ok_pot = np.isfinite(pot_n) and pot_n <= pot + 1e-4 * alpha * slope + 1e-12 * abs(pot)
             ok_res = np.isfinite(rn_n) and rn_n < rn
             if not line_search or ok_pot or (ok_res and not energy_descent):
@@ -465,7 +473,7 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
                 if _converged(rn, du_n, fsc, ref, tol.replaced(force_rtol=tol.force_rtol * 1e3)):
                     return u, True, it, "converged (line search stalled at round-off)"
                 return u, False, it, "line search failed to reduce the potential or the residual"
-        u, ev, g, pot, rn = un, ev_n, g_n, pot_n, rn_n
+        u, ev, g, gf, pot, rn = un, ev_n, g_n, gf_n, pot_n, rn_n
         history.append(rn)
         if _converged(rn, alpha * du_n, fsc, ref, tol):
             return u, True, it, "converged"
@@ -473,6 +481,7 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
             return u, False, it, "residual became non-finite"
         if K_n is None:
             ev, g, K, pot = sys.eval(u, lam)
+            gf = g[free]
         else:
             K = K_n
     return u, False, max_iter, f"no convergence in {max_iter} Newton iterations (residual {rn:.3e} N)"
