@@ -284,3 +284,112 @@ def test_numba_result_does_not_depend_on_threads_or_query_order(rng):
     d = idx.query(P[:7])
     np.testing.assert_array_equal(d.distance, a.distance[:7])
     assert idx.n_bvh_nodes > 0 and a.levels == ()
+
+
+def _wide_leaves(WB, WC):
+    """(first, count, box) of every leaf reachable in the 4-wide tree."""
+    out, stack = [], [0]
+    while stack:
+        w = stack.pop()
+        for k in range(4):
+            kind = WC[w, 4 + k]
+            if kind > 0:
+                out.append((WC[w, k], kind, WB[w, [k, 4 + k, 8 + k, 12 + k, 16 + k, 20 + k]]))
+            elif kind == 0:
+                stack.append(WC[w, k])
+    return out
+
+
+@pytest.mark.parametrize("n_faces", [1, 2, 3, 5, 9, 17, 33, 120, 700])
+def test_wide_tree_holds_every_triangle_once_inside_its_box(rng, n_faces):
+    """The 4-wide tree (any size: a root leaf, partly filled nodes, odd depths) holds
+    each triangle in exactly one leaf, and each leaf box bounds its triangles exactly."""
+    V = rng.normal(size=(3 * n_faces, 3)) * 10.0
+    F = np.arange(3 * n_faces).reshape(-1, 3)
+    idx = MeshDistance(V, F, backend="numba")
+    WB, WC = idx._wide
+    perm = idx._bvh[3]
+    leaves = _wide_leaves(WB, WC)
+    slots = np.concatenate([np.arange(s, s + c) for s, c, _ in leaves])
+    np.testing.assert_array_equal(np.sort(slots), np.arange(n_faces))
+    Vc = V - idx.centre
+    for s, c, box in leaves:
+        pts = Vc[F[perm[s:s + c]].ravel()]
+        np.testing.assert_array_equal(box, np.concatenate([pts.min(0), pts.max(0)]))
+    # empty slots can never be visited: an infinite box distance
+    empty = WC[:, 4:] < 0
+    assert np.all(WB[:, :12][np.tile(empty, 3)] == np.inf)
+
+
+@pytest.mark.parametrize("n_faces", [1, 2, 3, 5, 9, 17, 33, 120, 700])
+def test_wide_and_binary_trees_give_the_same_bits(rng, n_faces):
+    """bvh_width 4 and 2 traverse different trees over the same leaves: identical
+    answers (distance, face with lowest-index ties, closest point, feature), and the
+    distances match the brute-force truth, degenerate triangles included."""
+    V, F = random_mesh(rng, n_vertices=max(6, n_faces), n_faces=n_faces)
+    P = np.vstack([rng.normal(size=(600, 3)) * 15.0, special_points(V, F, rng), V])
+    a = MeshDistance(V, F, backend="numba", bvh_width=4).query(P, workers=-1)
+    b = MeshDistance(V, F, backend="numba", bvh_width=2).query(P, workers=1)
+    for name in ("distance", "face", "closest", "barycentric", "feature"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    truth = reference_distance(P, V, F)
+    np.testing.assert_allclose(a.distance, truth, rtol=0, atol=EXACT_RTOL * np.abs(V).max())
+
+
+def test_wide_tree_matches_numpy_backend_on_a_large_offset_sheet(rng):
+    """Many queries (several blocks, sorted path) on a sheet at 1e6 mm: the 4-wide
+    traversal gives the numpy backend's distances bit for bit."""
+    V, F = _wavy_sheet(80)
+    V = V + [1e6, -1e6, 5e5]
+    P = np.vstack([V[rng.choice(len(V), 6000)] + rng.normal(size=(6000, 3)) * 0.5,
+                   rng.uniform(V.min(0) - 10, V.max(0) + 10, (3000, 3))])
+    a = MeshDistance(V, F, backend="numba", bvh_width=4).query(P, workers=-1)
+    b = MeshDistance(V, F, backend="numpy").query(P)
+    np.testing.assert_array_equal(a.distance, b.distance)
+
+
+def test_morton_codes_interleave_the_quantised_axes(rng):
+    """The table-driven Morton code equals the bit-by-bit interleave (x in bit 0)."""
+    from wovenscan.deviation import _bvh
+    P = rng.normal(size=(2000, 3))
+    P[:5] = [[-1e9, 0, 0], [1e9, 0, 0], [0, 0, 0], [0.3, 0.2, 0.1], [-9, 9, -9]]
+    lo = np.array([-2.0, -2.0, -2.0])
+    scale = 1023.0 / 4.0
+    k = np.clip(np.floor((P - lo) * scale), 0, 1023).astype(np.int64)
+    ref = np.zeros(len(P), np.int64)
+    for bit in range(10):
+        for ax in range(3):
+            ref |= ((k[:, ax] >> bit) & 1) << (3 * bit + ax)
+    np.testing.assert_array_equal(_bvh.morton_codes(P, lo, scale), ref)
+
+
+def test_bad_bvh_width():
+    with pytest.raises(InputError, match=r"^bvh_width: unknown value 3; choose from 4, 2$"):
+        MeshDistance(np.eye(3), [[0, 1, 2]], bvh_width=3)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_sliver_triangles_give_the_plane_distance(rng, backend):
+    """Thin triangles (height 1e-4 .. 1e-7 of the length), randomly rotated: points on
+    them, or off them along the normal by h, are at distance |h|. (Ericson's
+    barycentrics square the sliver's conditioning and misplace such points by up to
+    1e-3 of the length; the sliver path does not.)"""
+    from scipy.spatial.transform import Rotation
+    tris = []
+    for height in (1e-3, 1e-5, 1e-7):
+        tri = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [rng.uniform(1, 9), height, 0.0]])
+        tris.append(tri)
+    for k, tri in enumerate(tris):
+        R = Rotation.from_rotvec(rng.normal(size=3)).as_matrix() if k < 2 else np.eye(3)
+        V = tri @ R.T + rng.normal(size=3) * 5.0
+        F = np.array([[0, 1, 2]])
+        n = np.cross(V[1] - V[0], V[2] - V[0])
+        n /= np.linalg.norm(n)
+        w = rng.dirichlet([1, 1, 1], 400)
+        h = np.concatenate([np.zeros(200), rng.uniform(-2, 2, 200)])
+        P = w @ V + h[:, None] * n
+        res = point_to_mesh_distance(P, V, F, backend=backend)
+        # exact plane distance up to the sliver's own conditioning (normal direction
+        # known to ~1e-16 length / height)
+        tol = 1e-15 * 10.0 / max(tri[2, 1], 1e-3) * 10.0 + 1e-12 * 10.0
+        np.testing.assert_allclose(res.distance, np.abs(h), rtol=0, atol=tol)

@@ -122,7 +122,7 @@ def _box_d2(box, nd, qx, qy, qz):
 
 @njit(cache=True)
 def _degenerate(px, py, pz, bx, by, bz, cx, cy, cz):
-    """Zero-area triangle: closest point on its three edges; returns (v, w, feature)."""
+    """Closest point on the three edges; returns (v, w, feature, squared distance)."""
     best = np.inf
     bv = 0.0; bw = 0.0; bf = 0
     for seg in range(3):
@@ -158,15 +158,44 @@ def _degenerate(px, py, pz, bx, by, bz, cx, cy, cz):
                 bf = f0
             elif t == 1.0:
                 bf = f1
-    return bv, bw, bf
+    return bv, bw, bf, best
+
+
+@njit(cache=True)
+def _sliver(px, py, pz, bx, by, bz, cx, cy, cz):
+    """Sliver (thin but not flat): the closest of the three edges and, when the plane
+    projection of ``p`` falls inside, the interior point at the plane distance.
+
+    Ericson's barycentrics square the triangle's conditioning (they cancel products of
+    size |ab|^2 |ap|^2 against an area^2), so on a sliver they can place the closest
+    point far off; here the barycentrics come from cross products with the normal
+    ``n = ab x ac`` (one power of the conditioning) and the distance is ``|ap.n| / |n|``.
+    Returns ``(v, w, feature, squared distance, interior)``.
+    """
+    v, w, f, best = _degenerate(px, py, pz, bx, by, bz, cx, cy, cz)
+    nx = by * cz - bz * cy
+    ny = bz * cx - bx * cz
+    nz = bx * cy - by * cx
+    n2 = nx * nx + ny * ny + nz * nz
+    inside = False
+    if n2 > 0:
+        vi = ((py * cz - pz * cy) * nx + (pz * cx - px * cz) * ny + (px * cy - py * cx) * nz) / n2
+        wi = ((by * pz - bz * py) * nx + (bz * px - bx * pz) * ny + (bx * py - by * px) * nz) / n2
+        if vi >= 0 and wi >= 0 and vi + wi <= 1:
+            h = px * nx + py * ny + pz * nz
+            d2 = h * h / n2
+            if d2 < best:
+                v = vi; w = wi; f = 0; best = d2; inside = True
+    return v, w, f, best, inside
 
 
 @njit(cache=True, inline="always")
 def _triangle(T, deg, j, qx, qy, qz):
     """Exact squared distance and (v, w, feature) from q to triangle ``j`` of ``T``.
 
-    ``T[j]`` = (a, ab, ac, |ab|^2, |ac|^2, ab.ac) in centred coordinates; the same
-    operations in the same order as ``distance._pair_kernel``.
+    ``T[j]`` = (a, ab, ac, |ab|^2, |ac|^2, ab.ac) in centred coordinates; ``deg[j]``
+    the triangle's kind (0 regular, 1 sliver, 2 zero area: ``distance._TriangleData``).
+    The same operations in the same order as ``distance._pair_kernel``.
     """
     ax = T[j, 0]; ay = T[j, 1]; az = T[j, 2]
     bx = T[j, 3]; by = T[j, 4]; bz = T[j, 5]
@@ -201,31 +230,46 @@ def _triangle(T, deg, j, qx, qy, qz):
         else:
             denom = va + vb + vc
             v = vb / denom; w = vc / denom; f = 0
-    if deg[j] or not (np.isfinite(v) and np.isfinite(w)):
-        v, w, f = _degenerate(px, py, pz, bx, by, bz, cx, cy, cz)
+    if deg[j] == 1:
+        v, w, f, d2, inside = _sliver(px, py, pz, bx, by, bz, cx, cy, cz)
+        if inside:
+            return d2, v, w, f
+    elif deg[j] == 2 or not (np.isfinite(v) and np.isfinite(w)):
+        v, w, f, d2 = _degenerate(px, py, pz, bx, by, bz, cx, cy, cz)
     rx = px - v * bx - w * cx
     ry = py - v * by - w * cy
     rz = pz - v * bz - w * cz
     return rx * rx + ry * ry + rz * rz, v, w, f
 
 
+def _spread_table():
+    """Bits 0..9 of k spread to bits 0, 3, 6, ..., 27 (one Morton axis), for k < 1024."""
+    k = np.arange(1024, dtype=np.int64)
+    out = np.zeros(1024, np.int64)
+    for b in range(10):
+        out |= ((k >> b) & 1) << (3 * b)
+    return out
+
+
+_SPREAD = _spread_table()
+
+
 @njit(cache=True)
 def morton_codes(pts, lo, scale):
-    """30-bit Morton (Z-order) codes of ``pts`` (n, 3) quantised as ``(p - lo) * scale``
-    to 0..1023 per axis."""
+    """30-bit Morton (Z-order) codes (n,) int32 of ``pts`` (n, 3) quantised as
+    ``(p - lo) * scale`` to 0..1023 per axis (NaN goes to cell 0)."""
     n = pts.shape[0]
-    out = np.empty(n, np.int64)
+    out = np.empty(n, np.int32)
     for i in range(n):
         code = 0
         for ax in range(3):
-            k = int((pts[i, ax] - lo[ax]) * scale)
-            k = min(max(k, 0), 1023)
-            x = k
-            x = (x | (x << 16)) & 0x030000FF
-            x = (x | (x << 8)) & 0x0300F00F
-            x = (x | (x << 4)) & 0x030C30C3
-            x = (x | (x << 2)) & 0x09249249
-            code |= x << ax
+            x = (pts[i, ax] - lo[ax]) * scale
+            k = 0
+            if x >= 1023.0:
+                k = 1023
+            elif x > 0.0:
+                k = int(x)
+            code |= _SPREAD[k] << ax
         out[i] = code
     return out
 
@@ -306,6 +350,211 @@ def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, bloc
             out_d[i] = np.sqrt(best)
             out_face[i] = bface
             # as numpy: a + v*ab + w*ac, then + centre; barycentrics (1 - v - w, v, w)
+            for ax in range(3):
+                out_c[i, ax] = (tri[bface, ax] + bv * tri[bface, 3 + ax]
+                                + bw * tri[bface, 6 + ax]) + centre[ax]
+            out_b[i, 0] = 1.0 - bv - bw
+            out_b[i, 1] = bv
+            out_b[i, 2] = bw
+            out_f[i] = bf
+            out_pairs[i] = pairs
+            prev = bj
+    return out_d, out_face, out_c, out_b, out_f, out_pairs
+
+
+# -- 4-wide BVH ---------------------------------------------------------------------
+# Node ``w`` of the wide tree: ``WB[w]`` (24,) holds its four child boxes as
+# structure-of-arrays (lo x, y, z, hi x, y, z; four lanes each: ``WB[w, 4 * a + k]``),
+# ``WC[w, k]`` the child index and ``WC[w, 4 + k]`` its kind: ``> 0`` a leaf of that many
+# triangles ``T[WC[w, k]:WC[w, k] + count]``, ``0`` an internal wide node, ``-1`` an
+# empty slot (box lo = +inf, hi = -inf: its box distance is +inf, never visited).
+
+
+@njit(cache=True)
+def build_wide(box, first, count):
+    """Collapse the binary BVH (``build``) into a 4-wide one.
+
+    Each wide node takes the two children of a binary node and, while it has fewer than
+    four, opens the internal child of largest box area into its two children. Leaves
+    are the binary leaves (same triangle ranges). Returns ``(WB (nw, 24), WC (nw, 8))``.
+    """
+    nn = box.shape[0]
+    maxw = max(1, nn)
+    WB = np.empty((maxw, 24))
+    WC = np.empty((maxw, 8), np.int64)
+    src = np.empty(maxw, np.int64)       # the binary node each wide node stands for
+    for k in range(4):
+        for a in range(3):
+            WB[0, 4 * a + k] = np.inf
+            WB[0, 12 + 4 * a + k] = -np.inf
+        WC[0, k] = 0
+        WC[0, 4 + k] = -1
+    if count[0] > 0:                      # the whole mesh is one leaf
+        for a in range(6):
+            WB[0, 4 * a] = box[0, a]
+        WC[0, 0] = first[0]
+        WC[0, 4] = count[0]
+        return WB[:1].copy(), WC[:1].copy()
+    src[0] = 0
+    nw = 1
+    head = 0
+    kids = np.empty(4, np.int64)
+    while head < nw:
+        b = src[head]
+        nk = 2
+        kids[0] = first[b]
+        kids[1] = first[b] + 1
+        while nk < 4:
+            bi = -1
+            ba = -1.0
+            for k in range(nk):
+                c = kids[k]
+                if count[c] == 0:
+                    ex = box[c, 3] - box[c, 0]; ey = box[c, 4] - box[c, 1]; ez = box[c, 5] - box[c, 2]
+                    area = ex * ey + ey * ez + ez * ex
+                    if area > ba:
+                        ba = area
+                        bi = k
+            if bi < 0:
+                break
+            c = kids[bi]
+            kids[bi] = first[c]
+            kids[nk] = first[c] + 1
+            nk += 1
+        w = head
+        for k in range(4):
+            if k < nk:
+                c = kids[k]
+                for a in range(6):
+                    WB[w, 4 * a + k] = box[c, a]
+                if count[c] > 0:
+                    WC[w, k] = first[c]
+                    WC[w, 4 + k] = count[c]
+                else:
+                    WC[w, k] = nw
+                    WC[w, 4 + k] = 0
+                    src[nw] = c
+                    nw += 1
+            else:
+                for a in range(3):
+                    WB[w, 4 * a + k] = np.inf
+                    WB[w, 12 + 4 * a + k] = -np.inf
+                WC[w, k] = 0
+                WC[w, 4 + k] = -1
+        head += 1
+    return WB[:nw].copy(), WC[:nw].copy()
+
+
+@njit(cache=True, inline="always")
+def _wbox_d2(WB, nd, k, qx, qy, qz):
+    dx = max(WB[nd, k] - qx, 0.0, qx - WB[nd, 12 + k])
+    dy = max(WB[nd, 4 + k] - qy, 0.0, qy - WB[nd, 16 + k])
+    dz = max(WB[nd, 8 + k] - qz, 0.0, qz - WB[nd, 20 + k])
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, inline="always")
+def _leaf(T, deg, perm, s, c, qx, qy, qz, best, bj, bface, bv, bw, bf, margin, bound):
+    """Exact tests of triangles ``s .. s + c - 1``; keeps (squared distance, lowest face
+    id) lexicographically smallest and updates the pruning bound."""
+    for j in range(s, s + c):
+        d2, v, w, f = _triangle(T, deg, j, qx, qy, qz)
+        fid = perm[j]
+        if d2 < best or (d2 == best and fid < bface):
+            best = d2; bj = j; bface = fid; bv = v; bw = w; bf = f
+            r = np.sqrt(best) * _REL + margin
+            bound = r * r
+    return best, bj, bface, bv, bw, bf, bound
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block):
+    """As :func:`query`, on the 4-wide tree of :func:`build_wide`.
+
+    Per query: the previous query's closest face (a bound) or, for the first query of a
+    block, a greedy descent to the nearest leaf; then a depth-first traversal that
+    computes the four child box distances of a node together, tests leaf children at
+    once and pushes internal ones nearest-on-top, pruning as :func:`query` does.
+    """
+    n = pts.shape[0]
+    out_d = np.empty(n)
+    out_face = np.empty(n, np.int64)
+    out_c = np.empty((n, 3))
+    out_b = np.empty((n, 3))
+    out_f = np.empty(n, np.int8)
+    out_pairs = np.empty(n, np.int64)
+    nblocks = (n + block - 1) // block
+    imax = np.iinfo(np.int64).max
+    for bi in prange(nblocks):
+        st_node = np.empty(_STACK, np.int64)
+        st_d = np.empty(_STACK)
+        prev = -1
+        i1 = min(n, (bi + 1) * block)
+        for ii in range(bi * block, i1):
+            i = order[ii]
+            qx = pts[i, 0] - centre[0]; qy = pts[i, 1] - centre[1]; qz = pts[i, 2] - centre[2]
+            best = np.inf
+            bj = -1
+            bface = imax
+            bv = 0.0; bw = 0.0; bf = 0
+            bound = np.inf
+            pairs = 0
+            if prev >= 0:
+                d2, v, w, f = _triangle(T, deg, prev, qx, qy, qz)
+                pairs += 1
+                best = d2; bj = prev; bface = perm[prev]; bv = v; bw = w; bf = f
+                r = np.sqrt(best) * _REL + margin
+                bound = r * r
+            else:
+                nd = 0
+                while True:
+                    kb = -1
+                    db = np.inf
+                    for k in range(4):
+                        if WC[nd, 4 + k] >= 0:
+                            d = _wbox_d2(WB, nd, k, qx, qy, qz)
+                            if kb < 0 or d < db:
+                                db = d
+                                kb = k
+                    c = WC[nd, 4 + kb]
+                    if c > 0:
+                        best, bj, bface, bv, bw, bf, bound = _leaf(
+                            T, deg, perm, WC[nd, kb], c, qx, qy, qz,
+                            best, bj, bface, bv, bw, bf, margin, bound)
+                        pairs += c
+                        break
+                    nd = WC[nd, kb]
+            st_node[0] = 0
+            st_d[0] = 0.0
+            sp = 1
+            while sp > 0:
+                sp -= 1
+                nd = st_node[sp]
+                if st_d[sp] > bound:
+                    continue
+                base = sp
+                for k in range(4):
+                    d = _wbox_d2(WB, nd, k, qx, qy, qz)
+                    if d > bound:
+                        continue
+                    c = WC[nd, 4 + k]
+                    if c > 0:
+                        best, bj, bface, bv, bw, bf, bound = _leaf(
+                            T, deg, perm, WC[nd, k], c, qx, qy, qz,
+                            best, bj, bface, bv, bw, bf, margin, bound)
+                        pairs += c
+                    else:
+                        st_node[sp] = WC[nd, k]
+                        st_d[sp] = d
+                        sp += 1
+                        # nearest on top: sink the new entry below nearer siblings
+                        t = sp - 1
+                        while t > base and st_d[t - 1] < st_d[t]:
+                            dd = st_d[t]; st_d[t] = st_d[t - 1]; st_d[t - 1] = dd
+                            nx = st_node[t]; st_node[t] = st_node[t - 1]; st_node[t - 1] = nx
+                            t -= 1
+            out_d[i] = np.sqrt(best)
+            out_face[i] = bface
             for ax in range(3):
                 out_c[i, ax] = (tri[bface, ax] + bv * tri[bface, 3 + ax]
                                 + bw * tri[bface, 6 + ax]) + centre[ax]

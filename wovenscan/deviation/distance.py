@@ -73,6 +73,8 @@ _PAIR_BUDGET = 1 << 18
 #: unresolved queries whose ball is estimated to hold at most this many centroids are
 #: resolved by one ball enumeration; larger ones keep growing their k-NN fetch
 _BALL_MAX = 4096
+#: triangles with ``|ab x ac|^2 <= _SLIVER * longest edge^4`` take the sliver path
+_SLIVER = 1e-4
 #: accepted values of ``backend``
 BACKENDS = ("auto", "numba", "numpy")
 
@@ -168,7 +170,7 @@ class _TriangleData:
     """Structure-of-arrays per-triangle data for the pair kernel (centred coords)."""
 
     __slots__ = ("ax", "ay", "az", "bx", "by", "bz", "cx", "cy", "cz",
-                 "ab2", "ac2", "abac", "degenerate")
+                 "ab2", "ac2", "abac", "degenerate", "kind")
 
     @classmethod
     def from_abc(cls, a, ab, ac):
@@ -186,6 +188,10 @@ class _TriangleData:
         longest2 = np.maximum(np.maximum(t.ab2, t.ac2), np.einsum("ij,ij->i", bc, bc))
         # zero area relative to the longest edge (also catches all-equal vertices)
         t.degenerate = cross2 <= (1e-24 * longest2 * longest2)
+        # kind: 0 regular, 1 sliver (twice the area below 1e-2 longest edge^2: Ericson's
+        # barycentrics lose more than 1e-12 of the edge length there), 2 zero area
+        t.kind = np.where(t.degenerate, 2, np.where(cross2 <= _SLIVER * longest2 * longest2,
+                                                    1, 0)).astype(np.int8)
         return t
 
 
@@ -234,16 +240,46 @@ def _pair_kernel(p, tri_idx, tri: _TriangleData):
         v[m] = 1.0; w[m] = 0.0; feat[m] = FEATURE_VERTEX_B
         m = (d1 <= 0) & (d2 <= 0)                                # vertex A
         v[m] = 0.0; w[m] = 0.0; feat[m] = FEATURE_VERTEX_A
-    deg = tri.degenerate[tri_idx]
-    bad = deg | ~np.isfinite(v) | ~np.isfinite(w)
+    kind = tri.kind[tri_idx]
+    bad = (kind == 2) | ((kind == 0) & (~np.isfinite(v) | ~np.isfinite(w)))
     if bad.any():
-        v[bad], w[bad], feat[bad] = _degenerate_pairs(px[bad], py[bad], pz[bad],
-                                                      bx[bad], by[bad], bz[bad],
-                                                      cx[bad], cy[bad], cz[bad])
+        v[bad], w[bad], feat[bad], _ = _degenerate_pairs(px[bad], py[bad], pz[bad],
+                                                         bx[bad], by[bad], bz[bad],
+                                                         cx[bad], cy[bad], cz[bad])
+    sl = np.flatnonzero(kind == 1)
+    inside = None
+    if sl.size:
+        v[sl], w[sl], feat[sl], d2s, inside = _sliver_pairs(px[sl], py[sl], pz[sl],
+                                                            bx[sl], by[sl], bz[sl],
+                                                            cx[sl], cy[sl], cz[sl])
     rx = px - v * bx - w * cx
     ry = py - v * by - w * cy
     rz = pz - v * bz - w * cz
-    return rx * rx + ry * ry + rz * rz, v, w, feat
+    d2 = rx * rx + ry * ry + rz * rz
+    if inside is not None:
+        d2[sl[inside]] = d2s[inside]
+    return d2, v, w, feat
+
+
+def _sliver_pairs(px, py, pz, bx, by, bz, cx, cy, cz):
+    """Slivers: the closest edge point or, when the plane projection falls inside, the
+    interior point at the plane distance ``|ap.n| / |n|`` with cross-product
+    barycentrics (the numpy twin of ``_bvh._sliver``: the same operations). Returns
+    ``(v, w, feature, squared distance, interior mask)``."""
+    v, w, feat, best = _degenerate_pairs(px, py, pz, bx, by, bz, cx, cy, cz)
+    nx = by * cz - bz * cy
+    ny = bz * cx - bx * cz
+    nz = bx * cy - by * cx
+    n2 = nx * nx + ny * ny + nz * nz
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vi = ((py * cz - pz * cy) * nx + (pz * cx - px * cz) * ny + (px * cy - py * cx) * nz) / n2
+        wi = ((by * pz - bz * py) * nx + (bz * px - bx * pz) * ny + (bx * py - by * px) * nz) / n2
+        h = px * nx + py * ny + pz * nz
+        d2 = h * h / n2
+    inside = (n2 > 0) & (vi >= 0) & (wi >= 0) & (vi + wi <= 1) & (d2 < best)
+    v[inside] = vi[inside]; w[inside] = wi[inside]; feat[inside] = FEATURE_FACE
+    best[inside] = d2[inside]
+    return v, w, feat, best, inside
 
 
 def _degenerate_pairs(px, py, pz, bx, by, bz, cx, cy, cz):
@@ -274,7 +310,7 @@ def _degenerate_pairs(px, py, pz, bx, by, bz, cx, cy, cz):
         f[t[take] == 1.0] = {FEATURE_EDGE_AB: FEATURE_VERTEX_B, FEATURE_EDGE_BC: FEATURE_VERTEX_C,
                              FEATURE_EDGE_CA: FEATURE_VERTEX_A}[code]
         feat[take] = f
-    return v, w, feat
+    return v, w, feat, best
 
 
 @dataclass
@@ -307,6 +343,10 @@ class MeshDistance:
         ``"numba"``: compiled BVH traversal (see the module docstring); ``"numpy"``:
         vectorized cKDTree candidate search; ``"auto"`` (default): numba when
         installed. All give the same exact distances.
+    bvh_width : {4, 2}
+        Branching of the traversed BVH (``numba`` backend): 4 (default) collapses the
+        binary tree into 4-wide nodes; 2 traverses the binary tree itself. Both give the
+        same bits; 4 is faster (``pipelines/results/distance.md``).
 
     Examples
     --------
@@ -314,8 +354,11 @@ class MeshDistance:
     >>> res = idx.query(points)                      # doctest: +SKIP
     """
 
-    def __init__(self, vertices, faces, *, leafsize: int = 16, backend: str = "auto"):
+    def __init__(self, vertices, faces, *, leafsize: int = 16, backend: str = "auto",
+                 bvh_width: int = 4):
         self.backend = _resolve_backend(backend)
+        check_choice(bvh_width, (4, 2), "bvh_width")
+        self.bvh_width = int(bvh_width)
         v = as_points(vertices, "vertices")
         f = as_faces(faces, len(v), "faces")
         if len(f) == 0:
@@ -377,7 +420,8 @@ class MeshDistance:
         T = np.stack([t.ax, t.ay, t.az, t.bx, t.by, t.bz, t.cx, t.cy, t.cz,
                       t.ab2, t.ac2, t.abac], axis=1)
         self._bvh = (box, first, count, perm, np.ascontiguousarray(T[perm]),
-                     np.ascontiguousarray(t.degenerate[perm]), np.ascontiguousarray(T[:, :9]))
+                     np.ascontiguousarray(t.kind[perm]), np.ascontiguousarray(T[:, :9]))
+        self._wide = _bvh.build_wide(box, first, count) if self.bvh_width == 4 else None
 
     @property
     def levels(self) -> tuple:
@@ -476,9 +520,15 @@ class MeshDistance:
                     order = np.argsort(_bvh.morton_codes(pts, lo, scale))
                 else:
                     order = np.arange(n)
-                dist, face, closest, bary, feat, pairs = _bvh.query(
-                    pts, self.centre, order, box, first, count, perm, T, deg, tri,
-                    self.margin, _bvh.BLOCK)
+                if self._wide is not None:
+                    WB, WC = self._wide
+                    dist, face, closest, bary, feat, pairs = _bvh.query_wide(
+                        pts, self.centre, order, WB, WC, perm, T, deg, tri,
+                        self.margin, _bvh.BLOCK)
+                else:
+                    dist, face, closest, bary, feat, pairs = _bvh.query(
+                        pts, self.centre, order, box, first, count, perm, T, deg, tri,
+                        self.margin, _bvh.BLOCK)
             finally:
                 numba.set_num_threads(old)
         return DistanceResult(distance=dist, closest=closest, face=face, barycentric=bary,
