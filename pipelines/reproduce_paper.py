@@ -223,8 +223,8 @@ def rest_item(n: int, h: float, *, modes: bool) -> dict:
 def disc_load_stiffness(sheet, rest, *, material=None, woven=None, radius=None, direction=None) -> dict:
     """Axial K_0 with the unit load spread uniformly over a small disc around the centre.
 
-    The solver's ``linear_stiffness(load="axial")`` puts P = 1 N on the single centre
-    node. A point force on a membrane has a logarithmically divergent displacement, so
+    ``linear_stiffness(load="axial", load_model="point", support_radius=0)`` puts P = 1 N
+    on the single centre node (and clamps the far corner vertices alone). A point force on a membrane has a logarithmically divergent displacement, so
     that K_0 decreases without limit under refinement (~ 1/log(1/h)); it is a property of
     the mesh, not of the corner. Here the same supports (the n outer patch corners
     clamped) and direction (centre -> centroid of the clamped corners) are used, but the
@@ -264,11 +264,17 @@ def corner_stiffness(n: int, h: float, *, woven: bool, loads=("axial", "bending"
     out = {"n": n, "h": h, "woven": woven, "rest_converged": bool(rest.converged),
            "rest_reason": rest.reason, "n_vertices": sheet.n_vertices, "pins": int(len(sheet.pins))}
     for load in loads:
-        k = linear_stiffness(sheet, load=load, material=material, rest=rest)
+        # point load on point supports (explicit: the solver's axial default became a disc load
+        # with clamped jaws, reported separately as "axial_jaws")
+        k = linear_stiffness(sheet, load=load, material=material, rest=rest, load_model="point",
+                             support_radius=0.0)
         out[load] = {"k0": float(k.k0), "e_stretch": float(k.e_stretch), "bc": k.boundary_conditions}
         if load == "axial":
             out["axial_disc"] = disc_load_stiffness(sheet, rest, material=material, woven=woven,
                                                     direction=k.direction)
+            kj = linear_stiffness(sheet, load="axial", material=material, rest=rest)
+            out["axial_jaws"] = {"k0": float(kj.k0), "e_stretch": float(kj.e_stretch),
+                                 "bc": "solver default: " + kj.boundary_conditions}
     out["time_s"] = time.perf_counter() - t0
     return out
 
@@ -333,7 +339,7 @@ def item_bc(T: Table, hs, details, log, quick=False):
 
 
 # ================================================================== column (custom BCs)
-def column_stiffness(h: float, *, woven: bool, rest_iter: int = 60) -> dict:
+def column_stiffness(h: float, *, woven: bool, rest_iter: int = 1000) -> dict:
     """8 x Bi3 column (a closed 130 mm box of 8 Bi3 corners) under axial compression and
     three-point bending, linearised about its self-morphed rest shape.
 
@@ -483,7 +489,7 @@ def item1(T: Table, hs, details, figs, log, quick=False):
     for n in ns:
         for h in lv[n]:
             # the mode search (other saddle wave numbers) on the coarsest level only
-            r = rest_item(n, h, modes=(n > 4 and h == lv[n][0]))
+            r = rest_item(n, h, modes=(n > 4 and h == lv[n][0] and not quick))
             res[n].append(r)
             log(f"  Bi{n} h={h:g}: converged={r['converged']} E={r['energy']:.4g} N mm "
                 f"sector={r['sector_angle_deg']:.2f} K_fit*L^2={r['K_fit_L2']:.3g} "
@@ -547,7 +553,8 @@ def item2(T: Table, hs, details, log):
                 f"(Es {r['axial']['e_stretch']:.3f}) K_bend={r['bending']['k0']:.4g} "
                 f"(Es {r['bending']['e_stretch']:.3f}) rest conv={r['rest_converged']} ({r['time_s']:.1f} s)")
     hh = [r["h"] for r in runs[True]]
-    for load, pr, pes in (("axial", "≈ 1.5", "82%"), ("axial_disc", "≈ 1.5", "82%"), ("bending", "≈ 3.5", "43%")):
+    for load, pr, pes in (("axial", "≈ 1.5", "82%"), ("axial_disc", "≈ 1.5", "82%"), ("axial_jaws", "≈ 1.5", "82%"),
+                          ("bending", "≈ 3.5", "43%")):
         kw = [r[load]["k0"] for r in runs[True]]
         kc = [r[load]["k0"] for r in runs[False]]
         T.add("2", f"Bi3 {load} K_0 woven", "—", richardson(hh, kw), unit="N/mm")
@@ -632,7 +639,7 @@ def item3(T: Table, hs, details, log, bi3_runs=None, column_runs=None, quick=Fal
 
 def item4(T: Table, hs, details, log, quick=False):
     """Sensitivities of woven Bi3: ribbon density, local pins, material moduli."""
-    lv = (6.5, 3.25)
+    lv = (6.5,) if quick else (6.5, 3.25)  # quick: one level (no error estimate)
     out = {}
     # --- ribbon density: 5 x 13 mm (paper) vs 10 x 6.5 mm ribbons on the same 65 mm patches
     dens = {}
@@ -1150,6 +1157,47 @@ def plot_rest_shapes(rest: dict, path: Path):
     plt.close(fig)
 
 
+def plot_metasurfaces(ms: dict, path: Path):
+    """Best design per Fig. 4c target: its pattern and its bending modes (about y and x,
+    scaled by the largest deflection about y) against the target; Surface I in grey."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xi, targets = _target_curves()
+    ranking = ms.get("ranking") or {}
+    designs = {int(d["index"]): d for d in ms.get("designs", []) if not d.get("failed")}
+    names = [t for t in targets if ranking.get(t)]
+    if not names:
+        return
+    fig, axs = plt.subplots(2, len(names), figsize=(5 * len(names), 7), squeeze=False)
+    si = ms["surface_I"]
+    for j, t in enumerate(names):
+        score, bi = ranking[t][0]
+        d = designs[int(bi)]
+        P = np.array([[int(c) for c in row] for row in d["pattern"].split("/")])
+        axs[0, j].imshow(P, cmap="Greys", origin="lower")
+        axs[0, j].set_title(f"target {t.split(' ')[0]}: best design {bi} (deviation {score:.3f} at h = {META_H:g} mm)\n"
+                            f"K_x/K_y = {d['x']['k0'] / d['y']['k0']:.3g}; 1 = half-column", fontsize=9)
+        axs[0, j].set_xlabel("x (squares)")
+        axs[0, j].set_ylabel("y (squares)")
+        ax = axs[1, j]
+        for r, c, lab in ((d, None, "design"), (si, "0.6", "Surface I")):
+            sc = max(np.abs(r["y"]["curve"]))
+            ax.plot(xi, -np.asarray(r["y"]["curve"]) / sc, "-" if c is None else ":", color=c or "C0",
+                    label=f"{lab}: about y")
+            ax.plot(xi, -np.asarray(r["x"]["curve"]) / sc, "--" if c is None else "-.", color=c or "C3",
+                    label=f"{lab}: about x")
+        ax.plot(xi, -targets[t], "k-", lw=2, alpha=0.4, label="target about y (about x: 0)")
+        ax.set_xlabel("position across the span ξ")
+        ax.set_ylabel("deflection / max deflection about y")
+        ax.legend(fontsize=7)
+    fig.suptitle("Metasurface search: simulated bending modes vs the Fig. 4c targets (linear, unit centreline load)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_convergence(levels: list, path: Path, keys):
     import matplotlib
     matplotlib.use("Agg")
@@ -1214,6 +1262,12 @@ def merge_runs(dirs, out: Path) -> Table:
         for png in d.glob("paper_*.png"):
             (out / png.name).write_bytes(png.read_bytes())
     T.rows.sort(key=lambda r: ITEM_ORDER.get(r["item"], 99))
+    if "metasurfaces" in details:
+        plot_metasurfaces(details["metasurfaces"], out / "paper_metasurfaces.png")
+    if T.levels:
+        plot_convergence(T.levels, out / "paper_convergence.png",
+                         [k for k in ("K_cont/K_woven", "E_stretch (woven)", "K_0 woven") if
+                          any(k in r["quantity"] for r in T.levels)])
     T.write(out, "# Paper reproduction: simulated quantities vs the paper (Tu & Filipov)",
             "merged", [m.replace("Mode: ", "Run: ", 1) for m in modes])
     (out / "paper_details.json").write_text(json.dumps(details, indent=1, default=str))
@@ -1271,7 +1325,8 @@ def main(argv=None) -> int:
     if "2" in items:
         bi3 = guarded("2", item2, T, hs, details, log)
     if "col" in items:
-        col = guarded("col", item2_column, T, hs[:1] if quick else hs[:2], details, log)
+        # one level (h = 6.5 mm): the woven column's rest shape needs hundreds of Newton iterations
+        col = guarded("col", item2_column, T, hs[:1], details, log)
     if "bc" in items:
         guarded("bc", item_bc, T, hs, details, log, quick)
     if "3" in items:
@@ -1286,6 +1341,8 @@ def main(argv=None) -> int:
                    f"{', '.join(f'{h:g}' for h in hs)} mm.")
     if "rest" in figs:
         plot_rest_shapes(figs["rest"], out / "paper_rest_shapes.png")
+    if "metasurfaces" in details:
+        plot_metasurfaces(_jsonable(details["metasurfaces"]), out / "paper_metasurfaces.png")
     if T.levels and not args.only:
         plot_convergence(T.levels, out / "paper_convergence.png",
                          [k for k in ("K_cont/K_woven", "E_stretch (woven)", "K_0 woven") if
@@ -1315,7 +1372,7 @@ DISCUSSION = [
     "Numbers quoted here are the committed table's (full mode, finest level).",
     "",
     "1. **Axial point-load K_0 is mesh-dependent (not a converged quantity).** The solver's "
-    "`linear_stiffness(load='axial')` applies 1 N at the single centre node. A point force on a membrane has "
+    "`linear_stiffness(load='axial', load_model='point', support_radius=0)` applies 1 N at the single centre node. A point force on a membrane has "
     "a logarithmically divergent displacement, so K_0 keeps falling under refinement (Bi3 woven 358.7, 317.1, "
     "291.5 N/mm at h = 6.5, 3.25, 1.625; the Richardson 'error' is then only a lower bound). The paper's "
     "bar-and-hinge value is therefore tied to its (unstated) mesh. We add a regularised load (unit traction "
@@ -1394,6 +1451,22 @@ DISCUSSION = [
     "probably the onset of local ribbon buckling, which needs the arc-length solver) with max |H| below its "
     "|H|_yield = σ_y/(E t) up to there. Qualitatively the paper's story (the continuous shell yields early, "
     "the woven one does not), but unconverged in h and incomplete for the woven corner.",
+    "11. **Metasurfaces (item 6)**. Surface I (our reading: 16 single half-columns on a 9 x 9 Bi4 sheet) is "
+    "equally flexible about x and y (K = 3.74e-4 N/mm each at h = 16.25 mm, Richardson error 6.6e-5 from "
+    "4.40e-4 at 32.5 mm; E_stretch < 0.001 %: plate bending of the substrate), as the paper says ('flexible "
+    "about both'). The design space of our reading (straight runs of >= 2 squares on the 4 x 4 grid, 434 "
+    "designs, 151 up to the x/y mirrors, vs the paper's 99) spans K_x/K_y = 0.029 .. 34.5: the bending "
+    "stiffness is tailorable by the pattern, the paper's point. The search for 'flexible about y, almost rigid "
+    "about x' with a smooth mode (Surface II's description) picks four full-length runs along y (design 150, "
+    "K_x/K_y = 34.5 at 32.5 mm, 38.6 at 16.25 mm; mode deviation 0.031 +- 0.010; top 3 unchanged under "
+    "refinement). For the piecewise mode with a flat middle third (Surface III's description) the best is "
+    "design 147 (outer runs along y, two shortened inner runs and one run along x; deviation 0.063 +- 0.007); "
+    "below it the ranking is within the discretisation error (the runners-up swap under refinement). The "
+    "paper's Surfaces II/III are shown only as pictures, so the patterns cannot be compared; its similarity "
+    "measure (Supplementary S6C) is not in the main text, ours is defined in the notes. Approximations: "
+    "homogenised 65 mm ribbons (the 2 x 32.5 mm model changes Surface I's K by 3.5 %), linear analysis about "
+    "the designed geometry (not self-morphed; item 5 shows how much self-morphing can change an assembly's "
+    "stiffness), two mesh levels (errors with the assumed order 1).",
 ]
 
 NOTES = [
