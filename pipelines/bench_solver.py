@@ -322,6 +322,52 @@ def merlin_compare(merlin_dir, obj, steps=200, repeats=2):
                 "their compilation on a fresh machine) in this process, not counted per iteration.")
 
 
+def rest_shape_speed(cases=((3, 5.0), (3, 2.5), (5, 6.5)), repeats=2):
+    """Self-morphed rest shapes with the numba kernels + reusable LDLᵀ against the numpy
+    reference + sparse LU path (the previous implementation), timed alternately."""
+    import os
+
+    from wovenscan.solver import rest_shape
+    from wovenscan.solver import solve as solve_mod
+    from wovenscan.solver.model import Model
+
+    rest_shape(corner_mesh(3, h=10.0))  # load the cached kernels
+    load0 = os.getloadavg()
+    rows = []
+    for n, h in cases:
+        sheet = corner_mesh(n, h=h)
+        res = {}
+        for rep in range(repeats if n <= 4 else 1):
+            for key in ("numba", "numpy"):
+                ldl_max, backend = solve_mod.LDL_MAX_DOF, Model.backend
+                if key == "numpy":
+                    solve_mod.LDL_MAX_DOF, Model.backend = 0, "numpy"
+                try:
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    r = rest_shape(sheet)
+                    t, c = time.perf_counter() - t0, time.process_time() - c0
+                finally:
+                    solve_mod.LDL_MAX_DOF, Model.backend = ldl_max, backend
+                best = res.get(key)
+                if best is None or t < best[0]:
+                    res[key] = (t, min(c, best[1]) if best else c, r)
+                else:
+                    res[key] = (best[0], min(c, best[1]), best[2])
+        for key, label in (("numba", "numba kernels + LDL"), ("numpy", "numpy reference + SuperLU (previous path)")):
+            t, c, r = res[key]
+            rows.append({"corner": f"Bi{n}", "h_mm": h, "nodes": sheet.n_vertices, "path": label,
+                         "converged": bool(r.converged), "iterations": int(getattr(r, "iterations", -1)),
+                         "energy_Nmm": float(r.energy), "time_s": t, "cpu_s": c,
+                         "speedup_wall": res["numpy"][0] / t, "speedup_cpu": res["numpy"][1] / c})
+            print(rows[-1], flush=True)
+    load1 = os.getloadavg()
+    write_table(rows, "solver_merlin_restshape", "Self-morphed rest shapes: compiled kernels + LDL vs the numpy path",
+                f"rest_shape(corner_mesh(n, h)) woven, default starts (1 for Bi3, 4 for Bi5); both paths timed "
+                f"alternately in one run (fastest of {repeats} for Bi3, 1 for Bi5), load average {load0[0]:.1f} at the "
+                f"start and {load1[0]:.1f} at the end on 2 shared cores. Same iterations and energies expected.")
+    return rows
+
+
 def science(h=5.0):
     """Bi3 K_cont/K_woven and E_stretch beside the paper's values (printed, never tuned)."""
     from wovenscan.solver import rest_shape
@@ -367,7 +413,7 @@ def main(argv=None):
     ap.add_argument("--max-nodes", type=float, default=4e4,
                     help="largest mesh of the scaling run (1.1e5 adds the 10^5-node case)")
     ap.add_argument("--merlin-only", action="store_true",
-                    help="only the MERLIN2 comparison (skip the scaling and science tables)")
+                    help="only the MERLIN2 comparison and the rest-shape speed table (skip scaling and science)")
     ap.add_argument("--merlin-repeats", type=int, default=2,
                     help="rounds of the alternating MERLIN2 / wovenscan timing (fastest reported)")
     ap.add_argument("--methods", help=f"scaling: comma-separated subset of {','.join(SCALING_METHODS)}")
@@ -383,6 +429,7 @@ def main(argv=None):
         return 0
     if args.merlin_only:
         merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)
+        rest_shape_speed(((3, 10.0),) if args.quick else ((3, 5.0), (3, 2.5), (5, 6.5)))
         return 0
     hs = [10.0, 5.0, 2.5] if args.quick else [h for h, n in ((10.0, 331), (5.0, 1261), (2.5, 2791), (1.25, 10981),
                                                             (0.7, 3.0e4), (0.5, 5.1e4), (0.35, 1.09e5))
