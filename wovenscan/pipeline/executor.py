@@ -251,8 +251,9 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
     try:
         if n == 0:
             return []
-        if costs is not None and len(list(costs)) != n:
-            raise InputError(f"costs: expected {n} values (one per item), got {len(list(costs))}")
+        costs = None if costs is None else list(costs)
+        if costs is not None and len(costs) != n:
+            raise InputError(f"costs: expected {n} values (one per item), got {len(costs)}")
         order = lpt_order(costs) if costs is not None else list(range(n))
         if scheduler is not None:
             _run_dask(fn, items, scheduler, done, connect_timeout, order=order,
