@@ -44,11 +44,14 @@ sys.path.insert(0, str(REPO))
 
 from wovenscan.files import to_json, write_text_atomic  # noqa: E402
 from wovenscan.io import Scan, write_scan  # noqa: E402
+from wovenscan.pipeline.codehash import stage_code_hash  # noqa: E402
 
 #: (folder, n, woven, seed)
 SAMPLES = [("bi3_woven", 3, True, 3), ("bi3_continuous", 3, False, 31),
            ("bi2_woven", 2, True, 2), ("bi5_woven", 5, True, 5)]
 DELTA = 10.0  # mm, loaded state
+#: hash of the solver source the shapes and K_0 come from (the samples change with it)
+SOLVER_CODE = stage_code_hash("wovenscan.solver.corner:rest_shape")
 H_MESH = 5.0  # mm, solver mesh of the ground-truth shape
 
 
@@ -313,7 +316,8 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
         scan, truth = scan_of(verts, faces, n_points=n_points, noise=noise, seed=seed * 10 + i)
         write_scan(scan, folder / files[state], precision="float")
         truth.update({"state": state, "shape_source": source, "lbar_mm": lbar,
-                      "n_points": scan.n_points, "mesh_h_mm": H_MESH})
+                      "n_points": scan.n_points, "mesh_h_mm": H_MESH,
+                      "solver_code_sha256": SOLVER_CODE})
         if state == "loaded":
             truth["displacement_mm"] = DELTA
             truth["deformation"] = "prescribed smooth axial compression (make_samples.compress)"
@@ -341,6 +345,7 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
          "linear_range_mm": FD_LINEAR,
          "permanent_set_mm": fd_truth["permanent_set_mm"], "cycles": cycles,
          "unloading_slope_at_set_N_per_mm": float(f"{fd_truth['unloading_slope_at_set']:.9g}"),
+         "solver_code_sha256": SOLVER_CODE,
          "model": "make_samples.fd_curve: F = K_0 * displacement up to the linear range, "
                   "then a phenomenological softening/buckling, densification, hysteresis "
                   "and permanent-set model (not simulated)"}))
