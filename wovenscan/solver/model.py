@@ -8,7 +8,13 @@ A :class:`Model` holds reference coordinates ``x0`` and up to three element fami
 - :class:`HingeSet` -- rotational springs across edges (bending inside panels, creases).
 
 :meth:`Model.evaluate` returns energy, internal force and tangent stiffness at a state,
-assembled with a :class:`~wovenscan.solver.assembly.BlockPattern` built once.
+assembled with a :class:`~wovenscan.solver.assembly.BlockPattern` built once. Two
+backends give the same numbers to round-off: ``numba`` (default) runs one fused compiled
+kernel per family that scatters straight into the CSR ``data`` array through a
+precomputed index map (:mod:`wovenscan.solver._kernels`); ``numpy`` is the vectorized
+reference (:mod:`wovenscan.solver.elements`). The kernels read the element sets' arrays
+converted once (float64/int64, contiguous): replace an array to change a model, or mutate
+it in place only when it already has that type.
 """
 
 from __future__ import annotations

@@ -17,6 +17,13 @@ Solvers
   points and snap-through.
 - :func:`minimize_energy` -- unloaded equilibrium (self-morphing) with a
   regularised Newton method that only accepts descent steps.
+
+Nonlinear solves (all of the above but :func:`linear_solve`) evaluate the model with
+its fused numba kernels (:mod:`wovenscan.solver._kernels`, ``Model.backend``) and solve
+each Newton system of up to :data:`LDL_MAX_DOF` free DOFs with a supernodal LDLᵀ whose
+ordering (minimum degree on Aᵀ+A) and symbolic analysis are computed once per sparsity
+pattern and kept on the model's pattern; a zero pivot or a residual above 1e-8·‖b‖
+falls back to the pivoting sparse solver (:func:`_factor_solve`).
 """
 
 from __future__ import annotations
