@@ -39,6 +39,9 @@ RESULTS = ROOT / "pipelines" / "results"
 
 
 SCALING_METHODS = ("wovenscan-nd", "superlu-mmd", "cholmod-cholespy", "spsolve-colamd")
+#: largest meshes for the slowest peers (measured at load ~11: spsolve 7 s at 10,981 nodes;
+#: CHOLMOD through cholespy 158 s at 30,301 nodes, 34x ours)
+SLOW_PEER_MAX_NODES = {"spsolve-colamd": 1.2e4, "cholmod-cholespy": 3.1e4}
 
 
 def _scaling_worker(h, method):
@@ -121,7 +124,7 @@ def scaling(hs, methods=SCALING_METHODS, peer_max_nodes=1.2e5, timeout=1800):
     for h in hs:
         ref = None
         for method in methods:
-            limit = min(peer_max_nodes, 1.2e4) if method == "spsolve-colamd" else peer_max_nodes  # COLAMD LU fills
+            limit = min(peer_max_nodes, SLOW_PEER_MAX_NODES.get(method, np.inf))
             if method != "wovenscan-nd" and approx_nodes.get(h, 0) > limit:
                 continue
             if method == "cholmod-cholespy":

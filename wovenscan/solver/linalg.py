@@ -20,9 +20,18 @@ Functions
 - :func:`solve` -- direct solve with a residual check and a fallback chain
   (multifrontal → SuperLU symmetric mode → SuperLU partial pivoting).
 
-Measured (``pipelines/bench_solver.py``, woven Bi3 under axial load, 2 shared cores):
-at 108,871 nodes (326,604 free DOFs) SuperLU's minimum degree took 241 s and 6.4 GB
-(L+U 294 M nonzeros); the multifrontal nested dissection 21 s and 2.4 GB (L 178 M).
+Measured (woven Bi3 under axial load, 2 cores shared with other jobs, load 6-12; the
+table is ``pipelines/results/solver_scaling.md``): at 108,871 nodes (326,604 free
+DOFs) SuperLU's minimum degree took 241 s and 6.4 GB (L+U 294 M nonzeros), the
+multifrontal nested dissection 21 s and 2.4 GB (L 178 M). Alternatives measured on
+the 10,981-node matrix: CG with a Jacobi preconditioner did not converge in 5000
+iterations (relative residual 1.8e-3); SuperLU's ILU (drop 1e-4) reported a singular
+factor; CG with smoothed-aggregation AMG and the six rigid-body modes (pyamg, not a
+dependency) took 197 iterations to 1e-8 -- the plate's fourth-order bending next to
+the stiff membrane makes K too ill-conditioned for an iterative solve to compete.
+Multi-threaded OpenBLAS is switched off inside the factorisation
+(:class:`blas_threads`); on a quiet machine a tree-parallel version could use both
+cores (not done).
 """
 
 from __future__ import annotations
