@@ -291,3 +291,16 @@ def test_numba_hinge_near_flat_and_folded(theta, law, rng):
     if law != 2:  # the super-linear law's tangent is floored (not exact) near Δθ = 0 by design
         eg, eh = _fd_check(fun, pts.reshape(-1))
         assert eg < FD_RTOL and eh < FD_RTOL
+
+
+def test_kernel_argument_cache_follows_replaced_arrays(rng):
+    """The numba path caches converted element arrays; replacing one must be seen."""
+    mod, x = _small_model(rng, "hinge")
+    e1 = mod.evaluate(x, stiffness=False).parts
+    mod.bars.C = mod.bars.C * 2.0
+    mod.hinges.k = mod.hinges.k * 3.0
+    e2 = mod.evaluate(x, stiffness=False).parts
+    ref = mod.evaluate(x, stiffness=False, backend="numpy").parts
+    assert e2["bars"] == pytest.approx(2.0 * e1["bars"], rel=1e-12)
+    assert e2["hinges"] == pytest.approx(3.0 * e1["hinges"], rel=1e-12)
+    assert e2["bars"] == pytest.approx(ref["bars"], rel=1e-12)

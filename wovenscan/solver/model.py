@@ -19,6 +19,7 @@ it in place only when it already has that type.
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -354,7 +355,7 @@ class Model:
         cached = getattr(self, "_kargs", None)
         if cached is not None and _same_sets(cached[0], fams):
             return cached[1]
-        key = [(s, [getattr(s, f) for f in self._KERNEL_FIELDS[name]]) for name, s in fams]
+        key = [(s, _FIELD_GETTERS[name](s)) for name, s in fams]
         from . import _kernels as kn
 
         out = []
@@ -446,18 +447,16 @@ _NO_I2 = np.zeros((0, 0), np.int64)
 _NO_F = np.zeros(0)
 
 
+_FIELD_GETTERS = {name: operator.attrgetter(*fields) for name, fields in Model._KERNEL_FIELDS.items()}
+
+
 def _same_sets(saved, fams) -> bool:
     """Whether the element sets (and the arrays the kernels read) are the saved objects."""
     if len(saved) != len(fams):
         return False
     for (s0, vals), (name, s) in zip(saved, fams):
-        if s0 is not s:
+        if s0 is not s or not all(map(operator.is_, vals, _FIELD_GETTERS[name](s))):
             return False
-        i = 0
-        for f in Model._KERNEL_FIELDS[name]:
-            if getattr(s, f) is not vals[i]:
-                return False
-            i += 1
     return True
 
 
