@@ -1268,8 +1268,20 @@ def merge_runs(dirs, out: Path) -> Table:
         plot_convergence(T.levels, out / "paper_convergence.png",
                          [k for k in ("K_cont/K_woven", "E_stretch (woven)", "K_0 woven") if
                           any(k in r["quantity"] for r in T.levels)])
+    import os
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        head = "?"
+    T.notes.append(f"Merged {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} at commit {head} from "
+                   f"{len(dirs)} run folder(s); load average at the merge "
+                   f"{', '.join(f'{v:.1f}' for v in os.getloadavg())} (runs on a shared 2-core machine).")
     T.write(out, "# Paper reproduction: simulated quantities vs the paper (Tu & Filipov)",
-            "merged", [m.replace("Mode: ", "Run: ", 1) for m in modes])
+            "pipelines/reproduce_paper.py --merge-from <the run folders above>",
+            [m.replace("Mode: ", "Run: ", 1) for m in modes])
     (out / "paper_details.json").write_text(json.dumps(details, indent=1, default=str))
     return T
 
@@ -1411,13 +1423,13 @@ DISCUSSION = [
     "compresses Bi5/Bi6 between plates (contact), which fixes the direction; a faithful comparison needs that "
     "load case (plates/contact or a prescribed direction), missing from the solver's `linear_stiffness`. The "
     "Bi5/Bi6 rows and the average that includes them are therefore not a test of the model.",
-    "6. **8 x Bi3 column** (item col, not in the committed full run for time): one separate invocation of "
-    "this script's `column_stiffness(6.5, woven=...)` (rest shapes converged, single level, so no "
-    "discretisation error) gave woven / continuous K_0 = 25.85 / 63.19 N/mm axially (E_stretch 89 % / 72 %, "
-    "ratio 2.44) and 0.684 / 2.166 N/mm in three-point bending (E_stretch 75 % / 72 %, ratio 3.17). The "
-    "axial ratio is higher than the Bi3's because our axial BC loads the whole top face, whose flat middle "
-    "(a Bi4-like face centre) is loaded out of plane; the paper's column BCs (red crosses in Fig. 2e(ii)) "
-    "are not specified in the text. Run `--only col` to regenerate these rows.",
+    "6. **8 x Bi3 column** (item col, one level h = 6.5 mm, both rest shapes converged; a 60-iteration cap "
+    "left the woven one unconverged, so the cap is now the solver's 1000; no discretisation error at one "
+    "level) gives woven / continuous K_0 = 25.89 / 63.19 N/mm axially (E_stretch 89 % / 72 %, ratio 2.44) "
+    "and 0.687 / 2.166 N/mm in three-point bending (E_stretch 75 % / 72 %, ratio 3.15). The axial ratio is "
+    "higher than the Bi3's because our axial BC loads the whole top face, whose flat middle (a Bi4-like "
+    "face centre) is loaded out of plane; the paper's column BCs (red crosses in Fig. 2e(ii)) are not "
+    "specified in the text.",
     "8. **Sensitivities (item 4, quick levels 6.5/3.25 mm)**. Ribbon density: 10 x 6.5 mm ribbons on the "
     "same patches lower the woven K_0 (axial disc load 364.5 -> 333.2 N/mm, bending 0.714 -> 0.711 N/mm): "
     "'slightly lower', as the paper reports. Pins: the prototype already has 27 split-pin nodes; adding 2, 6 "
@@ -1467,6 +1479,25 @@ DISCUSSION = [
     "homogenised 65 mm ribbons (the 2 x 32.5 mm model changes Surface I's K by 3.5 %), linear analysis about "
     "the designed geometry (not self-morphed; item 5 shows how much self-morphing can change an assembly's "
     "stiffness), two mesh levels (errors with the assumed order 1).",
+    "12. **Woven arm (item 5): the paper's mechanism appears only about the designed geometry.** Linearised "
+    "about the designed folded box (material tangent), the vertical load at the end cap is carried by pure "
+    "stretching (E_stretch 100 %, K = 171 N/mm at h = 6.5 mm) and both diagonal actuation readings by "
+    "bending (E_stretch 0.2-0.5 %, K = 0.96 N/mm): K_load/K_actuate = 178, the same S-vs-B contrast as the "
+    "paper's Fig. 5b but a larger ratio than its 25. The ratio is set by the horizontal component of the "
+    "actuation: the cap compliance is soft along x (0.48 N/mm) and stiff vertically and laterally (171 and "
+    "127 N/mm), so K(-z)/K(d) = 3.7, 12, 25, 89, 178 for a pull 5, 10, 15, 30, 45 deg off the vertical "
+    "(computed from the same 3 x 3 compliance; the paper does not give the string's angle, 'upward and "
+    "diagonally'). The self-morphed arm behaves differently: with the support loop clamped, the 90 deg "
+    "folds (hinges at rest angle pi: ribbons straight across every fold) relax into rounded edges (rest "
+    "energy 888 N·mm at h = 6.5 mm) and the rounded box is no longer stiff vertically: K_load = 4.2 N/mm, "
+    "bending-dominated, and every direction lies within K_stiffest/K_softest = 5.8 (24.5 N/mm laterally, "
+    "4.2 N/mm near-vertically), so no pair of directions gives the paper's 25 (material tangent about the "
+    "same state: 5.0-33.9 N/mm). The paper's prototype keeps sharp folds (pins at the external crossings, "
+    "the rigid support, the cap), and its Fig. 5b frames look box-like, so its analysis is probably closer "
+    "to our designed-geometry reading; how the paper self-morphs an assembly with 90 deg folds (fold "
+    "hinges with rest angle pi/2 or ribbons free to slide) is in its Supplementary Section S2/S6A, not the "
+    "main text. The direction readings (load -z = gravity with the support on top; actuation up and back "
+    "(-x+z)/sqrt2 or up and out (x+z)/sqrt2) are ours.",
 ]
 
 NOTES = [
