@@ -213,13 +213,9 @@ TARGET_MEDIAN = {0.0: 0.005, 1e-3: 0.01, 1e-2: 0.08}
 @pytest.mark.parametrize("noise", [0.0, 1e-3, 1e-2])
 @pytest.mark.parametrize("name", ["sphere", "cylinder", "torus", "saddle"])
 @pytest.mark.parametrize("as_cloud", [False, True])
-def test_full_size_targets(name, noise, as_cloud, request):
-    if name == "saddle" and noise == 1e-3:
-        # measured 1.01-1.13 % median at seed 21: the rim of the disc-shaped saddle is a
-        # wide band of one-sided fits whose noise and bias dominate the median
-        request.applymarker(pytest.mark.xfail(reason="saddle at 0.1% noise: median ~1.0-1.1% "
-                                                     "(target 1%), one-sided fits at the open rim",
-                                              strict=False))
+def test_full_size_targets(name, noise, as_cloud):
+    # the saddle at 0.1 % noise was 1.01-1.13 % with neighbourhoods thinned to 200 points
+    # (variance-dominated at the automatic radius); with up to 3000 it is ~0.45 % (seed 21)
     s = surfaces.make_surface(name, N_FULL, noise_rel=noise, seed=21)
     res = estimate_curvature(s.points if as_cloud else (s.points, s.faces))
     if as_cloud and name in ("cylinder", "saddle"):

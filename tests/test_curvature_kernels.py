@@ -92,3 +92,33 @@ def test_build_grid_is_a_partition():
     key = np.minimum(np.floor((pts[order] - lo) / size).astype(int), dims - 1)
     flat = key[:, 0] + dims[0] * (key[:, 1] + dims[1] * key[:, 2])
     np.testing.assert_array_equal(flat, np.repeat(np.arange(np.prod(dims)), np.diff(start)))
+
+
+def test_cubic_jet_removes_the_one_sided_bias_of_a_cubic_surface():
+    # z = c (x^3 - 3 x y^2) + (x^2 + y^2) / (2 R), H from the exact derivatives at a node on
+    # the patch's edge: the cubic term biases a quadric fit through the one-sided
+    # neighbourhood (measured 58 %); the cubic jet leaves only the error of the tilted
+    # fit frame (measured 0.47 %)
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(-10, 10, size=(20000, 2))
+    xy[0] = [10.0, 0.0]  # fit centre on the patch's edge
+    c, R = 2e-3, 100.0
+    x, y = xy[:, 0], xy[:, 1]
+    z = c * (x**3 - 3 * x * y**2) + (x * x + y * y) / (2 * R)
+    P = np.stack([x, y, z], 1)
+    nrm = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    # exact H at (10, 0): f = c(x^3 - 3xy^2) + rho^2/(2R)
+    fx, fy = 3 * c * 100 + 10 / R, 0.0
+    fxx, fyy, fxy = 6 * c * 10 + 1 / R, -6 * c * 10 + 1 / R, 0.0
+    # our sign: H > 0 where the surface bends away from its (+z) normal, so minus Monge's
+    Htrue = -((1 + fx**2) * fyy - 2 * fx * fy * fxy + (1 + fy**2) * fxx) / (2 * (1 + fx**2 + fy**2) ** 1.5)
+    tree = cKDTree(P)
+    e = {}
+    for deg in (2, 3):
+        f = E._quadric_fits(P, tree, np.array([0]), nrm, 4.0, correction=False, degree=deg)
+        e[deg] = abs(f["H"][0] - Htrue) / abs(Htrue)
+    assert e[2] > 0.1 and e[3] < 0.02 * e[2]
+    s = surfaces.sphere(500, seed=1)
+    with pytest.raises(Exception, match=r"^degree: expected 2 \(quadric\) or 3 \(cubic jet\), got 4$"):
+        from wovenscan.curvature import estimate_curvature
+        estimate_curvature(s.points, degree=4)

@@ -1,12 +1,14 @@
 """Compiled (numba) kernels of the quadric curvature fit.
 
-One fit per centre, built directly from the neighbours found in a uniform grid: the
-15 weighted moments ``sum w u^a v^b`` (a + b <= 4) fill the 6x6 normal matrix, which
-is factorised once per frame by a closed-form Cholesky and reused for the right-hand
-sides (the height values, the quartic bias correction and the variance of H). Nothing
-of size (pairs, k) is materialised; memory per centre is its neighbour list.
+One fit per centre, built directly from the neighbours found in a uniform grid (one
+pass gathers them into per-thread buffers): the weighted moments ``sum w u^a v^b``
+(a + b <= 2 deg) fill the normal matrix of the quadric (``deg = 2``, 6x6) or cubic
+(``deg = 3``, 10x10) height fit, which is factorised once per frame by a small
+Cholesky and reused for the right-hand sides (the height values, the quartic bias
+correction and the variance of H). The initial frame is the weighted PCA normal (closed-
+form 3x3 eigenvector). Nothing of size (pairs, k) is materialised.
 
-The arithmetic is that of the batched numpy reference
+For ``deg = 2`` the arithmetic is that of the batched numpy reference
 :func:`wovenscan.curvature.estimators._quadric_fits_numpy` (same frames, weights,
 regularisation, refinement and correction); only the summation order differs.
 """
@@ -40,10 +42,29 @@ def build_grid(points: np.ndarray, cell: float, max_cells: int):
     return order, start, lo.astype(np.float64), dims, size
 
 
+def basis(deg):
+    """Monomial exponents of the fit basis (``phi``) and of the normal-matrix moments.
+
+    ``deg = 2``: ``1, u, v, u^2, uv, v^2`` (the quadric); ``deg = 3`` adds the cubic
+    terms ``u^3, u^2 v, u v^2, v^3``. Returns ``(PA, PB, MA, MB, MI)``: the phi
+    exponents, the moment exponents (all a + b <= 2 deg) and the (nb, nb) index of the
+    moment making up each normal-matrix entry.
+    """
+    phi = [(a, d - a) for d in range(deg + 1) for a in range(d, -1, -1)]
+    mom = [(a, d - a) for d in range(2 * deg + 1) for a in range(d, -1, -1)]
+    index = {ab: k for k, ab in enumerate(mom)}
+    MI = np.array([[index[(p[0] + q[0], p[1] + q[1])] for q in phi] for p in phi], dtype=np.int64)
+    PA = np.array([p[0] for p in phi], dtype=np.int64)
+    PB = np.array([p[1] for p in phi], dtype=np.int64)
+    MA = np.array([m[0] for m in mom], dtype=np.int64)
+    MB = np.array([m[1] for m in mom], dtype=np.int64)
+    return PA, PB, MA, MB, MI
+
+
 @njit(cache=True, inline="always")
-def _chol6(M, L):
-    """Cholesky factor ``L`` (lower) of the 6x6 SPD ``M``; False if not positive."""
-    for i in range(6):
+def _chol(M, L, nb):
+    """Cholesky factor ``L`` (lower) of the SPD ``M[:nb, :nb]``; False if not positive."""
+    for i in range(nb):
         for j in range(i + 1):
             s = M[i, j]
             for k in range(j):
@@ -58,15 +79,15 @@ def _chol6(M, L):
 
 
 @njit(cache=True, inline="always")
-def _cho_solve6(L, b, x):
-    for i in range(6):
+def _cho_solve(L, b, x, nb):
+    for i in range(nb):
         s = b[i]
         for k in range(i):
             s -= L[i, k] * x[k]
         x[i] = s / L[i, i]
-    for i in range(5, -1, -1):
+    for i in range(nb - 1, -1, -1):
         s = x[i]
-        for k in range(i + 1, 6):
+        for k in range(i + 1, nb):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
 
@@ -93,9 +114,54 @@ def _frame(e3, e1, e2):
 
 
 @njit(cache=True, inline="always")
-def _assemble(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs):
-    """Project the neighbours into the frame; fill the normal matrix M and rhs b."""
-    mom = np.zeros(15)
+def _smallest_eigvec(A, out):
+    """Unit eigenvector of the symmetric 3x3 ``A`` for its smallest eigenvalue.
+
+    Eigenvalues by the trigonometric formula; the vector is the largest cross product
+    of two rows of ``A - lambda I`` (exact for a simple eigenvalue). Returns False
+    when the eigenvalue is (numerically) not simple, e.g. ``A = I``.
+    """
+    a00, a01, a02, a11, a12, a22 = A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2]
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
+    if not p2 > 0.0:
+        return False
+    p = np.sqrt(p2)
+    detb = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+            + a02 * (a01 * a12 - b11 * a02)) / (p * p2)
+    hr = min(max(detb / 2.0, -1.0), 1.0)
+    phi = np.arccos(hr) / 3.0
+    lam = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)  # the smallest
+    r0x, r0y, r0z = a00 - lam, a01, a02
+    r1x, r1y, r1z = a01, a11 - lam, a12
+    r2x, r2y, r2z = a02, a12, a22 - lam
+    c01x, c01y, c01z = r0y * r1z - r0z * r1y, r0z * r1x - r0x * r1z, r0x * r1y - r0y * r1x
+    c02x, c02y, c02z = r0y * r2z - r0z * r2y, r0z * r2x - r0x * r2z, r0x * r2y - r0y * r2x
+    c12x, c12y, c12z = r1y * r2z - r1z * r2y, r1z * r2x - r1x * r2z, r1x * r2y - r1y * r2x
+    n01 = c01x * c01x + c01y * c01y + c01z * c01z
+    n02 = c02x * c02x + c02y * c02y + c02z * c02z
+    n12 = c12x * c12x + c12y * c12y + c12z * c12z
+    best = max(n01, max(n02, n12))
+    if not best > 1e-24 * (p2 * p2 * 36.0):
+        return False
+    if n01 == best:
+        s = 1.0 / np.sqrt(n01)
+        out[0], out[1], out[2] = c01x * s, c01y * s, c01z * s
+    elif n02 == best:
+        s = 1.0 / np.sqrt(n02)
+        out[0], out[1], out[2] = c02x * s, c02y * s, c02z * s
+    else:
+        s = 1.0 / np.sqrt(n12)
+        out[0], out[1], out[2] = c12x * s, c12y * s, c12z * s
+    return True
+
+
+@njit(cache=True, inline="always")
+def _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom):
+    """Degree-2 normal matrix M and rhs b in the frame (e1, e2, e3); stores x, y, z."""
+    for k in range(15):
+        mom[k] = 0.0
     for k in range(6):
         b[k] = 0.0
     for p in range(m):
@@ -105,39 +171,37 @@ def _assemble(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs):
         xs[p], ys[p], zs[p] = x, y, z
         u = x / r
         v = y / r
+        u1 = u
+        v1 = v
+        u2 = u1 * u
+        v2 = v1 * v
+        u3 = u2 * u
+        v3 = v2 * v
+        u4 = u3 * u
+        v4 = v3 * v
         wp = w[p]
-        u2 = u * u
-        v2 = v * v
-        uv = u * v
-        # moments in the order of estimators._MOM_AB: (0,0),(1,0),(0,1),(2,0),(1,1),(0,2),
-        # (3,0),(2,1),(1,2),(0,3),(4,0),(3,1),(2,2),(1,3),(0,4)
         mom[0] += wp
-        mom[1] += wp * u
-        mom[2] += wp * v
+        mom[1] += wp * u1
+        mom[2] += wp * v1
         mom[3] += wp * u2
-        mom[4] += wp * uv
+        mom[4] += wp * u1 * v1
         mom[5] += wp * v2
-        mom[6] += wp * u2 * u
-        mom[7] += wp * u2 * v
-        mom[8] += wp * u * v2
-        mom[9] += wp * v2 * v
-        mom[10] += wp * u2 * u2
-        mom[11] += wp * u2 * uv
+        mom[6] += wp * u3
+        mom[7] += wp * u2 * v1
+        mom[8] += wp * u1 * v2
+        mom[9] += wp * v3
+        mom[10] += wp * u4
+        mom[11] += wp * u3 * v1
         mom[12] += wp * u2 * v2
-        mom[13] += wp * uv * v2
-        mom[14] += wp * v2 * v2
+        mom[13] += wp * u1 * v3
+        mom[14] += wp * v4
         wz = wp * z
         b[0] += wz
-        b[1] += wz * u
-        b[2] += wz * v
+        b[1] += wz * u1
+        b[2] += wz * v1
         b[3] += wz * u2
-        b[4] += wz * uv
+        b[4] += wz * u1 * v1
         b[5] += wz * v2
-    return mom
-
-
-@njit(cache=True, inline="always")
-def _fill_M(mom, MI, M):
     tr = 0.0
     for i in range(6):
         for j in range(6):
@@ -147,172 +211,322 @@ def _fill_M(mom, MI, M):
         M[i, i] += 1e-12 * tr
 
 
+@njit(cache=True, inline="always")
+def _phi_d2(u, v, out):
+    """The degree-2 basis at (u, v)."""
+    u1 = u
+    v1 = v
+    u2 = u1 * u
+    v2 = v1 * v
+    out[0] = 1.0
+    out[1] = u1
+    out[2] = v1
+    out[3] = u2
+    out[4] = u1 * v1
+    out[5] = v2
+
+
+@njit(cache=True, inline="always")
+def _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom):
+    """Degree-3 normal matrix M and rhs b in the frame (e1, e2, e3); stores x, y, z."""
+    for k in range(28):
+        mom[k] = 0.0
+    for k in range(10):
+        b[k] = 0.0
+    for p in range(m):
+        x = dx[p] * e1[0] + dy[p] * e1[1] + dz[p] * e1[2]
+        y = dx[p] * e2[0] + dy[p] * e2[1] + dz[p] * e2[2]
+        z = dx[p] * e3[0] + dy[p] * e3[1] + dz[p] * e3[2]
+        xs[p], ys[p], zs[p] = x, y, z
+        u = x / r
+        v = y / r
+        u1 = u
+        v1 = v
+        u2 = u1 * u
+        v2 = v1 * v
+        u3 = u2 * u
+        v3 = v2 * v
+        u4 = u3 * u
+        v4 = v3 * v
+        u5 = u4 * u
+        v5 = v4 * v
+        u6 = u5 * u
+        v6 = v5 * v
+        wp = w[p]
+        mom[0] += wp
+        mom[1] += wp * u1
+        mom[2] += wp * v1
+        mom[3] += wp * u2
+        mom[4] += wp * u1 * v1
+        mom[5] += wp * v2
+        mom[6] += wp * u3
+        mom[7] += wp * u2 * v1
+        mom[8] += wp * u1 * v2
+        mom[9] += wp * v3
+        mom[10] += wp * u4
+        mom[11] += wp * u3 * v1
+        mom[12] += wp * u2 * v2
+        mom[13] += wp * u1 * v3
+        mom[14] += wp * v4
+        mom[15] += wp * u5
+        mom[16] += wp * u4 * v1
+        mom[17] += wp * u3 * v2
+        mom[18] += wp * u2 * v3
+        mom[19] += wp * u1 * v4
+        mom[20] += wp * v5
+        mom[21] += wp * u6
+        mom[22] += wp * u5 * v1
+        mom[23] += wp * u4 * v2
+        mom[24] += wp * u3 * v3
+        mom[25] += wp * u2 * v4
+        mom[26] += wp * u1 * v5
+        mom[27] += wp * v6
+        wz = wp * z
+        b[0] += wz
+        b[1] += wz * u1
+        b[2] += wz * v1
+        b[3] += wz * u2
+        b[4] += wz * u1 * v1
+        b[5] += wz * v2
+        b[6] += wz * u3
+        b[7] += wz * u2 * v1
+        b[8] += wz * u1 * v2
+        b[9] += wz * v3
+    tr = 0.0
+    for i in range(10):
+        for j in range(10):
+            M[i, j] = mom[MI[i, j]]
+        tr += M[i, i]
+    for i in range(10):
+        M[i, i] += 1e-12 * tr
+
+
+@njit(cache=True, inline="always")
+def _phi_d3(u, v, out):
+    """The degree-3 basis at (u, v)."""
+    u1 = u
+    v1 = v
+    u2 = u1 * u
+    v2 = v1 * v
+    u3 = u2 * u
+    v3 = v2 * v
+    out[0] = 1.0
+    out[1] = u1
+    out[2] = v1
+    out[3] = u2
+    out[4] = u1 * v1
+    out[5] = v2
+    out[6] = u3
+    out[7] = u2 * v1
+    out[8] = u1 * v2
+    out[9] = v3
+
+
+@njit(cache=True)
+def _gather(P, Nref, start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform, dx, dy, dz, w, sums):
+    """Neighbours of (cx, cy, cz) within sqrt(r2) in the cells [x0..x1] x [y0..y1] x [z0..z1].
+
+    Stores offsets and weights while they fit the buffers; returns the total count and
+    fills ``sums`` with sum w, sum w^2, sum w d (3), sum w d d^T (6) and sum w n_ref (3).
+    """
+    cap = dx.shape[0]
+    m = 0
+    sw = sw2 = s0 = s1 = s2 = 0.0
+    S00 = S01 = S02 = S11 = S12 = S22 = 0.0
+    nr0 = nr1 = nr2 = 0.0
+    for gz in range(z0, z1 + 1):
+        for gy in range(y0, y1 + 1):
+            base = dims[0] * (gy + dims[1] * gz)
+            for q in range(start[base + x0], start[base + x1 + 1]):
+                ddx = P[q, 0] - cx
+                ddy = P[q, 1] - cy
+                ddz = P[q, 2] - cz
+                d2 = ddx * ddx + ddy * ddy + ddz * ddz
+                if d2 <= r2:
+                    t = 1.0 - d2 / r2
+                    wp = 1.0 if uniform else t * t
+                    if m < cap:
+                        dx[m], dy[m], dz[m], w[m] = ddx, ddy, ddz, wp
+                    sw += wp
+                    sw2 += wp * wp
+                    s0 += wp * ddx
+                    s1 += wp * ddy
+                    s2 += wp * ddz
+                    S00 += wp * ddx * ddx
+                    S01 += wp * ddx * ddy
+                    S02 += wp * ddx * ddz
+                    S11 += wp * ddy * ddy
+                    S12 += wp * ddy * ddz
+                    S22 += wp * ddz * ddz
+                    nr0 += wp * Nref[q, 0]
+                    nr1 += wp * Nref[q, 1]
+                    nr2 += wp * Nref[q, 2]
+                    m += 1
+    sums[0], sums[1], sums[2], sums[3], sums[4] = sw, sw2, s0, s1, s2
+    sums[5], sums[6], sums[7], sums[8], sums[9], sums[10] = S00, S01, S02, S11, S12, S22
+    sums[11], sums[12], sums[13] = nr0, nr1, nr2
+    return m
+
+
 @njit(cache=True, parallel=True)
 def fit_centres(C, P, Nref, order_start, r, uniform, correction, want_var, want_residual,
-                min_nb, refine_tilt, MI, lo, dims, size):
-    """Quadric fits at centres ``C`` (nc, 3) over grid-sorted points ``P`` (m, 3).
+                min_nb, refine_tilt, PA, PB, MA, MB, MI, lo, dims, size, cap):
+    """Polynomial height fits at centres ``C`` (nc, 3) over grid-sorted points ``P``.
 
     ``Nref`` are the reference normals of ``P`` (same order); ``order_start`` the cell
-    offsets of :func:`build_grid`; ``MI`` the (6, 6) moment index of the normal matrix.
-    Returns an ``(nc, len(COLS))`` array (NaN where a fit is not valid).
+    offsets of :func:`build_grid`; ``PA, PB, MA, MB, MI`` the basis of :func:`basis`;
+    ``cap`` the initial neighbour-buffer length. Returns an ``(nc, len(COLS))`` array
+    (NaN where a fit is not valid).
     """
     nc = C.shape[0]
+    nb = PA.shape[0]
     out = np.full((nc, 10), np.nan)
     r2 = r * r
     span = int(np.ceil(r / size))
-    for i in prange(nc):
-        cx, cy, cz = C[i, 0], C[i, 1], C[i, 2]
-        ix = int(np.floor((cx - lo[0]) / size))
-        iy = int(np.floor((cy - lo[1]) / size))
-        iz = int(np.floor((cz - lo[2]) / size))
-        x0, x1 = max(ix - span, 0), min(ix + span, dims[0] - 1)
-        y0, y1 = max(iy - span, 0), min(iy + span, dims[1] - 1)
-        z0, z1 = max(iz - span, 0), min(iz + span, dims[2] - 1)
-        # pass 0: count the neighbours
-        m = 0
-        for gz in range(z0, z1 + 1):
-            for gy in range(y0, y1 + 1):
-                base = dims[0] * (gy + dims[1] * gz)
-                for q in range(order_start[base + x0], order_start[base + x1 + 1]):
-                    ddx = P[q, 0] - cx
-                    ddy = P[q, 1] - cy
-                    ddz = P[q, 2] - cz
-                    if ddx * ddx + ddy * ddy + ddz * ddz <= r2:
-                        m += 1
-        out[i, 6] = m
-        if m < min_nb or m == 0:
-            continue
-        dx = np.empty(m)
-        dy = np.empty(m)
-        dz = np.empty(m)
-        w = np.empty(m)
-        xs = np.empty(m)
-        ys = np.empty(m)
-        zs = np.empty(m)
-        # pass 1: gather offsets, weights, the weighted PCA sums and the reference normal
-        p = 0
-        sw = 0.0
-        sw2 = 0.0
-        s = np.zeros(3)
-        S = np.zeros((3, 3))
-        nr = np.zeros(3)
-        for gz in range(z0, z1 + 1):
-            for gy in range(y0, y1 + 1):
-                base = dims[0] * (gy + dims[1] * gz)
-                for q in range(order_start[base + x0], order_start[base + x1 + 1]):
-                    ddx = P[q, 0] - cx
-                    ddy = P[q, 1] - cy
-                    ddz = P[q, 2] - cz
-                    d2 = ddx * ddx + ddy * ddy + ddz * ddz
-                    if d2 <= r2:
-                        t = 1.0 - d2 / r2
-                        wp = 1.0 if uniform else t * t
-                        dx[p], dy[p], dz[p], w[p] = ddx, ddy, ddz, wp
-                        sw += wp
-                        sw2 += wp * wp
-                        s[0] += wp * ddx
-                        s[1] += wp * ddy
-                        s[2] += wp * ddz
-                        S[0, 0] += wp * ddx * ddx
-                        S[0, 1] += wp * ddx * ddy
-                        S[0, 2] += wp * ddx * ddz
-                        S[1, 1] += wp * ddy * ddy
-                        S[1, 2] += wp * ddy * ddz
-                        S[2, 2] += wp * ddz * ddz
-                        nr[0] += wp * Nref[q, 0]
-                        nr[1] += wp * Nref[q, 1]
-                        nr[2] += wp * Nref[q, 2]
-                        p += 1
-        if not sw > 0.0:
-            continue
-        mu = s / sw
+    nchunk = min(nc, 64)
+    for ch in prange(nchunk):
+        i0 = ch * nc // nchunk
+        i1 = (ch + 1) * nc // nchunk
+        capc = max(cap, 16)
+        dx = np.empty(capc)
+        dy = np.empty(capc)
+        dz = np.empty(capc)
+        w = np.empty(capc)
+        xs = np.empty(capc)
+        ys = np.empty(capc)
+        zs = np.empty(capc)
+        ph = np.empty(nb)
+        mom = np.empty(MA.shape[0])
+        M = np.empty((nb, nb))
+        L = np.zeros((nb, nb))
+        b = np.empty(nb)
+        bq = np.empty(nb)
+        c = np.empty(nb)
+        gv = np.zeros(nb)
+        yv = np.empty(nb)
         cov = np.empty((3, 3))
-        for a in range(3):
-            for bb in range(a, 3):
-                cov[a, bb] = S[a, bb] / sw - mu[a] * mu[bb]
-                cov[bb, a] = cov[a, bb]
-        vec = np.linalg.eigh(cov)[1]
-        nrm = vec[:, 0].copy()
-        sg = nrm[0] * nr[0] + nrm[1] * nr[1] + nrm[2] * nr[2]
-        if sg < 0:
-            nrm = -nrm
-        e3 = -nrm
+        sums = np.empty(14)
+        nrm = np.empty(3)
         e1 = np.empty(3)
         e2 = np.empty(3)
-        _frame(e3, e1, e2)
-        M = np.empty((6, 6))
-        L = np.zeros((6, 6))
-        b = np.empty(6)
-        c = np.empty(6)
-        mom = _assemble(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs)
-        _fill_M(mom, MI, M)
-        if not _chol6(M, L):
-            continue
-        _cho_solve6(L, b, c)
-        fx, fy = c[1] / r, c[2] / r
-        if np.sqrt(fx * fx + fy * fy) > refine_tilt:
-            g = e3 - fx * e1 - fy * e2
-            e3 = g / np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-            _frame(e3, e1, e2)
-            mom = _assemble(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs)
-            _fill_M(mom, MI, M)
-            if not _chol6(M, L):
+        e3 = np.empty(3)
+        for i in range(i0, i1):
+            cx, cy, cz = C[i, 0], C[i, 1], C[i, 2]
+            ix = int(np.floor((cx - lo[0]) / size))
+            iy = int(np.floor((cy - lo[1]) / size))
+            iz = int(np.floor((cz - lo[2]) / size))
+            x0, x1 = max(ix - span, 0), min(ix + span, dims[0] - 1)
+            y0, y1 = max(iy - span, 0), min(iy + span, dims[1] - 1)
+            z0, z1 = max(iz - span, 0), min(iz + span, dims[2] - 1)
+            # gather offsets, weights, the weighted PCA sums and the reference normal (again
+            # into larger buffers in the rare case the neighbourhood overflows them)
+            m = _gather(P, Nref, order_start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform,
+                        dx, dy, dz, w, sums)
+            if m > dx.shape[0]:
+                capc = 2 * m
+                dx, dy, dz, w = np.empty(capc), np.empty(capc), np.empty(capc), np.empty(capc)
+                xs, ys, zs = np.empty(capc), np.empty(capc), np.empty(capc)
+                m = _gather(P, Nref, order_start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform,
+                            dx, dy, dz, w, sums)
+            sw, sw2, s0, s1, s2 = sums[0], sums[1], sums[2], sums[3], sums[4]
+            S00, S01, S02, S11, S12, S22 = sums[5], sums[6], sums[7], sums[8], sums[9], sums[10]
+            nr0, nr1, nr2 = sums[11], sums[12], sums[13]
+            out[i, 6] = m
+            if m < min_nb or m == 0 or not sw > 0.0:
                 continue
-            _cho_solve6(L, b, c)
-        if correction:
+            mu0, mu1, mu2 = s0 / sw, s1 / sw, s2 / sw
+            cov[0, 0] = S00 / sw - mu0 * mu0
+            cov[0, 1] = cov[1, 0] = S01 / sw - mu0 * mu1
+            cov[0, 2] = cov[2, 0] = S02 / sw - mu0 * mu2
+            cov[1, 1] = S11 / sw - mu1 * mu1
+            cov[1, 2] = cov[2, 1] = S12 / sw - mu1 * mu2
+            cov[2, 2] = S22 / sw - mu2 * mu2
+            if not _smallest_eigvec(cov, nrm):
+                nrm[:] = np.linalg.eigh(cov)[1][:, 0]
+            if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
+                nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
+            e3[0], e3[1], e3[2] = -nrm[0], -nrm[1], -nrm[2]
+            _frame(e3, e1, e2)
+            if nb == 6:
+                _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+            else:
+                _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+            if not _chol(M, L, nb):
+                continue
+            _cho_solve(L, b, c, nb)
+            fx, fy = c[1] / r, c[2] / r
+            if np.sqrt(fx * fx + fy * fy) > refine_tilt:
+                g0 = e3[0] - fx * e1[0] - fy * e2[0]
+                g1 = e3[1] - fx * e1[1] - fy * e2[1]
+                g2_ = e3[2] - fx * e1[2] - fy * e2[2]
+                gn = np.sqrt(g0 * g0 + g1 * g1 + g2_ * g2_)
+                e3[0], e3[1], e3[2] = g0 / gn, g1 / gn, g2_ / gn
+                _frame(e3, e1, e2)
+                if nb == 6:
+                    _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+                else:
+                    _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+                if not _chol(M, L, nb):
+                    continue
+                _cho_solve(L, b, c, nb)
+            if correction:
+                fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
+                s2xx = fxx * fxx + fxy * fxy
+                s2xy = fxy * (fxx + fyy)
+                s2yy = fxy * fxy + fyy * fyy
+                for k in range(nb):
+                    bq[k] = 0.0
+                for p in range(m):
+                    x, y = xs[p], ys[p]
+                    xx, xy2, yy = x * x, 2 * x * y, y * y
+                    q4 = (fxx * xx + fxy * xy2 + fyy * yy) * (s2xx * xx + s2xy * xy2 + s2yy * yy) / 8.0
+                    zs[p] -= q4
+                    if nb == 6:
+                        _phi_d2(x / r, y / r, ph)
+                    else:
+                        _phi_d3(x / r, y / r, ph)
+                    wq = w[p] * q4
+                    for k in range(nb):
+                        bq[k] += wq * ph[k]
+                for k in range(nb):
+                    b[k] -= bq[k]
+                _cho_solve(L, b, c, nb)
+            if want_residual:
+                ssr = 0.0
+                for p in range(m):
+                    if nb == 6:
+                        _phi_d2(xs[p] / r, ys[p] / r, ph)
+                    else:
+                        _phi_d3(xs[p] / r, ys[p] / r, ph)
+                    fit = 0.0
+                    for k in range(nb):
+                        fit += c[k] * ph[k]
+                    res = zs[p] - fit
+                    ssr += w[p] * res * res
+                neff = sw * sw / sw2 if sw2 > 0 else sw * sw
+                if neff > nb + 1:
+                    out[i, 3] = ssr / sw * neff / (neff - nb)
+            fx, fy = c[1] / r, c[2] / r
             fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
-            s2xx = fxx * fxx + fxy * fxy
-            s2xy = fxy * (fxx + fyy)
-            s2yy = fxy * fxy + fyy * fyy
-            bq = np.zeros(6)
-            for p in range(m):
-                x, y = xs[p], ys[p]
-                xx, xy2, yy = x * x, 2 * x * y, y * y
-                q4 = (fxx * xx + fxy * xy2 + fyy * yy) * (s2xx * xx + s2xy * xy2 + s2yy * yy) / 8.0
-                zs[p] -= q4
-                u = x / r
-                v = y / r
-                wq = w[p] * q4
-                bq[0] += wq
-                bq[1] += wq * u
-                bq[2] += wq * v
-                bq[3] += wq * u * u
-                bq[4] += wq * u * v
-                bq[5] += wq * v * v
-            for k in range(6):
-                b[k] -= bq[k]
-            _cho_solve6(L, b, c)
-        if want_residual:
-            ssr = 0.0
-            for p in range(m):
-                u = xs[p] / r
-                v = ys[p] / r
-                res = zs[p] - (c[0] + c[1] * u + c[2] * v + c[3] * u * u + c[4] * u * v + c[5] * v * v)
-                ssr += w[p] * res * res
-            neff = sw * sw / sw2 if sw2 > 0 else sw * sw
-            if neff > 7:
-                out[i, 3] = ssr / sw * neff / (neff - 6)
-        fx, fy = c[1] / r, c[2] / r
-        fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
-        g2 = 1 + fx * fx + fy * fy
-        H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2 ** 1.5)
-        K = (fxx * fyy - fxy * fxy) / (g2 * g2)
-        disc = np.sqrt(max(H * H - K, 0.0))
-        if want_var:
-            gv = np.zeros(6)
-            gv[3] = gv[5] = 1.0 / r2
-            yv = np.empty(6)
-            _cho_solve6(L, gv, yv)
-            qv = (yv[3] * gv[3] + yv[5] * gv[5]) * sw2 / sw
-            out[i, 4] = np.sqrt(max(qv, 0.0))
-        out[i, 0] = H
-        out[i, 1] = H + disc
-        out[i, 2] = H - disc
-        nx, ny, nz = -e3[0], -e3[1], -e3[2]
-        dot = mu[0] * nx + mu[1] * ny + mu[2] * nz
-        ox, oy, oz = mu[0] - dot * nx, mu[1] - dot * ny, mu[2] - dot * nz
-        out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
-        out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
+            g2 = 1 + fx * fx + fy * fy
+            H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2 ** 1.5)
+            K = (fxx * fyy - fxy * fxy) / (g2 * g2)
+            disc = np.sqrt(max(H * H - K, 0.0))
+            if want_var:
+                for k in range(nb):
+                    gv[k] = 0.0
+                gv[3] = gv[5] = 1.0 / r2
+                _cho_solve(L, gv, yv, nb)
+                qv = (yv[3] * gv[3] + yv[5] * gv[5]) * sw2 / sw
+                out[i, 4] = np.sqrt(max(qv, 0.0))
+            out[i, 0] = H
+            out[i, 1] = H + disc
+            out[i, 2] = H - disc
+            nx, ny, nz = -e3[0], -e3[1], -e3[2]
+            dot = mu0 * nx + mu1 * ny + mu2 * nz
+            ox, oy, oz = mu0 - dot * nx, mu1 - dot * ny, mu2 - dot * nz
+            out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
+            out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
     return out
 
 

@@ -26,7 +26,7 @@ Two estimators, one entry point :func:`estimate_curvature`:
     ``r / 4`` (every node when that leaves under ~2 nodes per centre), and carried
     to every node by Gaussian-weighted interpolation from the nearest centres; the
     fitted field is smooth on the scale ``r`` so this costs little accuracy. Neighbourhoods
-    expected to hold more than ``max_neighbours`` (200) points use a seeded random subset
+    expected to hold more than ``max_neighbours`` (3000) points use a seeded random subset
     of the points; with both, the work is bounded independently of ``r``.
 
 ``"cotan"`` (fast, one-ring)
@@ -68,8 +68,10 @@ from . import _geom
 METHODS = ("quadric", "cotan")
 
 #: neighbourhoods larger than this are thinned (seeded) for speed; the variance model
-#: (and hence the automatic radius and H_std) accounts for it
-DEFAULT_MAX_NEIGHBOURS = 200
+#: (and hence the automatic radius and H_std) accounts for it. 3000 since the compiled
+#: kernel (was 200): at 1e5 vertices and 0.1 % noise the saddle's median error falls from
+#: 1.01 % to 0.46 %, the sphere's from 0.27 % to 0.10 % (seed 21)
+DEFAULT_MAX_NEIGHBOURS = 3000
 
 
 
@@ -275,7 +277,7 @@ def _monomials(u, v):
 
 def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=True,
                   weight="wendland", want_var=False, min_neighbours=10, density=None,
-                  max_neighbours=None, want_residual=False, seed=0, backend="numba"):
+                  max_neighbours=None, want_residual=False, seed=0, backend="numba", degree=2):
     """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
 
     Same keys and arithmetic as :func:`_quadric_fits_numpy` (the batched reference);
@@ -284,6 +286,8 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
     initial PCA frame from every neighbour. ``"numpy"`` calls the reference.
     """
     if backend == "numpy":
+        if degree != 2:
+            raise InputError(f"degree: the numpy reference fits quadrics only, got {degree!r}")
         return _quadric_fits_numpy(points, tree, centre_idx, ref_normals, radius, correction=correction,
                                    weight=weight, want_var=want_var, min_neighbours=min_neighbours,
                                    density=density, max_neighbours=max_neighbours,
@@ -301,10 +305,12 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
         keep = np.random.default_rng(seed).random(len(points)) < max_neighbours / est_nb
         npts, ref_n = points[keep], ref_normals[keep]
     order, start, lo, dims, size = _kernels.build_grid(npts, r, max(4 * len(npts), 1 << 16))
+    PA, PB, MA, MB, MI = _kernels.basis(int(degree))
+    est = min(est_nb, len(npts))
     res = _kernels.fit_centres(C, np.ascontiguousarray(npts[order]), np.ascontiguousarray(ref_n[order]),
                                start, r, weight == "uniform", bool(correction), bool(want_var),
-                               bool(want_residual), int(min_neighbours), _REFINE_TILT, _M_FROM_MOM,
-                               lo, dims, float(size))
+                               bool(want_residual), int(min_neighbours), _REFINE_TILT,
+                               PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32)
     out = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
     out["normal"] = np.ascontiguousarray(res[:, 7:10])
     if not want_var:
@@ -524,7 +530,7 @@ def _density(points, tree, *, k=12, max_nodes=2000, seed=0):
 
 def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, correction=True,
                   r_min_factor=4.0, ratio=1.5, r_max=None, n_probe=300, pair_budget=80_000,
-                  max_neighbours=DEFAULT_MAX_NEIGHBOURS, seed=0):
+                  max_neighbours=DEFAULT_MAX_NEIGHBOURS, seed=0, degree=2):
     """Radius (mm) of least estimated RMS error of H, and the table of candidates.
 
     For ``r_k = r_min_factor * h * ratio^k`` (at least ~30 neighbours) up to ``r_max``
@@ -562,7 +568,8 @@ def choose_radius(points, tree, normals, spacing, noise, *, boundary=None, corre
         m_prev = m
         idx = perm[:m]
         fit = _quadric_fits(points, tree, idx, normals, r, correction=correction,
-                            want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed)
+                            want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed,
+                            degree=degree)
         Hs.append(fit["H"])
         Vs.append((noise * fit["var_factor"]) ** 2)
     scale = np.nanmedian(np.abs(Hs[len(Hs) // 2])) if Hs else np.nan
@@ -615,7 +622,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
                        weight: str = "wendland", centre_spacing: float | None = None,
                        boundary_offset_rel: float | None = None,
                        max_neighbours: int | None = DEFAULT_MAX_NEIGHBOURS,
-                       one_sided_grow: float = 1.5, seed: int = 0) -> CurvatureResult:
+                       one_sided_grow: float = 1.5, degree: int = 2, seed: int = 0) -> CurvatureResult:
     """Estimate mean and principal curvatures at every node of a mesh or point cloud.
 
     Parameters
@@ -649,6 +656,11 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         ``_ONE_SIDED_OFFSET`` x r (open edges) are repeated at ``one_sided_grow`` x r;
         the wider fit is kept where its model variance is lower and it agrees with the
         narrow fit within 2 standard deviations. ``1`` disables it.
+    degree : {2, 3}
+        Height-function degree: 2 (quadric, default) or 3 (cubic jet: removes the bias of
+        the curvature *gradient* in one-sided rim fits; at 1e5 vertices and 0.1 % noise
+        the saddle's top-5 % |H| ratio goes 0.90 -> 0.97, its median error 0.42 -> 0.55 %
+        because the automatic radius grows; measured, seed 21).
     seed : int
         Seed of the subsamples used for the noise and radius estimates.
 
@@ -665,6 +677,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     """
     t0 = time.perf_counter()
     method = check_choice(method, METHODS, "method")
+    if degree not in (2, 3):
+        raise InputError(f"degree: expected 2 (quadric) or 3 (cubic jet), got {degree!r}")
     weight = check_choice(weight, ("wendland", "uniform"), "weight")
     pts, faces, nrm, name = _unpack_surface(surface, normals)
     n = len(pts)
@@ -720,7 +734,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     if radius is None:
         radius, scan_table = choose_radius(pts, tree, ref, spacing, noise, boundary=boundary,
                                            correction=correction, max_neighbours=max_neighbours,
-                                           seed=seed)
+                                           seed=seed, degree=degree)
     tick("radius")
     if radius < 2.0 * spacing:
         warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
@@ -732,7 +746,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         centres = _geom.voxel_subsample(pts, cs)
     tick("centres")
     fit = _quadric_fits(pts, tree, centres, ref, radius, correction=correction, weight=weight,
-                        want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed)
+                        want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed, degree=degree)
     # sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
     # 1.5x, 2.25x, 3.4x the radius, so every node gets a (wider, still local) fit
     grown = 0
@@ -742,7 +756,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
             break
         sub = _quadric_fits(pts, tree, centres[bad], ref, radius * 1.5**step, correction=correction,
                             weight=weight, want_var=True, density=dens,
-                            max_neighbours=max_neighbours, seed=seed)
+                            max_neighbours=max_neighbours, seed=seed, degree=degree)
         got = sub["valid"]
         for key in ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal", "offset"):
             fit[key][bad[got]] = sub[key][got]
@@ -760,7 +774,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         if cand.size:
             sub = _quadric_fits(pts, tree, centres[cand], ref, radius * one_sided_grow,
                                 correction=correction, weight=weight, want_var=True, density=dens,
-                                max_neighbours=max_neighbours, seed=seed)
+                                max_neighbours=max_neighbours, seed=seed, degree=degree)
             vs = fit["var_factor"][cand]
             vb = sub["var_factor"]
             agree = np.abs(sub["H"] - fit["H"][cand]) <= 2.0 * noise * vs
