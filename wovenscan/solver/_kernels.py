@@ -929,6 +929,16 @@ def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
             x[P[k], col] = y[k]
 
 
+@njit(cache=True)
+def snode_factor_solve(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, amap, X, D, b, x, rtol):
+    """Numeric factorisation, solve and residual check in one call; True when x is valid."""
+    if snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, amap, X, D) != n:
+        return False
+    snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x)
+    rr, bb = csr_residual_norm2(n, Ap, Ai, Ax, x, b)
+    return np.isfinite(rr) and rr <= (rtol * rtol) * max(bb, 1e-300)
+
+
 class SupernodalLDL(SymmetricLDL):
     """:class:`SymmetricLDL` with the supernodal numeric factorisation (dense blocks of
     columns sharing one row structure; same factors, fewer indirect accesses)."""
@@ -947,14 +957,11 @@ class SupernodalLDL(SymmetricLDL):
                                        self.rptr, self.xptr, self.rows)
 
     def solve(self, data, b, rtol=1e-8):
+        shape = np.shape(b)
         b2 = np.ascontiguousarray(b, dtype=np.float64).reshape(self.n, -1)
-        ok = snode_numeric(self.n, self.indptr, self.indices, data, self.P, self.Pinv, self.sstart, self.rptr,
-                           self.xptr, self.rows, self.snode_of, self.amap, self.X, self.D)
-        if ok != self.n:
-            return None
         x = np.empty_like(b2)
-        snode_solve(self.n, self.P, self.sstart, self.rptr, self.xptr, self.rows, self.X, self.D, b2, x)
-        rr, bb = csr_residual_norm2(self.n, self.indptr, self.indices, data, x, b2)
-        if not np.isfinite(rr) or rr > (rtol * rtol) * max(bb, 1e-300):
+        if not snode_factor_solve(self.n, self.indptr, self.indices, data, self.P, self.Pinv, self.sstart,
+                                  self.rptr, self.xptr, self.rows, self.snode_of, self.amap, self.X, self.D, b2, x,
+                                  rtol):
             return None
-        return x.reshape(np.shape(b))
+        return x.reshape(shape)
