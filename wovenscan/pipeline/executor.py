@@ -135,7 +135,8 @@ def _noop(_):
 class LocalPool:
     """Warm local worker processes, reusable across :func:`run_tasks` calls.
 
-    Every worker imports ``modules`` once when it starts (:func:`warm_imports`), with
+    Every worker imports ``modules`` once when it starts (:func:`warm_imports`, which
+    adds :data:`WARM_THIRD_PARTY`; without ``modules`` nothing is imported), with
     BLAS/OpenMP/numba threads limited to ``cores // workers`` each. Use as a context
     manager; :meth:`warm` starts all workers and waits until they are ready (so a
     throughput measurement can exclude the start-up, as for a running Dask cluster).
@@ -153,9 +154,11 @@ class LocalPool:
         self.modules = tuple(modules)
         ctx = multiprocessing.get_context("spawn")
         with _thread_limits(max(1, (os.cpu_count() or 1) // self.workers)):
-            self.executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
-                                                initializer=warm_imports,
-                                                initargs=(self.modules,))
+            # no modules asked for (a generic task): no initializer, nothing imported
+            self.executor = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=ctx,
+                initializer=warm_imports if self.modules else None,
+                initargs=(self.modules,) if self.modules else ())
             # spawn every worker now, while the thread limits are in the environment
             self._started = [self.executor.submit(_noop, i) for i in range(self.workers)]
 
