@@ -258,9 +258,12 @@ def disc_load_stiffness(sheet, rest, *, material=None, woven=None, radius=None, 
 
 def corner_stiffness(n: int, h: float, *, woven: bool, loads=("axial", "bending"), material=None,
                      ribbons=None, extra_pins=0, seed: int = 0) -> dict:
+    """Linear K_0 of Bi_n about its rest shape (one start from the geometry's embedding:
+    the multi-start mode search is item 1's; Bi5/Bi6 K_0 depends on the saddle reached,
+    see the discussion)."""
     t0 = time.perf_counter()
     sheet = corner_mesh(n, h=h, woven=woven, ribbons=ribbons, extra_pins=extra_pins, seed=seed)
-    rest = rest_shape(sheet, material=material)
+    rest = rest_shape(sheet, material=material, n_starts=1)
     out = {"n": n, "h": h, "woven": woven, "rest_converged": bool(rest.converged),
            "rest_reason": rest.reason, "n_vertices": sheet.n_vertices, "pins": int(len(sheet.pins))}
     for load in loads:
