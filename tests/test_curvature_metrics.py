@@ -179,6 +179,12 @@ def test_cli_curvature_and_damage(tmp_path, capsys):
     nodes = read_scan(tmp_path / "c" / "curvature.ply")
     assert nodes.n_points == 3000 and {"H", "h_abs", "k1", "k2", "area", "above_yield"} <= set(nodes.scalars)
     assert (tmp_path / "c" / "curvature.png").stat().st_size > 1000
+    assert doc["estimator"]["degree"] == 2 and doc["estimator"]["max_neighbours"] == 3000
+    rc = main(["curvature", str(a), "--out", str(tmp_path / "c3"), "--degree", "3", "--no-png"])
+    assert rc == 0
+    doc3 = json.loads((tmp_path / "c3" / "curvature.json").read_text())
+    assert doc3["estimator"]["degree"] == 3
+    assert doc3["h_abs_median"] * 50 == pytest.approx(1.0, rel=0.02)
     rc = main(["damage", str(a), str(b), "--out", str(tmp_path / "d"), "--h-yield", "0.01"])
     assert rc == 0
     d = json.loads((tmp_path / "d" / "damage.json").read_text())

@@ -21,6 +21,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-png", action="store_true", help="skip the PNG map")
     parser.add_argument("--format", default="ply", choices=("ply", "vtp"),
                         help="per-node output format (default ply)")
+    parser.add_argument("--degree", type=int, default=2, choices=(2, 3),
+                        help="height-fit degree of the quadric method: 2 (default) or 3 (cubic jet, "
+                             "less bias at open rims, more variance)")
 
 
 def run(args) -> int:
@@ -35,7 +38,7 @@ def run(args) -> int:
     out = Path(args.out)
     scan = read_scan(args.surface, unit=args.unit)
     mk = material_kwargs(args)
-    res = estimate_curvature(scan, method=args.method, radius=args.radius, seed=args.seed)
+    res = estimate_curvature(scan, method=args.method, radius=args.radius, seed=args.seed, degree=args.degree)
     met = curvature_metrics(res, exclude_boundary=(args.method == "cotan"), seed=args.seed, **mk)
     out.mkdir(parents=True, exist_ok=True)
     above = (res.h_abs > met.h_yield).astype(float)

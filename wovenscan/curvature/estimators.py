@@ -120,6 +120,10 @@ class CurvatureResult:
         CPU seconds (``time.process_time``) per phase of the quadric estimator.
     n_one_sided_wide : int
         Fit centres at open edges that kept a wider (``one_sided_grow``) fit.
+    degree : int
+        Height-fit degree (2 quadric, 3 cubic jet; 0 for cotan).
+    max_neighbours : int or None
+        The neighbourhood cap used (thinning above it).
     """
 
     H: np.ndarray
@@ -144,6 +148,8 @@ class CurvatureResult:
     warnings: tuple = ()
     timings: dict = field(default_factory=dict)
     n_one_sided_wide: int = 0
+    degree: int = 2
+    max_neighbours: int | None = None
 
     @property
     def n(self) -> int:
@@ -161,6 +167,8 @@ class CurvatureResult:
             "n_boundary": int(self.boundary.sum()),
             "n_centres": self.n_centres,
             "n_one_sided_wide": self.n_one_sided_wide,
+            "degree": self.degree,
+            "max_neighbours": self.max_neighbours,
             "neighbours_median": self.neighbours_median,
             "radius_scan": self.radius_scan,
             "elapsed_s": self.elapsed_s,
@@ -727,7 +735,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
             H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=area, normals=ref, boundary=boundary,
             valid=valid, H_std=np.full(n, np.nan), radius_mm=float("nan"), spacing_mm=spacing,
             noise_mm=float(noise), method=method, points=pts, faces=faces, n_centres=n,
-            neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+            neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=tuple(warn),
+            degree=0, max_neighbours=None)
 
     tick("noise")
     scan_table: list = []
@@ -805,7 +814,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         H_std=noise * vf, radius_mm=float(radius), spacing_mm=spacing, noise_mm=float(noise),
         method=method, points=pts, faces=faces, n_centres=len(centres),
         neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
-        n_one_sided_wide=n_wide,
+        n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
         elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
 
 
