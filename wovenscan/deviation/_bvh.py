@@ -33,7 +33,7 @@ from numba import njit, prange
 #: triangles per leaf
 LEAF_SIZE = 4
 #: queries per prange work item (sequential inside: warm start from the previous query)
-BLOCK = 64
+BLOCK = 256
 #: relative slack on the pruning radius: the computed box and triangle squared
 #: distances carry a relative rounding error of a few 1e-16 each (plus an absolute one
 #: covered by the margin), so a node is dropped only when it is provably farther
@@ -274,6 +274,34 @@ def morton_codes(pts, lo, scale):
     return out
 
 
+@njit(cache=True)
+def bounds(pts):
+    """Per-axis minimum and maximum (3,), (3,) of ``pts`` (n >= 1, 3), in one pass."""
+    lo = pts[0].copy()
+    hi = pts[0].copy()
+    for i in range(1, pts.shape[0]):
+        for ax in range(3):
+            x = pts[i, ax]
+            if x < lo[ax]:
+                lo[ax] = x
+            if x > hi[ax]:
+                hi[ax] = x
+    return lo, hi
+
+
+@njit(parallel=True, cache=True)
+def gather(pts, order):
+    """``pts[order]`` (rows, (n, 3)), in parallel."""
+    n = order.shape[0]
+    out = np.empty((n, 3))
+    for k in prange(n):
+        i = order[k]
+        out[k, 0] = pts[i, 0]
+        out[k, 1] = pts[i, 1]
+        out[k, 2] = pts[i, 2]
+    return out
+
+
 @njit(parallel=True, cache=True, fastmath=False)
 def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, block):
     """Closest points on the mesh for the rows ``order`` of ``pts`` (n, 3).
@@ -469,7 +497,10 @@ def _leaf(T, deg, perm, s, c, qx, qy, qz, best, bj, bface, bv, bw, bf, margin, b
 
 @njit(parallel=True, cache=True, fastmath=False)
 def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block):
-    """As :func:`query`, on the 4-wide tree of :func:`build_wide`.
+    """As :func:`query`, on the 4-wide tree of :func:`build_wide`, except that ``pts``
+    (n, 3) are already in visiting order: row ``ii`` is answered into output row
+    ``order[ii]`` (gathering the points first reads them sequentially; the scattered
+    writes do not stall the traversal).
 
     Per query: the previous query's closest face (a bound) or, for the first query of a
     block, a greedy descent to the nearest leaf; then a depth-first traversal that
@@ -492,7 +523,7 @@ def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block):
         i1 = min(n, (bi + 1) * block)
         for ii in range(bi * block, i1):
             i = order[ii]
-            qx = pts[i, 0] - centre[0]; qy = pts[i, 1] - centre[1]; qz = pts[i, 2] - centre[2]
+            qx = pts[ii, 0] - centre[0]; qy = pts[ii, 1] - centre[1]; qz = pts[ii, 2] - centre[2]
             best = np.inf
             bj = -1
             bface = imax

@@ -514,8 +514,8 @@ class MeshDistance:
                 if n > _bvh.BLOCK:
                     # visit queries along a Morton curve of their bounding box: neighbouring
                     # queries share tree nodes in cache and warm-start each other
-                    lo = pts.min(0)
-                    ext = float((pts.max(0) - lo).max())
+                    lo, hi = _bvh.bounds(pts)
+                    ext = float((hi - lo).max())
                     scale = 1023.0 / ext if ext > 0 else 0.0
                     order = np.argsort(_bvh.morton_codes(pts, lo, scale))
                 else:
@@ -523,7 +523,7 @@ class MeshDistance:
                 if self._wide is not None:
                     WB, WC = self._wide
                     dist, face, closest, bary, feat, pairs = _bvh.query_wide(
-                        pts, self.centre, order, WB, WC, perm, T, deg, tri,
+                        _bvh.gather(pts, order), self.centre, order, WB, WC, perm, T, deg, tri,
                         self.margin, _bvh.BLOCK)
                 else:
                     dist, face, closest, bary, feat, pairs = _bvh.query(
