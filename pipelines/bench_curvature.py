@@ -19,7 +19,9 @@ Peers (optional imports; a missing one is listed as unavailable):
 - pymeshlab ``compute_scalar_by_discrete_curvature_per_vertex`` (Meyer one-ring) and
   ``compute_curvature_principal_directions_per_vertex`` "Scale Dependent Quadric
   Fitting" at scale 4h (cost grows fast with scale: at our radius it takes minutes);
-- CloudCompare ``-CURV MEAN``: used when a ``CloudCompare`` executable is on PATH.
+- CloudCompare ``-CURV MEAN`` (quadric on a sphere neighbourhood; CLI, off-screen) at
+  r = 8h and at our radius: used when a ``CloudCompare`` executable is on PATH (Debian:
+  ``apt-get install cloudcompare``), otherwise listed as unavailable.
 
 Writes ``pipelines/results/curvature_bench.md``, ``.csv`` and ``curvature_pareto.png``
 (CPU time per 1e5 vertices vs median error). The machine's load average is recorded:
@@ -129,9 +131,46 @@ def peers(surf, radius, spacing, rng):
             H, (dt[0] * len(v) / len(sub), dt[1] * len(v) / len(sub)), "*")
     except ImportError:
         out["trimesh discrete_mean_curvature_measure"] = None
-    if shutil.which("CloudCompare") is None and shutil.which("cloudcompare") is None:
-        out["CloudCompare -CURV MEAN"] = None
+    cc = shutil.which("CloudCompare") or shutil.which("cloudcompare")
+    for lab, rad in ((f"8h={8 * spacing:.2g}mm", 8.0 * spacing), (f"r={radius:.3g}mm", radius)):
+        key = f"CloudCompare -CURV MEAN ({lab})"
+        out[key] = cloudcompare_mean(cc, v, rad) if cc else None
     return out
+
+
+def cloudcompare_mean(exe, points, radius):
+    """CloudCompare CLI ``-CURV MEAN radius`` on ``points``: (H, (wall s, child CPU s), note).
+
+    Runs off-screen (``QT_QPA_PLATFORM=offscreen``) on an ASCII cloud in a temporary
+    folder; the time is the subprocess's wall time and its CPU time (user + system, from
+    ``resource.getrusage(RUSAGE_CHILDREN)``), file writing and reading included. The
+    output keeps the input order (checked against the float32 coordinates it writes).
+    Returns ``None`` when the run fails.
+    """
+    import resource
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = Path(tmp) / "in.asc", Path(tmp) / "out.asc"
+        np.savetxt(src, points, fmt="%.9f")
+        env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+        cmd = [exe, "-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "ASC", "-O", str(src),
+               "-CURV", "MEAN", f"{radius:.9g}", "-SAVE_CLOUDS", "FILE", str(dst)]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=3600)
+        wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0 or not dst.is_file():
+            print(f"CloudCompare failed (rc {proc.returncode}): {proc.stdout[-300:]} {proc.stderr[-300:]}")
+            return None
+        data = np.loadtxt(dst)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    if data.shape != (len(points), 4) or np.max(np.abs(data[:, :3] - points)) > 1e-4 * (1 + np.abs(points).max()):
+        print("CloudCompare output does not match the input points one to one")
+        return None
+    return data[:, 3], (wall, cpu), ""
 
 
 def main(argv=None):
@@ -145,12 +184,17 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     rows = []
     load0 = os.getloadavg()[0]
+    # load the compiled kernels once (numba cache; ~0.3 s per process) before any timing
+    estimate_curvature(surfaces.sphere(2000).points)
+    estimate_curvature(surfaces.sphere(2000).points, degree=3)
     for name in names:
         surf = surfaces.make_surface(name, n, noise_rel=a.noise, seed=7)
         H, dt, res = run_ours(surf)
         ours = {"ours quadric (auto r)": (H, dt, ""),}
-        Hf, dtf, _ = run_ours(surf, max_neighbours=120)
-        ours["ours quadric (auto r, <=120 nbrs)"] = (Hf, dtf, "")
+        Hf, dtf, _ = run_ours(surf, max_neighbours=200)
+        ours["ours quadric (auto r, <=200 nbrs)"] = (Hf, dtf, "")
+        Hj, dtj, _ = run_ours(surf, degree=3)
+        ours["ours cubic jet (auto r, degree=3)"] = (Hj, dtj, "")
         Hc, dtc, _ = run_ours(surf, method="cotan")
         ours["ours cotan (Meyer one-ring)"] = (Hc, dtc, "")
         allm = dict(ours)
@@ -183,7 +227,9 @@ def main(argv=None):
              f"{os.cpu_count()} cores (shared machine: times are noisy; compare within this table).",
              "Error = |H - H_true| / scale over nodes with a value (global sign aligned); top5 = "
              "|H|^5% estimated / true. `*` = time extrapolated from a 300-node subsample. "
-             "CPU = process CPU time over all threads (less sensitive to the machine's load than wall time).",
+             "CPU = process CPU time over all threads (less sensitive to the machine's load than wall time); "
+             "for CloudCompare the CPU time of its subprocess, ASCII file writing and reading included. "
+             "Ours: the compiled kernels are loaded once before timing (numba cache, ~0.3 s per process).",
              "",
              "| surface | method | wall [s] | CPU [s] | CPU s per 1e5 vertices | median err | p95 err | top5 ratio | valid |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

@@ -10,13 +10,16 @@ and ``box`` (uniform in the bounding box grown by 20 mm). Truth: float64 brute f
 test, else the nearest edge) on a random subsample of the queries.
 
 Methods: ours (``wovenscan.deviation.MeshDistance``, exact float64; default compiled
-numba BVH backend, and the numpy/cKDTree backend on a subsample), Open3D
+numba 4-wide BVH, the binary BVH it replaced (``bvh_width=2``, same bits), and the
+numpy/cKDTree backend on a subsample), Open3D
 RaycastingScene ``compute_distance`` (float32), trimesh ``proximity.closest_point``
 (subsample: slow), nearest mesh vertex (KD-tree; the approximation the deviation code
 must never use), and, when installed, point-cloud-utils and libigl. Times exclude
 building the index and the first (JIT cache-loading) call, both reported separately.
-Ours and Open3D are timed alternately ``--reps`` times (best of each reported), so that
-both see the same (shared-machine) load.
+Ours (both trees, 1 thread and all threads) and Open3D are timed alternately ``--reps``
+times (best wall time of each reported, and the process CPU time of that best run), so
+that all see the same (shared-machine) load; the load average is recorded at the start
+and the end.
 Writes ``pipelines/results/distance.md`` and
 ``distance.csv``.
 """
@@ -121,7 +124,10 @@ def main(argv=None):
 
     rows = []
     build = {}
+    load_start = os.getloadavg()
     idx, build["ours"] = timed(MeshDistance, V, F)
+    idx2, build["ours binary"] = timed(lambda: MeshDistance(V, F, bvh_width=2))
+    idx2.query(V[:1000] + 0.1, workers=args.workers)
     # first call: loads (or, on a fresh checkout, compiles) the numba kernels
     _, build["ours first call"] = timed(lambda: idx.query(V[:1000] + 0.1, workers=args.workers))
     idx_np, build["ours numpy backend"] = timed(lambda: MeshDistance(V, F, backend="numpy"))
@@ -156,9 +162,10 @@ def main(argv=None):
         truth, t_truth = timed(brute_force, P[sub], V, F)
         print(f"[{kind}] brute-force truth on {n_truth} queries: {t_truth:.1f} s")
 
-        def record(name, dist_sub, seconds, n, note=""):
+        def record(name, dist_sub, seconds, n, note="", cpu=float("nan")):
             err = np.abs(np.asarray(dist_sub, np.float64) - truth)
             rows.append({"queries": kind, "method": name, "n": n, "seconds": seconds,
+                         "cpu_seconds": cpu,
                          "queries_per_s": n / seconds, "max_err_mm": float(err.max()),
                          "median_err_mm": float(np.median(err)), "note": note})
             print(f"  {name:28s} {n / seconds:12,.0f} q/s   max err {err.max():.3e} mm   "
@@ -167,23 +174,29 @@ def main(argv=None):
         # ours and Open3D timed alternately, best of --reps each: on a shared machine
         # the load changes within a run, and interleaving exposes both to the same load
         qs = o3d.core.Tensor(P.astype(np.float32))
-        ws = sorted({1, args.workers})
-        best = {w: np.inf for w in ws}
-        best_o3d = np.inf
+        ws = sorted({1, args.workers}, key=lambda w: (w != -1, w))
+        variants = [(f"ours (workers={w})", idx, w, "4-wide") for w in ws] + \
+                   [(f"ours binary BVH (workers={w})", idx2, w, "binary") for w in ws]
+        best = {v[0]: (np.inf, np.nan) for v in variants}
+        best_o3d = (np.inf, np.nan)
         out = {}
         for _ in range(args.reps):
-            for w in ws:
-                out[w], t = timed(lambda: idx.query(P, workers=w))
-                best[w] = min(best[w], t)
+            for name, index, w, _tree in variants:
+                c0 = time.process_time()
+                out[name], t = timed(lambda: index.query(P, workers=w))
+                if t < best[name][0]:
+                    best[name] = (t, time.process_time() - c0)
+            c0 = time.process_time()
             d_o3d, t = timed(lambda: scene.compute_distance(qs).numpy())
-            best_o3d = min(best_o3d, t)
-        for w in ws:
-            r = out[w]
-            record(f"ours (workers={w})", r.distance[sub], best[w], nq,
-                   f"exact float64, numba BVH; {r.pairs_tested / nq:.2f} pair tests/query; "
-                   f"best of {args.reps}")
-        record("open3d RaycastingScene", d_o3d[sub], best_o3d, nq,
-               f"float32, all threads; best of {args.reps}")
+            if t < best_o3d[0]:
+                best_o3d = (t, time.process_time() - c0)
+        for name, index, w, tree in variants:
+            r = out[name]
+            record(name, r.distance[sub], best[name][0], nq,
+                   f"exact float64, numba {tree} BVH; {r.pairs_tested / nq:.2f} pair tests/query; "
+                   f"best of {args.reps}", cpu=best[name][1])
+        record("open3d RaycastingScene", d_o3d[sub], best_o3d[0], nq,
+               f"float32, all threads; best of {args.reps}", cpu=best_o3d[1])
         if n_np:
             # the numpy backend on a subsample that contains the truth subsample
             nsub = np.concatenate([sub, np.setdiff1d(np.arange(min(nq, n_np)), sub)])[:max(n_np, n_truth)]
@@ -210,15 +223,21 @@ def main(argv=None):
     lines = [f"# Point-to-mesh distance: speed and error ({'quick' if args.quick else 'full'} run)", "",
              f"Command: `.venv/bin/python pipelines/bench_distance.py {' '.join(sys.argv[1:] if argv is None else argv)}`  ",
              f"Machine: {platform.machine()}, {os.cpu_count()} cores (shared with other jobs), "
-             f"{platform.python_version()}, load average at the end {os.getloadavg()[0]:.1f}  ",
+             f"{platform.python_version()}, load average (1/5/15 min) at the start "
+             f"{'/'.join(f'{x:.1f}' for x in load_start)}, at the end "
+             f"{'/'.join(f'{x:.1f}' for x in os.getloadavg())}  ",
+             "Ours and Open3D timed alternately in this run; 'cpu s' is the process CPU time "
+             "of the best run (all threads).  ",
              f"Mesh: height field, {len(V)} vertices, {len(F)} triangles. Queries per set: {nq}. "
              f"Errors against a float64 brute force over all triangles on {n_truth} random queries.  ",
              "Index build (s): " + ", ".join(f"{k} {v:.2f}" for k, v in build.items()), "",
-             "| queries | method | n | queries/s | × Open3D | max error (mm) | median error (mm) | note |",
-             "|---|---|---:|---:|---:|---:|---:|---|"]
+             "| queries | method | n | queries/s | × Open3D | cpu s | max error (mm) | median error (mm) | note |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         lines.append(f"| {r['queries']} | {r['method']} | {r['n']} | {r['queries_per_s']:,.0f} | "
-                     f"{r['queries_per_s'] / o3d_rate[r['queries']]:.2f} | {r['max_err_mm']:.2e} | "
+                     f"{r['queries_per_s'] / o3d_rate[r['queries']]:.2f} | "
+                     f"{'' if np.isnan(r['cpu_seconds']) else format(r['cpu_seconds'], '.2f')} | "
+                     f"{r['max_err_mm']:.2e} | "
                      f"{r['median_err_mm']:.2e} | {r['note']} |")
     (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print(f"-> {RESULTS / (stem + '.md')}")

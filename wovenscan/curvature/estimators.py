@@ -18,8 +18,13 @@ Two estimators, one entry point :func:`estimate_curvature`:
     cylinders); with ``correction=True`` (default) that term, evaluated from the fit's
     own curvatures, is subtracted and the fit repeated (two fixed-point passes, the
     normal matrix is reused). The remaining bias comes from curvature *variation* over
-    the neighbourhood. Neighbourhoods are summed with sparse segment sums over
-    (centre, neighbour) pairs and the 6x6 systems solved batched. Weights are the
+    the neighbourhood. Each fit is one compiled (numba) pass over the centre's neighbours
+    in a uniform grid that builds the weighted moments and solves the 6x6 normal
+    equations by a small Cholesky (:mod:`._kernels`); the batched numpy version
+    (sparse segment sums over (centre, neighbour) pairs) is kept as the reference
+    ``_quadric_fits_numpy`` and agrees to rounding. ``degree=3`` fits a cubic jet
+    (10 coefficients) instead, which removes the bias of curvature gradients in
+    one-sided (rim) neighbourhoods at the cost of variance. Weights are the
     Wendland-type ``(1 - (d/r)^2)^2``.
 
     On large inputs fits are made at *fit centres*, a voxel subsample of spacing

@@ -251,8 +251,7 @@ def _openblas_handles():
     out = []
     try:
         with open("/proc/self/maps") as fh:
-            paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln and ln.rstrip().endswith(".so")
-                            or "openblas" in ln and ".so" in ln.split()[-1]})
+            paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln and ".so" in ln.split()[-1]})
     except OSError:
         return out
     for path in paths:
@@ -349,6 +348,17 @@ class MultifrontalCholesky:
         Post-order number of each (permuted) DOF's tree node, non-decreasing.
     depth : int
         Depth of the complete tree the numbers refer to.
+    threads : int
+        OpenBLAS threads during the factorisation (see :class:`blas_threads`).
+
+    Attributes
+    ----------
+    fill : int
+        Nonzeros of L (the dense front blocks).
+    max_front : int
+        Largest frontal matrix (rows).
+    times : dict
+        Seconds per phase: symbolic, assemble, extend_add, potrf, trsm, syrk.
 
     Raises
     ------
