@@ -442,12 +442,11 @@ def main(argv=None):
     rows = scaling(hs, methods, peer_max_nodes=args.peer_max_nodes)
     import platform
 
-    notes = (f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores shared with other "
-             f"jobs; load average (1, 5, 15 min) at start {load0[0]:.1f}, {load0[1]:.1f}, {load0[2]:.1f} and at "
+    notes = (f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores (shared machine unless the load says otherwise); load average (1, 5, 15 min) at start {load0[0]:.1f}, {load0[1]:.1f}, {load0[2]:.1f} and at "
              f"end {os.getloadavg()[0]:.1f} (per row: load_1min); numpy {np.__version__}. Woven Bi3, material "
              "stiffness of the initial embedding (rest=False, prestress=False), three corners clamped, unit load "
              "at the centre along the axis. Each row is one run in a fresh process, methods alternating per size: "
-             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg, one BLAS thread); "
+             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg; fronts of at least linalg.PARALLEL_FRONT_ROWS rows on all the process's CPUs, smaller ones on one BLAS thread); "
              "superlu-mmd = the previous path (SuperLU, minimum degree on A^T+A, symmetric mode); "
              "cholmod-cholespy = CHOLMOD through the cholespy wheel (peer, not a dependency); spsolve-colamd = "
              "scipy's default. t_solve_s = ordering + factorisation + one solve on the same reduced matrix; "

@@ -150,3 +150,20 @@ def test_blas_threads_restores_the_thread_count():
     with linalg.blas_threads(1):
         assert all(g() == 1 for _, g in handles)
     assert [g() for _, g in handles] == before
+
+
+def test_threaded_fronts_give_the_same_factor(bi3_system, monkeypatch):
+    """Large fronts on several BLAS threads: same solution, thread count restored."""
+    sheet, _, sup, K = bi3_system
+    b = np.random.default_rng(1).normal(size=K.shape[0])
+    handles = linalg._openblas_handles()
+    before = [g() for _, g in handles]
+    x1 = linalg.factorize(K, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd", threads=1).solve(b)
+    monkeypatch.setattr(linalg, "PARALLEL_FRONT_ROWS", 0)  # every front on 2 threads
+    x2 = linalg.factorize(K, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd", threads=2).solve(b)
+    assert np.linalg.norm(x2 - x1) / np.linalg.norm(x1) < 1e-10
+    assert [g() for _, g in handles] == before
+    with linalg.blas_threads(1) as bt:
+        bt.set(2)
+        assert all(g() == 2 for _, g in handles)
+    assert [g() for _, g in handles] == before

@@ -14,24 +14,29 @@ Functions
   all parts of a level of the bisection tree are split at once).
 - :func:`dof_permutation` -- the DOF permutation that keeps the DOFs of a node together.
 - :class:`MultifrontalCholesky` -- K = L Lᵀ on the dissection tree with dense fronts
-  (LAPACK/BLAS-3 per tree node, one OpenBLAS thread, numba extend-add).
+  (LAPACK/BLAS-3 per tree node, numba extend-add).
 - :func:`factorize` -- that Cholesky, or SuperLU (minimum degree on Aᵀ+A with
   diagonal pivots; COLAMD with partial pivoting), as a :class:`Factor`.
 - :func:`solve` -- direct solve with a residual check and a fallback chain
   (multifrontal → SuperLU symmetric mode → SuperLU partial pivoting).
 
-Measured (woven Bi3 under axial load, 2 cores shared with other jobs, load 6-12; the
-table is ``pipelines/results/solver_scaling.md``): at 108,871 nodes (326,604 free
-DOFs) SuperLU's minimum degree took 241 s and 6.4 GB (L+U 294 M nonzeros), the
-multifrontal nested dissection 21 s and 2.4 GB (L 178 M). Alternatives measured on
-the 10,981-node matrix: CG with a Jacobi preconditioner did not converge in 5000
-iterations (relative residual 1.8e-3); SuperLU's ILU (drop 1e-4) reported a singular
-factor; CG with smoothed-aggregation AMG and the six rigid-body modes (pyamg, not a
-dependency) took 197 iterations to 1e-8 -- the plate's fourth-order bending next to
-the stiff membrane makes K too ill-conditioned for an iterative solve to compete.
-Multi-threaded OpenBLAS is switched off inside the factorisation
-(:class:`blas_threads`); on a quiet machine a tree-parallel version could use both
-cores (not done).
+Measured (woven Bi3 under axial load, quiet 2-core machine, load ~1; the table is
+``pipelines/results/solver_scaling.md``): at 108,871 nodes (326,604 free DOFs) the
+multifrontal nested dissection orders, factorises and solves in 9.4 s (L 175 M
+nonzeros, peak RSS 3.3 GB; the whole ``linear_stiffness`` call, the process's first
+factorisation included, 16.4 s), SuperLU's minimum degree in 59.9 s (L+U 294 M, 7.3 GB).
+METIS nested dissection (pymetis, measured on the 30,301-node matrix, not a dependency)
+leaves 13 % less fill than this geometric one (29.7 M vs 34.2 M exact nonzeros of L).
+Alternatives measured on the 10,981-node matrix: CG with a Jacobi preconditioner did
+not converge in 5000 iterations (relative residual 1.8e-3); SuperLU's ILU (drop 1e-4)
+reported a singular factor; CG with smoothed-aggregation AMG and the six rigid-body
+modes (pyamg, not a dependency) took 197 iterations to 1e-8 -- the plate's fourth-order
+bending next to the stiff membrane makes K too ill-conditioned for an iterative solve
+to compete.
+Fronts below :data:`PARALLEL_FRONT_ROWS` rows run on one OpenBLAS thread (thread
+start-up costs more than their flops), larger ones on all the process's CPUs
+(:class:`blas_threads`); the tree itself is walked serially (a tree-parallel version
+could also use both cores on the lower levels: not done).
 """
 
 from __future__ import annotations
@@ -48,6 +53,9 @@ from ..errors import SolverError
 LEAF_NODES = 64
 #: relative residual ‖K x − b‖/‖b‖ above which a diagonal-pivot factor is rejected
 RESIDUAL_RTOL = 1e-8
+#: fronts with at least this many rows are factorised with all the BLAS threads asked
+#: for (``threads``); smaller ones with one (thread start-up outweighs the flops there)
+PARALLEL_FRONT_ROWS = 768
 
 
 # ============================================================================= ordering
@@ -295,10 +303,28 @@ class blas_threads:
             st(self.n)
         return self
 
+    def set(self, n: int):
+        """Change the thread count inside the context (cheap when unchanged)."""
+        n = int(n)
+        if n != self.n:
+            self.n = n
+            for st, _ in self._old:
+                st(n)
+
     def __exit__(self, *exc):
         for st, old in self._old:
             st(old)
         return False
+
+
+def default_threads() -> int:
+    """BLAS threads for the large fronts: the CPUs this process may run on (≥ 1)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def _decode_keys(keys: np.ndarray, depth: int):
@@ -366,11 +392,14 @@ class MultifrontalCholesky:
         A pivot block is not positive definite (the matrix is not SPD).
     """
 
-    def __init__(self, Kp: sp.spmatrix, dof_key: np.ndarray, depth: int, *, threads: int = 1):
-        with blas_threads(threads):
-            self._factor(Kp, dof_key, depth)
+    def __init__(self, Kp: sp.spmatrix, dof_key: np.ndarray, depth: int, *, threads: int | None = None):
+        if threads is None:
+            threads = default_threads()
+        self.threads = max(1, int(threads))
+        with blas_threads(1) as bt:
+            self._factor(Kp, dof_key, depth, bt)
 
-    def _factor(self, Kp, dof_key, depth):
+    def _factor(self, Kp, dof_key, depth, bt):
         from scipy.linalg import blas, lapack
 
         Kp = sp.csc_matrix(Kp)
@@ -442,6 +471,7 @@ class MultifrontalCholesky:
             tm["symbolic"] += c1 - c0
             tm["assemble"] += c2 - c1
             tm["extend_add"] += c3 - c2
+            bt.set(self.threads if k >= PARALLEL_FRONT_ROWS else 1)
             if p:
                 L11, info = potrf(F[:p, :p], lower=1, overwrite_a=0, clean=1)
                 c4 = clock()
@@ -548,7 +578,7 @@ def _resolve_ordering(ordering, m, coords, dof_node):
 
 
 def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.ndarray | None = None,
-              ordering: str = "auto", leaf: int = LEAF_NODES) -> Factor:
+              ordering: str = "auto", leaf: int = LEAF_NODES, threads: int | None = None) -> Factor:
     """Factorise a symmetric stiffness matrix.
 
     Parameters
@@ -567,6 +597,9 @@ def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.
         :data:`ND_MIN_DOFS` rows, else "mmd".
     leaf : int
         Nested dissection: parts below this many nodes are not split.
+    threads : int, optional
+        "nd": BLAS threads for fronts of at least :data:`PARALLEL_FRONT_ROWS` rows
+        (default: the CPUs this process may use, :func:`default_threads`).
 
     Raises
     ------
@@ -593,7 +626,7 @@ def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.
         perm = dof_permutation(np.argsort(key, kind="stable"), local)
         Kp = Kc[perm][:, perm].tocsc()
         t1 = time.perf_counter()
-        mf = MultifrontalCholesky(Kp, key[local[perm]], depth)
+        mf = MultifrontalCholesky(Kp, key[local[perm]], depth, threads=threads)
         t2 = time.perf_counter()
         return Factor("multifrontal-nd", mf.fill, perm, {"order": t1 - t0, "factor": t2 - t1, **mf.times}, mf)
     try:
