@@ -11,7 +11,7 @@ SYSDEPS := libusb-1.0-0 libegl1 libgl1-mesa-dri libosmesa6 libgomp1
 DEMO_SCENE ?= data/samples/bi3_woven
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-all sysdeps venv bench clean
+.PHONY: demo test test-all sysdeps venv bench bench-setup clean
 
 demo: $(STAMP)
 	$(PY) -m wovenscan process $(DEMO_SCENE)
@@ -44,6 +44,30 @@ $(STAMP): pyproject.toml | sysdeps
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# Peers for the benchmarks under pipelines/ (never needed by the tests): Python
+# packages into the venv, and (as root) Octave for MERLIN2 and the CloudCompare CLI.
+BENCH_PIP := libigl point-cloud-utils pymeshlab small-gicp triangle rtree cholespy
+BENCH_APT := octave cloudcompare
+MERLIN ?=
+
+bench-setup: $(STAMP)
+	$(PY) -m pip install -q $(BENCH_PIP)
+	@if [ "$$(id -u)" = "0" ]; then \
+	  DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(BENCH_APT); \
+	else echo "for MERLIN2 and CloudCompare: sudo apt-get install -y $(BENCH_APT)"; fi
+
+# every benchmark, one after the other (run on a quiet machine; ~30 min).
+# MERLIN=path/to/MERLIN2_v1.1/MERLIN2_v1.1 adds the MERLIN2 comparison.
+bench: bench-setup
+	$(PY) pipelines/bench_distance.py
+	$(PY) pipelines/bench_registration.py
+	$(PY) pipelines/bench_curvature.py
+	$(PY) pipelines/bench_solver.py --max-nodes 1.2e5 $(if $(MERLIN),--merlin $(MERLIN))
+	$(PY) pipelines/bench_batch.py
+	$(PY) pipelines/bench_meshing.py
+	$(PY) pipelines/bench_io.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
