@@ -184,9 +184,11 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     rows = []
     load0 = os.getloadavg()[0]
-    # load the compiled kernels once (numba cache; ~0.3 s per process) before any timing
-    estimate_curvature(surfaces.sphere(2000).points)
-    estimate_curvature(surfaces.sphere(2000).points, degree=3)
+    # load the compiled kernels once (numba cache, ~0.3 s per process; their compilation
+    # on a fresh checkout) before any timing: every variant once on the first surface
+    warm = surfaces.make_surface(names[0], n, noise_rel=a.noise, seed=7)
+    for kw in ({}, {"max_neighbours": 200}, {"degree": 3}, {"method": "cotan"}):
+        run_ours(warm, **kw)
     for name in names:
         surf = surfaces.make_surface(name, n, noise_rel=a.noise, seed=7)
         H, dt, res = run_ours(surf)
@@ -229,7 +231,7 @@ def main(argv=None):
              "|H|^5% estimated / true. `*` = time extrapolated from a 300-node subsample. "
              "CPU = process CPU time over all threads (less sensitive to the machine's load than wall time); "
              "for CloudCompare the CPU time of its subprocess, ASCII file writing and reading included. "
-             "Ours: the compiled kernels are loaded once before timing (numba cache, ~0.3 s per process).",
+             "Ours: every variant is run once untimed on the first surface before timing (loads the numba kernels from their cache, or compiles them on a fresh checkout).",
              "",
              "| surface | method | wall [s] | CPU [s] | CPU s per 1e5 vertices | median err | p95 err | top5 ratio | valid |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]

@@ -149,6 +149,23 @@ def test_saddle_cloud_abs_h():
     assert np.median(np.abs(res.h_abs - np.abs(s.H))) * 50 <= 0.005
 
 
+def test_rim_jets_remove_the_saddle_rim_bias():
+    # the saddle's largest |H| lie on its open rim, where a quadric fit over a one-sided
+    # neighbourhood is biased low by the curvature gradient; cubic-jet rim refits
+    # (rim_degree=3, the default) bring the top-5 % mean closer to the truth
+    s = surfaces.make_surface("saddle", 6000, noise_rel=1e-3, seed=21)
+    k = len(s.points) // 20
+    true = np.mean(np.sort(np.abs(s.H))[-k:])
+    err = {}
+    for rd in (None, 3):
+        res = estimate_curvature((s.points, s.faces), rim_degree=rd)
+        assert res.summary()["rim_degree"] == rd and res.n_one_sided_wide > 0
+        err[rd] = abs(np.mean(np.sort(res.h_abs[res.valid])[-k:]) / true - 1.0)
+    assert err[3] < 0.5 * err[None]
+    with pytest.raises(InputError, match=r"^rim_degree: expected 3 \(cubic jet\), 2 or None, got 4$"):
+        estimate_curvature((s.points, s.faces), rim_degree=4)
+
+
 # ---------------------------------------------------------------------- invariance / parameters
 
 def test_rigid_motion_invariance():
@@ -223,7 +240,7 @@ def test_full_size_targets(name, noise, as_cloud):
     else:
         e = rel_err(res, s)
     assert np.median(e) <= TARGET_MEDIAN[noise]
-    if noise == 1e-3 and name != "saddle":  # saddle: |H| ~ 0 near the centre, top 5% at the rim
+    if noise == 1e-3:  # the saddle's top 5 % lie at the rim (cubic-jet rim refits, rim_degree=3)
         k = N_FULL // 20
         est = np.mean(np.sort(res.h_abs)[-k:])
         true = np.mean(np.sort(np.abs(s.H))[-k:])

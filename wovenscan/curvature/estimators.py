@@ -124,7 +124,10 @@ class CurvatureResult:
     timings : dict
         CPU seconds (``time.process_time``) per phase of the quadric estimator.
     n_one_sided_wide : int
-        Fit centres at open edges that kept a wider (``one_sided_grow``) fit.
+        Fit centres at open edges that kept a wider (``one_sided_grow``) fit (a cubic
+        jet when ``rim_degree`` is 3).
+    rim_degree : int or None
+        Degree of those rim refits (``None``: the same as ``degree``).
     degree : int
         Height-fit degree (2 quadric, 3 cubic jet; 0 for cotan).
     max_neighbours : int or None
@@ -155,6 +158,7 @@ class CurvatureResult:
     n_one_sided_wide: int = 0
     degree: int = 2
     max_neighbours: int | None = None
+    rim_degree: int | None = None
 
     @property
     def n(self) -> int:
@@ -173,6 +177,7 @@ class CurvatureResult:
             "n_centres": self.n_centres,
             "n_one_sided_wide": self.n_one_sided_wide,
             "degree": self.degree,
+            "rim_degree": self.rim_degree,
             "max_neighbours": self.max_neighbours,
             "neighbours_median": self.neighbours_median,
             "radius_scan": self.radius_scan,
@@ -635,7 +640,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
                        weight: str = "wendland", centre_spacing: float | None = None,
                        boundary_offset_rel: float | None = None,
                        max_neighbours: int | None = DEFAULT_MAX_NEIGHBOURS,
-                       one_sided_grow: float = 1.5, degree: int = 2, seed: int = 0) -> CurvatureResult:
+                       one_sided_grow: float = 1.5, degree: int = 2, rim_degree: int | None = 3,
+                       seed: int = 0) -> CurvatureResult:
     """Estimate mean and principal curvatures at every node of a mesh or point cloud.
 
     Parameters
@@ -669,6 +675,17 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         ``_ONE_SIDED_OFFSET`` x r (open edges) are repeated at ``one_sided_grow`` x r;
         the wider fit is kept where its model variance is lower and it agrees with the
         narrow fit within 2 standard deviations. ``1`` disables it.
+    rim_degree : {3, None}
+        With ``degree=2``: those one-sided fits are instead repeated as cubic jets at
+        ``one_sided_grow`` x r and the jet replaces the quadric wherever it is valid:
+        the quadric's rim bias from the curvature gradient is removed, the wider radius
+        pays for most of the jet's variance. Measured at 1e5 vertices, 0.1 % noise,
+        seed 21 (mesh; clouds the same): saddle top-5 % |H| ratio 0.895 -> 1.001,
+        median error 0.46 -> 0.44 %, p95 1.66 -> 1.15 %; open cylinder (uniform
+        curvature: no bias to remove) median 0.16 -> 0.19 %, p95 0.72 -> 2.3 %, top-5 %
+        1.004 -> 1.012. (Taking the jet only where it differs from the quadric by more
+        than 2 noise standard deviations kept the saddle at 0.926.) ``None`` keeps
+        quadrics at the rim.
     degree : {2, 3}
         Height-function degree: 2 (quadric, default) or 3 (cubic jet: removes the bias of
         the curvature *gradient* in one-sided rim fits; at 1e5 vertices and 0.1 % noise
@@ -692,6 +709,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     method = check_choice(method, METHODS, "method")
     if degree not in (2, 3):
         raise InputError(f"degree: expected 2 (quadric) or 3 (cubic jet), got {degree!r}")
+    if rim_degree not in (None, 2, 3):
+        raise InputError(f"rim_degree: expected 3 (cubic jet), 2 or None, got {rim_degree!r}")
     weight = check_choice(weight, ("wendland", "uniform"), "weight")
     pts, faces, nrm, name = _unpack_surface(surface, normals)
     n = len(pts)
@@ -786,13 +805,17 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     if one_sided_grow and one_sided_grow > 1:
         cand = np.flatnonzero(fit["valid"] & (fit["offset"] > _ONE_SIDED_OFFSET))
         if cand.size:
+            deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
             sub = _quadric_fits(pts, tree, centres[cand], ref, radius * one_sided_grow,
                                 correction=correction, weight=weight, want_var=True, density=dens,
-                                max_neighbours=max_neighbours, seed=seed, degree=degree)
-            vs = fit["var_factor"][cand]
-            vb = sub["var_factor"]
-            agree = np.abs(sub["H"] - fit["H"][cand]) <= 2.0 * noise * vs
-            take = sub["valid"] & (vb < vs) & agree
+                                max_neighbours=max_neighbours, seed=seed, degree=deg_rim)
+            if deg_rim > degree:  # a jet removes a bias: taken wherever it is valid
+                take = sub["valid"]
+            else:
+                vs = fit["var_factor"][cand]
+                vb = sub["var_factor"]
+                agree = np.abs(sub["H"] - fit["H"][cand]) <= 2.0 * noise * vs
+                take = sub["valid"] & (vb < vs) & agree
             for key in ("H", "k1", "k2", "var_factor", "n_nb", "normal"):
                 fit[key][cand[take]] = sub[key][take]
             n_wide = int(take.sum())
@@ -820,6 +843,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         method=method, points=pts, faces=faces, n_centres=len(centres),
         neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
         n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
+        rim_degree=None if rim_degree is None else max(int(degree), int(rim_degree)),
         elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
 
 
