@@ -19,8 +19,9 @@ keeps a plastic crease (a Gaussian ridge of known amplitude, width and length).
 
 The force–displacement record (:func:`fd_curve`) starts from the sample's own simulated
 model: its initial slope is the linear K_0 of the simulated rest shape
-(:func:`wovenscan.solver.linear_stiffness`, axial point load at the centre, the n outer
-corners clamped, mesh h = 5 mm), so the report's simulated/measured K_0 ratio compares
+(:func:`wovenscan.solver.linear_stiffness` with its default axial load model: uniform
+contact pressure on a disc of 0.1 L̄ about the centre, the n outer corner patches
+clamped; mesh h = 5 mm), so the report's simulated/measured K_0 ratio compares
 the pipeline's model (at its adaptive h) with the model the record came from. Beyond
 the linear range (Δ > 10 mm) the curve is a documented phenomenological model, not a
 simulation: softening, densification, a hysteresis loop on unloading and the permanent
@@ -336,7 +337,7 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
     write_text_atomic(folder / "force_displacement.csv", "\n".join(lines) + "\n")
     write_text_atomic(folder / "truth" / "force_displacement.json", to_json(
         {"k0_N_per_mm": k0,
-         "k0_source": f"simulated: solver.linear_stiffness(load='axial') of the rest shape "
+         "k0_source": f"simulated: solver.linear_stiffness(load='axial', default load_model 'disc') of the rest shape "
                       f"(corner_mesh h={H_MESH:g} mm, seed {seed})",
          "noise_sigma_N": float(f"{fd_truth['noise_sigma_N']:.9g}"),
          "noise_model": f"Gaussian force noise, sigma = {FD_NOISE_REL:g} x peak force, "
