@@ -55,6 +55,29 @@ def max_difference(ref, other) -> float:
     return worst_difference(ref, other)[0]
 
 
+_COUNTERS = ("iterations", "seconds", "elapsed", "time", "_s")
+
+
+def max_relative_difference(ref, other) -> tuple:
+    """(largest relative difference, metric path) of the physical metrics (counters and
+    timings excluded)."""
+    worst, where = 0.0, ""
+    for a, b in zip(ref.outcomes, other.outcomes):
+        if not (a.ok and b.ok):
+            continue
+        fa, fb = flat_numbers(a.value["metrics"]["metrics"]), flat_numbers(b.value["metrics"]["metrics"])
+        for k in fa.keys() & fb.keys():
+            if any(k.endswith(c) or f"/{c}" in k for c in _COUNTERS):
+                continue
+            x, y = fa[k], fb[k]
+            if x != x and y != y:
+                continue
+            r = abs(x - y) / max(abs(x), abs(y), 1e-12)
+            if r > worst:
+                worst, where = r, f"{Path(a.item).name}{k}"
+    return worst, where
+
+
 def worst_difference(ref, other) -> tuple:
     """(largest absolute difference, metric path) between two batches' metrics."""
     worst, where = 0.0, ""
@@ -82,7 +105,7 @@ def cpu_task(seed: int) -> float:
     rng = np.random.default_rng(seed)
     a = rng.random((200, 200))
     acc = 0.0
-    for _ in range(60):
+    for _ in range(400):
         acc += float(np.linalg.eigvalsh(a + a.T)[-1])
     return acc
 
@@ -107,7 +130,7 @@ def control_rows(n_tasks: int) -> list[dict]:
                      "task_s_sum": round(sum(o.seconds for o in out), 1),
                      "loadavg_1min_at_start": round(load, 2),
                      "max_metric_diff_vs_1": max(abs(a - b) for a, b in zip(vals, ref_vals)),
-                     "worst_metric": ""})
+                     "worst_metric": "", "max_rel_diff_physical_vs_1": 0.0, "worst_physical": ""})
         print(f"  {label}: {dt:.1f} s")
     return rows
 
@@ -206,7 +229,9 @@ def main(argv=None) -> int:
                          "task_s_sum": round(sum(o.seconds for o in res.outcomes), 1),
                          "loadavg_1min_at_start": round(loads[label], 2),
                          "max_metric_diff_vs_1": max_difference(ref, res),
-                         "worst_metric": worst_difference(ref, res)[1]})
+                         "worst_metric": worst_difference(ref, res)[1],
+                         "max_rel_diff_physical_vs_1": float(f"{max_relative_difference(ref, res)[0]:.3g}"),
+                         "worst_physical": max_relative_difference(ref, res)[1]})
         if args.control_tasks:
             rows += control_rows(args.control_tasks)
         for label, res in results.items():
@@ -229,7 +254,10 @@ def main(argv=None) -> int:
             f"(a load above the core count means other processes compete for the cores, "
             f"and the speed-up measured is then a lower bound).\n"
             f"max_metric_diff_vs_1: largest absolute difference of any number in the "
-            f"metrics from the one-worker run.\n")
+            f"metrics from the one-worker run (iteration counts included: Open3D's "
+            f"multi-threaded FPFH+RANSAC is not bit-reproducible even when seeded); "
+            f"max_rel_diff_physical_vs_1: the largest relative difference of the other "
+            f"metrics (counters and timings excluded).\n")
     load_end = os.getloadavg()
     head_line = (f"Load average (1, 5, 15 min) at start {tuple(round(x, 2) for x in load_start)}, "
                  f"at end {tuple(round(x, 2) for x in load_end)}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.\n\n")
