@@ -379,19 +379,21 @@ def science(h=5.0):
     rest = {wv: rest_shape(sheet, woven=wv) for wv in (True, False)}
     paper = {"axial": (1.5, 0.82), "bending": (3.5, 0.43)}
     rows = []
-    for load in ("axial", "bending"):
-        kw = linear_stiffness(sheet, load=load, woven=True, rest=rest[True])
-        kc = linear_stiffness(sheet, load=load, woven=False, rest=rest[False])
-        rows.append({"load": load, "h_mm": h, "nodes": sheet.n_vertices, "K0_woven_N_per_mm": kw.k0,
+    for load, model in (("axial", "point"), ("axial", "disc"), ("bending", "point")):
+        kw = linear_stiffness(sheet, load=load, woven=True, rest=rest[True], load_model=model)
+        kc = linear_stiffness(sheet, load=load, woven=False, rest=rest[False], load_model=model)
+        rows.append({"load": load, "load_model": model, "h_mm": h, "nodes": sheet.n_vertices, "K0_woven_N_per_mm": kw.k0,
                      "K0_cont_N_per_mm": kc.k0, "K_cont_over_K_woven": kc.k0 / kw.k0,
                      "paper_ratio": paper[load][0], "E_stretch_woven": kw.e_stretch,
                      "paper_E_stretch": paper[load][1], "E_stretch_cont": kc.e_stretch})
         print(rows[-1], flush=True)
     write_table(rows, "solver_science", "Bi3 linear stiffness: woven vs continuous, beside the paper",
                 "Rest shapes self-morphed (3-2-1 supports), then linear analysis with the tangent at the "
-                "rest state; three outer corners clamped; axial: 1 N at the centre along the axis; "
-                "bending: 1 N at the middle of patch P1 along its normal. Paper values are printed for "
-                "comparison only; nothing is tuned to them.")
+                "rest state. load_model point: three outer corners clamped, 1 N at the centre along the "
+                "axis (axial) or at the middle of patch P1 along its normal (bending); disc (the axial "
+                "default of linear_stiffness): uniform contact pressure on a disc of 0.1 L̄ about the "
+                "centre, the corner patches clamped within the support radius. Paper values are printed "
+                "for comparison only; nothing is tuned to them.")
     return rows
 
 
@@ -423,12 +425,16 @@ def main(argv=None):
     ap.add_argument("--peer-max-nodes", type=float, default=1.2e5,
                     help="scaling: largest mesh on which the peer solvers run (they are slow at 10^5)")
     ap.add_argument("--scaling-only", action="store_true", help="only the scaling table")
+    ap.add_argument("--science-only", action="store_true", help="only the woven/continuous table")
     ap.add_argument("--scaling-worker", nargs=2, metavar=("H", "METHOD"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.scaling_worker:
         import json
 
         print(json.dumps(_scaling_worker(float(args.scaling_worker[0]), args.scaling_worker[1])))
+        return 0
+    if args.science_only:
+        science(10.0 if args.quick else 5.0)
         return 0
     if args.merlin_only:
         merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)
