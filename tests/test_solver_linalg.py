@@ -167,3 +167,13 @@ def test_threaded_fronts_give_the_same_factor(bi3_system, monkeypatch):
         bt.set(2)
         assert all(g() == 2 for _, g in handles)
     assert [g() for _, g in handles] == before
+
+
+def test_default_threads_follow_the_openblas_setting():
+    # batch workers lower OpenBLAS's threads; the large fronts must not use more
+    if not linalg._openblas_handles():
+        pytest.skip("no OpenBLAS with a thread-count setter loaded")
+    with linalg.blas_threads(1):
+        assert linalg.default_threads() == 1
+    with linalg.blas_threads(2):
+        assert linalg.default_threads() == 2

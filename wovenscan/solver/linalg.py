@@ -318,13 +318,15 @@ class blas_threads:
 
 
 def default_threads() -> int:
-    """BLAS threads for the large fronts: the CPUs this process may run on (≥ 1)."""
-    import os
+    """BLAS threads for the large fronts: OpenBLAS's own setting (its default is the
+    CPUs available; ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS``, as set for batch
+    workers, or an outer :class:`blas_threads` lower it); 1 without OpenBLAS."""
+    if blas_threads._handles is None:
+        import scipy.linalg  # noqa: F401  (load scipy's BLAS before looking it up)
 
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+        blas_threads._handles = _openblas_handles()
+    counts = [gt() for _, gt in blas_threads._handles]
+    return max(1, max(counts)) if counts else 1
 
 
 def _decode_keys(keys: np.ndarray, depth: int):
@@ -374,8 +376,9 @@ class MultifrontalCholesky:
         Post-order number of each (permuted) DOF's tree node, non-decreasing.
     depth : int
         Depth of the complete tree the numbers refer to.
-    threads : int
-        OpenBLAS threads during the factorisation (see :class:`blas_threads`).
+    threads : int, optional
+        OpenBLAS threads for fronts of at least :data:`PARALLEL_FRONT_ROWS` rows
+        (smaller ones use one); default :func:`default_threads`.
 
     Attributes
     ----------
@@ -599,7 +602,7 @@ def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.
         Nested dissection: parts below this many nodes are not split.
     threads : int, optional
         "nd": BLAS threads for fronts of at least :data:`PARALLEL_FRONT_ROWS` rows
-        (default: the CPUs this process may use, :func:`default_threads`).
+        (default: OpenBLAS's own thread setting, :func:`default_threads`).
 
     Raises
     ------
