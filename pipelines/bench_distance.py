@@ -12,7 +12,9 @@ test, else the nearest edge) on a random subsample of the queries.
 Methods: ours (``wovenscan.deviation.MeshDistance``, exact float64; default compiled
 numba 4-wide BVH, the binary BVH it replaced (``bvh_width=2``, same bits), and the
 numpy/cKDTree backend on a subsample), Open3D
-RaycastingScene ``compute_distance`` (float32), trimesh ``proximity.closest_point``
+RaycastingScene ``compute_distance`` (float32), pymeshlab's distance from another mesh,
+CloudCompare's CLI ``-C2M_DIST`` (when on PATH; its own reported compute time, the
+subprocess time with file I/O in the note), trimesh ``proximity.closest_point``
 (subsample: slow), nearest mesh vertex (KD-tree; the approximation the deviation code
 must never use), and, when installed, point-cloud-utils and libigl. Times exclude
 building the index and the first (JIT cache-loading) call, both reported separately.
@@ -91,6 +93,63 @@ def brute_force(P, V, F, block=8):
     return out
 
 
+def _write_ply_points(path, P):
+    """Binary little-endian PLY of float32 points (CloudCompare's input)."""
+    P = np.ascontiguousarray(P, np.float32)
+    hdr = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(P)}\nproperty float x\n"
+           "property float y\nproperty float z\nend_header\n")
+    with open(path, "wb") as fh:
+        fh.write(hdr.encode())
+        fh.write(P.tobytes())
+
+
+def _read_ply_vertices(path):
+    """Vertex records of a binary PLY (structured array; any scalar properties)."""
+    data = Path(path).read_bytes()
+    end = data.index(b"\n", data.index(b"end_header")) + 1
+    hdr = data[:end].decode("ascii", "replace").splitlines()
+    types = {"float": "f4", "float32": "f4", "double": "f8", "float64": "f8", "uchar": "u1", "uint8": "u1",
+             "char": "i1", "short": "i2", "ushort": "u2", "int": "i4", "int32": "i4", "uint": "u4"}
+    order = "<" if "binary_little_endian" in hdr[1] else ">"
+    n, props, cur = 0, [], None
+    for line in hdr:
+        t = line.split()
+        if t and t[0] == "element":
+            cur = t[1]
+            n = int(t[2]) if cur == "vertex" else n
+        elif t and t[0] == "property" and cur == "vertex":
+            props.append((t[-1], order + types[t[1]]))
+    return np.frombuffer(data, np.dtype(props), count=n, offset=end)
+
+
+def cloudcompare_c2m(exe, P, V, F):
+    """CloudCompare CLI ``-C2M_DIST`` (off-screen): (|distance|, its own compute seconds,
+    subprocess wall seconds incl. binary PLY reading and writing), or None."""
+    import re
+    import subprocess
+    import tempfile
+
+    import trimesh
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cloud, mesh, out = Path(tmp) / "cloud.ply", Path(tmp) / "mesh.ply", Path(tmp) / "out.ply"
+        _write_ply_points(cloud, P)
+        trimesh.Trimesh(V, F, process=False).export(mesh)
+        cmd = [exe, "-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "PLY", "-PLY_EXPORT_FMT", "BINARY_LE",
+               "-O", str(cloud), "-O", str(mesh), "-C2M_DIST", "-SAVE_CLOUDS", "FILE", str(out)]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, env=dict(os.environ, QT_QPA_PLATFORM="offscreen"), capture_output=True,
+                              text=True, timeout=3600)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0 or not out.is_file():
+            print(f"CloudCompare failed (rc {proc.returncode}): {proc.stdout[-300:]}")
+            return None
+        v = _read_ply_vertices(out)
+    inner = sum(float(x) for x in re.findall(r"\[(?:computeApproxDistances|ComputeDistances)\] Time: ([0-9.]+) s",
+                                            proc.stdout))
+    return np.abs(v[v.dtype.names[-1]].astype(np.float64)), inner or wall, wall
+
+
 def timed(fn, *a):
     t = time.perf_counter()
     r = fn(*a)
@@ -153,6 +212,24 @@ def main(argv=None):
         peers["libigl"] = lambda P: np.sqrt(igl.point_mesh_squared_distance(P, V, F.astype(np.int64))[0])
     except ImportError:
         print("libigl not installed: skipped")
+    try:
+        import pymeshlab  # optional peer
+
+        def _pymeshlab(P):
+            ms = pymeshlab.MeshSet()
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=P.astype(np.float64)))
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F.astype(np.int32)))
+            ms.compute_scalar_by_distance_from_another_mesh_per_vertex(measuremesh=0, refmesh=1, signeddist=False)
+            return np.abs(ms.mesh(0).vertex_scalar_array())
+
+        peers["pymeshlab distance_from_another_mesh"] = _pymeshlab
+    except ImportError:
+        print("pymeshlab not installed: skipped")
+    import shutil
+
+    cc_exe = shutil.which("CloudCompare") or shutil.which("cloudcompare")
+    if cc_exe is None:
+        print("CloudCompare not on PATH: skipped")
     import trimesh
     tm = trimesh.Trimesh(V, F, process=False)
 
@@ -207,7 +284,13 @@ def main(argv=None):
         record("nearest vertex (KD-tree)", d[sub], t, nq, "approximation, never use")
         for name, fn in peers.items():
             d, t = timed(fn, P)
-            record(name, d[sub], t, nq, "float64")
+            record(name, d[sub], t, nq, "" if "pymeshlab" in name else "float64")
+        if cc_exe:
+            cc = cloudcompare_c2m(cc_exe, P, V, F)
+            if cc is not None:
+                record("CloudCompare -C2M_DIST", cc[0][sub], cc[1], nq,
+                       f"float32, its own compute time (octree + distances); the CLI run with binary "
+                       f"PLY I/O took {cc[2]:.2f} s")
         # trimesh on a subsample that contains the truth subsample
         tsub = np.concatenate([sub, rng.choice(nq, max(0, n_tm - n_truth), replace=False)])
         (_, d, _), t = timed(trimesh.proximity.closest_point, tm, P[tsub])
