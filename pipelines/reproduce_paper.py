@@ -440,11 +440,24 @@ class Table:
         modes = []
         if md.exists():
             txt = md.read_text()
+            import re
+
+            computed = {r["item"] for r in old if r["wovenscan"] != "not computed"}
+            own = {n.split(":")[0] for n in self.notes}
+            heads = {g[:40] for g in general_notes}
             if "## Notes" in txt:
                 for line in txt.split("## Notes", 1)[1].splitlines():
-                    if line.startswith("- ") and line[2:] not in general_notes and not line.startswith("- Run time") \
-                            and line[2:] not in self.notes:
-                        self.notes.append(line[2:])
+                    note = line[2:]
+                    if not line.startswith("- ") or note in general_notes or line.startswith("- Run time") \
+                            or note in self.notes or note[:40] in heads:  # (an older version of a general note)
+                        continue
+                    words = note.split()
+                    item = words[1] if len(words) > 1 and words[0] == "Item" else None
+                    if item in items_run or (item in computed and re.match(r"Item \S+ \([^)]*\) not computed:", note)):
+                        continue  # this run's own notes replace them / the item has results now
+                    if note.split(":")[0] in own:
+                        continue  # an older version of a note this run wrote
+                    self.notes.append(note)
             for line in txt.splitlines():
                 if line.startswith("Mode: "):
                     modes.append(line)
@@ -1413,8 +1426,9 @@ DISCUSSION = [
     "P1 closest to its development centroid, along the surface normal).",
     "4. **Axial E_stretch (woven) 92-96 % vs 82 %**: same cause as (2); ours is even more membrane-dominated, "
     "consistent with its smaller K ratio.",
-    "5. **K_0,norm average** (item 3) is ≈ 1.1 from our axial cases (all within 1..8 as the paper says), below "
-    "the paper's 1.436 for the reason in (2). The paper's K_0,norm values are *measured* (Fig. 2f, "
+    "5. **K_0,norm** (item 3): Bi2 and Bi3 give 1.13-1.21 (all within 1..8 as the paper says), below the "
+    "paper's average 1.436 for the reason in (2); the averages in the table (1.7-1.8) are above it only "
+    "through the single-level Bi5/Bi6 rows (see 5b) and the column (2.44, see 6). The paper's K_0,norm values are *measured* (Fig. 2f, "
     "compression between plates, five samples), so friction, pins, imperfect seams and plate contact also "
     "enter there; a bar-and-hinge linear analysis with the DESIGN.md sections cannot be expected to match "
     "experiment-level numbers without calibration, and none was done.",
@@ -1424,8 +1438,10 @@ DISCUSSION = [
     "alternately above and below the centre, so the direction (and which saddle orientation the woven and "
     "the continuous sheet self-morph into) varies between meshes and between the two sheets. The paper "
     "compresses Bi5/Bi6 between plates (contact), which fixes the direction; a faithful comparison needs that "
-    "load case (plates/contact or a prescribed direction), missing from the solver's `linear_stiffness`. The "
-    "Bi5/Bi6 rows and the average that includes them are therefore not a test of the model.",
+    "load case (plates/contact or a prescribed direction); `linear_stiffness(load_model='plate')` (a rigid "
+    "frictionless plate) now exists but item 3 does not use it yet. The Bi5/Bi6 rows (which also changed "
+    "between runs of different solver versions: Bi5 2.81 -> 2.34, Bi6 0.99 -> 1.67 at h = 6.5 mm, point load) "
+    "and the averages that include them are therefore not a test of the model.",
     "6. **8 x Bi3 column** (item col, one level h = 6.5 mm, both rest shapes converged; a 60-iteration cap "
     "left the woven one unconverged, so the cap is now the solver's 1000; no discretisation error at one "
     "level) gives woven / continuous K_0 = 25.89 / 63.19 N/mm axially (E_stretch 89 % / 72 %, ratio 2.44) "
@@ -1484,18 +1500,22 @@ DISCUSSION = [
     "stiffness), two mesh levels (errors with the assumed order 1).",
     "12. **Woven arm (item 5): the paper's mechanism appears only about the designed geometry.** Linearised "
     "about the designed folded box (material tangent), the vertical load at the end cap is carried by pure "
-    "stretching (E_stretch 100 %, K = 171 N/mm at h = 6.5 mm) and both diagonal actuation readings by "
-    "bending (E_stretch 0.2-0.5 %, K = 0.96 N/mm): K_load/K_actuate = 178, the same S-vs-B contrast as the "
+    "stretching (E_stretch 100 %, K = 167 N/mm at h = 3.25 mm, 171 at 6.5) and both diagonal actuation "
+    "readings by bending (E_stretch 0.2-0.5 %, K = 0.96 N/mm): K_load/K_actuate = 174 (178 at 6.5), the same "
+    "S-vs-B contrast as the "
     "paper's Fig. 5b but a larger ratio than its 25. The ratio is set by the horizontal component of the "
     "actuation: the cap compliance is soft along x (0.48 N/mm) and stiff vertically and laterally (171 and "
-    "127 N/mm), so K(-z)/K(d) = 3.7, 12, 25, 89, 178 for a pull 5, 10, 15, 30, 45 deg off the vertical "
-    "(computed from the same 3 x 3 compliance; the paper does not give the string's angle, 'upward and "
+    "127 N/mm at h = 6.5 mm), so K(-z)/K(d) = 3.7, 12, 25, 89, 178 for a pull 5, 10, 15, 30, 45 deg off "
+    "the vertical (computed from the same 3 x 3 compliance at h = 6.5 mm; the paper does not give the "
+    "string's angle, 'upward and "
     "diagonally'). The self-morphed arm behaves differently: with the support loop clamped, the 90 deg "
     "folds (hinges at rest angle pi: ribbons straight across every fold) relax into rounded edges (rest "
-    "energy 888 N·mm at h = 6.5 mm) and the rounded box is no longer stiff vertically: K_load = 4.2 N/mm, "
-    "bending-dominated, and every direction lies within K_stiffest/K_softest = 5.8 (24.5 N/mm laterally, "
-    "4.2 N/mm near-vertically), so no pair of directions gives the paper's 25 (material tangent about the "
-    "same state: 5.0-33.9 N/mm). The paper's prototype keeps sharp folds (pins at the external crossings, "
+    "energy 889 / 917 N·mm at h = 6.5 / 3.25 mm) and the rounded box is no longer stiff vertically: "
+    "K_load = 4.0 / 1.0 N/mm, bending-dominated, softer than every actuation reading (K_load/K_actuate "
+    "0.50-0.56 at 3.25 mm), and every direction lies within K_stiffest/K_softest = 5.8 at 6.5 mm and 18.8 "
+    "at 3.25 mm (not converged in h: the rounded folds keep sharpening), so no reading of the two directions "
+    "gives the paper's 25 with the paper's sense (material tangent about the same state: K_load 1.1 N/mm, "
+    "K_stiffest/K_softest 27 at 3.25 mm). The paper's prototype keeps sharp folds (pins at the external crossings, "
     "the rigid support, the cap), and its Fig. 5b frames look box-like, so its analysis is probably closer "
     "to our designed-geometry reading; how the paper self-morphs an assembly with 90 deg folds (fold "
     "hinges with rest angle pi/2 or ribbons free to slide) is in its Supplementary Section S2/S6A, not the "
