@@ -22,8 +22,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--format", default="ply", choices=("ply", "vtp"),
                         help="per-node output format (default ply)")
     parser.add_argument("--degree", type=int, default=2, choices=(2, 3),
-                        help="height-fit degree of the quadric method: 2 (default) or 3 (cubic jet, "
-                             "less bias at open rims, more variance)")
+                        help="height-fit degree of the quadric method: 2 (default; one-sided fits "
+                             "at open rims are refitted as cubic jets) or 3 (cubic jets everywhere: "
+                             "less bias where the curvature varies, more variance)")
 
 
 def run(args) -> int:
