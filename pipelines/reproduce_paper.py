@@ -1385,7 +1385,15 @@ def main(argv=None) -> int:
             merged = json.loads(dj.read_text())
         except ValueError:
             merged = {}
-    merged.update(_jsonable(details))
+    new = _jsonable(details)
+    for key in ("times_s", "failures"):  # per item: this run's entries replace the earlier ones
+        per_item = {k: v for k, v in merged.get(key, {}).items() if k not in items}
+        per_item.update(new.get(key, {}))
+        if key == "failures":  # an earlier failure of an item that has results now is history
+            done = {r["item"] for r in T.rows if r["wovenscan"] != "not computed"}
+            per_item = {k: v for k, v in per_item.items() if k not in done or k in new.get(key, {})}
+        new[key] = per_item
+    merged.update(new)
     dj.write_text(json.dumps(merged, indent=1, default=str))
     if T.levels and args.only:
         plot_convergence(T.levels, out / "paper_convergence.png",
