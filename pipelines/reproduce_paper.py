@@ -475,7 +475,10 @@ class Table:
             wr = csv.DictWriter(fh, fieldnames=["item", "quantity", "h", "value"])
             wr.writeheader()
             wr.writerows(self.levels)
-        lines = [header, ""] + [m for m in previous_modes if m != f"Mode: `{mode}`."] + [f"Mode: `{mode}`.", "",
+        prev = [m for m in previous_modes if m != f"Mode: `{mode}`." and not m.startswith("Runs in order")]
+        order = ["Runs in order (`--only`): each run's items replace the rows an earlier run made for them; "
+                 "without `--quick` an item uses all its mesh levels."] if prev else []
+        lines = [header, ""] + order + prev + [f"Mode: `{mode}`.", "",
                  "| item | quantity | paper | wovenscan | mesh h used (mm) | estimated discretisation error | order | note |",
                  "|---|---|---|---|---|---|---|---|"]
         for r in self.rows:
