@@ -1356,8 +1356,9 @@ def main(argv=None) -> int:
     if "2" in items:
         bi3 = guarded("2", item2, T, hs, details, log)
     if "col" in items:
-        # one level (h = 6.5 mm): the woven column's rest shape needs hundreds of Newton iterations
-        col = guarded("col", item2_column, T, hs[:1], details, log)
+        # the woven column's rest shape needs hundreds of Newton iterations: one level
+        # (h = 6.5 mm) with --quick, two (6.5, 3.25 mm) otherwise
+        col = guarded("col", item2_column, T, hs[:1] if quick else hs[:2], details, log)
     if "bc" in items:
         guarded("bc", item_bc, T, hs, details, log, quick)
     if "3" in items:
@@ -1438,8 +1439,9 @@ DISCUSSION = [
     "4. **Axial E_stretch (woven) 92-96 % vs 82 %**: same cause as (2); ours is even more membrane-dominated, "
     "consistent with its smaller K ratio.",
     "5. **K_0,norm** (item 3): Bi2 and Bi3 give 1.07-1.16 (within 1..8 as the paper says), below the "
-    "paper's average 1.436 for the reason in (2); the averages in the table (1.32 point load with the column's "
-    "2.44, 1.39 disc load) lie near it only through the Bi5/Bi6 rows (see 5b) and the column (see 6). The "
+    "paper's average 1.436 for the reason in (2); the averages in the table (1.39 with the point load and "
+    "the column's 2.77, 1.39 with the disc load) lie near it only through the Bi5/Bi6 rows (see 5b) and the "
+    "column (see 6). The "
     "paper's K_0,norm values are *measured* (Fig. 2f, "
     "compression between plates, five samples), so friction, pins, imperfect seams and plate contact also "
     "enter there; a bar-and-hinge linear analysis with the DESIGN.md sections cannot be expected to match "
@@ -1454,10 +1456,11 @@ DISCUSSION = [
     "frictionless plate) now exists but item 3 does not use it yet. The Bi5/Bi6 rows (point load, h = "
     "6.5 / 3.25 mm: Bi5 2.34 / 0.82, Bi6 1.67 / 1.17) and the averages that include them are therefore not a "
     "test of the model.",
-    "6. **8 x Bi3 column** (item col, one level h = 6.5 mm, both rest shapes converged; a 60-iteration cap "
-    "left the woven one unconverged, so the cap is now the solver's 1000; no discretisation error at one "
-    "level) gives woven / continuous K_0 = 25.89 / 63.19 N/mm axially (E_stretch 89 % / 72 %, ratio 2.44) "
-    "and 0.687 / 2.166 N/mm in three-point bending (E_stretch 75 % / 72 %, ratio 3.15). The axial ratio is "
+    "6. **8 x Bi3 column** (item col, two levels h = 6.5 / 3.25 mm, all four rest shapes converged; a "
+    "60-iteration cap once left the woven one unconverged, so the cap is now the solver's 1000) gives woven / "
+    "continuous K_0 = 21.48 / 59.58 N/mm axially at 3.25 mm (25.89 / 63.19 at 6.5; E_stretch 79 % / 76 %, "
+    "ratio 2.77 +- 0.33) and 0.824 / 2.321 N/mm in three-point bending (E_stretch 74 % / 71 %, ratio "
+    "2.82 +- 0.34; 3.15 at 6.5 mm). The axial ratio is "
     "higher than the Bi3's because our axial BC loads the whole top face, whose flat middle (a Bi4-like "
     "face centre) is loaded out of plane; the paper's column BCs (red crosses in Fig. 2e(ii)) are not "
     "specified in the text.",
