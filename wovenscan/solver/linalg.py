@@ -339,6 +339,11 @@ def _decode_keys(keys: np.ndarray, depth: int):
     return lev[j], idx[j]
 
 
+def _union_above_py(x, e, stamp, tag):
+    u = np.unique(x)
+    return u[u >= e]
+
+
 def _extend_add_py(F, U, mi):
     F[np.ix_(mi, mi)] += U
 
@@ -354,8 +359,23 @@ try:  # numba is a core dependency; the fallback keeps the module importable wit
             cj = mi[j]
             for i in range(j, q):
                 F[mi[i], cj] += U[i, j]
+
+    @_nb.njit(cache=True, nogil=True)
+    def _union_above(x, e, stamp, tag):  # pragma: no cover - compiled
+        """Sorted distinct entries of x that are >= e (stamp: scratch marks, tag: this call)."""
+        out = np.empty(x.shape[0], np.int64)
+        n = 0
+        for v in x:
+            if v >= e and stamp[v] != tag:
+                stamp[v] = tag
+                out[n] = v
+                n += 1
+        res = out[:n].copy()
+        res.sort()
+        return res
 except ImportError:  # pragma: no cover
     _extend_add = _extend_add_py
+    _union_above = _union_above_py
 
 
 class MultifrontalCholesky:
@@ -446,6 +466,8 @@ class MultifrontalCholesky:
         clock = time.perf_counter
         tm = {"symbolic": 0.0, "assemble": 0.0, "extend_add": 0.0, "potrf": 0.0, "trsm": 0.0, "syrk": 0.0}
         self.max_front = 0
+        stamp = np.full(m, -1, np.int64)  # front that last listed a DOF (boundary union)
+        work = np.empty(0)
         for t in range(len(tkey)):
             c0 = clock()
             s, e = int(start[t]), int(stop[t])
@@ -456,13 +478,16 @@ class MultifrontalCholesky:
             low = rows >= cols
             rows, cols, vals = rows[low], cols[low], data[a0:a1][low]
             bparts = [rows[rows >= e]] + [updates[c][0] for c in children[t]]
-            bnd = np.unique(np.concatenate(bparts)) if len(bparts) > 1 or len(bparts[0]) else np.zeros(0, np.int64)
-            bnd = bnd[bnd >= e]
+            bnd = _union_above(np.concatenate(bparts).astype(np.int64, copy=False), e, stamp, t)
             q = len(bnd)
             k = p + q
             self.max_front = max(self.max_front, k)
             c1 = clock()
-            F = np.zeros((k, k), order="F")
+            # the front lives in one reused workspace (no fresh pages per front)
+            if k * k > work.size:
+                work = np.empty(int(k * k * 1.25))
+            F = work[:k * k].reshape((k, k), order="F")
+            F.fill(0.0)
             glob = np.concatenate([np.arange(s, e), bnd])
             lr = np.searchsorted(glob, rows)
             F[lr, cols - s] = vals
@@ -493,7 +518,7 @@ class MultifrontalCholesky:
                 self.blocks.append((s, e, bnd, L11, L21))
                 fill += p * (p + 1) // 2 + p * q
             else:
-                U = np.asfortranarray(F)
+                U = F.copy(order="F")  # F is the reused workspace
             if parent[t] >= 0:
                 updates[t] = (bnd, U)
             elif q:
