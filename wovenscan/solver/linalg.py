@@ -22,9 +22,10 @@ Functions
 
 Measured (woven Bi3 under axial load, quiet 2-core machine, load ~1; the table is
 ``pipelines/results/solver_scaling.md``): at 108,871 nodes (326,604 free DOFs) the
-multifrontal nested dissection orders, factorises and solves in 9.4 s (L 175 M
+multifrontal nested dissection orders, factorises and solves in 9.2-10.9 s (L 175 M
 nonzeros, peak RSS 3.3 GB; the whole ``linear_stiffness`` call, the process's first
-factorisation included, 16.4 s), SuperLU's minimum degree in 59.9 s (L+U 294 M, 7.3 GB).
+factorisation included, 13.1-16.8 s; fresh processes on a VM whose first touch of idle
+memory is slow), SuperLU's minimum degree in 59.9-61.8 s (L+U 294 M, 7.3 GB).
 METIS nested dissection (pymetis, measured on the 30,301-node matrix, not a dependency)
 leaves 13 % less fill than this geometric one (29.7 M vs 34.2 M exact nonzeros of L).
 Alternatives measured on the 10,981-node matrix: CG with a Jacobi preconditioner did
