@@ -229,3 +229,24 @@ def test_estimate_folder_ranks_and_uses_recorded_times(tmp_path):
     assert forced.source == "mixed"  # recorded stage time + the report's model
     assert forced.cost == pytest.approx(0.5 + secs + 1.0)
     assert estimate_folder(tmp_path / "missing").source == "unplanned"
+
+
+def test_cli_batch_order_reaches_the_executor(tmp_path, monkeypatch, capsys):
+    import wovenscan.pipeline.executor as ex
+
+    seen = {}
+
+    def fake_batch(roots, **kw):
+        seen.update(kw)
+        return ex.BatchResult([], 0.0)
+
+    monkeypatch.setattr(ex, "batch", fake_batch)
+    for flag, want in ((["--order", "given"], "given"), ([], "longest-first")):
+        seen.clear()
+        assert main(["batch", str(tmp_path), "--no-progress", *flag]) == 0
+        assert seen["order"] == want
+    capsys.readouterr()
+    assert main(["batch", str(tmp_path), "--order", "random"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1  # one line; argparse's quoting of the choices differs between Pythons
+    assert err[0].startswith("error: wovenscan batch: argument --order: invalid choice: 'random'")
