@@ -171,8 +171,9 @@ def test_threaded_fronts_give_the_same_factor(bi3_system, monkeypatch):
 
 def test_default_threads_follow_the_openblas_setting():
     # batch workers lower OpenBLAS's threads; the large fronts must not use more
-    if not linalg._openblas_handles():
-        pytest.skip("no OpenBLAS with a thread-count setter loaded")
+    if not linalg.blas_threads.handles():  # no OpenBLAS with a thread-count setter: one thread
+        assert linalg.default_threads() == 1
+        return
     with linalg.blas_threads(1):
         assert linalg.default_threads() == 1
     with linalg.blas_threads(2):

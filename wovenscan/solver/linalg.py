@@ -294,12 +294,17 @@ class blas_threads:
     def __init__(self, n: int = 1):
         self.n = int(n)
 
-    def __enter__(self):
-        if blas_threads._handles is None:
+    @classmethod
+    def handles(cls) -> list:
+        """The (set, get) thread-count functions, looked up once per process."""
+        if cls._handles is None:
             import scipy.linalg  # noqa: F401  (load scipy's BLAS before looking it up)
 
-            blas_threads._handles = _openblas_handles()
-        self._old = [(st, gt()) for st, gt in blas_threads._handles]
+            cls._handles = _openblas_handles()
+        return cls._handles
+
+    def __enter__(self):
+        self._old = [(st, gt()) for st, gt in blas_threads.handles()]
         for st, _ in self._old:
             st(self.n)
         return self
@@ -322,11 +327,7 @@ def default_threads() -> int:
     """BLAS threads for the large fronts: OpenBLAS's own setting (its default is the
     CPUs available; ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS``, as set for batch
     workers, or an outer :class:`blas_threads` lower it); 1 without OpenBLAS."""
-    if blas_threads._handles is None:
-        import scipy.linalg  # noqa: F401  (load scipy's BLAS before looking it up)
-
-        blas_threads._handles = _openblas_handles()
-    counts = [gt() for _, gt in blas_threads._handles]
+    counts = [gt() for _, gt in blas_threads.handles()]
     return max(1, max(counts)) if counts else 1
 
 
