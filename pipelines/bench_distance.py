@@ -93,35 +93,6 @@ def brute_force(P, V, F, block=8):
     return out
 
 
-def _write_ply_points(path, P):
-    """Binary little-endian PLY of float32 points (CloudCompare's input)."""
-    P = np.ascontiguousarray(P, np.float32)
-    hdr = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(P)}\nproperty float x\n"
-           "property float y\nproperty float z\nend_header\n")
-    with open(path, "wb") as fh:
-        fh.write(hdr.encode())
-        fh.write(P.tobytes())
-
-
-def _read_ply_vertices(path):
-    """Vertex records of a binary PLY (structured array; any scalar properties)."""
-    data = Path(path).read_bytes()
-    end = data.index(b"\n", data.index(b"end_header")) + 1
-    hdr = data[:end].decode("ascii", "replace").splitlines()
-    types = {"float": "f4", "float32": "f4", "double": "f8", "float64": "f8", "uchar": "u1", "uint8": "u1",
-             "char": "i1", "short": "i2", "ushort": "u2", "int": "i4", "int32": "i4", "uint": "u4"}
-    order = "<" if "binary_little_endian" in hdr[1] else ">"
-    n, props, cur = 0, [], None
-    for line in hdr:
-        t = line.split()
-        if t and t[0] == "element":
-            cur = t[1]
-            n = int(t[2]) if cur == "vertex" else n
-        elif t and t[0] == "property" and cur == "vertex":
-            props.append((t[-1], order + types[t[1]]))
-    return np.frombuffer(data, np.dtype(props), count=n, offset=end)
-
-
 def cloudcompare_c2m(exe, P, V, F):
     """CloudCompare CLI ``-C2M_DIST`` (off-screen): (|distance|, its own compute seconds,
     subprocess wall seconds incl. binary PLY reading and writing), or None."""
@@ -129,12 +100,12 @@ def cloudcompare_c2m(exe, P, V, F):
     import subprocess
     import tempfile
 
-    import trimesh
+    from wovenscan.io import Scan, read_scan, write_scan
 
     with tempfile.TemporaryDirectory() as tmp:
         cloud, mesh, out = Path(tmp) / "cloud.ply", Path(tmp) / "mesh.ply", Path(tmp) / "out.ply"
-        _write_ply_points(cloud, P)
-        trimesh.Trimesh(V, F, process=False).export(mesh)
+        write_scan(Scan(points=P), cloud)
+        write_scan(Scan(points=V, faces=F), mesh)
         cmd = [exe, "-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "PLY", "-PLY_EXPORT_FMT", "BINARY_LE",
                "-O", str(cloud), "-O", str(mesh), "-C2M_DIST", "-SAVE_CLOUDS", "FILE", str(out)]
         t0 = time.perf_counter()
@@ -144,10 +115,10 @@ def cloudcompare_c2m(exe, P, V, F):
         if proc.returncode != 0 or not out.is_file():
             print(f"CloudCompare failed (rc {proc.returncode}): {proc.stdout[-300:]}")
             return None
-        v = _read_ply_vertices(out)
+        sc = read_scan(out, unit="mm").scalars
     inner = sum(float(x) for x in re.findall(r"\[(?:computeApproxDistances|ComputeDistances)\] Time: ([0-9.]+) s",
                                             proc.stdout))
-    return np.abs(v[v.dtype.names[-1]].astype(np.float64)), inner or wall, wall
+    return np.abs(np.asarray(sc[next(k for k in sc if "C2M" in k)], np.float64)), inner or wall, wall
 
 
 def timed(fn, *a):
