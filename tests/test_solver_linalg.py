@@ -112,7 +112,7 @@ def test_linear_stiffness_same_with_nested_dissection(bi3_system, monkeypatch):
     r_mmd = linear_solve(model, sup, f, prestress=False)
     monkeypatch.setattr(linalg, "ND_MIN_DOFS", 0)
     r_nd = linear_solve(model, sup, f, prestress=False)
-    assert "factor_potrf" in r_nd.times and "factor_potrf" not in r_mmd.times
+    assert "factor_numeric" in r_nd.times and "factor_numeric" not in r_mmd.times
     k_mmd, k_nd = 1.0 / r_mmd.compliance, 1.0 / r_nd.compliance
     assert abs(k_nd - k_mmd) / k_mmd < AGREE_RTOL
     assert r_nd.residual < 1e-10
@@ -178,3 +178,86 @@ def test_default_threads_follow_the_openblas_setting():
         assert linalg.default_threads() == 1
     with linalg.blas_threads(2):
         assert linalg.default_threads() == 2
+
+
+def test_node_graph_is_the_collapsed_pattern(bi3_system):
+    """The compiled node graph equals the pattern of P·|K|·Pᵀ without its diagonal
+    (P: the DOF-to-node incidence), also for a matrix whose node blocks are not full."""
+    _, _, sup, K = bi3_system
+    rng = np.random.default_rng(3)
+    A = sp.random(60, 60, density=0.05, random_state=4, format="csr")
+    A = (A + A.T).tocsr()
+    for M, dn in ((K, sup.free // 3), (A, rng.integers(0, 25, 60))):
+        used, local = np.unique(dn, return_inverse=True)
+        P = sp.csr_matrix((np.ones(len(local)), (local, np.arange(len(local)))), shape=(len(used), len(local)))
+        B = sp.csr_matrix(M, copy=True)
+        B.data = np.ones_like(B.data)
+        ref = (P @ B @ P.T).tolil()
+        ref.setdiag(0)
+        ref = sp.csr_matrix(ref)
+        ref.eliminate_zeros()
+        for form in (sp.csr_matrix(M), sp.csc_matrix(M)):
+            G = linalg.node_graph(form, local, len(used))
+            assert (G != 0).nnz == G.nnz
+            assert abs((G != 0).astype(int) - (ref != 0).astype(int)).sum() == 0
+
+
+def test_median_sides_ranks_like_lexsort():
+    """Upper/lower half of every part by a stable sort, ties included."""
+    from wovenscan.solver import _frontal
+
+    rng = np.random.default_rng(5)
+    lab = rng.integers(0, 7, 500)
+    proj = np.round(rng.normal(size=500), 1)  # many ties
+    o = np.lexsort((proj, lab))
+    cnt = np.bincount(lab, minlength=7)
+    start = np.concatenate([[0], np.cumsum(cnt)])[:-1]
+    rank = np.empty(500, np.int64)
+    rank[o] = np.arange(500) - start[lab[o]]
+    ref = np.where(rank >= cnt[lab] // 2, 1, -1)
+    assert np.array_equal(_frontal.median_sides(lab, proj, 7), ref)
+
+
+def test_tree_parallel_factor_is_the_serial_factor(bi3_system):
+    """Subtrees on two worker threads (dynamic schedule) give the serial factor's
+    solution; a matrix that is not positive definite fails the same way in both."""
+    sheet, _, sup, K = bi3_system
+    coords, dn = sheet.vertices, sup.free // 3
+    b = np.random.default_rng(2).normal(size=(K.shape[0], 3))
+    f1 = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", threads=1)
+    f2 = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", threads=2)
+    assert f1.fill == f2.fill
+    x1, x2 = f1.solve(b), f2.solve(b)
+    assert np.linalg.norm(x2 - x1) / np.linalg.norm(x1) < 1e-12
+    assert np.linalg.norm(K @ x2 - b) / np.linalg.norm(b) < 1e-10
+    Kbad = (K - 2.0 * abs(K).max() * sp.identity(K.shape[0])).tocsr()
+    for th in (1, 2):
+        with pytest.raises(SolverError, match="not positive definite"):
+            linalg.factorize(Kbad, coords=coords, dof_node=dn, ordering="nd", threads=th)
+
+
+def test_run_tasks_respects_the_tree_and_reports_errors():
+    import threading
+    import time as _time
+
+    # task tree: 0,1 -> 4; 2,3 -> 5; 4,5 -> 6
+    parent = np.array([4, 4, 5, 5, 6, 6, -1])
+    done, lock = [], threading.Lock()
+
+    def run(i, exclusive):
+        _time.sleep(0.002 * (i % 3))
+        kids = np.flatnonzero(parent == i)
+        with lock:
+            assert all(int(c) in done for c in kids)
+            done.append(i)
+
+    tasks = [(float(7 - i), i) for i in range(7)]
+    assert linalg._run_tasks(tasks, parent, 2, run, lambda: None) is None
+    assert sorted(done) == list(range(7)) and done[-1] == 6
+
+    def bad(i, exclusive):
+        if i == 2:
+            raise SolverError("boom")
+
+    err = linalg._run_tasks(tasks, parent, 2, bad, lambda: None)
+    assert isinstance(err, SolverError) and str(err) == "boom"

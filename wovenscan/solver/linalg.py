@@ -71,19 +71,21 @@ def node_graph(K: sp.spmatrix, dof_node: np.ndarray, n_nodes: int) -> sp.csr_mat
         Node of each DOF.
     n_nodes : int
         Number of nodes (nodes without a DOF are isolated).
+
+    A CSC matrix is read by columns (the graph of Kᵀ, the same for the symmetric
+    matrices here), anything else by rows.
     """
-    K = sp.csr_matrix(K)
+    from . import _frontal as fr
+
+    if not sp.isspmatrix_csc(K):  # a CSC matrix is read column by column (its transpose's rows)
+        K = sp.csr_matrix(K)
     dof_node = np.asarray(dof_node, np.int64)
-    # one representative DOF per node is enough when the pattern is node-block dense;
-    # take all DOFs to be safe but collapse duplicates through a sparse product
-    m = K.shape[0]
-    P = sp.csr_matrix((np.ones(m), (dof_node, np.arange(m))), shape=(n_nodes, m))
-    A = sp.csr_matrix(K, copy=True)
-    A.data = np.ones_like(A.data)
-    G = (P @ A @ P.T).tocsr()
-    G.setdiag(0)
-    G.eliminate_zeros()
-    return G
+    if dof_node.shape[0] != K.shape[0]:
+        raise SolverError(f"dof_node: expected {K.shape[0]} entries (one per row of K), got {dof_node.shape[0]}")
+    order = np.argsort(dof_node, kind="stable")
+    indptr, indices = fr.node_adjacency(K.indptr.astype(np.int64, copy=False),
+                                        K.indices.astype(np.int64, copy=False), dof_node, order, int(n_nodes))
+    return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_nodes, n_nodes))
 
 
 def nested_dissection(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES,
@@ -131,10 +133,10 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
     n = len(x)
     if n == 0:
         return np.zeros(0, np.int64), 0
-    G = sp.coo_matrix(graph)
-    ei, ej = G.row.astype(np.int64), G.col.astype(np.int64)
-    keep = ei != ej
-    ei, ej = ei[keep], ej[keep]
+    from . import _frontal as fr
+
+    G = sp.csr_matrix(graph)
+    gp, gi = G.indptr.astype(np.int64, copy=False), G.indices.astype(np.int64, copy=False)
     depth = max(0, int(np.ceil(np.log2(max(n / float(leaf), 1.0)))))
     label = np.zeros(n, np.int64)      # part at the current level
     active = np.ones(n, bool)          # not yet placed in a separator or a finished leaf
@@ -167,27 +169,17 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
                 C[:, a, b] = C[:, b, a] = np.bincount(lab, weights=d[:, a] * d[:, b], minlength=nparts)
         C += np.eye(3) * 1e-30
         _, vec = np.linalg.eigh(C)
-        start = np.concatenate([[0], np.cumsum(cnt.astype(np.int64))])[:-1]
         # try the `axes` principal directions; keep, per part, the smallest separator
         best_size = np.full(nparts, np.iinfo(np.int64).max)
         best_side = np.zeros(len(idx), np.int8)
         for ax in range(axes):
             axis = vec[:, :, 2 - ax]
             proj = np.einsum("ij,ij->i", d, axis[lab])
-            o = np.lexsort((proj, lab))
-            rank = np.empty(len(idx), np.int64)
-            rank[o] = np.arange(len(idx)) - start[lab[o]]
-            side = np.zeros(n, np.int8)
-            side[idx] = np.where(rank >= (cnt[lab] // 2), 1, -1)  # 0: not active
+            side = np.zeros(n, np.int8)  # 0: not active
+            side[idx] = fr.median_sides(lab, proj, nparts)
             # separator: the nodes of one side with a neighbour on the other side in the
             # same part; the smaller of the two sides' candidate sets
-            cut = (side[ei] == 1) & (side[ej] == -1) & (label[ei] == label[ej])
-            up = np.zeros(n, bool)
-            up[ei[cut]] = True
-            lo = np.zeros(n, bool)
-            lo[ej[cut]] = True
-            n_up = np.bincount(label[up], minlength=nparts)
-            n_lo = np.bincount(label[lo], minlength=nparts)
+            _, n_up, n_lo = fr.cut_sets(gp, gi, idx, side, label, nparts)
             flip = n_lo < n_up  # per part: take the lower side's boundary as separator
             size = np.minimum(n_up, n_lo)
             better = size < best_size
@@ -197,9 +189,7 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
             best_side[take] = sd[take]
         side = np.zeros(n, np.int8)
         side[idx] = best_side
-        cut = (side[ei] == 1) & (side[ej] == -1) & (label[ei] == label[ej])
-        sep = np.zeros(n, bool)
-        sep[ei[cut]] = True
+        sep, _, _ = fr.cut_sets(gp, gi, idx, side, label, nparts)
         s = np.flatnonzero(sep)
         tree_level[s], tree_label[s] = lev, label[s]
         active[s] = False
@@ -309,10 +299,11 @@ class blas_threads:
             st(self.n)
         return self
 
-    def set(self, n: int):
-        """Change the thread count inside the context (cheap when unchanged)."""
+    def set(self, n: int, *, force: bool = False):
+        """Change the thread count inside the context (cheap when unchanged; ``force``:
+        set it even so, after compiled code changed it behind the context's back)."""
         n = int(n)
-        if n != self.n:
+        if n != self.n or force:
             self.n = n
             for st, _ in self._old:
                 st(n)
@@ -341,66 +332,163 @@ def _decode_keys(keys: np.ndarray, depth: int):
     return lev[j], idx[j]
 
 
-def _union_above_py(x, e, stamp, tag):
-    u = np.unique(x)
-    return u[u >= e]
+def _tree(dof_key: np.ndarray, depth: int):
+    """Fronts of the dissection tree present in ``dof_key`` (plus their ancestors).
+
+    Returns the post-order numbers, parents (-1 for a root), children (CSR: ``cptr``,
+    ``cidx``), and each front's range ``start:stop`` of the (sorted) ``dof_key``.
+    """
+    ukeys = np.unique(dof_key)
+    lev, idx = _decode_keys(ukeys, depth)
+    nodes = set(zip(lev.tolist(), idx.tolist()))
+    for l, p in list(nodes):
+        while l > 0:
+            l, p = l - 1, p >> 1
+            if (l, p) in nodes:
+                break
+            nodes.add((l, p))
+    tl = np.array([a for a, _ in nodes], np.int64)
+    tp = np.array([b for _, b in nodes], np.int64)
+    tkey = _postorder(tl, tp, depth)
+    o = np.argsort(tkey)
+    tl, tp, tkey = tl[o], tp[o], tkey[o]
+    pos = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(tl, tp))}
+    parent = np.array([pos.get((int(a) - 1, int(b) >> 1), -1) if a > 0 else -1 for a, b in zip(tl, tp)],
+                      np.int64)
+    start = np.searchsorted(dof_key, tkey, "left").astype(np.int64)
+    stop = np.searchsorted(dof_key, tkey, "right").astype(np.int64)
+    has = parent >= 0
+    cidx = np.flatnonzero(has)[np.argsort(parent[has], kind="stable")].astype(np.int64)
+    cptr = np.zeros(len(tkey) + 1, np.int64)
+    cptr[1:] = np.cumsum(np.bincount(parent[has], minlength=len(tkey)))
+    return tkey, parent, cptr, cidx, start, stop
 
 
-def _extend_add_py(F, U, mi):
-    F[np.ix_(mi, mi)] += U
+def _split_tree(parent, cptr, cidx, flops, workers):
+    """Disjoint subtrees for the parallel phase, and the fronts above them.
+
+    The subtree with the most flops is replaced by its children until there are
+    ``8·workers`` subtrees (or none can be split). Returns the subtrees (each the
+    post-order range of its fronts, ending at its root), the top fronts (post-order)
+    and every front's subtree flops (its own and its descendants').
+    """
+    T = len(parent)
+    sub = flops.astype(np.float64).copy()
+    size = np.ones(T, np.int64)
+    for t in range(T):  # post-order: children before parents (a few thousand fronts)
+        pa = parent[t]
+        if pa >= 0:
+            sub[pa] += sub[t]
+            size[pa] += size[t]
+    frontier = [int(t) for t in np.flatnonzero(parent < 0)]
+    top = []
+    while len(frontier) < 8 * workers:
+        split = [f for f in frontier if cptr[f + 1] > cptr[f]]
+        if not split:
+            break
+        f = max(split, key=lambda x: sub[x])
+        frontier.remove(f)
+        top.append(f)
+        frontier.extend(int(c) for c in cidx[cptr[f]:cptr[f + 1]])
+    subtrees = [np.arange(f - size[f] + 1, f + 1, dtype=np.int64) for f in sorted(frontier)]
+    return subtrees, np.sort(np.array(top, np.int64)), sub
 
 
-try:  # numba is a core dependency; the fallback keeps the module importable without it
-    import numba as _nb
+def _run_tasks(tasks, parent_task, workers, run, release):
+    """Run a tree of tasks on ``workers`` threads, each task after its children.
 
-    @_nb.njit(cache=True, nogil=True)
-    def _extend_add(F, U, mi):  # pragma: no cover - compiled
-        """F[mi[i], mi[j]] += U[i, j] on the lower triangle (i ≥ j); mi increasing."""
-        q = mi.shape[0]
-        for j in range(q):
-            cj = mi[j]
-            for i in range(j, q):
-                F[mi[i], cj] += U[i, j]
+    ``tasks[i]`` is (priority, payload); ``parent_task[i]`` the task waiting for it
+    (-1: none). Ready tasks are taken highest priority first; ``run(payload,
+    exclusive)`` gets ``exclusive=True`` when nothing else runs or is ready (nothing can
+    start before it ends, so it may use every core); ``release()`` is called after an
+    exclusive task, before any other starts. Returns the first exception raised by
+    ``run`` (None when all succeeded).
+    """
+    import heapq
+    import threading
 
-    @_nb.njit(cache=True, nogil=True)
-    def _union_above(x, e, stamp, tag):  # pragma: no cover - compiled
-        """Sorted distinct entries of x that are >= e (stamp: scratch marks, tag: this call)."""
-        out = np.empty(x.shape[0], np.int64)
-        n = 0
-        for v in x:
-            if v >= e and stamp[v] != tag:
-                stamp[v] = tag
-                out[n] = v
-                n += 1
-        res = out[:n].copy()
-        res.sort()
-        return res
-except ImportError:  # pragma: no cover
-    _extend_add = _extend_add_py
-    _union_above = _union_above_py
+    n = len(tasks)
+    pending = np.zeros(n, np.int64)
+    for pa in parent_task:
+        if pa >= 0:
+            pending[pa] += 1
+    ready = [(-tasks[i][0], i) for i in range(n) if pending[i] == 0]
+    heapq.heapify(ready)
+    state = {"running": 0, "left": n, "error": None}
+    cond = threading.Condition()
+
+    def worker():
+        while True:
+            with cond:
+                while not ready and state["left"] and state["error"] is None:
+                    cond.wait()
+                if not state["left"] or state["error"] is not None:
+                    return
+                _, i = heapq.heappop(ready)
+                state["running"] += 1
+                exclusive = state["running"] == 1 and not ready
+            try:
+                run(tasks[i][1], exclusive)
+                err = None
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller
+                err = exc
+            with cond:
+                if exclusive:
+                    release()
+                state["running"] -= 1
+                state["left"] -= 1
+                if err is not None and state["error"] is None:
+                    state["error"] = err
+                pa = parent_task[i]
+                if pa >= 0:
+                    pending[pa] -= 1
+                    if pending[pa] == 0:
+                        heapq.heappush(ready, (-tasks[pa][0], pa))
+                cond.notify_all()
+
+    pool = [threading.Thread(target=worker) for _ in range(workers)]
+    for th in pool:
+        th.start()
+    for th in pool:
+        th.join()
+    return state["error"]
 
 
 class MultifrontalCholesky:
     """Sparse Cholesky K = L Lᵀ on a nested-dissection tree (multifrontal, dense fronts).
 
-    Every tree node owns a contiguous range of the permuted DOFs (its separator, or a
-    whole leaf part). Its frontal matrix on (own DOFs ∪ boundary DOFs) is assembled
-    from K and the children's update matrices (extend-add), partially factorised with
-    LAPACK/BLAS (``potrf``, ``trsm``, ``syrk``: lower triangles only), and its Schur
-    complement passed to the parent. The loop is over tree nodes (a few thousand for
-    10⁵ nodes), never over matrix entries; the flops are dense BLAS-3.
+    Every tree node (front) owns a contiguous range of the permuted DOFs (its
+    separator, or a whole leaf part). Its frontal matrix on (own DOFs ∪ boundary DOFs)
+    is assembled from K and its children's update matrices (extend-add), partially
+    factorised in place by LAPACK/BLAS (``potrf``, ``trsm``, ``syrk``: lower triangles
+    only), and its Schur complement passed to the parent. All of it is compiled
+    (:mod:`wovenscan.solver._frontal`): no Python per front or per entry, the flops
+    dense BLAS-3.
+
+    With ``threads`` > 1 the tree is cut into ``8·threads`` disjoint subtrees and
+    the fronts above them, and these tasks run on ``threads`` worker threads, each
+    task once its children are done, the longest path of flops to the root first
+    (:func:`_run_tasks`). A task runs on one BLAS thread, except when nothing else
+    runs or is ready (the root and the chain below it): then its fronts of at least
+    :data:`PARALLEL_FRONT_ROWS` rows get ``threads`` BLAS threads. Serial and
+    parallel runs give the same factor up to rounding.
 
     Parameters
     ----------
-    Kp : (m, m) sparse
-        Symmetric positive definite matrix, already permuted to the tree order.
+    K : (m, m) sparse
+        Symmetric positive definite matrix (both triangles stored), in the original
+        numbering; it is read through ``perm``, never permuted.
     dof_key : (m,) int
-        Post-order number of each (permuted) DOF's tree node, non-decreasing.
+        Post-order number of the tree node of each DOF in elimination order
+        (``dof_key[k]`` belongs to DOF ``perm[k]``), non-decreasing.
     depth : int
         Depth of the complete tree the numbers refer to.
+    perm : (m,) int, optional
+        Elimination order (``perm[k]`` is the DOF eliminated k-th); default identity
+        (K already permuted).
     threads : int, optional
-        OpenBLAS threads for fronts of at least :data:`PARALLEL_FRONT_ROWS` rows
-        (smaller ones use one); default :func:`default_threads`.
+        Worker threads of the subtree phase and BLAS threads of the large top fronts;
+        default :func:`default_threads`.
 
     Attributes
     ----------
@@ -408,145 +496,167 @@ class MultifrontalCholesky:
         Nonzeros of L (the dense front blocks).
     max_front : int
         Largest frontal matrix (rows).
+    flops : float
+        Floating-point operations of the dense kernels.
     times : dict
-        Seconds per phase: symbolic, assemble, extend_add, potrf, trsm, syrk.
+        Seconds per phase: symbolic (tree, boundaries, layout), numeric.
 
     Raises
     ------
     SolverError
-        A pivot block is not positive definite (the matrix is not SPD).
+        A pivot block is not positive definite (the matrix is not SPD), or the tree
+        does not separate the matrix graph.
     """
 
-    def __init__(self, Kp: sp.spmatrix, dof_key: np.ndarray, depth: int, *, threads: int | None = None):
+    def __init__(self, K: sp.spmatrix, dof_key: np.ndarray, depth: int, *, perm: np.ndarray | None = None,
+                 threads: int | None = None):
+        import threading
+        import time
+
+        from . import _frontal as fr
+
         if threads is None:
             threads = default_threads()
         self.threads = max(1, int(threads))
-        with blas_threads(1) as bt:
-            self._factor(Kp, dof_key, depth, bt)
-
-    def _factor(self, Kp, dof_key, depth, bt):
-        from scipy.linalg import blas, lapack
-
-        Kp = sp.csc_matrix(Kp)
-        Kp.sort_indices()
-        m = Kp.shape[0]
-        dof_key = np.asarray(dof_key, np.int64)
-        if m and np.any(np.diff(dof_key) < 0):
-            raise SolverError("MultifrontalCholesky: dof_key must be non-decreasing (permute K first)")
-        self.m = m
-        # tree nodes: the keys present plus all their ancestors, in post-order
-        ukeys = np.unique(dof_key)
-        lev, idx = _decode_keys(ukeys, depth)
-        nodes = set(zip(lev.tolist(), idx.tolist()))
-        for l, p in list(nodes):
-            while l > 0:
-                l, p = l - 1, p >> 1
-                if (l, p) in nodes:
-                    break
-                nodes.add((l, p))
-        tl = np.array([a for a, _ in nodes], np.int64)
-        tp = np.array([b for _, b in nodes], np.int64)
-        tkey = _postorder(tl, tp, depth)
-        o = np.argsort(tkey)
-        tl, tp, tkey = tl[o], tp[o], tkey[o]
-        pos = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(tl, tp))}
-        parent = np.array([pos.get((int(a) - 1, int(b) >> 1), -1) if a > 0 else -1 for a, b in zip(tl, tp)],
-                          np.int64)
-        start = np.searchsorted(dof_key, tkey, "left")
-        stop = np.searchsorted(dof_key, tkey, "right")
-        children = [[] for _ in range(len(tkey))]
-        for i, pa in enumerate(parent):
-            if pa >= 0:
-                children[pa].append(i)
-        indptr, indices, data = Kp.indptr, Kp.indices, Kp.data
-        self.blocks = []  # (s, e, bnd positions, L11, L21)
-        updates = {}
-        potrf, trsm, syrk = lapack.dpotrf, blas.dtrsm, blas.dsyrk
-        fill = 0
-        import time
-
         clock = time.perf_counter
-        tm = {"symbolic": 0.0, "assemble": 0.0, "extend_add": 0.0, "potrf": 0.0, "trsm": 0.0, "syrk": 0.0}
-        self.max_front = 0
-        stamp = np.full(m, -1, np.int64)  # front that last listed a DOF (boundary union)
-        work = np.empty(0)
-        for t in range(len(tkey)):
-            c0 = clock()
-            s, e = int(start[t]), int(stop[t])
-            p = e - s
-            a0, a1 = indptr[s], indptr[e]
-            rows = indices[a0:a1]
-            cols = np.repeat(np.arange(s, e), np.diff(indptr[s:e + 1]))
-            low = rows >= cols
-            rows, cols, vals = rows[low], cols[low], data[a0:a1][low]
-            bparts = [rows[rows >= e]] + [updates[c][0] for c in children[t]]
-            bnd = _union_above(np.concatenate(bparts).astype(np.int64, copy=False), e, stamp, t)
-            q = len(bnd)
-            k = p + q
-            self.max_front = max(self.max_front, k)
-            c1 = clock()
-            # the front lives in one reused workspace (no fresh pages per front)
-            if k * k > work.size:
-                work = np.empty(int(k * k * 1.25))
-            F = work[:k * k].reshape((k, k), order="F")
-            F.fill(0.0)
-            glob = np.concatenate([np.arange(s, e), bnd])
-            lr = np.searchsorted(glob, rows)
-            F[lr, cols - s] = vals
-            c2 = clock()
-            for c in children[t]:
-                cb, U = updates.pop(c)
-                _extend_add(F, U, np.searchsorted(glob, cb))
-            c3 = clock()
-            tm["symbolic"] += c1 - c0
-            tm["assemble"] += c2 - c1
-            tm["extend_add"] += c3 - c2
-            bt.set(self.threads if k >= PARALLEL_FRONT_ROWS else 1)
-            if p:
-                L11, info = potrf(F[:p, :p], lower=1, overwrite_a=0, clean=1)
-                c4 = clock()
-                tm["potrf"] += c4 - c3
-                if info != 0:
-                    raise SolverError(f"matrix is not positive definite (pivot block {t}, info {info})")
-                if q:
-                    L21 = trsm(1.0, L11, F[p:, :p], side=1, lower=1, trans_a=1)
-                    c5 = clock()
-                    U = syrk(-1.0, L21, beta=1.0, c=F[p:, p:], lower=1, trans=0)
-                    tm["trsm"] += c5 - c4
-                    tm["syrk"] += clock() - c5
-                else:
-                    L21 = np.zeros((0, p))
-                    U = np.zeros((0, 0))
-                self.blocks.append((s, e, bnd, L11, L21))
-                fill += p * (p + 1) // 2 + p * q
+        t0 = clock()
+        K = _csc(K)
+        m = K.shape[0]
+        dof_key = np.asarray(dof_key, np.int64)
+        if dof_key.shape != (m,):
+            raise SolverError(f"MultifrontalCholesky: dof_key must have {m} entries, got {dof_key.shape}")
+        if m and np.any(np.diff(dof_key) < 0):
+            raise SolverError("MultifrontalCholesky: dof_key must be non-decreasing (elimination order)")
+        perm = np.arange(m, dtype=np.int64) if perm is None else np.asarray(perm, np.int64)
+        iperm = np.empty(m, np.int64)
+        iperm[perm] = np.arange(m)
+        self.m = m
+        if m == 0:
+            tkey, parent = np.zeros(0, np.int64), np.zeros(0, np.int64)
+            cptr, cidx = np.zeros(1, np.int64), np.zeros(0, np.int64)
+            start = stop = np.zeros(0, np.int64)
+        else:
+            tkey, parent, cptr, cidx, start, stop = _tree(dof_key, depth)
+        Ap, Ai = K.indptr.astype(np.int64, copy=False), K.indices.astype(np.int64, copy=False)
+        Ax = np.asarray(K.data, np.float64)
+        bptr, bidx, ok = fr.symbolic(Ap, Ai, perm, iperm, start, stop, cptr, cidx)
+        if not ok:
+            raise SolverError("MultifrontalCholesky: the tree does not separate the matrix graph "
+                              "(a boundary DOF below its parent's range)")
+        T = len(start)
+        p = (stop - start).astype(np.int64)
+        q = np.diff(bptr)
+        k = p + q
+        if T and q[parent < 0].any():
+            raise SolverError("MultifrontalCholesky: a root front has boundary DOFs (inconsistent tree)")
+        loff = np.zeros(T, np.int64)
+        if T:
+            loff[1:] = np.cumsum(k * p)[:-1]
+        self.fill = int(np.sum(p * (p + 1) // 2 + p * q))
+        self.max_front = int(k.max()) if T else 0
+        pf = p.astype(np.float64)
+        flops = pf ** 3 / 3 + pf * pf * q + pf * q.astype(np.float64) ** 2
+        self.flops = float(flops.sum())
+        workers = self.threads if T > 1 else 1
+        lapack = fr.lapack_addresses()
+        setters = np.array([ctypes_address(st) for st, _ in blas_threads.handles()], np.int64)
+        packed = q * (q + 1) // 2
+        uoff = np.zeros(T, np.int64)
+        if workers > 1:
+            subtrees, top, sub = _split_tree(parent, cptr, cidx, flops, workers)
+            # every subtree is laid out from 0 and placed on its worker's stack when it
+            # runs (its root's update stays there); each top front's update has a slot
+            region = np.full(T, -1, np.int64)
+            peaks = np.zeros(len(subtrees), np.int64)
+            for i, seq in enumerate(subtrees):
+                region[seq] = i
+                peaks[i] = fr.stack_layout(seq, q, cptr, cidx, region, i, 0, uoff)
+            roots = [int(seq[-1]) for seq in subtrees]
+            cap = int(packed[roots].sum() + peaks.max())
+            slots = np.concatenate([[0], np.cumsum(packed[top])]).astype(np.int64)
+            uoff[top] = workers * cap + slots[:-1]
+            size_S = workers * cap + int(slots[-1])
+        else:
+            seq = np.arange(T, dtype=np.int64)
+            size_S = fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)
+        t1 = clock()
+        L = np.zeros(int((k * p).sum()))
+        S = np.empty(max(size_S, 1))
+        args = (Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff, L, S)
+        wmax = max(int((q ** 2).max()) if T else 1, 1)
+
+        def factor(seq, work, loc, nthreads):
+            f = fr.factor_fronts(seq, *args, work, loc, lapack, setters, nthreads, PARALLEL_FRONT_ROWS)
+            if f >= 0:
+                raise SolverError(f"matrix is not positive definite (pivot block of front {f})")
+
+        with blas_threads(1) as bt:
+            if workers == 1:
+                factor(seq, np.empty(wmax), np.empty(m, np.int64), self.threads)
             else:
-                U = F.copy(order="F")  # F is the reused workspace
-            if parent[t] >= 0:
-                updates[t] = (bnd, U)
-            elif q:
-                raise SolverError("MultifrontalCholesky: a root front has boundary DOFs (inconsistent tree)")
-        self.fill = int(fill)  # nonzeros of L (dense blocks)
-        self.times = tm
+                import threading
+
+                local = threading.local()
+                stack_top = {}
+
+                def run(task, exclusive):
+                    if not hasattr(local, "work"):
+                        local.work, local.loc = np.empty(wmax), np.empty(m, np.int64)
+                        local.id = len(stack_top)
+                        stack_top[local.id] = 0
+                    kind, seq = task
+                    if kind == "subtree":  # place it on this worker's stack
+                        uoff[seq] += local.id * cap + stack_top[local.id]
+                        stack_top[local.id] += int(packed[seq[-1]])
+                    factor(seq, local.work, local.loc, self.threads if exclusive else 1)
+
+                def release():  # back to one BLAS thread per worker
+                    bt.set(1, force=True)
+
+                # priority: the flops on the path from the task to the root (its own and
+                # its ancestors'), the longest first (list scheduling of an in-tree)
+                path = flops.astype(np.float64).copy()
+                for t in top[::-1]:  # reverse post-order: parents before children
+                    if parent[t] >= 0:
+                        path[t] += path[parent[t]]
+                task_of = np.full(T, -1, np.int64)
+                tasks = []
+                for seq in subtrees:
+                    r = int(seq[-1])
+                    task_of[r] = len(tasks)
+                    tasks.append((sub[r] + (path[parent[r]] if parent[r] >= 0 else 0.0), ("subtree", seq)))
+                for t in top:
+                    task_of[t] = len(tasks)
+                    tasks.append((path[t], ("front", np.array([t], np.int64))))
+                parent_task = np.array([task_of[parent[int(task[1][-1])]] if parent[int(task[1][-1])] >= 0
+                                        else -1 for _, task in tasks], np.int64)
+                err = _run_tasks(tasks, parent_task, workers, run, release)
+                if err is not None:
+                    raise err
+        t2 = clock()
+        self._start, self._stop, self._bptr, self._bidx, self._loff, self._L = start, stop, bptr, bidx, loff, L
+        self.times = {"symbolic": t1 - t0, "numeric": t2 - t1}
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x with (L Lᵀ) x = b in the permuted numbering; b (m,) or (m, k)."""
-        from scipy.linalg import solve_triangular
+        from . import _frontal as fr
 
-        y = np.array(b, dtype=np.float64, copy=True)
+        y = np.array(b, dtype=np.float64, order="C", copy=True)
         vec = y.ndim == 1
         if vec:
             y = y[:, None]
-        for s, e, bnd, L11, L21 in self.blocks:
-            ys = solve_triangular(L11, y[s:e], lower=True, check_finite=False)
-            y[s:e] = ys
-            if len(bnd):
-                y[bnd] -= L21 @ ys
-        for s, e, bnd, L11, L21 in reversed(self.blocks):
-            r = y[s:e]
-            if len(bnd):
-                r = r - L21.T @ y[bnd]
-            y[s:e] = solve_triangular(L11, r, lower=True, trans="T", check_finite=False)
+        if y.shape[0] != self.m:
+            raise SolverError(f"b: expected {self.m} rows, got {y.shape[0]}")
+        y = np.ascontiguousarray(y)
+        fr.solve_fronts(self._start, self._stop, self._bptr, self._bidx, self._loff, self._L, y)
         return y[:, 0] if vec else y
+
+
+def ctypes_address(fn) -> int:
+    """Address of a ctypes function (for the compiled kernels)."""
+    import ctypes
+
+    return int(ctypes.cast(fn, ctypes.c_void_p).value)
 
 
 # ======================================================================== factorisation
@@ -654,9 +764,8 @@ def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.
         G = node_graph(Kc, local, len(used))
         key, depth = dissection_tree(coords[used], G, leaf=leaf)
         perm = dof_permutation(np.argsort(key, kind="stable"), local)
-        Kp = Kc[perm][:, perm].tocsc()
         t1 = time.perf_counter()
-        mf = MultifrontalCholesky(Kp, key[local[perm]], depth, threads=threads)
+        mf = MultifrontalCholesky(Kc, key[local[perm]], depth, perm=perm, threads=threads)
         t2 = time.perf_counter()
         return Factor("multifrontal-nd", mf.fill, perm, {"order": t1 - t0, "factor": t2 - t1, **mf.times}, mf)
     try:

@@ -1,0 +1,416 @@
+"""Compiled kernels of the multifrontal Cholesky in :mod:`wovenscan.solver.linalg`.
+
+The whole numeric factorisation of a sequence of fronts runs in one numba function:
+front assembly from K (read through the permutation, K itself is never permuted),
+extend-add of the children's update matrices, and the dense partial factorisation by
+LAPACK/BLAS (``dpotrf``, ``dtrsm``, ``dsyrk``) called **in place** on the factor's own
+storage through scipy's Cython BLAS/LAPACK function pointers (no copies, no Python per
+front, the GIL released so that two subtrees can be factorised at once).
+
+Storage
+-------
+- ``L`` (one float64 buffer): front ``t`` owns the column-major ``k × p`` panel
+  ``L[loff[t] : loff[t] + k·p]`` (``p`` own DOFs, ``q`` boundary DOFs, ``k = p + q``,
+  leading dimension ``k``); its lower ``p × p`` triangle is L11 and its last ``q`` rows
+  are L21.
+- ``S`` (one float64 buffer): the update matrices (Schur complements, lower
+  triangles packed column by column) on one stack per worker region; front ``t``'s
+  rests at ``uoff[t]`` (:func:`stack_layout`). Each is formed in a reused ``q × q``
+  workspace by ``syrk`` with β = 0 (nothing to clear) and packed once its children's
+  updates are consumed.
+
+Calls through a raw address
+---------------------------
+:func:`_fortran_call` builds a numba intrinsic that calls a Fortran-convention function
+at an address held in an int64 (every argument by reference). The address is a run-time
+argument, so the kernels stay cacheable (``cache=True``) although the library is loaded
+at a different address in every process.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import get_cython_function_address, intrinsic
+
+
+def _fortran_call(kinds: str):
+    """Numba intrinsic ``f(address, *args)`` calling the function at ``address``.
+
+    ``kinds`` gives each argument: ``c`` a character (an int, passed as ``char *``),
+    ``i`` an int (``int *``), ``d`` a float64 (``double *``), ``p`` an address (int64,
+    passed as ``double *``), ``v`` an int passed by value (``int``).
+    """
+
+    @intrinsic
+    def call(typingctx, addr, args):
+        if not isinstance(args, types.BaseTuple) or len(args) != len(kinds):
+            return None
+        for kind, ty in zip(kinds, args):
+            if not isinstance(ty, types.Float if kind == "d" else types.Integer):
+                return None
+        sig = types.void(addr, args)
+
+        def codegen(context, builder, signature, llargs):
+            i8, i32, f64 = ir.IntType(8), ir.IntType(32), ir.DoubleType()
+            vals = cgutils.unpack_tuple(builder, llargs[1])
+            argv, argt = [], []
+            for kind, v in zip(kinds, vals):
+                if kind == "c":
+                    argv.append(cgutils.alloca_once_value(builder, builder.trunc(v, i8)))
+                    argt.append(i8.as_pointer())
+                elif kind in "iv":
+                    w = builder.trunc(v, i32) if v.type.width > 32 else builder.sext(v, i32) \
+                        if v.type.width < 32 else v
+                    if kind == "i":
+                        argv.append(cgutils.alloca_once_value(builder, w))
+                        argt.append(i32.as_pointer())
+                    else:
+                        argv.append(w)
+                        argt.append(i32)
+                elif kind == "d":
+                    argv.append(cgutils.alloca_once_value(builder, v))
+                    argt.append(f64.as_pointer())
+                else:  # "p"
+                    argv.append(builder.inttoptr(v, f64.as_pointer()))
+                    argt.append(f64.as_pointer())
+            fn = builder.inttoptr(llargs[0], ir.FunctionType(ir.VoidType(), argt).as_pointer())
+            builder.call(fn, argv)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return call
+
+
+_potrf = _fortran_call("cipip")          # uplo, n, a, lda, info
+_trsm = _fortran_call("cccciidpipi")     # side, uplo, transa, diag, m, n, alpha, a, lda, b, ldb
+_syrk = _fortran_call("cciidpidpi")      # uplo, trans, n, k, alpha, a, lda, beta, c, ldc
+_set_threads = _fortran_call("v")        # openblas_set_num_threads(int)
+
+
+def lapack_addresses() -> np.ndarray:
+    """Addresses of scipy's ``dpotrf``, ``dtrsm`` and ``dsyrk`` (int64 (3,))."""
+    return np.array([get_cython_function_address("scipy.linalg.cython_lapack", "dpotrf"),
+                     get_cython_function_address("scipy.linalg.cython_blas", "dtrsm"),
+                     get_cython_function_address("scipy.linalg.cython_blas", "dsyrk")], np.int64)
+
+
+# ============================================================================ ordering
+@njit(cache=True)
+def node_adjacency(Kp, Ki, dof_node, order, n_nodes):  # pragma: no cover - compiled
+    """CSR (indptr, indices) of the node graph of a DOF matrix pattern (no diagonal).
+
+    ``order`` lists the DOFs grouped by node (``argsort(dof_node)``); node a is linked
+    to node b when a row of a DOF of a holds a column of a DOF of b.
+    """
+    m = dof_node.shape[0]
+    mark = np.full(n_nodes, -1, np.int64)
+    indptr = np.zeros(n_nodes + 1, np.int64)
+    cap = max(16, Ki.shape[0] // 2)
+    indices = np.empty(cap, np.int64)
+    n = 0
+    a_prev = -1
+    for o in range(m):
+        r = order[o]
+        a = dof_node[r]
+        if a != a_prev:
+            for x in range(a_prev + 1, a + 1):
+                indptr[x] = n
+            a_prev = a
+        for z in range(Kp[r], Kp[r + 1]):
+            b = dof_node[Ki[z]]
+            if b != a and mark[b] != a:
+                mark[b] = a
+                if n == cap:
+                    cap *= 2
+                    grown = np.empty(cap, np.int64)
+                    grown[:n] = indices[:n]
+                    indices = grown
+                indices[n] = b
+                n += 1
+    for x in range(a_prev + 1, n_nodes + 1):
+        indptr[x] = n
+    return indptr, indices[:n].copy()
+
+
+@njit(cache=True)
+def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
+    """+1 for the upper half (rank ≥ count // 2) of every part's projections, else -1.
+
+    Ranks are those of a stable sort by (part, projection), as ``np.lexsort((proj,
+    lab))`` gives them.
+    """
+    n = lab.shape[0]
+    cnt = np.zeros(nparts + 1, np.int64)
+    for i in range(n):
+        cnt[lab[i] + 1] += 1
+    for a in range(nparts):
+        cnt[a + 1] += cnt[a]
+    pos = cnt[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):  # counting sort by part (stable)
+        order[pos[lab[i]]] = i
+        pos[lab[i]] += 1
+    side = np.empty(n, np.int8)
+    for a in range(nparts):
+        s, e = cnt[a], cnt[a + 1]
+        if e == s:
+            continue
+        members = order[s:e]
+        o = np.argsort(proj[members], kind="mergesort")
+        half = (e - s) // 2
+        for r in range(e - s):
+            side[members[o[r]]] = 1 if r >= half else -1
+    return side
+
+
+@njit(cache=True)
+def cut_sets(gp, gi, idx, side, label, nparts):  # pragma: no cover - compiled
+    """Nodes of side +1 with a graph neighbour of side -1 in the same part (``up``),
+    and the neighbours themselves (``lo``); returns ``(up, n_up, n_lo)`` with the
+    counts per part (``side`` 0 marks nodes outside every part)."""
+    n = side.shape[0]
+    up = np.zeros(n, np.bool_)
+    lo = np.zeros(n, np.bool_)
+    for i in idx:
+        if side[i] != 1:
+            continue
+        li = label[i]
+        for z in range(gp[i], gp[i + 1]):
+            j = gi[z]
+            if side[j] == -1 and label[j] == li:
+                up[i] = True
+                lo[j] = True
+    n_up = np.zeros(nparts, np.int64)
+    n_lo = np.zeros(nparts, np.int64)
+    for i in idx:
+        if up[i]:
+            n_up[label[i]] += 1
+        if lo[i]:
+            n_lo[label[i]] += 1
+    return up, n_up, n_lo
+
+
+# ============================================================================ symbolic
+@njit(cache=True)
+def symbolic(Ap, Ai, perm, iperm, start, stop, cptr, cidx):  # pragma: no cover - compiled
+    """Boundary DOFs of every front (sorted, permuted numbering).
+
+    Front t's boundary is the set of rows ≥ stop[t] of K's columns start[t]..stop[t]-1
+    and of its children's boundaries. Returns ``(bptr, bidx, ok)``: front t's boundary
+    is ``bidx[bptr[t]:bptr[t+1]]``; ``ok`` is False where a child's boundary holds a
+    DOF below its parent's range (the tree does not separate the matrix graph).
+    """
+    T = start.shape[0]
+    m = perm.shape[0]
+    mark = np.full(m, -1, np.int64)
+    tmp = np.empty(m, np.int64)
+    bptr = np.zeros(T + 1, np.int64)
+    cap = max(16, 8 * m)
+    bidx = np.empty(cap, np.int64)
+    for t in range(T):
+        s, e = start[t], stop[t]
+        n = 0
+        for j in range(s, e):
+            oc = perm[j]
+            for z in range(Ap[oc], Ap[oc + 1]):
+                r = iperm[Ai[z]]
+                if r >= e and mark[r] != t:
+                    mark[r] = t
+                    tmp[n] = r
+                    n += 1
+        for ci in range(cptr[t], cptr[t + 1]):
+            c = cidx[ci]
+            for z in range(bptr[c], bptr[c + 1]):
+                r = bidx[z]
+                if r < s:
+                    return bptr, bidx[:0].copy(), False
+                if r >= e and mark[r] != t:
+                    mark[r] = t
+                    tmp[n] = r
+                    n += 1
+        srt = np.sort(tmp[:n])
+        b0 = bptr[t]
+        if b0 + n > cap:
+            while b0 + n > cap:
+                cap *= 2
+            grown = np.empty(cap, np.int64)
+            grown[:b0] = bidx[:b0]
+            bidx = grown
+        bidx[b0:b0 + n] = srt
+        bptr[t + 1] = b0 + n
+    return bptr, bidx[:bptr[T]].copy(), True
+
+
+@njit(cache=True)
+def stack_layout(seq, q, cptr, cidx, region, reg, base, uoff):  # pragma: no cover - compiled
+    """Update-stack offsets of the fronts ``seq`` (processing order) of region ``reg``.
+
+    An update is stored packed (the lower triangle, column by column: q(q+1)/2
+    entries) where its first same-region child's update began (children are consumed
+    before it is written). Fills ``uoff`` (offset by ``base``); returns the region's
+    peak size.
+    """
+    top = 0
+    peak = 0
+    for t in seq:
+        low = top
+        for ci in range(cptr[t], cptr[t + 1]):
+            c = cidx[ci]
+            if region[c] == reg and uoff[c] - base < low:
+                low = uoff[c] - base
+        uoff[t] = base + low
+        top = low + q[t] * (q[t] + 1) // 2
+        if top > peak:
+            peak = top
+    return peak
+
+
+# ============================================================================= numeric
+@njit(cache=True, inline="always")
+def _col(j, q):  # pragma: no cover - compiled
+    """Offset of column j of a packed lower-triangular q × q matrix."""
+    return j * q - (j * (j - 1)) // 2
+
+
+@njit(cache=True, nogil=True)
+def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff,
+                  L, S, W, loc, lapack, setters, threads, big_rows):  # pragma: no cover - compiled
+    """Factorise the fronts ``seq`` in order (each after its children).
+
+    ``L`` must be zero on the panels of ``seq``; ``W`` (at least max q² of ``seq``)
+    and ``loc`` ((m,) int64) are scratch private to the caller. Per front: K and the
+    children's update columns that meet the front's own DOFs are added to its panel,
+    the panel is factorised (``potrf``, ``trsm``), the update is formed in ``W`` by
+    ``syrk`` (β = 0: no clearing), the children's remaining columns are added to it,
+    and it is packed onto the stack. Fronts with at least ``big_rows`` rows run on
+    ``threads`` BLAS threads (set through the ``setters`` addresses; never touched
+    when ``threads`` ≤ 1). Returns -1, or the front whose pivot block is not positive
+    definite.
+    """
+    cur = -1
+    info = np.zeros(1, np.int32)
+    info_ptr = np.int64(info.ctypes.data)
+    Lp = np.int64(L.ctypes.data)
+    Wp = np.int64(W.ctypes.data)
+    mi = np.empty(perm.shape[0], np.int64)
+    for t in seq:
+        s, e = start[t], stop[t]
+        p = e - s
+        b0 = bptr[t]
+        q = bptr[t + 1] - b0
+        k = p + q
+        lo = loff[t]
+        for i in range(p):
+            loc[s + i] = i
+        for i in range(q):
+            loc[bidx[b0 + i]] = p + i
+        # entries of K (lower triangle, through the permutation)
+        for j in range(s, e):
+            oc = perm[j]
+            col = lo + (j - s) * k
+            for z in range(Ap[oc], Ap[oc + 1]):
+                r = iperm[Ai[z]]
+                if r >= j:
+                    L[col + loc[r]] += Ax[z]
+        # children's update columns on the front's own DOFs -> the panel
+        for ci in range(cptr[t], cptr[t + 1]):
+            c = cidx[ci]
+            c0 = bptr[c]
+            qc = bptr[c + 1] - c0
+            uc = uoff[c]
+            for jj in range(qc):
+                lj = loc[bidx[c0 + jj]]
+                if lj >= p:
+                    break
+                src = uc + _col(jj, qc) - jj
+                col = lo + lj * k
+                for ii in range(jj, qc):
+                    L[col + loc[bidx[c0 + ii]]] += S[src + ii]
+        if p > 0:
+            want = threads if (threads > 1 and k >= big_rows) else 1
+            if want != cur and threads > 1:
+                for a in setters:
+                    _set_threads(a, (want,))
+                cur = want
+            _potrf(lapack[0], (76, p, Lp + 8 * lo, k, info_ptr))  # 76 = "L"
+            if info[0] != 0:
+                return t
+        if q == 0:
+            continue
+        if p > 0:
+            # L21 = F21 L11^-T ; W = -L21 L21^T  (82 "R", 84 "T", 78 "N")
+            _trsm(lapack[1], (82, 76, 84, 78, q, p, 1.0, Lp + 8 * lo, k, Lp + 8 * (lo + p), k))
+            _syrk(lapack[2], (76, 78, q, p, -1.0, Lp + 8 * (lo + p), k, 0.0, Wp, q))
+        else:
+            for j in range(q):
+                for i in range(j, q):
+                    W[i + j * q] = 0.0
+        # the children's remaining columns -> the update
+        for ci in range(cptr[t], cptr[t + 1]):
+            c = cidx[ci]
+            c0 = bptr[c]
+            qc = bptr[c + 1] - c0
+            uc = uoff[c]
+            for i in range(qc):
+                mi[i] = loc[bidx[c0 + i]] - p
+            for jj in range(qc):
+                lj = mi[jj]
+                if lj < 0:
+                    continue
+                src = uc + _col(jj, qc) - jj
+                col = lj * q
+                for ii in range(jj, qc):
+                    W[col + mi[ii]] += S[src + ii]
+        # pack the lower triangle onto the stack (over the consumed children)
+        dst = uoff[t]
+        for j in range(q):
+            o = dst + _col(j, q) - j
+            col = j * q
+            for i in range(j, q):
+                S[o + i] = W[col + i]
+    return -1
+
+
+@njit(cache=True)
+def solve_fronts(start, stop, bptr, bidx, loff, L, Y):  # pragma: no cover - compiled
+    """Forward and back substitution with the panels: (L Lᵀ) X = Y in place, Y (m, r)."""
+    T = start.shape[0]
+    nr = Y.shape[1]
+    for t in range(T):
+        s, e = start[t], stop[t]
+        p = e - s
+        b0 = bptr[t]
+        q = bptr[t + 1] - b0
+        k = p + q
+        lo = loff[t]
+        for r in range(nr):
+            for j in range(p):
+                col = lo + j * k
+                yj = Y[s + j, r] / L[col + j]
+                Y[s + j, r] = yj
+                if yj != 0.0:
+                    for i in range(j + 1, p):
+                        Y[s + i, r] -= L[col + i] * yj
+                    for i in range(q):
+                        Y[bidx[b0 + i], r] -= L[col + p + i] * yj
+    for t in range(T - 1, -1, -1):
+        s, e = start[t], stop[t]
+        p = e - s
+        b0 = bptr[t]
+        q = bptr[t + 1] - b0
+        k = p + q
+        lo = loff[t]
+        for r in range(nr):
+            for j in range(p - 1, -1, -1):
+                col = lo + j * k
+                acc = Y[s + j, r]
+                for i in range(j + 1, p):
+                    acc -= L[col + i] * Y[s + i, r]
+                for i in range(q):
+                    acc -= L[col + p + i] * Y[bidx[b0 + i], r]
+                Y[s + j, r] = acc / L[col + j]
+    return Y
