@@ -965,3 +965,130 @@ class SupernodalLDL(SymmetricLDL):
                                   rtol):
             return None
         return x.reshape(shape)
+
+
+# ====================================================================== block pattern
+@njit(cache=True)
+def block_pattern(n, flat, offsets, psizes):  # pragma: no cover - compiled
+    """Node-pair block pattern of element families (what ``np.unique`` of the keys
+    ``a·n + b`` gives, without sorting them all).
+
+    ``flat`` holds the families' connectivities one after another (family f: rows of
+    ``psizes[f]`` nodes from ``offsets[f]``). Returns (indptr (n+1,), block_col
+    (n_blocks,), block id of every pair: the n diagonal pairs first, then per family
+    and element its p² pairs (a, b) row-major).
+    """
+    nf = psizes.shape[0]
+    total = n
+    for f in range(nf):
+        total += ((offsets[f + 1] - offsets[f]) // psizes[f]) * psizes[f] * psizes[f]
+    # candidate (row, col, slot) by a counting sort over rows
+    cnt = np.zeros(n + 1, np.int64)
+    for a in range(n):
+        cnt[a + 1] += 1
+    for f in range(nf):
+        p = psizes[f]
+        for o in range(offsets[f], offsets[f + 1], p):
+            for i in range(p):
+                cnt[flat[o + i] + 1] += p
+    for a in range(n):
+        cnt[a + 1] += cnt[a]
+    pos = cnt[:-1].copy()
+    ccol = np.empty(total, np.int64)
+    cslot = np.empty(total, np.int64)
+    for a in range(n):
+        ccol[pos[a]] = a
+        cslot[pos[a]] = a
+        pos[a] += 1
+    slot = n
+    for f in range(nf):
+        p = psizes[f]
+        for o in range(offsets[f], offsets[f + 1], p):
+            for i in range(p):
+                a = flat[o + i]
+                for j in range(p):
+                    ccol[pos[a]] = flat[o + j]
+                    cslot[pos[a]] = slot + i * p + j
+                    pos[a] += 1
+            slot += p * p
+    # per row: distinct columns, sorted, numbered
+    mark = np.full(n, -1, np.int64)
+    bid = np.empty(n, np.int64)
+    indptr = np.zeros(n + 1, np.int64)
+    block_col = np.empty(total, np.int64)
+    block_of = np.empty(total, np.int64)
+    nb = 0
+    buf = np.empty(n, np.int64)
+    for a in range(n):
+        k = 0
+        for z in range(cnt[a], cnt[a + 1]):
+            c = ccol[z]
+            if mark[c] != a:
+                mark[c] = a
+                buf[k] = c
+                k += 1
+        for x in range(1, k):  # insertion sort of the row's few columns
+            v = buf[x]
+            y = x - 1
+            while y >= 0 and buf[y] > v:
+                buf[y + 1] = buf[y]
+                y -= 1
+            buf[y + 1] = v
+        for i in range(k):
+            bid[buf[i]] = nb + i
+            block_col[nb + i] = buf[i]
+        for z in range(cnt[a], cnt[a + 1]):
+            block_of[cslot[z]] = bid[ccol[z]]
+        nb += k
+        indptr[a + 1] = nb
+    return indptr, block_col[:nb].copy(), block_of
+
+
+@njit(cache=True)
+def block_reduction(indptr, block_col, free, n_dof):  # pragma: no cover - compiled
+    """Rows ``free`` and columns ``free`` of the 3n × 3n CSR matrix that ``bsr.tocsr()``
+    makes of a block pattern: (positions in its ``data``, indices, indptr) of the
+    submatrix, columns sorted.
+
+    In that CSR, entry (3·a + r, 3·b_j + c) of the j-th block of node row a sits at
+    ``9·indptr[a] + 3·r·deg(a) + 3·j + c``.
+    """
+    newcol = np.full(n_dof, -1, np.int64)
+    for i in range(free.shape[0]):
+        newcol[free[i]] = i
+    nf = free.shape[0]
+    ptr = np.zeros(nf + 1, np.int64)
+    for i in range(nf):
+        a = free[i] // 3
+        cnt = 0
+        for j in range(indptr[a], indptr[a + 1]):
+            b = block_col[j]
+            for c in range(3):
+                if newcol[3 * b + c] >= 0:
+                    cnt += 1
+        ptr[i + 1] = ptr[i] + cnt
+    sel = np.empty(ptr[nf], np.int64)
+    ind = np.empty(ptr[nf], np.int64)
+    for i in range(nf):
+        g = free[i]
+        a, r = g // 3, g % 3
+        deg = indptr[a + 1] - indptr[a]
+        base = 9 * indptr[a] + 3 * r * deg
+        k = ptr[i]
+        for j in range(indptr[a], indptr[a + 1]):
+            b = block_col[j]
+            for c in range(3):
+                nc = newcol[3 * b + c]
+                if nc >= 0:
+                    ind[k] = nc
+                    sel[k] = base + 3 * (j - indptr[a]) + c
+                    k += 1
+        # insertion sort (a no-op when ``free`` is increasing: the row is sorted)
+        for x in range(ptr[i] + 1, ptr[i + 1]):
+            vi, vs = ind[x], sel[x]
+            y = x - 1
+            while y >= ptr[i] and ind[y] > vi:
+                ind[y + 1], sel[y + 1] = ind[y], sel[y]
+                y -= 1
+            ind[y + 1], sel[y + 1] = vi, vs
+    return sel, ind, ptr

@@ -26,20 +26,23 @@ class BlockPattern:
     def __init__(self, n_nodes: int, families: list[np.ndarray]):
         self.n_nodes = int(n_nodes)
         n = self.n_nodes
-        keys = [np.arange(n, dtype=np.int64) * (n + 1)]  # diagonal blocks always present
-        for nodes in families:
-            nodes = np.asarray(nodes, dtype=np.int64)
-            keys.append((nodes[:, :, None] * n + nodes[:, None, :]).reshape(-1))
-        allkeys = np.concatenate(keys)
-        uniq, inv = np.unique(allkeys, return_inverse=True)
-        self.block_row = (uniq // n).astype(np.int64)
-        self.block_col = (uniq % n).astype(np.int32)
-        self.n_blocks = len(uniq)
-        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.block_row, minlength=n))]).astype(np.int32)
-        sizes = [n] + [np.asarray(f).shape[0] * np.asarray(f).shape[1] ** 2 for f in families]
-        parts = np.split(inv.astype(np.int32), np.cumsum(sizes)[:-1])
+        from . import _kernels as kn
+
+        fams = [np.ascontiguousarray(f, dtype=np.int64).reshape(len(f), -1) for f in families]
+        psizes = np.array([f.shape[1] for f in fams], np.int64)
+        offsets = np.concatenate([[0], np.cumsum([f.size for f in fams])]).astype(np.int64)
+        flat = np.concatenate([f.reshape(-1) for f in fams]) if fams else np.zeros(0, np.int64)
+        if flat.size and (flat.min() < 0 or flat.max() >= n):
+            raise ValueError(f"element nodes out of range (n_nodes = {n})")
+        indptr, block_col, block_of = kn.block_pattern(n, flat, offsets, np.maximum(psizes, 1))
+        self.block_row = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        self.block_col = block_col.astype(np.int32)
+        self.n_blocks = len(block_col)
+        self.indptr = indptr.astype(np.int32)
+        sizes = [n] + [f.shape[0] * f.shape[1] ** 2 for f in fams]
+        parts = np.split(block_of.astype(np.int32), np.cumsum(sizes)[:-1])
         self.diag_map = parts[0]
-        self.maps = [p.reshape(np.asarray(f).shape[0], -1) for p, f in zip(parts[1:], families)]
+        self.maps = [p.reshape(f.shape[0], -1) for p, f in zip(parts[1:], fams)]
         self._csr_perm = None
         self._reductions: dict = {}
 
@@ -83,12 +86,14 @@ class BlockPattern:
         key = free.tobytes()
         red = self._reductions.get(key)
         if red is None:
-            tmpl = self.to_csr(np.ones((self.n_blocks, 3, 3)))
-            tmpl.data = np.arange(1, tmpl.nnz + 1, dtype=np.float64)
-            sub = tmpl[free][:, free].tocsr()
-            sub.sort_indices()
-            sel = sub.data.astype(np.int64) - 1
-            red = (sel, sub.indices.copy(), sub.indptr.copy(), len(free))
+            from . import _kernels as kn
+
+            f = np.asarray(free, np.int64)
+            if f.size and (f.min() < 0 or f.max() >= 3 * self.n_nodes or np.unique(f).size != f.size):
+                raise ValueError(f"free: DOF indices must be distinct and in [0, {3 * self.n_nodes})")
+            sel, ind, ptr = kn.block_reduction(self.indptr.astype(np.int64), self.block_col.astype(np.int64),
+                                               f, 3 * self.n_nodes)
+            red = (sel, ind.astype(np.int32), ptr.astype(np.int32), len(f))
             self._reductions = {key: red}
         return red
 

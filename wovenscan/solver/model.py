@@ -535,8 +535,11 @@ def mesh_edges(faces: np.ndarray):
     """
     m = len(faces)
     he = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
-    key = np.sort(he, axis=1)
-    edges, inv = np.unique(key, axis=0, return_inverse=True)
+    key = np.sort(he, axis=1).astype(np.int64)
+    n = int(key.max()) + 1 if len(key) else 1
+    # one int64 key per edge sorts like the (lo, hi) rows (np.unique(axis=0) is slower)
+    ukey, inv = np.unique(key[:, 0] * n + key[:, 1], return_inverse=True)
+    edges = np.stack([ukey // n, ukey % n], axis=1).astype(key.dtype)
     inv = inv.reshape(-1)
     face_of = np.repeat(np.arange(m), 3)
     local = np.tile(np.arange(3), m)
