@@ -375,12 +375,15 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
     return -1
 
 
-@njit(cache=True)
-def solve_fronts(start, stop, bptr, bidx, loff, L, Y):  # pragma: no cover - compiled
-    """Forward and back substitution with the panels: (L Lᵀ) X = Y in place, Y (m, r)."""
-    T = start.shape[0]
+@njit(cache=True, nogil=True)
+def forward_fronts(seq, start, stop, bptr, bidx, loff, L, Y, topmap, acc):  # pragma: no cover - compiled
+    """Forward substitution (L y = b, in place in Y (m, r)) over the fronts ``seq``.
+
+    Updates of rows with ``topmap[row] ≥ 0`` (rows of fronts another worker also
+    updates) go to ``acc[topmap[row]]`` instead, for the caller to add to Y.
+    """
     nr = Y.shape[1]
-    for t in range(T):
+    for t in seq:
         s, e = start[t], stop[t]
         p = e - s
         b0 = bptr[t]
@@ -396,8 +399,22 @@ def solve_fronts(start, stop, bptr, bidx, loff, L, Y):  # pragma: no cover - com
                     for i in range(j + 1, p):
                         Y[s + i, r] -= L[col + i] * yj
                     for i in range(q):
-                        Y[bidx[b0 + i], r] -= L[col + p + i] * yj
-    for t in range(T - 1, -1, -1):
+                        g = bidx[b0 + i]
+                        h = topmap[g]
+                        if h < 0:
+                            Y[g, r] -= L[col + p + i] * yj
+                        else:
+                            acc[h, r] -= L[col + p + i] * yj
+    return Y
+
+
+@njit(cache=True, nogil=True)
+def backward_fronts(seq, start, stop, bptr, bidx, loff, L, Y):  # pragma: no cover - compiled
+    """Back substitution (Lᵀ x = y, in place in Y (m, r)) over the fronts ``seq``
+    (walked last to first; reads only the rows of later fronts)."""
+    nr = Y.shape[1]
+    for x in range(seq.shape[0] - 1, -1, -1):
+        t = seq[x]
         s, e = start[t], stop[t]
         p = e - s
         b0 = bptr[t]

@@ -635,6 +635,18 @@ class MultifrontalCholesky:
                     raise err
         t2 = clock()
         self._start, self._stop, self._bptr, self._bidx, self._loff, self._L = start, stop, bptr, bidx, loff, L
+        # the substitutions: the same subtrees in parallel, the top fronts serially
+        if workers > 1 and len(subtrees) > 1:
+            self._subtrees, self._top = subtrees, top
+            top_rows = np.concatenate([np.arange(start[t], stop[t]) for t in top]) if len(top) else \
+                np.zeros(0, np.int64)
+            self._topmap = np.full(m, -1, np.int64)
+            self._topmap[top_rows] = np.arange(len(top_rows))
+            self._top_rows = top_rows
+        else:
+            self._subtrees, self._top = [np.arange(T, dtype=np.int64)], np.zeros(0, np.int64)
+            self._topmap, self._top_rows = np.full(m, -1, np.int64), np.zeros(0, np.int64)
+        self._workers = workers
         self.times = {"symbolic": t1 - t0, "numeric": t2 - t1}
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -648,7 +660,42 @@ class MultifrontalCholesky:
         if y.shape[0] != self.m:
             raise SolverError(f"b: expected {self.m} rows, got {y.shape[0]}")
         y = np.ascontiguousarray(y)
-        fr.solve_fronts(self._start, self._stop, self._bptr, self._bidx, self._loff, self._L, y)
+        geom = (self._start, self._stop, self._bptr, self._bidx, self._loff, self._L)
+        subtrees, top = self._subtrees, self._top
+        if len(subtrees) == 1:
+            fr.forward_fronts(subtrees[0], *geom, y, self._topmap, np.zeros((0, y.shape[1])))
+            fr.backward_fronts(subtrees[0], *geom, y)
+            return y[:, 0] if vec else y
+        import threading
+
+        order = sorted(range(len(subtrees)), key=lambda i: -len(subtrees[i]))
+        nt = len(self._top_rows)
+
+        def pool(fn):
+            nxt = iter(order)
+            lock = threading.Lock()
+
+            def worker(w):
+                while True:
+                    with lock:
+                        i = next(nxt, None)
+                    if i is None:
+                        return
+                    fn(subtrees[i], w)
+
+            ths = [threading.Thread(target=worker, args=(w,)) for w in range(self._workers)]
+            for th in ths:
+                th.start()
+            for th in ths:
+                th.join()
+
+        accs = [np.zeros((nt, y.shape[1])) for _ in range(self._workers)]
+        pool(lambda seq, w: fr.forward_fronts(seq, *geom, y, self._topmap, accs[w]))
+        for acc in accs:
+            y[self._top_rows] += acc
+        fr.forward_fronts(top, *geom, y, np.full(self.m, -1, np.int64), accs[0])
+        fr.backward_fronts(top, *geom, y)
+        pool(lambda seq, w: fr.backward_fronts(seq, *geom, y))
         return y[:, 0] if vec else y
 
 
