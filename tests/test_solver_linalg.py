@@ -261,3 +261,12 @@ def test_run_tasks_respects_the_tree_and_reports_errors():
 
     err = linalg._run_tasks(tasks, parent, 2, bad, lambda: None)
     assert isinstance(err, SolverError) and str(err) == "boom"
+
+
+def test_interval_arena_helpers():
+    assert linalg._iv_union([(5, 2), (0, 3), (3, 1), (10, 0)]) == [(0, 4), (5, 2)]
+    assert linalg._iv_minus([(0, 10)], (3, 4)) == [(0, 3), (7, 3)]
+    assert linalg._iv_minus([(0, 3), (5, 5)], (2, 4)) == [(0, 2), (6, 4)]
+    assert linalg._first_fit([(0, 2), (6, 4)], 3) == 6
+    with pytest.raises(SolverError, match="no room"):
+        linalg._first_fit([(0, 2)], 3)

@@ -394,6 +394,42 @@ def _split_tree(parent, cptr, cidx, flops, workers):
     return subtrees, np.sort(np.array(top, np.int64)), sub
 
 
+def _iv_union(ivs):
+    """Union of (start, length) intervals, merged and sorted."""
+    out = []
+    for a, n in sorted(iv for iv in ivs if iv[1] > 0):
+        if out and a <= out[-1][0] + out[-1][1]:
+            b = max(out[-1][0] + out[-1][1], a + n)
+            out[-1] = (out[-1][0], b - out[-1][0])
+        else:
+            out.append((a, n))
+    return out
+
+
+def _iv_minus(ivs, cut):
+    """(start, length) intervals less the interval ``cut``."""
+    c0, c1 = cut[0], cut[0] + cut[1]
+    out = []
+    for a, n in ivs:
+        b = a + n
+        if b <= c0 or a >= c1:
+            out.append((a, n))
+            continue
+        if a < c0:
+            out.append((a, c0 - a))
+        if b > c1:
+            out.append((c1, b - c1))
+    return out
+
+
+def _first_fit(ivs, size):
+    """Start of the first interval of at least ``size`` (ivs sorted)."""
+    for a, n in ivs:
+        if n >= size:
+            return a
+    raise SolverError("MultifrontalCholesky: internal: no room for a front's update")
+
+
 def _run_tasks(tasks, parent_task, workers, run, release):
     """Run a tree of tasks on ``workers`` threads, each task after its children.
 
@@ -573,9 +609,12 @@ class MultifrontalCholesky:
                 peaks[i] = fr.stack_layout(seq, q, cptr, cidx, region, i, 0, uoff)
             roots = [int(seq[-1]) for seq in subtrees]
             cap = int(packed[roots].sum() + peaks.max())
-            slots = np.concatenate([[0], np.cumsum(packed[top])]).astype(np.int64)
-            uoff[top] = workers * cap + slots[:-1]
-            size_S = workers * cap + int(slots[-1])
+            # the top fronts' updates: an arena (first fit) after the workers' stacks;
+            # twice their total size, so that first fit never runs out (the end beyond
+            # the highest offset used grows by at most that total); untouched, the
+            # reserve costs no memory
+            top_base = workers * cap
+            size_S = top_base + 2 * int(packed[top].sum())
         else:
             seq = np.arange(T, dtype=np.int64)
             size_S = fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)
@@ -598,17 +637,34 @@ class MultifrontalCholesky:
 
                 local = threading.local()
                 stack_top = {}
+                lock = threading.Lock()
+                arena = [(top_base, size_S - top_base)]  # free intervals (start, length)
+                is_top = np.zeros(T, bool)
+                is_top[top] = True
 
                 def run(task, exclusive):
+                    kind, seq = task
+                    with lock:
+                        if not hasattr(local, "id"):
+                            local.id = len(stack_top)
+                            stack_top[local.id] = 0
+                        if kind == "subtree":  # place it on this worker's stack
+                            uoff[seq] += local.id * cap + stack_top[local.id]
+                            stack_top[local.id] += int(packed[seq[-1]])
+                        else:  # first fit, over the free space and its own children's updates
+                            t = int(seq[0])
+                            kids = [(int(uoff[c]), int(packed[c])) for c in cidx[cptr[t]:cptr[t + 1]] if is_top[c]]
+                            start_t = _first_fit(_iv_union(arena + kids), int(packed[t]))
+                            taken = (start_t, int(packed[t]))
+                            arena[:] = _iv_minus(arena, taken)
+                            later = _iv_minus(_iv_union(kids), taken)
+                            uoff[t] = start_t
                     if not hasattr(local, "work"):
                         local.work, local.loc = np.empty(wmax), np.empty(m, np.int64)
-                        local.id = len(stack_top)
-                        stack_top[local.id] = 0
-                    kind, seq = task
-                    if kind == "subtree":  # place it on this worker's stack
-                        uoff[seq] += local.id * cap + stack_top[local.id]
-                        stack_top[local.id] += int(packed[seq[-1]])
                     factor(seq, local.work, local.loc, self.threads if exclusive else 1)
+                    if kind != "subtree":  # the children's updates are consumed
+                        with lock:
+                            arena[:] = _iv_union(arena + later)
 
                 def release():  # back to one BLAS thread per worker
                     bt.set(1, force=True)
