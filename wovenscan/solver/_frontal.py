@@ -9,10 +9,10 @@ front, the GIL released so that two subtrees can be factorised at once).
 
 Storage
 -------
-- ``L`` (one float64 buffer): front ``t`` owns the column-major ``k × p`` panel
-  ``L[loff[t] : loff[t] + k·p]`` (``p`` own DOFs, ``q`` boundary DOFs, ``k = p + q``,
-  leading dimension ``k``); its lower ``p × p`` triangle is L11 and its last ``q`` rows
-  are L21.
+- ``L`` (one float64 buffer, exactly the nonzeros of the factor): front ``t`` (``p``
+  own DOFs, ``q`` boundary DOFs) owns ``L[loff[t] :]``: L11's lower triangle packed
+  column by column (p(p+1)/2 entries), then L21 (``q × p``, column-major, leading
+  dimension ``q``). L11 is assembled and factorised in a ``p × p`` workspace.
 - ``S`` (one float64 buffer): the update matrices (Schur complements, lower
   triangles packed column by column) on one stack per worker region; front ``t``'s
   rests at ``uoff[t]`` (:func:`stack_layout`). Each is formed in a reused ``q × q``
@@ -278,73 +278,93 @@ def _col(j, q):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff,
-                  L, S, W, loc, lapack, setters, threads, big_rows):  # pragma: no cover - compiled
+                  L, S, W, D, loc, lapack, setters, threads, big_rows):  # pragma: no cover - compiled
     """Factorise the fronts ``seq`` in order (each after its children).
 
-    ``L`` must be zero on the panels of ``seq``; ``W`` (at least max q² of ``seq``)
-    and ``loc`` ((m,) int64) are scratch private to the caller. Per front: K and the
-    children's update columns that meet the front's own DOFs are added to its panel,
-    the panel is factorised (``potrf``, ``trsm``), the update is formed in ``W`` by
-    ``syrk`` (β = 0: no clearing), the children's remaining columns are added to it,
-    and it is packed onto the stack. Fronts with at least ``big_rows`` rows run on
-    ``threads`` BLAS threads (set through the ``setters`` addresses; never touched
-    when ``threads`` ≤ 1). Returns -1, or the front whose pivot block is not positive
-    definite.
+    ``L`` must be zero on the L21 blocks of ``seq``; ``W`` (at least max q² of
+    ``seq``), ``D`` (at least max p²) and ``loc`` ((m,) int64) are scratch private to
+    the caller. Per front: K and the children's update columns that meet the front's
+    own DOFs are added to its pivot block (in ``D``, p × p) and its L21 block (in
+    ``L``), the pivot block is factorised (``potrf``) and packed into ``L``, L21 is
+    solved for (``trsm``), the update is formed in ``W`` by ``syrk`` (β = 0: no
+    clearing), the children's remaining columns are added to it, and it is packed onto
+    the stack. Fronts with at least ``big_rows`` rows run on ``threads`` BLAS threads
+    (set through the ``setters`` addresses; never touched when ``threads`` ≤ 1).
+    Returns -1, or the front whose pivot block is not positive definite.
     """
     cur = -1
     info = np.zeros(1, np.int32)
     info_ptr = np.int64(info.ctypes.data)
     Lp = np.int64(L.ctypes.data)
     Wp = np.int64(W.ctypes.data)
+    Dp = np.int64(D.ctypes.data)
     mi = np.empty(perm.shape[0], np.int64)
     for t in seq:
         s, e = start[t], stop[t]
         p = e - s
         b0 = bptr[t]
         q = bptr[t + 1] - b0
-        k = p + q
-        lo = loff[t]
+        l21 = loff[t] + p * (p + 1) // 2  # L21: q × p, column-major, leading dimension q
         for i in range(p):
             loc[s + i] = i
         for i in range(q):
             loc[bidx[b0 + i]] = p + i
+        for j in range(p):  # the lower triangle of the pivot block
+            for i in range(j, p):
+                D[i + j * p] = 0.0
         # entries of K (lower triangle, through the permutation)
         for j in range(s, e):
             oc = perm[j]
-            col = lo + (j - s) * k
+            lj = j - s
             for z in range(Ap[oc], Ap[oc + 1]):
                 r = iperm[Ai[z]]
                 if r >= j:
-                    L[col + loc[r]] += Ax[z]
-        # children's update columns on the front's own DOFs -> the panel
+                    li = loc[r]
+                    if li < p:
+                        D[li + lj * p] += Ax[z]
+                    else:
+                        L[l21 + (li - p) + lj * q] += Ax[z]
+        # children's update columns on the front's own DOFs
         for ci in range(cptr[t], cptr[t + 1]):
             c = cidx[ci]
             c0 = bptr[c]
             qc = bptr[c + 1] - c0
             uc = uoff[c]
+            for i in range(qc):
+                mi[i] = loc[bidx[c0 + i]]
             for jj in range(qc):
-                lj = loc[bidx[c0 + jj]]
+                lj = mi[jj]
                 if lj >= p:
                     break
                 src = uc + _col(jj, qc) - jj
-                col = lo + lj * k
-                for ii in range(jj, qc):
-                    L[col + loc[bidx[c0 + ii]]] += S[src + ii]
+                ii = jj
+                while ii < qc and mi[ii] < p:
+                    D[mi[ii] + lj * p] += S[src + ii]
+                    ii += 1
+                col = l21 + lj * q - p
+                while ii < qc:
+                    L[col + mi[ii]] += S[src + ii]
+                    ii += 1
         if p > 0:
-            want = threads if (threads > 1 and k >= big_rows) else 1
+            want = threads if (threads > 1 and p + q >= big_rows) else 1
             if want != cur and threads > 1:
                 for a in setters:
                     _set_threads(a, (want,))
                 cur = want
-            _potrf(lapack[0], (76, p, Lp + 8 * lo, k, info_ptr))  # 76 = "L"
+            _potrf(lapack[0], (76, p, Dp, p, info_ptr))  # 76 = "L"
             if info[0] != 0:
                 return t
+            o = loff[t]
+            for j in range(p):  # pack L11
+                for i in range(j, p):
+                    L[o] = D[i + j * p]
+                    o += 1
         if q == 0:
             continue
         if p > 0:
             # L21 = F21 L11^-T ; W = -L21 L21^T  (82 "R", 84 "T", 78 "N")
-            _trsm(lapack[1], (82, 76, 84, 78, q, p, 1.0, Lp + 8 * lo, k, Lp + 8 * (lo + p), k))
-            _syrk(lapack[2], (76, 78, q, p, -1.0, Lp + 8 * (lo + p), k, 0.0, Wp, q))
+            _trsm(lapack[1], (82, 76, 84, 78, q, p, 1.0, Dp, p, Lp + 8 * l21, q))
+            _syrk(lapack[2], (76, 78, q, p, -1.0, Lp + 8 * l21, q, 0.0, Wp, q))
         else:
             for j in range(q):
                 for i in range(j, q):
@@ -388,23 +408,23 @@ def forward_fronts(seq, start, stop, bptr, bidx, loff, L, Y, topmap, acc):  # pr
         p = e - s
         b0 = bptr[t]
         q = bptr[t + 1] - b0
-        k = p + q
-        lo = loff[t]
+        l21 = loff[t] + p * (p + 1) // 2
         for r in range(nr):
             for j in range(p):
-                col = lo + j * k
+                col = loff[t] + _col(j, p) - j  # L11[i, j] = L[col + i], i >= j
                 yj = Y[s + j, r] / L[col + j]
                 Y[s + j, r] = yj
                 if yj != 0.0:
                     for i in range(j + 1, p):
                         Y[s + i, r] -= L[col + i] * yj
+                    c21 = l21 + j * q
                     for i in range(q):
                         g = bidx[b0 + i]
                         h = topmap[g]
                         if h < 0:
-                            Y[g, r] -= L[col + p + i] * yj
+                            Y[g, r] -= L[c21 + i] * yj
                         else:
-                            acc[h, r] -= L[col + p + i] * yj
+                            acc[h, r] -= L[c21 + i] * yj
     return Y
 
 
@@ -419,15 +439,15 @@ def backward_fronts(seq, start, stop, bptr, bidx, loff, L, Y):  # pragma: no cov
         p = e - s
         b0 = bptr[t]
         q = bptr[t + 1] - b0
-        k = p + q
-        lo = loff[t]
+        l21 = loff[t] + p * (p + 1) // 2
         for r in range(nr):
             for j in range(p - 1, -1, -1):
-                col = lo + j * k
+                col = loff[t] + _col(j, p) - j
                 acc = Y[s + j, r]
                 for i in range(j + 1, p):
                     acc -= L[col + i] * Y[s + i, r]
+                c21 = l21 + j * q
                 for i in range(q):
-                    acc -= L[col + p + i] * Y[bidx[b0 + i], r]
+                    acc -= L[c21 + i] * Y[bidx[b0 + i], r]
                 Y[s + j, r] = acc / L[col + j]
     return Y

@@ -587,7 +587,7 @@ class MultifrontalCholesky:
             raise SolverError("MultifrontalCholesky: a root front has boundary DOFs (inconsistent tree)")
         loff = np.zeros(T, np.int64)
         if T:
-            loff[1:] = np.cumsum(k * p)[:-1]
+            loff[1:] = np.cumsum(p * (p + 1) // 2 + p * q)[:-1]
         self.fill = int(np.sum(p * (p + 1) // 2 + p * q))
         self.max_front = int(k.max()) if T else 0
         pf = p.astype(np.float64)
@@ -619,19 +619,21 @@ class MultifrontalCholesky:
             seq = np.arange(T, dtype=np.int64)
             size_S = fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)
         t1 = clock()
-        L = np.zeros(int((k * p).sum()))
+        L = np.zeros(int(np.sum(p * (p + 1) // 2 + p * q)))
         S = np.empty(max(size_S, 1))
         args = (Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff, L, S)
         wmax = max(int((q ** 2).max()) if T else 1, 1)
+        dmax = max(int((p ** 2).max()) if T else 1, 1)
 
         def factor(seq, work, loc, nthreads):
-            f = fr.factor_fronts(seq, *args, work, loc, lapack, setters, nthreads, PARALLEL_FRONT_ROWS)
+            f = fr.factor_fronts(seq, *args, work[0], work[1], loc, lapack, setters, nthreads,
+                                 PARALLEL_FRONT_ROWS)
             if f >= 0:
                 raise SolverError(f"matrix is not positive definite (pivot block of front {f})")
 
         with blas_threads(1) as bt:
             if workers == 1:
-                factor(seq, np.empty(wmax), np.empty(m, np.int64), self.threads)
+                factor(seq, (np.empty(wmax), np.empty(dmax)), np.empty(m, np.int64), self.threads)
             else:
                 import threading
 
@@ -660,7 +662,7 @@ class MultifrontalCholesky:
                             later = _iv_minus(_iv_union(kids), taken)
                             uoff[t] = start_t
                     if not hasattr(local, "work"):
-                        local.work, local.loc = np.empty(wmax), np.empty(m, np.int64)
+                        local.work, local.loc = (np.empty(wmax), np.empty(dmax)), np.empty(m, np.int64)
                     factor(seq, local.work, local.loc, self.threads if exclusive else 1)
                     if kind != "subtree":  # the children's updates are consumed
                         with lock:
