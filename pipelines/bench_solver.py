@@ -44,6 +44,22 @@ SCALING_METHODS = ("wovenscan-nd", "superlu-mmd", "cholmod-cholespy", "spsolve-c
 SLOW_PEER_MAX_NODES = {"spsolve-colamd": 1.2e4, "cholmod-cholespy": 3.1e4}
 
 
+def _blas_probe() -> float:
+    """GFLOP/s of one-thread dgemm (1000², best of 3): how fast this shared host runs now."""
+    from scipy.linalg import blas
+
+    from wovenscan.solver import linalg
+
+    a = np.asfortranarray(np.random.default_rng(0).random((1000, 1000)))
+    best = np.inf
+    with linalg.blas_threads(1):
+        for _ in range(3):
+            t0 = time.perf_counter()
+            blas.dgemm(1.0, a, a)
+            best = min(best, time.perf_counter() - t0)
+    return 2e9 / best / 1e9
+
+
 def _scaling_worker(h, method):
     """One (mesh size, solver) measurement in a fresh process; returns a dict.
 
@@ -66,7 +82,7 @@ def _scaling_worker(h, method):
     t0 = time.perf_counter()
     sheet = corner_mesh(3, h=h)
     t_mesh = time.perf_counter() - t0
-    row = {"h_mm": h, "nodes": sheet.n_vertices, "method": method}
+    row = {"h_mm": h, "nodes": sheet.n_vertices, "method": method, "blas_gflops_1thread": _blas_probe()}
     if method == "wovenscan-nd":
         t0 = time.perf_counter()
         st = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
@@ -88,6 +104,7 @@ def _scaling_worker(h, method):
         fac = linalg.factorize(Kff, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd")
         u = fac.solve(f)
         fill = fac.fill
+        row["t_order_only_s"], row["t_factor_only_s"] = fac.times["order"], fac.times["factor"]
     elif method == "superlu-mmd":
         fac = linalg.factorize(Kff, ordering="mmd")
         u = fac.solve(f)
@@ -104,6 +121,11 @@ def _scaling_worker(h, method):
     else:
         u = spla.spsolve(Kff.tocsc(), f)
     t_solve = time.perf_counter() - t0
+    if method == "wovenscan-nd":  # the same solve again in this process (its memory now backed)
+        del fac
+        t1 = time.perf_counter()
+        linalg.factorize(Kff, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd").solve(f)
+        row["t_solve_repeat_s"] = time.perf_counter() - t1
     row.update({"dofs_free": len(sup.free), "nnz_per_row": Kff.nnz / Kff.shape[0], "t_mesh_s": t_mesh,
                 "t_model_assemble_s": t_build, "t_solve_s": t_solve, "factor_nnz": fill,
                 "k0_point_N_per_mm": 1.0 / float(f @ u),
@@ -452,10 +474,11 @@ def main(argv=None):
              f"end {os.getloadavg()[0]:.1f} (per row: load_1min); numpy {np.__version__}. Woven Bi3, material "
              "stiffness of the initial embedding (rest=False, prestress=False), three corners clamped, unit load "
              "at the centre along the axis. Each row is one run in a fresh process, methods alternating per size: "
-             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg; fronts of at least linalg.PARALLEL_FRONT_ROWS rows on all the process's CPUs, smaller ones on one BLAS thread); "
+             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg: compiled fronts, in-place LAPACK/BLAS; subtrees and fronts on one worker thread per CPU, one BLAS thread each, the root chain on all of them); "
              "superlu-mmd = the previous path (SuperLU, minimum degree on A^T+A, symmetric mode); "
              "cholmod-cholespy = CHOLMOD through the cholespy wheel (peer, not a dependency); spsolve-colamd = "
              "scipy's default. t_solve_s = ordering + factorisation + one solve on the same reduced matrix; "
+             "t_order_only_s / t_factor_only_s = its ordering and factorisation; t_solve_repeat_s = the same solve again in the same process (this VM backs fresh memory lazily: first touches are slow, so the repeat shows the cost without that); blas_gflops_1thread = one-thread dgemm speed of the host at the start of the row; "
              "t_linear_stiffness_s (ours) = the whole linear_stiffness call with its default disc load; "
              "factor_nnz = nonzeros of L (ours) or L+U (SuperLU); peak_rss_MiB = the process's peak resident "
              "memory (mesh, model, matrix and factor together).")

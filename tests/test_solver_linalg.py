@@ -218,15 +218,17 @@ def test_median_sides_ranks_like_lexsort():
     assert np.array_equal(_frontal.median_sides(lab, proj, 7), ref)
 
 
-def test_tree_parallel_factor_is_the_serial_factor(bi3_system):
+def test_tree_parallel_factor_is_the_serial_factor(bi3_system, monkeypatch):
     """Subtrees on two worker threads (dynamic schedule) give the serial factor's
     solution; a matrix that is not positive definite fails the same way in both."""
+    monkeypatch.setattr(linalg, "PARALLEL_MIN_FLOPS", 0.0)
     sheet, _, sup, K = bi3_system
     coords, dn = sheet.vertices, sup.free // 3
     b = np.random.default_rng(2).normal(size=(K.shape[0], 3))
     f1 = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", threads=1)
     f2 = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", threads=2)
     assert f1.fill == f2.fill
+    assert f1._impl.workers == 1 and f2._impl.workers == 2
     x1, x2 = f1.solve(b), f2.solve(b)
     assert np.linalg.norm(x2 - x1) / np.linalg.norm(x1) < 1e-12
     assert np.linalg.norm(K @ x2 - b) / np.linalg.norm(b) < 1e-10
@@ -270,3 +272,11 @@ def test_interval_arena_helpers():
     assert linalg._first_fit([(0, 2), (6, 4)], 3) == 6
     with pytest.raises(SolverError, match="no room"):
         linalg._first_fit([(0, 2)], 3)
+
+
+def test_small_factorisations_run_serially():
+    K, coords, dn = grid_laplacian(16)
+    f = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", leaf=16, threads=2)
+    assert 0 < f._impl.flops < linalg.PARALLEL_MIN_FLOPS and f._impl.workers == 1
+    b = np.ones(K.shape[0])
+    assert np.linalg.norm(K @ f.solve(b) - b) / np.linalg.norm(b) < 1e-12

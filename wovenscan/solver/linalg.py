@@ -57,6 +57,9 @@ RESIDUAL_RTOL = 1e-8
 #: fronts with at least this many rows are factorised with all the BLAS threads asked
 #: for (``threads``); smaller ones with one (thread start-up outweighs the flops there)
 PARALLEL_FRONT_ROWS = 768
+#: factorisations of fewer flops run serially (worker threads cost ~1 ms to start and
+#: schedule; 1e8 flops take ~3 ms on one core)
+PARALLEL_MIN_FLOPS = 1e8
 
 
 # ============================================================================= ordering
@@ -534,6 +537,8 @@ class MultifrontalCholesky:
         Largest frontal matrix (rows).
     flops : float
         Floating-point operations of the dense kernels.
+    workers : int
+        Worker threads the factorisation ran on (1 below :data:`PARALLEL_MIN_FLOPS`).
     times : dict
         Seconds per phase: symbolic (tree, boundaries, layout), numeric.
 
@@ -593,7 +598,8 @@ class MultifrontalCholesky:
         pf = p.astype(np.float64)
         flops = pf ** 3 / 3 + pf * pf * q + pf * q.astype(np.float64) ** 2
         self.flops = float(flops.sum())
-        workers = self.threads if T > 1 else 1
+        workers = self.threads if T > 1 and self.flops >= PARALLEL_MIN_FLOPS else 1
+        self.workers = workers
         lapack = fr.lapack_addresses()
         setters = np.array([ctypes_address(st) for st, _ in blas_threads.handles()], np.int64)
         packed = q * (q + 1) // 2
