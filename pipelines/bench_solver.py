@@ -78,7 +78,7 @@ def _scaling_worker(h, method):
     wm = sheet_model(warm)
     wsup = make_supports(warm.n_vertices, clamp=warm.meta["patch_far_corners"])
     wK = wm.pattern.reduce(wm.evaluate(geometric=False).K, wsup.free)
-    linalg.factorize(wK, coords=warm.vertices, dof_node=wsup.free // 3, ordering="nd")
+    linalg.factorize(wK, coords=warm.vertices, dof_node=wsup.free // 3, ordering="nd").solve(np.ones(wK.shape[0]))
     t0 = time.perf_counter()
     sheet = corner_mesh(3, h=h)
     t_mesh = time.perf_counter() - t0

@@ -10,34 +10,37 @@ keeps the fill of a 2-D-like surface mesh at O(n log n) and the work at O(n^1.5)
 
 Functions
 ---------
-- :func:`dissection_tree` / :func:`nested_dissection` -- node ordering (vectorized:
-  all parts of a level of the bisection tree are split at once).
+- :func:`node_graph`, :func:`dissection_tree` / :func:`nested_dissection` -- node
+  ordering (all parts of a level of the bisection tree split at once; separator sets,
+  median splits and the node graph compiled).
 - :func:`dof_permutation` -- the DOF permutation that keeps the DOFs of a node together.
-- :class:`MultifrontalCholesky` -- K = L Lᵀ on the dissection tree with dense fronts
-  (LAPACK/BLAS-3 per tree node, numba extend-add).
+- :class:`MultifrontalCholesky` -- K = L Lᵀ on the dissection tree with dense fronts:
+  compiled front assembly and extend-add, in-place LAPACK/BLAS-3 per front
+  (:mod:`wovenscan.solver._frontal`), subtrees and fronts scheduled on one worker
+  thread per CPU.
 - :func:`factorize` -- that Cholesky, or SuperLU (minimum degree on Aᵀ+A with
   diagonal pivots; COLAMD with partial pivoting), as a :class:`Factor`.
 - :func:`solve` -- direct solve with a residual check and a fallback chain
   (multifrontal → SuperLU symmetric mode → SuperLU partial pivoting).
 
-Measured (woven Bi3 under axial load, quiet 2-core machine, load ~1; the table is
-``pipelines/results/solver_scaling.md``): at 108,871 nodes (326,604 free DOFs) the
-multifrontal nested dissection orders, factorises and solves in 9.2-10.9 s (L 175 M
-nonzeros, peak RSS 3.3 GB; the whole ``linear_stiffness`` call, the process's first
-factorisation included, 13.1-16.8 s; fresh processes on a VM whose first touch of idle
-memory is slow), SuperLU's minimum degree in 59.9-61.8 s (L+U 294 M, 7.3 GB).
-METIS nested dissection (pymetis, measured on the 30,301-node matrix, not a dependency)
-leaves 13 % less fill than this geometric one (29.7 M vs 34.2 M exact nonzeros of L).
+Measured (woven Bi3 under axial load, 2-core shared VM; the table is
+``pipelines/results/solver_scaling.md``, each row a fresh process): at 108,871 nodes
+(326,604 free DOFs, 2.0e11 flops, L 174 M nonzeros, peak RSS 3.4 GB) ordering +
+factorisation + solve took 5.4-7.4 s in four runs (ordering 0.56-0.70 s,
+factorisation 4.4-6.3 s; the host's one-thread dgemm ran at 26-43 GFLOP/s meanwhile),
+SuperLU's minimum degree 59-79 s (L+U 294 M, 7.3 GB). The BLAS kernels run at the
+host's dgemm speed; what is left is mostly first touches of the factor's 1.4 GB, which
+this VM backs lazily (the same factorisation with its factor buffer touched beforehand:
+3.7-4.2 s, two runs). METIS nested dissection (pymetis, not a dependency) needs 24 %
+fewer flops on the 108,871-node matrix but takes 1.0 s to order its node graph (our
+dissection 0.35 s), and leaves only 13 % less fill at 30,301 nodes (29.7 M vs 34.2 M
+exact nonzeros of L).
 Alternatives measured on the 10,981-node matrix: CG with a Jacobi preconditioner did
 not converge in 5000 iterations (relative residual 1.8e-3); SuperLU's ILU (drop 1e-4)
 reported a singular factor; CG with smoothed-aggregation AMG and the six rigid-body
 modes (pyamg, not a dependency) took 197 iterations to 1e-8 -- the plate's fourth-order
 bending next to the stiff membrane makes K too ill-conditioned for an iterative solve
 to compete.
-Fronts below :data:`PARALLEL_FRONT_ROWS` rows run on one OpenBLAS thread (thread
-start-up costs more than their flops), larger ones on all the process's CPUs
-(:class:`blas_threads`); the tree itself is walked serially (a tree-parallel version
-could also use both cores on the lower levels: not done).
 """
 
 from __future__ import annotations
