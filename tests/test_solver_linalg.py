@@ -280,3 +280,22 @@ def test_small_factorisations_run_serially():
     assert 0 < f._impl.flops < linalg.PARALLEL_MIN_FLOPS and f._impl.workers == 1
     b = np.ones(K.shape[0])
     assert np.linalg.norm(K @ f.solve(b) - b) / np.linalg.norm(b) < 1e-12
+
+
+def test_disconnected_parts_and_empty_matrix(monkeypatch):
+    """Two disconnected grids: the first separator is empty (a front without own DOFs);
+    an empty matrix factorises and solves to an empty vector."""
+    monkeypatch.setattr(linalg, "PARALLEL_MIN_FLOPS", 0.0)
+    K1, c1, d1 = grid_laplacian(10)
+    K = sp.block_diag([K1, 2.0 * K1]).tocsr()
+    coords = np.vstack([c1, c1 + [100.0, 0.0, 0.0]])
+    dn = np.concatenate([d1, d1 + len(c1)])
+    b = np.random.default_rng(4).normal(size=K.shape[0])
+    for th in (1, 2):
+        f = linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd", leaf=8, threads=th)
+        assert f._impl.workers == th
+        assert np.linalg.norm(K @ f.solve(b) - b) / np.linalg.norm(b) < 1e-12
+        assert (f._impl._stop - f._impl._start == 0).any()  # a front without own DOFs
+    E = sp.csr_matrix((0, 0))
+    mf = linalg.MultifrontalCholesky(E, np.zeros(0, np.int64), 0)
+    assert mf.fill == 0 and mf.solve(np.zeros(0)).shape == (0,)
