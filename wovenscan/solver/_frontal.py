@@ -276,6 +276,27 @@ def _col(j, q):  # pragma: no cover - compiled
     return j * q - (j * (j - 1)) // 2
 
 
+@njit(cache=True, inline="always")
+def _front(t, start, stop, bptr, loff):  # pragma: no cover - compiled
+    """First own DOF, own DOFs p, first boundary entry, boundary size q of front t, and
+    the offset of its L21 block (q × p, column-major, leading dimension q; its packed
+    L11 starts at ``loff[t]``)."""
+    s = start[t]
+    p = stop[t] - s
+    return s, p, bptr[t], bptr[t + 1] - bptr[t], loff[t] + p * (p + 1) // 2
+
+
+@njit(cache=True, inline="always")
+def _child_rows(c, bptr, bidx, uoff, loc, shift, mi):  # pragma: no cover - compiled
+    """Front-local rows (less ``shift``) of child c's update into ``mi``; returns its
+    size and the offset of its packed update."""
+    c0 = bptr[c]
+    qc = bptr[c + 1] - c0
+    for i in range(qc):
+        mi[i] = loc[bidx[c0 + i]] - shift
+    return qc, uoff[c]
+
+
 @njit(cache=True, nogil=True)
 def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff,
                   L, S, W, D, loc, lapack, setters, threads, big_rows):  # pragma: no cover - compiled
@@ -300,11 +321,8 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
     Dp = np.int64(D.ctypes.data)
     mi = np.empty(perm.shape[0], np.int64)
     for t in seq:
-        s, e = start[t], stop[t]
-        p = e - s
-        b0 = bptr[t]
-        q = bptr[t + 1] - b0
-        l21 = loff[t] + p * (p + 1) // 2  # L21: q × p, column-major, leading dimension q
+        s, p, b0, q, l21 = _front(t, start, stop, bptr, loff)
+        e = s + p
         for i in range(p):
             loc[s + i] = i
         for i in range(q):
@@ -326,12 +344,7 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
                         L[l21 + (li - p) + lj * q] += Ax[z]
         # children's update columns on the front's own DOFs
         for ci in range(cptr[t], cptr[t + 1]):
-            c = cidx[ci]
-            c0 = bptr[c]
-            qc = bptr[c + 1] - c0
-            uc = uoff[c]
-            for i in range(qc):
-                mi[i] = loc[bidx[c0 + i]]
+            qc, uc = _child_rows(cidx[ci], bptr, bidx, uoff, loc, 0, mi)
             for jj in range(qc):
                 lj = mi[jj]
                 if lj >= p:
@@ -371,12 +384,7 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
                     W[i + j * q] = 0.0
         # the children's remaining columns -> the update
         for ci in range(cptr[t], cptr[t + 1]):
-            c = cidx[ci]
-            c0 = bptr[c]
-            qc = bptr[c + 1] - c0
-            uc = uoff[c]
-            for i in range(qc):
-                mi[i] = loc[bidx[c0 + i]] - p
+            qc, uc = _child_rows(cidx[ci], bptr, bidx, uoff, loc, p, mi)
             for jj in range(qc):
                 lj = mi[jj]
                 if lj < 0:
@@ -404,11 +412,7 @@ def forward_fronts(seq, start, stop, bptr, bidx, loff, L, Y, topmap, acc):  # pr
     """
     nr = Y.shape[1]
     for t in seq:
-        s, e = start[t], stop[t]
-        p = e - s
-        b0 = bptr[t]
-        q = bptr[t + 1] - b0
-        l21 = loff[t] + p * (p + 1) // 2
+        s, p, b0, q, l21 = _front(t, start, stop, bptr, loff)
         for r in range(nr):
             for j in range(p):
                 col = loff[t] + _col(j, p) - j  # L11[i, j] = L[col + i], i >= j
@@ -435,11 +439,7 @@ def backward_fronts(seq, start, stop, bptr, bidx, loff, L, Y):  # pragma: no cov
     nr = Y.shape[1]
     for x in range(seq.shape[0] - 1, -1, -1):
         t = seq[x]
-        s, e = start[t], stop[t]
-        p = e - s
-        b0 = bptr[t]
-        q = bptr[t + 1] - b0
-        l21 = loff[t] + p * (p + 1) // 2
+        s, p, b0, q, l21 = _front(t, start, stop, bptr, loff)
         for r in range(nr):
             for j in range(p - 1, -1, -1):
                 col = loff[t] + _col(j, p) - j
