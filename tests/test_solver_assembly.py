@@ -40,6 +40,10 @@ def test_block_pattern_is_the_sorted_unique_pairs(bi3):
         assert np.array_equal(got, inv)
     with pytest.raises(ValueError, match="element nodes out of range"):
         BlockPattern(3, [np.array([[0, 3]])])
+    with pytest.raises(ValueError, match=r"families: every connectivity must be a \(m, p\) array"):
+        BlockPattern(3, [np.array([0, 1])])
+    empty = BlockPattern(4, [np.zeros((0, 3), np.int64), np.array([[0, 1]])])  # an empty family
+    assert empty.n_blocks == 6 and empty.maps[0].shape == (0, 9)
 
 
 def test_reduction_is_the_free_submatrix(bi3):

@@ -28,7 +28,9 @@ class BlockPattern:
         n = self.n_nodes
         from . import _kernels as kn
 
-        fams = [np.ascontiguousarray(f, dtype=np.int64).reshape(len(f), -1) for f in families]
+        fams = [np.ascontiguousarray(f, dtype=np.int64) for f in families]
+        if any(f.ndim != 2 for f in fams):
+            raise ValueError("families: every connectivity must be a (m, p) array")
         psizes = np.array([f.shape[1] for f in fams], np.int64)
         offsets = np.concatenate([[0], np.cumsum([f.size for f in fams])]).astype(np.int64)
         flat = np.concatenate([f.reshape(-1) for f in fams]) if fams else np.zeros(0, np.int64)
@@ -42,7 +44,7 @@ class BlockPattern:
         sizes = [n] + [f.shape[0] * f.shape[1] ** 2 for f in fams]
         parts = np.split(block_of.astype(np.int32), np.cumsum(sizes)[:-1])
         self.diag_map = parts[0]
-        self.maps = [p.reshape(f.shape[0], -1) for p, f in zip(parts[1:], fams)]
+        self.maps = [p.reshape(f.shape[0], f.shape[1] ** 2) for p, f in zip(parts[1:], fams)]
         self._csr_perm = None
         self._reductions: dict = {}
 
