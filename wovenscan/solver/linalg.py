@@ -610,7 +610,7 @@ class MultifrontalCholesky:
         if workers > 1:
             subtrees, top, sub = _split_tree(parent, cptr, cidx, flops, workers)
             # every subtree is laid out from 0 and placed on its worker's stack when it
-            # runs (its root's update stays there); each top front's update has a slot
+            # runs (its root's update stays there, for a top front to consume)
             region = np.full(T, -1, np.int64)
             peaks = np.zeros(len(subtrees), np.int64)
             for i, seq in enumerate(subtrees):
@@ -713,7 +713,6 @@ class MultifrontalCholesky:
         else:
             self._subtrees, self._top = [np.arange(T, dtype=np.int64)], np.zeros(0, np.int64)
             self._topmap, self._top_rows = np.full(m, -1, np.int64), np.zeros(0, np.int64)
-        self._workers = workers
         self.times = {"symbolic": t1 - t0, "numeric": t2 - t1}
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -750,13 +749,13 @@ class MultifrontalCholesky:
                         return
                     fn(subtrees[i], w)
 
-            ths = [threading.Thread(target=worker, args=(w,)) for w in range(self._workers)]
+            ths = [threading.Thread(target=worker, args=(w,)) for w in range(self.workers)]
             for th in ths:
                 th.start()
             for th in ths:
                 th.join()
 
-        accs = [np.zeros((nt, y.shape[1])) for _ in range(self._workers)]
+        accs = [np.zeros((nt, y.shape[1])) for _ in range(self.workers)]
         pool(lambda seq, w: fr.forward_fronts(seq, *geom, y, self._topmap, accs[w]))
         for acc in accs:
             y[self._top_rows] += acc
