@@ -26,8 +26,8 @@ Functions
 Measured (woven Bi3 under axial load, 2-core shared VM; the table is
 ``pipelines/results/solver_scaling.md``, each row a fresh process): at 108,871 nodes
 (326,604 free DOFs, 2.0e11 flops, L 174 M nonzeros, peak RSS 3.4 GB) ordering +
-factorisation + solve took 5.4-7.4 s in four runs (ordering 0.56-0.70 s,
-factorisation 4.4-6.3 s; the host's one-thread dgemm ran at 26-43 GFLOP/s meanwhile),
+factorisation + solve took 4.8-7.4 s in seven runs (ordering 0.50-0.84 s,
+factorisation 4.0-6.3 s; the host's one-thread dgemm ran at 26-45 GFLOP/s meanwhile),
 SuperLU's minimum degree 59-79 s (L+U 294 M, 7.3 GB). The BLAS kernels run at the
 host's dgemm speed; what is left is mostly first touches of the factor's 1.4 GB, which
 this VM backs lazily (the same factorisation with its factor buffer touched beforehand:
