@@ -121,7 +121,7 @@ def _scaling_worker(h, method):
     else:
         u = spla.spsolve(Kff.tocsc(), f)
     t_solve = time.perf_counter() - t0
-    if method == "wovenscan-nd":  # the same solve again in this process (its memory now backed)
+    if method == "wovenscan-nd":  # the same solve again in this process
         del fac
         t1 = time.perf_counter()
         linalg.factorize(Kff, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd").solve(f)
@@ -478,7 +478,7 @@ def main(argv=None):
              "superlu-mmd = the previous path (SuperLU, minimum degree on A^T+A, symmetric mode); "
              "cholmod-cholespy = CHOLMOD through the cholespy wheel (peer, not a dependency); spsolve-colamd = "
              "scipy's default. t_solve_s = ordering + factorisation + one solve on the same reduced matrix; "
-             "t_order_only_s / t_factor_only_s = its ordering and factorisation; t_solve_repeat_s = the same solve again in the same process (this VM backs fresh memory lazily: first touches are slow, so the repeat shows the cost without that); blas_gflops_1thread = one-thread dgemm speed of the host at the start of the row; "
+             "t_order_only_s / t_factor_only_s = its ordering and factorisation; t_solve_repeat_s = the same solve again in the same process (not faster on this VM: it backs memory lazily and takes freed memory back, so the repeat touches fresh memory too); blas_gflops_1thread = one-thread dgemm speed of the host at the start of the row; "
              "t_linear_stiffness_s (ours) = the whole linear_stiffness call with its default disc load; "
              "factor_nnz = nonzeros of L (ours) or L+U (SuperLU); peak_rss_MiB = the process's peak resident "
              "memory (mesh, model, matrix and factor together).")
