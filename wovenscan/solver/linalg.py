@@ -593,10 +593,11 @@ class MultifrontalCholesky:
         k = p + q
         if T and q[parent < 0].any():
             raise SolverError("MultifrontalCholesky: a root front has boundary DOFs (inconsistent tree)")
+        sizes = p * (p + 1) // 2 + p * q  # each front's nonzeros of L (packed L11, L21)
         loff = np.zeros(T, np.int64)
         if T:
-            loff[1:] = np.cumsum(p * (p + 1) // 2 + p * q)[:-1]
-        self.fill = int(np.sum(p * (p + 1) // 2 + p * q))
+            loff[1:] = np.cumsum(sizes)[:-1]
+        self.fill = int(sizes.sum())
         self.max_front = int(k.max()) if T else 0
         pf = p.astype(np.float64)
         flops = pf ** 3 / 3 + pf * pf * q + pf * q.astype(np.float64) ** 2
@@ -628,7 +629,7 @@ class MultifrontalCholesky:
             seq = np.arange(T, dtype=np.int64)
             size_S = fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)
         t1 = clock()
-        L = np.zeros(int(np.sum(p * (p + 1) // 2 + p * q)))
+        L = np.zeros(self.fill)
         S = np.empty(max(size_S, 1))
         args = (Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff, L, S)
         wmax = max(int((q ** 2).max()) if T else 1, 1)
@@ -734,34 +735,34 @@ class MultifrontalCholesky:
             return y[:, 0] if vec else y
         import threading
 
-        order = sorted(range(len(subtrees)), key=lambda i: -len(subtrees[i]))
+        # independent tasks (no parents) on the scheduler of the factorisation, each
+        # worker with its own accumulator for the top fronts' rows
+        tasks = [(float(len(seq)), seq) for seq in subtrees]
+        no_parent = np.full(len(tasks), -1, np.int64)
         nt = len(self._top_rows)
+        local = threading.local()
+        accs = []
 
-        def pool(fn):
-            nxt = iter(order)
-            lock = threading.Lock()
+        def forward(seq, exclusive):
+            if not hasattr(local, "acc"):
+                local.acc = np.zeros((nt, y.shape[1]))
+                accs.append(local.acc)  # list.append is atomic
+            fr.forward_fronts(seq, *geom, y, self._topmap, local.acc)
 
-            def worker(w):
-                while True:
-                    with lock:
-                        i = next(nxt, None)
-                    if i is None:
-                        return
-                    fn(subtrees[i], w)
+        def backward(seq, exclusive):
+            fr.backward_fronts(seq, *geom, y)
 
-            ths = [threading.Thread(target=worker, args=(w,)) for w in range(self.workers)]
-            for th in ths:
-                th.start()
-            for th in ths:
-                th.join()
+        def on_subtrees(fn):
+            err = _run_tasks(tasks, no_parent, self.workers, fn, lambda: None)
+            if err is not None:
+                raise err
 
-        accs = [np.zeros((nt, y.shape[1])) for _ in range(self.workers)]
-        pool(lambda seq, w: fr.forward_fronts(seq, *geom, y, self._topmap, accs[w]))
+        on_subtrees(forward)
         for acc in accs:
             y[self._top_rows] += acc
-        fr.forward_fronts(top, *geom, y, np.full(self.m, -1, np.int64), accs[0])
+        fr.forward_fronts(top, *geom, y, np.full(self.m, -1, np.int64), np.zeros((0, y.shape[1])))
         fr.backward_fronts(top, *geom, y)
-        pool(lambda seq, w: fr.backward_fronts(seq, *geom, y))
+        on_subtrees(backward)
         return y[:, 0] if vec else y
 
 
