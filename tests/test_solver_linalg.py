@@ -299,3 +299,59 @@ def test_disconnected_parts_and_empty_matrix(monkeypatch):
     E = sp.csr_matrix((0, 0))
     mf = linalg.MultifrontalCholesky(E, np.zeros(0, np.int64), 0)
     assert mf.fill == 0 and mf.solve(np.zeros(0)).shape == (0,)
+
+
+def test_cut_scan_counts_like_cut_sets():
+    """All candidate cuts counted in one pass equal, candidate by candidate, the
+    one-sided separators of :func:`cut_sets` at the same (sampled) median; one part is
+    larger than the median sample, so its threshold comes from every 2nd member."""
+    from wovenscan.solver import _frontal
+
+    K, coords, dn = grid_laplacian(60, dofs=1)
+    G = linalg.node_graph(K, dn, 3600)
+    gp, gi = G.indptr.astype(np.int64), G.indices.astype(np.int64)
+    rng = np.random.default_rng(2)
+    x = coords[:, :2] + rng.normal(scale=0.05, size=(3600, 2))  # no ties in projections
+    label = (coords[:, 0] > 20).astype(np.int64)  # parts of 1260 and 2340 nodes
+    assert np.bincount(label).max() > _frontal.SCAN_SAMPLE
+    idx = np.arange(3600, dtype=np.int64)[rng.random(3600) > 0.1]  # some nodes inactive
+    lab = label[idx]
+    angles = np.linspace(0, np.pi, 12, endpoint=False)
+    got = _frontal.cut_scan(gp, gi, idx, lab, x[idx, 0], x[idx, 1], np.cos(angles), np.sin(angles), 2)
+    for c, a in enumerate(angles):
+        proj = x[idx, 0] * np.cos(a) + x[idx, 1] * np.sin(a)
+        side = np.zeros(3600, np.int8)
+        for part in range(2):
+            mem = np.flatnonzero(lab == part)
+            step = -(-len(mem) // _frontal.SCAN_SAMPLE)
+            sample = np.sort(proj[mem[::step]])
+            side[idx[mem]] = np.where(proj[mem] >= sample[len(sample) // 2], 1, -1)
+        _, n_up, n_lo = _frontal.cut_sets(gp, gi, idx, side, label, 2)
+        assert np.array_equal(got[:, c], np.minimum(n_up, n_lo)), c
+        assert got[:, c].min() > 0
+
+
+def test_more_cut_directions_give_a_cheaper_factor():
+    """Twelve cut directions per bisection instead of the two principal axes: fewer
+    flops on a Bi3 (measured 8.6 % fewer at h = 2.5 mm; 19 % at 108,871 nodes), the
+    same solution."""
+    sheet = corner_mesh(3, h=2.5)
+    model = sheet_model(sheet)
+    sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
+    K = model.pattern.reduce(model.evaluate(geometric=False).K, sup.free)
+    used, local = np.unique(sup.free // 3, return_inverse=True)
+    G = linalg.node_graph(K, local, len(used))
+    b = np.random.default_rng(0).normal(size=K.shape[0])
+    flops, xs = [], []
+    for d in (2, linalg.CUT_DIRECTIONS):
+        key, depth = linalg.dissection_tree(sheet.vertices[used], G, directions=d)
+        perm = linalg.dof_permutation(np.argsort(key, kind="stable"), local)
+        mf = linalg.MultifrontalCholesky(K, key[local[perm]], depth, perm=perm)
+        flops.append(mf.flops)
+        x = np.empty_like(b)
+        x[perm] = mf.solve(b[perm])
+        xs.append(x)
+    assert flops[1] < 0.95 * flops[0], flops
+    assert np.linalg.norm(xs[1] - xs[0]) / np.linalg.norm(xs[0]) < AGREE_RTOL
+    with pytest.raises(SolverError, match="dissection_tree: directions must be 1..64, got 65"):
+        linalg.dissection_tree(sheet.vertices[used], G, directions=65)

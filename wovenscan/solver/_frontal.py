@@ -91,6 +91,10 @@ _syrk = _fortran_call("cciidpidpi")      # uplo, trans, n, k, alpha, a, lda, bet
 _set_threads = _fortran_call("v")        # openblas_set_num_threads(int)
 
 
+#: members of a part whose median a candidate cut of :func:`cut_scan` is placed at
+SCAN_SAMPLE = 2048
+
+
 def lapack_addresses() -> np.ndarray:
     """Addresses of scipy's ``dpotrf``, ``dtrsm`` and ``dsyrk`` (int64 (3,))."""
     return np.array([get_cython_function_address("scipy.linalg.cython_lapack", "dpotrf"),
@@ -192,6 +196,89 @@ def cut_sets(gp, gi, idx, side, label, nparts):  # pragma: no cover - compiled
         if lo[i]:
             n_lo[label[i]] += 1
     return up, n_up, n_lo
+
+
+@njit(cache=True)
+def cut_scan(gp, gi, idx, lab, p0, p1, cs, sn, nparts):  # pragma: no cover - compiled
+    """Separator sizes of ``K`` candidate median splits of every part, in one graph pass.
+
+    ``idx`` (n_a,) are the nodes being split, ``lab`` their parts, ``p0``/``p1`` their
+    coordinates along the part's two principal axes; candidate c projects them on
+    ``(cs[c], sn[c])`` (K ≤ 64 directions) and puts the nodes at or above the part's
+    median (of at most :data:`SCAN_SAMPLE` evenly spread members: an evaluation, not the
+    final split) on the upper side, bit c of a per-node mask. One pass over the edges
+    inside the parts then finds, for all candidates at once, the upper nodes with a
+    lower neighbour and the lower nodes with an upper one (the two one-sided separators
+    of :func:`cut_sets`). Returns (nparts, K) int64: the smaller of the two.
+    """
+    n_a = idx.shape[0]
+    K = cs.shape[0]
+    N = gp.shape[0] - 1
+    cnt = np.zeros(nparts + 1, np.int64)
+    for r in range(n_a):
+        cnt[lab[r] + 1] += 1
+    for a in range(nparts):
+        cnt[a + 1] += cnt[a]
+    fill = cnt[:-1].copy()
+    order = np.empty(n_a, np.int64)
+    for r in range(n_a):
+        order[fill[lab[r]]] = r
+        fill[lab[r]] += 1
+    one = np.uint64(1)
+    bits = np.zeros(n_a, np.uint64)
+    buf = np.empty(min(n_a, SCAN_SAMPLE) + 1)
+    for a in range(nparts):
+        s, e = cnt[a], cnt[a + 1]
+        if e == s:
+            continue
+        step = (e - s + SCAN_SAMPLE - 1) // SCAN_SAMPLE
+        ns = (e - s + step - 1) // step
+        half = ns // 2
+        for c in range(K):
+            cc, ss = cs[c], sn[c]
+            k = 0
+            for r in range(s, e, step):
+                o = order[r]
+                buf[k] = p0[o] * cc + p1[o] * ss
+                k += 1
+            thr = np.partition(buf[:ns], half)[half]
+            bit = one << np.uint64(c)
+            for r in range(s, e):
+                o = order[r]
+                if p0[o] * cc + p1[o] * ss >= thr:
+                    bits[o] |= bit
+    pos = np.full(N, -1, np.int64)
+    for r in range(n_a):
+        pos[idx[r]] = r
+    up = np.zeros(n_a, np.uint64)
+    lo = np.zeros(n_a, np.uint64)
+    for r in range(n_a):
+        i = idx[r]
+        b = bits[r]
+        if b == 0:
+            continue
+        la = lab[r]
+        for z in range(gp[i], gp[i + 1]):
+            rj = pos[gi[z]]
+            if rj >= 0 and lab[rj] == la:
+                m = b & ~bits[rj]
+                if m != 0:
+                    up[r] |= m
+                    lo[rj] |= m
+    n_up = np.zeros((nparts, K), np.int64)
+    n_lo = np.zeros((nparts, K), np.int64)
+    for r in range(n_a):
+        u, w = up[r], lo[r]
+        if u == 0 and w == 0:
+            continue
+        la = lab[r]
+        for c in range(K):
+            bit = one << np.uint64(c)
+            if u & bit:
+                n_up[la, c] += 1
+            if w & bit:
+                n_lo[la, c] += 1
+    return np.minimum(n_up, n_lo)
 
 
 # ============================================================================ symbolic

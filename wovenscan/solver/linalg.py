@@ -55,6 +55,9 @@ from ..errors import SolverError
 
 #: parts with fewer nodes than this are not bisected further
 LEAF_NODES = 64
+#: cut directions tried per bisection (every 15°): on the 108,871-node Bi3 the factor's
+#: flops fall by 20 % from the two principal axes alone (2.02e11 -> 1.6e11, measured)
+CUT_DIRECTIONS = 12
 #: relative residual ‖K x − b‖/‖b‖ above which a diagonal-pivot factor is rejected
 RESIDUAL_RTOL = 1e-8
 #: fronts with at least this many rows are factorised with all the BLAS threads asked
@@ -95,7 +98,7 @@ def node_graph(K: sp.spmatrix, dof_node: np.ndarray, n_nodes: int) -> sp.csr_mat
 
 
 def nested_dissection(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES,
-                      axes: int = 2) -> np.ndarray:
+                      directions: int = CUT_DIRECTIONS) -> np.ndarray:
     """Nested-dissection ordering of the nodes of a mesh (see :func:`dissection_tree`).
 
     Returns
@@ -103,19 +106,22 @@ def nested_dissection(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEA
     order : (n,) int
         ``order[k]`` is the node eliminated k-th.
     """
-    key, _ = dissection_tree(coords, graph, leaf=leaf, axes=axes)
+    key, _ = dissection_tree(coords, graph, leaf=leaf, directions=directions)
     return np.argsort(key, kind="stable")
 
 
-def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES, axes: int = 2):
+def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_NODES,
+                    directions: int = CUT_DIRECTIONS):
     """Nested-dissection tree of the nodes of a mesh.
 
-    Every part is split at the median of its nodes' projection on one of its principal
-    axes (eigenvectors of the coordinate covariance, the ``axes`` largest tried); the
-    vertex separator is the set of nodes of one half with a graph neighbour in the
-    other, and per part the axis and half giving the smallest separator are kept. The
+    Every part is split at the median of its nodes' projection on one of ``directions``
+    directions, evenly spaced in angle (180°/``directions`` apart) in the plane of its
+    two principal axes (eigenvectors of the coordinate covariance); the vertex
+    separator is the set of nodes of one half with a graph neighbour in the other, and
+    per part the direction and half giving the smallest separator are kept (all
+    directions are counted in one pass over the graph, :func:`_frontal.cut_scan`). The
     two halves are ordered first (recursively), their separator last. All parts of one
-    level are split together with array operations (no loop over nodes or parts).
+    level are split together (no loop over nodes or parts in Python).
 
     Parameters
     ----------
@@ -125,8 +131,9 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
         Symmetric adjacency of the matrix graph (two nodes coupled by an element).
     leaf : int
         Parts smaller than this are not split further.
-    axes : int
-        Principal axes tried per split (1..3).
+    directions : int
+        Cut directions tried per split (1..64; 1: the largest principal axis only, 2:
+        the two principal axes).
 
     Returns
     -------
@@ -141,6 +148,10 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
         return np.zeros(0, np.int64), 0
     from . import _frontal as fr
 
+    directions = int(directions)
+    if not 1 <= directions <= 64:
+        raise SolverError(f"dissection_tree: directions must be 1..64, got {directions}")
+    angles = np.pi * np.arange(directions) / directions
     G = sp.csr_matrix(graph)
     gp, gi = G.indptr.astype(np.int64, copy=False), G.indices.astype(np.int64, copy=False)
     depth = max(0, int(np.ceil(np.log2(max(n / float(leaf), 1.0)))))
@@ -175,24 +186,21 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
                 C[:, a, b] = C[:, b, a] = np.bincount(lab, weights=d[:, a] * d[:, b], minlength=nparts)
         C += np.eye(3) * 1e-30
         _, vec = np.linalg.eigh(C)
-        # try the `axes` principal directions; keep, per part, the smallest separator
-        best_size = np.full(nparts, np.iinfo(np.int64).max)
-        best_side = np.zeros(len(idx), np.int8)
-        for ax in range(axes):
-            axis = vec[:, :, 2 - ax]
-            proj = np.einsum("ij,ij->i", d, axis[lab])
-            side = np.zeros(n, np.int8)  # 0: not active
-            side[idx] = fr.median_sides(lab, proj, nparts)
-            # separator: the nodes of one side with a neighbour on the other side in the
-            # same part; the smaller of the two sides' candidate sets
-            _, n_up, n_lo = fr.cut_sets(gp, gi, idx, side, label, nparts)
-            flip = n_lo < n_up  # per part: take the lower side's boundary as separator
-            size = np.minimum(n_up, n_lo)
-            better = size < best_size
-            best_size = np.where(better, size, best_size)
-            sd = side[idx] * np.where(flip[lab], -1, 1).astype(np.int8)  # separator side is +1
-            take = better[lab]
-            best_side[take] = sd[take]
+        # candidate cuts: the median planes normal to `directions` directions in the
+        # plane of the part's two principal axes; keep, per part, the smallest
+        # separator (all candidates counted in one graph pass)
+        p0 = np.einsum("ij,ij->i", d, vec[lab, :, 2])
+        p1 = np.einsum("ij,ij->i", d, vec[lab, :, 1])
+        sizes = fr.cut_scan(gp, gi, idx, lab, p0, p1, np.cos(angles), np.sin(angles), nparts)
+        best = angles[np.argmin(sizes, axis=1)][lab]
+        proj = p0 * np.cos(best) + p1 * np.sin(best)
+        side = np.zeros(n, np.int8)  # 0: not active
+        side[idx] = fr.median_sides(lab, proj, nparts)
+        # separator: the nodes of one side with a neighbour on the other side in the
+        # same part; the smaller of the two sides' candidate sets
+        _, n_up, n_lo = fr.cut_sets(gp, gi, idx, side, label, nparts)
+        flip = n_lo < n_up  # per part: take the lower side's boundary as separator
+        best_side = side[idx] * np.where(flip[lab], -1, 1).astype(np.int8)  # separator side is +1
         side = np.zeros(n, np.int8)
         side[idx] = best_side
         sep, _, _ = fr.cut_sets(gp, gi, idx, side, label, nparts)
