@@ -355,3 +355,55 @@ def test_more_cut_directions_give_a_cheaper_factor():
     assert np.linalg.norm(xs[1] - xs[0]) / np.linalg.norm(xs[0]) < AGREE_RTOL
     with pytest.raises(SolverError, match="dissection_tree: directions must be 1..64, got 65"):
         linalg.dissection_tree(sheet.vertices[used], G, directions=65)
+
+
+def _wait_touched(arena, nbytes, timeout=30.0):
+    import time
+
+    t0 = time.perf_counter()
+    while arena.touched < nbytes and time.perf_counter() - t0 < timeout:
+        time.sleep(0.001)
+    return arena.touched
+
+
+def test_prefault_arena_gives_zero_separate_buffers():
+    arena = linalg._Prefault(4 * linalg._Prefault.CHUNK)
+    assert _wait_touched(arena, linalg._Prefault.CHUNK) >= linalg._Prefault.CHUNK
+    a, b = arena.take([1000, 3])
+    assert a.dtype == np.float64 and a.shape == (1000,) and b.shape == (3,)
+    assert not a.any() and not b.any()
+    assert a.ctypes.data % 64 == 0 and b.ctypes.data % 64 == 0
+    a[:] = 1.0
+    b[:] = 2.0
+    assert a.sum() == 1000.0 and b.sum() == 6.0  # no overlap
+    arena.give_back(a)  # whole pages only: b, on the same page, keeps its values
+    assert b.sum() == 6.0
+    assert linalg._Prefault(linalg._Prefault.CHUNK).take([linalg._Prefault.CHUNK]) is None  # does not fit
+
+
+def test_prefaulted_factor_is_the_same(bi3_system, monkeypatch):
+    """L and the update stack cut from a pre-touched mapping give the same solution (to
+    rounding: BLAS results depend on alignment, and on the schedule of the two worker
+    threads, by ~4e-15 here), in the factorisation and through factorize (forced on a
+    small matrix)."""
+    sheet, _, sup, K = bi3_system
+    dn = sup.free // 3
+    b = np.random.default_rng(1).normal(size=K.shape[0])
+    used, local = np.unique(dn, return_inverse=True)
+    key, depth = linalg.dissection_tree(sheet.vertices[used], linalg.node_graph(K, local, len(used)))
+    perm = linalg.dof_permutation(np.argsort(key, kind="stable"), local)
+    ref = linalg.MultifrontalCholesky(K, key[local[perm]], depth, perm=perm)
+    assert ref.prefaulted == 0 and "prefault" not in ref.times
+    arena = linalg._Prefault(64 * linalg._Prefault.CHUNK)
+    _wait_touched(arena, linalg._Prefault.CHUNK)
+    mf = linalg.MultifrontalCholesky(K, key[local[perm]], depth, perm=perm, prefault=arena)
+    assert mf.prefaulted > 0 and "prefault" in mf.times
+    x, xr = mf.solve(b[perm]), ref.solve(b[perm])
+    assert np.linalg.norm(x - xr) / np.linalg.norm(xr) < 1e-12
+    x0 = linalg.factorize(K, coords=sheet.vertices, dof_node=dn, ordering="nd").solve(b)
+    monkeypatch.setattr(linalg, "PREFAULT_MIN_DOFS", 0)
+    monkeypatch.setattr(linalg._Prefault, "CHUNK", 1 << 20)  # the bound for m = 3774 is 16 MB
+    fac = linalg.factorize(K, coords=sheet.vertices, dof_node=dn, ordering="nd")
+    assert "prefault" in fac.times
+    x1 = fac.solve(b)
+    assert np.linalg.norm(x1 - x0) / np.linalg.norm(x0) < 1e-12

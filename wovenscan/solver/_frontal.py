@@ -103,7 +103,7 @@ def lapack_addresses() -> np.ndarray:
 
 
 # ============================================================================ ordering
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def node_adjacency(Kp, Ki, dof_node, order, n_nodes):  # pragma: no cover - compiled
     """CSR (indptr, indices) of the node graph of a DOF matrix pattern (no diagonal).
 
@@ -140,7 +140,7 @@ def node_adjacency(Kp, Ki, dof_node, order, n_nodes):  # pragma: no cover - comp
     return indptr, indices[:n].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
     """+1 for the upper half (rank ≥ count // 2) of every part's projections, else -1.
 
@@ -171,7 +171,7 @@ def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
     return side
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cut_sets(gp, gi, idx, side, label, nparts):  # pragma: no cover - compiled
     """Nodes of side +1 with a graph neighbour of side -1 in the same part (``up``),
     and the neighbours themselves (``lo``); returns ``(up, n_up, n_lo)`` with the
@@ -198,7 +198,7 @@ def cut_sets(gp, gi, idx, side, label, nparts):  # pragma: no cover - compiled
     return up, n_up, n_lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cut_scan(gp, gi, idx, lab, p0, p1, cs, sn, nparts):  # pragma: no cover - compiled
     """Separator sizes of ``K`` candidate median splits of every part, in one graph pass.
 
@@ -281,8 +281,16 @@ def cut_scan(gp, gi, idx, lab, p0, p1, cs, sn, nparts):  # pragma: no cover - co
     return np.minimum(n_up, n_lo)
 
 
+@njit(cache=True, nogil=True)
+def touch_pages(buf, start, stop, step):  # pragma: no cover - compiled
+    """Write 0 to every ``step``-th byte of ``buf[start:stop]`` (uint8): the system maps
+    those (zero) pages now instead of at their first use."""
+    for i in range(start, stop, step):
+        buf[i] = 0
+
+
 # ============================================================================ symbolic
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def symbolic(Ap, Ai, perm, iperm, start, stop, cptr, cidx):  # pragma: no cover - compiled
     """Boundary DOFs of every front (sorted, permuted numbering).
 

@@ -66,6 +66,9 @@ PARALLEL_FRONT_ROWS = 768
 #: factorisations of fewer flops run serially (worker threads cost ~1 ms to start and
 #: schedule; 1e8 flops take ~3 ms on one core)
 PARALLEL_MIN_FLOPS = 1e8
+#: matrices with at least this many DOFs have their factor's memory mapped in the
+#: background while they are ordered (:class:`_Prefault`)
+PREFAULT_MIN_DOFS = 50_000
 
 
 # ============================================================================= ordering
@@ -504,6 +507,101 @@ def _run_tasks(tasks, parent_task, workers, run, release):
     return state["error"]
 
 
+class _Prefault:
+    """Memory for a factor, mapped page by page by a background thread.
+
+    Where memory is backed lazily (a VM whose host maps a page at its first touch),
+    writing a factor for the first time costs ~1 s per GB, and that would fall on the
+    factorisation's workers. The ordering and the symbolic analysis run on one core,
+    so a thread touches the pages of an anonymous mapping on another core meanwhile;
+    :meth:`take` stops it and cuts the factor's buffers from the mapping. The mapping
+    reserves ``limit`` bytes of address space (untouched pages cost nothing); touched
+    pages past what is taken go back to the system at once.
+    """
+
+    CHUNK = 1 << 24  # bytes touched between two looks at the stop flag
+
+    def __init__(self, limit: int):
+        import mmap
+        import threading
+        import time
+
+        from . import _frontal as fr
+
+        page = mmap.PAGESIZE
+        self.size = max(page, -(-int(limit) // page) * page)
+        flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_NORESERVE", 0)
+        self._map = mmap.mmap(-1, self.size, flags=flags)
+        self._raw = np.frombuffer(self._map, np.uint8)
+        self._stop = threading.Event()
+        self.touched = 0
+        self.seconds = 0.0
+
+        def run():
+            t0 = time.perf_counter()
+            while not self._stop.is_set() and self.touched < self.size:
+                end = min(self.touched + self.CHUNK, self.size)
+                fr.touch_pages(self._raw, self.touched, end, page)
+                self.touched = end
+            self.seconds = time.perf_counter() - t0
+
+        self._thread = threading.Thread(target=run, name="wovenscan-prefault", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def for_dofs(cls, m: int):
+        """An arena for the factor of an m-DOF matrix, or None where it would not pay
+        (fewer than :data:`PREFAULT_MIN_DOFS`, one CPU, no anonymous mappings)."""
+        import mmap
+        import os
+
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        if m < PREFAULT_MIN_DOFS or cpus < 2 or not hasattr(mmap, "MAP_ANONYMOUS"):
+            return None
+        try:
+            free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
+        # a bound on what is touched, not an estimate: the factor of a Bi3 holds
+        # 24-26 m log2 m doubles (measured from 9e4 to 3.3e5 DOFs); a larger factor
+        # gets the rest of its pages as usual
+        limit = min(free // 2, 8 * 48 * m * int(np.log2(m)))
+        return cls(limit) if limit > cls.CHUNK else None
+
+    def finish(self):
+        """Stop touching (idempotent)."""
+        self._stop.set()
+        self._thread.join()
+
+    def take(self, counts):
+        """float64 buffers of ``counts`` entries, zero, from the start of the mapping,
+        or None if they do not fit; gives back the touched pages past them."""
+        import mmap
+
+        self.finish()
+        offs, end = [], 0
+        for c in counts:
+            offs.append(end)
+            end += -(-int(c) * 8 // 64) * 64  # 64-byte aligned
+        if end > self.size:
+            return None
+        page = mmap.PAGESIZE
+        keep = -(-end // page) * page
+        if self.touched > keep:
+            self._map.madvise(mmap.MADV_DONTNEED, keep, self.touched - keep)
+        return [self._raw[o:o + 8 * int(c)].view(np.float64) for o, c in zip(offs, counts)]
+
+    def give_back(self, buf: np.ndarray):
+        """Return the whole pages of ``buf`` (taken from this arena) to the system."""
+        import mmap
+
+        page = mmap.PAGESIZE
+        off = buf.ctypes.data - self._raw.ctypes.data
+        a, b = -(-off // page) * page, (off + buf.nbytes) // page * page
+        if b > a:
+            self._map.madvise(mmap.MADV_DONTNEED, a, b - a)
+
+
 class MultifrontalCholesky:
     """Sparse Cholesky K = L Lᵀ on a nested-dissection tree (multifrontal, dense fronts).
 
@@ -539,6 +637,9 @@ class MultifrontalCholesky:
     threads : int, optional
         Worker threads of the subtree phase and BLAS threads of the large top fronts;
         default :func:`default_threads`.
+    prefault : _Prefault, optional
+        Memory mapped in the background (started before the ordering) to cut L and
+        the update stack from, where they fit; stopped here, after the symbolic phase.
 
     Attributes
     ----------
@@ -551,7 +652,10 @@ class MultifrontalCholesky:
     workers : int
         Worker threads the factorisation ran on (1 below :data:`PARALLEL_MIN_FLOPS`).
     times : dict
-        Seconds per phase: symbolic (tree, boundaries, layout), numeric.
+        Seconds per phase: symbolic (tree, boundaries, layout), numeric; with
+        ``prefault``, also the seconds its thread ran ("prefault").
+    prefaulted : int
+        Bytes of L and the update stack mapped before the numeric phase began.
 
     Raises
     ------
@@ -561,7 +665,7 @@ class MultifrontalCholesky:
     """
 
     def __init__(self, K: sp.spmatrix, dof_key: np.ndarray, depth: int, *, perm: np.ndarray | None = None,
-                 threads: int | None = None):
+                 threads: int | None = None, prefault: _Prefault | None = None):
         import threading
         import time
 
@@ -637,8 +741,8 @@ class MultifrontalCholesky:
             seq = np.arange(T, dtype=np.int64)
             size_S = fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)
         t1 = clock()
-        L = np.zeros(self.fill)
-        S = np.empty(max(size_S, 1))
+        got = prefault.take([self.fill, max(size_S, 1)]) if prefault is not None else None
+        L, S = got if got is not None else (np.zeros(self.fill), np.empty(max(size_S, 1)))
         args = (Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff, L, S)
         wmax = max(int((q ** 2).max()) if T else 1, 1)
         dmax = max(int((p ** 2).max()) if T else 1, 1)
@@ -710,6 +814,8 @@ class MultifrontalCholesky:
                 if err is not None:
                     raise err
         t2 = clock()
+        if got is not None:
+            prefault.give_back(S)  # the update stack is not needed any more
         self._start, self._stop, self._bptr, self._bidx, self._loff, self._L = start, stop, bptr, bidx, loff, L
         # the substitutions: the same subtrees in parallel, the top fronts serially
         if workers > 1 and len(subtrees) > 1:
@@ -723,6 +829,10 @@ class MultifrontalCholesky:
             self._subtrees, self._top = [np.arange(T, dtype=np.int64)], np.zeros(0, np.int64)
             self._topmap, self._top_rows = np.full(m, -1, np.int64), np.zeros(0, np.int64)
         self.times = {"symbolic": t1 - t0, "numeric": t2 - t1}
+        self.prefaulted = 0
+        if prefault is not None:
+            self.times["prefault"] = prefault.seconds
+            self.prefaulted = min(prefault.touched, 8 * (self.fill + max(size_S, 1))) if got is not None else 0
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x with (L Lᵀ) x = b in the permuted numbering; b (m,) or (m, k)."""
@@ -882,13 +992,18 @@ def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.
             raise SolverError(f"dof_node: expected {m} entries (one per row of K), got {dof_node.shape[0]}")
         if m and (dof_node.min() < 0 or dof_node.max() >= len(coords)):
             raise SolverError(f"dof_node: node index out of range (coords has {len(coords)} rows)")
-        used, local = np.unique(dof_node, return_inverse=True)
-        G = node_graph(Kc, local, len(used))
-        key, depth = dissection_tree(coords[used], G, leaf=leaf)
-        perm = dof_permutation(np.argsort(key, kind="stable"), local)
-        t1 = time.perf_counter()
-        mf = MultifrontalCholesky(Kc, key[local[perm]], depth, perm=perm, threads=threads)
-        t2 = time.perf_counter()
+        arena = _Prefault.for_dofs(m)
+        try:
+            used, local = np.unique(dof_node, return_inverse=True)
+            G = node_graph(Kc, local, len(used))
+            key, depth = dissection_tree(coords[used], G, leaf=leaf)
+            perm = dof_permutation(np.argsort(key, kind="stable"), local)
+            t1 = time.perf_counter()
+            mf = MultifrontalCholesky(Kc, key[local[perm]], depth, perm=perm, threads=threads, prefault=arena)
+            t2 = time.perf_counter()
+        finally:
+            if arena is not None:
+                arena.finish()
         return Factor("multifrontal-nd", mf.fill, perm, {"order": t1 - t0, "factor": t2 - t1, **mf.times}, mf)
     try:
         if method == "mmd":
