@@ -381,6 +381,23 @@ def test_prefault_arena_gives_zero_separate_buffers():
     assert linalg._Prefault(linalg._Prefault.CHUNK).take([linalg._Prefault.CHUNK]) is None  # does not fit
 
 
+def test_prefault_is_skipped_where_it_cannot_map(monkeypatch):
+    import mmap
+
+    assert linalg._Prefault.for_dofs(linalg.PREFAULT_MIN_DOFS - 1) is None  # small matrix
+    arena = linalg._Prefault.for_dofs(10 ** 6)
+    assert isinstance(arena, linalg._Prefault)
+    arena.finish()  # stop its thread (it would touch up to its bound, GBs here)
+    assert arena.touched <= arena.size
+    del arena
+
+    def refuse(*args, **kwargs):
+        raise OSError(12, "Cannot allocate memory")
+
+    monkeypatch.setattr(mmap, "mmap", refuse)  # strict overcommit: the reservation fails
+    assert linalg._Prefault.for_dofs(10 ** 6) is None
+
+
 def test_prefaulted_factor_is_the_same(bi3_system, monkeypatch):
     """L and the update stack cut from a pre-touched mapping give the same solution (to
     rounding: BLAS results depend on alignment, and on the schedule of the two worker

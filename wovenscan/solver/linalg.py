@@ -566,7 +566,12 @@ class _Prefault:
         # 24-26 m log2 m doubles (measured from 9e4 to 3.3e5 DOFs); a larger factor
         # gets the rest of its pages as usual
         limit = min(free // 2, 8 * 48 * m * int(np.log2(m)))
-        return cls(limit) if limit > cls.CHUNK else None
+        if limit <= cls.CHUNK:
+            return None
+        try:
+            return cls(limit)
+        except (OSError, ValueError, RuntimeError):  # no address space (strict overcommit), no thread
+            return None
 
     def finish(self):
         """Stop touching (idempotent)."""
