@@ -4,15 +4,16 @@ The stiffness matrices of triangulated sheets are symmetric, 3×3-block structur
 (three DOFs per node) and, for the rotation-free plate element (coupled hinges per
 triangle, a 2-ring stencil), carry about 56 nonzeros per row. A general minimum-degree
 ordering leaves a lot of fill on such matrices; a **nested-dissection** ordering
-computed from the node coordinates (recursive bisection of the mesh along each part's
-principal axis, with vertex separators taken from the matrix graph, ordered last)
+computed from the node coordinates (recursive bisection of the mesh across the cut
+direction, of twelve in each part's principal plane, that gives the smallest vertex
+separator in the matrix graph; separators ordered last)
 keeps the fill of a 2-D-like surface mesh at O(n log n) and the work at O(n^1.5).
 
 Functions
 ---------
 - :func:`node_graph`, :func:`dissection_tree` / :func:`nested_dissection` -- node
-  ordering (all parts of a level of the bisection tree split at once; separator sets,
-  median splits and the node graph compiled).
+  ordering (all parts of a level of the bisection tree split at once; candidate cuts,
+  separator sets, median splits and the node graph compiled).
 - :func:`dof_permutation` -- the DOF permutation that keeps the DOFs of a node together.
 - :class:`MultifrontalCholesky` -- K = L Lᵀ on the dissection tree with dense fronts:
   compiled front assembly and extend-add, in-place LAPACK/BLAS-3 per front
@@ -25,16 +26,20 @@ Functions
 
 Measured (woven Bi3 under axial load, 2-core shared VM; the table is
 ``pipelines/results/solver_scaling.md``, each row a fresh process): at 108,871 nodes
-(326,604 free DOFs, 2.0e11 flops, L 174 M nonzeros, peak RSS 3.4 GB) ordering +
-factorisation + solve took 4.8-7.4 s in seven runs (ordering 0.50-0.84 s,
-factorisation 4.0-6.3 s; the host's one-thread dgemm ran at 26-45 GFLOP/s meanwhile),
-SuperLU's minimum degree 59-79 s (L+U 294 M, 7.3 GB). The BLAS kernels run at the
-host's dgemm speed; what is left is mostly first touches of the factor's 1.4 GB, which
-this VM backs lazily (the same factorisation with its factor buffer touched beforehand:
-3.7-4.2 s, two runs). METIS nested dissection (pymetis, not a dependency) needs 24 %
-fewer flops on the 108,871-node matrix but takes 1.0 s to order its node graph (our
-dissection 0.35 s), and leaves only 13 % less fill at 30,301 nodes (29.7 M vs 34.2 M
-exact nonzeros of L).
+(326,604 free DOFs, 1.64e11 flops, L 156.8 M nonzeros, peak RSS 3.1-3.2 GiB) ordering +
+factorisation + solve took 4.02-5.71 s in 13 runs on 2026-12-18, at or under 5 s in 11
+of them (ordering 0.57-0.83 s, factorisation 3.2-4.7 s; the host's one-thread dgemm
+ran at 37-46 GFLOP/s meanwhile, and the two slower runs came at 37 and 41), SuperLU's
+minimum degree 57 s (L+U 294 M, 7.1 GiB). The twelve cut directions per bisection cut
+the flops by 19 % (2.02e11 with the two principal axes alone) for ~0.1 s more
+ordering; mapping the factor's pages in the background during the ordering
+(:class:`_Prefault`) saved a median 0.47 s over 8 paired runs (this VM backs memory
+lazily: first-touching L's 1.25 GB takes 1.6-2.0 s). In four instrumented runs the
+two workers spent 4.9-5.6 s (summed) in trsm and syrk and 1.6-4.1 s in assembly,
+extend-add and packing of the update matrices. METIS nested dissection (pymetis, not
+a dependency) leaves 5 % less node-level Σc² than this dissection (5.48e9 vs 5.79e9;
+24 % less than the principal axes alone) but takes 1.1-1.5 s to order the node graph
+(this dissection: 0.5-0.7 s warm).
 Alternatives measured on the 10,981-node matrix: CG with a Jacobi preconditioner did
 not converge in 5000 iterations (relative residual 1.8e-3); SuperLU's ILU (drop 1e-4)
 reported a singular factor; CG with smoothed-aggregation AMG and the six rigid-body
