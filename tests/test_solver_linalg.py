@@ -187,7 +187,15 @@ def test_node_graph_is_the_collapsed_pattern(bi3_system):
     rng = np.random.default_rng(3)
     A = sp.random(60, 60, density=0.05, random_state=4, format="csr")
     A = (A + A.T).tocsr()
-    for M, dn in ((K, sup.free // 3), (A, rng.integers(0, 25, 60))):
+    # rows of one node with as many entries as the node's previous row but other
+    # columns (the shortcut for repeated row patterns must not skip them), and rows
+    # with exactly the previous row's columns
+    C = sp.lil_matrix((12, 12))
+    for r, cols in enumerate([[0, 3], [1, 4], [1, 4], [5, 9], [5, 9], [6, 9], [2, 7], [8, 11], [10, 11],
+                              [0, 1], [2, 3], [4, 5]]):
+        C[r, cols] = 1.0
+    C = (C + C.T).tocsr()
+    for M, dn in ((K, sup.free // 3), (A, rng.integers(0, 25, 60)), (C, np.arange(12) // 3)):
         used, local = np.unique(dn, return_inverse=True)
         P = sp.csr_matrix((np.ones(len(local)), (local, np.arange(len(local)))), shape=(len(used), len(local)))
         B = sp.csr_matrix(M, copy=True)

@@ -117,6 +117,7 @@ def node_adjacency(Kp, Ki, dof_node, order, n_nodes):  # pragma: no cover - comp
     indices = np.empty(cap, np.int64)
     n = 0
     a_prev = -1
+    r_prev = -1
     for o in range(m):
         r = order[o]
         a = dof_node[r]
@@ -124,6 +125,19 @@ def node_adjacency(Kp, Ki, dof_node, order, n_nodes):  # pragma: no cover - comp
             for x in range(a_prev + 1, a + 1):
                 indptr[x] = n
             a_prev = a
+        elif Kp[r + 1] - Kp[r] == Kp[r_prev + 1] - Kp[r_prev]:
+            # a row with the same columns as the node's previous row adds nothing (the
+            # DOFs of a node share their pattern in block-structured matrices): a
+            # sequential compare instead of a lookup and a mark per entry
+            d = Kp[r_prev] - Kp[r]
+            same = True
+            for z in range(Kp[r], Kp[r + 1]):
+                if Ki[z] != Ki[z + d]:
+                    same = False
+                    break
+            if same:
+                continue
+        r_prev = r
         for z in range(Kp[r], Kp[r + 1]):
             b = dof_node[Ki[z]]
             if b != a and mark[b] != a:
