@@ -334,7 +334,7 @@ def test_cut_scan_counts_like_cut_sets():
             step = -(-len(mem) // _frontal.SCAN_SAMPLE)
             sample = np.sort(proj[mem[::step]])
             side[idx[mem]] = np.where(proj[mem] >= sample[len(sample) // 2], 1, -1)
-        _, n_up, n_lo = _frontal.cut_sets(gp, gi, idx, side, label, 2)
+        _, _, n_up, n_lo = _frontal.cut_sets(gp, gi, idx, side, label, 2)
         assert np.array_equal(got[:, c], np.minimum(n_up, n_lo)), c
         assert got[:, c].min() > 0
 

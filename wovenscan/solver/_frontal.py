@@ -155,6 +155,52 @@ def node_adjacency(Kp, Ki, dof_node, order, n_nodes):  # pragma: no cover - comp
 
 
 @njit(cache=True, nogil=True)
+def part_moments(x, idx, lab, nparts):  # pragma: no cover - compiled
+    """Centroid (nparts, 3) and scatter matrix (nparts, 3, 3) of the nodes ``idx`` of
+    every part (``lab``), summed in node order (as ``np.bincount`` sums)."""
+    n_a = idx.shape[0]
+    cnt = np.zeros(nparts)
+    c = np.zeros((nparts, 3))
+    for r in range(n_a):
+        a, i = lab[r], idx[r]
+        cnt[a] += 1.0
+        for k in range(3):
+            c[a, k] += x[i, k]
+    for a in range(nparts):
+        w = max(cnt[a], 1.0)
+        for k in range(3):
+            c[a, k] /= w
+    C = np.zeros((nparts, 3, 3))
+    for r in range(n_a):
+        a, i = lab[r], idx[r]
+        d0, d1, d2 = x[i, 0] - c[a, 0], x[i, 1] - c[a, 1], x[i, 2] - c[a, 2]
+        C[a, 0, 0] += d0 * d0
+        C[a, 0, 1] += d0 * d1
+        C[a, 0, 2] += d0 * d2
+        C[a, 1, 1] += d1 * d1
+        C[a, 1, 2] += d1 * d2
+        C[a, 2, 2] += d2 * d2
+    for a in range(nparts):
+        C[a, 1, 0], C[a, 2, 0], C[a, 2, 1] = C[a, 0, 1], C[a, 0, 2], C[a, 1, 2]
+    return c, C
+
+
+@njit(cache=True, nogil=True)
+def part_project(x, idx, lab, c, u, v):  # pragma: no cover - compiled
+    """Coordinates of the nodes ``idx`` relative to their part's centroid along its
+    axes ``u`` and ``v`` (nparts, 3 each): two (n_a,) arrays."""
+    n_a = idx.shape[0]
+    p0 = np.empty(n_a)
+    p1 = np.empty(n_a)
+    for r in range(n_a):
+        a, i = lab[r], idx[r]
+        d0, d1, d2 = x[i, 0] - c[a, 0], x[i, 1] - c[a, 1], x[i, 2] - c[a, 2]
+        p0[r] = d0 * u[a, 0] + d1 * u[a, 1] + d2 * u[a, 2]
+        p1[r] = d0 * v[a, 0] + d1 * v[a, 1] + d2 * v[a, 2]
+    return p0, p1
+
+
+@njit(cache=True, nogil=True)
 def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
     """+1 for the upper half (rank ≥ count // 2) of every part's projections, else -1.
 
@@ -188,7 +234,7 @@ def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def cut_sets(gp, gi, idx, side, label, nparts):  # pragma: no cover - compiled
     """Nodes of side +1 with a graph neighbour of side -1 in the same part (``up``),
-    and the neighbours themselves (``lo``); returns ``(up, n_up, n_lo)`` with the
+    and the neighbours themselves (``lo``); returns ``(up, lo, n_up, n_lo)`` with the
     counts per part (``side`` 0 marks nodes outside every part)."""
     n = side.shape[0]
     up = np.zeros(n, np.bool_)
@@ -209,7 +255,7 @@ def cut_sets(gp, gi, idx, side, label, nparts):  # pragma: no cover - compiled
             n_up[label[i]] += 1
         if lo[i]:
             n_lo[label[i]] += 1
-    return up, n_up, n_lo
+    return up, lo, n_up, n_lo
 
 
 @njit(cache=True, nogil=True)

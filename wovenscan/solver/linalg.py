@@ -183,22 +183,14 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
             idx, lab = idx[~small], lab[~small]
             if len(idx) == 0:
                 break
-            cnt = np.bincount(lab, minlength=nparts).astype(np.float64)
-        xi = x[idx]
-        safe = np.maximum(cnt, 1.0)
-        c = np.stack([np.bincount(lab, weights=xi[:, k], minlength=nparts) for k in range(3)], 1) / safe[:, None]
-        d = xi - c[lab]
-        C = np.empty((nparts, 3, 3))
-        for a in range(3):
-            for b in range(a, 3):
-                C[:, a, b] = C[:, b, a] = np.bincount(lab, weights=d[:, a] * d[:, b], minlength=nparts)
+        c, C = fr.part_moments(x, idx, lab, nparts)
         C += np.eye(3) * 1e-30
         _, vec = np.linalg.eigh(C)
         # candidate cuts: the median planes normal to `directions` directions in the
         # plane of the part's two principal axes; keep, per part, the smallest
         # separator (all candidates counted in one graph pass)
-        p0 = np.einsum("ij,ij->i", d, vec[lab, :, 2])
-        p1 = np.einsum("ij,ij->i", d, vec[lab, :, 1])
+        p0, p1 = fr.part_project(x, idx, lab, c, np.ascontiguousarray(vec[:, :, 2]),
+                                 np.ascontiguousarray(vec[:, :, 1]))
         sizes = fr.cut_scan(gp, gi, idx, lab, p0, p1, np.cos(angles), np.sin(angles), nparts)
         best = angles[np.argmin(sizes, axis=1)][lab]
         proj = p0 * np.cos(best) + p1 * np.sin(best)
@@ -206,12 +198,10 @@ def dissection_tree(coords: np.ndarray, graph: sp.spmatrix, *, leaf: int = LEAF_
         side[idx] = fr.median_sides(lab, proj, nparts)
         # separator: the nodes of one side with a neighbour on the other side in the
         # same part; the smaller of the two sides' candidate sets
-        _, n_up, n_lo = fr.cut_sets(gp, gi, idx, side, label, nparts)
+        up, lo, n_up, n_lo = fr.cut_sets(gp, gi, idx, side, label, nparts)
         flip = n_lo < n_up  # per part: take the lower side's boundary as separator
-        best_side = side[idx] * np.where(flip[lab], -1, 1).astype(np.int8)  # separator side is +1
-        side = np.zeros(n, np.int8)
-        side[idx] = best_side
-        sep, _, _ = fr.cut_sets(gp, gi, idx, side, label, nparts)
+        side[idx] *= np.where(flip[lab], -1, 1).astype(np.int8)  # separator side is +1
+        sep = np.where(flip[label], lo, up)
         s = np.flatnonzero(sep)
         tree_level[s], tree_label[s] = lev, label[s]
         active[s] = False
