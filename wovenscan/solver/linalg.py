@@ -502,6 +502,23 @@ def _run_tasks(tasks, parent_task, workers, run, release):
     return state["error"]
 
 
+def _populate_write():
+    """``f(address, length)`` = ``madvise(address, length, MADV_POPULATE_WRITE)`` (0 on
+    success) through ctypes, which releases the GIL during the call; None off Linux."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        madvise = ctypes.CDLL(None, use_errno=True).madvise
+    except (OSError, AttributeError):
+        return None
+    madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+    madvise.restype = ctypes.c_int
+    return lambda address, length: madvise(address, length, 23)  # MADV_POPULATE_WRITE
+
+
 class _Prefault:
     """Memory for a factor, mapped page by page by a background thread.
 
@@ -514,7 +531,7 @@ class _Prefault:
     pages past what is taken go back to the system at once.
     """
 
-    CHUNK = 1 << 24  # bytes touched between two looks at the stop flag
+    CHUNK = 1 << 24  # bytes mapped between two looks at the stop flag
 
     def __init__(self, limit: int):
         import mmap
@@ -532,11 +549,20 @@ class _Prefault:
         self.touched = 0
         self.seconds = 0.0
 
+        populate = _populate_write()
+
         def run():
             t0 = time.perf_counter()
+            base = self._raw.ctypes.data
+            use_madvise = populate is not None
             while not self._stop.is_set() and self.touched < self.size:
                 end = min(self.touched + self.CHUNK, self.size)
-                fr.touch_pages(self._raw, self.touched, end, page)
+                # MADV_POPULATE_WRITE maps the pages in the kernel, without a fault per
+                # page (0.45-0.50 s per GiB here, against 0.69-0.82 s writing a byte
+                # per page); kernels before 5.14 refuse it: then write
+                if not (use_madvise and populate(base + self.touched, end - self.touched) == 0):
+                    use_madvise = False
+                    fr.touch_pages(self._raw, self.touched, end, page)
                 self.touched = end
             self.seconds = time.perf_counter() - t0
 
