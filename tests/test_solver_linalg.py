@@ -389,6 +389,21 @@ def test_prefault_arena_gives_zero_separate_buffers():
     assert linalg._Prefault(linalg._Prefault.CHUNK).take([linalg._Prefault.CHUNK]) is None  # does not fit
 
 
+def test_prefault_writes_where_madvise_populate_is_refused(monkeypatch):
+    """Kernels before 5.14 refuse MADV_POPULATE_WRITE: the pages are then written."""
+    calls = []
+
+    def refused(address, length):
+        calls.append(length)
+        return -1
+
+    monkeypatch.setattr(linalg, "_populate_write", lambda: refused)
+    arena = linalg._Prefault(3 * linalg._Prefault.CHUNK)
+    assert _wait_touched(arena, 2 * linalg._Prefault.CHUNK) >= 2 * linalg._Prefault.CHUNK
+    (a,) = arena.take([linalg._Prefault.CHUNK // 8])
+    assert len(calls) == 1 and not a.any()  # asked once, then written
+
+
 def test_prefault_is_skipped_where_it_cannot_map(monkeypatch):
     import mmap
 
