@@ -447,3 +447,16 @@ def test_prefaulted_factor_is_the_same(bi3_system, monkeypatch):
     assert "prefault" in fac.times
     x1 = fac.solve(b)
     assert np.linalg.norm(x1 - x0) / np.linalg.norm(x0) < 1e-12
+
+
+def test_int64_indices_give_the_same_factor(bi3_system):
+    """K's index arrays are read as scipy holds them (int32 here, int64 past 2^31
+    entries): both give the same solution."""
+    sheet, _, sup, K = bi3_system
+    K = K.tocsc()
+    K64 = K.copy()  # scipy's constructors would downcast the index arrays again
+    K64.indices, K64.indptr = K.indices.astype(np.int64), K.indptr.astype(np.int64)
+    assert K.indices.dtype == np.int32 and K64.indices.dtype == np.int64
+    b = np.random.default_rng(4).normal(size=K.shape[0])
+    x = [linalg.factorize(M, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd").solve(b) for M in (K, K64)]
+    assert np.linalg.norm(x[1] - x[0]) / np.linalg.norm(x[0]) < 1e-12

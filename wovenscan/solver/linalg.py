@@ -100,8 +100,9 @@ def node_graph(K: sp.spmatrix, dof_node: np.ndarray, n_nodes: int) -> sp.csr_mat
     if dof_node.shape[0] != K.shape[0]:
         raise SolverError(f"dof_node: expected {K.shape[0]} entries (one per row of K), got {dof_node.shape[0]}")
     order = np.argsort(dof_node, kind="stable")
-    indptr, indices = fr.node_adjacency(K.indptr.astype(np.int64, copy=False),
-                                        K.indices.astype(np.int64, copy=False), dof_node, order, int(n_nodes))
+    # K's index arrays as scipy holds them (int32 below 2^31 entries): an int64 copy
+    # would be 150 MB of fresh memory at 1e5 nodes
+    indptr, indices = fr.node_adjacency(K.indptr, K.indices, dof_node, order, int(n_nodes))
     return sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_nodes, n_nodes))
 
 
@@ -719,7 +720,7 @@ class MultifrontalCholesky:
             start = stop = np.zeros(0, np.int64)
         else:
             tkey, parent, cptr, cidx, start, stop = _tree(dof_key, depth)
-        Ap, Ai = K.indptr.astype(np.int64, copy=False), K.indices.astype(np.int64, copy=False)
+        Ap, Ai = K.indptr, K.indices  # int32 or int64, as scipy holds them (no copy)
         Ax = np.asarray(K.data, np.float64)
         bptr, bidx, ok = fr.symbolic(Ap, Ai, perm, iperm, start, stop, cptr, cidx)
         if not ok:
