@@ -61,7 +61,8 @@ from ..errors import SolverError
 #: parts with fewer nodes than this are not bisected further
 LEAF_NODES = 64
 #: cut directions tried per bisection (every 15°): on the 108,871-node Bi3 the factor's
-#: flops fall by 20 % from the two principal axes alone (2.02e11 -> 1.6e11, measured)
+#: flops fall by 19 % from the two principal axes alone (2.02e11 -> 1.64e11, measured;
+#: node-level Σc²: 2 directions 7.17e9, 8: 5.94e9, 12: 5.79e9, 16: 5.83e9)
 CUT_DIRECTIONS = 12
 #: relative residual ‖K x − b‖/‖b‖ above which a diagonal-pivot factor is rejected
 RESIDUAL_RTOL = 1e-8
@@ -526,10 +527,11 @@ class _Prefault:
     Where memory is backed lazily (a VM whose host maps a page at its first touch),
     writing a factor for the first time costs ~1 s per GB, and that would fall on the
     factorisation's workers. The ordering and the symbolic analysis run on one core,
-    so a thread touches the pages of an anonymous mapping on another core meanwhile;
+    so a thread maps the pages of an anonymous mapping on another core meanwhile;
     :meth:`take` stops it and cuts the factor's buffers from the mapping. The mapping
-    reserves ``limit`` bytes of address space (untouched pages cost nothing); touched
-    pages past what is taken go back to the system at once.
+    reserves ``limit`` bytes of address space (unmapped pages cost nothing); mapped
+    pages past what is taken (all of them, if the buffers do not fit) go back to the
+    system at once.
     """
 
     CHUNK = 1 << 24  # bytes mapped between two looks at the stop flag
@@ -611,6 +613,8 @@ class _Prefault:
             offs.append(end)
             end += -(-int(c) * 8 // 64) * 64  # 64-byte aligned
         if end > self.size:
+            if self.touched:
+                self._map.madvise(mmap.MADV_DONTNEED, 0, self.touched)
             return None
         page = mmap.PAGESIZE
         keep = -(-end // page) * page
