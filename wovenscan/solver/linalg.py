@@ -737,9 +737,11 @@ class MultifrontalCholesky:
         if T and q[parent < 0].any():
             raise SolverError("MultifrontalCholesky: a root front has boundary DOFs (inconsistent tree)")
         sizes = p * (p + 1) // 2 + p * q  # each front's nonzeros of L (packed L11, L21)
-        loff = np.zeros(T, np.int64)
-        if T:
-            loff[1:] = np.cumsum(sizes)[:-1]
+        # L holds the fronts in reverse post-order: the root first. The background page
+        # mapping (:class:`_Prefault`) covers L from its start, and the top fronts,
+        # written one at a time at the end, would otherwise take their page faults
+        # with the other core idle
+        loff = (int(sizes.sum()) - np.cumsum(sizes)).astype(np.int64)
         self.fill = int(sizes.sum())
         self.max_front = int(k.max()) if T else 0
         pf = p.astype(np.float64)
