@@ -26,15 +26,16 @@ Functions
 
 Measured (woven Bi3 under axial load, 2-core shared VM; the table is
 ``pipelines/results/solver_scaling.md``, each row a fresh process): at 108,871 nodes
-(326,604 free DOFs, 1.64e11 flops, L 156.8 M nonzeros, peak RSS 3.1-3.2 GiB) ordering +
-factorisation + solve took 4.02-5.71 s in 13 runs on 2026-12-18, at or under 5 s in 11
-of them (ordering 0.57-0.83 s, factorisation 3.2-4.7 s; the host's one-thread dgemm
-ran at 37-46 GFLOP/s meanwhile, and the two slower runs came at 37 and 41), SuperLU's
-minimum degree 57 s (L+U 294 M, 7.1 GiB). The twelve cut directions per bisection cut
-the flops by 19 % (2.02e11 with the two principal axes alone) for ~0.1 s more
+(326,604 free DOFs, 1.64e11 flops, L 156.8 M nonzeros, peak RSS 3.0-3.2 GiB) ordering +
+factorisation + solve took 3.57-4.74 s (median 3.71 s) in 13 runs on 2026-12-18
+(ordering 0.40-0.66 s, factorisation 2.9-3.9 s; the host's one-thread dgemm ran at
+38-46 GFLOP/s meanwhile), SuperLU's minimum degree 55 s (L+U 294 M, 7.1 GiB). The
+twelve cut directions per bisection cut the flops by 19 % (2.02e11 with the two
+principal axes alone) for ~0.1 s more
 ordering; mapping the factor's pages in the background during the ordering
-(:class:`_Prefault`) saved a median 0.47 s over 8 paired runs (this VM backs memory
-lazily: first-touching L's 1.25 GB takes 1.6-2.0 s). In four instrumented runs the
+(:class:`_Prefault`) saved a median 0.47 s over 8 paired runs, in its first version
+(a byte written per page, slower than the ``MADV_POPULATE_WRITE`` it uses now; this
+VM backs memory lazily: first-touching L's 1.25 GB takes 1.6-2.0 s). In four instrumented runs the
 two workers spent 4.9-5.6 s (summed) in trsm and syrk and 1.6-4.1 s in assembly,
 extend-add and packing of the update matrices. METIS nested dissection (pymetis, not
 a dependency) leaves 5 % less node-level Σc² than this dissection (5.48e9 vs 5.79e9;
