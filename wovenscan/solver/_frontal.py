@@ -200,13 +200,9 @@ def part_project(x, idx, lab, c, u, v):  # pragma: no cover - compiled
     return p0, p1
 
 
-@njit(cache=True, nogil=True)
-def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
-    """+1 for the upper half (rank ≥ count // 2) of every part's projections, else -1.
-
-    Ranks are those of a stable sort by (part, projection), as ``np.lexsort((proj,
-    lab))`` gives them.
-    """
+@njit(cache=True, nogil=True, inline="always")
+def _by_part(lab, nparts):  # pragma: no cover - compiled
+    """Counting sort by part (stable): part a's members are ``order[cnt[a]:cnt[a+1]]``."""
     n = lab.shape[0]
     cnt = np.zeros(nparts + 1, np.int64)
     for i in range(n):
@@ -215,9 +211,21 @@ def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
         cnt[a + 1] += cnt[a]
     pos = cnt[:-1].copy()
     order = np.empty(n, np.int64)
-    for i in range(n):  # counting sort by part (stable)
+    for i in range(n):
         order[pos[lab[i]]] = i
         pos[lab[i]] += 1
+    return cnt, order
+
+
+@njit(cache=True, nogil=True)
+def median_sides(lab, proj, nparts):  # pragma: no cover - compiled
+    """+1 for the upper half (rank ≥ count // 2) of every part's projections, else -1.
+
+    Ranks are those of a stable sort by (part, projection), as ``np.lexsort((proj,
+    lab))`` gives them.
+    """
+    n = lab.shape[0]
+    cnt, order = _by_part(lab, nparts)
     side = np.empty(n, np.int8)
     for a in range(nparts):
         s, e = cnt[a], cnt[a + 1]
@@ -274,16 +282,7 @@ def cut_scan(gp, gi, idx, lab, p0, p1, cs, sn, nparts):  # pragma: no cover - co
     n_a = idx.shape[0]
     K = cs.shape[0]
     N = gp.shape[0] - 1
-    cnt = np.zeros(nparts + 1, np.int64)
-    for r in range(n_a):
-        cnt[lab[r] + 1] += 1
-    for a in range(nparts):
-        cnt[a + 1] += cnt[a]
-    fill = cnt[:-1].copy()
-    order = np.empty(n_a, np.int64)
-    for r in range(n_a):
-        order[fill[lab[r]]] = r
-        fill[lab[r]] += 1
+    cnt, order = _by_part(lab, nparts)
     one = np.uint64(1)
     bits = np.zeros(n_a, np.uint64)
     buf = np.empty(min(n_a, SCAN_SAMPLE) + 1)
