@@ -475,7 +475,7 @@ def main(argv=None):
              f"end {os.getloadavg()[0]:.1f} (per row: load_1min); numpy {np.__version__}. Woven Bi3, material "
              "stiffness of the initial embedding (rest=False, prestress=False), three corners clamped, unit load "
              "at the centre along the axis. Each row is one run in a fresh process, methods alternating per size: "
-             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg: 12 cut directions per bisection; compiled fronts, in-place LAPACK/BLAS; subtrees and fronts on one worker thread per CPU, one BLAS thread each, the root chain on all of them; from 5e4 DOFs the factor's pages are touched by a background thread while the ordering runs, prefaulted_MiB of them); "
+             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg: 12 cut directions per bisection; compiled fronts, in-place LAPACK/BLAS; subtrees and fronts on one worker thread per CPU, one BLAS thread each, the root chain on all of them; from 5e4 DOFs the factor's pages are mapped (madvise MADV_POPULATE_WRITE) by a background thread while the ordering runs, prefaulted_MiB of them); "
              "superlu-mmd = the previous path (SuperLU, minimum degree on A^T+A, symmetric mode); "
              "cholmod-cholespy = CHOLMOD through the cholespy wheel (peer, not a dependency); spsolve-colamd = "
              "scipy's default. t_solve_s = ordering + factorisation + one solve on the same reduced matrix; "

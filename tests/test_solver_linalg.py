@@ -384,7 +384,8 @@ def test_prefault_arena_gives_zero_separate_buffers():
     a[:] = 1.0
     b[:] = 2.0
     assert a.sum() == 1000.0 and b.sum() == 6.0  # no overlap
-    arena.give_back(a)  # whole pages only: b, on the same page, keeps its values
+    arena.give_back(a)  # whole pages only: b, on a page shared with a, keeps its values
+    assert not a[:512].any() and a[512:].sum() == 488.0  # a's first page is returned (zero again)
     assert b.sum() == 6.0
     assert linalg._Prefault(linalg._Prefault.CHUNK).take([linalg._Prefault.CHUNK]) is None  # does not fit
 
@@ -407,12 +408,18 @@ def test_prefault_writes_where_madvise_populate_is_refused(monkeypatch):
 def test_prefault_is_skipped_where_it_cannot_map(monkeypatch):
     import mmap
 
+    import os
+
     assert linalg._Prefault.for_dofs(linalg.PREFAULT_MIN_DOFS - 1) is None  # small matrix
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     arena = linalg._Prefault.for_dofs(10 ** 6)
     assert isinstance(arena, linalg._Prefault)
-    arena.finish()  # stop its thread (it would touch up to its bound, GBs here)
+    arena.finish()  # stop its thread (it would map up to its bound, GBs here)
     assert arena.touched <= arena.size
     del arena
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    assert linalg._Prefault.for_dofs(10 ** 6) is None  # one CPU: nothing runs beside the ordering
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
 
     def refuse(*args, **kwargs):
         raise OSError(12, "Cannot allocate memory")
