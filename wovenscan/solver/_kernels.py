@@ -1092,3 +1092,142 @@ def block_reduction(indptr, block_col, free, n_dof):  # pragma: no cover - compi
                 y -= 1
             ind[y + 1], sel[y + 1] = vi, vs
     return sel, ind, ptr
+
+
+# ============================================================================ EBST shells
+@njit(cache=True, inline="always")
+def _skew_into(S, v0, v1, v2, sgn):
+    S[0, 0] = 0.0
+    S[0, 1] = -sgn * v2
+    S[0, 2] = sgn * v1
+    S[1, 0] = sgn * v2
+    S[1, 1] = 0.0
+    S[1, 2] = -sgn * v0
+    S[2, 0] = -sgn * v1
+    S[2, 1] = sgn * v0
+    S[2, 2] = 0.0
+
+
+@njit(cache=True, fastmath={'contract'})
+def shells_kernel(x, nodes, W, q, kappa0, Dm, want_K, geometric, force, data, rowpos, bmap):
+    """Shell triangles (:mod:`wovenscan.solver.ebst`, p stencil nodes): κ_c = t · (Σ_j W_cj x_j + q_c), energy
+    ½ (κ − κ0)ᵀ Dm (κ − κ0); the same quantities as :func:`~wovenscan.solver.ebst.shell_energy`."""
+    p = nodes.shape[1]
+    X = np.empty((p, 3))
+    Q = np.empty((3, 3))
+    t = np.empty(3)
+    kap = np.empty(3)
+    ev = np.empty(3)
+    M = np.empty(3)
+    J = np.empty((3, 3, 3))
+    P = np.empty((3, 3))
+    dk = np.empty((3, 3 * p))
+    H = np.empty((3 * p, 3 * p))
+    F = np.empty((3, 3))
+    Sk = np.empty((3, 3))
+    Pn = np.empty((3, 3))
+    dt = np.empty((3, 3, 3))
+    JF = np.empty((3, 3))
+    Qb = np.empty(3)
+    Wb = np.empty(p)
+    pb = np.empty(3)
+    energy = 0.0
+    for e in range(nodes.shape[0]):
+        for j in range(p):
+            for d in range(3):
+                X[j, d] = x[nodes[e, j], d]
+        for c in range(3):
+            for d in range(3):
+                s = q[e, c, d]
+                for j in range(p):
+                    s += W[e, c, j] * X[j, d]
+                Q[c, d] = s
+        a0, a1, a2 = X[1, 0] - X[0, 0], X[1, 1] - X[0, 1], X[1, 2] - X[0, 2]
+        b0, b1, b2 = X[2, 0] - X[0, 0], X[2, 1] - X[0, 1], X[2, 2] - X[0, 2]
+        n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        t[0], t[1], t[2] = n0 / nn, n1 / nn, n2 / nn
+        for c in range(3):
+            kap[c] = Q[c, 0] * t[0] + Q[c, 1] * t[1] + Q[c, 2] * t[2]
+            ev[c] = kap[c] - kappa0[e, c]
+        en = 0.0
+        for c in range(3):
+            M[c] = Dm[e, c, 0] * ev[0] + Dm[e, c, 1] * ev[1] + Dm[e, c, 2] * ev[2]
+            en += ev[c] * M[c]
+        energy += 0.5 * en
+        # ∂n/∂x_v: [b−a]x, −[b]x, [a]x
+        _skew_into(J[0], b0 - a0, b1 - a1, b2 - a2, 1.0)
+        _skew_into(J[1], b0, b1, b2, -1.0)
+        _skew_into(J[2], a0, a1, a2, 1.0)
+        for c in range(3):
+            for d in range(3):
+                P[c, d] = (Q[c, d] - kap[c] * t[d]) / nn
+            for j in range(p):
+                for d in range(3):
+                    dk[c, 3 * j + d] = W[e, c, j] * t[d]
+            for v in range(3):
+                for i in range(3):
+                    dk[c, 3 * v + i] += J[v, 0, i] * P[c, 0] + J[v, 1, i] * P[c, 1] + J[v, 2, i] * P[c, 2]
+        for j in range(p):
+            n_ = nodes[e, j]
+            for d in range(3):
+                col = 3 * j + d
+                force[3 * n_ + d] += M[0] * dk[0, col] + M[1] * dk[1, col] + M[2] * dk[2, col]
+        if not want_K:
+            continue
+        for i in range(3 * p):
+            c0 = Dm[e, 0, 0] * dk[0, i] + Dm[e, 1, 0] * dk[1, i] + Dm[e, 2, 0] * dk[2, i]
+            c1 = Dm[e, 0, 1] * dk[0, i] + Dm[e, 1, 1] * dk[1, i] + Dm[e, 2, 1] * dk[2, i]
+            c2 = Dm[e, 0, 2] * dk[0, i] + Dm[e, 1, 2] * dk[1, i] + Dm[e, 2, 2] * dk[2, i]
+            for j in range(3 * p):
+                H[i, j] = c0 * dk[0, j] + c1 * dk[1, j] + c2 * dk[2, j]
+        if geometric:
+            _shell_normal_hessian(M, W[e], Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb)
+        _scatter(data, rowpos, bmap, e, p, H)
+    return energy
+
+
+@njit(cache=True, inline="always")
+def _shell_normal_hessian(M, We, Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb):
+    """H += Σ_c M_c ∂²κ_c (the Hessian of t · Q̄, Q̄ = Σ_c M_c Q_c)."""
+    p = We.shape[1]
+    for d in range(3):
+        Qb[d] = M[0] * Q[0, d] + M[1] * Q[1, d] + M[2] * Q[2, d]
+    for j in range(p):
+        Wb[j] = M[0] * We[0, j] + M[1] * We[1, j] + M[2] * We[2, j]
+    kb = Qb[0] * t[0] + Qb[1] * t[1] + Qb[2] * t[2]
+    inv2 = 1.0 / (nn * nn)
+    for d in range(3):
+        pb[d] = (Qb[d] - kb * t[d]) / nn
+        for f in range(3):
+            F[d, f] = (-(Qb[d] * t[f] + t[d] * Qb[f]) - (kb if d == f else 0.0) + 3.0 * kb * t[d] * t[f]) * inv2
+            Pn[d, f] = ((1.0 if d == f else 0.0) - t[d] * t[f]) / nn
+    for u in range(3):
+        for i in range(3):
+            for f in range(3):
+                JF[i, f] = J[u, 0, i] * F[0, f] + J[u, 1, i] * F[1, f] + J[u, 2, i] * F[2, f]
+            for v in range(3):
+                for jj in range(3):
+                    H[3 * u + i, 3 * v + jj] += JF[i, 0] * J[v, 0, jj] + JF[i, 1] * J[v, 1, jj] + JF[i, 2] * J[v, 2, jj]
+    _skew_into(Sk, pb[0], pb[1], pb[2], 1.0)
+    for i in range(3):
+        for jj in range(3):
+            s = Sk[i, jj]
+            H[3 + i, 6 + jj] -= s
+            H[6 + i, 3 + jj] += s
+            H[3 + i, jj] += s
+            H[i, 3 + jj] -= s
+            H[i, 6 + jj] += s
+            H[6 + i, jj] -= s
+    for v in range(3):
+        for d in range(3):
+            for i in range(3):
+                dt[v, d, i] = Pn[d, 0] * J[v, 0, i] + Pn[d, 1] * J[v, 1, i] + Pn[d, 2] * J[v, 2, i]
+    for j in range(p):
+        w = Wb[j]
+        for v in range(3):
+            for d in range(3):
+                for i in range(3):
+                    val = w * dt[v, d, i]
+                    H[3 * j + d, 3 * v + i] += val
+                    H[3 * v + i, 3 * j + d] += val

@@ -26,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SolverError
+from . import ebst
 from . import elements as el
 from .assembly import BlockPattern
 
@@ -205,6 +206,7 @@ class Model:
     hinges: HingeSet | None = None
     meta: dict = field(default_factory=dict)
     plates: PlateSet | None = None
+    shells: ebst.ShellSet | None = None
 
     #: default evaluation backend ("numba" kernels or the "numpy" reference)
     backend = "numba"
@@ -225,7 +227,7 @@ class Model:
     def families(self):
         out = []
         for name, s in (("bars", self.bars), ("membranes", self.membranes), ("hinges", self.hinges),
-                        ("plates", self.plates)):
+                        ("plates", self.plates), ("shells", self.shells)):
             if s is not None and len(s):
                 out.append((name, s))
         return out
@@ -268,7 +270,7 @@ class Model:
             raise SolverError(f"backend: unknown evaluation backend {backend!r}; choose 'numba' or 'numpy'")
         n = len(x)
         force = np.zeros(3 * n)
-        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0}
+        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0}
         contrib = {"stretch": [], "bend": []}
         theta_all = None
         pat = self.pattern if stiffness else None
@@ -276,7 +278,7 @@ class Model:
             m = len(s)
             if name == "hinges":
                 theta_all = np.empty(m)
-            chunk = _CHUNK // 4 if name == "plates" else _CHUNK
+            chunk = _CHUNK // 4 if name in ("plates", "shells") else _CHUNK
             for c0 in range(0, m, chunk):
                 rows = slice(c0, min(m, c0 + chunk))
                 nodes = s.nodes[rows]
@@ -287,6 +289,9 @@ class Model:
                 elif name == "membranes":
                     e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
                                                  hessian=stiffness, geometric=geometric)
+                elif name == "shells":
+                    e, g, H, _ = ebst.shell_energy(x, nodes, s.W[rows], s.q[rows], s.kappa0[rows], s.Dm[rows],
+                                                   hessian=stiffness, geometric=geometric)
                 elif name == "plates":
                     e, g, H, _ = el.coupled_hinge_energy(x, nodes, s.mask[rows], s.theta0[rows], s.C[rows],
                                                          hessian=stiffness, geometric=geometric)
@@ -305,7 +310,7 @@ class Model:
                 force += np.bincount(dofs.reshape(-1), weights=g.reshape(-1), minlength=3 * n)
                 if stiffness:
                     arr = np.arange(rows.start, rows.stop)
-                    contrib["bend" if name in ("hinges", "plates") else "stretch"].append((fam, arr, H))
+                    contrib["bend" if name in ("hinges", "plates", "shells") else "stretch"].append((fam, arr, H))
         K = K_parts = None
         if stiffness:
             if split:
@@ -346,6 +351,7 @@ class Model:
     _KERNEL_FIELDS = {"bars": ("nodes", "rest", "C", "measure", "law"),
                       "membranes": ("nodes", "rest", "C", "measure"),
                       "plates": ("nodes", "mask", "theta0", "C"),
+                      "shells": ("nodes", "W", "q", "kappa0", "Dm"),
                       "hinges": ("nodes", "theta0", "k", "law", "theta1", "theta2")}
 
     def _kernel_args(self):
@@ -372,6 +378,8 @@ class Model:
                 args = (nodes, _f64(s.rest), _f64(s.C), s.measure == "green")
             elif name == "plates":
                 args = (nodes, np.ascontiguousarray(s.mask, dtype=np.bool_), _f64(s.theta0), _f64(s.C))
+            elif name == "shells":
+                args = (nodes, _f64(s.W), _f64(s.q), _f64(s.kappa0), _f64(s.Dm))
             else:
                 args = (nodes, _f64(s.theta0), _f64(s.k), np.ascontiguousarray(s.law, np.int64), _f64(s.theta1),
                         _f64(s.theta2))
@@ -385,7 +393,7 @@ class Model:
         n = len(x)
         n3 = 3 * n
         force = np.zeros(n3)
-        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0}
+        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0}
         theta_all = None
         if stiffness:
             rowpos, bmaps, indices, indptr = self.kernel_layout()
@@ -401,6 +409,8 @@ class Model:
                 e = kn.membranes_kernel(x, *args, stiffness, geometric, force, ds, rowpos, bmap)
             elif name == "plates":
                 e = kn.plates_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap)
+            elif name == "shells":
+                e = kn.shells_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap)
             else:
                 theta_all = np.empty(len(s))
                 e = kn.hinges_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap, theta_all)
@@ -434,7 +444,7 @@ class Model:
     def with_x0(self, x0) -> "Model":
         """Same elements, new reference coordinates (rest lengths/angles unchanged)."""
         m = Model(np.asarray(x0, float).reshape(-1, 3), self.bars, self.membranes, self.hinges, dict(self.meta),
-                  self.plates)
+                  self.plates, self.shells)
         m._pattern = self._pattern
         m.backend = self.backend
         if getattr(self, "_klayout", None) is not None:
@@ -606,10 +616,50 @@ def hinge_stiffness(D_edge, edge_len, area1, area2):
     return D_edge * edge_len ** 2 / (area1 + area2)
 
 
+#: bending models of :func:`model_from_mesh` and what each is
+BENDING_MODELS = ("ebst", "plate", "hinge")
+_BENDING_LABELS = {"ebst": "enhanced basic shell triangle (Flores & Onate 2005), quadratic 6-node patch",
+                   "plate": "rotation-free plate triangle (coupled hinges, Onate & Zarate 2000)",
+                   "hinge": "k = D |e|^2 / (A1 + A2)"}
+
+
+def planar_face_coords(x, faces) -> np.ndarray:
+    """Each triangle's corners in its own plane (m, 3, 2): v0 at the origin, v1 on +u.
+
+    The isometric rest coordinates of an embedded (curved) mesh, counter-clockwise
+    about the face normal.
+    """
+    P = np.asarray(x, float)[np.asarray(faces, np.int64)]
+    e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    l1 = np.linalg.norm(e1, axis=1)
+    u = e1 / l1[:, None]
+    n = np.cross(e1, e2)
+    v = np.cross(n / np.linalg.norm(n, axis=1)[:, None], u)
+    out = np.zeros((len(P), 3, 2))
+    out[:, 1, 0] = l1
+    out[:, 2, 0] = np.einsum("ij,ij->i", e2, u)
+    out[:, 2, 1] = np.einsum("ij,ij->i", e2, v)
+    return out
+
+
+def _clamped_sides(faces, clamped_edges, n_nodes):
+    """(m, 3) bool: sides (v_k, v_k+1) listed in ``clamped_edges`` (either orientation)."""
+    m = len(faces)
+    if clamped_edges is None or len(clamped_edges) == 0:
+        return np.zeros((m, 3), bool)
+    ce = np.asarray(clamped_edges, np.int64).reshape(-1, 2)
+    if ce.min() < 0 or ce.max() >= n_nodes:
+        raise SolverError(f"clamped_edges: vertex index out of range (mesh has {n_nodes} vertices)")
+    key = np.sort(ce, axis=1)
+    want = key[:, 0] * n_nodes + key[:, 1]
+    sides = np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], 2), axis=2)
+    return np.isin(sides[..., 0] * n_nodes + sides[..., 1], want)
+
+
 def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_face=None,
                     D_edge_override=None, strain: str = "engineering", bending: str = "plate",
                     hinge_law: str = "linear", crease_mask=None, crease_theta0=None,
-                    crease_k=None, meta=None) -> Model:
+                    crease_k=None, meta=None, stress_free: bool = False, clamped_edges=None) -> Model:
     """Triangulated-sheet model: CST-coupled bars on every edge, bending on interior edges.
 
     Parameters
@@ -618,8 +668,9 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
         Reference / initial coordinates.
     faces : (m, 3) int
         Consistently oriented triangles.
-    face_uv : (m, 3, 2) float
-        Flat rest coordinates of each face's corners (the rest metric).
+    face_uv : (m, 3, 2) float or None
+        Flat rest coordinates of each face's corners (the rest metric). ``None`` with
+        ``stress_free=True``: each face's own planar coordinates in ``x``.
     E, nu : float
     h_membrane : float or (m,) float
         Membrane (stretching) thickness per face: Y = E·h.
@@ -627,26 +678,44 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
         Bending modulus per face (default E h³/(12(1−ν²)) with h = h_membrane).
     D_edge_override : callable(edges (e,2), D_edge (e,)) -> (e,), optional
         Adjusts the per-edge D (woven ribbon lines, pins).
-    bending : {"plate", "hinge"}
-        ``plate`` (default): rotational springs coupled per triangle
-        (:func:`~wovenscan.solver.elements.coupled_hinge_energy`), which reproduces
-        constant-curvature plate bending with the right D and ν on structured and
-        equilateral meshes. ``hinge``: one independent spring per edge with
-        ``k = D|e|²/(A₁+A₂)`` (:func:`hinge_stiffness`).
+    bending : {"ebst", "plate", "hinge"}
+        ``ebst``: the enhanced basic shell triangle (:mod:`wovenscan.solver.ebst`),
+        exact for constant curvature and twist on any triangulation (patch test) and
+        convergent on curved shells. ``plate``: rotational springs coupled per triangle
+        (:func:`~wovenscan.solver.elements.coupled_hinge_energy`, Oñate & Zárate 2000),
+        exact only on structured meshes with parallel diagonals (it fails the twist patch
+        test on alternating and irregular meshes). ``hinge``: one independent spring per
+        edge with ``k = D|e|²/(A₁+A₂)`` (:func:`hinge_stiffness`).
     hinge_law : {"linear", "enhanced"}
         Law of independent hinges (``bending="hinge"`` and creases).
     crease_mask, crease_theta0, crease_k : per-unique-edge arrays, optional
         Edges that are fold creases (independent hinges): rest angle (rad) and
         stiffness per unit length (N·mm/rad/mm).
+    stress_free : bool
+        Take the embedded geometry ``x`` as the stress-free rest state: with
+        ``bending="ebst"`` the rest curvature is that of ``x`` (a CAD or scanned shell);
+        the membrane rest lengths are those of ``face_uv`` (or of ``x`` when it is None).
+        Default False: the flat development is the rest state (woven corners).
+    clamped_edges : (k, 2) int, optional
+        Boundary edges (vertex pairs) whose slope is clamped (``bending="ebst"``):
+        clamped edges, and symmetry edges (zero slope across the edge). Their
+        displacements are set by :class:`~wovenscan.solver.solve.Supports` as usual;
+        other boundary edges are free in rotation (free or simply supported).
 
     All rest angles of panel bending are π (flat development) except at
     non-manifold edges (three or more faces), whose hinges keep the embedded angle.
     """
-    if bending not in ("plate", "hinge"):
-        raise SolverError(f"bending: unknown bending model {bending!r}; choose 'plate' or 'hinge'")
+    if bending not in BENDING_MODELS:
+        raise SolverError(f"bending: unknown bending model {bending!r}; choose one of {', '.join(BENDING_MODELS)}")
     x = np.asarray(x, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
+    if face_uv is None:
+        if not stress_free:
+            raise SolverError("face_uv: required unless stress_free=True (the rest metric of the faces)")
+        face_uv = planar_face_coords(x, faces)
     uv = np.asarray(face_uv, dtype=np.float64)
+    if stress_free and bending != "ebst":
+        raise SolverError(f"stress_free: needs bending='ebst' (the {bending!r} model has no rest curvature)")
     m = len(faces)
     hm = np.broadcast_to(np.asarray(h_membrane, float), (m,))
     C, rest = el.cst_matrix(uv, E, nu, hm)
@@ -679,8 +748,17 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
     k = hinge_stiffness(D_e_all[eidx], L_edge[eidx], areas[f1], areas[f2])
     if is_crease.any():
         k[is_crease] = np.asarray(crease_k, float)[eidx][is_crease] * L_edge[eidx][is_crease]
-    plates = None
-    if bending == "plate":
+    plates = shells = None
+    if bending == "ebst":
+        usable = (counts == 2) & ~crease
+        nbr, nbr_local = ebst.side_neighbours(faces, inv, counts, usable)
+        cl = _clamped_sides(faces, clamped_edges, len(x))
+        shells = ebst.shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=cl, stress_free=stress_free)
+        sel = is_crease | is_nonman
+        hinges = HingeSet(nodes[sel], th0_all[sel], k[sel], law=np.full(int(sel.sum()), law_code),
+                          kind=kind[sel]) if sel.any() else None
+        h_edges, h_faces = edges[eidx][sel], np.stack([f1, f2], 1)[sel]
+    elif bending == "plate":
         # independent hinges only for creases and non-manifold edges
         indep = is_crease | is_nonman
         he_edge = inv.reshape(m, 3)
@@ -708,10 +786,9 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
     info.update({"n_nodes": len(x), "n_faces": m, "n_edges": len(edges), "n_bending_edges": len(nodes),
                  "n_nonmanifold_edges": int(len(nonman)), "E": float(E), "nu": float(nu),
                  "strain": strain, "membrane": "cst", "bending": bending,
-                 "hinge_calibration": ("rotation-free plate triangle (coupled hinges)" if bending == "plate"
-                                       else "k = D |e|^2 / (A1 + A2)"),
+                 "hinge_calibration": _BENDING_LABELS[bending], "stress_free": bool(stress_free),
                  "mesh_size": float(np.median(L_edge))})
-    model = Model(x, None, membranes, hinges, info, plates)
+    model = Model(x, None, membranes, hinges, info, plates, shells)
     model.hinge_edges = h_edges
     model.hinge_faces = h_faces
     return model

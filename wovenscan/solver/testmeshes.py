@@ -51,3 +51,67 @@ def rect_sheet(Lx: float, Ly: float, nx: int, ny: int, *, thickness: float = 0.1
                      face_region=np.full(m, REGION_OVERLAP), ribbon_line_edges=np.zeros((0, 2), np.int64),
                      thickness=thickness, woven=woven, lbar=float((Lx + Ly) / 2),
                      meta={"kind": "rect_sheet", "Lx": Lx, "Ly": Ly, "nx": nx, "ny": ny})
+
+
+#: mesh families of the patch tests and the shell obstacle course
+MESH_FAMILIES = ("uniform", "alternating", "delaunay", "graded")
+
+
+def plate_mesh(family: str, nx: int, ny: int | None = None, *, Lx: float = 1.0, Ly: float | None = None,
+               seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Planar triangulation of [0, Lx] × [0, Ly] with (nx+1)(ny+1) vertices.
+
+    Parameters
+    ----------
+    family : {"uniform", "alternating", "delaunay", "graded"}
+        ``uniform``: every cell split along the same diagonal; ``alternating``: the
+        diagonals alternate in a checkerboard; ``delaunay``: the grid's interior vertices
+        moved at random by up to 0.3 of a cell (seeded), then Delaunay-triangulated;
+        ``graded``: alternating diagonals on a grid whose spacing grows geometrically
+        (ratio 4 between the largest and the smallest cell) towards +x and +y.
+    nx, ny : int
+        Cells per side (ny defaults to nx).
+    Lx, Ly : float
+    seed : int
+        Seed of the ``delaunay`` perturbation.
+
+    Returns
+    -------
+    uv : (n, 2) float
+        Vertex coordinates (boundary vertices exactly on the rectangle's sides).
+    faces : (m, 3) int
+        Counter-clockwise triangles.
+    """
+    ny = nx if ny is None else ny
+    Ly = Lx if Ly is None else Ly
+    if family not in MESH_FAMILIES:
+        raise ValueError(f"family: unknown mesh family {family!r}; choose one of {', '.join(MESH_FAMILIES)}")
+    s, t = np.linspace(0.0, 1.0, nx + 1), np.linspace(0.0, 1.0, ny + 1)
+    if family == "graded":
+        s, t = _graded(nx), _graded(ny)
+    U, V = np.meshgrid(s * Lx, t * Ly, indexing="xy")
+    uv = np.stack([U.ravel(), V.ravel()], 1)
+    if family != "delaunay":
+        return uv, grid_faces(nx, ny, "right" if family == "uniform" else "alternating")
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(seed)
+    inner = (uv[:, 0] > 0) & (uv[:, 0] < Lx) & (uv[:, 1] > 0) & (uv[:, 1] < Ly)
+    step = np.array([Lx / nx, Ly / ny])
+    uv[inner] += rng.uniform(-0.3, 0.3, (int(inner.sum()), 2)) * step
+    faces = Delaunay(uv).simplices.astype(np.int64)
+    d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
+    cw = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0
+    faces[cw] = faces[cw][:, [0, 2, 1]]
+    return uv, faces
+
+
+def _graded(n: int, ratio: float = 4.0) -> np.ndarray:
+    """n + 1 points on [0, 1], spacing growing geometrically by ``ratio`` overall."""
+    if n == 1:
+        return np.array([0.0, 1.0])
+    q = ratio ** (1.0 / (n - 1))
+    h = q ** np.arange(n)
+    s = np.concatenate([[0.0], np.cumsum(h) / h.sum()])
+    s[-1] = 1.0                                  # exactly on the far side (boundary predicates)
+    return s

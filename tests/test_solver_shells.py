@@ -1,0 +1,180 @@
+"""Shell bending on any mesh: patch tests, derivatives, stress-free references, the obstacle course.
+
+Truths: exact quadratic fields (the patch test), finite differences, rigid motions, and the
+published reference values of the classic thin-shell problems (Timoshenko &
+Woinowsky-Krieger; MacNeal & Harder 1985), never the project's own output.
+"""
+
+import numpy as np
+import pytest
+
+from wovenscan.errors import SolverError
+from wovenscan.solver import ebst
+from wovenscan.solver.model import model_from_mesh
+from wovenscan.solver.shellcourse import run_case
+from wovenscan.solver.testmeshes import MESH_FAMILIES, plate_mesh
+
+E, NU, H = 1.0e4, 0.3, 0.01
+#: quadratic fields w = ½ a x² + ½ b y² + c x y and their exact curvature (κxx, κyy, 2κxy) = (a, b, 2c)
+FIELDS = {"kxx": (1.0, 0.0, 0.0), "kyy": (0.0, 1.0, 0.0), "kxy": (0.0, 0.0, 1.0),
+          "spherical": (1.0, 1.0, 0.0), "saddle": (1.0, -1.0, 0.0)}
+#: round-off bound of the patch test (curvatures are O(1); the stencil fits are well conditioned)
+PATCH_ATOL = 1e-9
+
+
+def _flat(family, n, seed=0, **kw):
+    uv, faces = plate_mesh(family, n, seed=seed)
+    x = np.column_stack([uv, np.zeros(len(uv))])
+    return uv, faces, x, model_from_mesh(x, faces, uv[faces], E=E, nu=NU, h_membrane=H, bending="ebst", **kw)
+
+
+def _interior(shells):
+    """Triangles whose whole stencil exists (slots 3..11 hold real vertices)."""
+    return ~(shells.nodes[:, 3:] == shells.nodes[:, :1]).any(1)
+
+
+def _linear_curvature(shells, x, u):
+    """Curvature of the small displacement u (linearised by a tiny amplitude)."""
+    s = 1e-8
+    k = ebst.shell_energy(x + s * u, shells.nodes, shells.W, shells.q, shells.kappa0, shells.Dm, hessian=False)[3]
+    return k / s
+
+
+@pytest.mark.parametrize("family", MESH_FAMILIES)
+@pytest.mark.parametrize("field", list(FIELDS))
+def test_patch_test_constant_curvature_and_twist(family, field):
+    """Every interior triangle of every mesh family gets the exact curvature of a quadratic field,
+    and the element energy ½ uᵀ K_bend u of the interior is the exact plate energy."""
+    uv, faces, x, mod = _flat(family, 10, seed=2)
+    a, b, c = FIELDS[field]
+    u = np.zeros_like(x)
+    u[:, 2] = 0.5 * a * uv[:, 0] ** 2 + 0.5 * b * uv[:, 1] ** 2 + c * uv[:, 0] * uv[:, 1]
+    k = _linear_curvature(mod.shells, x, u)
+    inner = _interior(mod.shells)
+    assert inner.sum() > len(faces) // 3
+    np.testing.assert_allclose(k[inner], np.broadcast_to([a, b, 2 * c], k[inner].shape), atol=PATCH_ATOL)
+    D = E * H ** 3 / (12 * (1 - NU ** 2))
+    kap = np.array([a, b, 2 * c])
+    dens = 0.5 * kap @ (D * np.array([[1, NU, 0], [NU, 1, 0], [0, 0, (1 - NU) / 2]])) @ kap
+    area = mod.shells.Dm[:, 0, 0] / D
+    e_elem = 0.5 * np.einsum("mc,mcd,md->m", k, mod.shells.Dm, k)
+    np.testing.assert_allclose(e_elem[inner], dens * area[inner], rtol=1e-7)
+
+
+def _twist_energy_ratio(bending, n):
+    uv, faces = plate_mesh("alternating", n)
+    x = np.column_stack([uv, np.zeros(len(uv))])
+    u = np.zeros_like(x)
+    u[:, 2] = uv[:, 0] * uv[:, 1]                    # κxy = 1 on the unit square
+    mod = model_from_mesh(x, faces, uv[faces], E=E, nu=NU, h_membrane=H, bending=bending)
+    Kb = mod.evaluate(split=True, geometric=False).K_parts["bend"]
+    D = E * H ** 3 / (12 * (1 - NU ** 2))
+    exact = 0.5 * D * (1 - NU) / 2 * 4.0             # ½ D (1−ν)/2 (2κxy)² × area 1
+    return 0.5 * u.ravel() @ (Kb @ u.ravel()) / exact
+
+
+def test_old_plate_element_fails_the_twist_patch_test():
+    """The coupled-hinge triangle (bending="plate", kept as a labelled option) stores about 2.9x the
+    exact twist energy on alternating diagonals at any h; the new element converges to it (exact
+    inside, the free-edge strip costs O(h))."""
+    assert _twist_energy_ratio("plate", 10) > 2.5 and _twist_energy_ratio("plate", 20) > 2.5
+    e10, e20 = _twist_energy_ratio("ebst", 10) - 1.0, _twist_energy_ratio("ebst", 20) - 1.0
+    assert abs(e20) < 0.6 * abs(e10) and abs(e20) < 0.1
+
+
+def test_derivatives_match_finite_differences_and_kernels_agree():
+    rng = np.random.default_rng(5)
+    uv, faces = plate_mesh("delaunay", 4, seed=3)
+    x = np.column_stack([uv, 0.1 * np.sin(3 * uv[:, 0]) + 0.05 * uv[:, 1] ** 2])
+    mod = model_from_mesh(x, faces, None, E=1000.0, nu=0.3, h_membrane=0.1, bending="ebst", stress_free=True,
+                          clamped_edges=[[0, 1], [1, 2]])
+    xs = x + 0.05 * rng.standard_normal(x.shape)
+    ev = mod.evaluate(xs, backend="numpy")
+    K = ev.K.toarray()
+    eps = 1e-6
+    g = np.zeros(xs.size)
+    Kfd = np.zeros((xs.size, xs.size))
+    for i in range(xs.size):
+        d = np.zeros(xs.size)
+        d[i] = eps
+        ep, em = mod.evaluate(xs.ravel() + d, backend="numpy"), mod.evaluate(xs.ravel() - d, backend="numpy")
+        g[i] = (ep.energy - em.energy) / (2 * eps)
+        Kfd[:, i] = (ep.force - em.force) / (2 * eps)
+    assert np.abs(g - ev.force).max() < 1e-7 * np.abs(ev.force).max()
+    assert np.abs(Kfd - K).max() < 1e-7 * np.abs(K).max()
+    kn = mod.evaluate(xs, backend="numba")
+    assert abs(kn.energy - ev.energy) < 1e-12 * ev.energy
+    assert np.abs(kn.force - ev.force).max() < 1e-12 * np.abs(ev.force).max()
+    assert abs(kn.K - ev.K).max() < 1e-12 * np.abs(K).max()
+
+
+def test_rigid_motion_of_a_stress_free_curved_shell_stores_nothing():
+    rng = np.random.default_rng(1)
+    uv, faces = plate_mesh("delaunay", 8, seed=1)
+    a = uv[:, 1] * 2.0
+    x = np.column_stack([uv[:, 0] * 3, np.sin(a), np.cos(a)])       # a cylinder panel, R = 1
+    mod = model_from_mesh(x, faces, None, E=E, nu=NU, h_membrane=H, bending="ebst", stress_free=True)
+    assert mod.evaluate(x, stiffness=False).energy < 1e-20
+    Q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    moved = x @ Q.T + [3.0, -1.0, 2.0]
+    ev = mod.evaluate(moved)
+    assert ev.energy < 1e-18 and np.abs(ev.force).max() < 1e-10
+    # the rest curvature of the embedded cylinder: |κ| ≈ 1/R along the arc (O(h²) away from it)
+    k0 = mod.shells.kappa0[_interior(mod.shells)]
+    np.testing.assert_allclose(np.abs(k0[:, 0] + k0[:, 1]), 1.0, atol=0.05)
+
+
+def test_stress_free_needs_the_consistent_element_and_face_uv_otherwise():
+    uv, faces = plate_mesh("uniform", 3)
+    x = np.column_stack([uv, np.zeros(len(uv))])
+    with pytest.raises(SolverError, match="stress_free"):
+        model_from_mesh(x, faces, None, bending="plate", stress_free=True)
+    with pytest.raises(SolverError, match="face_uv"):
+        model_from_mesh(x, faces, None, bending="ebst")
+    with pytest.raises(SolverError, match="clamped_edges"):
+        model_from_mesh(x, faces, uv[faces], bending="ebst", clamped_edges=[[0, 99]])
+
+
+def test_symmetry_edges_reproduce_the_full_plate():
+    """A quarter of the simply supported plate with zero-slope (symmetry) edges gives the full
+    plate's centre deflection on the same mesh density (uniform mesh mirrored)."""
+    from wovenscan.solver.solve import distributed_load, linear_solve, make_supports
+
+    D = E * H ** 3 / (12 * (1 - NU ** 2))
+    uv, faces = plate_mesh("alternating", 12)
+    x = np.column_stack([uv * 0.5, np.zeros(len(uv))])               # quarter [0, 0.5]²
+    sym_x, sym_y = x[:, 0] >= 0.5 - 1e-12, x[:, 1] >= 0.5 - 1e-12
+    ss = (x[:, 0] <= 1e-12) | (x[:, 1] <= 1e-12)
+    be = np.array([[a, b] for f in faces for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))])
+    sym_edges = be[(sym_x[be].all(1)) | (sym_y[be].all(1))]
+    mod = model_from_mesh(x, faces, (uv * 0.5)[faces], E=E, nu=NU, h_membrane=H, bending="ebst",
+                          clamped_edges=sym_edges)
+    fix = [(v, d) for v in np.flatnonzero(ss) for d in range(3)]
+    fix += [(v, 0) for v in np.flatnonzero(sym_x)] + [(v, 1) for v in np.flatnonzero(sym_y)]
+    r = linear_solve(mod, make_supports(len(x), fix=fix), distributed_load(x, faces, pressure=1e-6), prestress=False)
+    wq = r.u.reshape(-1, 3)[np.argmin(np.linalg.norm(x[:, :2] - 0.5, axis=1)), 2]
+    full = run_case("plate_simply_supported", "alternating", 24)
+    assert abs(wq / (full.reference) - full.ratio) < 0.01 * full.ratio
+    assert abs(wq * D / 1e-6 / 0.00406 - 1) < 0.05
+
+
+# ------------------------------------------------------------------ obstacle course
+#: moderate sizes for the default suite: (case, cells per side, tolerance on value/reference)
+COURSE = [("plate_simply_supported", 24, 0.05), ("plate_clamped", 24, 0.05), ("scordelis_lo", 24, 0.05),
+          ("pinched_hemisphere", 24, 0.06)]
+
+
+@pytest.mark.parametrize("family", MESH_FAMILIES)
+@pytest.mark.parametrize("case,n,tol", COURSE)
+def test_obstacle_course_moderate(case, n, tol, family):
+    r = run_case(case, family, n)
+    assert abs(r.ratio - 1.0) < tol, r
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["alternating", "delaunay"])
+@pytest.mark.parametrize("case", ["plate_simply_supported", "plate_clamped", "scordelis_lo", "pinched_hemisphere"])
+def test_obstacle_course_full_size_within_two_percent(case, family):
+    """About 5,000 nodes on irregular meshes: within 2 % of the reference (the issue's target)."""
+    r = run_case(case, family, 70)
+    assert abs(r.ratio - 1.0) < 0.02, r

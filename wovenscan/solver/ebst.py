@@ -1,0 +1,406 @@
+"""Rotation-free thin-shell triangle with least-squares quadratic side gradients (EBST family).
+
+Each triangle ("central" element, nodes v0, v1, v2; side k joins v_k and v_{k+1}) carries
+a constant curvature obtained, as in Morley's triangle and the basic shell triangles of
+Oñate & Zárate (2000, IJNME 47) and Flores & Oñate (2005, CMAME 194), from the gradient
+of the surface at the midpoints of its three sides:
+
+    κ_αβ = (1/A) ∫_A φ_,αβ · t dA = (1/2A) Σ_k ℓ_k (n^k_α φ_,β + n^k_β φ_,α)|_{m_k} · t,
+
+with t the unit normal of the central triangle and n^k the outward normal of side k in
+the rest plane. The midpoint rule on each side is exact when φ is quadratic.
+
+**Side gradients.** At an interior side the gradient is that of the least-squares
+quadratic through the side's stencil, laid flat in the central triangle's rest frame: the
+two triangles sharing the side and the vertices opposite their other sides (8 nodes).
+It is exact for quadratic fields, so constant curvature, twist, spherical and saddle
+bending are reproduced exactly on every interior triangle of any triangulation (the
+patch test). The 6-node patch of the central triangle alone (Flores & Oñate's EBST) is
+also exact for quadratics, but on meshes with alternating diagonals it sees the
+checkerboard mode (−1)^(i+j) as a smooth quadratic of the same mean curvature on every
+triangle, and the discrete solution converges to a plate about 1.7 times too soft; the
+8-node side stencil has no such alias (``tests/test_solver_shells.py``).
+
+κ is written ``t · Σ_j W_cj x_j + t · q_c`` with fixed weights W (3 × 12 per triangle,
+Voigt order κ11, κ22, 2κ12) and a constant q (clamped sides only), so the energy
+``½ (κ − κ0)ᵀ A D (κ − κ0)`` is exactly differentiable twice (the only nonlinearity is
+the normal t; rigid motions leave κ unchanged since Σ_j W_cj = 0).
+
+**Boundary sides** (no neighbour): ``free`` -- the default, which also serves simply
+supported edges (the displacement is fixed by supports, the rotation stays free) -- takes
+the gradient of the central triangle's linear interpolation; ``clamped`` (also a symmetry
+edge, whose slope across the edge is zero) takes the exact tangential derivative (the
+side's secant) and holds the normal derivative vector at its reference value. Free edges
+carry no moment only in the limit h → 0, as for every rotation-free triangle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SolverError
+
+#: Voigt components κ11, κ22, 2κ12 as (α, β, f): κ_c = f Σ_k (ℓ_k/2A)(n_α φ_,β + n_β φ_,α) · t
+_VOIGT = ((0, 0, 1.0), (1, 1, 1.0), (0, 1, 2.0))
+
+
+@dataclass
+class ShellSet:
+    """EBST triangles: the bending family of :class:`~wovenscan.solver.model.Model`.
+
+    Attributes
+    ----------
+    nodes : (m, 12) int
+        Stencil of each triangle (:func:`_stencil`): v0, v1, v2, the vertices o0, o1, o2
+        across its sides, and for each side k the two vertices across the neighbour's
+        other sides; a slot without a vertex holds any valid index (its weights are zero).
+    W : (m, 3, 12) float
+        Curvature weights (1/mm²): κ_c = t · (Σ_j W[c, j] x_j + q[c]).
+    q : (m, 3, 3) float
+        Constant part of the curvature vectors (1/mm), nonzero at clamped sides only.
+    kappa0 : (m, 3) float
+        Rest curvatures (1/mm), Voigt (κ11, κ22, 2κ12).
+    Dm : (m, 3, 3) float
+        Area × bending matrix, ``A D [[1, ν, 0], [ν, 1, 0], [0, 0, (1−ν)/2]]`` (N·mm³).
+    """
+
+    nodes: np.ndarray
+    W: np.ndarray
+    q: np.ndarray
+    kappa0: np.ndarray
+    Dm: np.ndarray
+
+    def __len__(self):
+        return len(self.nodes)
+
+
+# ----------------------------------------------------------------------------- set-up
+def _unfold(uv_c, uv_n, a_n, b_n, o_n):
+    """Opposite vertex of a neighbour triangle laid flat across side (a, b) of the central one.
+
+    uv_c : (k, 2, 2) central side ends (a, b); uv_n : (k, 3, 2) neighbour rest triangle;
+    a_n, b_n, o_n : (k,) local indices of a, b and the opposite vertex in the neighbour.
+    Returns (k, 2): the vertex on the far side of the central side, at the neighbour's
+    distance along and across the side.
+    """
+    r = np.arange(len(uv_n))
+    pa, pb, po = uv_n[r, a_n], uv_n[r, b_n], uv_n[r, o_n]
+    e = pb - pa
+    l2 = np.einsum("ij,ij->i", e, e)
+    s = np.einsum("ij,ij->i", po - pa, e) / l2
+    h = np.abs(e[:, 0] * (po - pa)[:, 1] - e[:, 1] * (po - pa)[:, 0]) / np.sqrt(l2)
+    ca, cb = uv_c[:, 0], uv_c[:, 1]
+    ec = cb - ca
+    lc = np.linalg.norm(ec, axis=1)
+    out = np.stack([ec[:, 1], -ec[:, 0]], 1) / lc[:, None]     # outward for a CCW central triangle
+    return ca + s[:, None] * ec + h[:, None] * out
+
+
+def _area_gradients(uv):
+    """Area 2A and gradients ∇L_i (m, 3, 2) of CCW triangles uv (m, 3, 2)."""
+    x, y = uv[..., 0], uv[..., 1]
+    twoA = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+    gx = np.stack([y[:, 1] - y[:, 2], y[:, 2] - y[:, 0], y[:, 0] - y[:, 1]], 1) / twoA[:, None]
+    gy = np.stack([x[:, 2] - x[:, 1], x[:, 0] - x[:, 2], x[:, 1] - x[:, 0]], 1) / twoA[:, None]
+    return twoA, np.stack([gx, gy], 2)
+
+
+#: stencil slots of side k: the central vertices, the three opposite vertices and the two
+#: vertices across the neighbour's other sides (slots 6 + 2k, 7 + 2k)
+N_STENCIL = 12
+_SIDE_SLOTS = np.array([[0, 1, 2, 3, 4, 5, 6 + 2 * k, 7 + 2 * k] for k in range(3)])
+#: relative singular-value cut of the least-squares fits (a side stencil with fewer than six
+#: independent points near a boundary gets the minimum-norm quadratic)
+_LSQ_RCOND = 1e-8
+
+
+def _quadratic_gradient(P, valid):
+    """Gradient weights at the origin of the least-squares quadratic through points P.
+
+    P : (k, s, 2) stencil coordinates relative to the evaluation point; valid : (k, s).
+    Returns (k, 2, s): ∇φ(0) = Σ_j G[:, j] φ_j.
+    """
+    scale = np.sqrt(np.sum(np.where(valid, np.einsum("ksa,ksa->ks", P, P), 0.0), 1) /
+                    np.maximum(valid.sum(1), 1))
+    X = P / scale[:, None, None]
+    V = np.stack([np.ones_like(X[..., 0]), X[..., 0], X[..., 1], X[..., 0] ** 2, X[..., 0] * X[..., 1],
+                  X[..., 1] ** 2], 2) * valid[..., None]
+    pinv = np.linalg.pinv(V, rcond=_LSQ_RCOND) * valid[:, None, :]
+    return pinv[:, 1:3] / scale[:, None, None]
+
+
+def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
+    """Curvature weights of the shell triangles.
+
+    Parameters
+    ----------
+    P : (m, 12, 2) float
+        Rest coordinates of the stencil (:func:`_stencil`) in each central triangle's
+        frame, the central triangle counter-clockwise.
+    valid : (m, 12) bool
+        Stencil slots that hold a vertex.
+    has_opp : (m, 3) bool
+        Sides with a neighbour.
+    clamped : (m, 3) bool
+        Boundary sides whose normal derivative is held at its reference value.
+    x_ref_cst : (m, 3, 3) float
+        Reference positions of the central vertices (their linear interpolation gives the
+        clamped normal derivatives).
+
+    Returns
+    -------
+    W : (m, 3, 12) float
+    q : (m, 3, 3) float
+    area : (m,) float
+    """
+    m = len(P)
+    uv = P[:, :3]
+    twoA, gL = _area_gradients(uv)
+    if np.any(twoA <= 0):
+        raise SolverError("shell: a rest triangle has zero or negative area (faces must be "
+                          "counter-clockwise in their rest coordinates)")
+    k0, k1 = np.arange(3), (np.arange(3) + 1) % 3
+    d = uv[:, k1] - uv[:, k0]
+    ell = np.linalg.norm(d, axis=2)
+    tang = d / ell[:, :, None]
+    nrm = np.stack([tang[..., 1], -tang[..., 0]], 2)                        # outward side normals
+    G = np.zeros((m, 3, 2, N_STENCIL))
+    G[:, :, :, :3] = np.transpose(gL, (0, 2, 1))[:, None]                   # linear (CST) gradient
+    for k in range(3):
+        sl = _SIDE_SLOTS[k]
+        mid = 0.5 * (uv[:, k0[k]] + uv[:, k1[k]])
+        inner = has_opp[:, k]
+        if inner.any():
+            Gs = np.zeros((int(inner.sum()), 2, N_STENCIL))
+            Gs[:, :, sl] = _quadratic_gradient(P[inner][:, sl] - mid[inner, None], valid[inner][:, sl])
+            G[inner, k] = Gs
+    qs = np.zeros((m, 3, 2, 3))
+    cl = clamped & ~has_opp
+    if cl.any():
+        gref = np.einsum("mia,mic->mac", gL, x_ref_cst)                     # reference gradient (m, 2, 3)
+        for k in range(3):
+            rows = cl[:, k]
+            Gc = np.zeros((int(rows.sum()), 2, N_STENCIL))
+            sec = tang[rows, k] / ell[rows, k, None]
+            Gc[:, :, k1[k]] += sec
+            Gc[:, :, k0[k]] -= sec
+            G[rows, k] = Gc
+            dn = np.einsum("ma,mac->mc", nrm[rows, k], gref[rows])           # held normal derivative
+            qs[rows, k] = nrm[rows, k][:, :, None] * dn[:, None, :]
+    w = ell / twoA[:, None]                                                 # ℓ_k / (2A)
+    W = np.empty((m, 3, N_STENCIL))
+    q = np.empty((m, 3, 3))
+    for c, (a, b, f) in enumerate(_VOIGT):
+        W[:, c] = f * (np.einsum("mk,mk,mkj->mj", w, nrm[:, :, a], G[:, :, b]) +
+                       np.einsum("mk,mk,mkj->mj", w, nrm[:, :, b], G[:, :, a]))
+        q[:, c] = f * (np.einsum("mk,mk,mkc->mc", w, nrm[:, :, a], qs[:, :, b]) +
+                       np.einsum("mk,mk,mkc->mc", w, nrm[:, :, b], qs[:, :, a]))
+    return W, q, 0.5 * twoA
+
+
+# ------------------------------------------------------------------------- energy
+def _skew(v):
+    """Batch of cross-product matrices ``[v]x`` (..., 3, 3)."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def shell_energy(x, nodes, W, q, kappa0, Dm, *, hessian: bool = True, geometric: bool = True):
+    """Bending energy of EBST triangles with exact gradient and Hessian (numpy reference).
+
+    Parameters
+    ----------
+    x : (N, 3) float
+        Positions.
+    nodes, W, q, kappa0, Dm
+        As in :class:`ShellSet` (m elements).
+    hessian : bool
+        Return the (m, 3p, 3p) element Hessians (p = 12 stencil nodes).
+    geometric : bool
+        Include the terms from the change of the normal (zero at a moment-free state).
+
+    Returns
+    -------
+    energy : (m,) float
+    grad : (m, 3p) float
+    hess : (m, 3p, 3p) float or None
+    kappa : (m, 3) float
+        Curvatures (Voigt κ11, κ22, 2κ12).
+    """
+    m, p = nodes.shape
+    X = x[nodes]                                                # (m, p, 3)
+    Q = np.einsum("mcj,mjd->mcd", W, X) + q                     # (m, 3, 3)
+    a, b = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
+    n = np.cross(a, b)
+    nn = np.linalg.norm(n, axis=1)
+    t = n / nn[:, None]
+    kappa = np.einsum("mcd,md->mc", Q, t)
+    e = kappa - kappa0
+    M = np.einsum("mcd,md->mc", Dm, e)
+    energy = 0.5 * np.einsum("mc,mc->m", e, M)
+    J = np.stack([_skew(b - a), -_skew(b), _skew(a)], 1)        # ∂n/∂x_v (m, 3, 3, 3)
+    P = (Q - kappa[:, :, None] * t[:, None, :]) / nn[:, None, None]   # ∂κ_c/∂n (m, 3, 3)
+    dk = W[:, :, :, None] * t[:, None, None, :]
+    dk[:, :, :3] += np.einsum("mvdi,mcd->mcvi", J, P)
+    dk = dk.reshape(m, 3, 3 * p)
+    grad = np.einsum("mc,mci->mi", M, dk)
+    if not hessian:
+        return energy, grad, None, kappa
+    hess = np.einsum("mci,mcd,mdj->mij", dk, Dm, dk)
+    if geometric:
+        hess += _normal_hessian(M, W, Q, t, nn, J)
+    return energy, grad, hess, kappa
+
+
+def _normal_hessian(M, W, Q, t, nn, J):
+    """Σ_c M_c ∂²κ_c: the Hessian of t · Q̄ with Q̄ = Σ_c M_c Q_c (m, 3p, 3p)."""
+    m, p = W.shape[0], W.shape[2]
+    Qb = np.einsum("mc,mcd->md", M, Q)
+    Wb = np.einsum("mc,mcj->mj", M, W)
+    kb = np.einsum("md,md->m", Qb, t)
+    eye = np.eye(3)
+    F = (-(Qb[:, :, None] * t[:, None, :] + t[:, :, None] * Qb[:, None, :]) - kb[:, None, None] * eye
+         + 3.0 * kb[:, None, None] * t[:, :, None] * t[:, None, :]) / (nn * nn)[:, None, None]
+    H = np.zeros((m, p, 3, p, 3))
+    H[:, :3, :, :3, :] = np.einsum("mudi,mde,mvej->muivj", J, F, J)
+    S = _skew((Qb - kb[:, None] * t) / nn[:, None])
+    for (u, v, s) in ((1, 2, -1.0), (2, 1, 1.0), (1, 0, 1.0), (0, 1, -1.0), (0, 2, 1.0), (2, 0, -1.0)):
+        H[:, u, :, v, :] += s * S
+    Pn = (eye - t[:, :, None] * t[:, None, :]) / nn[:, None, None]
+    dt = np.einsum("mde,mvej->mvdj", Pn, J)                     # ∂t/∂x_v (m, 3, 3, 3)
+    cross = Wb[:, :, None, None, None] * dt[:, None]            # (m, j, v, d, jcomp)
+    H[:, :, :, :3, :] += np.transpose(cross, (0, 1, 3, 2, 4))
+    H[:, :3, :, :, :] += np.transpose(cross, (0, 2, 4, 1, 3))
+    return H.reshape(m, 3 * p, 3 * p)
+
+
+# ------------------------------------------------------------------------- builder
+def side_neighbours(faces, inv, counts, usable):
+    """Neighbour across each side of each triangle.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    inv : (3m,) int
+        Unique-edge index of half-edge (f, k) = (v_k, v_k+1), row-major (``mesh_edges``).
+    counts : (e,) int
+        Faces per unique edge.
+    usable : (e,) bool
+        Edges across which the patch may extend (manifold, not a crease).
+
+    Returns
+    -------
+    nbr : (m, 3) int
+        Neighbouring face across side k, −1 where none.
+    nbr_local : (m, 3) int
+        Local index (0..2) of the opposite vertex in that face.
+    """
+    m = len(faces)
+    ok = (counts[inv] == 2) & usable[inv]
+    he = np.flatnonzero(ok)
+    order = np.argsort(inv[he], kind="stable")
+    pairs = he[order].reshape(-1, 2)
+    nbr = np.full(3 * m, -1, np.int64)
+    nbr_local = np.zeros(3 * m, np.int64)
+    nbr[pairs[:, 0]], nbr[pairs[:, 1]] = pairs[:, 1] // 3, pairs[:, 0] // 3
+    nbr_local[pairs[:, 0]] = (pairs[:, 1] % 3 + 2) % 3
+    nbr_local[pairs[:, 1]] = (pairs[:, 0] % 3 + 2) % 3
+    return nbr.reshape(m, 3), nbr_local.reshape(m, 3)
+
+
+def _ccw(uv):
+    """Rest triangles made counter-clockwise by mirroring u where needed (energy unchanged)."""
+    x, y = uv[..., 0], uv[..., 1]
+    twoA = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+    out = uv.copy()
+    out[twoA < 0, :, 0] *= -1.0
+    return out
+
+
+def _stencil(faces, uv, nbr, nbr_local):
+    """Stencil vertices of every triangle and their rest coordinates in its frame.
+
+    The neighbours' rest triangles are unfolded across the shared sides (isometric
+    development of the two rings), so the stencil of a curved reference lies flat in
+    the central triangle's plane.
+
+    Returns
+    -------
+    nodes : (m, 12) int
+    P : (m, 12, 2) float
+    valid : (m, 12) bool
+    """
+    m = len(faces)
+    uvc = _ccw(uv)
+    nodes = np.repeat(faces[:, :1], N_STENCIL, axis=1)
+    nodes[:, :3] = faces
+    P = np.zeros((m, N_STENCIL, 2))
+    P[:, :3] = uvc
+    valid = np.zeros((m, N_STENCIL), bool)
+    valid[:, :3] = True
+    rows = np.arange(m)
+    for k in range(3):
+        has = nbr[:, k] >= 0
+        g, lo = np.where(has, nbr[:, k], 0), nbr_local[:, k]
+        ends = uvc[:, [k, (k + 1) % 3]]
+        # the side (v_k, v_k+1) appears in g as (g_lo+2, g_lo+1)
+        po = _unfold(ends, uv[g], (lo + 2) % 3, (lo + 1) % 3, lo)
+        nodes[has, 3 + k], P[:, 3 + k], valid[:, 3 + k] = faces[g[has], lo[has]], po, has
+        # g in the central frame, counter-clockwise: (g_lo, g_lo+1, g_lo+2) = (o, v_k+1, v_k)
+        Pg = np.empty((m, 3, 2))
+        Pg[rows, lo] = po
+        Pg[rows, (lo + 1) % 3] = uvc[:, (k + 1) % 3]
+        Pg[rows, (lo + 2) % 3] = uvc[:, k]
+        for s_, j in enumerate((lo, (lo + 2) % 3)):           # g's other two sides
+            h, lh = nbr[g, j], nbr_local[g, j]
+            ok = has & (h >= 0)
+            h0 = np.where(ok, h, 0)
+            pe = Pg[rows[:, None], np.stack([j, (j + 1) % 3], 1)]
+            jj, jn = (lh + 2) % 3, (lh + 1) % 3
+            slot = 6 + 2 * k + s_
+            nodes[ok, slot] = faces[h0[ok], lh[ok]]
+            P[:, slot] = _unfold(pe, uv[h0], jj, jn, lh)
+            valid[:, slot] = ok
+    return nodes, P, valid
+
+
+def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_free: bool = False) -> ShellSet:
+    """Shell element set of a triangulated sheet.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    uv : (m, 3, 2) float
+        Rest coordinates of each face (its rest metric).
+    x : (n, 3) float
+        Reference positions (clamped slopes, and the rest curvature if ``stress_free``).
+    D_face : (m,) float
+        Bending modulus per face (N·mm).
+    nu : float
+    nbr, nbr_local : (m, 3) int
+        From :func:`side_neighbours`.
+    clamped : (m, 3) bool, optional
+        Boundary sides with clamped slope (clamped or symmetry edges).
+    stress_free : bool
+        Rest curvature = the curvature of ``x`` (stress-free curved reference); otherwise 0
+        (the flat development is the rest state).
+    """
+    faces = np.asarray(faces, np.int64)
+    uv = np.asarray(uv, float)
+    m = len(faces)
+    has = nbr >= 0
+    nodes, P, valid = _stencil(faces, uv, nbr, nbr_local)
+    cl = np.zeros((m, 3), bool) if clamped is None else np.asarray(clamped, bool) & ~has
+    W, q, area = shell_operator(P, valid, has, cl, x[faces])
+    Dm = (area * np.asarray(D_face, float))[:, None, None] * np.array(
+        [[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
+    kappa0 = np.zeros((m, 3))
+    s = ShellSet(nodes, W, q, kappa0, Dm)
+    if stress_free:
+        s.kappa0 = shell_energy(x, nodes, W, q, kappa0, Dm, hessian=False)[3]
+    return s
