@@ -47,7 +47,7 @@ venv: $(STAMP)
 
 # Peers for the benchmarks under pipelines/ (never needed by the tests): Python
 # packages into the venv, and (as root) Octave for MERLIN2 and the CloudCompare CLI.
-BENCH_PIP := libigl point-cloud-utils pymeshlab small-gicp triangle rtree cholespy
+BENCH_PIP := libigl point-cloud-utils pymeshlab small-gicp triangle rtree cholespy scikit-fem
 BENCH_APT := octave cloudcompare
 MERLIN ?=
 
@@ -68,6 +68,7 @@ bench: bench-setup
 	$(PY) pipelines/bench_batch.py
 	$(PY) pipelines/bench_meshing.py
 	$(PY) pipelines/bench_io.py
+	$(PY) pipelines/bench_shells.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

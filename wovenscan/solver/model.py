@@ -1,11 +1,14 @@
 """The bar-and-hinge model: element sets, evaluation, section-property calibration.
 
-A :class:`Model` holds reference coordinates ``x0`` and up to three element families:
+A :class:`Model` holds reference coordinates ``x0`` and these element families:
 
 - :class:`BarSet` -- independent bars (energy ``C·w(e)``, C = E·A·L, e the bar strain);
 - :class:`MembraneSet` -- triangles whose three edge strains are coupled by the CST
   matrix (bars with a coupled law; reproduces Y = E·h and ν exactly);
-- :class:`HingeSet` -- rotational springs across edges (bending inside panels, creases).
+- :class:`HingeSet` -- rotational springs across edges (bending inside panels, creases);
+- :class:`PlateSet` -- coupled-hinge plate triangles (the earlier bending model);
+- :class:`~wovenscan.solver.ebst.ShellSet` -- rotation-free shell triangles that pass the
+  patch test on any mesh (the default bending of :func:`model_from_mesh`).
 
 :meth:`Model.evaluate` returns energy, internal force and tangent stiffness at a state,
 assembled with a :class:`~wovenscan.solver.assembly.BlockPattern` built once. Two
@@ -657,7 +660,7 @@ def _clamped_sides(faces, clamped_edges, n_nodes):
 
 
 def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_face=None,
-                    D_edge_override=None, strain: str = "engineering", bending: str = "plate",
+                    D_edge_override=None, strain: str = "engineering", bending: str = "ebst",
                     hinge_law: str = "linear", crease_mask=None, crease_theta0=None,
                     crease_k=None, meta=None, stress_free: bool = False, clamped_edges=None) -> Model:
     """Triangulated-sheet model: CST-coupled bars on every edge, bending on interior edges.
@@ -677,9 +680,10 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
     D_face : (m,) float, optional
         Bending modulus per face (default E h³/(12(1−ν²)) with h = h_membrane).
     D_edge_override : callable(edges (e,2), D_edge (e,)) -> (e,), optional
-        Adjusts the per-edge D (woven ribbon lines, pins).
+        Adjusts the per-edge D (woven ribbon lines, pins) of the ``plate`` and ``hinge``
+        models; ``ebst`` takes its bending modulus per face (``D_face``) only.
     bending : {"ebst", "plate", "hinge"}
-        ``ebst``: the enhanced basic shell triangle (:mod:`wovenscan.solver.ebst`),
+        ``ebst`` (default): the rotation-free shell triangle of :mod:`wovenscan.solver.ebst`,
         exact for constant curvature and twist on any triangulation (patch test) and
         convergent on curved shells. ``plate``: rotational springs coupled per triangle
         (:func:`~wovenscan.solver.elements.coupled_hinge_energy`, Oñate & Zárate 2000),

@@ -1,0 +1,131 @@
+"""Benchmark: the shell obstacle course (linear thin-shell problems with published answers).
+
+For every case of :mod:`wovenscan.solver.shellcourse` (simply supported and clamped
+square plates under pressure, Scordelis--Lo roof, pinched cylinder with end diaphragms,
+pinched hemisphere with an 18° hole) on the four mesh families (uniform, alternating,
+perturbed Delaunay, graded) at several sizes: value / reference, the observed order of
+the error between the two finest meshes, and the wall time of one model build + solve.
+Both bending models run in the same process: the consistent shell triangle
+(``bending="ebst"``) and the previous coupled-hinge triangle (``bending="plate"``, plates
+only: it has no stress-free curved reference). Peer on the plate cases, in the same run on
+the same meshes: scikit-fem's Morley triangle (a conforming-in-the-limit nonconforming
+plate element with midside normal-derivative DOFs), where it is installed.
+
+Usage: ``python pipelines/bench_shells.py [--sizes 16,32,64] [--cases a,b] [--families a,b]``
+Writes ``pipelines/results/shells.{md,csv}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from wovenscan.solver.shellcourse import CASES, PLATE_ALPHA, run_case  # noqa: E402
+from wovenscan.solver.testmeshes import MESH_FAMILIES, plate_mesh  # noqa: E402
+
+RESULTS = ROOT / "pipelines" / "results"
+
+
+def morley_plate(support: str, family: str, n: int):
+    """Centre deflection ratio of scikit-fem's Morley plate on the same mesh, and its time."""
+    import skfem
+    from skfem.helpers import dd, ddot, eye, trace
+
+    t0 = time.perf_counter()
+    E, nu, h, q = 1.0e4, 0.3, 0.01, 1.0e-6
+    D = E * h ** 3 / (12 * (1 - nu ** 2))
+    uv, faces = plate_mesh(family, n)
+    m = skfem.MeshTri(uv.T.copy(), faces.T.copy())
+    basis = skfem.Basis(m, skfem.ElementTriMorley())
+
+    @skfem.BilinearForm
+    def bend(u, v, w):
+        T = dd(u)
+        return h ** 3 / 12.0 * ddot(E / (1 + nu) * (T + nu / (1 - nu) * eye(trace(T), 2)), dd(v))
+
+    @skfem.LinearForm
+    def load(v, w):
+        return q * v
+
+    K, f = bend.assemble(basis), load.assemble(basis)
+    dofs = basis.get_dofs()
+    fixed = dofs.all() if support == "clamped" else dofs.nodal["u"]
+    x = skfem.solve(*skfem.condense(K, f, D=fixed))
+    w = float((basis.probes(np.array([[0.5], [0.5]])) @ x)[0])
+    return w / (PLATE_ALPHA[support] * q / D), len(uv), time.perf_counter() - t0
+
+
+def _order(ns, ratios):
+    e = np.abs(np.asarray(ratios) - 1.0)
+    if len(e) < 2 or e[-1] <= 0 or e[-2] <= 0:
+        return float("nan")
+    return float(np.log(e[-2] / e[-1]) / np.log(ns[-1] / ns[-2]))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="16,32,64", help="cells per side, comma-separated")
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--families", default=",".join(MESH_FAMILIES))
+    args = ap.parse_args(argv)
+    ns = [int(v) for v in args.sizes.split(",")]
+    rows = []
+    for case in args.cases.split(","):
+        for fam in args.families.split(","):
+            models = ["ebst"] + (["plate", "morley"] if case.startswith("plate_") else [])
+            for model in models:
+                ratios, times, nodes = [], [], []
+                for n in ns:
+                    if model == "morley":
+                        try:
+                            r, nn, t = morley_plate(case[len("plate_"):], fam, n)
+                        except ImportError:
+                            break
+                    else:
+                        res = run_case(case, fam, n, bending=model)
+                        r, nn, t = res.ratio, res.n_nodes, res.seconds
+                    ratios.append(r)
+                    times.append(t)
+                    nodes.append(nn)
+                    print(f"{case:24s} {fam:12s} {model:7s} n={nn:6d} ratio={r:.4f} {t:.2f} s", flush=True)
+                if ratios:
+                    rows.append({"case": case, "family": fam, "model": model, "nodes": nodes, "ratios": ratios,
+                                 "order": _order(ns[:len(ratios)], ratios), "seconds": times})
+    _write(rows, ns)
+    return 0
+
+
+def _write(rows, ns):
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / "shells.csv", "w", newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(["case", "family", "model", "cells_per_side", "nodes", "ratio", "seconds"])
+        for r in rows:
+            for n, nn, ra, t in zip(ns, r["nodes"], r["ratios"], r["seconds"]):
+                wr.writerow([r["case"], r["family"], r["model"], n, nn, f"{ra:.5f}", f"{t:.3f}"])
+    head = " | ".join(f"n={n}" for n in ns)
+    lines = ["# Shell obstacle course: computed / reference displacement",
+             "",
+             "`python pipelines/bench_shells.py` (linear analysis; order = observed order of the",
+             "error between the two finest meshes; time = model build + assembly + solve at the",
+             "finest mesh, 2-core machine shared with other work while this ran).",
+             "",
+             f"| case | mesh | model | {head} | nodes (finest) | order | s (finest) |",
+             "|---|---|---|" + "---|" * len(ns) + "---|---|---|"]
+    for r in rows:
+        vals = " | ".join(f"{v:.4f}" for v in r["ratios"]) + " | " * (len(ns) - len(r["ratios"]))
+        lines.append(f"| {r['case']} | {r['family']} | {r['model']} | {vals} | {r['nodes'][-1]} | "
+                     f"{r['order']:.2f} | {r['seconds'][-1]:.2f} |")
+    (RESULTS / "shells.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
