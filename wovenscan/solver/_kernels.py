@@ -1231,3 +1231,84 @@ def _shell_normal_hessian(M, We, Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb):
                     val = w * dt[v, d, i]
                     H[3 * j + d, 3 * v + i] += val
                     H[3 * v + i, 3 * j + d] += val
+
+
+@njit(cache=True, fastmath={'contract'})
+def shell_membranes_kernel(x, nodes, G, a0, C, want_K, geometric, force, data, rowpos, bmap):
+    """Assumed-strain membranes (:class:`~wovenscan.solver.ebst.ShellMembraneSet`): Green strain of
+    the mean side-midpoint metric, energy ½ εᵀ C ε; the same as ``ebst.membrane_energy``."""
+    p = nodes.shape[1]
+    g = np.empty((3, 2, 3))
+    B = np.empty((3, 3 * p))
+    H = np.empty((3 * p, 3 * p))
+    S = np.empty((p, p))
+    eps = np.empty(3)
+    sig = np.empty(3)
+    energy = 0.0
+    third = 1.0 / 3.0
+    for e in range(nodes.shape[0]):
+        for k in range(3):
+            for a in range(2):
+                for d in range(3):
+                    s = 0.0
+                    for j in range(p):
+                        s += G[e, k, a, j] * x[nodes[e, j], d]
+                    g[k, a, d] = s
+        a11 = 0.0
+        a22 = 0.0
+        a12 = 0.0
+        for k in range(3):
+            for d in range(3):
+                a11 += g[k, 0, d] * g[k, 0, d]
+                a22 += g[k, 1, d] * g[k, 1, d]
+                a12 += g[k, 0, d] * g[k, 1, d]
+        eps[0] = 0.5 * (a11 * third - a0[e, 0])
+        eps[1] = 0.5 * (a22 * third - a0[e, 1])
+        eps[2] = a12 * third - a0[e, 2]
+        en = 0.0
+        for c in range(3):
+            sig[c] = C[e, c, 0] * eps[0] + C[e, c, 1] * eps[1] + C[e, c, 2] * eps[2]
+            en += eps[c] * sig[c]
+        energy += 0.5 * en
+        for j in range(p):
+            for d in range(3):
+                b0 = 0.0
+                b1 = 0.0
+                b2 = 0.0
+                for k in range(3):
+                    b0 += G[e, k, 0, j] * g[k, 0, d]
+                    b1 += G[e, k, 1, j] * g[k, 1, d]
+                    b2 += G[e, k, 0, j] * g[k, 1, d] + G[e, k, 1, j] * g[k, 0, d]
+                B[0, 3 * j + d] = b0 * third
+                B[1, 3 * j + d] = b1 * third
+                B[2, 3 * j + d] = b2 * third
+        for j in range(p):
+            n_ = nodes[e, j]
+            for d in range(3):
+                col = 3 * j + d
+                force[3 * n_ + d] += sig[0] * B[0, col] + sig[1] * B[1, col] + sig[2] * B[2, col]
+        if not want_K:
+            continue
+        for i in range(3 * p):
+            c0 = C[e, 0, 0] * B[0, i] + C[e, 1, 0] * B[1, i] + C[e, 2, 0] * B[2, i]
+            c1 = C[e, 0, 1] * B[0, i] + C[e, 1, 1] * B[1, i] + C[e, 2, 1] * B[2, i]
+            c2 = C[e, 0, 2] * B[0, i] + C[e, 1, 2] * B[1, i] + C[e, 2, 2] * B[2, i]
+            for j in range(3 * p):
+                H[i, j] = c0 * B[0, j] + c1 * B[1, j] + c2 * B[2, j]
+        if geometric:
+            for i in range(p):
+                for j in range(p):
+                    s = 0.0
+                    for k in range(3):
+                        gi0 = G[e, k, 0, i]
+                        gi1 = G[e, k, 1, i]
+                        gj0 = G[e, k, 0, j]
+                        gj1 = G[e, k, 1, j]
+                        s += sig[0] * gi0 * gj0 + sig[1] * gi1 * gj1 + sig[2] * (gi0 * gj1 + gi1 * gj0)
+                    S[i, j] = s * third
+            for i in range(p):
+                for j in range(p):
+                    for d in range(3):
+                        H[3 * i + d, 3 * j + d] += S[i, j]
+        _scatter(data, rowpos, bmap, e, p, H)
+    return energy

@@ -111,49 +111,45 @@ def _area_gradients(uv):
 #: vertices across the neighbour's other sides (slots 6 + 2k, 7 + 2k)
 N_STENCIL = 12
 _SIDE_SLOTS = np.array([[0, 1, 2, 3, 4, 5, 6 + 2 * k, 7 + 2 * k] for k in range(3)])
-#: relative singular-value cut of the least-squares fits (a side stencil with fewer than six
-#: independent points near a boundary gets the minimum-norm quadratic)
-_LSQ_RCOND = 1e-8
+#: weight of the penalty on the quadratic coefficients (in stencil-scaled coordinates): among the
+#: quadratics that fit a stencil with fewer than six independent points (near a boundary) it picks
+#: the least curved one, so linear fields -- rigid motions included -- stay exact; elsewhere it biases
+#: the fit by about this relative amount (far below the patch-test tolerance)
+_LSQ_QUAD_PENALTY = 1e-12
 
 
 def _quadratic_gradient(P, valid):
     """Gradient weights at the origin of the least-squares quadratic through points P.
 
     P : (k, s, 2) stencil coordinates relative to the evaluation point; valid : (k, s).
-    Returns (k, 2, s): ∇φ(0) = Σ_j G[:, j] φ_j.
+    Returns (k, 2, s): ∇φ(0) = Σ_j G[:, j] φ_j. Exact for quadratic fields where the valid
+    points determine a quadratic, and for linear fields always.
     """
+    k, n = valid.shape
     scale = np.sqrt(np.sum(np.where(valid, np.einsum("ksa,ksa->ks", P, P), 0.0), 1) /
                     np.maximum(valid.sum(1), 1))
     X = P / scale[:, None, None]
-    V = np.stack([np.ones_like(X[..., 0]), X[..., 0], X[..., 1], X[..., 0] ** 2, X[..., 0] * X[..., 1],
-                  X[..., 1] ** 2], 2) * valid[..., None]
-    pinv = np.linalg.pinv(V, rcond=_LSQ_RCOND) * valid[:, None, :]
+    V = np.zeros((k, n + 3, 6))
+    V[:, :n] = np.stack([np.ones_like(X[..., 0]), X[..., 0], X[..., 1], X[..., 0] ** 2, X[..., 0] * X[..., 1],
+                         X[..., 1] ** 2], 2) * valid[..., None]
+    V[:, n + np.arange(3), 3 + np.arange(3)] = np.sqrt(_LSQ_QUAD_PENALTY)
+    pinv = np.linalg.pinv(V)[:, :, :n] * valid[:, None, :]
     return pinv[:, 1:3] / scale[:, None, None]
 
 
-def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
-    """Curvature weights of the shell triangles.
-
-    Parameters
-    ----------
-    P : (m, 12, 2) float
-        Rest coordinates of the stencil (:func:`_stencil`) in each central triangle's
-        frame, the central triangle counter-clockwise.
-    valid : (m, 12) bool
-        Stencil slots that hold a vertex.
-    has_opp : (m, 3) bool
-        Sides with a neighbour.
-    clamped : (m, 3) bool
-        Boundary sides whose normal derivative is held at its reference value.
-    x_ref_cst : (m, 3, 3) float
-        Reference positions of the central vertices (their linear interpolation gives the
-        clamped normal derivatives).
+def _side_gradients(P, valid, has_opp, clamped, x_ref_cst):
+    """Gradient operators at the three side midpoints (see :func:`shell_operator`).
 
     Returns
     -------
-    W : (m, 3, 12) float
-    q : (m, 3, 3) float
-    area : (m,) float
+    G : (m, 3, 2, 12) float
+        ∇φ at the midpoint of side k = Σ_j G[k, :, j] x_j + qs[k].
+    qs : (m, 3, 2, 3) float
+        Constant part (clamped sides).
+    twoA : (m,) float
+    ell : (m, 3) float
+    nrm : (m, 3, 2) float
+        Side lengths and outward unit normals in the rest frame.
     """
     m = len(P)
     uv = P[:, :3]
@@ -189,6 +185,35 @@ def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
             G[rows, k] = Gc
             dn = np.einsum("ma,mac->mc", nrm[rows, k], gref[rows])           # held normal derivative
             qs[rows, k] = nrm[rows, k][:, :, None] * dn[:, None, :]
+    return G, qs, twoA, ell, nrm
+
+
+def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
+    """Curvature weights of the shell triangles.
+
+    Parameters
+    ----------
+    P : (m, 12, 2) float
+        Rest coordinates of the stencil (:func:`_stencil`) in each central triangle's
+        frame, the central triangle counter-clockwise.
+    valid : (m, 12) bool
+        Stencil slots that hold a vertex.
+    has_opp : (m, 3) bool
+        Sides with a neighbour.
+    clamped : (m, 3) bool
+        Boundary sides whose normal derivative is held at its reference value.
+    x_ref_cst : (m, 3, 3) float
+        Reference positions of the central vertices (their linear interpolation gives the
+        clamped normal derivatives).
+
+    Returns
+    -------
+    W : (m, 3, 12) float
+    q : (m, 3, 3) float
+    area : (m,) float
+    """
+    m = len(P)
+    G, qs, twoA, ell, nrm = _side_gradients(P, valid, has_opp, clamped, x_ref_cst)
     w = ell / twoA[:, None]                                                 # ℓ_k / (2A)
     W = np.empty((m, 3, N_STENCIL))
     q = np.empty((m, 3, 3))
@@ -370,7 +395,7 @@ def _stencil(faces, uv, nbr, nbr_local):
 
 
 def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_free: bool = False) -> ShellSet:
-    """Shell element set of a triangulated sheet.
+    """Shell bending set of a triangulated sheet.
 
     Parameters
     ----------
@@ -390,6 +415,105 @@ def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_
         Rest curvature = the curvature of ``x`` (stress-free curved reference); otherwise 0
         (the flat development is the rest state).
     """
+    return shell_sets(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=clamped, stress_free=stress_free)[0]
+
+
+# ------------------------------------------------------------------- membrane
+@dataclass
+class ShellMembraneSet:
+    """Assumed-strain membrane of the shell triangles (the stretching family).
+
+    The membrane strain of a triangle is the Green--Lagrange strain of the mean metric
+    of its three side midpoints, ``ā = ⅓ Σ_k g^k_α · g^k_β`` with the side gradients g^k of
+    the same least-squares quadratics as the bending (Flores & Oñate 2005 take the metric
+    at the midsides of their quadratic patch to relieve the membrane locking of flat
+    constant-strain facets in curved, bending-dominated shells). Linear fields give the
+    exact constant strain on every triangle (the membrane patch test); the energy is
+    ``½ εᵀ C ε`` with plane-stress C (St Venant--Kirchhoff).
+
+    Attributes
+    ----------
+    nodes : (m, 12) int
+        Stencils, as in :class:`ShellSet`.
+    G : (m, 3, 2, 12) float
+        Side-midpoint gradient weights (free boundary sides: the triangle's own gradient).
+    a0 : (m, 3) float
+        Rest metric (a11, a22, a12) in the triangle's rest frame.
+    C : (m, 3, 3) float
+        Area × membrane matrix, ``A E h/(1−ν²) [[1, ν, 0], [ν, 1, 0], [0, 0, (1−ν)/2]]`` (N·mm).
+    """
+
+    nodes: np.ndarray
+    G: np.ndarray
+    a0: np.ndarray
+    C: np.ndarray
+
+    def __len__(self):
+        return len(self.nodes)
+
+
+def _mean_metric(g):
+    """(a11, a22, a12) of the mean midside metric; g : (m, 3, 2, 3) side gradients."""
+    return np.stack([np.einsum("mkd,mkd->m", g[:, :, 0], g[:, :, 0]),
+                     np.einsum("mkd,mkd->m", g[:, :, 1], g[:, :, 1]),
+                     np.einsum("mkd,mkd->m", g[:, :, 0], g[:, :, 1])], 1) / 3.0
+
+
+def membrane_energy(x, nodes, G, a0, C, *, hessian: bool = True, geometric: bool = True):
+    """Energy, gradient and Hessian of :class:`ShellMembraneSet` triangles (numpy reference).
+
+    Returns
+    -------
+    energy : (m,) float
+    grad : (m, 3p) float
+    hess : (m, 3p, 3p) float or None
+    strain : (m, 3) float
+        Voigt (ε11, ε22, 2ε12).
+    """
+    m, p = nodes.shape
+    X = x[nodes]
+    g = np.einsum("mkaj,mjd->mkad", G, X)                       # (m, 3, 2, 3)
+    abar = _mean_metric(g)
+    eps = (abar - a0) * np.array([0.5, 0.5, 1.0])
+    sig = np.einsum("mcd,md->mc", C, eps)
+    energy = 0.5 * np.einsum("mc,mc->m", eps, sig)
+    B = np.empty((m, 3, p, 3))
+    B[:, 0] = np.einsum("mkj,mkd->mjd", G[:, :, 0], g[:, :, 0]) / 3.0
+    B[:, 1] = np.einsum("mkj,mkd->mjd", G[:, :, 1], g[:, :, 1]) / 3.0
+    B[:, 2] = (np.einsum("mkj,mkd->mjd", G[:, :, 0], g[:, :, 1]) +
+               np.einsum("mkj,mkd->mjd", G[:, :, 1], g[:, :, 0])) / 3.0
+    B = B.reshape(m, 3, 3 * p)
+    grad = np.einsum("mc,mci->mi", sig, B)
+    if not hessian:
+        return energy, grad, None, eps
+    hess = np.einsum("mci,mcd,mdj->mij", B, C, B)
+    if geometric:
+        G0, G1 = G[:, :, 0], G[:, :, 1]
+        S = (sig[:, 0, None, None, None] * G0[:, :, :, None] * G0[:, :, None, :] +
+             sig[:, 1, None, None, None] * G1[:, :, :, None] * G1[:, :, None, :] +
+             sig[:, 2, None, None, None] * (G0[:, :, :, None] * G1[:, :, None, :] +
+                                            G1[:, :, :, None] * G0[:, :, None, :])).sum(1) / 3.0
+        hess += np.einsum("mij,de->midje", S, np.eye(3)).reshape(m, 3 * p, 3 * p)
+    return energy, grad, hess, eps
+
+
+def shell_sets(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_free: bool = False,
+               membrane_Eh=None):
+    """Bending set and (optionally) assumed-strain membrane set of a triangulated sheet.
+
+    Parameters
+    ----------
+    faces, uv, x, D_face, nu, nbr, nbr_local, clamped, stress_free
+        As in :func:`shell_set`.
+    membrane_Eh : (m,) float, optional
+        Stretching modulus E·h per face (N/mm); given, the membrane set is built too
+        (its rest metric is that of ``x`` when ``stress_free``, the flat ``uv`` otherwise).
+
+    Returns
+    -------
+    shells : ShellSet
+    membranes : ShellMembraneSet or None
+    """
     faces = np.asarray(faces, np.int64)
     uv = np.asarray(uv, float)
     m = len(faces)
@@ -397,10 +521,17 @@ def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_
     nodes, P, valid = _stencil(faces, uv, nbr, nbr_local)
     cl = np.zeros((m, 3), bool) if clamped is None else np.asarray(clamped, bool) & ~has
     W, q, area = shell_operator(P, valid, has, cl, x[faces])
-    Dm = (area * np.asarray(D_face, float))[:, None, None] * np.array(
-        [[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
-    kappa0 = np.zeros((m, 3))
-    s = ShellSet(nodes, W, q, kappa0, Dm)
+    iso = np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
+    Dm = (area * np.asarray(D_face, float))[:, None, None] * iso
+    shells = ShellSet(nodes, W, q, np.zeros((m, 3)), Dm)
     if stress_free:
-        s.kappa0 = shell_energy(x, nodes, W, q, kappa0, Dm, hessian=False)[3]
-    return s
+        shells.kappa0 = shell_energy(x, nodes, W, q, shells.kappa0, Dm, hessian=False)[3]
+    if membrane_Eh is None:
+        return shells, None
+    Gm = _side_gradients(P, valid, has, np.zeros((m, 3), bool), x[faces])[0]
+    Cm = (area * np.asarray(membrane_Eh, float) / (1.0 - nu * nu))[:, None, None] * iso
+    if stress_free:
+        a0 = _mean_metric(np.einsum("mkaj,mjd->mkad", Gm, x[nodes]))
+    else:
+        a0 = np.broadcast_to([1.0, 1.0, 0.0], (m, 3)).copy()
+    return shells, ShellMembraneSet(nodes, Gm, a0, Cm)
