@@ -75,11 +75,11 @@ def _twist_energy_ratio(bending, n):
 
 def test_old_plate_element_fails_the_twist_patch_test():
     """The coupled-hinge triangle (bending="plate", kept as a labelled option) stores about 2.9x the
-    exact twist energy on alternating diagonals at any h; the new element converges to it (exact
-    inside, the free-edge strip costs O(h))."""
+    exact twist energy on alternating diagonals at any h; the new element stores the exact energy,
+    free edges included (their side gradients come from the triangle's whole stencil)."""
     assert _twist_energy_ratio("plate", 10) > 2.5 and _twist_energy_ratio("plate", 20) > 2.5
-    e10, e20 = _twist_energy_ratio("ebst", 10) - 1.0, _twist_energy_ratio("ebst", 20) - 1.0
-    assert abs(e20) < 0.6 * abs(e10) and abs(e20) < 0.1
+    for n in (10, 20):
+        assert abs(_twist_energy_ratio("ebst", n) - 1.0) < 1e-8
 
 
 def test_derivatives_match_finite_differences_and_kernels_agree():
@@ -162,11 +162,11 @@ def test_symmetry_edges_reproduce_the_full_plate():
 #: moderate size of the default suite (33 x 33 vertices) and the accuracy each case reaches there on
 #: every mesh family (measured: pipelines/results/shells.md); the errors fall with h (next test)
 COURSE_N = 32
-COURSE = [("plate_simply_supported", 0.06), ("plate_clamped", 0.05), ("scordelis_lo", 0.10),
-          ("pinched_hemisphere", 0.08), ("pinched_cylinder", 0.15)]
-#: known failures: on the graded mesh (cells up to 4:1 and, on the hemisphere, 13:1 near the hole)
-#: the curved-shell cases do not reach these bounds at this size
-GRADED_FAILS = {"pinched_hemisphere", "pinched_cylinder"}
+COURSE = [("plate_simply_supported", 0.02), ("plate_clamped", 0.05), ("scordelis_lo", 0.08),
+          ("pinched_hemisphere", 0.02), ("pinched_cylinder", 0.15)]
+#: known failure: on the graded mesh (cells up to 4:1) the pinched cylinder does not reach its bound
+#: at this size
+GRADED_FAILS = {"pinched_cylinder"}
 
 
 def _course_params():
@@ -183,10 +183,9 @@ def test_obstacle_course_moderate(case, tol, family):
     assert abs(r.ratio - 1.0) < tol, r
 
 
-#: observed orders reached between 12 and 32 cells per side on the Delaunay mesh; the simply
-#: supported plate is limited by its free-rotation edges, whose slope is the boundary
-#: triangle's linear one (about 0.5 measured), the others converge at O(h) or better
-MIN_ORDER = {"plate_simply_supported": 0.4, "plate_clamped": 0.9, "scordelis_lo": 0.9}
+#: observed orders the error must reach between 12 and 32 cells per side on the Delaunay mesh
+#: (measured 1.75, 1.74, 1.49, 0.91: pipelines/results/shells.md has the full table)
+MIN_ORDER = {"plate_simply_supported": 1.5, "plate_clamped": 1.5, "scordelis_lo": 1.2, "pinched_cylinder": 0.8}
 
 
 @pytest.mark.parametrize("case", list(MIN_ORDER))

@@ -18,7 +18,7 @@ bending are reproduced exactly on every interior triangle of any triangulation (
 patch test). The 6-node patch of the central triangle alone (Flores & Oñate's EBST) is
 also exact for quadratics, but on meshes with alternating diagonals it sees the
 checkerboard mode (−1)^(i+j) as a smooth quadratic of the same mean curvature on every
-triangle, and the discrete solution converges to a plate about 1.7 times too soft; the
+triangle, and the discrete solution converges to a plate that is far too soft; the
 8-node side stencil has no such alias (``tests/test_solver_shells.py``).
 
 κ is written ``t · Σ_j W_cj x_j + t · q_c`` with fixed weights W (3 × 12 per triangle,
@@ -28,10 +28,14 @@ the normal t; rigid motions leave κ unchanged since Σ_j W_cj = 0).
 
 **Boundary sides** (no neighbour): ``free`` -- the default, which also serves simply
 supported edges (the displacement is fixed by supports, the rotation stays free) -- takes
-the gradient of the central triangle's linear interpolation; ``clamped`` (also a symmetry
-edge, whose slope across the edge is zero) takes the exact tangential derivative (the
-side's secant) and holds the normal derivative vector at its reference value. Free edges
-carry no moment only in the limit h → 0, as for every rotation-free triangle.
+the gradient of the least-squares quadratic through the triangle's whole stencil,
+extrapolated to the side (exact for quadratics where the stencil determines one; the
+linear interpolation of the triangle alone, the classical choice, leaves an O(h) error
+in the strip along the edge);
+``clamped`` (also a symmetry edge, whose slope across the edge is zero) takes the exact
+tangential derivative (the side's secant) and holds the normal derivative vector at its
+reference value. Free edges carry no moment only in the limit h → 0, as for every
+rotation-free triangle.
 """
 
 from __future__ import annotations
@@ -172,6 +176,9 @@ def _side_gradients(P, valid, has_opp, clamped, x_ref_cst):
             Gs = np.zeros((int(inner.sum()), 2, N_STENCIL))
             Gs[:, :, sl] = _quadratic_gradient(P[inner][:, sl] - mid[inner, None], valid[inner][:, sl])
             G[inner, k] = Gs
+        edge = ~inner & ~clamped[:, k]
+        if edge.any():                                                      # free side: the whole stencil
+            G[edge, k] = _quadratic_gradient(P[edge] - mid[edge, None], valid[edge])
     qs = np.zeros((m, 3, 2, 3))
     cl = clamped & ~has_opp
     if cl.any():
