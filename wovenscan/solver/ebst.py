@@ -422,105 +422,6 @@ def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_
         Rest curvature = the curvature of ``x`` (stress-free curved reference); otherwise 0
         (the flat development is the rest state).
     """
-    return shell_sets(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=clamped, stress_free=stress_free)[0]
-
-
-# ------------------------------------------------------------------- membrane
-@dataclass
-class ShellMembraneSet:
-    """Assumed-strain membrane of the shell triangles (the stretching family).
-
-    The membrane strain of a triangle is the Green--Lagrange strain of the mean metric
-    of its three side midpoints, ``ā = ⅓ Σ_k g^k_α · g^k_β`` with the side gradients g^k of
-    the same least-squares quadratics as the bending (Flores & Oñate 2005 take the metric
-    at the midsides of their quadratic patch to relieve the membrane locking of flat
-    constant-strain facets in curved, bending-dominated shells). Linear fields give the
-    exact constant strain on every triangle (the membrane patch test); the energy is
-    ``½ εᵀ C ε`` with plane-stress C (St Venant--Kirchhoff).
-
-    Attributes
-    ----------
-    nodes : (m, 12) int
-        Stencils, as in :class:`ShellSet`.
-    G : (m, 3, 2, 12) float
-        Side-midpoint gradient weights (free boundary sides: the triangle's own gradient).
-    a0 : (m, 3) float
-        Rest metric (a11, a22, a12) in the triangle's rest frame.
-    C : (m, 3, 3) float
-        Area × membrane matrix, ``A E h/(1−ν²) [[1, ν, 0], [ν, 1, 0], [0, 0, (1−ν)/2]]`` (N·mm).
-    """
-
-    nodes: np.ndarray
-    G: np.ndarray
-    a0: np.ndarray
-    C: np.ndarray
-
-    def __len__(self):
-        return len(self.nodes)
-
-
-def _mean_metric(g):
-    """(a11, a22, a12) of the mean midside metric; g : (m, 3, 2, 3) side gradients."""
-    return np.stack([np.einsum("mkd,mkd->m", g[:, :, 0], g[:, :, 0]),
-                     np.einsum("mkd,mkd->m", g[:, :, 1], g[:, :, 1]),
-                     np.einsum("mkd,mkd->m", g[:, :, 0], g[:, :, 1])], 1) / 3.0
-
-
-def membrane_energy(x, nodes, G, a0, C, *, hessian: bool = True, geometric: bool = True):
-    """Energy, gradient and Hessian of :class:`ShellMembraneSet` triangles (numpy reference).
-
-    Returns
-    -------
-    energy : (m,) float
-    grad : (m, 3p) float
-    hess : (m, 3p, 3p) float or None
-    strain : (m, 3) float
-        Voigt (ε11, ε22, 2ε12).
-    """
-    m, p = nodes.shape
-    X = x[nodes]
-    g = np.einsum("mkaj,mjd->mkad", G, X)                       # (m, 3, 2, 3)
-    abar = _mean_metric(g)
-    eps = (abar - a0) * np.array([0.5, 0.5, 1.0])
-    sig = np.einsum("mcd,md->mc", C, eps)
-    energy = 0.5 * np.einsum("mc,mc->m", eps, sig)
-    B = np.empty((m, 3, p, 3))
-    B[:, 0] = np.einsum("mkj,mkd->mjd", G[:, :, 0], g[:, :, 0]) / 3.0
-    B[:, 1] = np.einsum("mkj,mkd->mjd", G[:, :, 1], g[:, :, 1]) / 3.0
-    B[:, 2] = (np.einsum("mkj,mkd->mjd", G[:, :, 0], g[:, :, 1]) +
-               np.einsum("mkj,mkd->mjd", G[:, :, 1], g[:, :, 0])) / 3.0
-    B = B.reshape(m, 3, 3 * p)
-    grad = np.einsum("mc,mci->mi", sig, B)
-    if not hessian:
-        return energy, grad, None, eps
-    hess = np.einsum("mci,mcd,mdj->mij", B, C, B)
-    if geometric:
-        G0, G1 = G[:, :, 0], G[:, :, 1]
-        S = (sig[:, 0, None, None, None] * G0[:, :, :, None] * G0[:, :, None, :] +
-             sig[:, 1, None, None, None] * G1[:, :, :, None] * G1[:, :, None, :] +
-             sig[:, 2, None, None, None] * (G0[:, :, :, None] * G1[:, :, None, :] +
-                                            G1[:, :, :, None] * G0[:, :, None, :])).sum(1) / 3.0
-        hess += np.einsum("mij,de->midje", S, np.eye(3)).reshape(m, 3 * p, 3 * p)
-    return energy, grad, hess, eps
-
-
-def shell_sets(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_free: bool = False,
-               membrane_Eh=None):
-    """Bending set and (optionally) assumed-strain membrane set of a triangulated sheet.
-
-    Parameters
-    ----------
-    faces, uv, x, D_face, nu, nbr, nbr_local, clamped, stress_free
-        As in :func:`shell_set`.
-    membrane_Eh : (m,) float, optional
-        Stretching modulus E·h per face (N/mm); given, the membrane set is built too
-        (its rest metric is that of ``x`` when ``stress_free``, the flat ``uv`` otherwise).
-
-    Returns
-    -------
-    shells : ShellSet
-    membranes : ShellMembraneSet or None
-    """
     faces = np.asarray(faces, np.int64)
     uv = np.asarray(uv, float)
     m = len(faces)
@@ -533,12 +434,4 @@ def shell_sets(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress
     shells = ShellSet(nodes, W, q, np.zeros((m, 3)), Dm)
     if stress_free:
         shells.kappa0 = shell_energy(x, nodes, W, q, shells.kappa0, Dm, hessian=False)[3]
-    if membrane_Eh is None:
-        return shells, None
-    Gm = _side_gradients(P, valid, has, np.zeros((m, 3), bool), x[faces])[0]
-    Cm = (area * np.asarray(membrane_Eh, float) / (1.0 - nu * nu))[:, None, None] * iso
-    if stress_free:
-        a0 = _mean_metric(np.einsum("mkaj,mjd->mkad", Gm, x[nodes]))
-    else:
-        a0 = np.broadcast_to([1.0, 1.0, 0.0], (m, 3)).copy()
-    return shells, ShellMembraneSet(nodes, Gm, a0, Cm)
+    return shells

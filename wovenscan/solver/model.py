@@ -210,7 +210,6 @@ class Model:
     meta: dict = field(default_factory=dict)
     plates: PlateSet | None = None
     shells: ebst.ShellSet | None = None
-    shell_membranes: ebst.ShellMembraneSet | None = None
 
     #: default evaluation backend ("numba" kernels or the "numpy" reference)
     backend = "numba"
@@ -231,8 +230,7 @@ class Model:
     def families(self):
         out = []
         for name, s in (("bars", self.bars), ("membranes", self.membranes), ("hinges", self.hinges),
-                        ("plates", self.plates), ("shells", self.shells),
-                        ("shell_membranes", self.shell_membranes)):
+                        ("plates", self.plates), ("shells", self.shells)):
             if s is not None and len(s):
                 out.append((name, s))
         return out
@@ -275,8 +273,7 @@ class Model:
             raise SolverError(f"backend: unknown evaluation backend {backend!r}; choose 'numba' or 'numpy'")
         n = len(x)
         force = np.zeros(3 * n)
-        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0,
-                 "shell_membranes": 0.0}
+        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0}
         contrib = {"stretch": [], "bend": []}
         theta_all = None
         pat = self.pattern if stiffness else None
@@ -284,7 +281,7 @@ class Model:
             m = len(s)
             if name == "hinges":
                 theta_all = np.empty(m)
-            chunk = _CHUNK // 4 if name in ("plates", "shells", "shell_membranes") else _CHUNK
+            chunk = _CHUNK // 4 if name in ("plates", "shells") else _CHUNK
             for c0 in range(0, m, chunk):
                 rows = slice(c0, min(m, c0 + chunk))
                 nodes = s.nodes[rows]
@@ -295,9 +292,6 @@ class Model:
                 elif name == "membranes":
                     e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
                                                  hessian=stiffness, geometric=geometric)
-                elif name == "shell_membranes":
-                    e, g, H, _ = ebst.membrane_energy(x, nodes, s.G[rows], s.a0[rows], s.C[rows],
-                                                      hessian=stiffness, geometric=geometric)
                 elif name == "shells":
                     e, g, H, _ = ebst.shell_energy(x, nodes, s.W[rows], s.q[rows], s.kappa0[rows], s.Dm[rows],
                                                    hessian=stiffness, geometric=geometric)
@@ -361,7 +355,6 @@ class Model:
                       "membranes": ("nodes", "rest", "C", "measure"),
                       "plates": ("nodes", "mask", "theta0", "C"),
                       "shells": ("nodes", "W", "q", "kappa0", "Dm"),
-                      "shell_membranes": ("nodes", "G", "a0", "C"),
                       "hinges": ("nodes", "theta0", "k", "law", "theta1", "theta2")}
 
     def _kernel_args(self):
@@ -390,8 +383,6 @@ class Model:
                 args = (nodes, np.ascontiguousarray(s.mask, dtype=np.bool_), _f64(s.theta0), _f64(s.C))
             elif name == "shells":
                 args = (nodes, _f64(s.W), _f64(s.q), _f64(s.kappa0), _f64(s.Dm))
-            elif name == "shell_membranes":
-                args = (nodes, _f64(s.G), _f64(s.a0), _f64(s.C))
             else:
                 args = (nodes, _f64(s.theta0), _f64(s.k), np.ascontiguousarray(s.law, np.int64), _f64(s.theta1),
                         _f64(s.theta2))
@@ -405,8 +396,7 @@ class Model:
         n = len(x)
         n3 = 3 * n
         force = np.zeros(n3)
-        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0,
-                 "shell_membranes": 0.0}
+        parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0}
         theta_all = None
         if stiffness:
             rowpos, bmaps, indices, indptr = self.kernel_layout()
@@ -424,8 +414,6 @@ class Model:
                 e = kn.plates_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap)
             elif name == "shells":
                 e = kn.shells_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap)
-            elif name == "shell_membranes":
-                e = kn.shell_membranes_kernel(x, *args, stiffness, geometric, force, ds, rowpos, bmap)
             else:
                 theta_all = np.empty(len(s))
                 e = kn.hinges_kernel(x, *args, stiffness, geometric, force, db, rowpos, bmap, theta_all)
@@ -459,7 +447,7 @@ class Model:
     def with_x0(self, x0) -> "Model":
         """Same elements, new reference coordinates (rest lengths/angles unchanged)."""
         m = Model(np.asarray(x0, float).reshape(-1, 3), self.bars, self.membranes, self.hinges, dict(self.meta),
-                  self.plates, self.shells, self.shell_membranes)
+                  self.plates, self.shells)
         m._pattern = self._pattern
         m.backend = self.backend
         if getattr(self, "_klayout", None) is not None:
@@ -674,8 +662,7 @@ def _clamped_sides(faces, clamped_edges, n_nodes):
 def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_face=None,
                     D_edge_override=None, strain: str = "engineering", bending: str = "ebst",
                     hinge_law: str = "linear", crease_mask=None, crease_theta0=None,
-                    crease_k=None, meta=None, stress_free: bool = False, clamped_edges=None,
-                    membrane: str = "cst") -> Model:
+                    crease_k=None, meta=None, stress_free: bool = False, clamped_edges=None) -> Model:
     """Triangulated-sheet model: CST-coupled bars on every edge, bending on interior edges.
 
     Parameters
@@ -713,12 +700,6 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
         ``bending="ebst"`` the rest curvature is that of ``x`` (a CAD or scanned shell);
         the membrane rest lengths are those of ``face_uv`` (or of ``x`` when it is None).
         Default False: the flat development is the rest state (woven corners).
-    membrane : {"cst", "shell"}
-        ``cst`` (default): constant-strain triangles (edge strains, measure ``strain``);
-        ``shell`` (with ``bending="ebst"``): the assumed-strain membrane of
-        :class:`~wovenscan.solver.ebst.ShellMembraneSet` (Green--Lagrange strain of the
-        side-midpoint metrics of the bending stencils), which relieves the membrane locking
-        of flat facets in curved, bending-dominated shells.
     clamped_edges : (k, 2) int, optional
         Boundary edges (vertex pairs) whose slope is clamped (``bending="ebst"``):
         clamped edges, and symmetry edges (zero slope across the edge). Their
@@ -737,10 +718,6 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
             raise SolverError("face_uv: required unless stress_free=True (the rest metric of the faces)")
         face_uv = planar_face_coords(x, faces)
     uv = np.asarray(face_uv, dtype=np.float64)
-    if membrane not in ("cst", "shell"):
-        raise SolverError(f"membrane: unknown membrane model {membrane!r}; choose 'cst' or 'shell'")
-    if membrane == "shell" and bending != "ebst":
-        raise SolverError(f"membrane: 'shell' needs bending='ebst' (it shares its stencils), got {bending!r}")
     if stress_free and bending != "ebst":
         raise SolverError(f"stress_free: needs bending='ebst' (the {bending!r} model has no rest curvature)")
     m = len(faces)
@@ -775,16 +752,12 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
     k = hinge_stiffness(D_e_all[eidx], L_edge[eidx], areas[f1], areas[f2])
     if is_crease.any():
         k[is_crease] = np.asarray(crease_k, float)[eidx][is_crease] * L_edge[eidx][is_crease]
-    plates = shells = shell_mem = None
+    plates = shells = None
     if bending == "ebst":
         usable = (counts == 2) & ~crease
         nbr, nbr_local = ebst.side_neighbours(faces, inv, counts, usable)
         cl = _clamped_sides(faces, clamped_edges, len(x))
-        shells, shell_mem = ebst.shell_sets(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=cl,
-                                            stress_free=stress_free,
-                                            membrane_Eh=E * hm if membrane == "shell" else None)
-        if shell_mem is not None:
-            membranes = None
+        shells = ebst.shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=cl, stress_free=stress_free)
         sel = is_crease | is_nonman
         hinges = HingeSet(nodes[sel], th0_all[sel], k[sel], law=np.full(int(sel.sum()), law_code),
                           kind=kind[sel]) if sel.any() else None
@@ -816,10 +789,10 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
         h_edges, h_faces = edges[eidx], np.stack([f1, f2], 1)
     info.update({"n_nodes": len(x), "n_faces": m, "n_edges": len(edges), "n_bending_edges": len(nodes),
                  "n_nonmanifold_edges": int(len(nonman)), "E": float(E), "nu": float(nu),
-                 "strain": strain if membrane == "cst" else "green", "membrane": membrane, "bending": bending,
+                 "strain": strain, "membrane": "cst", "bending": bending,
                  "hinge_calibration": _BENDING_LABELS[bending], "stress_free": bool(stress_free),
                  "mesh_size": float(np.median(L_edge))})
-    model = Model(x, None, membranes, hinges, info, plates, shells, shell_mem)
+    model = Model(x, None, membranes, hinges, info, plates, shells)
     model.hinge_edges = h_edges
     model.hinge_faces = h_faces
     return model

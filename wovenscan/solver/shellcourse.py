@@ -89,8 +89,7 @@ def _nearest(uv, p):
     return int(np.argmin(np.linalg.norm(uv - np.asarray(p, float), axis=1)))
 
 
-def plate(support: str, family: str, n: int, *, bending: str = "ebst", membrane: str = "cst",
-           seed: int = 0) -> CaseResult:
+def plate(support: str, family: str, n: int, *, bending: str = "ebst", seed: int = 0) -> CaseResult:
     """Square plate a × a under uniform pressure; centre deflection against α q a⁴/D.
 
     ``support``: ``simply_supported`` (w = 0 on the edges, rotation free) or ``clamped``
@@ -104,7 +103,7 @@ def plate(support: str, family: str, n: int, *, bending: str = "ebst", membrane:
     x = np.column_stack([uv, np.zeros(len(uv))])
     edge = (uv[:, 0] <= 0) | (uv[:, 0] >= a) | (uv[:, 1] <= 0) | (uv[:, 1] >= a)
     clamped = _edges_on(faces, edge) if support == "clamped" and bending == "ebst" else None
-    mod = model_from_mesh(x, faces, uv[faces], E=E, nu=nu, h_membrane=h, bending=bending, membrane=membrane, clamped_edges=clamped)
+    mod = model_from_mesh(x, faces, uv[faces], E=E, nu=nu, h_membrane=h, bending=bending, clamped_edges=clamped)
     sup = make_supports(len(x), clamp=np.flatnonzero(edge))
     r = linear_solve(mod, sup, distributed_load(x, faces, pressure=q), prestress=False)
     w = float(_interp(uv, faces, r.u.reshape(-1, 3)[:, 2], np.array([a / 2, a / 2])))
@@ -112,8 +111,7 @@ def plate(support: str, family: str, n: int, *, bending: str = "ebst", membrane:
     return CaseResult(f"plate_{support}", family, len(x), abs(w), ref, abs(w) / ref, time.perf_counter() - t0)
 
 
-def scordelis_lo(family: str, n: int, *, bending: str = "ebst", membrane: str = "cst",
-           seed: int = 0) -> CaseResult:
+def scordelis_lo(family: str, n: int, *, bending: str = "ebst", seed: int = 0) -> CaseResult:
     """Scordelis–Lo roof: cylinder R = 25, L = 50, 80° arc, t = 0.25, E = 4.32e8, ν = 0, dead load 90
     per unit area; rigid diaphragms at the curved ends (u_y = u_z = 0), free straight edges.
     Vertical displacement at the midpoint of a free edge; reference 0.3024."""
@@ -122,7 +120,7 @@ def scordelis_lo(family: str, n: int, *, bending: str = "ebst", membrane: str = 
     uv, faces = plate_mesh(family, n, Lx=1.0, Ly=1.0, seed=seed)
     s, a = uv[:, 0] * L - L / 2, (uv[:, 1] - 0.5) * 2 * phi
     x = np.column_stack([s, R * np.sin(a), R * np.cos(a)])
-    mod = model_from_mesh(x, faces, None, E=E, nu=0.0, h_membrane=t, bending=bending, membrane=membrane, stress_free=True)
+    mod = model_from_mesh(x, faces, None, E=E, nu=0.0, h_membrane=t, bending=bending, stress_free=True)
     ends = np.flatnonzero(np.abs(np.abs(s) - L / 2) < 1e-9)
     fix = [(v, 1) for v in ends] + [(v, 2) for v in ends] + [(_nearest(uv, (0.5, 0.5)), 0)]
     r = linear_solve(mod, make_supports(len(x), fix=fix), distributed_load(x, faces, traction=(0, 0, -90.0)),
@@ -132,8 +130,7 @@ def scordelis_lo(family: str, n: int, *, bending: str = "ebst", membrane: str = 
     return CaseResult("scordelis_lo", family, len(x), w, ref, w / ref, time.perf_counter() - t0)
 
 
-def pinched_cylinder(family: str, n: int, *, bending: str = "ebst", membrane: str = "cst",
-           seed: int = 0) -> CaseResult:
+def pinched_cylinder(family: str, n: int, *, bending: str = "ebst", seed: int = 0) -> CaseResult:
     """Pinched cylinder with end diaphragms, one octant: R = 300, L = 600, t = 3, E = 3e6,
     ν = 0.3, two opposite loads P = 1 at mid-length (P/4 on the octant). Symmetry at mid-length
     and on the two axial planes; diaphragm at the end (u_y = u_z = 0). Radial displacement
@@ -145,7 +142,7 @@ def pinched_cylinder(family: str, n: int, *, bending: str = "ebst", membrane: st
     x = np.column_stack([s, R * np.cos(a), R * np.sin(a)])
     sym_mid, sym_z, sym_y = uv[:, 0] >= 1.0, uv[:, 1] <= 0.0, uv[:, 1] >= 1.0
     sym = np.concatenate([_edges_on(faces, m) for m in (sym_mid, sym_z, sym_y)]) if bending == "ebst" else None
-    mod = model_from_mesh(x, faces, None, E=E, nu=nu, h_membrane=t, bending=bending, membrane=membrane, stress_free=True,
+    mod = model_from_mesh(x, faces, None, E=E, nu=nu, h_membrane=t, bending=bending, stress_free=True,
                           clamped_edges=sym)
     end = np.flatnonzero(uv[:, 0] <= 0.0)
     fix = ([(v, 1) for v in end] + [(v, 2) for v in end] + [(v, 0) for v in np.flatnonzero(sym_mid)]
@@ -158,8 +155,7 @@ def pinched_cylinder(family: str, n: int, *, bending: str = "ebst", membrane: st
     return CaseResult("pinched_cylinder", family, len(x), w, ref, w / ref, time.perf_counter() - t0)
 
 
-def pinched_hemisphere(family: str, n: int, *, bending: str = "ebst", membrane: str = "cst",
-           seed: int = 0) -> CaseResult:
+def pinched_hemisphere(family: str, n: int, *, bending: str = "ebst", seed: int = 0) -> CaseResult:
     """Pinched hemisphere with an 18° hole, one quarter: R = 10, t = 0.04, E = 6.825e7, ν = 0.3,
     four alternating radial loads F = 2 on the equator (1 on each of the quarter's two
     symmetry points). Symmetry on the planes x = 0 and y = 0, free equator and hole, one
@@ -171,7 +167,7 @@ def pinched_hemisphere(family: str, n: int, *, bending: str = "ebst", membrane: 
     x = np.column_stack([R * np.cos(ph) * np.cos(th), R * np.cos(ph) * np.sin(th), R * np.sin(ph)])
     on_y0, on_x0 = uv[:, 0] <= 0.0, uv[:, 0] >= 1.0
     sym = np.concatenate([_edges_on(faces, on_y0), _edges_on(faces, on_x0)]) if bending == "ebst" else None
-    mod = model_from_mesh(x, faces, None, E=E, nu=nu, h_membrane=t, bending=bending, membrane=membrane, stress_free=True,
+    mod = model_from_mesh(x, faces, None, E=E, nu=nu, h_membrane=t, bending=bending, stress_free=True,
                           clamped_edges=sym)
     pa, pb = _nearest(uv, (0.0, 0.0)), _nearest(uv, (1.0, 0.0))
     fix = [(v, 1) for v in np.flatnonzero(on_y0)] + [(v, 0) for v in np.flatnonzero(on_x0)] + [(pa, 2)]
