@@ -6,13 +6,17 @@ pinched hemisphere with an 18° hole) on the four mesh families (uniform, altern
 perturbed Delaunay, graded) at several sizes: value / reference, the observed order of
 the error between the two finest meshes, and the wall time of one model build + solve.
 Both bending models run in the same process: the consistent shell triangle
-(``bending="ebst"``) and the previous coupled-hinge triangle (``bending="plate"``, plates
-only: it has no stress-free curved reference). Peer on the plate cases, in the same run on
+(``bending="ebst"``) and the previous coupled-hinge triangle (``bending="plate"``, on the
+simply supported plate only: it has neither clamped slopes nor curved rest states). Peer on the plate cases, in the same run on
 the same meshes: scikit-fem's Morley triangle (a conforming-in-the-limit nonconforming
 plate element with midside normal-derivative DOFs), where it is installed.
 
-Usage: ``python pipelines/bench_shells.py [--sizes 16,32,64] [--cases a,b] [--families a,b]``
-Writes ``pipelines/results/shells.{md,csv}``.
+A second table (``--speed N``) times one linear solve of the simply supported plate on an
+N × N-cell Delaunay mesh (N = 316: about 10⁵ nodes) for both bending models, split into
+model build, assembly of K and factorisation + solve, with the stiffness's nonzeros.
+
+Usage: ``python pipelines/bench_shells.py [--sizes 16,32,64] [--cases a,b] [--families a,b] [--speed N]``
+Writes ``pipelines/results/shells.{md,csv}`` (and ``shells_speed.md``).
 """
 
 from __future__ import annotations
@@ -63,6 +67,44 @@ def morley_plate(support: str, family: str, n: int):
     return w / (PLATE_ALPHA[support] * q / D), len(uv), time.perf_counter() - t0
 
 
+def speed_row(bending: str, n: int) -> dict:
+    """Time of build / assembly / factorisation + solve of the SS plate on an n x n Delaunay mesh."""
+    from wovenscan.solver.model import model_from_mesh
+    from wovenscan.solver.solve import distributed_load, linear_solve, make_supports
+
+    uv, faces = plate_mesh("delaunay", n)
+    x = np.column_stack([uv, np.zeros(len(uv))])
+    edge = (uv[:, 0] <= 0) | (uv[:, 0] >= 1) | (uv[:, 1] <= 0) | (uv[:, 1] >= 1)
+    t0 = time.perf_counter()
+    mod = model_from_mesh(x, faces, uv[faces], E=1.0e4, nu=0.3, h_membrane=0.01, bending=bending)
+    t1 = time.perf_counter()
+    mod.evaluate()                                      # pattern, kernel layout and compilation
+    t2 = time.perf_counter()
+    ev = mod.evaluate()
+    t3 = time.perf_counter()
+    r = linear_solve(mod, make_supports(len(x), clamp=np.flatnonzero(edge)),
+                     distributed_load(x, faces, pressure=1e-6), prestress=False)
+    t4 = time.perf_counter()
+    return {"bending": bending, "nodes": len(x), "nnz": int(ev.K.nnz), "build": t1 - t0, "first_eval": t2 - t1,
+            "assemble": t3 - t2, "linear_solve": t4 - t3, "factor_solve": r.times.get("factor_solve", float("nan"))}
+
+
+def _write_speed(n, rows):
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    lines = [f"# Bending models: one linear solve of the SS plate, Delaunay {n} x {n} cells",
+             "",
+             "`python pipelines/bench_shells.py --speed N` (seconds; linear_solve = assembly at the",
+             "reference + reduction + factorisation + solve; 2-core machine, shared while this ran).",
+             "",
+             "| bending | nodes | nnz(K) | build | first evaluate | assemble | linear_solve | of which factor+solve |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['bending']} | {r['nodes']} | {r['nnz']} | {r['build']:.2f} | {r['first_eval']:.2f} | "
+                     f"{r['assemble']:.2f} | {r['linear_solve']:.2f} | {r['factor_solve']:.2f} |")
+        print(lines[-1], flush=True)
+    (RESULTS / "shells_speed.md").write_text("\n".join(lines) + "\n")
+
+
 def _order(ns, ratios):
     e = np.abs(np.asarray(ratios) - 1.0)
     if len(e) < 2 or e[-1] <= 0 or e[-2] <= 0:
@@ -75,12 +117,18 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default="16,32,64", help="cells per side, comma-separated")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--families", default=",".join(MESH_FAMILIES))
+    ap.add_argument("--speed", type=int, default=0, help="cells per side of the speed table only (316: 1e5 nodes)")
     args = ap.parse_args(argv)
+    if args.speed:
+        _write_speed(args.speed, [speed_row(b, args.speed) for b in ("ebst", "plate")])
+        return 0
     ns = [int(v) for v in args.sizes.split(",")]
     rows = []
     for case in args.cases.split(","):
         for fam in args.families.split(","):
-            models = ["ebst"] + (["plate", "morley"] if case.startswith("plate_") else [])
+            # the coupled-hinge triangle has neither clamped slopes nor curved rest states
+            models = ["ebst"] + (["plate"] if case == "plate_simply_supported" else []) + \
+                (["morley"] if case.startswith("plate_") else [])
             for model in models:
                 ratios, times, nodes = [], [], []
                 for n in ns:
