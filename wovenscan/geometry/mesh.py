@@ -51,13 +51,15 @@ class SeamGrid:
     line_idx: np.ndarray
 
 
-def seam_grid(length: float, group, h: float) -> SeamGrid:
-    """Ribbon-aligned 1D grid on ``[0, length]`` with spacing at most ``h``."""
+def seam_grid(length: float, group, h: float, centrelines: bool = True) -> SeamGrid:
+    """Ribbon-aligned 1D grid on ``[0, length]`` with spacing at most ``h``; with
+    ``centrelines=False`` only the ribbon edges are breakpoints (a ribbon-scale grid:
+    one cell per ribbon width at ``h`` = the width)."""
     L = float(length)
     tol = _SNAP_RTOL * L
     e = group.edges()
     c = group.centres()
-    bp = np.concatenate([[0.0, L], e.ravel(), c])
+    bp = np.concatenate([[0.0, L], e.ravel(), c if centrelines else []])
     bp = np.where(np.abs(bp - L) <= tol, L, bp)
     bp = np.unique(bp[bp <= L])
     keep = np.concatenate([[True], np.diff(bp) > tol])
@@ -112,10 +114,10 @@ class _Grid:
     quad_ab: np.ndarray  # (P, 2) cell indices in its patch grid
 
 
-def _structured(corner: Corner, h: float) -> _Grid:
+def _structured(corner: Corner, h: float, centrelines: bool = True) -> _Grid:
     n = corner.n
     L = corner.seam_lengths
-    grids = [seam_grid(L[s], corner.groups[s], h) for s in range(n)]
+    grids = [seam_grid(L[s], corner.groups[s], h, centrelines) for s in range(n)]
     nseam = np.array([len(g.x) - 1 for g in grids])
     seam_off = 1 + np.concatenate([[0], np.cumsum(nseam)[:-1]])
     n_int = np.array([nseam[p] * nseam[(p - 1) % n] for p in range(n)])
@@ -308,7 +310,8 @@ def _embed(G: _Grid, embedding, saddle_k, amplitude, seed):
 
 def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ribbons=None,
                 embedding: str = "auto", saddle_k=None, amplitude=None, seed: int = 0,
-                extra_pins=0, element: str = "tri", diagonal: str = "uniform") -> SheetMesh:
+                extra_pins=0, element: str = "tri", diagonal: str = "uniform",
+                centrelines: bool = True) -> SheetMesh:
     """Conforming, ribbon-aligned triangle mesh of a Bi_n corner with its rest metric.
 
     Parameters
@@ -341,6 +344,11 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         ``meta["n5b8"]`` then holds the panels).
     diagonal : {"uniform", "alternate"}
         Cell diagonal of ``element="tri"``: all along +u+v, or alternating per cell.
+    centrelines : bool
+        Put grid lines on the ribbon centrelines (default). False: only on the ribbon
+        edges, so that ``h`` = the ribbon width gives one cell per crossing (the paper's
+        ribbon-scale N5B8 panels); such a mesh has no pins (the crossing centres are
+        not grid nodes).
 
     Returns
     -------
@@ -379,7 +387,7 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
     element = check_choice(element, ("tri", "n5b8"), "element")
     diagonal = check_choice(diagonal, ("uniform", "alternate"), "diagonal")
     extra = _extra_pins_arg(extra_pins)
-    G = _structured(corner, h)
+    G = _structured(corner, h, bool(centrelines))
     qregion, qrib = _quad_tags(G)
     q = G.quads
     quv = G.quad_uv
@@ -427,7 +435,7 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         face_region = qregion[face_quad]
         face_ribbons = qrib[face_quad]
         rl = _line_edges(G)
-        pins = _pins(G, extra, seed)
+        pins = _pins(G, extra, seed) if centrelines else np.zeros(0, dtype=np.int64)
     else:
         face_region = np.full(len(faces), REGION_OVERLAP, dtype=np.int64)
         face_ribbons = None
@@ -435,6 +443,7 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         pins = np.zeros(0, dtype=np.int64)
     meta = _corner_meta(corner, G, h, curve, faces, face_uv, face_region, face_patch,
                         element, diagonal, extra, seed)
+    meta["centrelines"] = bool(centrelines)
     meta["vertex_r"] = r
     meta["vertex_theta"] = theta
     meta["vertex_patch"] = vpatch

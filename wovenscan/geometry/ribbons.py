@@ -122,3 +122,53 @@ def ribbon_layout(corner: Corner) -> RibbonLayout:
     object.__setattr__(lay, "_a", a.copy())
     object.__setattr__(lay, "_b", b.copy())
     return lay
+
+
+# ------------------------------------------------------------------ woven section regions
+#: default width of the single-layer band about a cut ribbon line, as a fraction of the
+#: ribbon width: half a ribbon width, a quarter of each neighbouring ribbon. A modelling
+#: choice, not a measurement: it is the band that the line hinge of a rotation-free
+#: discretisation stands for at the coarsest mesh that resolves the ribbon centrelines
+#: (h = w/2: k = D|e|²/(A₁+A₂) over two h×h/2 triangles is D|e|/h, a band of width h),
+#: held fixed under refinement instead of shrinking with h.
+BAND_WIDTH_RIBBON_FRACTION = 0.5
+#: default radius of the region a split pin bonds (mm): an assumed 6 mm footprint of the
+#: pin's head and legs -- the paper gives no size.
+DEFAULT_PIN_RADIUS = 3.0
+
+
+def section_band_areas(corner: Corner, band_width: float, pin_radius: float = 0.0,
+                       n_pins=None) -> dict:
+    """Analytic areas of the woven section's regions per patch (mm²).
+
+    Patch ``p`` (``a × b``, u along seam ``p``) has bands of width ``band_width`` about
+    the ``count − 1`` lines between the ribbons of each dense group (gap 0) and half
+    bands along its two seams (``u = 0`` and ``v = 0``); the union of the u-bands
+    (total width ``W_u``) and v-bands (``W_v``) covers ``W_u b + W_v a − W_u W_v``.
+    Pins are discs of ``π r²`` each, ``n_pins`` per patch (default: the external
+    crossings, ``count_u + count_v − 1``).
+
+    Returns
+    -------
+    dict
+        ``band (n,)``, ``pin (n,)``, ``patch (n,)`` areas and the fractions
+        ``band_fraction``, ``pin_fraction`` of the whole corner.
+    """
+    n = corner.n
+    a, b = corner.lengths[:, 0], corner.lengths[:, 1]
+    gv = [corner.groups[p] for p in range(n)]             # along v, lines u = const
+    gu = [corner.groups[(p - 1) % n] for p in range(n)]   # along u, lines v = const
+
+    def width(g):
+        inner = (g.count - 1) if g.gap <= 0 else 0
+        return inner * band_width + 0.5 * band_width
+
+    Wu = np.array([width(g) for g in gv])
+    Wv = np.array([width(g) for g in gu])
+    band = Wu * b + Wv * a - Wu * Wv
+    if n_pins is None:
+        n_pins = np.array([gv[p].count + gu[p].count - 1 for p in range(n)])
+    pin = np.broadcast_to(np.asarray(n_pins, float), (n,)) * np.pi * pin_radius ** 2
+    patch = a * b
+    return {"band": band, "pin": pin, "patch": patch, "band_fraction": float(band.sum() / patch.sum()),
+            "pin_fraction": float(pin.sum() / patch.sum())}

@@ -120,7 +120,9 @@ class StiffnessResult:
         K_0 (N/mm): the load's resultant over the work-conjugate displacement along the
         load direction (see :func:`linear_stiffness`).
     e_stretch, e_bend : float
-        Energy fractions (stretching = bars/membranes, bending = hinges).
+        Shares of the material energy ½uᵀK_mat u of the linear increment (DESIGN.md
+        "Energy split": stretching = bars/membranes, bending = hinges/plates, material
+        stiffness only); both in [0, 1], summing to 1.
     boundary_conditions : str
         Supports and load, in words (the load model and radius included).
     load : str
@@ -145,6 +147,17 @@ class StiffnessResult:
         The loaded vertices.
     support_radius : float
         Radius (mm) of the clamped patch around each outer corner (0: the corner alone).
+    energy_stretch, energy_bend : float
+        ½uᵀK_stretch u and ½uᵀK_bend u (N·mm), material stiffness.
+    energy_prestress : float
+        ½uᵀK_σ u (N·mm): the initial-stress part of the tangent (0 with
+        ``prestress=False``), reported on its own and never folded into a share.
+    model : str
+        "tri" (the refined triangle model of :func:`~wovenscan.solver.sheetmodel.sheet_model`)
+        or "n5b8-ribbon" (:mod:`wovenscan.solver.ribbonscale`).
+    section : dict
+        The section the model used (``model.meta``: section kind, band width, pin radius,
+        continuous thickness and its rule, ...).
     """
 
     k0: float
@@ -163,6 +176,11 @@ class StiffnessResult:
     load_radius: float = 0.0
     load_nodes: np.ndarray | None = None
     support_radius: float = 0.0
+    energy_stretch: float = float("nan")
+    energy_bend: float = float("nan")
+    energy_prestress: float = 0.0
+    model: str = "tri"
+    section: dict = field(default_factory=dict)
 
 
 def _vertex_normals(x, faces):
@@ -305,7 +323,7 @@ def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
 
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
-               tol=TOL, waves=None) -> RestShapeResult:
+               tol=TOL, waves=None, section=None) -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
     Parameters
@@ -334,6 +352,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         geometry's own start; k that cannot carry the sector are listed as skipped
         candidates). The result's ``modes``, ``energy_margin`` and ``wave_margin``
         compare the distinct converged states.
+    section : WovenSection, dict or None
+        Section model (see :func:`~wovenscan.solver.sheetmodel.sheet_model`).
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
@@ -345,7 +365,7 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
     if n_starts < 1:
         raise SolverError(f"n_starts: must be >= 1, got {n_starts}")
     extra = _wave_starts(sheet, waves, seed) if waves is not None else []
-    model = sheet_model(sheet, material=material, woven=woven)
+    model = sheet_model(sheet, material=material, woven=woven, section=section)
     x0 = sheet.vertices
     lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x0, axis=0)))
     clamp, fix, text = supports_321(x0, sheet.centre)
@@ -363,7 +383,7 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
             continue
         m_s, sup_s, u0 = model, sup, np.zeros(model.n_dof)
         if X is not None:  # a re-embedded start: its own reference and 3-2-1 supports
-            m_s = sheet_model(sheet, material=material, woven=woven, x=X)
+            m_s = sheet_model(sheet, material=material, woven=woven, x=X, section=section)
             c_s, f_s, _ = supports_321(X, sheet.centre)
             sup_s = make_supports(len(X), clamp=c_s, fix=f_s)
         elif s > 0:
@@ -432,7 +452,8 @@ def _nodal_areas(x, faces):
 def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, woven: bool | None = None,
                      rest: RestShapeResult | None | bool = True, P: float = 1.0,
                      prestress: bool = True, load_model: str | None = None,
-                     load_radius: float | None = None, support_radius: float | None = None) -> StiffnessResult:
+                     load_radius: float | None = None, support_radius: float | None = None,
+                     model: str = "tri", section=None) -> StiffnessResult:
     """Linear stiffness K_0 of a corner under the paper's load cases (module docstring).
 
     Parameters
@@ -481,8 +502,21 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         within it of a corner is clamped (x, y, z fixed), as in a clamp's jaws. 0 clamps
         the corner vertices alone -- point supports, singular for a membrane like a
         point load. Default ``LOAD_RADIUS_LBAR`` · L̄ for "axial" and 0 for "bending".
+    model : {"tri", "n5b8-ribbon"}
+        The refined triangle model (:func:`~wovenscan.solver.sheetmodel.sheet_model`,
+        any mesh) or the paper's ribbon-scale N5B8 model
+        (:mod:`wovenscan.solver.ribbonscale`; ``sheet`` from
+        :func:`~wovenscan.solver.ribbonscale.ribbon_scale_sheet`).
+    section : WovenSection, dict or None
+        Section model and continuous thickness (:class:`~wovenscan.solver.sheetmodel.WovenSection`;
+        default: banded regions, the paper's 0.3556 mm continuous sheet).
+
+    The energy split (``e_stretch``, ``e_bend``) is that of the material stiffness;
+    with ``prestress`` the initial-stress energy of the increment is ``energy_prestress``.
     """
     check_choice(load, ("axial", "bending"), "load")
+    check_choice(model, ("tri", "n5b8-ribbon"), "model")
+    build, solve_rest = _model_builders(sheet, model, material, woven, section)
     if load_model is None:
         load_model = "disc" if load == "axial" else "point"
     check_choice(load_model, ("plate", "disc", "point"), "load_model")
@@ -490,7 +524,7 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
     times = {}
     t0 = time.perf_counter()
     if rest is True:
-        rest = rest_shape(sheet, material=material, woven=woven)
+        rest = solve_rest()
         if not rest.converged:
             raise SolverError(f"linear_stiffness: the rest shape did not converge ({rest.reason})")
         x = rest.sheet.vertices
@@ -546,10 +580,10 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         # rotate so that the load direction is +z; the plate prescribes u_z = δ
         R = _rotation_to_z(d)
         xr = x @ R.T
-        model = sheet_model(sheet, material=material, woven=woven, x=xr)
+        mdl = build(xr)
         delta0 = 1.0  # mm (linear: any value)
         sup = make_supports(len(x), clamp=corners, prescribed=[(int(v), 2, delta0) for v in nodes])
-        lin = linear_solve(model, sup, np.zeros(3 * len(x)), prestress=prestress)
+        lin = linear_solve(mdl, sup, np.zeros(3 * len(x)), prestress=prestress)
         F = float(lin.reactions.reshape(-1, 3)[nodes, 2].sum())
         if not F > 0:
             raise SolverError(f"linear_stiffness: non-positive plate force {F:g} N for a {delta0:g} mm "
@@ -559,14 +593,14 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         how = (f"a rigid frictionless plate (kinematic coupling: equal displacement along the load) on the "
                f"{len(nodes)} vertices within {radius:g} mm of node {node} ({where}), resultant {P:g} N")
     else:
-        model = sheet_model(sheet, material=material, woven=woven, x=x)
+        mdl = build(x)
         sup = make_supports(len(x), clamp=corners)
         if load_model == "point":
             w = np.ones(1)
         else:
             w = _nodal_areas(x, sheet.faces)[nodes]
         f = nodal_load(len(x), nodes, (P * w / w.sum())[:, None] * d[None, :])
-        lin = linear_solve(model, sup, f, prestress=prestress)
+        lin = linear_solve(mdl, sup, f, prestress=prestress)
         delta = float(f @ lin.u) / P
         if not delta > 0:
             raise SolverError(f"linear_stiffness: non-positive displacement {delta:g} mm along the load "
@@ -584,6 +618,23 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
           f"load model '{load_model}': {how} along ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})")
     return StiffnessResult(k0=k0, e_stretch=lin.e_stretch, e_bend=lin.e_bend, boundary_conditions=bc,
                            load=load, load_node=node, direction=d, displacement=delta, P=P,
-                           woven=bool(model.meta.get("woven")), rest=rest, times=times,
+                           woven=bool(mdl.meta.get("woven")), rest=rest, times=times,
                            load_model=load_model, load_radius=radius, load_nodes=nodes,
-                           support_radius=s_radius)
+                           support_radius=s_radius, energy_stretch=lin.energy_stretch, energy_bend=lin.energy_bend,
+                           energy_prestress=lin.energy_prestress, model=model,
+                           section={k: v for k, v in mdl.meta.items() if k in _SECTION_KEYS})
+
+
+_SECTION_KEYS = ("section", "band_width", "pin_radius", "n_pins", "section_areas", "continuous_thickness",
+                 "continuous_thickness_rule", "t_membrane", "thicknesses", "section_rule", "model")
+
+
+def _model_builders(sheet, model, material, woven, section):
+    """(x -> Model, () -> RestShapeResult) for the named model."""
+    if model == "n5b8-ribbon":
+        from .ribbonscale import n5b8_ribbon_model, n5b8_ribbon_rest
+
+        base = n5b8_ribbon_model(sheet, material=material, woven=woven, section=section)
+        return base.with_x0, lambda: n5b8_ribbon_rest(sheet, base)
+    return (lambda x: sheet_model(sheet, material=material, woven=woven, x=x, section=section),
+            lambda: rest_shape(sheet, material=material, woven=woven, section=section))

@@ -2,15 +2,29 @@
 
 Effective section properties (DESIGN.md, paper Fig. 2e), with ribbon thickness t:
 
-- stretching: Y = E·t_eff,axial with t_eff,axial = 2t for woven *and* continuous sheets
-  (CST-coupled bars of thickness 2t on every face);
-- bending, continuous: D = E(2t)³/(12(1−ν²)) everywhere;
-- bending, woven: h = ∛2·t on faces where two ribbons overlap (D = ¼ of continuous),
-  h = t on single-layer (and gap) faces and on the ``ribbon_line_edges`` (lines between
-  parallel ribbons, D = ⅛ of continuous). A hinge takes the mean D of its two faces,
-  or the ribbon-line value where its edge lies on a ribbon line;
-- pins (woven, optional): split pins bond the layers locally, so hinges on edges
-  touching a pin vertex get the continuous D.
+- stretching: Y = E·t_eff,axial with t_eff,axial = 2t for the woven sheet (CST-coupled
+  bars of thickness 2t on every face);
+- continuous counterpart: one sheet of thickness h_c for stretching and bending,
+  by default the paper's measured 0.3556 mm where the ribbons are the paper's
+  0.1905 mm Mylar (2t = 0.381 mm otherwise, or on request; see
+  :func:`continuous_thickness`);
+- bending, woven: D = E h³/(12(1−ν²)) with h = ∛2·t where two ribbons overlap
+  (D_overlap = ¼ of D(2t)) and h = t where one layer carries the bending (D_single =
+  ⅛ of D(2t)): single-layer faces, and the **bands** about the lines where one ribbon
+  layer is cut -- between neighbouring parallel ribbons of a dense weave and along the
+  patch seams, where only the group crossing the seam continues; split **pins** bond the
+  two layers, D(2t) over their area.
+
+Section models (``section.kind``):
+
+- ``"regions"`` (default): bands of width ``band_width`` and pin discs of radius
+  ``pin_radius`` are regions of the sheet (:mod:`wovenscan.geometry.regions`); each face
+  gets the area-weighted D of the regions it covers (computed exactly by clipping), so
+  the section has a physical extent and K_0 converges under refinement to a limit set by
+  the ribbon layout.
+- ``"edges"``: the earlier model, kept as a labelled option -- D_single on the single
+  mesh edges along ribbon lines and D(2t) on the edges touching a pin vertex. Its bands
+  have the width of one mesh cell, so their effect vanishes as h → 0.
 
 Hinge rest angles are π (the rest metric is the flat development ``face_uv`` of each
 patch, and ribbons continue straight across seams); bar rest lengths come from
@@ -19,15 +33,89 @@ patch, and ribbons continue straight across seams); bar rest lengths come from
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..errors import SolverError
+from ..geometry.corner import DEFAULT_RIBBON_THICKNESS, DEFAULT_RIBBON_WIDTH
+from ..geometry.ribbons import BAND_WIDTH_RIBBON_FRACTION, DEFAULT_PIN_RADIUS
 from ..geometry.sheet import REGION_OVERLAP, SheetMesh
 from .model import Model, bending_modulus, coerce_material, model_from_mesh
 
+#: the paper's measured thickness of the continuous counterpart (mm), for its 0.1905 mm
+#: Mylar ribbons (2t = 0.381 mm)
+PAPER_CONTINUOUS_THICKNESS = 0.3556
+
+
+@dataclass(frozen=True)
+class WovenSection:
+    """How the woven section is laid on the mesh, and the continuous counterpart's thickness.
+
+    Attributes
+    ----------
+    kind : {"regions", "edges"}
+        Section model (module docstring).
+    band_width : float or None
+        Width of the single-layer bands (mm); default ``BAND_WIDTH_RIBBON_FRACTION`` ×
+        the ribbon width. 0 removes them.
+    pin_radius : float or None
+        Radius of a pin's bonded disc (mm); default ``DEFAULT_PIN_RADIUS``.
+    continuous : None, "2t", "paper" or float
+        Thickness of the continuous counterpart: None (the paper's 0.3556 mm for the
+        paper's 0.1905 mm ribbons, 2t otherwise), "2t", "paper" (0.3556 mm) or mm.
+    """
+
+    kind: str = "regions"
+    band_width: float | None = None
+    pin_radius: float | None = None
+    continuous: object = None
+
+    @classmethod
+    def coerce(cls, spec) -> "WovenSection":
+        if spec is None:
+            return cls()
+        if isinstance(spec, cls):
+            return spec
+        if isinstance(spec, dict):
+            unknown = sorted(set(spec) - {"kind", "band_width", "pin_radius", "continuous"})
+            if unknown:
+                raise SolverError(f"section: unknown key(s) {unknown}; use kind, band_width, pin_radius, continuous")
+            return cls(**spec)
+        raise SolverError(f"section: expected a WovenSection, a dict or None, got {type(spec).__name__}")
+
+
+def continuous_thickness(t: float, spec=None) -> tuple[float, str]:
+    """Thickness (mm) of the continuous counterpart of ribbons of thickness ``t``, and
+    which rule gave it ("paper 0.3556 mm", "2t" or "given")."""
+    if spec is None:
+        if abs(t - DEFAULT_RIBBON_THICKNESS) <= 1e-9:
+            return PAPER_CONTINUOUS_THICKNESS, "paper 0.3556 mm"
+        return 2.0 * t, "2t"
+    if spec == "2t":
+        return 2.0 * t, "2t"
+    if spec == "paper":
+        return PAPER_CONTINUOUS_THICKNESS, "paper 0.3556 mm"
+    try:
+        h = float(spec)
+    except (TypeError, ValueError):
+        raise SolverError(f"section.continuous: expected None, '2t', 'paper' or a thickness in mm, got {spec!r}") \
+            from None
+    if not np.isfinite(h) or h <= 0:
+        raise SolverError(f"section.continuous: must be a positive thickness (mm), got {spec!r}")
+    return h, "given"
+
+
+def _ribbon_width(sheet: SheetMesh) -> float:
+    groups = sheet.meta.get("ribbon_groups") if isinstance(sheet.meta, dict) else None
+    if groups:
+        return float(min(g["width"] for g in groups))
+    return DEFAULT_RIBBON_WIDTH
+
 
 def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, strain: str = "engineering",
-                hinge_law: str = "linear", pins: bool = True, x=None, bending: str = "plate") -> Model:
+                hinge_law: str = "linear", pins: bool = True, x=None, bending: str = "plate",
+                section=None) -> Model:
     """Build the calibrated model of a :class:`SheetMesh`.
 
     Parameters
@@ -40,49 +128,82 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
         Edge strain measure of the membrane.
     hinge_law : {"linear", "enhanced"}
     pins : bool
-        Stiffen hinges at pin vertices (woven only).
+        Bond the layers at the pins (woven only).
     x : (n, 3) float, optional
         Reference coordinates (default ``sheet.vertices``).
+    section : WovenSection, dict or None
+        Section model and continuous thickness (see :class:`WovenSection`).
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
     mat = coerce_material(material)
+    sec = WovenSection.coerce(section)
+    if sec.kind not in ("regions", "edges"):
+        raise SolverError(f"section.kind: unknown section model {sec.kind!r}; choose 'regions' or 'edges'")
     E, nu = mat.E, mat.nu
     t = float(sheet.thickness)
     if not np.isfinite(t) or t <= 0:
         raise SolverError(f"sheet.thickness: must be a positive ribbon thickness (mm), got {t!r}")
     woven = sheet.woven if woven is None else bool(woven)
-    m = sheet.n_faces
-    if m == 0:
+    if sheet.n_faces == 0:
         raise SolverError("sheet: the mesh has no faces")
-    h_mem = 2.0 * t
-    D_cont = float(bending_modulus(E, nu, 2.0 * t))
+    D_2t = float(bending_modulus(E, nu, 2.0 * t))
     D_overlap = float(bending_modulus(E, nu, np.cbrt(2.0) * t))
     D_single = float(bending_modulus(E, nu, t))
+    meta = {"woven": woven, "t": t, "D_2t": D_2t, "D_overlap": D_overlap, "D_single": D_single,
+            "lbar": float(sheet.lbar)}
+    override = None
     if woven:
-        D_face = np.where(sheet.face_region == REGION_OVERLAP, D_overlap, D_single)
+        h_mem = 2.0 * t
+        meta["section"] = sec.kind
+        if sec.kind == "regions":
+            D_face = _region_D(sheet, sec, pins, D_2t, D_overlap, D_single, meta)
+        else:
+            D_face = np.where(sheet.face_region == REGION_OVERLAP, D_overlap, D_single)
+            override = _edge_override(sheet, pins, D_2t, D_single, meta)
     else:
-        D_face = np.full(m, D_cont)
-    rl = sheet.ribbon_line_edges
-    pin_nodes = sheet.pins if pins else np.zeros(0, np.int64)
-
-    def override(edges, De):
-        if not woven:
-            return De
-        De = De.copy()
-        n = sheet.n_vertices
-        if len(rl):
-            key = edges[:, 0] * n + edges[:, 1]
-            on = np.isin(key, rl[:, 0] * n + rl[:, 1])
-            De[on] = D_single
-        if len(pin_nodes):
-            at_pin = np.isin(edges, pin_nodes).any(1)
-            De[at_pin] = D_cont
-        return De
-
+        h_mem, rule = continuous_thickness(t, sec.continuous)
+        D_face = np.full(sheet.n_faces, float(bending_modulus(E, nu, h_mem)))
+        meta.update({"continuous_thickness": h_mem, "continuous_thickness_rule": rule})
+    meta.update({"t_membrane": h_mem, "D_continuous": float(bending_modulus(E, nu, h_mem)) if not woven else D_2t})
     x0 = sheet.vertices if x is None else x
-    meta = {"woven": woven, "t": t, "t_membrane": h_mem, "D_continuous": D_cont, "D_overlap": D_overlap,
-            "D_single": D_single, "pins": int(len(pin_nodes)), "lbar": float(sheet.lbar)}
     return model_from_mesh(x0, sheet.faces, sheet.face_uv, E=E, nu=nu, h_membrane=h_mem, D_face=D_face,
                            D_edge_override=override, strain=strain, hinge_law=hinge_law, meta=meta,
                            bending=bending)
+
+
+def _region_D(sheet, sec, pins, D_2t, D_overlap, D_single, meta) -> np.ndarray:
+    """Area-weighted D of every face over the pins, bands and its own weave region."""
+    from ..geometry.regions import face_region_areas, section_regions
+
+    bw = BAND_WIDTH_RIBBON_FRACTION * _ribbon_width(sheet) if sec.band_width is None else float(sec.band_width)
+    r = DEFAULT_PIN_RADIUS if sec.pin_radius is None else float(sec.pin_radius)
+    if not (np.isfinite(bw) and bw >= 0 and np.isfinite(r) and r >= 0):
+        raise SolverError(f"section: band_width and pin_radius must be finite lengths >= 0 (mm), got {bw!r}, {r!r}")
+    reg = section_regions(sheet, bw, r, pins=pins)
+    A = face_region_areas(sheet, reg)
+    D_base = np.where(sheet.face_region == REGION_OVERLAP, D_overlap, D_single)
+    D_face = (D_2t * A["pin"] + D_single * A["band"] + D_base * A["rest"]) / A["area"]
+    meta.update({"band_width": bw, "pin_radius": r if pins else 0.0, "n_pins": int(len(reg.pins)),
+                 "section_areas": {"pin": float(A["pin"].sum()), "band": float(A["band"].sum()),
+                                   "rest": float(A["rest"].sum())}})
+    return D_face
+
+
+def _edge_override(sheet, pins, D_2t, D_single, meta):
+    """The "edges" section: D_single on ribbon-line edges, D(2t) at pin vertices."""
+    rl = sheet.ribbon_line_edges
+    pin_nodes = sheet.pins if pins else np.zeros(0, np.int64)
+    meta["pins"] = int(len(pin_nodes))
+    n = sheet.n_vertices
+
+    def override(edges, De):
+        De = De.copy()
+        if len(rl):
+            key = edges[:, 0] * n + edges[:, 1]
+            De[np.isin(key, rl[:, 0] * n + rl[:, 1])] = D_single
+        if len(pin_nodes):
+            De[np.isin(edges, pin_nodes).any(1)] = D_2t
+        return De
+
+    return override

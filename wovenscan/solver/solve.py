@@ -228,12 +228,20 @@ class LinearResult:
     compliance : float
         fᵀu (N·mm).
     energy_stretch, energy_bend : float
-        ½ uᵀ K_stretch u and ½ uᵀ K_bend u (N·mm).
+        ½ uᵀ K_stretch u and ½ uᵀ K_bend u (N·mm), with the *material* stiffness of
+        the state (stretching: bars + membranes, bending: hinges + plates; no
+        initial-stress terms), as DESIGN.md defines the energy split.
     e_stretch, e_bend : float
-        Fractions of the stored energy.
+        Shares of the material energy ½ uᵀ K_mat u: both in [0, 1], summing to 1.
     reactions : (3n,) float
     residual : float
         ‖K u − f‖ on the free DOFs relative to ‖f‖ (solver check).
+    energy_prestress : float
+        ½ uᵀ K_σ u (N·mm), the initial-stress (geometric) part of the tangent the
+        state was solved with (0 with ``prestress=False``); reported on its own, never
+        folded into a share.
+    energy_support : float
+        ½ Σ k_s u² of spring supports (N·mm), not part of the sheet's material.
     """
 
     u: np.ndarray
@@ -245,6 +253,8 @@ class LinearResult:
     reactions: np.ndarray
     residual: float
     times: dict = field(default_factory=dict)
+    energy_prestress: float = 0.0
+    energy_support: float = 0.0
 
 
 # ============================================================================ internals
@@ -514,9 +524,10 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
 
     Solves ``K_ff u_f = f_f − K_fp u_p`` (prescribed values from ``supports.value``) and
     splits the stored energy ½uᵀKu into stretching (bars + membranes) and bending
-    (hinges). Where the state carries prestress the geometric terms are included in
-    the tangent (and so in the split) unless ``prestress=False`` (material stiffness of
-    the current geometry only).
+    (hinges + plates) with the material stiffness of the state. Where the state carries
+    prestress the geometric terms are included in the tangent that is solved unless
+    ``prestress=False`` (material stiffness of the current geometry only); their energy
+    is ``energy_prestress``, outside the split.
 
     Large systems (``linalg.ND_MIN_DOFS`` free DOFs or more) are factorised by the
     nested-dissection multifrontal Cholesky of :mod:`wovenscan.solver.linalg`, ordered
@@ -548,9 +559,12 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
     t3 = time.perf_counter()
     u = up.copy()
     u[free] = uf
-    Ks, Kb = ev.K_parts["stretch"], ev.K_parts["bend"]
-    es = 0.5 * float(u @ (Ks @ u)) + 0.5 * float(ks @ (u * u))
-    eb = 0.5 * float(u @ (Kb @ u))
+    # the split uses the material stiffness (DESIGN.md "Energy split"); the tangent's
+    # initial-stress part is reported on its own
+    mat = model.evaluate(u=u_ref, stiffness=True, split=True, geometric=False) if prestress else ev
+    es = 0.5 * float(u @ (mat.K_parts["stretch"] @ u))
+    eb = 0.5 * float(u @ (mat.K_parts["bend"] @ u))
+    epre = 0.5 * float(u @ (ev.K @ u)) - es - eb if prestress else 0.0
     tot = es + eb
     res = float(np.linalg.norm(Kff @ uf - b) / max(np.linalg.norm(b), 1e-300))
     reactions = K @ u - sys.f
@@ -558,7 +572,9 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
                         e_stretch=es / tot if tot > 0 else float("nan"),
                         e_bend=eb / tot if tot > 0 else float("nan"), reactions=reactions, residual=res,
                         times={"evaluate_assemble": t1 - t0, "reduce": t2 - t1, "factor_solve": t3 - t2,
-                               **{f"factor_{k}": v for k, v in sinfo.times.items()}})
+                               "evaluate_material": time.perf_counter() - t3,
+                               **{f"factor_{k}": v for k, v in sinfo.times.items()}},
+                        energy_prestress=epre, energy_support=0.5 * float(ks @ (u * u)))
 
 
 def newton_solve(model: Model, supports: Supports, load, *, n_steps: int = 1, u0=None,
