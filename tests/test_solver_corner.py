@@ -50,12 +50,23 @@ def test_bi3_rest_shape_converges_and_closes_seams(bi3, bi3_rest):
 
 @pytest.mark.parametrize("load", ["axial", "bending"])
 def test_bi3_stiffness_ratio_within_theoretical_bounds(bi3, bi3_rest, load):
+    """Against a 2t continuous sheet the woven section is between 1 (same Y) and 1/8 (D/8)
+    of it everywhere, so 1 <= K_cont/K_woven <= 8 (DESIGN.md)."""
+    two_t = {"continuous": "2t"}
     kw = linear_stiffness(bi3, load=load, woven=True, rest=bi3_rest[True])
-    kc = linear_stiffness(bi3, load=load, woven=False, rest=bi3_rest[False])
+    kc = linear_stiffness(bi3, load=load, woven=False, rest=rest_shape(bi3, woven=False, section=two_t),
+                          section=two_t)
+    assert kc.section["continuous_thickness_rule"] == "2t"
     ratio = kc.k0 / kw.k0
     assert 1.0 <= ratio <= 8.0
     assert 0 < kw.e_stretch < 1 and kw.e_stretch + kw.e_bend == pytest.approx(1.0)
     assert "clamped" in kw.boundary_conditions
+    # the default counterpart is the paper's 0.3556 mm sheet: q = h_c/2t scales Y by q and D by q³
+    k3 = linear_stiffness(bi3, load=load, woven=False, rest=bi3_rest[False])
+    assert k3.section["continuous_thickness"] == 0.3556
+    q = 0.3556 / 0.381
+    assert q ** 3 <= k3.k0 / kw.k0 <= 8.0 * q ** 3  # pins: D(2t) > D(0.3556 mm)
+    assert k3.k0 < kc.k0
 
 
 def test_axial_loading_stretches_more_than_bending(bi3, bi3_rest):

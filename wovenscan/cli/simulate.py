@@ -3,6 +3,8 @@
     wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
     wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--json]
         [--load-model disc|plate|point] [--load-radius MM] [--support-radius MM]
+        [--model tri|n5b8-ribbon] [--section regions|edges] [--band-width MM] [--pin-radius MM]
+        [--continuous-thickness paper|2t|MM]
 
 ``rest`` writes ``DIR/rest_<topology>.ply`` (the rest shape with patch/region scalars)
 and ``DIR/rest_<topology>.json`` (energy, iterations, final residual, largest seam gap
@@ -11,7 +13,12 @@ the boundary conditions (the load model and radii included; defaults in
 :func:`wovenscan.solver.linear_stiffness`: axial = uniform contact pressure within
 0.1 L̄ of the apex with the corners clamped within 0.1 L̄, bending = point load and
 point clamps); ``--compare`` solves woven and continuous and prints
-K_cont/K_woven beside the paper's values (never used to tune anything).
+K_cont/K_woven beside the paper's values (never used to tune anything). ``--model
+n5b8-ribbon`` solves the paper's ribbon-scale N5B8 discretisation (one panel per ribbon
+crossing, no pins; ``--h`` is ignored) instead of the refined triangle model. The energy
+split is that of the material stiffness; the initial-stress energy is printed beside it.
+The continuous counterpart is the paper's 0.3556 mm sheet unless
+``--continuous-thickness 2t`` (or a thickness in mm) is given; the output says which.
 """
 
 from __future__ import annotations
@@ -47,6 +54,18 @@ def add_arguments(parser):
     parser.add_argument("--support-radius", type=float, default=None,
                         help="stiffness: radius of the clamped patch at each outer corner (mm); "
                              "default 0.1 L̄ for axial, 0 (corner vertex alone) for bending")
+    parser.add_argument("--model", choices=["tri", "n5b8-ribbon"], default="tri",
+                        help="stiffness: refined triangle model (default) or the paper's ribbon-scale N5B8 model")
+    parser.add_argument("--section", choices=["regions", "edges"], default="regions",
+                        help="woven section: bands and pins with physical extent (default) or the earlier "
+                             "single-edge model")
+    parser.add_argument("--band-width", type=float, default=None,
+                        help="width of the single-layer bands about ribbon lines and seams (mm), default half a "
+                             "ribbon width")
+    parser.add_argument("--pin-radius", type=float, default=None, help="radius of a pin's bonded disc (mm), default 3")
+    parser.add_argument("--continuous-thickness", default=None,
+                        help="continuous counterpart: 'paper' (0.3556 mm, default for the paper's ribbons), "
+                             "'2t', or a thickness in mm")
 
 
 def _topology(name: str) -> int:
@@ -56,6 +75,17 @@ def _topology(name: str) -> int:
     if not m:
         raise InputError(f"corner: expected bi2 .. bi8, got {name!r}")
     return int(m.group(1))
+
+
+def _continuous(spec):
+    from ..errors import InputError
+
+    if spec is None or spec in ("paper", "2t"):
+        return spec
+    try:
+        return float(spec)
+    except ValueError:
+        raise InputError(f"--continuous-thickness: expected 'paper', '2t' or a thickness in mm, got {spec!r}") from None
 
 
 def run(args) -> int:
@@ -69,13 +99,20 @@ def run(args) -> int:
 
     n = _topology(args.corner)
     mat = SectionMaterial(args.E, args.nu)
-    sheet = corner_mesh(n, h=args.h, woven=True)
+    section = {"kind": args.section, "band_width": args.band_width, "pin_radius": args.pin_radius,
+               "continuous": _continuous(args.continuous_thickness)}
+    if args.what == "stiffness" and args.model == "n5b8-ribbon":
+        from ..solver.ribbonscale import ribbon_scale_sheet
+
+        sheet = ribbon_scale_sheet(n, woven=True)
+    else:
+        sheet = corner_mesh(n, h=args.h, woven=True)
     if args.what == "rest":
         if not args.out:
             raise InputError("simulate rest: --out DIR is required")
         out = Path(args.out)
         r = rest_shape(sheet, n_starts=args.starts, seed=args.seed, material=mat,
-                       woven=False if args.continuous else None)
+                       woven=False if args.continuous else None, section=section)
         from ..geometry.export import export_sheet
 
         ply = out / f"rest_bi{n}.ply"
@@ -101,16 +138,22 @@ def run(args) -> int:
     res = {}
     for wv in cases:
         s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv, load_model=args.load_model,
-                             load_radius=args.load_radius, support_radius=args.support_radius)
+                             load_radius=args.load_radius, support_radius=args.support_radius,
+                             model=args.model, section=section)
         res["woven" if wv else "continuous"] = {
-            "k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "displacement": s.displacement,
+            "k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "energy_stretch": s.energy_stretch,
+            "energy_bend": s.energy_bend, "energy_prestress": s.energy_prestress, "section": s.section,
+            "displacement": s.displacement,
             "P": s.P, "load_node": s.load_node, "direction": s.direction,
             "boundary_conditions": s.boundary_conditions, "load_model": s.load_model,
             "load_radius": s.load_radius, "support_radius": s.support_radius,
             "n_load_nodes": int(len(s.load_nodes)),
             "rest_energy": s.rest.energy if s.rest else None}
-    rec = {"topology": f"Bi{n}", "load": args.load, "h": args.h, "results": res,
-           "units": {"k0": "N/mm", "displacement": "mm", "P": "N", "load_radius": "mm", "support_radius": "mm"}, "material": {"E": mat.E, "nu": mat.nu}}
+    rec = {"topology": f"Bi{n}", "load": args.load, "model": args.model,
+           "h": None if args.model == "n5b8-ribbon" else args.h, "n_vertices": sheet.n_vertices, "results": res,
+           "units": {"k0": "N/mm", "displacement": "mm", "P": "N", "load_radius": "mm", "support_radius": "mm",
+                     "energy_stretch": "N*mm", "energy_bend": "N*mm", "energy_prestress": "N*mm"},
+           "material": {"E": mat.E, "nu": mat.nu}}
     if args.compare:
         rec["k_cont_over_k_woven"] = res["continuous"]["k0"] / res["woven"]["k0"]
         rec["paper"] = {"k_cont_over_k_woven": PAPER[args.load]["ratio"],
@@ -119,8 +162,13 @@ def run(args) -> int:
         print(to_json(rec), end="")
         return 0
     for key, v in res.items():
-        print(f"Bi{n} {args.load} {key}: K_0 = {v['k0']:.6g} N/mm, E_stretch = {100 * v['e_stretch']:.1f}%, "
-              f"E_bend = {100 * v['e_bend']:.1f}%")
+        sec = v["section"]
+        what = (f"continuous {sec['continuous_thickness']:g} mm ({sec['continuous_thickness_rule']})"
+                if "continuous_thickness" in sec else f"section {sec.get('section', sec.get('section_rule', ''))}")
+        print(f"Bi{n} {args.load} {key} [{args.model}, {what}]: K_0 = {v['k0']:.6g} N/mm, "
+              f"E_stretch = {100 * v['e_stretch']:.1f}%, E_bend = {100 * v['e_bend']:.1f}% of the material energy; "
+              f"prestress energy {v['energy_prestress']:.3g} N·mm beside "
+              f"{v['energy_stretch'] + v['energy_bend']:.3g} N·mm")
     print(f"boundary conditions: {next(iter(res.values()))['boundary_conditions']}")
     if args.compare:
         p = PAPER[args.load]

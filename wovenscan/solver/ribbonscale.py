@@ -12,7 +12,8 @@ that discretisation as a named alternative to the refined triangle model
   Liu & Paulino 2018) with the effective section (DESIGN.md): bars of thickness
   t_eff,axial = 2t, panel bending (the spoke hinges) with h = ∛2·t (two ribbons overlap
   in every crossing) and fold hinges on the panel edges -- the lines between parallel
-  ribbons and the seams, where one layer is cut -- with h = t. The continuous
+  ribbons and the seams, where one layer is cut -- with h = t; the panel hinges take the
+  linear law (MERLIN2's super-linear one has no stiffness at a flat panel). The continuous
   counterpart uses its thickness (:func:`~wovenscan.solver.sheetmodel.continuous_thickness`)
   everywhere.
 - rest metric: bar rest lengths from the flat development of every panel, all hinge
@@ -116,7 +117,11 @@ def n5b8_ribbon_model(sheet: SheetMesh, *, material=None, woven: bool | None = N
     bars = BarSet(mb.bars.nodes, L, mat.E * mb.bars.area * L, mb.bars.area, "green", "ogden")
     k = np.concatenate([mh.hinges.k[:Nb], mf.hinges.k[Nb:]])
     hg = mb.hinges
-    hinges = HingeSet(hg.nodes, np.full(len(hg.nodes), np.pi), k, law=hg.law, theta1=hg.theta1,
+    # panel bending with the linear law: MERLIN2's super-linear law has a zero tangent at
+    # Δθ = 0 (floored at 0.001 k), which turns every flat panel of the self-morphed state
+    # into a near-mechanism for the linear analysis that K_0 is
+    law = np.where(hg.kind == 0, 0, hg.law)
+    hinges = HingeSet(hg.nodes, np.full(len(hg.nodes), np.pi), k, law=law, theta1=hg.theta1,
                       theta2=hg.theta2, kind=hg.kind)
     meta = {"model": MODEL_NAME, "woven": woven, "t": t, "thicknesses": ts, "section_rule": rule,
             "E": mat.E, "nu": mat.nu, "n_panels": int(len(q)), "Ls": mb.meta["Ls"], "pins": 0,
@@ -126,15 +131,39 @@ def n5b8_ribbon_model(sheet: SheetMesh, *, material=None, woven: bool | None = N
     return Model(sheet.vertices, bars=bars, hinges=hinges, meta=meta)
 
 
+def _starts(sheet: SheetMesh):
+    """Start shapes: the sheet's embedding and, for n = 3..6, the exactly isometric
+    folded one (the coarse panels make the rest state fold sharply near the centre, and
+    a start on the far side of that fold can end in a crumpled local minimum: Bi3 woven
+    from the cone start 24.3 N·mm, from the folded start 2.1 N·mm)."""
+    from ..geometry.mesh import _FOLDED, _folded_points
+
+    out = [("embedding", sheet.vertices)]
+    meta = sheet.meta
+    n = int(meta.get("n", 0))
+    if n in _FOLDED and "vertex_uv" in meta and len(meta["vertex_uv"]) == sheet.n_vertices:
+        out.append(("folded", _folded_points(n, np.asarray(meta["vertex_patch"]), np.asarray(meta["vertex_uv"]))))
+    return out
+
+
 def n5b8_ribbon_rest(sheet: SheetMesh, model: Model, *, tol=TOL, max_iter: int = 1000):
-    """Self-morphed rest shape of the ribbon-scale model (3-2-1 supports, from the
-    sheet's embedding), as a :class:`~wovenscan.solver.corner.RestShapeResult`."""
+    """Self-morphed rest shape of the ribbon-scale model (3-2-1 supports), the lowest-
+    energy converged state over the starts of :func:`_starts`, as a
+    :class:`~wovenscan.solver.corner.RestShapeResult` (``candidates`` lists every start)."""
     from .corner import RestShapeResult, supports_321
     from .solve import make_supports, minimize_energy
 
     t0 = time.perf_counter()
-    clamp, fix, text = supports_321(model.x0, sheet.centre)
-    res = minimize_energy(model, make_supports(model.n_nodes, clamp=clamp, fix=fix), tol=tol, max_iter=max_iter)
+    best, candidates = None, []
+    for label, X in _starts(sheet):
+        m = model.with_x0(X)
+        clamp, fix, text = supports_321(X, sheet.centre)
+        res = minimize_energy(m, make_supports(m.n_nodes, clamp=clamp, fix=fix), tol=tol, max_iter=max_iter)
+        candidates.append({"label": label, "energy": res.energy, "converged": res.converged,
+                           "iterations": res.iterations, "reason": res.reason})
+        if best is None or (res.converged, -res.energy) > (best[0].converged, -best[0].energy):
+            best = (res, text, label)
+    res, text, label = best
     l_rest = model.bars.rest
     l_now = np.linalg.norm(res.x[model.bars.nodes[:, 0]] - res.x[model.bars.nodes[:, 1]], axis=1)
     strain = float(np.max(np.abs(l_now - l_rest) / l_rest))
@@ -142,5 +171,5 @@ def n5b8_ribbon_rest(sheet: SheetMesh, model: Model, *, tol=TOL, max_iter: int =
                            iterations=res.iterations,
                            residual=float(res.residual_history[-1]) if res.residual_history else float("nan"),
                            max_seam_gap=0.0, max_seam_strain=float("nan"), max_edge_strain=strain,
-                           converged=res.converged, reason=res.reason, supports=text,
-                           lbar=float(sheet.lbar), time_s=time.perf_counter() - t0)
+                           converged=res.converged, reason=f"{res.reason} (start: {label})", supports=text,
+                           candidates=candidates, lbar=float(sheet.lbar), time_s=time.perf_counter() - t0)

@@ -157,7 +157,8 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
         h_mem = 2.0 * t
         meta["section"] = sec.kind
         if sec.kind == "regions":
-            D_face = _region_D(sheet, sec, pins, D_2t, D_overlap, D_single, meta)
+            D_face, info = woven_face_D(sheet, material=mat, section=sec, pins=pins)
+            meta.update(info)
         else:
             D_face = np.where(sheet.face_region == REGION_OVERLAP, D_overlap, D_single)
             override = _edge_override(sheet, pins, D_2t, D_single, meta)
@@ -172,10 +173,27 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
                            bending=bending)
 
 
-def _region_D(sheet, sec, pins, D_2t, D_overlap, D_single, meta) -> np.ndarray:
-    """Area-weighted D of every face over the pins, bands and its own weave region."""
+def woven_face_D(sheet: SheetMesh, *, material=None, section=None, pins: bool = True):
+    """Bending modulus of every face of a woven sheet under the banded section.
+
+    Each face gets the area-weighted D of the regions it covers: D(2t) on pin discs,
+    D_single = D(t) on the bands and single-layer faces, D_overlap = D(∛2 t) elsewhere
+    (areas exact, :func:`~wovenscan.geometry.regions.face_region_areas`).
+
+    Returns
+    -------
+    D_face : (m,) float
+        N·mm.
+    info : dict
+        ``band_width``, ``pin_radius`` (mm), ``n_pins``, ``section_areas`` (mm²: pin,
+        band, rest).
+    """
     from ..geometry.regions import face_region_areas, section_regions
 
+    mat = coerce_material(material)
+    sec = WovenSection.coerce(section)
+    t = float(sheet.thickness)
+    D_2t, D_overlap, D_single = (float(bending_modulus(mat.E, mat.nu, h)) for h in (2 * t, np.cbrt(2.0) * t, t))
     bw = BAND_WIDTH_RIBBON_FRACTION * _ribbon_width(sheet) if sec.band_width is None else float(sec.band_width)
     r = DEFAULT_PIN_RADIUS if sec.pin_radius is None else float(sec.pin_radius)
     if not (np.isfinite(bw) and bw >= 0 and np.isfinite(r) and r >= 0):
@@ -184,10 +202,9 @@ def _region_D(sheet, sec, pins, D_2t, D_overlap, D_single, meta) -> np.ndarray:
     A = face_region_areas(sheet, reg)
     D_base = np.where(sheet.face_region == REGION_OVERLAP, D_overlap, D_single)
     D_face = (D_2t * A["pin"] + D_single * A["band"] + D_base * A["rest"]) / A["area"]
-    meta.update({"band_width": bw, "pin_radius": r if pins else 0.0, "n_pins": int(len(reg.pins)),
-                 "section_areas": {"pin": float(A["pin"].sum()), "band": float(A["band"].sum()),
-                                   "rest": float(A["rest"].sum())}})
-    return D_face
+    return D_face, {"band_width": bw, "pin_radius": r if pins else 0.0, "n_pins": int(len(reg.pins)),
+                    "section_areas": {"pin": float(A["pin"].sum()), "band": float(A["band"].sum()),
+                                      "rest": float(A["rest"].sum())}}
 
 
 def _edge_override(sheet, pins, D_2t, D_single, meta):
