@@ -134,7 +134,9 @@ def tables(rows, levels_h):
           "the ribbon lines and seams (D/8), pin discs of 3 mm radius at the external crossings (D(2t)), "
           "the rest D/4 (overlap). `edges`: the earlier section on single edges and pin vertices. "
           "Continuous counterpart at the paper's 0.3556 mm unless marked 2t. Richardson: "
-          "`reproduce_paper.richardson` (observed order from the last three levels where monotone). "
+          "`reproduce_paper.richardson` (observed order from the last three levels where monotone, in "
+          "[0.5, 4], else order 1 assumed); h = 6.5 mm does not resolve the 6.5 mm load disc and jaws, so "
+          "the orders and limits come from 3.25, 1.625 and 0.8125 mm. "
           "Paper values for comparison only; nothing is tuned to them. Machine shared by 5 engineers "
           "(2 cores): times are indicative.", ""]
     for load in LOADS:
@@ -145,12 +147,18 @@ def tables(rows, levels_h):
             md.append(_rich_row(f"K_0 {variant} (N/mm)", hs, k))
             hs, e = _pick(rows, variant, load, "e_stretch")
             md.append(_rich_row(f"E_stretch {variant}", hs, e, "{:.4f}"))
+        lim = []
         for cont in ("continuous 0.3556", "continuous 2t"):
             for w in ("regions", "edges"):
                 hs, kc = _pick(rows, cont, load, "k0")
                 _, kw = _pick(rows, w, load, "k0")
                 md.append(_rich_row(f"K_cont/K_woven ({cont} / {w})", hs, [a / b for a, b in zip(kc, kw)], "{:.4f}"))
-        md += ["", f"paper: K_cont/K_woven ≈ {PAPER[load][0]}, E_stretch (woven) ≈ {PAPER[load][1]:.0%}", ""]
+                Rc, Rw = richardson(hs, kc), richardson(hs, kw)
+                q = Rc["extrapolated"] / Rw["extrapolated"]
+                lim.append(f"| {cont} / {w} | {q:.3f} ± {q * (Rc['error'] / Rc['value'] + Rw['error'] / Rw['value']):.2g} |")
+        md += ["", "Ratio of the Richardson limits of K_0 (error: the two relative error estimates added):", "",
+               "| K_cont / K_woven | limit |", "|---|---|", *lim,
+               "", f"paper: K_cont/K_woven ≈ {PAPER[load][0]}, E_stretch (woven) ≈ {PAPER[load][1]:.0%}", ""]
     rs = [r for r in rows if r["model"] == "n5b8-ribbon"]
     if rs:
         md += ["## The paper's ribbon-scale N5B8 model (one panel per 13 mm crossing, no pins)", "",
@@ -185,7 +193,14 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", type=int, default=4)
     ap.add_argument("--sensitivity-h", type=float, default=1.625)
     ap.add_argument("--out", default=str(ROOT / "pipelines" / "results"))
+    ap.add_argument("--from-csv", default=None, help="rewrite the Markdown table from a CSV of an earlier run")
     a = ap.parse_args(argv)
+    if a.from_csv:
+        rows = _read_csv(a.from_csv)
+        md = tables(rows, sorted({r["h"] for r in rows if r["model"] == "tri"}, reverse=True)[:a.levels])
+        _write(Path(a.out) / "woven_section_convergence.md", md)
+        print(md)
+        return 0
 
     def log(msg):
         print(msg, flush=True)
@@ -202,11 +217,26 @@ def main(argv=None) -> int:
         w.writerows(rows)
     tmp.replace(out / "woven_section_convergence.csv")
     md = tables(rows, [6.5 / 2 ** k for k in range(a.levels)])
-    tmp = out / "woven_section_convergence.md.tmp"
-    tmp.write_text(md)
-    tmp.replace(out / "woven_section_convergence.md")
+    _write(out / "woven_section_convergence.md", md)
     print(md)
     return 0
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _read_csv(path) -> list:
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            for k in ("h", "k0", "e_stretch", "e_bend", "energy_prestress", "prestress_over_material", "time_s"):
+                r[k] = float(r[k])
+            r["nodes"], r["rest_iterations"] = int(r["nodes"]), int(r["rest_iterations"])
+            rows.append(r)
+    return rows
 
 
 if __name__ == "__main__":

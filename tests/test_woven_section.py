@@ -226,3 +226,22 @@ def test_cli_n5b8_ribbon_model(capsys):
     for v in rec["results"].values():
         assert 0 <= v["e_stretch"] <= 1 and v["e_stretch"] + v["e_bend"] == pytest.approx(1.0)
     assert main(["simulate", "stiffness", "bi3", "--continuous-thickness", "thick"]) == 2
+
+
+@pytest.mark.slow
+def test_bi3_banded_section_converges_under_refinement():
+    """Bi3 self-morphed, h = 3.25, 1.625, 0.8125 mm (about 6 min on 2 shared cores): K_0 of
+    the axial and the disc-loaded bending cases converges (each difference under 0.6 of
+    the one before; pipelines/results/woven_section_convergence.md has the full table)."""
+    ks = {"axial": [], "bending": []}
+    for h in (3.25, 1.625, 0.8125):
+        sheet = corner_mesh(3, h=h)
+        rest = None
+        for load in ks:
+            kw = {} if load == "axial" else {"load_model": "disc", "support_radius": 6.5}
+            k = linear_stiffness(sheet, load=load, rest=rest if rest is not None else True, **kw)
+            rest = k.rest
+            ks[load].append(k.k0)
+    for load, v in ks.items():
+        d = np.abs(np.diff(v))
+        assert d[1] < 0.6 * d[0], (load, v)

@@ -30,6 +30,13 @@ Linear stiffness
     - ``bending``: a point load at the vertex of patch P1 closest to the centroid of
       its development ("the middle of a patch"), along the surface normal there;
       corner vertices clamped alone.
+
+    The energy split is DESIGN.md's: shares of ½uᵀK_mat u with K_mat the material
+    stiffness (stretching + bending) at the rest state; the initial-stress energy of the
+    increment is reported on its own (``StiffnessResult.energy_prestress``). ``model``
+    picks the refined triangle model or the paper's ribbon-scale N5B8 model
+    (:mod:`wovenscan.solver.ribbonscale`); ``section`` the woven section and the
+    continuous counterpart's thickness (the paper's 0.3556 mm by default).
 """
 
 from __future__ import annotations
