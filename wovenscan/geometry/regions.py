@@ -93,22 +93,30 @@ def clip_convex_area(tri: np.ndarray, planes: np.ndarray) -> np.ndarray:
     P = np.zeros((k, M, 2))
     P[:, :3] = tri
     cnt = np.full(k, 3, dtype=np.int64)
+    for h in range(H):
+        w = min(int(cnt.max(initial=0)), M - 1)   # vertices in use (one more after a cut)
+        idx = np.arange(w)
+        a, b, c = planes[:, h, 0:1], planes[:, h, 1:2], planes[:, h, 2:3]
+        s = a * P[:, :w, 0] + b * P[:, :w, 1] - c                    # (k, w)
+        valid = idx[None] < cnt[:, None]
+        # only polygons this half-plane cuts change (most pairs lie wholly inside)
+        cut = np.flatnonzero((valid & (s > 0)).any(axis=1))
+        if not len(cut):
+            continue
+        Pc, sc, cc, vc = P[cut, :w], s[cut], cnt[cut], valid[cut]
+        rows = np.arange(len(cut))[:, None]
+        nxt = (idx[None] + 1) % np.maximum(cc, 1)[:, None]
+        Pn, sn = Pc[rows, nxt], sc[rows, nxt]
+        ins, insn = sc <= 0, sn <= 0
+        denom = np.where(sc != sn, sc - sn, 1.0)
+        X = Pc + (Pn - Pc) * (sc / denom)[..., None]
+        out = np.stack([Pc, X], axis=2).reshape(len(cut), 2 * w, 2)
+        keep = np.stack([vc & ins, vc & (ins != insn)], axis=2).reshape(len(cut), 2 * w)
+        order = np.argsort(~keep, axis=1, kind="stable")[:, :w + 1]
+        P[cut, :w + 1] = np.take_along_axis(out, order[..., None], axis=1)
+        cnt[cut] = keep.sum(axis=1)
     idx = np.arange(M)
     rows = np.arange(k)[:, None]
-    for h in range(H):
-        a, b, c = planes[:, h, 0:1], planes[:, h, 1:2], planes[:, h, 2:3]
-        s = a * P[..., 0] + b * P[..., 1] - c                        # (k, M)
-        valid = idx[None] < cnt[:, None]
-        nxt = (idx[None] + 1) % np.maximum(cnt, 1)[:, None]
-        Pn, sn = P[rows, nxt], s[rows, nxt]
-        ins, insn = s <= 0, sn <= 0
-        denom = np.where(s != sn, s - sn, 1.0)
-        X = P + (Pn - P) * (s / denom)[..., None]
-        out = np.stack([P, X], axis=2).reshape(k, 2 * M, 2)
-        keep = np.stack([valid & ins, valid & (ins != insn)], axis=2).reshape(k, 2 * M)
-        order = np.argsort(~keep, axis=1, kind="stable")[:, :M]
-        P = np.take_along_axis(out, order[..., None], axis=1)
-        cnt = keep.sum(axis=1)
     valid = idx[None] < cnt[:, None]
     nxt = (idx[None] + 1) % np.maximum(cnt, 1)[:, None]
     Pn = P[rows, nxt]
