@@ -108,6 +108,16 @@ def test_derivatives_match_finite_differences_and_kernels_agree():
     assert abs(kn.K - ev.K).max() < 1e-12 * np.abs(K).max()
 
 
+def test_compiled_stencil_fits_equal_the_numpy_reference():
+    rng = np.random.default_rng(3)
+    P = rng.standard_normal((500, 12, 2))
+    valid = rng.random((500, 12)) > 0.4
+    valid[:, :3] = True                         # as in the element: the central vertices are always there
+    ref = ebst._quadratic_gradient(P, valid, backend="numpy")
+    got = ebst._quadratic_gradient(P, valid, backend="numba")
+    assert np.abs(got - ref).max() < 1e-9 * np.abs(ref).max()
+
+
 def test_rigid_motion_of_a_stress_free_curved_shell_stores_nothing():
     rng = np.random.default_rng(1)
     uv, faces = plate_mesh("delaunay", 8, seed=1)

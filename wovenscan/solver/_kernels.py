@@ -1231,3 +1231,90 @@ def _shell_normal_hessian(M, We, Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb):
                     val = w * dt[v, d, i]
                     H[3 * j + d, 3 * v + i] += val
                     H[3 * v + i, 3 * j + d] += val
+
+
+@njit(cache=True, fastmath={'contract'})
+def lsq_gradient_weights(P, valid, penalty, out):
+    """Gradient weights at the origin of penalised least-squares quadratics (one per row).
+
+    For each row k: the quadratic c·(1, x, y, x², xy, y²) minimising
+    Σ_valid (c·v_j − φ_j)² + penalty·|c_quad|² over the valid points P[k, j] (scaled by their
+    RMS radius), solved by Householder QR of the augmented (s + 3) × 6 matrix; out[k] (2, s)
+    receives the rows of ∂c/∂φ giving ∇φ(0). Same result as the numpy form in
+    :func:`~wovenscan.solver.ebst._quadratic_gradient` (tests).
+    """
+    K, s = valid.shape
+    rows = s + 3
+    A = np.empty((rows, 6))
+    V = np.empty((6, rows))
+    vn = np.empty(6)
+    y = np.empty(rows)
+    sp = np.sqrt(penalty)
+    for k in range(K):
+        cnt = 0
+        ss = 0.0
+        for j in range(s):
+            if valid[k, j]:
+                cnt += 1
+                ss += P[k, j, 0] * P[k, j, 0] + P[k, j, 1] * P[k, j, 1]
+        scale = np.sqrt(ss / max(cnt, 1))
+        for j in range(s):
+            px = P[k, j, 0] / scale
+            py = P[k, j, 1] / scale
+            w = 1.0 if valid[k, j] else 0.0
+            A[j, 0] = w
+            A[j, 1] = w * px
+            A[j, 2] = w * py
+            A[j, 3] = w * px * px
+            A[j, 4] = w * px * py
+            A[j, 5] = w * py * py
+        for r in range(3):
+            for c in range(6):
+                A[s + r, c] = 0.0
+            A[s + r, 3 + r] = sp
+        for c in range(6):                                  # Householder QR, reflectors in V
+            nrm = 0.0
+            for i in range(c, rows):
+                nrm += A[i, c] * A[i, c]
+            nrm = np.sqrt(nrm)
+            alpha = -nrm if A[c, c] >= 0 else nrm
+            for i in range(rows):
+                V[c, i] = A[i, c] if i >= c else 0.0
+            V[c, c] -= alpha
+            vv = 0.0
+            for i in range(c, rows):
+                vv += V[c, i] * V[c, i]
+            vn[c] = vv
+            if vv == 0.0:
+                continue
+            for j in range(c, 6):
+                d = 0.0
+                for i in range(c, rows):
+                    d += V[c, i] * A[i, j]
+                f = 2.0 * d / vv
+                for i in range(c, rows):
+                    A[i, j] -= f * V[c, i]
+        for j in range(s):                                  # column j of R⁻¹ (Qᵀ)[:6]
+            if not valid[k, j]:
+                out[k, 0, j] = 0.0
+                out[k, 1, j] = 0.0
+                continue
+            for i in range(rows):
+                y[i] = 0.0
+            y[j] = 1.0
+            for c in range(6):
+                if vn[c] == 0.0:
+                    continue
+                d = 0.0
+                for i in range(c, rows):
+                    d += V[c, i] * y[i]
+                f = 2.0 * d / vn[c]
+                for i in range(c, rows):
+                    y[i] -= f * V[c, i]
+            x5 = y[5] / A[5, 5]
+            x4 = (y[4] - A[4, 5] * x5) / A[4, 4]
+            x3 = (y[3] - A[3, 4] * x4 - A[3, 5] * x5) / A[3, 3]
+            x2 = (y[2] - A[2, 3] * x3 - A[2, 4] * x4 - A[2, 5] * x5) / A[2, 2]
+            x1 = (y[1] - A[1, 2] * x2 - A[1, 3] * x3 - A[1, 4] * x4 - A[1, 5] * x5) / A[1, 1]
+            out[k, 0, j] = x1 / scale
+            out[k, 1, j] = x2 / scale

@@ -122,14 +122,23 @@ _SIDE_SLOTS = np.array([[0, 1, 2, 3, 4, 5, 6 + 2 * k, 7 + 2 * k] for k in range(
 _LSQ_QUAD_PENALTY = 1e-12
 
 
-def _quadratic_gradient(P, valid):
+def _quadratic_gradient(P, valid, backend: str = "numba"):
     """Gradient weights at the origin of the least-squares quadratic through points P.
 
     P : (k, s, 2) stencil coordinates relative to the evaluation point; valid : (k, s).
     Returns (k, 2, s): ∇φ(0) = Σ_j G[:, j] φ_j. Exact for quadratic fields where the valid
-    points determine a quadratic, and for linear fields always.
+    points determine a quadratic, and for linear fields always. ``backend="numba"``: one
+    Householder QR per row (:func:`~wovenscan.solver._kernels.lsq_gradient_weights`);
+    ``"numpy"``: the batched pseudo-inverse, the reference.
     """
     k, n = valid.shape
+    if backend == "numba":
+        from . import _kernels as kn
+
+        out = np.empty((k, 2, n))
+        kn.lsq_gradient_weights(np.ascontiguousarray(P, dtype=np.float64),
+                                np.ascontiguousarray(valid, dtype=np.bool_), _LSQ_QUAD_PENALTY, out)
+        return out
     scale = np.sqrt(np.sum(np.where(valid, np.einsum("ksa,ksa->ks", P, P), 0.0), 1) /
                     np.maximum(valid.sum(1), 1))
     X = P / scale[:, None, None]
