@@ -112,6 +112,19 @@ def _order(ns, ratios):
     return float(np.log(e[-2] / e[-1]) / np.log(ns[-1] / ns[-2]))
 
 
+def _richardson(ns, ratios):
+    """Limit and order estimated from the last three values alone (no reference used):
+    r(h) = r* + C h^p with h ∝ 1/n; nan where the differences do not shrink monotonically."""
+    if len(ratios) < 3:
+        return float("nan"), float("nan")
+    (n1, n2, n3), (r1, r2, r3) = ns[-3:], ratios[-3:]
+    d1, d2 = r2 - r1, r3 - r2
+    if d1 == 0 or d2 == 0 or d1 * d2 < 0 or abs(d2) >= abs(d1):
+        return float("nan"), float("nan")
+    p = float(np.log(abs(d1 / d2)) / np.log(np.sqrt((n2 / n1) * (n3 / n2))))
+    return r3 + d2 / ((n3 / n2) ** p - 1.0), p
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="16,32,64", help="cells per side, comma-separated")
@@ -163,15 +176,19 @@ def _write(rows, ns):
     lines = ["# Shell obstacle course: computed / reference displacement",
              "",
              "`python pipelines/bench_shells.py` (linear analysis; order = observed order of the",
-             "error between the two finest meshes; time = model build + assembly + solve at the",
-             "finest mesh, 2-core machine shared with other work while this ran).",
+             "error against the reference between the two finest meshes; Richardson = the limit",
+             "and order extrapolated from the three values alone, without the reference; time =",
+             "model build + assembly + solve at the finest mesh, 2-core machine shared with other",
+             "work while this ran).",
              "",
-             f"| case | mesh | model | {head} | nodes (finest) | order | s (finest) |",
-             "|---|---|---|" + "---|" * len(ns) + "---|---|---|"]
+             f"| case | mesh | model | {head} | nodes (finest) | order | Richardson limit (p) | s (finest) |",
+             "|---|---|---|" + "---|" * len(ns) + "---|---|---|---|"]
     for r in rows:
         vals = " | ".join(f"{v:.4f}" for v in r["ratios"]) + " | " * (len(ns) - len(r["ratios"]))
+        lim, p = _richardson(ns[:len(r["ratios"])], r["ratios"])
+        rich = f"{lim:.4f} ({p:.2f})" if np.isfinite(lim) else "–"
         lines.append(f"| {r['case']} | {r['family']} | {r['model']} | {vals} | {r['nodes'][-1]} | "
-                     f"{r['order']:.2f} | {r['seconds'][-1]:.2f} |")
+                     f"{r['order']:.2f} | {rich} | {r['seconds'][-1]:.2f} |")
     (RESULTS / "shells.md").write_text("\n".join(lines) + "\n")
 
 
