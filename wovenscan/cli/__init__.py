@@ -12,7 +12,7 @@ starts with ``_`` are helpers, not commands. Subcommand modules import heavy
 dependencies (open3d, pyvista, the solver) inside ``run`` so that ``--help`` is fast.
 
 Errors: a :class:`~wovenscan.errors.WovenscanError` (or a bad argument) becomes one line
-on stderr and exit code 2; ``--debug`` shows the traceback instead.
+on stderr and exit code 2; ``--debug`` shows the traceback as well (same exit code).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import importlib
 import logging
 import pkgutil
 import sys
+import traceback
 import warnings
 
 from .. import __version__
@@ -91,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return int(args._run(args) or 0)
         except WovenscanError as exc:
-            if debug:
-                raise
+            if debug:  # the traceback, and still the exit code of a bad input
+                traceback.print_exc(file=sys.stderr)
             print(f"error: {_one_line(exc)}", file=sys.stderr)
             return 2
         except KeyboardInterrupt:
@@ -100,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
             return 130
         except Exception as exc:  # an unexpected bug: still one line unless --debug
             if debug:
-                raise
+                traceback.print_exc(file=sys.stderr)
+                return 2
             print(f"error: internal error {type(exc).__name__}: {_one_line(exc)} "
                   f"(run with --debug for the traceback)", file=sys.stderr)
             return 2

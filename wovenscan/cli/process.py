@@ -7,7 +7,15 @@ HELP = "process one scan folder (scene.toml): plan, run what is needed (cached),
 
 def add_arguments(parser) -> None:
     parser.add_argument("folder", help="scan folder holding scene.toml")
-    parser.add_argument("--out", default=None, help="results folder (default FOLDER/results)")
+    parser.add_argument("--out", default=None,
+                        help="results folder (default FOLDER/results): new, empty, or one "
+                             "wovenscan wrote; a folder holding other files is refused")
+    parser.add_argument("--cache", default=None, metavar="DIR",
+                        help="stage cache folder (default $WOVENSCAN_CACHE_DIR, else "
+                             "FOLDER/.wovenscan-cache)")
+    parser.add_argument("--allow-outside", action="store_true",
+                        help="accept scan/force files outside FOLDER (as allow_outside = true "
+                             "in scene.toml)")
     parser.add_argument("--force", action="store_true", help="recompute every stage")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the plan (stages, cached or not) and stop")
@@ -22,7 +30,8 @@ def run(args) -> int:
     from ..pipeline.scene import format_plan, process
 
     res = process(args.folder, out=args.out, force=args.force, dry_run=args.dry_run,
-                  pictures=not args.no_pictures, progress=not args.no_progress)
+                  pictures=not args.no_pictures, progress=not args.no_progress,
+                  cache_dir=args.cache, allow_outside=args.allow_outside)
     if args.dry_run:
         print(format_plan(res))
         return 0

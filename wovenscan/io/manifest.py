@@ -4,6 +4,8 @@ Schema (every key; all tables but ``[prototype]`` optional; lengths in mm, modul
 
     name = "bi3_woven"                 # optional; default: the folder's name
     description = "Bi3 basket corner"  # optional free text
+    allow_outside = false              # optional; true: scan/force files may lie outside
+                                       # the folder (default: refused, see _input_path)
 
     [prototype]
     corner = "Bi3"            # Bi2 ... Bi8 (n patches meeting at the centre), or
@@ -198,6 +200,7 @@ class SceneManifest:
     name: str = ""
     description: str = ""
     path: Path | None = None
+    allow_outside: bool = False
 
     def scans_in_state(self, state: str) -> list:
         return [s for s in self.scans if s.state == state]
@@ -225,7 +228,8 @@ class SceneManifest:
 # --------------------------------------------------------------------------------------
 # schema: table -> {key: (kind, check)}
 # --------------------------------------------------------------------------------------
-_TOP_KEYS = ("name", "description", "prototype", "scans", "force_displacement", "analyses")
+_TOP_KEYS = ("name", "description", "allow_outside", "prototype", "scans", "force_displacement",
+             "analyses")
 _PROTO_KEYS = ("corner", "assembly", "patch_lengths", "woven", "pins", "ribbons", "material")
 _RIBBON_KEYS = tuple(Ribbons.__dataclass_fields__)
 _MATERIAL_KEYS = tuple(Material.__dataclass_fields__)
@@ -394,7 +398,23 @@ def _prototype(ctx: _Ctx, doc: dict) -> Prototype:
                      pins=ctx.integer(p, "pins", w, 0))
 
 
-def _scans(ctx: _Ctx, doc: dict, folder: Path, check_files: bool) -> list:
+def _input_path(ctx: _Ctx, w: str, what: str, file: str, folder: Path, allow_outside: bool) -> Path:
+    """``file`` resolved against the scan folder (symlinks followed); a file that lands
+    outside the folder (absolute path, ``..``, a symlink out) is refused unless
+    ``allow_outside``: a shared scan folder may not make the program read other files."""
+    path = (folder / file).resolve()
+    if not allow_outside:
+        try:
+            path.relative_to(folder)
+        except ValueError:
+            raise ctx.err(w, f"{what} file {file!r} is outside the scan folder {folder} "
+                             f"(resolves to {path}); move it into the folder, or set "
+                             f"allow_outside = true in the manifest (--allow-outside)") from None
+    return path
+
+
+def _scans(ctx: _Ctx, doc: dict, folder: Path, check_files: bool,
+           allow_outside: bool = False) -> list:
     raw = doc.get("scans", [])
     if isinstance(raw, dict):
         raw = [raw]
@@ -416,21 +436,22 @@ def _scans(ctx: _Ctx, doc: dict, folder: Path, check_files: bool) -> list:
                              f"use one of {', '.join(STATES)}")
         disp = ctx.number(s, "displacement", w, None, kind="any", unit="mm")
         unit = ctx.unit(s, "unit", w)
-        path = (folder / file).resolve() if not Path(file).is_absolute() else Path(file)
+        path = _input_path(ctx, w, "scan", file, folder, allow_outside)
         if check_files and not path.is_file():
             raise ctx.err(w, f"scan file {file!r} not found (looked for {path})")
         out.append(ScanEntry(name=name, file=path, state=state, displacement=disp, unit=unit))
     return out
 
 
-def _force_displacement(ctx: _Ctx, doc: dict, folder: Path, check_files: bool):
+def _force_displacement(ctx: _Ctx, doc: dict, folder: Path, check_files: bool,
+                        allow_outside: bool = False):
     if "force_displacement" not in doc:
         return None
     fd = ctx.table(doc, "force_displacement", "")
     w = "[force_displacement]"
     ctx.keys(fd, _FD_KEYS, w)
     file = ctx.string(fd, "file", w, required=True)
-    path = (folder / file).resolve() if not Path(file).is_absolute() else Path(file)
+    path = _input_path(ctx, w, "force-displacement", file, folder, allow_outside)
     if check_files and not path.is_file():
         raise ctx.err(w, f"force-displacement file {file!r} not found (looked for {path})")
     fu = ctx.string(fd, "force_unit", w, "N")
@@ -504,7 +525,8 @@ def manifest_path(folder_or_file) -> Path:
     return p if p.suffix.lower() == ".toml" else p / MANIFEST_NAME
 
 
-def read_manifest(folder_or_file, *, check_files: bool = True) -> SceneManifest:
+def read_manifest(folder_or_file, *, check_files: bool = True,
+                  allow_outside: bool = False) -> SceneManifest:
     """Read and validate a scene manifest.
 
     Parameters
@@ -513,6 +535,10 @@ def read_manifest(folder_or_file, *, check_files: bool = True) -> SceneManifest:
         A scan folder (its ``scene.toml`` is read) or the manifest file itself.
     check_files : bool
         Whether listed scan / force-displacement files must exist.
+    allow_outside : bool
+        Accept input files outside the scan folder (also the manifest's top-level
+        ``allow_outside = true``); by default a file that resolves outside it (absolute
+        path, ``..``, a symlink out) is refused.
 
     Returns
     -------
@@ -542,10 +568,11 @@ def read_manifest(folder_or_file, *, check_files: bool = True) -> SceneManifest:
     description = doc.get("description", "")
     if not isinstance(description, str):
         raise ctx.err("top level", f"description must be a string, got {description!r}")
+    allow_outside = ctx.boolean(doc, "allow_outside", "top level", False) or bool(allow_outside)
     prototype = _prototype(ctx, doc)
-    scans = _scans(ctx, doc, folder, check_files)
-    fd = _force_displacement(ctx, doc, folder, check_files)
+    scans = _scans(ctx, doc, folder, check_files, allow_outside)
+    fd = _force_displacement(ctx, doc, folder, check_files, allow_outside)
     analyses, options = _analyses(ctx, doc, scans, fd)
     return SceneManifest(folder=folder, prototype=prototype, scans=scans, force_displacement=fd,
                          analyses=analyses, options=options, name=name, description=description,
-                         path=path)
+                         path=path, allow_outside=allow_outside)

@@ -10,8 +10,10 @@ A plan is a topologically ordered list of :class:`Node` (stage instances, e.g.
 package version, its parameters, the content hashes of its source files, the hash of the source code its
 implementation depends on (:mod:`~wovenscan.pipeline.codehash`) and the keys of
 the nodes it depends on; so changing one scan changes exactly the keys of the nodes that
-depend on it. Results are pickled under ``CACHE/<stage>/<key>/`` (written into a
-temporary folder and renamed, so a cache entry is either complete or absent).
+depend on it. Results are stored as plain data (JSON + NPZ, never pickle:
+:mod:`~wovenscan.pipeline.cachecodec`) under ``CACHE/<stage>/<key>/`` with a key record
+holding their hashes, checked on every load (written into a temporary folder and
+renamed, so a cache entry is either complete or absent).
 """
 
 from __future__ import annotations
@@ -20,21 +22,21 @@ import hashlib
 import importlib
 import json
 import os
-import pickle
 import shutil
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 from .. import __version__
 from ..errors import PipelineError, WovenscanError
-from . import codehash
+from . import cachecodec, codehash
 from ..files import file_hash
 
 #: bump to invalidate every cache entry written by older pipeline code
-CACHE_FORMAT = "1"
+CACHE_FORMAT = "2"
 CACHE_DIRNAME = ".wovenscan-cache"
 
 
@@ -186,7 +188,17 @@ def compute_keys(nodes: list[Node], cache: "Cache", *, hash_cache: dict | None =
 
 
 class Cache:
-    """On-disk stage cache: ``root/<stage>/<key>/{value.pkl, meta.json}``."""
+    """On-disk stage cache: ``root/<stage>/<key>/{value.json, value.npz, meta.json}``.
+
+    Values are plain data (:mod:`~wovenscan.pipeline.cachecodec`: a JSON tree and an
+    NPZ of its arrays), never pickle, so reading an entry cannot run code.
+    ``meta.json`` is the entry's key record: its key, and the SHA-256 of each data
+    file. :meth:`load` checks both before decoding; an entry that fails (edited,
+    truncated, copied under another key) is not used: it is recomputed, with a warning.
+    """
+
+    #: the entry's data files, hashed into its key record
+    FILES = ("value.json", "value.npz")
 
     def __init__(self, root: str | os.PathLike, *, enabled: bool = True):
         self.root = Path(root)
@@ -201,30 +213,83 @@ class Cache:
     def meta(self, node: Node) -> dict:
         """The entry's ``meta.json`` (``{}`` when absent or unreadable)."""
         try:
-            return json.loads((self.entry(node) / "meta.json").read_text())
-        except (OSError, ValueError):
+            doc = json.loads((self.entry(node) / "meta.json").read_text())
+        except (OSError, ValueError, UnicodeDecodeError):
             return {}
+        return doc if isinstance(doc, dict) else {}
 
     def load(self, node: Node) -> StageOutput:
-        path = self.entry(node) / "value.pkl"
-        try:
-            with open(path, "rb") as fh:
-                return pickle.load(fh)
-        except Exception as exc:  # a corrupt / incompatible entry is a cache miss
-            raise _CacheMiss(f"{path}: {exc}") from None
+        """The entry's value, after checking it against its key record.
+
+        Raises
+        ------
+        _CacheMiss
+            The entry is absent, unreadable or does not match its record (the caller
+            recomputes the node; a warning names the entry and the problem).
+        """
+        entry = self.entry(node)
+        meta = self.meta(node)
+        data = {}
+        problem = ""
+        if meta.get("key") != node.key or meta.get("format") != CACHE_FORMAT:
+            problem = "its key record (meta.json) is missing or names another entry"
+        else:
+            for name in self.FILES:
+                try:
+                    data[name] = (entry / name).read_bytes()
+                except OSError as exc:
+                    problem = f"{name} unreadable ({exc.strerror or exc})"
+                    break
+                if hashlib.sha256(data[name]).hexdigest() != (meta.get("files") or {}).get(name):
+                    problem = f"{name} does not match the hash in its key record (edited or corrupt)"
+                    break
+        if not problem:
+            try:
+                out = cachecodec.decode(data["value.json"].decode("utf-8"), data["value.npz"])
+            except (cachecodec.CodecError, UnicodeDecodeError) as exc:
+                problem = f"not a valid entry ({exc})"
+            else:
+                if isinstance(out, StageOutput):
+                    return out
+                problem = f"holds a {type(out).__name__}, not a StageOutput"
+        msg = f"cache entry {entry} for stage {node.id} not used: {problem}; recomputing"
+        warnings.warn(msg, CacheWarning, stacklevel=2)
+        raise _CacheMiss(msg)
+
+    def discard(self, node: Node) -> None:
+        """Remove the node's entry (one that failed its check), so it is rewritten."""
+        entry = self.entry(node)
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        elif entry.is_symlink():
+            entry.unlink(missing_ok=True)
 
     def store(self, node: Node, out: StageOutput, *, seconds: float) -> None:
+        """Write the entry atomically (temporary folder, then rename).
+
+        A value that is not plain data, or a cache folder that cannot be written, is
+        not an error of the run: the result is used and not cached (with a warning).
+        """
         if not self.enabled:
             return
         final = self.entry(node)
         if (final / "meta.json").is_file():
             return
-        final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{node.key}.", dir=final.parent))
         try:
-            with open(tmp / "value.pkl", "wb") as fh:
-                pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            text, npz = cachecodec.encode(out)
+        except cachecodec.CodecError as exc:
+            warnings.warn(f"stage {node.id}: result not cached ({exc})", CacheWarning, stacklevel=2)
+            return
+        tmp = None
+        try:
+            final.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{node.key}.", dir=final.parent))
+            blobs = {"value.json": text.encode("utf-8"), "value.npz": npz}
+            for name, blob in blobs.items():
+                (tmp / name).write_bytes(blob)
             meta = {"node": node.id, "stage": node.stage.name, "key": node.key,
+                    "format": CACHE_FORMAT,
+                    "files": {k: hashlib.sha256(b).hexdigest() for k, b in blobs.items()},
                     "params": node.params, "sources": node.source_hashes,
                     "deps": node.deps, "package_version": __version__,
                     "code": node.code_hash, "seconds": seconds}
@@ -232,13 +297,18 @@ class Cache:
             if final.exists():  # a broken entry (no meta.json): replace it
                 shutil.rmtree(final, ignore_errors=True)
             os.replace(tmp, final)
-        except OSError:
-            shutil.rmtree(tmp, ignore_errors=True)
-            if not (final / "meta.json").is_file():
-                raise
+        except OSError as exc:
+            if not (final / "meta.json").is_file():  # (a concurrent run's entry is fine)
+                warnings.warn(f"stage {node.id}: result not cached: cannot write {self.root} "
+                              f"({exc.strerror or exc}); choose a writable cache with --cache",
+                              CacheWarning, stacklevel=2)
         finally:
-            if tmp.exists():
+            if tmp is not None and tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
+
+
+class CacheWarning(UserWarning):
+    """A cache entry was not used (or not written); the result was computed instead."""
 
 
 class _CacheMiss(Exception):
@@ -247,12 +317,14 @@ class _CacheMiss(Exception):
 
 @dataclass
 class ExecutionRecord:
-    """Which nodes ran and which were reused, with timings (s)."""
+    """Which nodes ran and which were reused, with timings (s), and the run's own
+    warnings (cache entries not used)."""
 
     computed: list = field(default_factory=list)
     reused: list = field(default_factory=list)
     seconds: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
 
 
 def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = False,
@@ -277,6 +349,7 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
     ctx.hooks["computed"] = rec.computed
     ctx.hooks["seconds"] = rec.seconds
     ctx.hooks["cache"] = cache
+    ctx.hooks["warnings"] = rec.warnings
     must_run = {}
     # a node runs if forced, not cached, or (transitively) any dependency runs
     for node in nodes:
@@ -290,8 +363,10 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
             n = by_id[node_id]
             try:
                 rec.outputs[node_id] = cache.load(n)
-            except _CacheMiss:
-                # entry unreadable: recompute it (and it is a real computation)
+            except _CacheMiss as exc:
+                # entry unusable: recompute it (a real computation) and replace it
+                rec.warnings.append(str(exc))
+                cache.discard(n)
                 rec.outputs[node_id] = _run_node(n, {k: get(v) for k, v in n.deps.items()},
                                                  ctx, cache, rec)
         return rec.outputs[node_id]

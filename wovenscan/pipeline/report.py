@@ -18,53 +18,18 @@ Stage outputs feed the report through :class:`~wovenscan.pipeline.graph.StageOut
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import html
-import os
 import platform
-import shutil
-import tempfile
 import threading
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
 from .. import __version__
 from ..files import to_json
 from .graph import StageOutput
-
-
-@contextlib.contextmanager
-def atomic_folder(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield an empty temporary folder next to ``path``; swap it in on success.
-
-    On success the old folder (if any) is renamed aside, the new one renamed onto
-    ``path``, and the old one removed. On an exception the temporary folder is removed
-    and ``path`` is untouched.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
-    try:
-        yield tmp
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
-            os.rmdir(old)
-            os.replace(path, old)
-        try:
-            os.replace(tmp, path)
-        except OSError:
-            if old is not None:  # put the previous results back
-                os.replace(old, path)
-            raise
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+from .outdir import atomic_folder  # noqa: F401 - the results folder's one writer
 
 
 def _safe(node_id: str) -> str:
@@ -208,6 +173,7 @@ img {{ max-width: 500px; border: 1px solid #ddd; }}
 .warn li {{ color: #a40; }}
 </style></head><body>
 <h1>{e(doc['scene']['name'])} — {e(title)}</h1>
+{f"<p>{e(doc['scene']['description'])}</p>" if doc['scene'].get('description') else ''}
 <p>Analyses: {e(', '.join(doc['analyses']))}. wovenscan {e(doc['provenance']['package_version'])},
 written {e(doc['provenance']['created_utc'])}. Numbers: <a href="metrics.json">metrics.json</a>.</p>
 <h2>Summary</h2>
@@ -266,6 +232,7 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             summary.append(dict(row, stage=nid))
         metrics[nid] = m
         warnings.extend(f"{nid}: {w}" for w in so.warnings)
+    warnings.extend(ctx.hooks.get("warnings", ()))  # the run's own (cache entries not used)
     fd = metrics.get("force_displacement")
     for nid, m in metrics.items():  # simulated vs measured K_0 where both exist
         if nid.startswith("stiffness[") and fd and np.isfinite(fd.get("k0", np.nan)) and fd["k0"]:
@@ -284,7 +251,9 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             src[label] = n.source_hashes.get(name, "")
     report_node = nodes.get("report")
     doc = {
-        "scene": {"name": folder.name, "folder": str(folder), "prototype": params.get("scene"),
+        "scene": {"name": params.get("name") or folder.name,
+                  "description": params.get("description", ""),
+                  "folder": str(folder), "prototype": params.get("scene"),
                   "scans": params.get("scans", [])},
         "analyses": list(params.get("analyses", [])),
         "summary": summary,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..errors import PipelineError
 from .graph import CACHE_DIRNAME, Cache, RunContext, compute_keys, execute
+from .outdir import check_out_dir, results_complete
 from .stages import plan_nodes
 
 #: file inside the results folder holding the report node's cache key
@@ -65,14 +66,14 @@ class ProcessResult:
         return not self.dry_run and not self.computed
 
 
-def _read_manifest(folder: Path):
+def _read_manifest(folder: Path, allow_outside: bool = False):
     from ..io import read_manifest  # the I/O module's parser (the only one)
 
-    return read_manifest(folder)
+    return read_manifest(folder, allow_outside=allow_outside)
 
 
 def plan_scene(folder, *, out=None, manifest=None, stages=None, cache_dir=None,
-               pictures: bool = True):
+               pictures: bool = True, allow_outside: bool = False):
     """Build and key the plan for a folder without running anything.
 
     Returns
@@ -83,7 +84,7 @@ def plan_scene(folder, *, out=None, manifest=None, stages=None, cache_dir=None,
     """
     folder = Path(folder)
     if manifest is None:
-        manifest = _read_manifest(folder)
+        manifest = _read_manifest(folder, allow_outside)
     folder = Path(getattr(manifest, "folder", folder) or folder)
     out = Path(out) if out is not None else folder / "results"
     cache_dir = Path(cache_dir) if cache_dir is not None else Path(
@@ -94,14 +95,14 @@ def plan_scene(folder, *, out=None, manifest=None, stages=None, cache_dir=None,
     report = nodes[-1]
     key_file = out / REPORT_KEY_FILE
     report.cached = report.cached and key_file.is_file() and \
-        key_file.read_text().strip() == report.key
+        key_file.read_text().strip() == report.key and results_complete(out)
     ctx = RunContext(folder=folder, manifest=manifest, cache_dir=cache_dir, out_dir=out)
     return nodes, cache, ctx
 
 
 def process(folder, *, out=None, force: bool = False, dry_run: bool = False, manifest=None,
             stages=None, cache_dir=None, pictures: bool = True,
-            progress: bool = False) -> ProcessResult:
+            progress: bool = False, allow_outside: bool = False) -> ProcessResult:
     """Process one scan folder: read its manifest, run the stages it needs, write results.
 
     Parameters
@@ -109,7 +110,8 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
     folder : path-like
         Folder with ``scene.toml`` and the scans it lists.
     out : path-like, optional
-        Results folder (default ``folder/results``); replaced atomically.
+        Results folder (default ``folder/results``); replaced atomically, so it must be
+        new, empty or one wovenscan wrote (:func:`~wovenscan.pipeline.outdir.check_out_dir`).
     force : bool
         Recompute every stage (ignore the cache).
     dry_run : bool
@@ -124,6 +126,8 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
         Render PNG maps (deviation, curvature); plots are always drawn.
     progress : bool
         Show a tqdm bar of the stages being run on stderr.
+    allow_outside : bool
+        Accept scene inputs outside the folder (see :func:`wovenscan.io.read_manifest`).
 
     Returns
     -------
@@ -133,9 +137,16 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
     ------
     PipelineError
         A stage failed (the message names it); earlier results are left untouched.
+        Or ``out`` holds files wovenscan did not write, the scene's inputs or its cache,
+        or is (or contains) the scan folder: refused before anything runs.
     """
     nodes, cache, ctx = plan_scene(folder, out=out, manifest=manifest, stages=stages,
-                                   cache_dir=cache_dir, pictures=pictures)
+                                   cache_dir=cache_dir, pictures=pictures,
+                                   allow_outside=allow_outside)
+    inputs = [p for n in nodes for p in n.sources.values()]
+    if getattr(ctx.manifest, "path", None) is not None:
+        inputs.append(ctx.manifest.path)
+    check_out_dir(ctx.out_dir, folder=ctx.folder, inputs=inputs, cache_dir=ctx.cache_dir)
     plan = [PlanEntry(n.id, n.stage.name, bool(n.cached and not force), n.key,
                       tuple(n.deps.values())) for n in nodes]
     res = ProcessResult(folder=ctx.folder, out=ctx.out_dir, plan=plan, dry_run=dry_run)
