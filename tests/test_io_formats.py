@@ -276,7 +276,7 @@ def test_obj_face_corner_forms(tmp_path, face):
 def test_obj_bad_face_names_the_line(tmp_path):
     p = tmp_path / "b.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n\nf 1 2 x3\n")
-    with pytest.raises(FormatError, match=r"b\.obj: line 5: bad face '1 2 x3'"):
+    with pytest.raises(FormatError, match=r"b\.obj: line 5: bad face \(its vertex indices must be integers\)"):
         read_scan(p, unit="mm")
 
 

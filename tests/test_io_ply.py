@@ -120,7 +120,7 @@ def test_header_errors(tmp_path):
         read_scan(p)
     _write_raw(p, ["format ascii 1.0", "element vertex 1", "property float x", "property float y",
                    "property float z"], b"1 2 zz\n")
-    with pytest.raises(FormatError, match=r"h\.ply: PLY ascii data value 2 \('zz'\) is not a number"):
+    with pytest.raises(FormatError, match=r"h\.ply: PLY ascii data value 2 is not a number"):
         read_scan(p)
     p.write_bytes(b"plx\nformat ascii 1.0\nend_header\n")
     with pytest.raises(FormatError, match=r"h\.ply: not a PLY file"):

@@ -556,7 +556,7 @@ def read_manifest(folder_or_file, *, check_files: bool = True,
         raise ManifestError(f"{path}: not found (write a starter manifest with "
                             f"'wovenscan init {where}')")
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        doc = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is not TOML
     except UnicodeDecodeError:
         raise ManifestError(f"{path}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:

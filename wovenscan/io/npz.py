@@ -40,8 +40,9 @@ def read_npz(path, **_options) -> RawScan:
         f = arrays["faces"]
         if f.size == 0:
             out.faces = None
-        elif f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.number):
-            raise FormatError(f"{path}: .npz array 'faces' must be numeric (m, 3), got {f.dtype} {f.shape}")
+        elif f.ndim != 2 or f.shape[1] != 3 or f.dtype.kind not in "iu":
+            # float indices would be truncated silently: integers only
+            raise FormatError(f"{path}: .npz array 'faces' must be integer (m, 3), got {f.dtype} {f.shape}")
         else:
             out.faces = f
     for name in ("normals", "colors"):

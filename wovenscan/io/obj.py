@@ -121,13 +121,14 @@ def _face_indices(flat: list, counts: np.ndarray, face_lines, path):
                 ft.append(int(parts[1]) if len(parts) > 1 and parts[1] else 0)
                 fn.append(int(parts[2]) if len(parts) > 2 and parts[2] else 0)
         except (ValueError, OverflowError):
-            raise FormatError(f"{path}: line {lineno}: bad face {' '.join(corners)[:60]!r}") from None
+            raise FormatError(f"{path}: line {lineno}: bad face (its vertex indices must be "
+                              f"integers)") from None
     return np.array(fv, np.int64), np.array(ft, np.int64), np.array(fn, np.int64)
 
 
 def read_obj(path, **_options) -> RawScan:
     path = Path(path)
-    text = path.read_bytes().decode("utf-8", errors="replace")
+    text = path.read_bytes().decode("utf-8-sig", errors="replace")  # a BOM is not data
     m = re.search(r"^# unit[ \t]+(\S+)", text, re.MULTILINE)
     unit = m.group(1) if m else None
     warns = []

@@ -31,7 +31,7 @@ def _header(lines, path):
     first = lines[0].split()
     kw = first[0].upper()
     if not kw.endswith("OFF") or kw.lstrip("STCN4") != "OFF":
-        raise FormatError(f"{path}: not an OFF file (first word {first[0][:20]!r})")
+        raise FormatError(f"{path}: not an OFF file (the first word is not OFF/COFF/NOFF/...)")
     rest = first[1:]
     i = 1
     if not rest:
@@ -42,7 +42,7 @@ def _header(lines, path):
     try:
         counts = [int(x) for x in rest[:3]]
     except ValueError:
-        raise FormatError(f"{path}: OFF count line {' '.join(rest)[:40]!r} is not integers") from None
+        raise FormatError(f"{path}: OFF count line ('vertices faces edges') is not integers") from None
     if len(counts) < 2 or min(counts) < 0:
         raise FormatError(f"{path}: OFF count line needs 'vertices faces [edges]' >= 0")
     return kw, counts[0], counts[1], i
@@ -50,7 +50,7 @@ def _header(lines, path):
 
 def read_off(path, **_options) -> RawScan:
     path = Path(path)
-    lines = _tokens(path.read_bytes().decode("utf-8", errors="replace"))
+    lines = _tokens(path.read_bytes().decode("utf-8-sig", errors="replace"))  # BOM: not data
     kw, nv, nf, i = _header(lines, path)
     if len(lines) - i < nv:
         raise ScanIOError(f"{path}: truncated OFF file: {nv} vertices declared, {len(lines) - i} lines remain")
@@ -75,8 +75,14 @@ def read_off(path, **_options) -> RawScan:
     if len(flines) < nf:
         raise ScanIOError(f"{path}: truncated OFF file: {nf} faces declared, {len(flines)} found")
     faces = None
+    extra = len(lines) - (i + nv + nf)
+    if extra > 0:
+        raise ScanIOError(f"{path}: OFF header declares {nv} vertices and {nf} faces, but "
+                          f"{extra} more data line(s) follow")
     if nf:
         vals = _numbers(flines, path)
+        if not np.all(np.isfinite(vals)) or not np.array_equal(vals, np.round(vals)):
+            raise FormatError(f"{path}: OFF face lines must hold integer vertex indices")
         k = int(vals[0]) if (np.isfinite(vals[0]) and vals[0] == int(vals[0]) and 0 <= vals[0] < 1e6) else -1
         if k >= 0 and vals.size == nf * (k + 1) and np.all(vals[:: k + 1] == k):
             block = vals.reshape(nf, k + 1)
@@ -87,7 +93,7 @@ def read_off(path, **_options) -> RawScan:
                 a = _numbers([ln], path)
                 m = int(a[0])
                 if a.size < m + 1:
-                    raise ScanIOError(f"{path}: OFF face line {ln[:40]!r} lists fewer than {m} indices")
+                    raise ScanIOError(f"{path}: an OFF face line lists fewer than {m} indices")
                 lists.append(a[1:m + 1])
         faces, _ = _triangulate(lists, path)
     return RawScan(points=pts, faces=faces, normals=normals, colors=colors)
@@ -96,7 +102,7 @@ def read_off(path, **_options) -> RawScan:
 def probe_off(path) -> dict:
     path = Path(path)
     with open(path, "rb") as fh:
-        head = fh.read(4096).decode("utf-8", errors="replace")
+        head = fh.read(4096).decode("utf-8-sig", errors="replace")
     lines = _tokens(head)[:3]
     _, nv, nf, _ = _header(lines, path)
     return {"n_points": nv, "n_faces": nf}

@@ -73,6 +73,11 @@ class PlyHeader:
         return None
 
 
+def _no_bom(data: bytes) -> bytes:
+    """``data`` without a leading UTF-8 byte-order mark (some editors write one)."""
+    return data[3:] if data[:3] == b"\xef\xbb\xbf" else data
+
+
 def _parse_header(data: bytes, path) -> PlyHeader:
     if not data.startswith(b"ply"):
         raise FormatError(f"{path}: not a PLY file (it does not start with 'ply')")
@@ -86,7 +91,7 @@ def _parse_header(data: bytes, path) -> PlyHeader:
         raise FormatError(f"{path}: PLY header contains non-ASCII bytes") from None
     lines = text.replace("\r", "\n").split("\n")
     if lines[0].strip() != "ply":
-        raise FormatError(f"{path}: not a PLY file (first line is {lines[0][:40]!r}, not 'ply')")
+        raise FormatError(f"{path}: not a PLY file (the first line is not 'ply')")
     fmt = None
     elements: list[_Element] = []
     comments: list[str] = []
@@ -252,8 +257,7 @@ def ascii_floats(body, path, what: str = "PLY ascii data") -> np.ndarray:
             try:
                 float(tok)
             except ValueError:
-                txt = tok[:20].decode("ascii", "replace")
-                raise FormatError(f"{path}: {what} value {i} ({txt!r}) is not a number") from None
+                raise FormatError(f"{path}: {what} value {i} is not a number") from None
     return vals
 
 
@@ -449,7 +453,7 @@ def _unit_from_comments(comments) -> str | None:
 def read_ply(path, **_options) -> RawScan:
     """Read a PLY file (see module docstring). Returns a :class:`RawScan`."""
     path = Path(path)
-    data = path.read_bytes()
+    data = _no_bom(path.read_bytes())
     header = _parse_header(data, path)
     cols = {}
     if header.fmt == "ascii":
@@ -522,7 +526,7 @@ def probe_ply(path) -> dict:
     """Header-only read: ``{"n_points", "n_faces", "format"}``."""
     path = Path(path)
     with open(path, "rb") as fh:
-        data = fh.read(_MAX_HEADER)
+        data = _no_bom(fh.read(_MAX_HEADER))
     h = _parse_header(data, path)
     v = h.element("vertex")
     f = h.element("face")

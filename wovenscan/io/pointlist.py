@@ -47,7 +47,7 @@ def _detect_sep(lines) -> str | None:
 def read_text_table(path, *, comment: str = "#"):
     """Return ``(names or None, values (n, k) float64, unit or None, warnings)``."""
     path = Path(path)
-    text = path.read_bytes().decode("utf-8", errors="replace")
+    text = path.read_bytes().decode("utf-8-sig", errors="replace")  # a BOM is not data
     unit = None
     lines = []
     for raw in text.splitlines():
@@ -74,7 +74,8 @@ def read_text_table(path, *, comment: str = "#"):
         count = float(first[0])
         lines = lines[1:]
         if count == int(count) and int(count) != len(lines):
-            warns.append(f"{path}: first line says {int(count)} points, {len(lines)} found")
+            raise ScanIOError(f"{path}: first line declares {int(count)} points but "
+                              f"{len(lines)} point lines follow (truncated or not a PTS file)")
     if not lines:
         raise ScanIOError(f"{path}: zero points (a header but no data lines)")
     body = "\n".join(lines)
@@ -90,7 +91,8 @@ def read_text_table(path, *, comment: str = "#"):
                                   f"{width}") from None
             bad = [t for t in toks if not _NUM_RE.match(t)]
             if bad:
-                raise FormatError(f"{path}: data line {i + 1}: {bad[0][:20]!r} is not a number") from None
+                raise FormatError(f"{path}: data line {i + 1}: column {toks.index(bad[0]) + 1} is "
+                                  f"not a number") from None
         raise FormatError(f"{path}: cannot parse numbers ({exc})") from None
     if names is not None and len(names) != vals.shape[1]:
         raise FormatError(f"{path}: header has {len(names)} names but the rows have {vals.shape[1]} columns")
