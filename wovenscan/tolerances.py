@@ -19,6 +19,12 @@ class Tolerances:
     angle_atol: float = 1e-12
     #: vertices closer than this (relative to the bounding-box diagonal) are duplicates
     merge_rtol: float = 1e-10
+    #: fewest distinct points that can describe a surface patch (a quadric fit, a
+    #: registration hypothesis and a normal each need more than 3; 10 leaves margin)
+    min_surface_points: int = 10
+    #: points whose second principal spread (std) is below this fraction of the first
+    #: span a line, not a surface (float64 round-off of a line is ~1e-16)
+    collinear_rel: float = 1e-6
     # --- solver -----------------------------------------------------------------------
     #: Newton convergence: ||residual|| <= force_rtol * max(||f_ext||, force_floor)
     force_rtol: float = 1e-8

@@ -76,6 +76,38 @@ def as_scalar_field(values, n: int, name: str = "values") -> np.ndarray:
     return arr
 
 
+def check_surface_points(points, name: str = "points", *, tol=None, error=None) -> np.ndarray:
+    """Refuse points that cannot describe a surface; return them as ``(n, 3)`` float64.
+
+    Curvature, registration and deviation need a surface: at least
+    ``tol.min_surface_points`` distinct points (duplicates-only scans have one) that do
+    not all lie on a line (their second principal spread at most ``tol.collinear_rel``
+    of the first). Without this check such input gives meaningless numbers (|H| ~ 1e-15,
+    NaN) or a division by zero deep inside.
+
+    Raises
+    ------
+    GeometryError (or ``error``, a WovenscanError subclass the caller documents)
+        Naming ``name`` and what is wrong.
+    """
+    from .errors import GeometryError
+    from .tolerances import TOL
+
+    tol = TOL if tol is None else tol
+    GeometryError = error or GeometryError  # noqa: N806 - the class raised
+    pts = as_points(points, name)
+    distinct = np.unique(pts, axis=0)
+    if len(distinct) < tol.min_surface_points:
+        raise GeometryError(f"{name}: {len(distinct)} distinct point(s) of {len(pts)}; a surface "
+                            f"needs at least {tol.min_surface_points}")
+    c = distinct - distinct.mean(0)
+    spread = np.sqrt(np.clip(np.linalg.eigvalsh(c.T @ c), 0.0, None))[::-1]
+    if spread[1] <= tol.collinear_rel * spread[0]:
+        raise GeometryError(f"{name}: the {len(distinct)} points lie on a line (they span no "
+                            f"surface)")
+    return pts
+
+
 def check_finite(arr: np.ndarray, name: str) -> None:
     """Raise :class:`InputError` naming the first non-finite entry of ``arr``."""
     finite = np.isfinite(arr)

@@ -67,7 +67,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import CurvatureError, InputError
 from ..tolerances import TOL
-from ..validation import as_faces, as_points, check_choice, check_positive
+from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from . import _geom
 
 METHODS = ("quadric", "cotan")
@@ -716,6 +716,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     n = len(pts)
     if n < 10:
         raise CurvatureError(f"{name}: {n} points; curvature needs at least 10")
+    check_surface_points(pts, name, error=CurvatureError)  # duplicates only, collinear
     if radius is not None:
         radius = check_positive(radius, "radius")
     if noise is not None:

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import DeviationError, InputError
 from ..io.scan import Scan
-from ..validation import as_faces, as_points, check_choice, check_positive
+from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from .distance import (FEATURE_EDGE_AB, FEATURE_EDGE_BC, FEATURE_EDGE_CA, FEATURE_VERTEX_A,
                        FEATURE_VERTEX_B, FEATURE_VERTEX_C, DistanceResult, MeshDistance)
 from .surface import SURFACE_MODELS, CloudSurface
@@ -246,6 +246,7 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     X = as_points(nodes, "nodes")
     L = check_positive(lbar, "lbar")
     scan = _as_surface(surface)
+    check_surface_points(scan.points, "scan", error=DeviationError)
     check_choice(surface_model, SURFACE_MODELS, "surface_model")
     warns: list[str] = []
     notes: list[str] = []

@@ -129,6 +129,8 @@ def _finish(raw: RawScan, path: Path, unit: str | None, content_hash: str) -> Sc
         if v.shape[0] != n:
             raise FormatError(f"{path}: scalar {k!r} has {v.shape[0]} values for {n} points")
         scalars[k] = v
+    if n > 1 and not np.any(pts != pts[0]):
+        raise ScanIOError(f"{path}: all {n} points coincide (the file holds no geometry)")
     guessed = False
     if unit is None and raw.unit is not None:
         try:

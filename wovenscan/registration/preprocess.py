@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError, RegistrationError
 from ..io.scan import Scan
-from ..validation import check_choice, check_positive
+from ..validation import check_choice, check_positive, check_surface_points
 from ._common import apply, diagonal, estimate_normals, o3d_cloud, pca_frame
 
 _ORIENT = ("centroid", "camera", "tangent", "none")
@@ -227,6 +227,7 @@ def preprocess(scan, config: PreprocessConfig | None = None, *, reference: Scan 
         raise InputError(f"config: expected a PreprocessConfig, got {type(cfg).__name__}")
     check_choice(cfg.normal_orientation, _ORIENT, "PreprocessConfig.normal_orientation")
     s, n_nan = _as_scan(scan)
+    check_surface_points(s.points, f"scan {s.source or ''}".strip(), error=RegistrationError)
     report: list[PreprocessStep] = []
     warns: list[str] = []
     n0 = s.n_points + n_nan

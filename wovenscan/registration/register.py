@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import InputError, RegistrationError
 from ..io.scan import Scan
 from ..tolerances import TOL, Tolerances
-from ..validation import as_points, check_choice, check_positive
+from ..validation import as_points, check_choice, check_positive, check_surface_points
 from ._common import (apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
                       o3d_cloud, pca_frame, rms_radius, rotation_angle, sample_mesh, voxel_down)
 from .icp import _log_rot, describe_degenerate, resolve_degenerate, robust_point_to_plane
@@ -467,6 +467,7 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     tol = cfg.tol
     ref = reference if isinstance(reference, PreparedReference) else prepare_reference(reference, cfg)
     sc = _coerce(scan, "scan")
+    check_surface_points(sc.points, f"scan {sc.source or ''}".strip(), error=RegistrationError)
     warns: list[str] = []
     voxel, cvox = ref.voxel, ref.coarse_voxel
     fit_d = _length(cfg.fit_distance, 2.5 * voxel, "fit_distance")
