@@ -2,7 +2,37 @@
 
 from __future__ import annotations
 
+import functools
+import threading
+
 import numpy as np
+
+_O3D_LOCK = threading.RLock()
+
+
+def open3d_single_threaded(fn):
+    """Run ``fn`` with Open3D limited to one thread (then restore its limit).
+
+    Open3D's RANSAC (``registration_ransac_based_on_feature_matching``, ``segment_plane``)
+    hands its seeded draws to OpenMP threads and its ICP sums its normal equations in
+    per-thread parts, so with several threads the same seed gives a different hypothesis
+    order and different last bits from run to run and with the thread count (one of
+    five identical runs registered differently). One thread makes every Open3D call a
+    fixed sequence: the same input and seed give the same transform bit for bit. The
+    limit is process-wide, so calls are serialised by a lock.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        import open3d as o3d
+
+        with _O3D_LOCK:
+            before = o3d.utility.get_max_threads()
+            o3d.utility.set_max_threads(1)
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                o3d.utility.set_max_threads(before)
+    return wrapper
 
 
 def rotvec_to_matrix(w: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InputError, RegistrationError
 from ..io.scan import Scan
 from ..validation import check_choice, check_positive, check_surface_points
-from ._common import apply, diagonal, estimate_normals, o3d_cloud, pca_frame
+from ._common import apply, diagonal, estimate_normals, o3d_cloud, open3d_single_threaded, pca_frame
 
 _ORIENT = ("centroid", "camera", "tangent", "none")
 
@@ -200,6 +200,7 @@ def _extent(p: np.ndarray) -> float:
     return float(2.0 * np.sqrt(np.max(np.sum((p - p.mean(0)) ** 2, axis=1))))
 
 
+@open3d_single_threaded
 def preprocess(scan, config: PreprocessConfig | None = None, *, reference: Scan | None = None,
                initial=None) -> PreprocessResult:
     """Clean a scan for registration; never changes ``scan``.

@@ -34,7 +34,7 @@ from ..errors import InputError, RegistrationError
 from ..io.scan import Scan
 from ..tolerances import TOL, Tolerances
 from ..validation import as_points, check_choice, check_positive, check_surface_points
-from ._common import (apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
+from ._common import (open3d_single_threaded, apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
                       o3d_cloud, pca_frame, rms_radius, rotation_angle, sample_mesh, voxel_down)
 from .icp import _log_rot, describe_degenerate, resolve_degenerate, robust_point_to_plane
 
@@ -360,6 +360,7 @@ def _detect_symmetries(coarse, tree, fine, fine_normals, axes, variances, tau, v
     return out
 
 
+@open3d_single_threaded
 def prepare_reference(reference, config: RegistrationConfig | None = None) -> PreparedReference:
     """Sample, downsample and index a reference (mesh or cloud) once for many scans."""
     from scipy.spatial import cKDTree
@@ -432,6 +433,7 @@ def _pca_hypotheses(scan_c, ref: PreparedReference, steps: int):
     return out
 
 
+@open3d_single_threaded
 def register(scan, reference, config: RegistrationConfig | None = None) -> RegistrationResult:
     """Register ``scan`` onto ``reference``; return ``T_ref_from_scan`` with diagnostics.
 
