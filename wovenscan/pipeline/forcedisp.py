@@ -117,6 +117,9 @@ def read_force_displacement_csv(path, displacement_column: str, force_column: st
             delimiter = ","
     rows = list(csv.reader(lines, delimiter=delimiter))
     header = [h.strip() for h in rows[0]]
+    if len(header) < 2:  # not a table: say so without echoing the line (any file's content)
+        raise ForceDisplacementError(f"{path}: the first line is not a header of delimited "
+                                     f"columns (1 column with ',', ';' or tab)")
     cols = {}
     for want, label in ((displacement_column, "displacement_column"), (force_column, "force_column")):
         if want not in header:
@@ -136,8 +139,8 @@ def read_force_displacement_csv(path, displacement_column: str, force_column: st
             data.append((float(cells[0]), float(cells[1])))
         except ValueError:
             raise ForceDisplacementError(
-                f"{path}: data row {i}: non-numeric value in {cells!r} "
-                f"(columns {displacement_column!r}, {force_column!r})") from None
+                f"{path}: data row {i}: non-numeric value in column {displacement_column!r} "
+                f"or {force_column!r}") from None
     if len(data) < 3:
         raise ForceDisplacementError(f"{path}: only {len(data)} data row(s); need at least 3")
     arr = np.array(data, dtype=np.float64)

@@ -367,6 +367,8 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
                 # entry unusable: recompute it (a real computation) and replace it
                 rec.warnings.append(str(exc))
                 cache.discard(n)
+                if node_id in rec.reused:
+                    rec.reused.remove(node_id)
                 rec.outputs[node_id] = _run_node(n, {k: get(v) for k, v in n.deps.items()},
                                                  ctx, cache, rec)
         return rec.outputs[node_id]
