@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from wovenscan.cli import main
-from wovenscan.errors import ManifestError, PipelineError, ScanIOError, WovenscanError
+from wovenscan.errors import ManifestError, ScanIOError, WovenscanError
 from wovenscan.io import Scan, read_manifest, read_scan, write_scan
 
 REPO = Path(__file__).resolve().parents[1]
@@ -448,6 +448,10 @@ def test_a_bom_changes_nothing(tmp_path, ext, opts):
         rows = "\n".join(" ".join(f"{v:.17g}" for v in p) for p in truth.points)
         plain = tmp_path / "a.pts"
         plain.write_text(f"{len(truth.points)}\n{rows}\n")
+    elif ext == "obj":  # the first line a vertex (a BOM before a comment hides nothing)
+        plain = tmp_path / "a.obj"
+        plain.write_text("".join(f"v {p[0]:.17g} {p[1]:.17g} {p[2]:.17g}\n" for p in truth.points)
+                         + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces))
     else:
         plain = write_scan(truth, tmp_path / f"a.{ext}", **opts)
     bom = tmp_path / f"b.{ext}"
@@ -654,7 +658,3 @@ def test_register_of_a_duplicates_only_cloud_is_a_clear_error():
     sheet = corner_mesh(3, h=13.0, woven=True)
     with pytest.raises(WovenscanError, match="distinct point"):
         register(np.full((200, 3), 3.0), sheet, RegistrationConfig(lbar=65.0))
-
-
-def test_pipeline_error_types_stay_wovenscan_errors():
-    assert issubclass(PipelineError, WovenscanError)

@@ -55,12 +55,13 @@ def seeds(tmp_path_factory):
                             ("ply_ascii", "ply", {"binary": False}), ("off", "off", {}),
                             ("obj", "obj", {}), ("csv", "csv", {}), ("xyz", "xyz", {}),
                             ("stl_ascii", "stl", {"binary": False}), ("stl", "stl", {}),
-                            ("pcd", "pcd", {"binary": False})]:
+                            ("pcd", "pcd", {"binary": False}), ("npz", "npz", {}),
+                            ("npz_raw", "npz", {"compressed": False})]:
         out[name] = (ext, write_scan(s, d / f"{name}.{ext}", **opts).read_bytes())
     return out
 
 
-EXTS = ["ply", "xyz", "csv", "pts", "txt", "off", "obj", "stl", "pcd"]
+EXTS = ["ply", "xyz", "csv", "pts", "txt", "off", "obj", "stl", "pcd", "npz"]
 
 
 @FUZZ
@@ -82,8 +83,8 @@ def test_ply_random_headers(tmp_path, body, header):
 
 @FUZZ
 @given(name=st.sampled_from(["ply_bin", "ply_be", "ply_ascii", "off", "obj", "csv", "xyz",
-                             "stl_ascii", "stl", "pcd"]),
-       cuts=st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["flip", "cut", "insert", "delete"]),
+                             "stl_ascii", "stl", "pcd", "npz", "npz_raw"]),
+       cuts=st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["flip", "cut", "insert", "delete", "bom"]),
                                st.integers(0, 255)), min_size=1, max_size=4))
 def test_mutated_valid_files(tmp_path, seeds, name, cuts):
     ext, data = seeds[name]
@@ -98,6 +99,8 @@ def test_mutated_valid_files(tmp_path, seeds, name, cuts):
             del b[i:]
         elif op == "insert":
             b.insert(i, val)
+        elif op == "bom":  # a UTF-8 byte-order mark in front (editors add one)
+            b[:0] = b"\xef\xbb\xbf"
         else:
             del b[i]
     if not b:
