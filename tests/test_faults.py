@@ -91,28 +91,17 @@ def k0(folder: Path, out: str = "results") -> float:
 
 # ---- 1. --out never deletes what wovenscan did not write -------------------------------
 
-def test_out_the_scan_folder_itself_is_refused_and_nothing_lost(tmp_path, capsys):
-    folder = fd_scene(tmp_path / "s")
-    before = snapshot(folder)
-    assert main(["process", str(folder), "--out", str(folder), "--no-progress"]) == 2
-    assert "is the scan folder" in one_line_error(capsys)
-    assert snapshot(folder) == before
-
-
-def test_out_above_the_scan_folder_is_refused(tmp_path, capsys):
-    folder = fd_scene(tmp_path / "s")
-    before = snapshot(tmp_path)
-    assert main(["process", str(folder), "--out", str(tmp_path), "--no-progress"]) == 2
-    assert "contains the scan folder" in one_line_error(capsys)
-    assert snapshot(tmp_path) == before
-
-
-def test_out_holding_a_scene_input_is_refused(tmp_path, capsys):
+@pytest.mark.parametrize("where,expect", [("folder", "is the scan folder"),
+                                          ("parent", "contains the scan folder"),
+                                          ("data", "initial.ply")])
+def test_out_on_the_scene_is_refused_and_nothing_lost(tmp_path, capsys, where, expect):
+    """--out the scan folder, a folder above it, or the sub-folder holding its scan."""
     folder = fd_scene(tmp_path / "s", scan="data/initial.ply")
-    before = snapshot(folder)
-    assert main(["process", str(folder), "--out", str(folder / "data"), "--no-progress"]) == 2
-    assert "initial.ply" in one_line_error(capsys)
-    assert snapshot(folder) == before
+    out = {"folder": folder, "parent": tmp_path, "data": folder / "data"}[where]
+    before = snapshot(tmp_path)
+    assert main(["process", str(folder), "--out", str(out), "--no-progress"]) == 2
+    assert expect in one_line_error(capsys)
+    assert snapshot(tmp_path) == before
 
 
 def test_out_with_other_files_is_refused_and_they_are_kept(tmp_path, capsys):
@@ -658,3 +647,14 @@ def test_register_of_a_duplicates_only_cloud_is_a_clear_error():
     sheet = corner_mesh(3, h=13.0, woven=True)
     with pytest.raises(WovenscanError, match="distinct point"):
         register(np.full((200, 3), 3.0), sheet, RegistrationConfig(lbar=65.0))
+
+
+def test_batch_with_one_cache_outside_the_folders(tmp_path, capsys):
+    a, b = fd_scene(tmp_path / "a"), fd_scene(tmp_path / "b")
+    cache = tmp_path / "cache"
+    assert main(["batch", str(a), str(b), "-j", "0", "--cache", str(cache), "--no-progress",
+                 "--no-pictures"]) == 0
+    assert not (a / ".wovenscan-cache").exists() and not (b / ".wovenscan-cache").exists()
+    # the same record in both folders: one entry, computed once and reused by the other
+    assert len(list(cache.glob("force_displacement/*/meta.json"))) == 1
+    assert k0(a) == pytest.approx(SLOPE) and k0(b) == pytest.approx(SLOPE)

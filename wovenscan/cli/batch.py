@@ -16,6 +16,9 @@ def add_arguments(parser) -> None:
                         help="hand folders out by decreasing estimated cost (default) or in "
                              "the order found")
     parser.add_argument("--force", action="store_true", help="recompute every stage")
+    parser.add_argument("--cache", default=None, metavar="DIR",
+                        help="one stage cache for all folders (default $WOVENSCAN_CACHE_DIR, "
+                             "else each FOLDER/.wovenscan-cache)")
     parser.add_argument("--no-pictures", action="store_true", help="skip the PNG maps")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -26,7 +29,8 @@ def run(args) -> int:
     from ..pipeline.executor import batch
 
     res = batch(args.roots, workers=args.workers, scheduler=args.scheduler, force=args.force,
-                pictures=not args.no_pictures, progress=not args.no_progress, order=args.order)
+                pictures=not args.no_pictures, progress=not args.no_progress, order=args.order,
+                cache_dir=args.cache)
     for o in res.ok:
         v = o.value
         state = f"ran {len(v['computed'])} stage(s)" if v["computed"] else "up to date"

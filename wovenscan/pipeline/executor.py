@@ -368,11 +368,12 @@ class ProcessTask:
 
     force: bool = False
     pictures: bool = True
+    cache_dir: str | None = None
 
     def __call__(self, folder) -> dict:
         from .scene import process
 
-        res = process(folder, force=self.force, pictures=self.pictures)
+        res = process(folder, force=self.force, pictures=self.pictures, cache_dir=self.cache_dir)
         return {"folder": str(res.folder), "report": str(res.report),
                 "computed": list(res.computed), "reused": list(res.reused),
                 "metrics": res.metrics}
@@ -434,7 +435,8 @@ def _model_cost(node, scan_factor: float) -> float:
                                            "deviation") else 1.0)
 
 
-def estimate_folder(folder, *, force: bool = False, pictures: bool = True) -> FolderEstimate:
+def estimate_folder(folder, *, force: bool = False, pictures: bool = True,
+                    cache_dir=None) -> FolderEstimate:
     """Expected cost and imports of processing one folder (for scheduling; never raises).
 
     The folder's plan is built and keyed (:func:`~wovenscan.pipeline.scene.plan_scene`:
@@ -448,7 +450,7 @@ def estimate_folder(folder, *, force: bool = False, pictures: bool = True) -> Fo
     from .scene import plan_scene
 
     try:
-        nodes, cache, ctx = plan_scene(folder, pictures=pictures)
+        nodes, cache, ctx = plan_scene(folder, pictures=pictures, cache_dir=cache_dir)
     except Exception:  # noqa: BLE001 - a broken folder fails fast in its task
         return FolderEstimate(cost=0.0, source="unplanned")
     recorded = {}
@@ -500,7 +502,7 @@ def estimate_folder(folder, *, force: bool = False, pictures: bool = True) -> Fo
 
 def batch(roots, *, workers: int = 2, scheduler=None, force: bool = False,
           pictures: bool = True, progress: bool = False, order: str = "longest-first",
-          pool: LocalPool | None = None) -> BatchResult:
+          pool: LocalPool | None = None, cache_dir=None) -> BatchResult:
     """Process many scan folders; failed folders do not stop the others.
 
     Parameters
@@ -521,6 +523,9 @@ def batch(roots, *, workers: int = 2, scheduler=None, force: bool = False,
         stages need once at start-up; ``"given"``: in the order found.
     pool : LocalPool, optional
         Warm local workers to use (instead of starting ``workers`` for this call).
+    cache_dir : path-like, optional
+        One stage cache for every folder (keys are content hashes, so folders share
+        entries safely); default each folder's own (or ``$WOVENSCAN_CACHE_DIR``).
 
     Returns
     -------
@@ -535,10 +540,13 @@ def batch(roots, *, workers: int = 2, scheduler=None, force: bool = False,
     t0 = time.perf_counter()
     costs, modules = None, ()
     if order == "longest-first":
-        est = [estimate_folder(f, force=force, pictures=pictures) for f in folders]
+        est = [estimate_folder(f, force=force, pictures=pictures, cache_dir=cache_dir)
+               for f in folders]
         costs = [e.cost for e in est]
         modules = tuple(sorted({m for e in est for m in e.modules}))
-    outcomes = run_tasks(ProcessTask(force=force, pictures=pictures), [str(f) for f in folders],
+    task = ProcessTask(force=force, pictures=pictures,
+                       cache_dir=None if cache_dir is None else str(cache_dir))
+    outcomes = run_tasks(task, [str(f) for f in folders],
                          workers=workers, scheduler=scheduler, progress=progress,
                          desc="scan folders", costs=costs, pool=pool, warm_modules=modules)
     return BatchResult(outcomes=outcomes, seconds=time.perf_counter() - t0)
