@@ -112,7 +112,7 @@ def test_out_with_other_files_is_refused_and_they_are_kept(tmp_path, capsys):
     (out / "sub" / "data.csv").write_text("1,2\n")
     before = snapshot(out)
     assert main(["process", str(folder), "--out", str(out), "--no-progress"]) == 2
-    assert "not a results folder made by wovenscan" in one_line_error(capsys)
+    assert "was not made by wovenscan" in one_line_error(capsys)
     assert snapshot(out) == before
 
 

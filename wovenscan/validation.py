@@ -76,13 +76,14 @@ def as_scalar_field(values, n: int, name: str = "values") -> np.ndarray:
     return arr
 
 
-def check_surface_points(points, name: str = "points", *, tol=None, error=None) -> np.ndarray:
+def check_surface_points(points, name: str = "points", *, faces=None, tol=None,
+                         error=None) -> np.ndarray:
     """Refuse points that cannot describe a surface; return them as ``(n, 3)`` float64.
 
     Curvature, registration and deviation need a surface: at least
-    ``tol.min_surface_points`` distinct points (duplicates-only scans have one) that do
-    not all lie on a line (their second principal spread at most ``tol.collinear_rel``
-    of the first). Without this check such input gives meaningless numbers (|H| ~ 1e-15,
+    ``tol.min_surface_points`` distinct points (duplicates-only scans have one; a mesh,
+    ``faces`` given, needs 3: one triangle is a surface) that do not all lie on a line
+    (their second principal spread at most ``tol.collinear_rel`` of the first). Without this check such input gives meaningless numbers (|H| ~ 1e-15,
     NaN) or a division by zero deep inside.
 
     Raises
@@ -97,9 +98,10 @@ def check_surface_points(points, name: str = "points", *, tol=None, error=None) 
     GeometryError = error or GeometryError  # noqa: N806 - the class raised
     pts = as_points(points, name)
     distinct = np.unique(pts, axis=0)
-    if len(distinct) < tol.min_surface_points:
+    need = 3 if faces is not None and len(faces) else tol.min_surface_points
+    if len(distinct) < need:
         raise GeometryError(f"{name}: {len(distinct)} distinct point(s) of {len(pts)}; a surface "
-                            f"needs at least {tol.min_surface_points}")
+                            f"needs at least {need}")
     c = distinct - distinct.mean(0)
     spread = np.sqrt(np.clip(np.linalg.eigvalsh(c.T @ c), 0.0, None))[::-1]
     if spread[1] <= tol.collinear_rel * spread[0]:

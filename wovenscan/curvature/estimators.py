@@ -716,7 +716,6 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     n = len(pts)
     if n < 10:
         raise CurvatureError(f"{name}: {n} points; curvature needs at least 10")
-    check_surface_points(pts, name, error=CurvatureError)  # duplicates only, collinear
     if radius is not None:
         radius = check_positive(radius, "radius")
     if noise is not None:
@@ -728,6 +727,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     spacing = _geom.median_spacing(pts, tree)
     if not spacing > 0:
         raise CurvatureError(f"{name}: all points coincide; no surface to measure")
+    check_surface_points(pts, name, faces=faces, error=CurvatureError)  # few distinct, a line
     tick("tree+spacing")
     knn_d = knn = None
     if faces is None:  # one k-NN query serves the cloud's normals, boundary and areas

@@ -246,7 +246,7 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     X = as_points(nodes, "nodes")
     L = check_positive(lbar, "lbar")
     scan = _as_surface(surface)
-    check_surface_points(scan.points, "scan", error=DeviationError)
+    check_surface_points(scan.points, "scan", faces=scan.faces, error=DeviationError)
     check_choice(surface_model, SURFACE_MODELS, "surface_model")
     warns: list[str] = []
     notes: list[str] = []

@@ -241,7 +241,8 @@ class Cache:
                     problem = f"{name} unreadable ({exc.strerror or exc})"
                     break
                 if hashlib.sha256(data[name]).hexdigest() != (meta.get("files") or {}).get(name):
-                    problem = f"{name} does not match the hash in its key record (edited or corrupt)"
+                    problem = (f"{name} does not match the hash in its key record "
+                               f"(edited or corrupt)")
                     break
         if not problem:
             try:

@@ -107,26 +107,27 @@ def check_out_dir(out, *, folder=None, inputs: Iterable = (), cache_dir=None) ->
     scan_folder = None if folder is None else Path(folder).resolve()
     if scan_folder is not None and _inside(scan_folder, real):
         what = "is the scan folder" if real == scan_folder else "contains the scan folder"
-        raise PipelineError(f"--out {out}: {what} {folder}; results need a folder of their "
-                            f"own (default {Path(folder) / 'results'})")
+        raise PipelineError(f"results folder {out}: {what} {folder}; results need a "
+                            f"folder of their own (default {Path(folder) / 'results'})")
     for p in list(inputs) + ([cache_dir] if cache_dir is not None else []):
         if _inside(Path(p).resolve(), real):
-            raise PipelineError(f"--out {out}: holds the scene's {Path(p).name} ({p}); "
-                                f"results need a folder of their own")
+            raise PipelineError(f"results folder {out}: holds the scene's {Path(p).name} "
+                                f"({p}); results need a folder of their own (--out)")
     if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise PipelineError(f"--out {out}: exists and is not a folder")
+        raise PipelineError(f"results folder {out}: exists and is not a folder")
     if out.is_dir():
         present = _files(out)
         listed = _listed(out)
         if present and listed is None:
-            raise PipelineError(f"--out {out}: not a results folder made by wovenscan (it holds "
-                                f"{present[0]!r}{' and more' if len(present) > 1 else ''}); "
-                                f"choose an empty or new folder")
+            more = " and more" if len(present) > 1 else ""
+            raise PipelineError(f"results folder {out}: was not made by wovenscan (it holds "
+                                f"{present[0]!r}{more}); choose an empty or new folder (--out)")
         foreign = [f for f in present if f not in (listed or set())]
         if foreign:
-            raise PipelineError(f"--out {out}: holds {foreign[0]!r}, which wovenscan did not "
-                                f"write{f' (and {len(foreign) - 1} more)' if len(foreign) > 1 else ''}; "
-                                f"move it away or choose another folder")
+            more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+            raise PipelineError(f"results folder {out}: holds {foreign[0]!r}, which wovenscan "
+                                f"did not write{more}; move it away or choose another folder "
+                                f"(--out)")
     return out
 
 
