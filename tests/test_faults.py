@@ -530,11 +530,33 @@ def test_simulate_refuses_mesh_sizes_outside_the_prototype_range(capsys, h, expe
     assert time.perf_counter() - t0 < 30  # refused before meshing or solving
 
 
-def test_simulate_warns_about_a_coarse_mesh():
-    with pytest.warns(UserWarning, match="coarse"):
-        from wovenscan.cli.simulate import _check_mesh_size
-        from wovenscan.geometry import corner_mesh
-        _check_mesh_size(3, 30.0, corner_mesh)
+def test_mesh_size_check_warns_coarse_and_estimates_memory():
+    from wovenscan.geometry import corner_mesh
+    from wovenscan.solver.meshsize import check_mesh_size
+
+    def build(h):
+        return corner_mesh(3, h=h, woven=True)
+
+    assert any("coarse" in w for w in check_mesh_size(30.0, build).warnings)
+    # within the memory available the count is the mesh's own; the bound from the
+    # probe (h = 2 mm) is above it
+    assert check_mesh_size(1.0, build, available=1e9).nodes == build(1.0).n_vertices
+    bound = build(2.0).n_vertices * (2.0 / 1.0) ** 2
+    assert bound >= build(1.0).n_vertices
+    assert not check_mesh_size(5.0, build).warnings
+    with pytest.raises(WovenscanError, match="MiB available"):
+        check_mesh_size(0.35, build, available=500.0)
+
+
+def test_scene_mesh_size_outside_the_range_fails_the_rest_stage(tmp_path):
+    from wovenscan.pipeline.scene import process
+
+    folder = fd_scene(tmp_path / "s")
+    text = (folder / "scene.toml").read_text().replace('wanted = ["force_displacement"]',
+                                                       'wanted = ["stiffness"]\nh = 500.0')
+    (folder / "scene.toml").write_text(text)
+    with pytest.raises(WovenscanError, match=r"rest_shape.*\[analyses\] h 500: larger than a patch side"):
+        process(folder, pictures=False)
 
 
 # ---- 7. smaller items -------------------------------------------------------------------------

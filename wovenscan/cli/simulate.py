@@ -16,8 +16,6 @@ K_cont/K_woven beside the paper's values (never used to tune anything).
 
 from __future__ import annotations
 
-import math
-import os
 import re
 
 HELP = "bar-and-hinge simulation of corners: self-morphing rest shape, linear stiffness K_0"
@@ -60,61 +58,6 @@ def _topology(name: str) -> int:
     return int(m.group(1))
 
 
-#: peak memory of a linear solve vs mesh nodes, fitted to pipelines/results/solver_scaling.md
-#: (Bi3, wovenscan-nd: 30,301 nodes 978 MiB, 51,091 1,561 MiB, 108,871 3,136 MiB peak RSS)
-_MIB_BASE, _MIB_PER_NODE = 200.0, 0.027
-#: mesh size whose node count is measured to extrapolate finer ones (N ~ 1/h^2)
-_H_PROBE = 2.0
-#: coarser than lbar / this, K_0 is far from converged (solver_scaling.md: Bi3 disc load
-#: K_0 = 260 N/mm at h = 10 mm, 474 at 5, 508 at 0.35)
-_COARSE_DIVISIONS = 8
-
-
-def _available_mib() -> float:
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) / 1024.0
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2.0 ** 20
-    except (ValueError, OSError, AttributeError):
-        return float("inf")
-
-
-def _check_mesh_size(n: int, h: float, corner_mesh) -> None:
-    """Refuse a --h that cannot give a meaningful or feasible solve, before meshing it.
-
-    Coarser than a patch side: refused; coarser than lbar / 8: a warning (K_0 is far
-    from converged). Finer: the node count is extrapolated from a probe mesh and the
-    solve's memory estimated (measured scaling); above the memory available: refused.
-    """
-    import warnings
-
-    from ..errors import InputError
-
-    if not (h > 0 and math.isfinite(h)):
-        raise InputError(f"--h: expected a positive mesh size in mm, got {h!r}")
-    probe = corner_mesh(n, h=max(h, _H_PROBE), woven=True)
-    lbar = float(probe.lbar)
-    if h > lbar:
-        raise InputError(f"--h {h:g}: larger than a patch side (L_bar = {lbar:g} mm); use "
-                         f"h <= {lbar / _COARSE_DIVISIONS:g} mm")
-    if h > lbar / _COARSE_DIVISIONS:
-        warnings.warn(f"--h {h:g} mm is coarse (L_bar / h = {lbar / h:.1f} < "
-                      f"{_COARSE_DIVISIONS}): K_0 and the rest shape are far from converged")
-    nodes = probe.n_vertices * (max(h, _H_PROBE) / h) ** 2
-    need = _MIB_BASE + _MIB_PER_NODE * nodes
-    have = _available_mib()
-    if need > have:
-        raise InputError(f"--h {h:g}: about {nodes:,.0f} nodes, needing about {need:,.0f} MiB; "
-                         f"{have:,.0f} MiB available: use a larger --h")
-    if need > 1024:
-        warnings.warn(f"--h {h:g}: about {nodes:,.0f} nodes, about {need:,.0f} MiB for the solve")
-
-
 def run(args) -> int:
     from pathlib import Path
 
@@ -126,7 +69,12 @@ def run(args) -> int:
 
     n = _topology(args.corner)
     mat = SectionMaterial(args.E, args.nu)
-    _check_mesh_size(n, args.h, corner_mesh)
+    import warnings
+
+    from ..solver.meshsize import check_mesh_size
+
+    for w in check_mesh_size(args.h, lambda h: corner_mesh(n, h=h, woven=True), name="--h").warnings:
+        warnings.warn(w)
     sheet = corner_mesh(n, h=args.h, woven=True)
     if args.what == "rest":
         if not args.out:

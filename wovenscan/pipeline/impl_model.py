@@ -202,6 +202,10 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     solves: list[dict] = []  # every solve: h, seconds, iterations, starts
     if params.get("h") is not None:
         h = float(params["h"])
+        from ..solver.meshsize import check_mesh_size  # refused before a hopeless solve
+
+        warnings += check_mesh_size(h, lambda hh: build_sheet(proto, hh),
+                                    name="[analyses] h").warnings
         rest = _solve(proto, h, params, log=solves)
     else:
         lbar = float(build_sheet(proto, 20.0).lbar)
