@@ -56,12 +56,12 @@ def seeds(tmp_path_factory):
                             ("obj", "obj", {}), ("csv", "csv", {}), ("xyz", "xyz", {}),
                             ("stl_ascii", "stl", {"binary": False}), ("stl", "stl", {}),
                             ("pcd", "pcd", {"binary": False}), ("npz", "npz", {}),
-                            ("npz_raw", "npz", {"compressed": False})]:
+                            ("npz_raw", "npz", {"compressed": False}), ("vtp", "vtp", {})]:
         out[name] = (ext, write_scan(s, d / f"{name}.{ext}", **opts).read_bytes())
     return out
 
 
-EXTS = ["ply", "xyz", "csv", "pts", "txt", "off", "obj", "stl", "pcd", "npz"]
+EXTS = ["ply", "xyz", "csv", "pts", "txt", "off", "obj", "stl", "pcd", "npz", "vtp"]
 
 
 @FUZZ
@@ -83,7 +83,7 @@ def test_ply_random_headers(tmp_path, body, header):
 
 @FUZZ
 @given(name=st.sampled_from(["ply_bin", "ply_be", "ply_ascii", "off", "obj", "csv", "xyz",
-                             "stl_ascii", "stl", "pcd", "npz", "npz_raw"]),
+                             "stl_ascii", "stl", "pcd", "npz", "npz_raw", "vtp"]),
        cuts=st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["flip", "cut", "insert", "delete", "bom"]),
                                st.integers(0, 255)), min_size=1, max_size=4))
 def test_mutated_valid_files(tmp_path, seeds, name, cuts):
