@@ -680,3 +680,13 @@ def test_batch_with_one_cache_outside_the_folders(tmp_path, capsys):
     # the same record in both folders: one entry, computed once and reused by the other
     assert len(list(cache.glob("force_displacement/*/meta.json"))) == 1
     assert k0(a) == pytest.approx(SLOPE) and k0(b) == pytest.approx(SLOPE)
+
+
+@pytest.mark.parametrize("value", [[1.0], "x", True, float("nan")])
+def test_depth_intrinsics_limits_must_be_numbers(tmp_path, value):
+    from wovenscan.io.depth import read_intrinsics
+
+    p = tmp_path / "i.json"
+    p.write_text(json.dumps({"fx": 1, "fy": 1, "cx": 1, "cy": 1, "depth_scale": 1, "min_depth": value}))
+    with pytest.raises(ScanIOError, match="min_depth must be a finite number"):
+        read_intrinsics(p)

@@ -149,3 +149,42 @@ def test_manifest_random_bytes(tmp_path, data):
     (tmp_path / "scene.toml").write_bytes(data)
     with pytest.raises(ManifestError):
         read_manifest(tmp_path)
+
+
+# --- depth images (+ intrinsics) --------------------------------------------------------------
+@pytest.fixture(scope="module")
+def depth_seed(tmp_path_factory):
+    cv2 = pytest.importorskip("cv2")
+    d = tmp_path_factory.mktemp("depth")
+    img = (np.arange(12 * 16, dtype=np.uint16).reshape(12, 16) * 7 + 500).astype(np.uint16)
+    assert cv2.imwrite(str(d / "seed.png"), img)
+    return (d / "seed.png").read_bytes()
+
+
+@FUZZ
+@given(cuts=st.lists(st.tuples(st.floats(0, 1), st.sampled_from(["flip", "cut", "insert", "delete"]),
+                               st.integers(0, 255)), min_size=1, max_size=3),
+       intrinsics=st.dictionaries(st.sampled_from(["fx", "fy", "cx", "cy", "depth_scale", "unit",
+                                                   "width", "height", "dist", "min_depth", "bogus"]),
+                                  st.one_of(st.integers(-2, 20), st.floats(allow_nan=True),
+                                            st.sampled_from(["mm", "furlong", ""]),
+                                            st.lists(st.floats(-1, 1), max_size=5)), max_size=8),
+       bom=st.booleans())
+def test_depth_images_and_intrinsics(tmp_path, depth_seed, cuts, intrinsics, bom):
+    import json
+
+    b = bytearray(depth_seed)
+    for pos, op, val in cuts:
+        i = min(int(pos * len(b)), len(b) - 1)
+        if op == "flip":
+            b[i] = val
+        elif op == "cut":
+            del b[max(i, 1):]
+        elif op == "insert":
+            b.insert(i, val)
+        else:
+            del b[i]
+    doc = dict({"fx": 500.0, "fy": 500.0, "cx": 8.0, "cy": 6.0, "depth_scale": 0.1}, **intrinsics)
+    (tmp_path / "d.json").write_bytes((b"\xef\xbb\xbf" if bom else b"")
+                                      + json.dumps(doc).encode())
+    _try_read(tmp_path / "d.png", bytes(b))

@@ -44,7 +44,7 @@ def read_intrinsics(path) -> dict:
     if not path.is_file():
         raise ScanIOError(f"{path}: intrinsics file not found")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a BOM is not JSON/TOML
         d = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
     except (UnicodeDecodeError, ValueError, tomllib.TOMLDecodeError) as exc:
         raise ScanIOError(f"{path}: cannot parse intrinsics ({exc})") from None
@@ -80,7 +80,11 @@ def read_intrinsics(path) -> dict:
         out["dist"] = [float(x) for x in dist]
     for k in ("min_depth", "max_depth"):
         if k in d:
-            out[k] = float(d[k])
+            v = d[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ScanIOError(f"{path}: intrinsics {k} must be a finite number (raw depth "
+                                  f"counts), got {v!r}")
+            out[k] = float(v)
     return out
 
 
