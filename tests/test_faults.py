@@ -428,10 +428,11 @@ BOM = b"\xef\xbb\xbf"
 
 
 @pytest.mark.parametrize("ext,opts", [("obj", {}), ("csv", {}), ("xyz", {}), ("pts", {}),
-                                      ("off", {}), ("ply", {"binary": False}), ("ply", {})])
+                                      ("off", {}), ("ply", {"binary": False}), ("ply", {}),
+                                      ("stl", {"binary": False}), ("pcd", {"binary": False})])
 def test_a_bom_changes_nothing(tmp_path, ext, opts):
     rng = np.random.default_rng(3)
-    faces = None if ext in ("csv", "xyz", "pts") else np.array([[0, 1, 2], [1, 2, 3], [2, 3, 4]])
+    faces = None if ext in ("csv", "xyz", "pts", "pcd") else np.array([[0, 1, 2], [1, 2, 3], [2, 3, 4]])
     truth = Scan(points=rng.normal(size=(5, 3)) * 10, faces=faces)
     if ext == "pts":  # a PTS file (no writer): a count line, then the points
         rows = "\n".join(" ".join(f"{v:.17g}" for v in p) for p in truth.points)
@@ -446,11 +447,15 @@ def test_a_bom_changes_nothing(tmp_path, ext, opts):
     bom = tmp_path / f"b.{ext}"
     bom.write_bytes(BOM + plain.read_bytes())
     a, b = read_scan(plain, unit="mm"), read_scan(bom, unit="mm")
-    np.testing.assert_array_equal(b.points, truth.points)
     np.testing.assert_array_equal(b.points, a.points)
     assert (b.faces is None) == (faces is None)
-    if faces is not None:
-        np.testing.assert_array_equal(b.faces, faces)
+    if ext != "stl":  # STL: float32 corners, re-indexed on read
+        np.testing.assert_array_equal(b.points, truth.points)
+        if faces is not None:
+            np.testing.assert_array_equal(b.faces, faces)
+    else:
+        np.testing.assert_array_equal(b.faces, a.faces)
+        np.testing.assert_allclose(np.sort(b.points, 0), np.sort(truth.points, 0), rtol=1e-6)
 
 
 def test_manifest_with_a_bom_is_read(tmp_path):

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import FormatError, ScanIOError
 from .ply import ascii_floats
-from .registry import FORMATS, RawScan
+from .registry import FORMATS, RawScan, strip_bom
 
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 _DATA_RE = re.compile(rb"^DATA[ \t]+(\w+)[ \t]*\r?\n", re.MULTILINE)
@@ -77,7 +77,7 @@ def _unpack_rgb(vals: np.ndarray, dtype: str) -> np.ndarray:
 
 def read_pcd(path, **_options) -> RawScan:
     path = Path(path)
-    data = path.read_bytes()
+    data = strip_bom(path.read_bytes())  # the header is text: a BOM is not part of it
     enc, dtypes, npts, off = _parse_header(data, path)
     names = [d[0] for d in dtypes]
     for c in "xyz":
@@ -141,7 +141,7 @@ def read_pcd(path, **_options) -> RawScan:
 def probe_pcd(path) -> dict:
     path = Path(path)
     with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
+        head = strip_bom(fh.read(1 << 16))
     enc, _, npts, _ = _parse_header(head, path)
     return {"n_points": npts, "n_faces": None, "encoding": enc}
 

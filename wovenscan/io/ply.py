@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
-from .registry import FORMATS, RawScan
+from .registry import FORMATS, RawScan, strip_bom
 
 #: PLY type name -> numpy type code (without byte order)
 PLY_TYPES = {
@@ -71,11 +71,6 @@ class PlyHeader:
             if el.name == name:
                 return el
         return None
-
-
-def _no_bom(data: bytes) -> bytes:
-    """``data`` without a leading UTF-8 byte-order mark (some editors write one)."""
-    return data[3:] if data[:3] == b"\xef\xbb\xbf" else data
 
 
 def _parse_header(data: bytes, path) -> PlyHeader:
@@ -453,7 +448,7 @@ def _unit_from_comments(comments) -> str | None:
 def read_ply(path, **_options) -> RawScan:
     """Read a PLY file (see module docstring). Returns a :class:`RawScan`."""
     path = Path(path)
-    data = _no_bom(path.read_bytes())
+    data = strip_bom(path.read_bytes(), b"ply")
     header = _parse_header(data, path)
     cols = {}
     if header.fmt == "ascii":
@@ -526,7 +521,7 @@ def probe_ply(path) -> dict:
     """Header-only read: ``{"n_points", "n_faces", "format"}``."""
     path = Path(path)
     with open(path, "rb") as fh:
-        data = _no_bom(fh.read(_MAX_HEADER))
+        data = strip_bom(fh.read(_MAX_HEADER), b"ply")
     h = _parse_header(data, path)
     v = h.element("vertex")
     f = h.element("face")

@@ -18,6 +18,18 @@ from ..errors import FormatError
 from ..validation import did_you_mean
 
 
+#: the UTF-8 byte-order mark some editors put in front of text files
+UTF8_BOM = b"\xef\xbb\xbf"
+
+
+def strip_bom(data: bytes, magic: bytes = b"") -> bytes:
+    """``data`` without a leading UTF-8 BOM, where ``magic`` (the format's first bytes,
+    e.g. ``b"ply"``) follows it: a binary file that happens to start with those bytes
+    is left alone."""
+    if data[:3] == UTF8_BOM and data[3:3 + len(magic)] == magic:
+        return data[3:]
+    return data
+
 @dataclass
 class RawScan:
     """What a reader returns: arrays in the file's own unit, not yet validated.

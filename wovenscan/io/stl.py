@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
-from .registry import FORMATS, RawScan
+from .registry import FORMATS, RawScan, strip_bom
 
 _BIN_DT = np.dtype([("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
 _FLOAT = rb"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf)(?:inity)?)"
@@ -43,7 +43,7 @@ def _index(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def read_stl(path, **_options) -> RawScan:
     path = Path(path)
-    data = path.read_bytes()
+    data = strip_bom(path.read_bytes(), b"solid")  # an ascii STL saved by an editor
     if _is_binary(data):
         if len(data) < 84:
             raise ScanIOError(f"{path}: truncated binary STL (only {len(data)} bytes, header needs 84)")
