@@ -106,6 +106,12 @@ def run(args) -> int:
 
         sheet = ribbon_scale_sheet(n, woven=True)
     else:
+        import warnings
+
+        from ..solver.meshsize import check_mesh_size
+
+        for w in check_mesh_size(args.h, lambda h: corner_mesh(n, h=h, woven=True), name="--h").warnings:
+            warnings.warn(w)
         sheet = corner_mesh(n, h=args.h, woven=True)
     if args.what == "rest":
         if not args.out:

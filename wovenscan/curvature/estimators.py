@@ -67,7 +67,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import CurvatureError, InputError
 from ..tolerances import TOL
-from ..validation import as_faces, as_points, check_choice, check_positive
+from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from . import _geom
 
 METHODS = ("quadric", "cotan")
@@ -727,6 +727,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     spacing = _geom.median_spacing(pts, tree)
     if not spacing > 0:
         raise CurvatureError(f"{name}: all points coincide; no surface to measure")
+    check_surface_points(pts, name, faces=faces, error=CurvatureError)  # few distinct, a line
     tick("tree+spacing")
     knn_d = knn = None
     if faces is None:  # one k-NN query serves the cloud's normals, boundary and areas

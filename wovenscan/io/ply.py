@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
-from .registry import FORMATS, RawScan
+from .registry import FORMATS, RawScan, strip_bom
 
 #: PLY type name -> numpy type code (without byte order)
 PLY_TYPES = {
@@ -86,7 +86,7 @@ def _parse_header(data: bytes, path) -> PlyHeader:
         raise FormatError(f"{path}: PLY header contains non-ASCII bytes") from None
     lines = text.replace("\r", "\n").split("\n")
     if lines[0].strip() != "ply":
-        raise FormatError(f"{path}: not a PLY file (first line is {lines[0][:40]!r}, not 'ply')")
+        raise FormatError(f"{path}: not a PLY file (the first line is not 'ply')")
     fmt = None
     elements: list[_Element] = []
     comments: list[str] = []
@@ -252,8 +252,7 @@ def ascii_floats(body, path, what: str = "PLY ascii data") -> np.ndarray:
             try:
                 float(tok)
             except ValueError:
-                txt = tok[:20].decode("ascii", "replace")
-                raise FormatError(f"{path}: {what} value {i} ({txt!r}) is not a number") from None
+                raise FormatError(f"{path}: {what} value {i} is not a number") from None
     return vals
 
 
@@ -449,7 +448,7 @@ def _unit_from_comments(comments) -> str | None:
 def read_ply(path, **_options) -> RawScan:
     """Read a PLY file (see module docstring). Returns a :class:`RawScan`."""
     path = Path(path)
-    data = path.read_bytes()
+    data = strip_bom(path.read_bytes(), b"ply")
     header = _parse_header(data, path)
     cols = {}
     if header.fmt == "ascii":
@@ -522,7 +521,7 @@ def probe_ply(path) -> dict:
     """Header-only read: ``{"n_points", "n_faces", "format"}``."""
     path = Path(path)
     with open(path, "rb") as fh:
-        data = fh.read(_MAX_HEADER)
+        data = strip_bom(fh.read(_MAX_HEADER), b"ply")
     h = _parse_header(data, path)
     v = h.element("vertex")
     f = h.element("face")
