@@ -167,8 +167,11 @@ def test_cli_curvature_and_damage(tmp_path, capsys):
 
     a = _write(tmp_path, "a.ply", surfaces.sphere(3000, R=50.0, noise_rel=1e-3, seed=50))
     b = _write(tmp_path, "b.ply", surfaces.sphere(3000, R=46.0, noise_rel=1e-3, seed=51))
+    # a sphere is no prototype: the least-error radius ("auto") instead of 0.4 x ribbon
+    # width, and --raw keeps every node (no outlier cleaning)
+    auto = ["--radius", "auto", "--raw"]
     rc = main(["curvature", str(a), "--out", str(tmp_path / "c"), "--material", "4900,0.38,98",
-               "--thickness", "0.1905", "--continuous", "--unit", "mm"])
+               "--thickness", "0.1905", "--continuous", "--unit", "mm", *auto])
     assert rc == 0
     doc = json.loads((tmp_path / "c" / "curvature.json").read_text())
     for k in ("h_abs_top5_mean", "h_abs_median", "h_yield", "area_fraction_above_yield", "radius_mm",
@@ -180,12 +183,13 @@ def test_cli_curvature_and_damage(tmp_path, capsys):
     assert nodes.n_points == 3000 and {"H", "h_abs", "k1", "k2", "area", "above_yield"} <= set(nodes.scalars)
     assert (tmp_path / "c" / "curvature.png").stat().st_size > 1000
     assert doc["estimator"]["degree"] == 2 and doc["estimator"]["max_neighbours"] == 3000
-    rc = main(["curvature", str(a), "--out", str(tmp_path / "c3"), "--degree", "3", "--no-png"])
+    assert doc["radius_source"].startswith("--radius auto") and doc["settings"]["radius"] == "auto"
+    rc = main(["curvature", str(a), "--out", str(tmp_path / "c3"), "--degree", "3", "--no-png", *auto])
     assert rc == 0
     doc3 = json.loads((tmp_path / "c3" / "curvature.json").read_text())
     assert doc3["estimator"]["degree"] == 3
     assert doc3["h_abs_median"] * 50 == pytest.approx(1.0, rel=0.02)
-    rc = main(["damage", str(a), str(b), "--out", str(tmp_path / "d"), "--h-yield", "0.01"])
+    rc = main(["damage", str(a), str(b), "--out", str(tmp_path / "d"), "--h-yield", "0.01", *auto])
     assert rc == 0
     d = json.loads((tmp_path / "d" / "damage.json").read_text())
     assert d["p_norm"] == pytest.approx(50 / 46 - 1, abs=0.015)

@@ -27,8 +27,13 @@ Results may be given as
 - a single result file (``curvature.json`` / ``damage.json`` written by the CLI): its
   top-level numeric keys are the metrics, the dataset is its ``"dataset"`` key or, when
   absent, the name of the folder holding it;
-- a folder: every ``curvature.json`` / ``damage.json`` below it, dataset = relative folder
-  (metrics of both files in one folder are merged).
+- a ``process`` results folder or its ``metrics.json``: each ``curvature[<scan>]``
+  stage gives dataset ``<scene>/<scan>``, each ``damage[<scan>]`` stage
+  ``<scene>/damage`` (``<scene>/damage[<scan>]`` when the scene has several unloaded
+  scans), the names the standalone commands give a scan of a scene;
+- a folder: every ``curvature.json`` / ``damage.json`` / ``metrics.json`` below it,
+  dataset = its ``"dataset"`` key or the relative folder (metrics of the files of one
+  folder are merged).
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ from ..files import write_json_atomic
 from ..tolerances import TOL
 
 FORMAT = "wovenscan-metrics-baseline"
-RESULT_FILES = ("curvature.json", "damage.json")
+RESULT_FILES = ("curvature.json", "damage.json", "metrics.json")
 
 
 @dataclass(frozen=True)
@@ -178,38 +183,61 @@ def _numeric_metrics(d: dict, where: str) -> dict:
     return out
 
 
-def load_results(path) -> dict:
-    """Read results (file or folder, see module doc) -> ``{dataset: {metric: value}}``."""
-    path = Path(path)
-    if path.is_dir():
-        out: dict = {}
-        files = sorted(p for name in RESULT_FILES for p in path.rglob(name))
-        if not files:
-            raise RegressionError(f"{path}: no {' or '.join(RESULT_FILES)} below this folder")
-        for f in files:
-            rel = f.parent.relative_to(path).as_posix()
-            data = _read_json(f, "results")
-            if not isinstance(data, dict):
-                raise RegressionError(f"{f}: expected a JSON object")
-            name = str(data.get("dataset") or (rel if rel != "." else path.name))
-            out.setdefault(name, {}).update(_numeric_metrics(data, str(f)))
-        return out
-    data = _read_json(path, "results")
+def _process_metrics(data: dict, where: str) -> dict | None:
+    """Datasets of a ``process`` ``metrics.json`` (None when ``data`` is not one)."""
+    mets, scene = data.get("metrics"), data.get("scene")
+    if not isinstance(mets, dict) or not isinstance(scene, dict) or "name" not in scene:
+        return None
+    name = str(scene["name"])
+    damages = [k for k in mets if k.startswith("damage[")]
+    out = {}
+    for nid, m in mets.items():
+        if not isinstance(m, dict) or not nid.endswith("]"):
+            continue
+        stage, _, arg = nid[:-1].partition("[")
+        if stage == "curvature":
+            out[f"{name}/{arg}"] = _numeric_metrics(m, f"{where}: {nid}")
+        elif stage == "damage":
+            ds = f"{name}/damage" if len(damages) == 1 else f"{name}/damage[{arg}]"
+            out[ds] = _numeric_metrics(m, f"{where}: {nid}")
+    return out
+
+
+def _result_file(f: Path, default_name: str) -> dict:
+    data = _read_json(f, "results")
     if not isinstance(data, dict):
-        raise RegressionError(f"{path}: expected a JSON object")
+        raise RegressionError(f"{f}: expected a JSON object")
+    proc = _process_metrics(data, str(f))
+    if proc is not None:
+        return proc
     if "datasets" in data:
         ds = data["datasets"]
         if not isinstance(ds, dict):
-            raise RegressionError(f"{path}: \"datasets\" must be a table")
+            raise RegressionError(f"{f}: \"datasets\" must be a table")
         out = {}
         for name, entry in ds.items():
             mets = entry.get("metrics", entry) if isinstance(entry, dict) else None
             if not isinstance(mets, dict):
-                raise RegressionError(f"{path}: dataset {name!r}: expected a table of metrics")
-            out[str(name)] = _numeric_metrics(mets, f"{path}: {name}")
+                raise RegressionError(f"{f}: dataset {name!r}: expected a table of metrics")
+            out[str(name)] = _numeric_metrics(mets, f"{f}: {name}")
         return out
-    name = str(data.get("dataset") or path.parent.name)
-    return {name: _numeric_metrics(data, str(path))}
+    return {str(data.get("dataset") or default_name): _numeric_metrics(data, str(f))}
+
+
+def load_results(path) -> dict:
+    """Read results (file or folder, see module doc) -> ``{dataset: {metric: value}}``."""
+    path = Path(path)
+    if not path.is_dir():
+        return _result_file(path, path.parent.name)
+    out: dict = {}
+    files = sorted(p for name in RESULT_FILES for p in path.rglob(name))
+    if not files:
+        raise RegressionError(f"{path}: no {', '.join(RESULT_FILES)} below this folder")
+    for f in files:
+        rel = f.parent.relative_to(path).as_posix()
+        for name, mets in _result_file(f, rel if rel != "." else path.name).items():
+            out.setdefault(name, {}).update(mets)
+    return out
 
 
 def compare(baseline, results, *, subset: bool = False) -> RegressionReport:
@@ -331,18 +359,21 @@ SAMPLE_TOLERANCES = {
 def samples_results(root) -> tuple[dict, dict]:
     """Curvature and damage metrics of the bundled sample scenes under ``root``.
 
-    For every folder with a ``scene.toml``: the initial and unloaded scans (material,
-    thickness and woven/continuous from the manifest), each with
-    :func:`~wovenscan.curvature.estimate_curvature` (quadric, automatic radius chosen on
-    the initial scan, seed 0) and :func:`~wovenscan.curvature.curvature_metrics`, and
-    P_norm with :func:`~wovenscan.curvature.damage` after registration
-    (``wovenscan.registration.register``). Datasets: ``<folder>/initial``,
-    ``<folder>/unloaded``, ``<folder>/damage``. Returns ``(results, sources)``; the
-    sources record the scan files' SHA-256.
+    For every folder with a ``scene.toml``, exactly what ``wovenscan process`` computes
+    for its initial and unloaded scans: each scan read, cleaned
+    (:func:`~wovenscan.pipeline.impl_scan.preprocess_scan` with the scene's options) and
+    measured by :func:`~wovenscan.curvature.settings.surface_curvature` with the scene's
+    :func:`~wovenscan.curvature.settings.settings_from_manifest` (one radius for every
+    scan), and P_norm from the two whole surfaces' |H|^5%. Datasets:
+    ``<folder>/<scan>`` and ``<folder>/damage``, the names :func:`load_results` gives
+    a ``process`` results folder. Returns ``(results, sources)``; the sources record the
+    scan files' SHA-256.
     """
     from ..files import file_hash
     from ..io import read_manifest, read_scan
-    from .damage import damage
+    from ..pipeline.impl_scan import preprocess_scan
+    from .damage import p_norm_from_metrics
+    from .settings import settings_from_manifest, surface_curvature
 
     root = Path(root)
     out, src = {}, {}
@@ -351,25 +382,28 @@ def samples_results(root) -> tuple[dict, dict]:
         byst = {e.state: e for e in man.scans}
         if "initial" not in byst or "unloaded" not in byst:
             continue
-        mat = man.prototype.material
-        kw = dict(E=mat.E, sigma_y=mat.sigma_y, thickness=man.prototype.ribbons.thickness,
-                  woven=man.prototype.woven)
-        ini = read_scan(byst["initial"].file, unit=byst["initial"].unit)
-        unl = read_scan(byst["unloaded"].file, unit=byst["unloaded"].unit)
-        d = damage(ini, unl, register=True, on_flat="flag", **kw)
+        settings = settings_from_manifest(man)
+        pre = {k: v for k, v in (man.options or {}).items() if k.startswith("preprocess_")}
         name = scene.parent.name
-        for state, met, cur in (("initial", d.initial, d.curvature_initial),
-                                ("unloaded", d.unloaded, d.curvature_unloaded)):
-            out[f"{name}/{state}"] = {
+        mets = {}
+        for state in ("initial", "unloaded"):
+            e = byst[state]
+            scan = preprocess_scan(read_scan(e.file, unit=e.unit), pre).scan
+            sc = surface_curvature(scan, settings)
+            met = mets[state] = sc.metrics
+            out[f"{name}/{e.name}"] = {
                 "h_abs_top5_mean": met.h_abs_top5_mean, "h_abs_top5_mean_area": met.h_abs_top5_mean_area,
                 "h_abs_median": met.h_abs_median, "area_fraction_above_yield": met.area_fraction_above_yield,
-                "h_yield": met.h_yield, "radius_mm": cur.radius_mm, "noise_mm": cur.noise_mm}
-            rel = Path(byst[state].file).resolve().relative_to(root.resolve().parent).as_posix()
-            src[f"{name}/{state}"] = (f"{rel} "
-                                      f"sha256={file_hash(byst[state].file)}")
-        out[f"{name}/damage"] = {"p_norm": d.p_norm}
-        src[f"{name}/damage"] = ("wovenscan.curvature.damage(initial, unloaded, register=True) "
-                                 f"p_norm_std={d.p_norm_std:.3g}")
+                "h_yield": met.h_yield, "radius_mm": sc.result.radius_mm, "noise_mm": sc.result.noise_mm}
+            rel = Path(e.file).resolve().relative_to(root.resolve().parent).as_posix()
+            src[f"{name}/{e.name}"] = f"{rel} sha256={file_hash(e.file)}"
+        p, pstd, _, _ = p_norm_from_metrics(mets["initial"], mets["unloaded"],
+                                            min_rel_initial=(man.options or {}).get("pnorm_min_rel_initial"),
+                                            on_flat="flag")
+        out[f"{name}/damage"] = {"p_norm": p}
+        src[f"{name}/damage"] = (f"P_norm of the whole initial and unloaded surfaces "
+                                 f"(wovenscan process), p_norm_std={pstd:.3g}; "
+                                 f"radius {settings.radius_mm:g} mm ({settings.radius_source})")
     return out, src
 
 

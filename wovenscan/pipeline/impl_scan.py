@@ -36,12 +36,21 @@ def _preprocess_config(params: dict):
     return cfg
 
 
-def preprocess(inputs: dict, params: dict, ctx) -> StageOutput:
-    """Clean the loaded scan with :func:`wovenscan.registration.preprocess`."""
+def preprocess_scan(scan, params: dict | None = None):
+    """:func:`wovenscan.registration.preprocess` with the scene's ``preprocess_*`` options.
+
+    The one preprocessing of ``process`` and of the standalone ``curvature`` and
+    ``damage`` commands (which pass no options), so both see the same points.
+    """
     from ..registration import preprocess as _pre
 
+    return _pre(scan, _preprocess_config(params or {}))
+
+
+def preprocess(inputs: dict, params: dict, ctx) -> StageOutput:
+    """Clean the loaded scan with :func:`wovenscan.registration.preprocess`."""
     scan = inputs["scan"].value
-    res = _pre(scan, _preprocess_config(params))
+    res = preprocess_scan(scan, params)
     steps = [s.as_dict() for s in res.report]
     m = {"n_points_in": scan.n_points, "n_points_out": res.scan.n_points, "steps": steps}
     m["summary"] = []

@@ -48,7 +48,7 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
     Stage("deviation", inputs=("registered", "rest"), outputs=("delta", "delta_rel"),
           impl=_P + "impl_scan:deviation", version="2", description="per-node deviation δ/L̄"),
     Stage("curvature", inputs=("scan",), outputs=("H", "metrics"),
-          impl=_P + "impl_curvature:curvature", version="2",
+          impl=_P + "impl_curvature:curvature", version="3",
           description="mean curvature |H|, |H|^5%, yield areas"),
     Stage("damage", inputs=("initial", "unloaded"), outputs=("p_norm",),
           impl=_P + "impl_curvature:damage", description="damage index P_norm"),
@@ -110,9 +110,7 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
         raise PipelineError(f"plan: {manifest.folder}: the manifest asks for no analyses "
                             f"([analyses] wanted = [...] from {', '.join(ANALYSES)})")
     opts = dict(manifest.options or {})
-    proto = manifest.prototype
     material = _material(manifest)
-    thickness_t = float(proto.ribbons.thickness)
     nodes: dict[str, Node] = {}
     scans = {s.name: s for s in manifest.scans}
 
@@ -129,15 +127,11 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
 
     def curvature(name: str) -> str:
         pid = scan_chain(name)
-        # one radius for every scan of the scene, so |H| of different states (and hence
-        # P_norm) compare like with like; default 0.4 x the ribbon width (5.2 mm for
-        # the paper's 13 mm ribbons), the scale of the ribbons' local buckling
-        radius = opts.get("curvature_radius")
-        if radius is None:
-            radius = round(0.4 * float(proto.ribbons.width), 6)
-        params = {"method": opts.get("curvature_method", "quadric"), "radius": float(radius),
-                  "E": material["E"], "sigma_y": material["sigma_y"],
-                  "thickness": thickness_t, "woven": bool(proto.woven)}
+        # one parameter set (and radius) for every scan of the scene and for the
+        # standalone commands: wovenscan.curvature.settings
+        from ..curvature.settings import settings_from_manifest
+
+        params = settings_from_manifest(manifest).to_dict()
         return add(Node(f"curvature[{name}]", S["curvature"], deps={"scan": pid}, params=params))
 
     def rest() -> str:
