@@ -112,7 +112,7 @@ def test_unknown_extension(tmp_path):
     p = tmp_path / "scan.plz"
     p.write_text("x")
     with pytest.raises(FormatError, match=rf"^{p}: unknown extension '\.plz' \(did you mean '\.ply'\?\); "
-                                          r"known extensions: \.csv .*\.xyz$"):
+                                          r"known extensions: \.asc \.csv .*\.xyz$"):
         read_scan(p)
     with pytest.raises(FormatError, match=r"^.*scan\.plz: unknown extension '\.plz'"):
         probe_scan(p)

@@ -29,7 +29,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         yield tmp_path
         if tmp_path.exists():
             # mkstemp makes the file 0600; give the result the usual umask-based mode
-            os.chmod(tmp_path, 0o666 & ~_umask())
+            os.chmod(tmp_path, default_mode())
         os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
@@ -40,6 +40,12 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def default_mode(directory: bool = False) -> int:
+    """The mode ``open``/``mkdir`` would give a new file (0o666) or folder (0o777) under
+    the process's umask; for files and folders made 0600/0700 by ``tempfile``."""
+    return (0o777 if directory else 0o666) & ~_umask()
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
@@ -69,9 +75,24 @@ def _json_default(obj: Any):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _strict(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, inf) replaced by ``None``."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_strict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _strict(obj.tolist())
+    return obj
+
+
 def to_json(obj: Any) -> str:
-    """JSON text (indent 2, sorted keys kept in insertion order) with numpy support."""
-    return json.dumps(obj, indent=2, default=_json_default, allow_nan=True) + "\n"
+    """Strict JSON text (RFC 8259, indent 2) with numpy support: an undefined number
+    (NaN, inf) is written as ``null``, so every JSON reader accepts the file. The one
+    writer of the project's JSON files."""
+    return json.dumps(_strict(obj), indent=2, default=_json_default, allow_nan=False) + "\n"
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:

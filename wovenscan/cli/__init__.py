@@ -98,12 +98,26 @@ def main(argv: list[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("error: interrupted", file=sys.stderr)
             return 130
+        except BrokenPipeError:  # `wovenscan info ... | head`: the reader left; end quietly
+            return _closed_pipe()
         except Exception as exc:  # an unexpected bug: still one line unless --debug
             if debug:
                 raise
             print(f"error: internal error {type(exc).__name__}: {_one_line(exc)} "
                   f"(run with --debug for the traceback)", file=sys.stderr)
             return 2
+
+
+def _closed_pipe() -> int:
+    """Exit status 141 (128 + SIGPIPE, as a shell tool killed by it) without the
+    interpreter's second BrokenPipeError when it flushes stdout at exit."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is no file (captured): nothing to flush
+        pass
+    return 141
 
 
 def _one_line(exc: BaseException) -> str:

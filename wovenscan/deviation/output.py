@@ -11,6 +11,10 @@ from ..validation import as_faces, as_points
 from .deviation import DeviationResult
 
 
+#: per-node fields of a deviation result (``deviation`` command and ``process``) and units
+NODE_UNITS = {"delta_mm": "mm", "delta_rel": "1 (delta/L_bar)", "covered": "1 (0/1)"}
+
+
 def deviation_scan(result: DeviationResult, nodes, faces=None):
     """A :class:`~wovenscan.io.scan.Scan` of the simulated nodes carrying δ per node.
 
@@ -65,8 +69,8 @@ def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, st
     if summary_extra:
         summary.update(summary_extra)
     out["json"] = write_json_atomic(folder / f"{stem}.json", summary)
-    out["ply"] = write_scan(scan, folder / f"{stem}_nodes.ply")
-    out["vtp"] = write_scan(scan, folder / f"{stem}_nodes.vtp")
+    out["ply"] = write_scan(scan, folder / f"{stem}_nodes.ply", scalar_units=NODE_UNITS)
+    out["vtp"] = write_scan(scan, folder / f"{stem}_nodes.vtp", scalar_units=NODE_UNITS)
     if picture:
         from ..render import render_scalar_map
 

@@ -3,7 +3,7 @@
 Importing this package registers every format module into :data:`FORMATS`.
 """
 
-from . import depth, npz, obj, off, pcd, ply, pointlist, stl, vtp  # noqa: F401  (register formats)
+from . import depth, e57, npz, obj, off, pcd, ply, pointlist, stl, vtp  # noqa: F401  (register formats)
 from .core import ScanWarning, probe_scan, read_scan, write_scan  # noqa: F401
 from .manifest import (  # noqa: F401
     ForceDisplacementEntry,

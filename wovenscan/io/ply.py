@@ -7,6 +7,12 @@ returning a short or empty cloud. Vertex properties ``x y z`` give points, ``nx 
 normals, ``red green blue`` colours; every other scalar vertex property becomes a named
 per-vertex scalar. Polygon faces are fan-triangulated. A header line ``comment unit mm``
 (written by :func:`write_ply`) states the file's unit.
+
+Named scalars are written as ``scalar_<name>`` properties, the prefix by which
+CloudCompare's PLY filter loads a vertex property as a scalar field without asking
+(checked with its command line in ``pipelines/bench_io.py``); the reader drops the
+prefix again, so ``H`` round-trips as ``H``. (ParaView's PLY reader, VTK's, loads no
+custom vertex property at all: per-node data for ParaView is the ``.vtp`` beside it.)
 """
 
 from __future__ import annotations
@@ -503,7 +509,10 @@ def read_ply(path, **_options) -> RawScan:
     scalars = {}
     for p in vel.props:
         if p.name not in used and not p.is_list:
-            scalars[p.name] = np.asarray(v[p.name], dtype=np.float64)
+            name = p.name[len(SCALAR_PREFIX):] if p.name.startswith(SCALAR_PREFIX) else p.name
+            if not name or name in scalars:
+                name = p.name
+            scalars[name] = np.asarray(v[p.name], dtype=np.float64)
     faces = None
     fel = header.element("face")
     if fel is not None:
@@ -542,13 +551,18 @@ def probe_ply(path) -> dict:
 # --------------------------------------------------------------------------------------
 # writer
 # --------------------------------------------------------------------------------------
+#: prefix of named vertex scalars in written files (CloudCompare's scalar-field marker)
+SCALAR_PREFIX = "scalar_"
+
+
 def _safe_name(name: str) -> str:
     s = "".join(ch if (ch.isalnum() or ch in "_-.") else "_" for ch in str(name))
-    return s or "scalar"
+    return SCALAR_PREFIX + (s or "value")
 
 
 def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precision: str = "double",
-              ascii_digits: int = 17, unit_comment: bool = True, file_unit: str = "mm") -> None:
+              ascii_digits: int = 17, unit_comment: bool = True, file_unit: str = "mm",
+              scalar_units: dict | None = None) -> None:
     """Write a :class:`~wovenscan.io.scan.Scan` (mm) to PLY.
 
     Parameters
@@ -567,6 +581,8 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
         Write ``comment unit <file_unit>`` so that readers need not guess the unit.
     file_unit : str
         Unit of ``scan.points`` as given (``write_scan(..., unit=)`` converts and sets it).
+    scalar_units : dict, optional
+        ``{scalar name: unit}``, written as ``comment scalar_<name> unit <unit>`` lines.
     """
     if byte_order not in "<>" or len(byte_order) != 1:
         raise FormatError(f"{path}: byte_order must be '<' or '>', got {byte_order!r}")
@@ -581,17 +597,22 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
         rgb = np.clip(np.round(np.asarray(scan.colors) * 255.0), 0, 255)
         cols += [(c, "u1", rgb[:, j]) for j, c in enumerate(("red", "green", "blue"))]
     taken = {c[0] for c in cols}
+    names = {}  # scalar name -> property name
     for name, vals in scan.scalars.items():
         nm = _safe_name(name)
         while nm in taken:
             nm += "_"
         taken.add(nm)
+        names[name] = nm
         cols.append((nm, fcode, vals))
     tname = {"f8": "double", "f4": "float", "u1": "uchar"}
     enc = "ascii" if not binary else ("binary_little_endian" if byte_order == "<" else "binary_big_endian")
     lines = ["ply", f"format {enc} 1.0", "comment written by wovenscan"]
     if unit_comment:
         lines.append(f"comment unit {file_unit}")
+    for name, u in (scalar_units or {}).items():
+        if name in names:
+            lines.append(f"comment {names[name]} unit {' '.join(str(u).split())}")
     lines.append(f"element vertex {n}")
     lines += [f"property {tname[c]} {nm}" for nm, c, _ in cols]
     faces = scan.faces if scan.faces is not None else np.zeros((0, 3), np.int64)

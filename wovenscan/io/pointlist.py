@@ -13,7 +13,8 @@ column becomes a named scalar. Without a header the columns are read by position
 - 9: ``x y z nx ny nz r g b``
 
 A PTS file may start with a line holding the point count. A comment line ``# unit mm``
-states the unit.
+states the unit. CloudCompare's ASCII export (``.asc``, ``-ADD_HEADER``) states its
+columns on a first line ``//X Y Z Nx Ny Nz R G B <scalar fields>``: read as the header.
 """
 
 from __future__ import annotations
@@ -52,6 +53,10 @@ def read_text_table(path, *, comment: str = "#"):
     lines = []
     for raw in text.splitlines():
         s = raw.strip()
+        if s.startswith("//"):  # CloudCompare ASCII: "//X Y Z ..." names the columns
+            if not lines and s[2:].strip():
+                lines.append(s[2:].strip())
+            continue
         if s.startswith(comment):
             m = re.match(r"#\s*units?\s*[:=]?\s*(\w+)\s*$", s)
             if m:
@@ -207,5 +212,7 @@ FORMATS.register("csv", [".csv"], reader=read_pointlist, writer=write_csv,
                  description="CSV point list with a header (x,y,z[,nx,ny,nz][,r,g,b][,scalars])")
 FORMATS.register("xyz", [".xyz", ".txt"], reader=read_pointlist, writer=write_xyz,
                  description="whitespace point list (x y z [...]), optional header")
+FORMATS.register("asc", [".asc"], reader=read_pointlist,
+                 description="CloudCompare ASCII point list (//X Y Z ... header line)")
 FORMATS.register("pts", [".pts"], reader=read_pointlist,
                  description="Leica PTS point list (count line, x y z intensity r g b)")

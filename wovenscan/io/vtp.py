@@ -11,7 +11,10 @@ from ..errors import FormatError, ScanIOError
 from .registry import FORMATS, RawScan
 
 
-def write_vtp(scan, path, *, binary: bool = True, file_unit: str = "mm") -> None:
+def write_vtp(scan, path, *, binary: bool = True, file_unit: str = "mm",
+              scalar_units: dict | None = None) -> None:
+    """VTK XML PolyData; field data ``unit`` (coordinates) and ``units`` (``name=unit``
+    per point-data array named in ``scalar_units``)."""
     import pyvista as pv
 
     if scan.faces is not None:
@@ -28,6 +31,9 @@ def write_vtp(scan, path, *, binary: bool = True, file_unit: str = "mm") -> None
     if scan.colors is not None:
         poly.point_data["RGB"] = np.clip(np.round(scan.colors * 255), 0, 255).astype(np.uint8)
     poly.field_data["unit"] = np.array([file_unit])
+    if scalar_units:
+        poly.field_data["units"] = np.array([f"{k}={u}" for k, u in scalar_units.items()
+                                             if k in scan.scalars])
     poly.save(str(path), binary=binary)
 
 

@@ -93,6 +93,7 @@ def register(inputs: dict, params: dict, ctx) -> StageOutput:
 def deviation(inputs: dict, params: dict, ctx) -> StageOutput:
     """δ per simulated node to the registered scan (``compute_deviation``)."""
     from ..deviation import compute_deviation
+    from ..deviation.output import NODE_UNITS, deviation_scan
 
     reg = inputs["registered"].value
     rest = inputs["rest"].value
@@ -100,8 +101,7 @@ def deviation(inputs: dict, params: dict, ctx) -> StageOutput:
     res = compute_deviation(sheet.vertices, reg["scan"], lbar=float(sheet.lbar),
                             coverage_radius=params.get("coverage_radius"),
                             reference_faces=sheet.faces)
-    delta = np.asarray(res.delta, dtype=np.float64)
-    delta_rel = np.asarray(res.delta_rel, dtype=np.float64)
+    nodes = deviation_scan(res, sheet.vertices, sheet.faces)  # the names `deviation` writes
     m = dict(res.summary())
     rel = "1 (delta/L_bar)"
     m["units"] = {"max": rel, "mean": rel, "rms": rel, "p95": rel, "hausdorff": "1 (/L_bar)",
@@ -119,6 +119,7 @@ def deviation(inputs: dict, params: dict, ctx) -> StageOutput:
     return StageOutput(
         value=res, metrics=m, warnings=warn,
         artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
-                              "scalars": {"delta": delta, "delta_rel": delta_rel}},
-                   "maps": [{"field": "delta_rel", "title": "deviation delta / L_bar (grey: no scan data)",
-                             "unit": "delta/L_bar"}]})
+                              "scalars": dict(nodes.scalars), "units": dict(NODE_UNITS)},
+                   "maps": [{"field": "delta_mm", "kind": "deviation", "title": "δ", "unit": "mm"},
+                            {"field": "delta_rel", "kind": "deviation", "title": "δ/L̄",
+                             "unit": "1"}]})

@@ -32,7 +32,7 @@ from typing import Iterator
 import numpy as np
 
 from .. import __version__
-from ..files import to_json
+from ..files import default_mode, to_json
 from .graph import StageOutput
 
 
@@ -49,6 +49,7 @@ def atomic_folder(path: str | os.PathLike) -> Iterator[Path]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
     try:
         yield tmp
+        os.chmod(tmp, default_mode(directory=True))  # mkdtemp's 0700 -> what mkdir gives
         old = None
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))

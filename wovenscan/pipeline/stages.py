@@ -46,7 +46,7 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
           impl=_P + "impl_scan:register",
           description="register the scan to the simulated rest shape"),
     Stage("deviation", inputs=("registered", "rest"), outputs=("delta", "delta_rel"),
-          impl=_P + "impl_scan:deviation", version="2", description="per-node deviation δ/L̄"),
+          impl=_P + "impl_scan:deviation", version="3", description="per-node deviation δ/L̄"),
     Stage("curvature", inputs=("scan",), outputs=("H", "metrics"),
           impl=_P + "impl_curvature:curvature", version="3",
           description="mean curvature |H|, |H|^5%, yield areas"),
