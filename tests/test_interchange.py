@@ -158,3 +158,40 @@ def test_cloudcompare_loads_the_per_node_scalars(tmp_path):
     np.testing.assert_allclose(back.points, s.points, atol=1e-9)
     for k in ("h_abs", "delta_mm"):  # CloudCompare keeps scalar fields as float32
         np.testing.assert_allclose(back.scalars[k], s.scalars[k], rtol=2e-7, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------------
+# warnings that mean something
+
+
+def test_no_tbb_message_from_numba(tmp_path):
+    """numba's TBB probe (an old system TBB) printed a warning on every run."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    code = ("import numpy as np, numba, wovenscan\n"
+            "from wovenscan.curvature import estimate_curvature\n"
+            "p = np.random.default_rng(0).random((3000, 3)) * [100, 100, 0.01]\n"
+            "estimate_curvature(p, radius=10.0)\n"
+            "print(numba.threading_layer())\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "TBB" not in r.stderr and r.stdout.strip() in ("omp", "workqueue")
+
+
+def test_pnorm_note_prints_the_number_it_claims():
+    from wovenscan.curvature import p_norm_from_metrics
+    from wovenscan.curvature.damage import NOT_SIGNIFICANT
+    from wovenscan.curvature.metrics import CurvatureMetrics
+
+    def met(top, std):
+        return CurvatureMetrics(top, top, std, std, (top, top), 0.0, top / 5, top / 5, 0.105,
+                                0.0, 0.0, 0.0, 100, 100)
+
+    p, pstd, ok, flags = p_norm_from_metrics(met(0.0500, 0.0014), met(0.0503, 0.0014))
+    assert ok and p == pytest.approx(0.006) and p < 2 * pstd
+    (note,) = flags
+    assert note.startswith(NOT_SIGNIFICANT)
+    assert f"2 x {pstd:.3g} = {2 * pstd:.3g}" in note
+    # a clear change carries no note
+    assert p_norm_from_metrics(met(0.05, 0.0014), met(0.08, 0.0014))[3] == []

@@ -125,6 +125,8 @@ def run(args) -> int:
     print(f"P_norm = {res['p_norm']:.4g} (+- {res['p_norm_std']:.2g}); |H|^5% initial "
           f"{res['h_abs_top5_initial']:.5g}, unloaded {res['h_abs_top5_unloaded']:.5g} 1/mm; "
           f"r = {res['radius_mm']:.4g} mm ({settings.radius_source}) -> {out / 'damage.json'}")
+    from ..curvature.damage import NOT_SIGNIFICANT
+
     for f in res["flags"]:
-        print(f"flag: {f}")
+        print(f"note: {f[len(NOT_SIGNIFICANT):]}" if f.startswith(NOT_SIGNIFICANT) else f"flag: {f}")
     return 0 if res["meaningful"] else 1

@@ -82,9 +82,18 @@ class DamageResult:
         }
 
 
+#: prefix of the flag "P_norm indistinguishable from zero" (a finding, not a fault:
+#: reported beside P_norm, logged at info level, never a warning)
+NOT_SIGNIFICANT = "not_significant: "
+
+
 def p_norm_from_metrics(initial: CurvatureMetrics, unloaded: CurvatureMetrics, *,
                         min_rel_initial: float | None = None, on_flat: str = "raise"):
-    """``(p_norm, p_norm_std, meaningful, flags)`` from two metrics objects."""
+    """``(p_norm, p_norm_std, meaningful, flags)`` from two metrics objects.
+
+    Flags: ``"initial_near_zero: ..."`` (P_norm meaningless; with ``on_flat="flag"``)
+    and ``NOT_SIGNIFICANT + ...`` when P_norm is below twice its standard uncertainty.
+    """
     check_choice(on_flat, ("raise", "flag"), "on_flat")
     rel = TOL.pnorm_min_rel_initial if min_rel_initial is None else float(min_rel_initial)
     hi, hu = initial.h_abs_top5_mean, unloaded.h_abs_top5_mean
@@ -107,7 +116,9 @@ def p_norm_from_metrics(initial: CurvatureMetrics, unloaded: CurvatureMetrics, *
     else:
         p, pstd = float("inf"), float("nan")
     if np.isfinite(p) and np.isfinite(pstd) and p < 2 * pstd:
-        flags.append(f"p_norm {p:.3g} is within 2 standard deviations ({pstd:.3g}) of zero")
+        flags.append(f"{NOT_SIGNIFICANT}P_norm = {p:.3g} is below twice its standard uncertainty "
+                     f"(2 x {pstd:.3g} = {2 * pstd:.3g}): the after-unloading |H|^5% does not "
+                     f"differ measurably from the initial one")
     return float(p), float(pstd), meaningful, flags
 
 

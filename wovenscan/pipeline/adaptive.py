@@ -119,7 +119,10 @@ def choose_mesh_size(evaluate: Callable[[float], Any], distance: Callable[[Any, 
     met = est_fine <= tol
     warn = [] if met else [
         f"adaptive mesh: estimated discretisation error {est_fine:.3g} at the finest "
-        f"h={hs[-1]:g} mm still exceeds the tolerance {tol:g}"]
+        f"h={hs[-1]:g} mm still exceeds the tolerance {tol:g}: the simulated quantity "
+        f"carries an error of about that size; allow a finer mesh ([analyses] max_levels, "
+        f"each level about 4x the solver time) or, if the error is acceptable, raise the "
+        f"tolerance (deviation_tolerance / stiffness_tolerance)"]
     levels.append({"h": hs[-1], "difference_to_next": None, "estimate": est_fine, "order": p})
     return AdaptiveResult(h=hs[-1], estimate=est_fine, tolerance=tol, met=met, order=p,
                           value=values[-1], levels=levels, values=values, warnings=warn)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from ..curvature.settings import NODE_FIELDS
@@ -49,7 +51,7 @@ def damage(inputs: dict, params: dict, ctx) -> StageOutput:
     Raises (through the stage) when |H|^5%_initial is too small for the ratio to mean
     anything (DESIGN.md, "Bad input").
     """
-    from ..curvature.damage import p_norm_from_metrics
+    from ..curvature.damage import NOT_SIGNIFICANT, p_norm_from_metrics
 
     ini = inputs["initial"].value["metrics"]
     unl = inputs["unloaded"].value["metrics"]
@@ -62,4 +64,9 @@ def damage(inputs: dict, params: dict, ctx) -> StageOutput:
                    "h_abs_top5_unloaded": "1/mm", "h_yield": "1/mm"}}
     m["summary"] = [{"label": "P_norm (damage)", "value": p, "unit": "1"},
                     {"label": "P_norm standard uncertainty", "value": pstd, "unit": "1"}]
-    return StageOutput(value=m, metrics=m, warnings=list(flags))
+    notes = [f for f in flags if f.startswith(NOT_SIGNIFICANT)]
+    for f in notes:  # a finding about the prototype, not something to fix
+        logging.getLogger(__name__).info("damage: %s", f[len(NOT_SIGNIFICANT):])
+    if notes:
+        m["note"] = notes[0][len(NOT_SIGNIFICANT):]
+    return StageOutput(value=m, metrics=m, warnings=[f for f in flags if f not in notes])

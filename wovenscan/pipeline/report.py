@@ -6,26 +6,27 @@ previous results byte-identical.
 
 Stage outputs feed the report through :class:`~wovenscan.pipeline.graph.StageOutput`:
 
-- ``metrics``: JSON-ready numbers (with ``units``), copied into ``metrics.json``; an
-  optional ``summary`` list of ``{"label", "value", "unit"}`` rows goes into the
-  report's summary table;
-- ``artifacts["fields"]``: ``{"points", "faces", "scalars": {name: (n,)}}``
-  written as PLY (named vertex scalars) and VTK ``.vtp``;
-- ``artifacts["maps"]``: ``[{"field", "title", "unit", "highlight_above", "clim"}]``
-  rendered as PNG maps of those fields;
+- ``metrics``: JSON-ready numbers (with ``units``), copied into ``metrics.json`` (an
+  optional ``summary`` list of ``{"label", "value", "unit"}`` rows is kept there too);
+- ``artifacts["fields"]``: ``{"points", "faces", "scalars": {name: (n,)}, "units"}``
+  written as PLY (CloudCompare's ``scalar_`` names) and VTK ``.vtp`` (ParaView);
 - ``artifacts["plots"]``: ``[{"kind": "force_displacement", "result": ...}]``.
+
+The page itself (:mod:`.report_html`) groups the metrics by scan, states the
+prototype's parameters and the definitions; :mod:`.report_scene` draws the maps in the
+reference frame with one camera, the histograms and overlays (:mod:`.report_figures`)
+and fills the interactive view (:mod:`.report_viewer`, plotly.js bundled with the
+plotly package, copied into ``viewer/``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import html
 import os
 import platform
 import shutil
 import tempfile
-import threading
 from pathlib import Path
 from typing import Iterator
 
@@ -33,6 +34,7 @@ import numpy as np
 
 from .. import __version__
 from ..files import default_mode, to_json
+from . import report_html
 from .graph import StageOutput
 
 
@@ -77,63 +79,23 @@ def _rel(p: Path, root: Path) -> str:
 
 
 def _write_fields(art: dict, node_id: str, tmp: Path, warnings: list) -> list[str]:
-    """Per-node PLY (via wovenscan.io) and VTP (via pyvista) files."""
-    from ..io import Scan
+    """Per-node PLY (CloudCompare's ``scalar_`` names) and VTP (ParaView) files, with units."""
+    from ..io import Scan, write_scan
 
     files = []
     name = _safe(node_id)
     scan = Scan(points=art["points"], faces=art.get("faces"),
                 scalars={k: np.asarray(v, dtype=np.float64) for k, v in art["scalars"].items()})
     (tmp / "nodes").mkdir(exist_ok=True)
-    try:
-        from ..io import write_scan
-
-        p = tmp / "nodes" / f"{name}.ply"
-        write_scan(scan, p)
-        files.append(_rel(p, tmp))
-    except ImportError:
-        warnings.append(f"{node_id}: wovenscan.io.write_scan unavailable; no PLY written")
-    try:
-        import pyvista as pv
-
-        pts = scan.points
-        if scan.is_mesh:
-            f = scan.faces
-            mesh = pv.PolyData(pts, np.hstack([np.full((len(f), 1), 3), f]).ravel())
-        else:
-            mesh = pv.PolyData(pts)
-        for k, v in scan.scalars.items():
-            mesh.point_data[k] = v
-        p = tmp / "nodes" / f"{name}.vtp"
-        mesh.save(str(p), binary=True)
-        files.append(_rel(p, tmp))
-    except Exception as exc:  # pyvista missing/broken: the PLY carries the same data
-        warnings.append(f"{node_id}: VTP not written ({type(exc).__name__}: {exc})")
-    return files
-
-
-#: VTK rendering is not thread-safe: one picture at a time per process (Dask threads)
-_RENDER_LOCK = threading.Lock()
-
-
-def _write_maps(art: dict, maps: list, node_id: str, tmp: Path, warnings: list) -> list[dict]:
-    from ..render import render_scalar_map
-
-    out = []
-    (tmp / "maps").mkdir(exist_ok=True)
-    for m in maps:
-        field = m["field"]
-        p = tmp / "maps" / f"{_safe(node_id)}_{_safe(field)}.png"
+    for ext in ("ply", "vtp"):
+        p = tmp / "nodes" / f"{name}.{ext}"
         try:
-            with _RENDER_LOCK:
-                render_scalar_map(art["points"], art["scalars"][field], p, faces=art.get("faces"),
-                                  title=m.get("title", ""), scalar_bar_title=m.get("unit", ""),
-                                  clim=m.get("clim"), highlight_above=m.get("highlight_above"))
-            out.append({"file": _rel(p, tmp), "title": m.get("title", field),
-                        "caption": m.get("caption", "")})
-        except Exception as exc:  # a picture is not worth failing a run for
-            warnings.append(f"{node_id}: map {field!r} not rendered ({type(exc).__name__}: {exc})")
-    return out
+            write_scan(scan, p, scalar_units=art.get("units"))
+            files.append(_rel(p, tmp))
+        except Exception as exc:  # pyvista missing/broken: the PLY carries the same data
+            warnings.append(f"{node_id}: {ext.upper()} not written ({type(exc).__name__}: {exc}); "
+                            f"the other per-node file has the same data")
+    return files
 
 
 def _write_plots(plots: list, node_id: str, tmp: Path, warnings: list) -> list[dict]:
@@ -155,75 +117,6 @@ def _write_plots(plots: list, node_id: str, tmp: Path, warnings: list) -> list[d
         else:
             warnings.append(f"{node_id}: unknown plot kind {pl.get('kind')!r}")
     return out
-
-
-def _fmt(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        if not np.isfinite(v):
-            return str(v)
-        return f"{v:.4g}"
-    return html.escape(str(v))
-
-
-def _figure(p: dict) -> str:
-    e = html.escape
-    cap = e(p["title"])
-    if p.get("caption"):
-        cap += " — " + e(p["caption"])
-    if p.get("data"):
-        cap += f' (<a href="{e(p["data"])}">data</a>)'
-    return (f'<figure><a href="{e(p["file"])}"><img src="{e(p["file"])}" alt="{e(p["title"])}">'
-            f"</a><figcaption>{cap}</figcaption></figure>")
-
-
-def _html(doc: dict, pictures: list[dict], summary: list[dict]) -> str:
-    e = html.escape
-    rows = "\n".join(
-        f"<tr><td>{e(r['label'])}</td><td class=num>{_fmt(r['value'])}</td>"
-        f"<td>{e(str(r.get('unit', '')))}</td><td class=src>{e(r.get('stage', ''))}</td></tr>"
-        for r in summary) or "<tr><td colspan=4>(no metrics)</td></tr>"
-    warn = "\n".join(f"<li>{e(w)}</li>" for w in doc["warnings"]) or "<li>none</li>"
-    pics = "\n".join(_figure(p) for p in pictures)
-    files = "\n".join(f"<li><a href=\"{e(f)}\">{e(f)}</a></li>" for f in doc["files"])
-    stages = "\n".join(
-        f"<tr><td>{e(k)}</td><td><code>{e(v['key'][:12])}</code></td>"
-        f"<td>{'computed' if v.get('computed') else 'reused'}</td>"
-        f"<td class=num>{'' if v.get('seconds') is None else format(v['seconds'], '.2f')}</td></tr>"
-        for k, v in doc["provenance"]["stages"].items())
-    inputs = "\n".join(f"<tr><td>{e(k)}</td><td><code>{e(v[:16])}</code></td></tr>"
-                       for k, v in doc["provenance"]["inputs"].items())
-    proto = doc["scene"].get("prototype") or {}
-    title = " ".join(str(x) for x in (proto.get("corner") or proto.get("assembly") or "scene",
-                                      "woven" if proto.get("woven") else "continuous"))
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<title>wovenscan report: {e(doc['scene']['name'])}</title>
-<style>
-body {{ font-family: sans-serif; margin: 2em; max-width: 1100px; color: #222; }}
-table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; }}
-td, th {{ border: 1px solid #ccc; padding: 3px 8px; }}
-th {{ background: #f0f0f0; }} td.num {{ text-align: right; font-family: monospace; }}
-td.src {{ color: #777; font-size: 85%; }}
-figure {{ display: inline-block; margin: 0.5em; vertical-align: top; }}
-img {{ max-width: 500px; border: 1px solid #ddd; }}
-.warn li {{ color: #a40; }}
-</style></head><body>
-<h1>{e(doc['scene']['name'])} — {e(title)}</h1>
-<p>Analyses: {e(', '.join(doc['analyses']))}. wovenscan {e(doc['provenance']['package_version'])},
-written {e(doc['provenance']['created_utc'])}. Numbers: <a href="metrics.json">metrics.json</a>.</p>
-<h2>Summary</h2>
-<table><tr><th>quantity</th><th>value</th><th>unit</th><th>stage</th></tr>
-{rows}
-</table>
-<h2>Warnings</h2><ul class=warn>{warn}</ul>
-<h2>Pictures</h2>
-{pics or '<p>(none)</p>'}
-<h2>Files</h2><ul>{files}</ul>
-<h2>Provenance</h2>
-<table><tr><th>input</th><th>sha256</th></tr>{inputs}</table>
-<table><tr><th>stage</th><th>cache key</th><th>this run</th><th>seconds (when computed)</th></tr>{stages}</table>
-</body></html>
-"""
 
 
 def _timing(node, so, ctx) -> dict:
@@ -305,6 +198,8 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             "report_key": report_node.key if report_node is not None else "",
         },
     }
+    doc["scene"]["description"] = params.get("description", "")
+    doc["scene"]["synthetic"] = _synthetic(folder, params.get("description", ""))
     pictures_on = bool(params.get("pictures", True))
     with atomic_folder(out) as tmp:
         pictures: list[dict] = []
@@ -313,15 +208,18 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             art = so.artifacts or {}
             if "fields" in art:
                 files += _write_fields(art["fields"], nid, tmp, warnings)
-                if pictures_on and art.get("maps"):
-                    pictures += _write_maps(art["fields"], art["maps"], nid, tmp, warnings)
             if art.get("plots"):
                 pictures += _write_plots(art["plots"], nid, tmp, warnings)
+        if pictures_on:
+            pictures = _scene_pictures(inputs, params, tmp, warnings) + pictures
+        viewer = _viewer(inputs, params, tmp, warnings)
         files += [p["file"] for p in pictures] + [p["data"] for p in pictures if p.get("data")]
         doc["files"] = sorted(set(files)) + ["metrics.json", "report.html"]
         doc["warnings"] = warnings
         (tmp / "metrics.json").write_text(to_json(doc), encoding="utf-8")
-        (tmp / "report.html").write_text(_html(doc, pictures, summary), encoding="utf-8")
+        note = report_html.SYNTHETIC if doc["scene"]["synthetic"] else ""
+        (tmp / "report.html").write_text(report_html.page(doc, pictures, viewer, note),
+                                         encoding="utf-8")
         hook = ctx.hooks.get("before_swap")
         if hook is not None:  # tests: simulate an interruption after writing, before swap
             hook(tmp)
@@ -329,3 +227,35 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
 
         (tmp / REPORT_KEY_FILE).write_text((report_node.key if report_node else "") + "\n")
     return StageOutput(value={"metrics": doc}, metrics={})
+
+
+def _synthetic(folder: Path, description: str) -> bool:
+    """Scans made by the scanner simulator: a ``truth/`` folder beside them (written by
+    ``wovenscan scansim`` and ``pipelines/make_samples.py``) or a description saying so."""
+    d = (description or "").lower()
+    return (folder / "truth").is_dir() or "simulated scan" in d or "synthetic" in d
+
+
+def _scene_pictures(inputs, params, tmp: Path, warnings: list) -> list[dict]:
+    from .report_scene import scene_figures
+
+    try:
+        return scene_figures(inputs, params.get("scans", []), tmp)
+    except Exception as exc:  # a picture is not worth failing a run for; say what is missing
+        warnings.append(f"report: maps and histograms not drawn ({type(exc).__name__}: {exc}); "
+                        f"the numbers and per-node files are complete")
+        return []
+
+
+def _viewer(inputs, params, tmp: Path, warnings: list) -> str:
+    from .report_scene import viewer_data
+    from .report_viewer import copy_library, viewer_html
+
+    data = viewer_data(inputs, params.get("scans", []))
+    if data is None:
+        return "<p>(nothing to show: no per-node data)</p>"
+    if not copy_library(tmp):
+        warnings.append("report: interactive view left out: the plotly package is not installed "
+                        "(pip install plotly)")
+        return "<p>(the interactive view needs the plotly package)</p>"
+    return viewer_html(data)

@@ -195,6 +195,7 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
     ordered = _toposort(list(nodes.values()))
     report = Node("report", S["report"], deps={n.id: n.id for n in ordered},
                   params={"analyses": wanted, "scene": _asdict(manifest.prototype),
+                          "description": manifest.description,
                           "scans": [{"name": s.name, "state": s.state,
                                      "displacement": s.displacement} for s in manifest.scans],
                           "options": _asdict(opts), "pictures": bool(pictures)})

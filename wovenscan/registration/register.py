@@ -24,6 +24,7 @@ offsets of 1e6 mm cost no precision):
 
 from __future__ import annotations
 
+import logging
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -629,9 +630,10 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
                                    rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
                                    estimate_scale=True)
         scale = sr.scale
-    if not np.isfinite(scale):
-        warns.append("similarity scale not determined: the surface is self-similar (a cone about "
-                     "its apex, a plane) so scale trades off against translation")
+    if not np.isfinite(scale):  # a diagnostic only (never applied): nothing to act on
+        logging.getLogger(__name__).info(
+            "register: similarity scale check skipped: the surface is self-similar (a cone "
+            "about its apex, a plane), so scale trades off against translation")
     elif abs(scale - 1.0) > tol.reg_scale_rtol:
         warns.append(f"similarity scale diagnostic {scale:.6g} differs from 1 by more than "
                      f"{tol.reg_scale_rtol:g}: check the scan's unit / scanner calibration")
@@ -658,7 +660,12 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
                 if len(unresolved) < len(degenerate) else "") +
                (f"{len(unresolved)} left at the initial estimate (not determined)" if unresolved
                 else "all fixed by the outline"))
-        warns.append(msg)
+        if unresolved:
+            msg += ("; deviations along it are not measured (the pose there is the initial "
+                    "guess): scan more of the outline or pass the pose (--matrix)")
+            warns.append(msg)
+        else:  # the outline fixed it: the pose is determined, nothing to act on
+            logging.getLogger(__name__).info(msg)
     if unresolved:
         if cfg.on_degenerate == "raise":
             raise RegistrationError(msg)
