@@ -30,7 +30,7 @@ def case(tmp_path_factory):
 def test_register_command_writes_transform_and_scan(case):
     d, T_true, m = case
     out = d / "out"
-    assert main(["register", str(d / "scan.ply"), str(d / "ref.ply"), "--out", str(out),
+    assert main(["register", str(d / "ref.ply"), str(d / "scan.ply"), "--out", str(out),
                  "--unit", "mm", "--ref-unit", "mm"]) == 0
     doc = json.loads((out / "transform.json").read_text())
     for key in ("matrix", "rmse", "fitness", "converged", "hypotheses"):
@@ -57,7 +57,7 @@ def test_register_command_wrong_unit_is_one_line_exit_2(case, capsys):
     s = read_scan(d / "scan.ply", unit="mm")
     write_scan(Scan(points=s.points / 1000.0), d / "scan_m.ply")
     out = d / "out_m"
-    assert main(["register", str(d / "scan_m.ply"), str(d / "ref.ply"), "--out", str(out),
+    assert main(["register", str(d / "ref.ply"), str(d / "scan_m.ply"), "--out", str(out),
                  "--unit", "mm", "--ref-unit", "mm"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: register: the scan is about") and "\n" not in err

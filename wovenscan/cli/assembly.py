@@ -10,18 +10,23 @@ def add_arguments(parser) -> None:
     parser.add_argument("name", help="assembly name, 'metasurface' (with --pattern) or 'designs'")
     parser.add_argument("--out", required=True, help="output folder")
     g = parser.add_mutually_exclusive_group()
-    g.add_argument("--woven", dest="woven", action="store_true", default=True)
-    g.add_argument("--continuous", dest="woven", action="store_false")
+    g.add_argument("--woven", dest="woven", action="store_true", default=True,
+                   help="woven ribbons (default)")
+    g.add_argument("--continuous", dest="woven", action="store_false",
+                   help="the continuous counterpart (shell thickness 2t)")
     parser.add_argument("--h", type=float, default=5.0, help="target edge length, mm (default 5)")
     parser.add_argument("--side", type=float, default=None, help="patch side, mm (default 65)")
     parser.add_argument("--height", type=float, default=None, help="wall / half height, mm")
     parser.add_argument("--upper-side", type=float, default=None, help="column8: upper patch side")
     parser.add_argument("--pattern", default=None,
                         help="metasurface: rows of 0/1 separated by ';' (e.g. '010;000')")
-    parser.add_argument("--element", choices=("tri", "n5b8"), default="tri")
-    parser.add_argument("--extra-pins", default="0")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--formats", default="vtp,ply")
+    parser.add_argument("--element", choices=("tri", "n5b8"), default="tri",
+                        help="sheet element: tri (bars, membranes, hinges on triangles; default) or n5b8 (MERLIN2 quad panels)")
+    parser.add_argument("--extra-pins", default="0", help="extra pins per patch (integer or 'all')")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the units' saddle-start symmetry breaking (default 0)")
+    parser.add_argument("--formats", default="vtp,ply",
+                        help="comma-separated mesh formats to write (vtp, vtk, ply, obj)")
     parser.add_argument("--grid", default="4x4", help="designs: grid of designable squares")
 
 

@@ -21,14 +21,16 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ribbon-width", type=float, default=None, help="ribbon width, mm")
     parser.add_argument("--ribbon-gap", type=float, default=None, help="gap between ribbons, mm")
     parser.add_argument("--thickness", type=float, default=None, help="ribbon thickness t, mm")
-    parser.add_argument("--element", choices=("tri", "n5b8"), default="tri")
+    parser.add_argument("--element", choices=("tri", "n5b8"), default="tri",
+                        help="sheet element: tri (bars, membranes, hinges on triangles; default) or n5b8 (MERLIN2 quad panels)")
     parser.add_argument("--embedding", default="auto",
                         help="initial shape: auto, cone, flat, saddle, folded")
     parser.add_argument("--saddle-k", type=int, default=None, help="waves of the saddle start")
     parser.add_argument("--amplitude", type=float, default=None,
                         help="saddle symmetry-breaking amplitude (relative)")
     parser.add_argument("--extra-pins", default="0", help="extra pins per patch (integer or 'all')")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the saddle start's symmetry breaking (default 0)")
     parser.add_argument("--formats", default="vtp,ply",
                         help="comma-separated mesh formats to write (vtp, vtk, ply, obj)")
 

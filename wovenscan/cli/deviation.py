@@ -16,12 +16,20 @@ beside the reference.
 
 from __future__ import annotations
 
+from ._pair import add_pair_arguments, add_swapped_ok, check_pair
+
+#: a SCAN covering fewer of REFERENCE's nodes than this was not registered onto it: even
+#: a partial scan of one patch of a Bi3 covers a third of the nodes
+MIN_COVERAGE = 0.10
+#: nor one whose median δ exceeds this fraction of L̄ (the paper's rest shapes match
+#: their scans to well under 1 % of L̄; 10 % is a different pose, not a deviation)
+MAX_MEDIAN_DELTA_REL = 0.10
+
 HELP = "per-node deviation δ/L̄ of a simulated surface from a registered scan (+ PNG map)"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("reference", metavar="REFERENCE", help="simulated surface (mesh file)")
-    parser.add_argument("scan", metavar="SCAN", help="registered scan (mesh or point cloud)")
+    add_pair_arguments(parser, "scan registered into REFERENCE's frame (or pass --transform)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--lbar", type=float, default=None, metavar="MM",
                         help="L̄, the mean patch side length (mm)")
@@ -36,6 +44,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-png", action="store_true", help="skip the PNG map")
     parser.add_argument("--view", default="iso", choices=("iso", "xy", "xz", "yz"),
                         help="camera of the PNG map (default iso)")
+    add_swapped_ok(parser)
 
 
 def _lbar(args, reference_path):
@@ -95,6 +104,24 @@ def read_transform(path):
     return T
 
 
+def _check_registered(res, args) -> None:
+    import numpy as np
+
+    from ..errors import InputError
+
+    d = np.asarray(res.delta_rel, dtype=np.float64)
+    med = float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any() else float("inf")
+    if res.coverage >= MIN_COVERAGE and med <= MAX_MEDIAN_DELTA_REL:
+        return
+    what = ("after --transform: is it the transform of this pair (`wovenscan register REFERENCE "
+            "SCAN`), and are the units right?" if args.transform else
+            "was it registered? Run `wovenscan register REFERENCE SCAN --out DIR` and pass "
+            "--transform DIR/transform.json (or DIR's registered scan)")
+    raise InputError(f"deviation: SCAN {args.scan} does not lie on REFERENCE {args.reference} "
+                     f"(median δ/L̄ {med:.3g}, {100 * res.coverage:.1f}% of the nodes covered within "
+                     f"{res.coverage_radius:.3g} mm); {what}")
+
+
 def run(args) -> int:
     from pathlib import Path
 
@@ -106,6 +133,7 @@ def run(args) -> int:
     out = Path(args.out)
     ref = read_scan(args.reference, unit=args.reference_unit)
     scan = read_scan(args.scan, unit=args.unit)
+    check_pair(ref, scan, args, "deviation")
     lbar, lbar_src = _lbar(args, args.reference)
     T = None
     if args.transform:
@@ -113,6 +141,7 @@ def run(args) -> int:
         scan = scan.transformed(T)
     res = compute_deviation(ref.points, scan, lbar=lbar, coverage_radius=args.coverage_radius,
                             reference_faces=ref.faces, surface_model=args.model)
+    _check_registered(res, args)
     inputs = {"reference": args.reference, "scan": args.scan}
     if args.transform:
         inputs["transform"] = args.transform

@@ -1,4 +1,7 @@
-"""``wovenscan register SCAN REFERENCE --out DIR``: rigid registration of a scan onto a reference.
+"""``wovenscan register REFERENCE SCAN --out DIR``: rigid registration of a scan onto a reference.
+
+The pair is given reference first, as for ``wovenscan deviation`` (:mod:`._pair`); a
+point-cloud REFERENCE with a mesh SCAN is refused as a likely swapped pair.
 
 Writes into DIR: ``transform.json`` (``matrix`` = 4x4 ``T_ref_from_scan`` as 4 rows,
 ``rmse``, ``fitness``, ``overlap``, ``converged``, ``hypotheses``, ``scale``, degenerate
@@ -9,12 +12,13 @@ reference frame). A registration below its quality threshold writes nothing and 
 
 from __future__ import annotations
 
+from ._pair import add_pair_arguments, add_swapped_ok, check_pair
+
 HELP = "register a scan onto a reference (mesh or cloud): transform.json + the registered scan"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("scan", metavar="SCAN", help="scan file to move")
-    parser.add_argument("reference", metavar="REFERENCE", help="reference file (mesh or point cloud)")
+    add_pair_arguments(parser, "scan file to move onto REFERENCE (point cloud or mesh)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--scale", action="store_true",
                         help="estimate and apply a similarity scale (a scan in the wrong unit)")
@@ -32,6 +36,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--format", default="ply", choices=("ply", "vtp", "npz"),
                         help="format of the registered scan (default ply)")
+    add_swapped_ok(parser)
 
 
 def run(args) -> int:
@@ -45,6 +50,7 @@ def run(args) -> int:
     out = Path(args.out)
     scan = read_scan(args.scan, unit=args.unit)
     ref = read_scan(args.reference, unit=args.ref_unit)
+    check_pair(ref, scan, args, "register")
     cfg = RegistrationConfig(voxel=args.voxel if args.voxel else "auto",
                              fit_distance=args.fit_distance if args.fit_distance else "auto",
                              lbar=args.lbar, estimate_scale=bool(args.scale), seed=args.seed)
@@ -71,4 +77,11 @@ def run(args) -> int:
                                       "preprocess": not args.no_preprocess, "seed": args.seed}},
     })
     write_json_atomic(out / "transform.json", doc)
+    rel = f" ({res.rmse / args.lbar:.3g} L̄)" if args.lbar else ""
+    print(f"registered {args.scan} onto {args.reference}: RMSE {res.rmse:.4g} mm{rel}, fitness "
+          f"{res.fitness:.3f}, overlap {100 * getattr(res, 'overlap', float('nan')):.1f}%, "
+          f"{'converged' if res.converged else 'NOT converged'} after {res.iterations} iterations "
+          f"-> {out / 'transform.json'}, {reg_path}")
+    for w in res.warnings:
+        print(f"warning: {w}")
     return 0

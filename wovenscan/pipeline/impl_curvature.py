@@ -39,10 +39,7 @@ def curvature(inputs: dict, params: dict, ctx) -> StageOutput:
     return StageOutput(
         value={"result": res, "metrics": met}, metrics=m, warnings=warn,
         artifacts={"fields": {"points": res.points, "faces": res.faces,
-                              "scalars": sc.node_scalars(), "units": dict(NODE_FIELDS)},
-                   "maps": [{"field": "h_abs", "kind": "curvature",
-                             "title": "|H|", "unit": "1/mm",
-                             "highlight_above": h_yield if np.isfinite(h_yield) else None}]})
+                              "scalars": sc.node_scalars(), "units": dict(NODE_FIELDS)}})
 
 
 def damage(inputs: dict, params: dict, ctx) -> StageOutput:

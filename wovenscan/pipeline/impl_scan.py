@@ -119,7 +119,4 @@ def deviation(inputs: dict, params: dict, ctx) -> StageOutput:
     return StageOutput(
         value=res, metrics=m, warnings=warn,
         artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
-                              "scalars": dict(nodes.scalars), "units": dict(NODE_UNITS)},
-                   "maps": [{"field": "delta_mm", "kind": "deviation", "title": "δ", "unit": "mm"},
-                            {"field": "delta_rel", "kind": "deviation", "title": "δ/L̄",
-                             "unit": "1"}]})
+                              "scalars": dict(nodes.scalars), "units": dict(NODE_UNITS)}})
