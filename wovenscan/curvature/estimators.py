@@ -797,7 +797,8 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         grown += int(got.sum())
     if grown:
         warn.append(f"{grown} fit(s) had fewer than 10 neighbours within {radius:.4g} mm and "
-                    f"used a larger radius (up to {radius * 1.5**3:.4g} mm)")
+                    f"used a larger radius (up to {radius * 1.5**3:.4g} mm): |H| there is smoothed "
+                    f"over the wider neighbourhood; scan denser or set a larger curvature radius")
     # one-sided neighbourhoods (open edges) hold fewer points and fit worse: refit them
     # at a larger radius and keep the wider fit where its model variance is smaller and
     # it agrees with the narrow one within 2 standard deviations (no bias detected)

@@ -321,7 +321,8 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     coverage = n_cov / len(X)
     if coverage < 0.5:
         warns.append(f"low coverage: only {100 * coverage:.1f}% of the simulated nodes have scan "
-                     f"data within {cr:.4g} mm")
+                     f"data within {cr:.4g} mm: δ is reported only there (grey in the map); scan "
+                     f"the missing regions or check the registration")
     for w in warns:
         warnings.warn(w, stacklevel=2)
     return DeviationResult(
