@@ -195,3 +195,23 @@ def test_pnorm_note_prints_the_number_it_claims():
     assert f"2 x {pstd:.3g} = {2 * pstd:.3g}" in note
     # a clear change carries no note
     assert p_norm_from_metrics(met(0.05, 0.0014), met(0.08, 0.0014))[3] == []
+
+
+def test_compile_notice_only_when_the_kernel_cache_is_empty(tmp_path):
+    env = {k: v for k, v in os.environ.items()}
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "empty-cache")
+    code = ("from wovenscan.pipeline.coldstart import uncompiled_kernels\n"
+            "print(','.join(uncompiled_kernels(['curvature', 'validation'])))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert set(r.stdout.strip().split(",")) == {"wovenscan.curvature._kernels",
+                                                 "wovenscan.solver._kernels",
+                                                 "wovenscan.deviation._bvh"}
+    # in this process the curvature kernels have run (cached): nothing to announce
+    from wovenscan.curvature import estimate_curvature
+    from wovenscan.pipeline.coldstart import uncompiled_kernels
+
+    estimate_curvature(RNG.random((500, 3)) * [50, 50, 0.01], radius=8.0)
+    assert uncompiled_kernels(["curvature"]) == []

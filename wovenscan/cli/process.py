@@ -18,9 +18,31 @@ def add_arguments(parser) -> None:
                         help="print the wall time of every stage that ran, slowest first")
 
 
+def _compile_notice(args) -> None:
+    """One line on stderr when the run will first compile numba kernels."""
+    import sys
+
+    from ..errors import WovenscanError
+    from ..io import read_manifest
+    from ..pipeline.coldstart import uncompiled_kernels
+
+    try:
+        analyses = read_manifest(args.folder).analyses
+    except WovenscanError:  # process() reports the manifest's problem itself
+        return
+    todo = uncompiled_kernels(analyses)
+    if todo:
+        parts = sorted({k.split(".")[1] for k in todo})
+        print(f"note: compiling the {', '.join(parts)} kernels once (numba); this first run takes a "
+              f"minute or more longer, later runs load them from the cache",
+              file=sys.stderr, flush=True)
+
+
 def run(args) -> int:
     from ..pipeline.scene import format_plan, process
 
+    if not args.dry_run:
+        _compile_notice(args)
     res = process(args.folder, out=args.out, force=args.force, dry_run=args.dry_run,
                   pictures=not args.no_pictures, progress=not args.no_progress)
     if args.dry_run:
