@@ -11,10 +11,10 @@ committed baseline under the same dataset names.
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import pytest
+from _sample_scene import curvature_scene as _scene
 
 from wovenscan.cli import main
 from wovenscan.curvature import regress
@@ -22,38 +22,6 @@ from wovenscan.curvature.settings import (DEFAULT_RIBBON_WIDTH, RADIUS_PER_RIBBO
                                           CurvatureSettings, default_radius)
 
 REPO = Path(__file__).resolve().parents[1]
-SAMPLE = REPO / "data" / "samples" / "bi3_woven"
-
-SCENE = """
-name = "bi3_woven"
-[prototype]
-corner = "Bi3"
-woven = true
-{ribbons}
-[[scans]]
-name = "initial"
-file = "initial.ply"
-state = "initial"
-unit = "mm"
-
-[[scans]]
-name = "unloaded"
-file = "unloaded.ply"
-state = "unloaded"
-unit = "mm"
-
-[analyses]
-wanted = ["curvature", "damage"]
-"""
-
-
-def _scene(tmp_path, ribbons=""):
-    folder = tmp_path / "bi3_woven"
-    folder.mkdir()
-    for f in ("initial.ply", "unloaded.ply"):
-        shutil.copy(SAMPLE / f, folder / f)
-    (folder / "scene.toml").write_text(SCENE.format(ribbons=ribbons))
-    return folder
 
 
 def test_default_radius_is_the_stated_fraction_of_the_ribbon_width():

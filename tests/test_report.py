@@ -6,53 +6,17 @@ from __future__ import annotations
 import json
 import re
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _sample_scene import SAMPLE, curvature_scene
 
 from wovenscan.cli import main
 from wovenscan.io import read_scan
 
-REPO = Path(__file__).resolve().parents[1]
-SAMPLE = REPO / "data" / "samples" / "bi3_woven"
-
-CURVATURE_SCENE = """
-name = "bi3_woven"
-[prototype]
-corner = "Bi3"
-woven = true
-
-[[scans]]
-name = "initial"
-file = "initial.ply"
-state = "initial"
-unit = "mm"
-
-[[scans]]
-name = "unloaded"
-file = "unloaded.ply"
-state = "unloaded"
-unit = "mm"
-
-[analyses]
-wanted = ["curvature", "damage"]
-"""
-
-
-def _curvature_scene(tmp_path, truth=False):
-    folder = tmp_path / "bi3_woven"
-    folder.mkdir()
-    for f in ("initial.ply", "unloaded.ply"):
-        shutil.copy(SAMPLE / f, folder / f)
-    (folder / "scene.toml").write_text(CURVATURE_SCENE)
-    if truth:
-        (folder / "truth").mkdir()
-    return folder
-
 
 def test_report_states_definitions_groups_and_true_maxima(tmp_path):
-    folder = _curvature_scene(tmp_path, truth=True)
+    folder = curvature_scene(tmp_path, truth=True)
     out = tmp_path / "results"
     assert main(["process", str(folder), "--out", str(out), "--no-progress"]) == 0
     page = (out / "report.html").read_text()
@@ -86,7 +50,7 @@ def test_report_states_definitions_groups_and_true_maxima(tmp_path):
 
 
 def test_no_synthetic_note_for_a_lab_scan(tmp_path):
-    folder = _curvature_scene(tmp_path)
+    folder = curvature_scene(tmp_path)
     out = tmp_path / "results"
     assert main(["process", str(folder), "--out", str(out), "--no-progress", "--no-pictures"]) == 0
     assert "Synthetic data." not in (out / "report.html").read_text()

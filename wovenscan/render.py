@@ -43,7 +43,8 @@ def render_scalar_map(
     faces : (m, 3) int, optional
         Triangles; without them the points are drawn as spheres.
     clim : (lo, hi), optional
-        Colour range; default the 0.5..99.5 percentile range of the finite values.
+        Colour range; default the min..max of the finite values (never a silent
+        percentile clip).
     highlight_above : float, optional
         Nodes with value above this are drawn in ``highlight_color`` (yield maps).
     view : {"iso", "xy", "xz", "yz"}
@@ -70,9 +71,9 @@ def render_scalar_map(
         mesh = pv.PolyData(pts)
     mesh.point_data["value"] = vals
     finite = vals[np.isfinite(vals)]
-    if clim is None:
+    if clim is None:  # the full range: clipping (and the colour it hides) must be asked for
         if finite.size:
-            lo, hi = np.percentile(finite, [0.5, 99.5])
+            lo, hi = float(finite.min()), float(finite.max())
             if hi <= lo:
                 hi = lo + 1e-12 if lo == 0 else lo + abs(lo) * 1e-6
             clim = (float(lo), float(hi))

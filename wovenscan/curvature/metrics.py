@@ -223,9 +223,13 @@ def curvature_metrics(result, *, E: float = MYLAR["E"], thickness: float = MYLAR
 
 def render_curvature_map(result, path, *, h_yield: float | None = None, title: str = "",
                          window_size=(1024, 768), view: str = "iso"):
-    """PNG of |H| per node (viridis), nodes above ``h_yield`` in red (written atomically)."""
+    """PNG of |H| per node (viridis, 0 to ``h_yield``), nodes above it in red (written
+    atomically)."""
     from ..render import render_scalar_map
 
+    clim = None
+    if h_yield is not None and np.isfinite(h_yield) and h_yield > 0:
+        clim = (0.0, float(h_yield))  # 0 .. |H|_yield, red above (DESIGN.md)
     return render_scalar_map(result.points, result.h_abs, path, faces=result.faces, title=title,
-                             scalar_bar_title="|H| [1/mm]", highlight_above=h_yield,
+                             scalar_bar_title="|H| [1/mm]", highlight_above=h_yield, clim=clim,
                              window_size=window_size, view=view)
