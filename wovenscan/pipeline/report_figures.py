@@ -91,8 +91,9 @@ def reference_camera(points) -> list:
     pl.add_mesh(pv.PolyData(np.asarray(points, dtype=np.float64)))
     pl.view_isometric()
     pl.reset_camera()
-    pl.camera.zoom(1.4)  # reset_camera frames the bounding sphere: leaves the shape small
-    cam = [tuple(map(float, c)) for c in pl.camera_position]
+    pos, focal, up = (np.asarray(c, dtype=np.float64) for c in pl.camera_position)
+    pos = focal + (pos - focal) / 1.15  # reset_camera frames the bounding sphere: too far
+    cam = [tuple(map(float, c)) for c in (pos, focal, up)]
     pl.close()
     return cam
 
@@ -119,7 +120,7 @@ def _render_view(points, faces, values, camera, scale: MapScale | None, *, color
                     render_points_as_spheres=True, point_size=size)
     if camera is None:
         pl.view_isometric()
-        pl.camera.zoom(1.4)
+        pl.camera.zoom(1.15)
     else:
         pl.camera_position = camera
     img = pl.screenshot(return_img=True)
