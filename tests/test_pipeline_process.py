@@ -153,10 +153,10 @@ def test_curvature_and_damage_metrics_against_cylinders(tmp_path):
     assert h_unl == pytest.approx(1 / 40, rel=0.1)
     assert m["damage[unloaded]"]["p_norm"] == pytest.approx(1.0, rel=0.25)
     res = folder / "results"
-    assert (res / "maps" / "curvature_initial_h_abs.png").is_file()
+    assert (res / "maps" / "curvature_initial.png").is_file()
     assert (res / "nodes" / "curvature_unloaded.ply").is_file()
     html = (res / "report.html").read_text()
-    assert "maps/curvature_initial_h_abs.png" in html and "P_norm" in html
+    assert "maps/curvature_initial.png" in html and "P<sub>norm</sub> (unloaded vs initial)" in html
 
 
 VALIDATION_SCENE = """
