@@ -97,8 +97,7 @@ def _deviation_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
                f"= {top / lbar:.3g} L̄ (L̄ = {lbar:g} mm); colour bar 0–{scale.vmax:.3g} mm "
                f"(the same for every scan), magenta above it ({n_over} of {fin.sum()} nodes); "
                f"grey: no scan data within the coverage radius ({int((~fin).sum())} nodes).")
-        out.append({"file": p.relative_to(tmp).as_posix(), "title": f"δ map, scan “{v.name}” ({v.state})",
-                    "caption": cap})
+        out.append(_entry(p, tmp, f"δ map, scan “{v.name}” ({v.state})", cap))
     return out
 
 
@@ -120,8 +119,7 @@ def _curvature_figures(views, tmp: Path, camera, fig) -> list[dict]:
                f"{hy:.3g} 1/mm; red: above yield ({100 * v.curvature.get('area_fraction_above_yield', np.nan):.2f} % "
                f"of the area, {int((v.h_abs[fin] > hy).sum())} points); true max |H| = "
                f"{float(np.nanmax(v.h_abs)):.3g} 1/mm; radius r = {v.curvature.get('radius_mm', np.nan):.3g} mm.")
-        out.append({"file": p.relative_to(tmp).as_posix(), "title": f"|H| map, scan “{v.name}” ({v.state})",
-                    "caption": cap})
+        out.append(_entry(p, tmp, f"|H| map, scan “{v.name}” ({v.state})", cap))
     return out
 
 
@@ -133,9 +131,8 @@ def _other_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
         fig.render_histogram([(f"{v.name} ({v.state})", v.delta_mm) for v in devs], p,
                              xlabel="δ [mm]", title="δ per simulated node",
                              secondary=(1.0 / lbar, "δ/L̄") if np.isfinite(lbar) else None)
-        out.append({"file": p.relative_to(tmp).as_posix(), "title": "δ histogram",
-                    "caption": "δ per simulated node of each registered scan (log counts; uncovered "
-                               "nodes left out)."})
+        out.append(_entry(p, tmp, "δ histogram", "δ per simulated node of each registered scan "
+                                                 "(log counts; uncovered nodes left out)."))
     curs = [v for v in views if v.points is not None]
     if curs:
         hy = next((v.curvature.get("h_yield") for v in curs if v.curvature.get("h_yield")), None)
@@ -143,19 +140,23 @@ def _other_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
         fig.render_histogram([(f"{v.name} ({v.state})", v.h_abs) for v in curs], p,
                              xlabel="|H| [1/mm]", title="|H| per scan point", vline=hy,
                              vline_label="|H|_yield")
-        out.append({"file": p.relative_to(tmp).as_posix(), "title": "|H| histogram",
-                    "caption": "|H| per scan point of each scan (log counts); dashed: |H|_yield."})
+        out.append(_entry(p, tmp, "|H| histogram",
+                          "|H| per scan point of each scan (log counts); dashed: |H|_yield."))
     if ref is not None:
         for v in views:
             if v.registered and v.points is not None:
                 p = tmp / "maps" / f"overlay_{_safe(v.name)}.png"
                 fig.render_overlay(ref[0], ref[1], v.points, p, camera=camera,
                                    title=f"scan “{v.name}” ({v.state}) over the simulated rest shape")
-                out.append({"file": p.relative_to(tmp).as_posix(),
-                            "title": f"overlay, scan “{v.name}” ({v.state})",
-                            "caption": "Registered scan points (dark blue) over the simulated rest "
-                                       "shape (light blue), reference frame."})
+                out.append(_entry(p, tmp, f"overlay, scan “{v.name}” ({v.state})",
+                                  "Registered scan points (dark blue) over the simulated rest "
+                                  "shape (light blue), reference frame."))
     return out
+
+
+def _entry(path: Path, tmp: Path, title: str, caption: str) -> dict:
+    """A figure of the page: file relative to the results folder, title, caption."""
+    return {"file": path.relative_to(tmp).as_posix(), "title": title, "caption": caption}
 
 
 def _safe(name: str) -> str:
