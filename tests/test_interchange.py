@@ -215,3 +215,16 @@ def test_compile_notice_only_when_the_kernel_cache_is_empty(tmp_path):
 
     estimate_curvature(RNG.random((500, 3)) * [50, 50, 0.01], radius=8.0)
     assert uncompiled_kernels(["curvature"]) == []
+
+
+def test_process_says_once_that_it_compiles(tmp_path, monkeypatch, capsys):
+    from _sample_scene import curvature_scene
+
+    from wovenscan.cli import main
+    from wovenscan.pipeline import coldstart
+
+    folder = curvature_scene(tmp_path)
+    monkeypatch.setattr(coldstart, "uncompiled_kernels", lambda analyses: ["wovenscan.curvature._kernels"])
+    assert main(["process", str(folder), "--no-pictures", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("note: compiling the curvature kernels once (numba)") == 1
