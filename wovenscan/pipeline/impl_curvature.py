@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
-
 from ..curvature.settings import NODE_FIELDS
-
 from .graph import StageOutput
 
 
