@@ -223,13 +223,14 @@ def curvature_metrics(result, *, E: float = MYLAR["E"], thickness: float = MYLAR
 
 def render_curvature_map(result, path, *, h_yield: float | None = None, title: str = "",
                          window_size=(1024, 768), view: str = "iso"):
-    """PNG of |H| per node (viridis, 0 to ``h_yield``), nodes above it in red (written
-    atomically)."""
-    from ..render import render_scalar_map
+    """PNG of |H| per node, 0 to ``h_yield`` (viridis) with the nodes above it in red
+    (:func:`wovenscan.render.render_field_map`; written atomically)."""
+    from ..render import curvature_scale, render_field_map
 
-    clim = None
-    if h_yield is not None and np.isfinite(h_yield) and h_yield > 0:
-        clim = (0.0, float(h_yield))  # 0 .. |H|_yield, red above (DESIGN.md)
-    return render_scalar_map(result.points, result.h_abs, path, faces=result.faces, title=title,
-                             scalar_bar_title="|H| [1/mm]", highlight_above=h_yield, clim=clim,
-                             window_size=window_size, view=view)
+    h = np.asarray(result.h_abs, dtype=np.float64)
+    top = float(np.nanmax(h)) if np.isfinite(h).any() else 1.0
+    hy = float(h_yield) if h_yield is not None and np.isfinite(h_yield) and h_yield > 0 else top
+    return render_field_map(result.points, result.faces, h, path, camera=view,
+                            scale=curvature_scale(hy if hy > 0 else 1.0),
+                            title=f"{title} (max |H| = {top:.3g} 1/mm)" if title else
+                                  f"max |H| = {top:.3g} 1/mm", window=tuple(window_size))

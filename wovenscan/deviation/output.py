@@ -46,8 +46,8 @@ def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, st
     summary_extra : dict, optional
         Extra keys for the JSON summary (e.g. provenance).
     picture : bool
-        Render the PNG map (off-screen pyvista; colour bar in δ/L̄, written
-        ``delta/Lbar`` because the renderer's font has no Greek letters).
+        Render the PNG map (:func:`wovenscan.render.render_field_map`: δ in mm and δ/L̄
+        on one colour bar, magenta above its top, the true max in the title).
     view : {"iso", "xy", "xz", "yz"}
         Camera of the PNG map.
 
@@ -72,13 +72,14 @@ def write_deviation_outputs(result: DeviationResult, nodes, faces, folder, *, st
     out["ply"] = write_scan(scan, folder / f"{stem}_nodes.ply", scalar_units=NODE_UNITS)
     out["vtp"] = write_scan(scan, folder / f"{stem}_nodes.vtp", scalar_units=NODE_UNITS)
     if picture:
-        from ..render import render_scalar_map
+        from ..render import delta_scale, render_field_map
 
-        finite = result.delta_rel[np.isfinite(result.delta_rel)]
-        hi = float(finite.max()) if finite.size else 1.0
-        out["png"] = render_scalar_map(
-            scan.points, result.delta_rel, folder / f"{stem}_map.png", faces=scan.faces,
-            title=f"{title}: max delta/Lbar = {result.max:.3g}, coverage {100 * result.coverage:.1f}% "
-                  f"(grey: no scan data)",
-            scalar_bar_title="delta/Lbar", clim=(0.0, hi if hi > 0 else 1.0), cmap="viridis", view=view)
+        d = np.asarray(result.delta, dtype=np.float64)
+        fin = np.isfinite(d)
+        top = float(d[fin].max()) if fin.any() else float("nan")
+        out["png"] = render_field_map(
+            scan.points, scan.faces, d, folder / f"{stem}_map.png", camera=view,
+            scale=delta_scale([d], result.lbar),
+            title=f"{title}: max δ = {top:.3g} mm = {top / result.lbar:.3g} L̄, coverage "
+                  f"{100 * result.coverage:.1f}% (grey: no scan data)")
     return out

@@ -14,7 +14,7 @@ Stage outputs feed the report through :class:`~wovenscan.pipeline.graph.StageOut
 
 The page itself (:mod:`.report_html`) groups the metrics by scan, states the
 prototype's parameters and the definitions; :mod:`.report_scene` draws the maps in the
-reference frame with one camera, the histograms and overlays (:mod:`.report_figures`)
+reference frame with one camera, the histograms and overlays (:mod:`wovenscan.render`)
 and fills the interactive view (:mod:`.report_viewer`, plotly.js bundled with the
 plotly package, copied into ``viewer/``).
 """

@@ -165,7 +165,7 @@ def _safe(name: str) -> str:
 
 def scene_figures(inputs: dict, scans: list[dict], tmp: Path) -> list[dict]:
     """Every map and histogram of the scene, written under ``tmp``; figure dicts."""
-    from . import report_figures as fig
+    from .. import render as fig
 
     views = scan_views(inputs, scans)
     ref = reference_mesh(inputs)
