@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Iterable, Iterator
 
 from ..errors import PipelineError
+from ..files import default_mode
 
 #: marker file in every results folder (and temporary results folder) wovenscan writes
 MARKER = ".wovenscan-results"
@@ -214,6 +215,7 @@ def atomic_folder(path: str | os.PathLike) -> Iterator[Path]:
         _write_marker(tmp, [])
         yield tmp
         _write_marker(tmp, [f for f in _files(tmp) if f != MARKER])
+        os.chmod(tmp, default_mode(directory=True))  # mkdtemp's 0700 -> what mkdir gives
         old = None
         if path.exists() or path.is_symlink():
             check_out_dir(path)  # re-checked: files may have appeared meanwhile
