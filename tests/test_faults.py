@@ -177,13 +177,13 @@ def test_stale_temporary_results_are_removed_only_when_ours_and_dead(tmp_path):
 
 _KILLED_RUN = """
 import sys, time
-import wovenscan.pipeline.report as rep
-real = rep._html
+import wovenscan.pipeline.report_html as rep
+real = rep.page
 def slow(*a, **k):
     open(sys.argv[2], "w").close()
     time.sleep(120)
     return real(*a, **k)
-rep._html = slow
+rep.page = slow
 from wovenscan.pipeline.scene import process
 process(sys.argv[1], pictures=False, force=True)
 """
