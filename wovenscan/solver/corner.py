@@ -34,6 +34,7 @@ Linear stiffness
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -108,6 +109,8 @@ class RestShapeResult:
     modes: list = field(default_factory=list)
     energy_margin: float = float("nan")
     wave_margin: float = float("nan")
+    method: str = "multistart"
+    stats: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -305,16 +308,33 @@ def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
 
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
-               tol=TOL, waves=None) -> RestShapeResult:
+               tol=TOL, waves=None, method: str = "auto", restarts: int | None = None,
+               coarse="auto") -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
     Parameters
     ----------
     sheet : SheetMesh
         Mesh with its initial embedding and flat rest metric.
+    method : {"auto", "deflation", "multistart"}
+        "deflation": the systematic mode search of :mod:`wovenscan.solver.restmodes`
+        (k-wave seeds, mesh-level and thickness continuation, modified Newton,
+        deflation); every mode found is in ``modes`` with its stability. "multistart":
+        the embedding plus randomly perturbed starts (``n_starts``) and the ``waves``
+        starts, each solved by :func:`~wovenscan.solver.solve.minimize_energy`'s
+        line-search Newton from the sheet's embedding. "auto": "multistart" where
+        ``n_starts`` is given, else "deflation".
+    restarts : int, optional
+        "deflation": deflated re-solves of each seed after it gave a mode (default 0:
+        on the woven Bi5 at h = 5 mm the one re-solve tried ran its 150 iterations
+        without a new root).
+    coarse : "auto", SheetMesh or None
+        "deflation": the coarse mesh of the mesh-level continuation ("auto": the same
+        corner at 4 h where that has at most half the vertices; None: none).
     n_starts : int, optional
-        Number of starts from the embedding (the first unperturbed, the others with
-        random out-of-plane bumps); default 1 for n ≤ 4 and 4 for the saddle-like n > 4.
+        "multistart": number of starts from the embedding (the first unperturbed, the
+        others with random out-of-plane bumps); default 1 for n ≤ 4 and 4 for the
+        saddle-like n > 4.
     seed : int
         Seed of the symmetry-breaking perturbations.
     material : optional
@@ -337,6 +357,62 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
+    check_choice(method, ("auto", "deflation", "multistart"), "method")
+    if method == "auto":
+        method = "multistart" if n_starts is not None else "deflation"
+    if method == "deflation":
+        return _rest_deflation(sheet, seed=seed, material=material, woven=woven, max_iter=max_iter, tol=tol,
+                               waves=waves, restarts=restarts, coarse=coarse)
+    return _rest_multistart(sheet, n_starts=n_starts, seed=seed, material=material, woven=woven,
+                            amplitude=amplitude, max_iter=max_iter, tol=tol, waves=waves)
+
+
+def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, waves, restarts,
+                    coarse) -> RestShapeResult:
+    """rest_shape(method="deflation"): the lowest stable mode of the systematic search."""
+    from .restmodes import search_modes
+
+    t0 = time.perf_counter()
+    n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
+    if restarts is None:
+        restarts = 0
+    if int(restarts) < 0:
+        raise SolverError(f"restarts: must be >= 0, got {restarts}")
+    found = search_modes(sheet, material=material, woven=woven, seed=seed, waves=waves, restarts=int(restarts),
+                         tol=tol, max_iter=max_iter, coarse=coarse)
+    modes = found.modes
+    lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(sheet.vertices, axis=0)))
+    _, _, text = supports_321(sheet.vertices, sheet.centre)
+    st = dataclasses.asdict(found.stats)
+    st["coarse_vertices"] = found.coarse_vertices
+    if not modes:
+        bad = "; ".join(f"{c['label']}: {c['reason']}" for c in found.candidates)
+        return RestShapeResult(sheet=sheet, energy=float("nan"), energy_parts={}, iterations=found.stats.iterations,
+                               residual=float("nan"), max_seam_gap=0.0, max_seam_strain=float("nan"),
+                               max_edge_strain=float("nan"), converged=False, reason=f"no mode converged ({bad})",
+                               supports=text, candidates=found.candidates, lbar=lbar,
+                               time_s=time.perf_counter() - t0, method="deflation", stats=st)
+    stable = [m for m in modes if m["stable"]]
+    best = (stable or modes)[0]
+    public = [{k: v for k, v in m.items() if k != "x"} | {"starts": list(m["seeds"])} for m in modes]
+    margin = (modes[1]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if len(modes) > 1 else float("nan")
+    other = [m for m in modes[1:] if m["waves"] != modes[0]["waves"]]
+    wmargin = (other[0]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if other else float("nan")
+    return RestShapeResult(sheet=sheet.with_vertices(best["x"]), energy=best["energy"],
+                           energy_parts=best["energy_parts"], iterations=found.stats.iterations,
+                           residual=best["residual"], max_seam_gap=best["max_seam_gap"],
+                           max_seam_strain=best["max_seam_strain"], max_edge_strain=best["max_edge_strain"],
+                           converged=True,
+                           reason=f"converged ({len(modes)} mode(s); kept: {best['seeds'][0]}"
+                                  f"{'' if best['stable'] else ', no stable mode found'})",
+                           supports=text, candidates=found.candidates, lbar=lbar,
+                           time_s=time.perf_counter() - t0, modes=public, energy_margin=float(margin),
+                           wave_margin=float(wmargin), method="deflation", stats=st)
+
+
+def _rest_multistart(sheet: SheetMesh, *, n_starts, seed, material, woven, amplitude, max_iter, tol,
+                     waves) -> RestShapeResult:
+    """rest_shape(method="multistart"): random and k-wave starts, line-search Newton."""
     t0 = time.perf_counter()
     n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
     if n_starts is None:
@@ -403,7 +479,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
                            reason=res.reason + (f" (start {s} of {n_tot}: {starts[s][0]})" if n_tot > 1 else ""),
                            supports=text, candidates=candidates, lbar=lbar,
                            time_s=time.perf_counter() - t0, modes=modes, energy_margin=float(margin),
-                           wave_margin=float(wmargin))
+                           wave_margin=float(wmargin), method="multistart",
+                           stats={"iterations": int(sum(c["iterations"] for c in candidates))})
 
 
 #: default radius of the loaded region of the axial load, relative to L̄ (6.5 mm for the

@@ -215,6 +215,7 @@ class SolveResult:
     path: dict = field(default_factory=dict)
     steps: int = 0
     times: dict = field(default_factory=dict)
+    stats: object = None
 
 
 @dataclass
@@ -492,6 +493,252 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
         else:
             K = K_n
     return u, False, max_iter, f"no convergence in {max_iter} Newton iterations (residual {rn:.3e} N)"
+
+
+# ==================================================================== modified Newton
+@dataclass
+class NewtonStats:
+    """Work counters of a modified-Newton solve: ``iterations`` (accepted + rejected
+    steps), ``factorizations`` (numeric LDLᵀ, shifted retries included), ``evaluations``
+    (residual/energy evaluations) and ``symbolic`` (symbolic analyses: 0 when the
+    model's cached analysis was reused)."""
+
+    iterations: int = 0
+    factorizations: int = 0
+    evaluations: int = 0
+    symbolic: int = 0
+    rejected: int = 0
+    chord_solves: int = 0
+    max_shift: float = 0.0
+
+    def add(self, other: "NewtonStats") -> None:
+        for k in ("iterations", "factorizations", "evaluations", "symbolic", "rejected", "chord_solves"):
+            setattr(self, k, getattr(self, k) + getattr(other, k))
+        self.max_shift = max(self.max_shift, other.max_shift)
+
+
+class _ShiftedLDL:
+    """LDLᵀ of ``K + σ·diag(|K_ii|)`` for the tangents of one :class:`_System`, the
+    symbolic analysis done once (kept on the model's pattern) and only the numeric
+    factorisation repeated; the pivots' signs give the inertia (Sylvester), so a
+    factor with no pivot ≤ 0 certifies that the shifted matrix is positive definite."""
+
+    def __init__(self, sys: "_System", K: "_Tangent", stats: NewtonStats):
+        pat = sys.model.pattern
+        before = len(pat.__dict__.get("_ldl_cache", {}))
+        hit = before and (K.shape[0], len(K.indices), hash(sys.free.tobytes())) in pat.__dict__["_ldl_cache"]
+        self.ldl = _ldl_for(sys.model, sys.free, K)
+        stats.symbolic += 0 if hit else 1
+        self.dpos = _diagonal_positions(K.tocsr()) if sys._diag_pos is None else sys._diag_pos
+        self.stats = stats
+
+    def solve(self, K: "_Tangent", b: np.ndarray, sigma: float):
+        """(x, positive_definite); x is None where the factor failed or is inaccurate."""
+        data = K.data
+        if sigma > 0:
+            data = data.copy()
+            dk = np.abs(data[self.dpos])
+            data[self.dpos] += sigma * np.maximum(dk, 1e-12 * max(float(dk.mean()), 1e-300))
+        self.stats.factorizations += 1
+        x = self.ldl.solve(data, b)
+        D = self.ldl.D
+        pd = bool(np.all(D > 0)) if x is not None else False
+        return x, pd
+
+    def resolve(self, b: np.ndarray) -> np.ndarray:
+        """Solve with the last factor again: triangular solves only (a chord step)."""
+        from ._kernels import snode_solve
+
+        f = self.ldl
+        b2 = np.ascontiguousarray(b, dtype=np.float64).reshape(f.n, -1)
+        x = np.empty_like(b2)
+        snode_solve(f.n, f.P, f.sstart, f.rptr, f.xptr, f.rows, f.X, f.D, b2, x)
+        self.stats.chord_solves += 1
+        return x.reshape(np.shape(b))
+
+
+#: shift of the modified Newton tangent, relative to its diagonal: the first tried when
+#: the unshifted tangent is indefinite, the smallest kept before returning to 0 (pure
+#: Newton), and the largest tried before giving up
+_SHIFT_FIRST, _SHIFT_MIN, _SHIFT_MAX = 1e-6, 1e-9, 1e3
+#: a deflated iterate with M above this is at a known root (for p = 2, s = 1: within
+#: ℓ/3 RMS of it) and is not accepted as converged
+_DEFLATED_NEAR = 10.0
+
+
+class Deflation:
+    """Deflation operator of known solutions (Farrell, Birkisson & Funke 2015, SIAM J.
+    Sci. Comput. 37(4) A2026): M(u) = Π_i ((ℓ/ρ_i)^p + s), ρ_i the RMS nodal distance
+    of u from root i, so that the deflated residual M(u)·F(u) has the roots of F but the
+    known ones. The Newton step of the deflated problem is the undeflated step d scaled
+    by τ = 1/(1 − ∇log M · d) (their eq. 3.3), so one factorisation serves both.
+
+    Parameters
+    ----------
+    roots : list of (m,) float
+        Known solutions (free DOFs, the same frame as the iterates).
+    length : float
+        ℓ (mm): RMS nodal distance at which a root's factor is 2 (with s = 1).
+    power, shift : float
+        p and s.
+    """
+
+    def __init__(self, roots, length: float, power: float = 2.0, shift: float = 1.0):
+        self.roots = [np.asarray(r, float) for r in roots]
+        self.length, self.power, self.shift = float(length), float(power), float(shift)
+
+    def _terms(self, u):
+        for r in self.roots:
+            e = u - r
+            e2 = float(e @ e)
+            rho = math.sqrt(e2 / max(len(e), 1))
+            a = (self.length / max(rho, 1e-300)) ** self.power
+            yield e, e2, a
+
+    def factor(self, u) -> float:
+        """M(u)."""
+        m = 1.0
+        for _, _, a in self._terms(u):
+            m *= a + self.shift
+        return m
+
+    def scaling(self, u, d) -> float:
+        """τ of the deflated Newton step at u for the undeflated step d."""
+        eta = 0.0
+        for e, e2, a in self._terms(u):
+            eta += -self.power * a * float(e @ d) / (max(e2, 1e-300) * (a + self.shift))
+        den = 1.0 - eta
+        return 1.0 / den if abs(den) > 1e-3 else math.copysign(1e3, den)
+
+
+def _shifted_step(fac: "_ShiftedLDL", K, gf, sigma, definite: bool = True):
+    """Step of the smallest shift on the ×4 ladder from ``sigma`` with a positive
+    definite factor (``definite``; else any accurate factor): (d, sigma), d None when
+    even the largest shift failed."""
+    while True:
+        d, pd = fac.solve(K, -gf, sigma)
+        if d is not None and (pd or not definite):
+            return d, sigma
+        if sigma >= _SHIFT_MAX:
+            return None, sigma
+        sigma = _SHIFT_FIRST if sigma < _SHIFT_FIRST else 4.0 * sigma
+
+
+
+def _chord_steps(sys: _System, fac: _ShiftedLDL, u, gf, pot, rn, n_max: int, gain: float, stats: NewtonStats,
+                 history):
+    """Up to ``n_max`` chord steps with the factor of the last Newton step, each taken in
+    full where it satisfies Armijo's condition and lowers the energy by at least a tenth
+    of the previous step's decrease. Returns (u, gf, pot, rn, steps taken)."""
+    free = sys.free
+    taken = 0
+    for _ in range(n_max):
+        d = -fac.resolve(gf)
+        slope = float(gf @ d)
+        if not slope < 0:
+            break
+        un = u.copy()
+        un[free] += d
+        _, g_n, _, pot_n = sys.eval(un, 0.0, stiffness=False)
+        stats.evaluations += 1
+        if not (np.isfinite(pot_n) and pot_n <= pot + 1e-4 * slope and pot - pot_n >= 0.1 * gain):
+            break
+        gf_n = g_n[free]
+        gain = pot - pot_n
+        u, gf, pot, rn = un, gf_n, pot_n, _norm(gf_n)
+        history.append(rn)
+        taken += 1
+    return u, gf, pot, rn, taken
+
+
+def _modified_newton(sys: _System, u, tol: Tolerances, max_iter: int, history, fscale, stats: NewtonStats,
+                     deflation: Deflation | None = None, chord: int = 3):
+    """Energy minimisation (unloaded) by modified Newton steps with a backtracking line
+    search. The step solves (K + σ·diag|K|) d = −g with σ ≥ 0 the smallest shift on a ×4
+    ladder whose LDLᵀ has positive pivots only (so that K + σ·diag|K| is positive definite
+    by Sylvester's law of inertia and d a descent direction; Nocedal & Wright 2006,
+    §3.4); each iteration first tries a quarter of the last shift, so σ returns to 0 --
+    exact Newton, quadratic convergence -- near a minimum. The line search halves the
+    step until the energy satisfies Armijo's condition; where it fails the shift is
+    raised. With ``deflation`` the step is the deflated Newton step τ·d, accepted where
+    it lowers the deflated residual M·‖g‖ (Farrell et al.'s globalisation), and a state
+    converges only where M is below ``_DEFLATED_NEAR`` (not at a known root). After a full undeflated step up to ``chord`` chord
+    steps reuse the factor (triangular solves and an energy evaluation only, about a
+    tenth of a Newton iteration here) while each lowers the energy by at least a
+    tenth of the step before (Shamanskii's method). Returns (u, converged,
+    iterations, reason)."""
+    free = sys.free
+    ref = _ref_length(sys.model)
+    ev, g, K, pot = sys.eval(u, 0.0)
+    stats.evaluations += 1
+    gf = g[free]
+    rn = _norm(gf)
+    history.append(rn)
+    fac = _ShiftedLDL(sys, K, stats)
+    sigma, it = 0.0, 0
+    while it < max_iter:
+        near = deflation is not None and deflation.factor(u[free]) > _DEFLATED_NEAR
+        if (_converged(rn, np.inf, fscale, ref, tol) and it > 0 or rn <= tol.force_floor) and not near:
+            return u, True, it, "converged"
+        it += 1
+        stats.iterations += 1
+        # deflated: the Newton step itself (a descent direction of ‖M g‖², saddles allowed)
+        d, sigma = _shifted_step(fac, K, gf, 0.0 if sigma <= _SHIFT_MIN else sigma / 4.0,
+                                 definite=deflation is None)
+        if d is None:
+            return u, False, it, f"tangent not positive definite at the largest shift {_SHIFT_MAX:g}"
+        stats.max_shift = max(stats.max_shift, sigma)
+        tau = 1.0
+        if deflation is not None:
+            tau = deflation.scaling(u[free], d)
+            d = tau * d
+            merit = deflation.factor(u[free]) * rn
+        slope = float(gf @ d)
+        alpha, accepted = 1.0, False
+        for ls in range(20):
+            un = u.copy()
+            un[free] += alpha * d
+            ev_n, g_n, K_n, pot_n = sys.eval(un, 0.0, stiffness=(ls == 0))
+            stats.evaluations += 1
+            gf_n = g_n[free]
+            rn_n = _norm(gf_n)
+            if not (np.isfinite(pot_n) and np.isfinite(rn_n)):
+                alpha *= 0.5
+                continue
+            if deflation is not None:
+                accepted = deflation.factor(un[free]) * rn_n < merit
+            elif abs(alpha * slope) <= 1e-11 * max(abs(pot), 1e-300):
+                accepted = rn_n < rn  # energy change at round-off: the residual decides
+            else:
+                accepted = pot_n <= pot + 1e-4 * alpha * slope
+            if accepted:
+                break
+            alpha *= 0.5
+        if not accepted:
+            stats.rejected += 1
+            if _converged(rn, _norm(d), fscale, ref, tol.replaced(force_rtol=tol.force_rtol * 1e3)) and not near:
+                return u, True, it, "converged (line search stalled at round-off)"
+            sigma = max(16.0 * sigma, 4.0 * _SHIFT_FIRST)
+            if sigma > _SHIFT_MAX:
+                return u, False, it, "line search failed at the largest shift"
+            continue
+        if alpha < 0.25:
+            sigma = max(4.0 * sigma, _SHIFT_FIRST)
+        gain = pot - pot_n
+        u, gf, pot, rn = un, gf_n, pot_n, rn_n
+        history.append(rn)
+        if _converged(rn, alpha * _norm(d), fscale, ref, tol) and deflation is None:
+            return u, True, it, "converged"
+        if alpha == 1.0 and deflation is None and chord > 0:
+            u, gf, pot, rn, taken = _chord_steps(sys, fac, u, gf, pot, rn, chord, gain, stats, history)
+            if taken:
+                K_n = None
+        if K_n is None:
+            ev_n, g_n, K_n, pot_n = sys.eval(u, 0.0)
+            stats.evaluations += 1
+            gf, pot = g_n[free], pot_n
+        K = K_n
+    return u, False, it, f"no convergence in {max_iter} modified-Newton iterations (residual {rn:.3e} N)"
 
 
 def _finish(sys: _System, u, lam, ok, reason, iters, history, path, steps, times=None):
@@ -772,17 +1019,43 @@ def arc_length(model: Model, supports: Supports, load, *, max_increments: int = 
 
 
 def minimize_energy(model: Model, supports: Supports, *, u0=None, load=None, tol: Tolerances = TOL,
-                    max_iter: int = 200) -> SolveResult:
-    """Equilibrium by energy minimisation: Newton steps, regularised where the tangent is
-    indefinite, with an Armijo line search so that every accepted step lowers the energy."""
+                    max_iter: int = 200, method: str = "newton", chord: int = 3) -> SolveResult:
+    """Equilibrium by energy minimisation.
+
+    Parameters
+    ----------
+    method : {"newton", "modified"}
+        "newton": Newton steps, regularised where the step is not a descent direction,
+        with an Armijo line search so that every accepted step lowers the energy.
+        "modified": Newton steps on the tangent shifted by the smallest multiple of its
+        diagonal that makes it positive definite (checked by the pivot signs of the
+        LDLᵀ), the shift adapted as a trust region (:func:`_modified_newton`); exact
+        Newton near a minimum. The result's ``stats`` holds the work counters
+        (:class:`NewtonStats`) for both methods.
+    chord : int
+        "modified": chord steps (the last factor reused) after each full Newton step;
+        0 gives plain modified Newton.
+    """
+    from ..validation import check_choice
+
+    check_choice(method, ("newton", "modified"), "method")
     _check_model(model, supports)
     sys = _System(model, supports, load)
     u = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1).copy()
     history = []
+    lam = 1.0 if load is not None else 0.0
     ev = model.evaluate(u=u, stiffness=False)
     # force scale: typical internal force magnitude of the initial (unbalanced) state
     fscale = float(np.linalg.norm(ev.force[sys.free]))
-    un, ok, it, reason = _newton_at(sys, u, 1.0 if load is not None else 0.0, tol, max_iter, True,
-                                    history, fscale=fscale, energy_descent=True)
-    return _finish(sys, un, 1.0 if load is not None else 0.0, ok, reason, it, history,
-                   {"load_factor": [1.0]}, 1)
+    stats = NewtonStats()
+    if method == "modified":
+        if load is not None:
+            raise SolverError("minimize_energy: method 'modified' solves the unloaded problem; load must be None")
+        un, ok, it, reason = _modified_newton(sys, u, tol, max_iter, history, fscale, stats, chord=chord)
+    else:
+        un, ok, it, reason = _newton_at(sys, u, lam, tol, max_iter, True, history, fscale=fscale,
+                                        energy_descent=True)
+        stats.iterations = it
+    res = _finish(sys, un, lam, ok, reason, it, history, {"load_factor": [1.0]}, 1)
+    res.stats = stats
+    return res

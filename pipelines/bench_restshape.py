@@ -1,0 +1,157 @@
+"""Benchmark of the self-morphed rest shape: systematic mode search against multi-start.
+
+For every case (Bi2-Bi8 corners at two mesh sizes; ``--assemblies`` adds column8,
+elbow and surface_I) the rest shape is solved in the same process by
+
+- ``deflation`` (today's default, :mod:`wovenscan.solver.restmodes`): k-wave seeds,
+  coarse-mesh and thickness continuation, modified Newton on positive definite shifts,
+  chord steps, deflation of the modes already found;
+- ``multistart`` (the previous default): the embedding plus three randomly perturbed
+  starts for n > 4 (one start otherwise), each by line-search Newton;
+
+one after the other, so that the shared machine's load hits both alike. Per method:
+wall time, Newton iterations, numeric factorisations (the old path's counted by
+wrapping its solver), energies of the kept mode and of the other modes found, their
+wave numbers and the kept mode's stability.
+
+Usage: ``python pipelines/bench_restshape.py [--h 5 10] [--corners 2 3 4 5 6 7 8]
+[--assemblies] [--quick]``. Writes ``pipelines/results/restshape.{md,csv}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from wovenscan.geometry import corner_mesh  # noqa: E402
+from wovenscan.solver import rest_shape  # noqa: E402
+from wovenscan.solver import solve as solve_mod  # noqa: E402
+
+RESULTS = ROOT / "pipelines" / "results"
+FIELDS = ("case", "h", "vertices", "method", "time_s", "iterations", "factorizations", "energy", "waves",
+          "stable", "lowest_eigenvalue", "modes", "other_modes", "converged", "load_1min")
+
+
+class _CountSolves:
+    """Counts the numeric factorisations of the line-search Newton path (one per
+    ``_System.solve`` call) while active."""
+
+    def __enter__(self):
+        self.n = 0
+        self._orig = solve_mod._System.solve
+        counter = self
+
+        def counted(sys_, K, b):
+            counter.n += 1
+            return counter._orig(sys_, K, b)
+
+        solve_mod._System.solve = counted
+        return self
+
+    def __exit__(self, *exc):
+        solve_mod._System.solve = self._orig
+
+
+def _sheet(case: str, h: float):
+    if case.startswith("Bi"):
+        return corner_mesh(int(case[2:]), h=h)
+    from wovenscan.geometry import assembly_mesh
+
+    return assembly_mesh(case, h=h)
+
+
+def _run(sheet, method: str) -> dict:
+    with _CountSolves() as cnt:
+        t0 = time.perf_counter()
+        r = rest_shape(sheet, method=method)
+        t = time.perf_counter() - t0
+    st = r.stats or {}
+    kept = next((m for m in r.modes if abs(m["energy"] - r.energy) <= 1e-12 * abs(r.energy)), None)
+    others = [m for m in r.modes if m is not kept]
+    fact = st.get("factorizations", cnt.n) if method == "deflation" else cnt.n
+    return {"method": method, "time_s": round(t, 2), "iterations": int(st.get("iterations", r.iterations)),
+            "factorizations": int(fact), "energy": r.energy,
+            "waves": kept["waves"] if kept else "", "stable": kept.get("stable", "") if kept else "",
+            "lowest_eigenvalue": kept.get("lowest_eigenvalue", "") if kept else "",
+            "modes": len(r.modes),
+            "other_modes": "; ".join(f"{m['energy']:.4f} (k={m['waves']})" for m in others),
+            "converged": r.converged, "load_1min": round(os.getloadavg()[0], 1)}
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.6g}" if abs(v) < 1e4 else f"{v:.4g}"
+    return str(v)
+
+
+def _write(rows, header):
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / "restshape.csv.tmp", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in FIELDS})
+    os.replace(RESULTS / "restshape.csv.tmp", RESULTS / "restshape.csv")
+    lines = [header, "", "| " + " | ".join(FIELDS) + " |", "|" + "---|" * len(FIELDS)]
+    lines += ["| " + " | ".join(_fmt(r.get(k, "")) for k in FIELDS) + " |" for r in rows]
+    # speed-up per case
+    lines += ["", "| case | h | multistart / deflation time | energy deflation − multistart (N·mm) | "
+              "modes deflation / multistart |", "|---|---|---|---|---|"]
+    by = {}
+    for r in rows:
+        by.setdefault((r["case"], r["h"]), {})[r["method"]] = r
+    for (case, h), d in by.items():
+        if "deflation" in d and "multistart" in d:
+            a, b = d["deflation"], d["multistart"]
+            lines.append(f"| {case} | {h:g} | {b['time_s'] / max(a['time_s'], 1e-9):.2f}x | "
+                         f"{a['energy'] - b['energy']:+.3e} | {a['modes']} / {b['modes']} |")
+    tmp = RESULTS / "restshape.md.tmp"
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, RESULTS / "restshape.md")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--h", type=float, nargs="+", default=[5.0, 10.0], help="mesh sizes (mm)")
+    ap.add_argument("--corners", type=int, nargs="+", default=[2, 3, 4, 5, 6, 7, 8])
+    ap.add_argument("--assemblies", action="store_true", help="add column8, elbow, surface_I")
+    ap.add_argument("--quick", action="store_true", help="Bi3 and Bi5 at h = 10 only")
+    args = ap.parse_args(argv)
+    cases = [f"Bi{n}" for n in args.corners] + (["column8", "elbow", "surface_I"] if args.assemblies else [])
+    hs = args.h
+    if args.quick:
+        cases, hs = ["Bi3", "Bi5"], [10.0]
+    rest_shape(corner_mesh(3, h=10.0))  # load the compiled kernels
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                            text=True).stdout.strip()
+    load0 = os.getloadavg()[0]
+    t_start = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    rows = []
+    for h in hs:
+        for case in cases:
+            sheet = _sheet(case, h)
+            for method in ("deflation", "multistart"):
+                row = {"case": case, "h": h, "vertices": sheet.n_vertices, **_run(sheet, method)}
+                rows.append(row)
+                print(" ".join(f"{k}={_fmt(row.get(k, ''))}" for k in FIELDS), flush=True)
+            header = (f"# Rest shape: systematic mode search (deflation) vs multi-start\n\n"
+                      f"`python pipelines/bench_restshape.py {' '.join(argv or sys.argv[1:])}`, commit {commit}, "
+                      f"started {t_start}, load average {load0:.1f} at start, {os.getloadavg()[0]:.1f} now "
+                      f"(2-core machine shared with other sessions: compare the two methods within a case, "
+                      f"they ran back to back). Energies in N·mm, times in s; `iterations`: Newton "
+                      f"iterations of all starts/seeds (deflation: coarse and fine levels together); "
+                      f"`factorizations`: numeric LDLᵀ factorisations (shifted retries included).")
+            _write(rows, header)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,335 @@
+"""Systematic search of the self-morphed rest modes of a sheet (deflation).
+
+A saddle-like corner (Bi_n, n > 4) has several equilibria: k-fold waves for every k
+that can carry its n·90° sector, and, for one k, states that differ in how the wave
+sits on the patches. :func:`search_modes` finds them without random starts:
+
+1. **Seeds**: the corner re-embedded as an exact k-wave saddle (isometric as a smooth
+   surface) for each allowed wave number ``k`` (:func:`wave_numbers`); sheets without a
+   wave structure have one seed, their own embedding.
+2. **Mesh-level continuation**: each seed is solved first on a coarse mesh of the same
+   prototype (:func:`coarse_sheet`) -- where the slow, nearly energy-free sliding of the
+   wave along the sheet costs a sixth of a fine iteration -- and the coarse shape is
+   carried onto the fine mesh (:func:`wovenscan.geometry.transfer.prolong`) as its start.
+3. **Continuation in the bending-to-stretching ratio**: on the coarse mesh the sheet is
+   first solved with its thickness scaled by the factors of ``THICKNESS_LADDER`` (the
+   thicker sheet's straighter energy valleys take longer Newton steps), each level
+   starting from the one before; measured on the coarse woven Bi8 (881 vertices): 1242
+   iterations direct, 499 over (8, 4, 2, 1), to the same state.
+4. **Modified Newton** (:func:`wovenscan.solver.solve._modified_newton`): steps on the
+   smallest diagonal shift of the tangent that is positive definite (LDLᵀ pivot signs),
+   an Armijo line search, chord steps with the last factor, exact Newton near a minimum;
+   the symbolic factorisation of each model's pattern is computed once and reused.
+5. **Deflation** (Farrell, Birkisson & Funke 2015): every solve of the final level is
+   deflated by the modes already found (:class:`wovenscan.solver.solve.Deflation`), so
+   it cannot converge to a known one; after a seed has given a mode the same seed is
+   solved again, deflated (``restarts`` times), for another mode of that wave number.
+
+Every mode found is reported with its energy, wave number, stability (number of
+negative pivots of the tangent's LDLᵀ and its lowest eigenvalue) and seam closure; the
+lowest-energy stable mode is the rest shape. Everything is deterministic: the seeds
+depend only on ``seed`` (the phase of the saddles' symmetry-breaking wave).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..errors import GeometryError, InputError, SolverError
+from ..geometry.sheet import SheetMesh
+from ..tolerances import TOL
+from .sheetmodel import sheet_model
+from .solve import (Deflation, NewtonStats, _modified_newton, _ShiftedLDL, _System, make_supports)
+
+#: thickness factors of the coarse-mesh continuation (last = the sheet's own thickness)
+THICKNESS_LADDER = (8.0, 4.0, 2.0, 1.0)
+#: coarse mesh size relative to the fine one (the corner mesher keeps its ribbon grid,
+#: so the coarse mesh has a floor: 551 vertices for Bi5, 881 for Bi8)
+COARSE_FACTOR = 4.0
+#: the coarse mesh is used only when it has at most this fraction of the fine vertices
+COARSE_MAX_FRACTION = 0.5
+#: deflation length ℓ relative to L̄ (RMS nodal distance at which a root's factor is 2)
+DEFLATION_LENGTH_LBAR = 0.02
+#: two converged states are the same mode when their RMS nodal distance is below this
+#: fraction of L̄ (or their energies agree to 1e-9 relative and their waves match)
+SAME_MODE_LBAR = 1e-3
+#: the fine level's force tolerance relative to ``tol.force_rtol``
+FINE_RTOL_FACTOR = 1e-2
+#: iterations of a deflated solve (one that finds no new root ends here)
+DEFLATED_MAX_ITER = 150
+
+
+@dataclasses.dataclass
+class _Level:
+    """One mesh of the search: its sheet, models (per thickness factor), supports and
+    the modes found on it (free-DOF displacements from ``x0``)."""
+
+    sheet: SheetMesh
+    x0: np.ndarray
+    sup: object
+    material: object
+    woven: object
+    models: dict = dataclasses.field(default_factory=dict)
+    roots: list = dataclasses.field(default_factory=list)
+
+    def model(self, factor: float):
+        if factor not in self.models:
+            sh = self.sheet if factor == 1.0 else dataclasses.replace(self.sheet,
+                                                                       thickness=self.sheet.thickness * factor)
+            self.models[factor] = sheet_model(sh, material=self.material, woven=self.woven, x=self.x0)
+        return self.models[factor]
+
+
+def wave_numbers(n: int, count: int = 2) -> list:
+    """Wave numbers of the k-fold saddle seeds of a Bi_n corner: the ``count`` smallest k
+    that can carry the n·90° sector (k ≥ ⌊n/4⌋ + 1; the k-wave curve needs a length
+    excess over 2π that a (k−1)-wave cannot reach, :func:`wovenscan.geometry.embed.cone_curve`)."""
+    if n <= 4:
+        return []
+    k0 = n // 4 + 1
+    return list(range(k0, k0 + int(count)))
+
+
+def coarse_sheet(sheet: SheetMesh):
+    """A coarser mesh of the same corner (``corner_mesh`` with the sheet's recorded
+    parameters at COARSE_FACTOR × its h), or None where the sheet is not a corner mesh
+    or no coarser mesh with at most COARSE_MAX_FRACTION of its vertices exists."""
+    from ..geometry import corner_mesh
+
+    meta = sheet.meta if isinstance(sheet.meta, dict) else {}
+    if meta.get("kind") != "corner" or "vertex_uv" not in meta or not meta.get("h"):
+        return None
+    try:
+        c = corner_mesh(int(meta["n"]), h=COARSE_FACTOR * float(meta["h"]), woven=bool(meta.get("woven", True)),
+                        patch_lengths=meta.get("patch_lengths"), seed=int(meta.get("seed", 0)),
+                        extra_pins=meta.get("extra_pins", 0), element=meta.get("element", "tri"),
+                        diagonal=meta.get("diagonal", "uniform"))
+    except (GeometryError, InputError):
+        return None
+    return c if c.n_vertices <= COARSE_MAX_FRACTION * sheet.n_vertices else None
+
+
+def _saddle(sheet: SheetMesh, k: int, seed: int):
+    """The sheet re-embedded as an exact k-wave saddle, or the reason it cannot be."""
+    from ..geometry.embed import cone_curve, embed_polar
+
+    meta = sheet.meta
+    try:
+        curve = cone_curve(int(meta["n"]), embedding="saddle", saddle_k=k, seed=seed)
+    except (GeometryError, InputError) as exc:
+        return str(exc)
+    return embed_polar(np.asarray(meta["vertex_r"], float), np.asarray(meta["vertex_theta"], float), curve)
+
+
+def _align(X: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """X moved rigidly onto x0 (least squares, Kabsch 1976)."""
+    cx, c0 = X.mean(0), x0.mean(0)
+    H = (X - cx).T @ (x0 - c0)
+    U, _, Vt = np.linalg.svd(H)
+    dd = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ np.diag([1.0, 1.0, dd]) @ U.T
+    return (X - cx) @ R.T + c0
+
+
+def _start(level: _Level, X: np.ndarray) -> np.ndarray:
+    """Displacement start of a level from positions X (aligned, supports respected)."""
+    u = (_align(X, level.x0) - level.x0).reshape(-1)
+    u[level.sup.fixed_dofs] = 0.0
+    return u
+
+
+def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonStats, deflate: bool):
+    model = level.model(factor)
+    sys = _System(model, level.sup, None)
+    fscale = float(np.linalg.norm(model.evaluate(u=u0, stiffness=False).force[sys.free]))
+    defl = None
+    if deflate and level.roots:
+        defl = Deflation(level.roots, DEFLATION_LENGTH_LBAR * _lbar(level.sheet))
+    cap = max_iter if defl is None else min(max_iter, DEFLATED_MAX_ITER)
+    u, ok, it, reason = _modified_newton(sys, u0.copy(), tol, cap, [], fscale, stats, deflation=defl)
+    return u, ok, it, reason, sys
+
+
+def _lbar(sheet: SheetMesh) -> float:
+    x = sheet.vertices
+    return float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x, axis=0)))
+
+
+def stability(sys: _System, u: np.ndarray):
+    """(negative pivots, lowest eigenvalue (N/mm)) of the free-DOF tangent at u: the
+    pivot signs of its LDLᵀ (Sylvester's inertia) and the eigenvalue nearest to a small
+    negative shift by shift-invert Lanczos (ARPACK) on the same factor."""
+    import scipy.sparse.linalg as spla
+
+    _, _, K, _ = sys.eval(u, 0.0)
+    fac = _ShiftedLDL(sys, K, NewtonStats())
+    Kc = K.tocsr()
+    dk = np.abs(Kc.diagonal())
+    shift = -1e-9 * float(dk.mean())
+    data = K.data.copy()
+    data[fac.dpos] -= shift
+    nf = K.shape[0]
+    x = fac.ldl.solve(K.data, np.zeros(nf))
+    neg = int((fac.ldl.D <= 0).sum()) if x is not None else -1
+    if fac.ldl.solve(data, np.ones(nf)) is None:
+        return neg, float("nan")
+    op = spla.LinearOperator((nf, nf), matvec=lambda b: fac.resolve(b), dtype=np.float64)
+    try:
+        vals = spla.eigsh(Kc, k=1, sigma=shift, which="LM", OPinv=op, tol=1e-6, maxiter=2000,
+                          return_eigenvectors=False)
+    except (spla.ArpackNoConvergence, spla.ArpackError):
+        return neg, float("nan")
+    return neg, float(vals[0])
+
+
+def _same(level: _Level, u, v, lbar) -> bool:
+    e = u - v
+    return math.sqrt(float(e @ e) / max(len(e), 1)) <= SAME_MODE_LBAR * lbar
+
+
+def _seeds(sheet: SheetMesh, waves):
+    """Seed labels and wave numbers: [(label, k or None)]."""
+    meta = sheet.meta if isinstance(sheet.meta, dict) else {}
+    n = int(meta.get("n", 0))
+    if n <= 4 or meta.get("vertex_r") is None:
+        if waves:
+            raise SolverError(f"waves: k-wave saddle seeds need a saddle-like corner mesh (n > 4) from "
+                              f"corner_mesh with its development polar coordinates; got n = {n}")
+        return [("embedding", None)]
+    ks = wave_numbers(n) if waves is None else [int(k) for k in waves]
+    if not ks:
+        raise SolverError("waves: give at least one wave number")
+    return [(f"saddle k={k}", k) for k in ks]
+
+
+def _level(sheet: SheetMesh, material, woven) -> _Level:
+    from .corner import supports_321
+
+    x0 = np.asarray(sheet.vertices, float)
+    clamp, fix, _ = supports_321(x0, sheet.centre)
+    return _Level(sheet, x0, make_supports(len(x0), clamp=clamp, fix=fix), material, woven)
+
+
+@dataclasses.dataclass
+class ModeSearch:
+    """Outcome of :func:`search_modes`.
+
+    Attributes
+    ----------
+    modes : list of dict
+        Distinct converged states on the sheet, lowest energy first: ``energy``
+        (N·mm), ``waves``, ``stable`` (no negative pivot), ``negative_pivots``,
+        ``lowest_eigenvalue`` (N/mm), ``seeds`` (labels of the solves that reached it),
+        ``residual`` (N), ``x`` ((n, 3) positions), ``energy_parts``.
+    candidates : list of dict
+        Every solve: ``label``, ``converged``, ``energy``, ``waves``, ``iterations``,
+        ``reason``, ``mode`` (index into ``modes`` or -1), ``level`` ("coarse"/"fine").
+    stats : NewtonStats
+        Work of all solves together.
+    coarse_vertices : int
+        Vertices of the coarse mesh (0: none used).
+    """
+
+    modes: list
+    candidates: list
+    stats: NewtonStats
+    coarse_vertices: int = 0
+
+
+def _continue(level: _Level, u, tol, max_iter, stats, ladder):
+    """Thickness continuation on a level up to (not including) the last factor."""
+    for f in ladder[:-1]:
+        u, ok, it, reason, _ = _solve(level, u, f, tol, max_iter, stats, deflate=False)
+        if not np.all(np.isfinite(u)):
+            raise SolverError(f"rest shape: continuation at thickness x{f:g} diverged ({reason})")
+    return u
+
+
+def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, waves=None, restarts: int = 0,
+                 tol=TOL, max_iter: int = 1000, coarse="auto", ladder=THICKNESS_LADDER) -> ModeSearch:
+    """Distinct rest modes of a sheet by deflated, continued modified-Newton solves
+    from the k-wave seeds (module docstring).
+
+    Parameters
+    ----------
+    restarts : int
+        Deflated re-solves of each seed after it gave a new mode.
+    coarse : "auto", SheetMesh or None
+        The coarse mesh of the mesh-level continuation ("auto": :func:`coarse_sheet`;
+        None: solve on the sheet alone).
+    ladder : tuple of float
+        Thickness factors of the continuation, ending with 1.
+    """
+    from ..geometry.transfer import prolong
+    from .corner import _edge_strains, _wave_number
+
+    if ladder[-1] != 1.0:
+        raise SolverError(f"ladder: must end with 1 (the sheet's own thickness), got {ladder!r}")
+    stats = NewtonStats()
+    # the fine level's Newton steps converge quadratically: two more digits cost about
+    # one iteration and keep the energy at the level of the last digits
+    fine_tol = tol.replaced(force_rtol=tol.force_rtol * FINE_RTOL_FACTOR)
+    fine = _level(sheet, material, woven)
+    crs = coarse_sheet(sheet) if isinstance(coarse, str) and coarse == "auto" else coarse
+    clev = _level(crs, material, woven) if crs is not None else None
+    first = clev or fine
+    lbar = _lbar(sheet)
+    modes, cands = [], []
+    n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
+
+    def waves_of(x):
+        return _wave_number(sheet, x) if n_topo > 4 else 0
+
+    for label, k in _seeds(sheet, waves):
+        X = first.sheet.vertices if k is None else _saddle(first.sheet, k, seed)
+        if isinstance(X, str):
+            cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
+                          "iterations": 0, "reason": f"skipped: {X}", "mode": -1, "level": "seed"})
+            continue
+        pre = _continue(first, _start(first, X), tol, max_iter, stats, ladder)
+        for attempt in range(1 + int(restarts)):
+            lab = label if attempt == 0 else f"{label} deflated {attempt}"
+            u, ok, it, reason, sys = _solve(first, pre, 1.0, tol, max_iter, stats, deflate=True)
+            known = ok and any(_same(first, u[sys.free], r, lbar) for r in first.roots)
+            if not ok or known:
+                cands.append({"label": lab, "converged": False, "energy": float("nan"), "waves": 0,
+                              "iterations": it, "mode": -1, "level": "coarse" if clev else "fine",
+                              "reason": "returned to a known mode" if known else reason})
+                break
+            first.roots.append(u[sys.free].copy())
+            if clev is not None:
+                xc = clev.x0 + u.reshape(-1, 3)
+                uf = _start(fine, prolong(crs.with_vertices(xc), sheet))
+                u, ok, it2, reason, sys = _solve(fine, uf, 1.0, fine_tol, max_iter, stats, deflate=False)
+                it += it2
+            x = fine.x0 + u.reshape(-1, 3)
+            ev = sys.model.evaluate(u=u, stiffness=False)
+            g = ev.force[sys.free]
+            idx = -1
+            if ok:
+                idx = next((i for i, m in enumerate(modes) if _same(fine, u[sys.free], m["_u"], lbar)), -1)
+                if idx < 0:
+                    neg, lam = stability(sys, u)
+                    strain, seam = _edge_strains(sheet, x)
+                    modes.append({"energy": float(ev.energy), "waves": waves_of(x), "stable": neg == 0,
+                                  "negative_pivots": neg, "lowest_eigenvalue": lam, "seeds": [lab],
+                                  "residual": float(np.linalg.norm(g)), "max_seam_gap": 0.0,
+                                  "max_seam_strain": float(strain[seam].max()) if seam.any() else 0.0,
+                                  "max_edge_strain": float(strain.max()), "iterations": it,
+                                  "energy_parts": dict(ev.parts), "x": x, "_u": u[sys.free].copy()})
+                    idx = len(modes) - 1
+                else:
+                    modes[idx]["seeds"].append(lab)
+            cands.append({"label": lab, "converged": bool(ok), "energy": float(ev.energy), "waves": waves_of(x),
+                          "iterations": it, "reason": reason, "mode": idx, "level": "fine"})
+    order = sorted(range(len(modes)), key=lambda i: modes[i]["energy"])
+    remap = {old: new for new, old in enumerate(order)}
+    for c in cands:
+        c["mode"] = remap.get(c["mode"], -1)
+    modes = [modes[i] for i in order]
+    for m in modes:
+        m.pop("_u")
+    return ModeSearch(modes, cands, stats, coarse_vertices=crs.n_vertices if crs is not None else 0)
