@@ -326,8 +326,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         ``n_starts`` is given, else "deflation".
     restarts : int, optional
         "deflation": deflated re-solves of each seed after it gave a mode (default 0:
-        on the woven Bi5 at h = 5 mm the one re-solve tried ran its 150 iterations
-        without a new root).
+        on the woven Bi5 at h = 5 mm the one re-solve tried ran 150 iterations without
+        a new root).
     coarse : "auto", SheetMesh or None
         "deflation": the coarse mesh of the mesh-level continuation ("auto": the same
         corner at 4 h where that has at most half the vertices; None: none).

@@ -15,7 +15,11 @@ sits on the patches. :func:`search_modes` finds them without random starts:
    first solved with its thickness scaled by the factors of ``THICKNESS_LADDER`` (the
    thicker sheet's straighter energy valleys take longer Newton steps), each level
    starting from the one before; measured on the coarse woven Bi8 (881 vertices): 1242
-   iterations direct, 499 over (8, 4, 2, 1), to the same state.
+   iterations direct, 499 over (8, 4, 2, 1), 389 over (4, 2, 1), to the same state
+   (the coarse Bi5: 138-175 direct, 156 over (8, 4, 2, 1)).
+
+Steps 2 and 3 are for saddle-like corners only (n > 4): the Bi2/Bi3 cones and the
+assemblies converge from their embeddings in about 20 modified-Newton iterations.
 4. **Modified Newton** (:func:`wovenscan.solver.solve._modified_newton`): steps on the
    smallest diagonal shift of the tangent that is positive definite (LDLᵀ pivot signs),
    an Armijo line search, chord steps with the last factor, exact Newton near a minimum;
@@ -45,7 +49,7 @@ from .sheetmodel import sheet_model
 from .solve import (Deflation, NewtonStats, _modified_newton, _ShiftedLDL, _System, make_supports)
 
 #: thickness factors of the coarse-mesh continuation (last = the sheet's own thickness)
-THICKNESS_LADDER = (8.0, 4.0, 2.0, 1.0)
+THICKNESS_LADDER = (4.0, 2.0, 1.0)
 #: coarse mesh size relative to the fine one (the corner mesher keeps its ribbon grid,
 #: so the coarse mesh has a floor: 551 vertices for Bi5, 881 for Bi8)
 COARSE_FACTOR = 4.0
@@ -59,7 +63,7 @@ SAME_MODE_LBAR = 1e-3
 #: the fine level's force tolerance relative to ``tol.force_rtol``
 FINE_RTOL_FACTOR = 1e-2
 #: iterations of a deflated solve (one that finds no new root ends here)
-DEFLATED_MAX_ITER = 150
+DEFLATED_MAX_ITER = 60
 
 
 @dataclasses.dataclass
@@ -135,10 +139,18 @@ def _align(X: np.ndarray, x0: np.ndarray) -> np.ndarray:
 
 
 def _start(level: _Level, X: np.ndarray) -> np.ndarray:
-    """Displacement start of a level from positions X (aligned, supports respected)."""
-    u = (_align(X, level.x0) - level.x0).reshape(-1)
-    u[level.sup.fixed_dofs] = 0.0
-    return u
+    """Displacement start of a level from positions X, moved rigidly onto the level's
+    reference. The supported DOFs keep the start's values (prescribed displacements of
+    the 3-2-1 supports: a rigid frame, no stress), so that the start's shape is kept
+    exactly -- zeroing them would dent it at the three supported vertices."""
+    return (_align(X, level.x0) - level.x0).reshape(-1)
+
+
+def _aligned_free(level: _Level, u: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Free DOFs of a solved state moved rigidly onto the reference: states of different
+    solves (different rigid frames) compared in one frame."""
+    x = level.x0 + u.reshape(-1, 3)
+    return (_align(x, level.x0) - level.x0).reshape(-1)[free]
 
 
 def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonStats, deflate: bool):
@@ -258,10 +270,11 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     restarts : int
         Deflated re-solves of each seed after it gave a new mode.
     coarse : "auto", SheetMesh or None
-        The coarse mesh of the mesh-level continuation ("auto": :func:`coarse_sheet`;
-        None: solve on the sheet alone).
+        The coarse mesh of the mesh-level continuation ("auto": :func:`coarse_sheet`
+        for saddle-like corners, none otherwise; None: solve on the sheet alone).
     ladder : tuple of float
-        Thickness factors of the continuation, ending with 1.
+        Thickness factors of the continuation, ending with 1 ("auto" coarse on a sheet
+        with n ≤ 4: none).
     """
     from ..geometry.transfer import prolong
     from .corner import _edge_strains, _wave_number
@@ -273,12 +286,16 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     # one iteration and keep the energy at the level of the last digits
     fine_tol = tol.replaced(force_rtol=tol.force_rtol * FINE_RTOL_FACTOR)
     fine = _level(sheet, material, woven)
-    crs = coarse_sheet(sheet) if isinstance(coarse, str) and coarse == "auto" else coarse
+    n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
+    auto = isinstance(coarse, str) and coarse == "auto"
+    if n_topo <= 4 and auto:
+        crs, ladder = None, (1.0,)
+    else:
+        crs = coarse_sheet(sheet) if auto else coarse
     clev = _level(crs, material, woven) if crs is not None else None
     first = clev or fine
     lbar = _lbar(sheet)
     modes, cands = [], []
-    n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
 
     def waves_of(x):
         return _wave_number(sheet, x) if n_topo > 4 else 0
@@ -293,13 +310,14 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         for attempt in range(1 + int(restarts)):
             lab = label if attempt == 0 else f"{label} deflated {attempt}"
             u, ok, it, reason, sys = _solve(first, pre, 1.0, tol, max_iter, stats, deflate=True)
-            known = ok and any(_same(first, u[sys.free], r, lbar) for r in first.roots)
+            ua = _aligned_free(first, u, sys.free)
+            known = ok and any(_same(first, ua, r, lbar) for r in first.roots)
             if not ok or known:
                 cands.append({"label": lab, "converged": False, "energy": float("nan"), "waves": 0,
                               "iterations": it, "mode": -1, "level": "coarse" if clev else "fine",
                               "reason": "returned to a known mode" if known else reason})
                 break
-            first.roots.append(u[sys.free].copy())
+            first.roots.append(ua)
             if clev is not None:
                 xc = clev.x0 + u.reshape(-1, 3)
                 uf = _start(fine, prolong(crs.with_vertices(xc), sheet))
@@ -310,7 +328,8 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             g = ev.force[sys.free]
             idx = -1
             if ok:
-                idx = next((i for i, m in enumerate(modes) if _same(fine, u[sys.free], m["_u"], lbar)), -1)
+                ua = _aligned_free(fine, u, sys.free)
+                idx = next((i for i, m in enumerate(modes) if _same(fine, ua, m["_u"], lbar)), -1)
                 if idx < 0:
                     neg, lam = stability(sys, u)
                     strain, seam = _edge_strains(sheet, x)
@@ -319,7 +338,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
                                   "residual": float(np.linalg.norm(g)), "max_seam_gap": 0.0,
                                   "max_seam_strain": float(strain[seam].max()) if seam.any() else 0.0,
                                   "max_edge_strain": float(strain.max()), "iterations": it,
-                                  "energy_parts": dict(ev.parts), "x": x, "_u": u[sys.free].copy()})
+                                  "energy_parts": dict(ev.parts), "x": x, "_u": ua})
                     idx = len(modes) - 1
                 else:
                     modes[idx]["seeds"].append(lab)
