@@ -28,6 +28,8 @@ assemblies converge from their embeddings in about 20 modified-Newton iterations
    deflated by the modes already found (:class:`wovenscan.solver.solve.Deflation`), so
    it cannot converge to a known one; after a seed has given a mode the same seed is
    solved again, deflated (``restarts`` times), for another mode of that wave number.
+   A seed whose state loses its k waves during the continuation is dropped there (it
+   cannot give a k-wave mode).
 
 Every mode found is reported with its energy, wave number, stability (number of
 negative pivots of the tangent's LDLᵀ and its lowest eigenvalue) and seam closure; the
@@ -58,8 +60,11 @@ COARSE_MAX_FRACTION = 0.5
 #: deflation length ℓ relative to L̄ (RMS nodal distance at which a root's factor is 2)
 DEFLATION_LENGTH_LBAR = 0.02
 #: two converged states are the same mode when their RMS nodal distance is below this
-#: fraction of L̄ (or their energies agree to 1e-9 relative and their waves match)
+#: fraction of L̄ ...
 SAME_MODE_LBAR = 1e-3
+#: ... or when their energies agree to this (relative) and their wave numbers match:
+#: mirror and rotated images of one state, the same physical mode
+SAME_ENERGY_RTOL = 1e-6
 #: the fine level's force tolerance relative to ``tol.force_rtol``
 FINE_RTOL_FACTOR = 1e-2
 #: iterations of a deflated solve (one that finds no new root ends here)
@@ -180,7 +185,7 @@ def stability(sys: _System, u: np.ndarray):
     fac = _ShiftedLDL(sys, K, NewtonStats())
     Kc = K.tocsr()
     dk = np.abs(Kc.diagonal())
-    shift = -1e-9 * float(dk.mean())
+    shift = -1e-6 * float(dk.mean())
     data = K.data.copy()
     data[fac.dpos] -= shift
     nf = K.shape[0]
@@ -251,13 +256,21 @@ class ModeSearch:
     coarse_vertices: int = 0
 
 
-def _continue(level: _Level, u, tol, max_iter, stats, ladder):
-    """Thickness continuation on a level up to (not including) the last factor."""
+def _continue(level: _Level, u, tol, max_iter, stats, ladder, k):
+    """Thickness continuation on a level up to (not including) the last factor:
+    (u, None), or (u, reason) where a k-wave seed lost its k waves on the way (it cannot
+    lead to a k-wave mode; measured on Bi5/Bi6 the 3-wave seed decays to 2 waves)."""
+    from .corner import _wave_number
+
     for f in ladder[:-1]:
         u, ok, it, reason, _ = _solve(level, u, f, tol, max_iter, stats, deflate=False)
         if not np.all(np.isfinite(u)):
             raise SolverError(f"rest shape: continuation at thickness x{f:g} diverged ({reason})")
-    return u
+        if k is not None:
+            w = _wave_number(level.sheet, level.x0 + u.reshape(-1, 3))
+            if w != k:
+                return u, f"decayed to {w} waves at thickness x{f:g} (no {k}-wave mode from this seed)"
+    return u, None
 
 
 def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, waves=None, restarts: int = 0,
@@ -306,7 +319,11 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": f"skipped: {X}", "mode": -1, "level": "seed"})
             continue
-        pre = _continue(first, _start(first, X), tol, max_iter, stats, ladder)
+        pre, lost = _continue(first, _start(first, X), tol, max_iter, stats, ladder, k)
+        if lost:
+            cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
+                          "iterations": 0, "reason": lost, "mode": -1, "level": "coarse" if clev else "fine"})
+            continue
         for attempt in range(1 + int(restarts)):
             lab = label if attempt == 0 else f"{label} deflated {attempt}"
             u, ok, it, reason, sys = _solve(first, pre, 1.0, tol, max_iter, stats, deflate=True)
@@ -329,7 +346,10 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             idx = -1
             if ok:
                 ua = _aligned_free(fine, u, sys.free)
-                idx = next((i for i, m in enumerate(modes) if _same(fine, ua, m["_u"], lbar)), -1)
+                w = waves_of(x)
+                idx = next((i for i, m in enumerate(modes) if _same(fine, ua, m["_u"], lbar)
+                            or (m["waves"] == w and abs(m["energy"] - ev.energy) <= SAME_ENERGY_RTOL * abs(m["energy"]))),
+                           -1)
                 if idx < 0:
                     neg, lam = stability(sys, u)
                     strain, seam = _edge_strains(sheet, x)

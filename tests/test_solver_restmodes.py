@@ -1,0 +1,181 @@
+"""Systematic rest-mode search: modified Newton, deflation, stability, reproducibility.
+
+Truths used: Newton's method converges quadratically at a non-degenerate minimum
+(observed order from the residual history); the deflated Newton step equals the Newton
+step of the deflated residual M·F (Farrell et al. 2015, checked against a
+finite-difference Jacobian of M·F); deflating the root +1 of u² − 1 sends Newton from
+u = 2 to −1 (without deflation it goes to +1); the lowest tangent eigenvalue equals a
+dense symmetric eigensolver's; a Bi4 (360° of patches) is flat and stress-free; a seam
+is closed when every seam vertex is the same point for the faces of both patches.
+"""
+
+import numpy as np
+import pytest
+
+from wovenscan.geometry import corner_mesh
+from wovenscan.solver import minimize_energy, rest_shape
+from wovenscan.solver import restmodes as RM
+from wovenscan.solver.corner import _edge_strains, supports_321
+from wovenscan.solver.sheetmodel import sheet_model
+from wovenscan.solver.solve import Deflation, NewtonStats, _modified_newton, _System, make_supports
+from wovenscan.tolerances import TOL
+
+
+@pytest.fixture(scope="module")
+def bi3():
+    return corner_mesh(3, h=10.0)
+
+
+@pytest.fixture(scope="module")
+def bi3_problem(bi3):
+    model = sheet_model(bi3)
+    c, f, _ = supports_321(bi3.vertices, bi3.centre)
+    return model, make_supports(bi3.n_vertices, clamp=c, fix=f)
+
+
+def _orders(r):
+    """Observed convergence orders log(r[k+1]/r[k]) / log(r[k]/r[k-1])."""
+    r = np.asarray(r, float)
+    return [np.log(r[k + 1] / r[k]) / np.log(r[k] / r[k - 1]) for k in range(1, len(r) - 1)]
+
+
+def test_modified_newton_converges_quadratically(bi3_problem):
+    model, sup = bi3_problem
+    res = minimize_energy(model, sup, method="modified", chord=0, max_iter=100,
+                          tol=TOL.replaced(force_rtol=1e-13))
+    assert res.converged, res.reason
+    r = np.asarray(res.residual_history)
+    # the Newton phase: residuals between 1e-2 and 1e-9 of the start (above round-off)
+    tail = r[(r < 1e-2 * r[0]) & (r > 1e-10 * r[0])]
+    assert len(tail) >= 3, r
+    assert max(_orders(tail)[-2:]) >= 1.8, (tail, _orders(tail))
+    assert res.stats.max_shift >= 0 and res.stats.factorizations >= res.iterations
+
+
+def test_modified_newton_reaches_the_line_search_newton_minimum(bi3_problem):
+    model, sup = bi3_problem
+    a = minimize_energy(model, sup, method="modified")
+    b = minimize_energy(model, sup, method="newton")
+    assert a.converged and b.converged
+    assert a.energy == pytest.approx(b.energy, rel=1e-9)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-6 * 65.0)
+
+
+def test_deflated_newton_step_is_the_newton_step_of_the_deflated_residual():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(2, 2)) + 3 * np.eye(2)
+
+    def F(u):
+        return A @ u + 0.3 * u ** 3 - np.array([1.0, -2.0])
+
+    def J(u):
+        return A + np.diag(0.9 * u ** 2)
+
+    defl = Deflation([np.array([0.4, -0.2]), np.array([1.5, 0.7])], length=0.8)
+    u = np.array([0.9, 0.1])
+    d = -np.linalg.solve(J(u), F(u))
+
+    def G(v):
+        return defl.factor(v) * F(v)
+
+    eps = 1e-7
+    JG = np.column_stack([(G(u + eps * e) - G(u - eps * e)) / (2 * eps) for e in np.eye(2)])
+    dG = -np.linalg.solve(JG, G(u))
+    np.testing.assert_allclose(defl.scaling(u, d) * d, dG, rtol=1e-6)
+
+
+def test_deflation_sends_newton_to_the_other_root():
+    def newton(u, defl=None):
+        for _ in range(100):
+            f = u * u - 1.0
+            d = np.array([-f[0] / (2 * u[0])])
+            u = u + (defl.scaling(u, d) if defl else 1.0) * d
+        return float(u[0])
+
+    assert newton(np.array([2.0])) == pytest.approx(1.0)
+    assert newton(np.array([2.0]), Deflation([np.array([1.0])], length=1.0)) == pytest.approx(-1.0)
+
+
+def test_deflated_search_does_not_return_a_known_mode(bi3, bi3_problem):
+    model, sup = bi3_problem
+    known = minimize_energy(model, sup, method="modified")
+    assert known.converged
+    sys = _System(model, sup, None)
+    root = known.u[sys.free]
+    u0 = np.zeros(model.n_dof)
+    fscale = float(np.linalg.norm(model.evaluate(u=u0, stiffness=False).force[sys.free]))
+    u, ok, it, reason = _modified_newton(sys, u0, TOL, 60, [], fscale, NewtonStats(),
+                                         deflation=Deflation([root], length=RM.DEFLATION_LENGTH_LBAR * 65.0))
+    rms = np.sqrt(np.mean((u[sys.free] - root) ** 2))
+    assert not (ok and rms <= RM.SAME_MODE_LBAR * 65.0), (ok, rms, reason)
+
+
+def test_stability_lowest_eigenvalue_matches_dense_solver(bi3_problem):
+    model, sup = bi3_problem
+    res = minimize_energy(model, sup, method="modified")
+    sys = _System(model, sup, None)
+    neg, lam = RM.stability(sys, res.u)
+    _, _, K, _ = sys.eval(res.u, 0.0)
+    dense = np.linalg.eigvalsh(K.tocsr().toarray())
+    assert neg == int((dense < 0).sum()) == 0
+    assert lam == pytest.approx(dense[0], rel=1e-6)
+
+
+def test_bi4_stays_flat_with_zero_energy():
+    sheet = corner_mesh(4, h=10.0)
+    r = rest_shape(sheet)
+    assert r.method == "deflation" and r.converged
+    assert abs(r.energy) <= 1e-12
+    x = r.sheet.vertices - r.sheet.vertices.mean(0)
+    normal = np.linalg.svd(x, full_matrices=False)[2][-1]
+    assert np.abs(x @ normal).max() <= 1e-9 * sheet.lbar
+    assert r.modes[0]["stable"] and r.modes[0]["negative_pivots"] == 0
+
+
+def _seam_gap(sheet, x):
+    """Largest distance between a seam edge's endpoints as the faces of its two patches
+    place them (each face's own vertex positions)."""
+    strain, seam = _edge_strains(sheet, x)
+    from wovenscan.solver.model import mesh_edges
+
+    edges, inv, face_of, local = mesh_edges(sheet.faces)
+    gap = 0.0
+    for e in np.flatnonzero(seam):
+        hes = np.flatnonzero(inv == e)
+        ends = []
+        for he in hes:
+            f, j = face_of[he], local[he]
+            tri = sheet.faces[f]
+            ends.append(np.sort(np.stack([x[tri[j]], x[tri[(j + 1) % 3]]]), axis=0))
+        gap = max(gap, max(float(np.abs(a - ends[0]).max()) for a in ends))
+    return gap
+
+
+def test_modes_reproducible_for_a_seed_and_seams_closed():
+    sheet = corner_mesh(5, h=10.0)
+    a = rest_shape(sheet, waves=(2,), seed=1)
+    b = rest_shape(sheet, waves=(2,), seed=1)
+    assert a.converged and a.method == "deflation"
+    assert [m["energy"] for m in a.modes] == [m["energy"] for m in b.modes]
+    assert [m["waves"] for m in a.modes] == [m["waves"] for m in b.modes] == [2] * len(a.modes)
+    np.testing.assert_array_equal(a.sheet.vertices, b.sheet.vertices)
+    for m in a.modes:
+        assert m["max_seam_gap"] <= TOL.seam_gap_rtol * sheet.lbar
+        assert m["residual"] <= 1e-6 * 1e3
+    assert _seam_gap(sheet, a.sheet.vertices) <= TOL.seam_gap_rtol * sheet.lbar
+
+
+def test_multistart_path_still_callable(bi3):
+    a = rest_shape(bi3, method="multistart")
+    b = rest_shape(bi3)
+    assert a.method == "multistart" and b.method == "deflation"
+    assert a.energy == pytest.approx(b.energy, rel=1e-8)
+    assert b.stats["factorizations"] >= b.stats["iterations"] >= 1
+
+
+def test_wave_numbers_and_coarse_mesh():
+    assert RM.wave_numbers(4) == [] and RM.wave_numbers(5) == [2, 3] and RM.wave_numbers(8) == [3, 4]
+    fine = corner_mesh(5, h=5.0)
+    c = RM.coarse_sheet(fine)
+    assert c is not None and c.n_vertices <= RM.COARSE_MAX_FRACTION * fine.n_vertices
+    assert RM.coarse_sheet(c) is None  # the mesher's floor: no coarser mesh
