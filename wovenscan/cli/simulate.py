@@ -34,7 +34,10 @@ def add_arguments(parser):
     g.add_argument("--woven", action="store_true", help="woven sheet (default)")
     g.add_argument("--continuous", action="store_true", help="continuous counterpart (thickness 2t)")
     g.add_argument("--compare", action="store_true", help="stiffness: woven and continuous, and their ratio")
-    parser.add_argument("--starts", type=int, default=None, help="rest: number of starts (default 1, 4 for n > 4)")
+    parser.add_argument("--starts", type=int, default=None,
+                        help="rest: number of starts of the multi-start search (implies --method multistart)")
+    parser.add_argument("--method", choices=["auto", "deflation", "multistart"], default="auto",
+                        help="rest: systematic mode search (deflation, default) or the multi-start search")
     parser.add_argument("--seed", type=int, default=0, help="seed of the symmetry-breaking starts")
     parser.add_argument("--E", type=float, default=4900.0, help="Young's modulus (MPa), default 4900 (Mylar)")
     parser.add_argument("--nu", type=float, default=0.38, help="Poisson's ratio, default 0.38")
@@ -75,7 +78,7 @@ def run(args) -> int:
             raise InputError("simulate rest: --out DIR is required")
         out = Path(args.out)
         r = rest_shape(sheet, n_starts=args.starts, seed=args.seed, material=mat,
-                       woven=False if args.continuous else None)
+                       woven=False if args.continuous else None, method=args.method)
         from ..geometry.export import export_sheet
 
         ply = out / f"rest_bi{n}.ply"
@@ -86,6 +89,7 @@ def run(args) -> int:
                "iterations": r.iterations, "residual": r.residual, "max_seam_gap": r.max_seam_gap,
                "max_seam_strain": r.max_seam_strain, "max_edge_strain": r.max_edge_strain, "lbar": r.lbar,
                "supports": r.supports, "candidates": r.candidates, "n_vertices": sheet.n_vertices,
+               "method": r.method, "modes": r.modes, "stats": r.stats,
                "time_s": r.time_s, "ply": ply.name,
                "units": {"energy": "N*mm", "residual": "N", "max_seam_gap": "mm", "lbar": "mm"},
                "material": {"E": mat.E, "nu": mat.nu}}

@@ -7,10 +7,13 @@ Rest shape (self-morphing)
     patches share their seam vertices). The rest shape is the equilibrium reached from
     the geometry module's initial embedding, minimising the stored energy under minimal
     3-2-1 supports (one vertex fixed, one with two DOFs fixed, one with one DOF fixed),
-    which remove the rigid-body motions without stressing the sheet. For saddle-like
-    corners (n > 4) several starts are tried (the embedding plus randomly perturbed
-    copies, out of plane, seeded) to break symmetry; the lowest-energy converged state
-    is kept and the others are reported.
+    which remove the rigid-body motions without stressing the sheet. By default
+    (``method="deflation"``) the equilibria are found by the systematic search of
+    :mod:`wovenscan.solver.restmodes`: k-wave seeds for saddle-like corners (n > 4),
+    coarse-mesh and thickness continuation, modified Newton, deflation of the modes
+    already found; the lowest-energy stable mode is kept and every mode is reported.
+    ``method="multistart"`` keeps the previous search: the embedding plus randomly
+    perturbed copies (out of plane, seeded), each by line-search Newton.
 
 Linear stiffness
     Linear analysis with the tangent stiffness at the rest shape (prestress included)
@@ -61,7 +64,8 @@ class RestShapeResult:
         Stored energy of the rest shape (N·mm).
     energy_parts : dict
     iterations : int
-        Newton iterations of the kept start.
+        Newton iterations of the kept start ("multistart"), of the whole search
+        ("deflation").
     residual : float
         Final residual norm on the free DOFs (N).
     max_seam_gap : float
@@ -85,11 +89,22 @@ class RestShapeResult:
         Distinct converged states, lowest energy first: ``energy``, ``waves``,
         ``starts`` (labels of the starts that reached it). Two states are the same
         when their energies agree to ``1e-6`` relative and their wave numbers agree.
+        "deflation" adds ``stable``, ``negative_pivots`` and ``lowest_eigenvalue``
+        (N/mm) of the tangent, ``residual``, ``max_seam_gap``, ``max_seam_strain``,
+        ``max_edge_strain``, ``iterations``, ``seeds`` and ``energy_parts``
+        (:class:`wovenscan.solver.restmodes.ModeSearch`).
     energy_margin : float
         (E_next − E_best) / E_best over the next distinct converged state (NaN when
         only one was found).
     wave_margin : float
         The same over the lowest converged state with a different wave number.
+    method : str
+        "deflation" or "multistart".
+    stats : dict
+        Work counters: ``iterations`` (Newton iterations of every solve), and for
+        "deflation" ``factorizations`` (numeric LDLᵀ, shifted retries included),
+        ``evaluations``, ``symbolic``, ``rejected``, ``chord_solves``, ``max_shift``
+        and ``coarse_vertices`` (0: no coarse level).
     """
 
     sheet: SheetMesh

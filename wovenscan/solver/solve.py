@@ -16,7 +16,9 @@ Solvers
   Leon et al. 2011, as in MERLIN) that follows the equilibrium path through limit
   points and snap-through.
 - :func:`minimize_energy` -- unloaded equilibrium (self-morphing) with a
-  regularised Newton method that only accepts descent steps.
+  regularised Newton method that only accepts descent steps, or (``method="modified"``)
+  modified Newton on the smallest positive-definite diagonal shift of the tangent
+  (LDLᵀ pivot signs), with chord steps and optional deflation (:class:`Deflation`).
 
 Nonlinear solves (all of the above but :func:`linear_solve`) evaluate the model with
 its fused numba kernels (:mod:`wovenscan.solver._kernels`, ``Model.backend``) and solve
