@@ -15,7 +15,8 @@ wrapping its solver), energies of the kept mode and of the other modes found, th
 wave numbers and the kept mode's stability.
 
 Usage: ``python pipelines/bench_restshape.py [--h 5 10] [--corners 2 3 4 5 6 7 8]
-[--assemblies] [--quick]``. Writes ``pipelines/results/restshape.{md,csv}``.
+[--assemblies] [--quick] [--name NAME]``. Writes ``pipelines/results/NAME.{md,csv}``
+(default ``restshape``).
 """
 
 from __future__ import annotations
@@ -92,14 +93,14 @@ def _fmt(v):
     return str(v)
 
 
-def _write(rows, header):
+def _write(rows, header, name):
     RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / "restshape.csv.tmp", "w", newline="") as f:
+    with open(RESULTS / f"{name}.csv.tmp", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in FIELDS})
-    os.replace(RESULTS / "restshape.csv.tmp", RESULTS / "restshape.csv")
+    os.replace(RESULTS / f"{name}.csv.tmp", RESULTS / f"{name}.csv")
     lines = [header, "", "| " + " | ".join(FIELDS) + " |", "|" + "---|" * len(FIELDS)]
     lines += ["| " + " | ".join(_fmt(r.get(k, "")) for k in FIELDS) + " |" for r in rows]
     # speed-up per case
@@ -113,9 +114,9 @@ def _write(rows, header):
             a, b = d["deflation"], d["multistart"]
             lines.append(f"| {case} | {h:g} | {b['time_s'] / max(a['time_s'], 1e-9):.2f}x | "
                          f"{a['energy'] - b['energy']:+.3e} | {a['modes']} / {b['modes']} |")
-    tmp = RESULTS / "restshape.md.tmp"
+    tmp = RESULTS / f"{name}.md.tmp"
     tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, RESULTS / "restshape.md")
+    os.replace(tmp, RESULTS / f"{name}.md")
 
 
 def main(argv=None):
@@ -124,6 +125,9 @@ def main(argv=None):
     ap.add_argument("--corners", type=int, nargs="+", default=[2, 3, 4, 5, 6, 7, 8])
     ap.add_argument("--assemblies", action="store_true", help="add column8, elbow, surface_I")
     ap.add_argument("--quick", action="store_true", help="Bi3 and Bi5 at h = 10 only")
+    ap.add_argument("--methods", nargs="+", default=["deflation", "multistart"],
+                    choices=["deflation", "multistart"], help="methods to run (default both)")
+    ap.add_argument("--name", default="restshape", help="table name under pipelines/results/ (default restshape)")
     args = ap.parse_args(argv)
     cases = [f"Bi{n}" for n in args.corners] + (["column8", "elbow", "surface_I"] if args.assemblies else [])
     hs = args.h
@@ -138,7 +142,7 @@ def main(argv=None):
     for h in hs:
         for case in cases:
             sheet = _sheet(case, h)
-            for method in ("deflation", "multistart"):
+            for method in args.methods:
                 row = {"case": case, "h": h, "vertices": sheet.n_vertices, **_run(sheet, method)}
                 rows.append(row)
                 print(" ".join(f"{k}={_fmt(row.get(k, ''))}" for k in FIELDS), flush=True)
@@ -149,7 +153,7 @@ def main(argv=None):
                       f"they ran back to back). Energies in N·mm, times in s; `iterations`: Newton "
                       f"iterations of all starts/seeds (deflation: coarse and fine levels together); "
                       f"`factorizations`: numeric LDLᵀ factorisations (shifted retries included).")
-            _write(rows, header)
+            _write(rows, header, args.name)
     return 0
 
 

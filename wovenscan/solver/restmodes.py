@@ -28,8 +28,8 @@ assemblies converge from their embeddings in about 20 modified-Newton iterations
    deflated by the modes already found (:class:`wovenscan.solver.solve.Deflation`), so
    it cannot converge to a known one; after a seed has given a mode the same seed is
    solved again, deflated (``restarts`` times), for another mode of that wave number.
-   A seed whose state loses its k waves during the continuation is dropped there (it
-   cannot give a k-wave mode).
+   A seed whose state takes, during the continuation, the wave number of a mode
+   already found is dropped there (it would lead back to that mode).
 
 Every mode found is reported with its energy, wave number, stability (number of
 negative pivots of the tangent's LDLᵀ and its lowest eigenvalue) and seam closure; the
@@ -256,10 +256,11 @@ class ModeSearch:
     coarse_vertices: int = 0
 
 
-def _continue(level: _Level, u, tol, max_iter, stats, ladder, k):
+def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
     """Thickness continuation on a level up to (not including) the last factor:
-    (u, None), or (u, reason) where a k-wave seed lost its k waves on the way (it cannot
-    lead to a k-wave mode; measured on Bi5/Bi6 the 3-wave seed decays to 2 waves)."""
+    (u, None), or (u, reason) where a k-wave seed's state took the wave number of a mode
+    already found (``seen``): it would lead back to that mode (measured on Bi5/Bi6: the
+    3-wave seed decays to 2 waves at x4)."""
     from .corner import _wave_number
 
     for f in ladder[:-1]:
@@ -268,8 +269,8 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k):
             raise SolverError(f"rest shape: continuation at thickness x{f:g} diverged ({reason})")
         if k is not None:
             w = _wave_number(level.sheet, level.x0 + u.reshape(-1, 3))
-            if w != k:
-                return u, f"decayed to {w} waves at thickness x{f:g} (no {k}-wave mode from this seed)"
+            if w != k and w in seen:
+                return u, f"decayed to {w} waves at thickness x{f:g}, the wave number of a mode found"
     return u, None
 
 
@@ -308,7 +309,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     clev = _level(crs, material, woven) if crs is not None else None
     first = clev or fine
     lbar = _lbar(sheet)
-    modes, cands = [], []
+    modes, cands, seen = [], [], set()
 
     def waves_of(x):
         return _wave_number(sheet, x) if n_topo > 4 else 0
@@ -319,7 +320,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": f"skipped: {X}", "mode": -1, "level": "seed"})
             continue
-        pre, lost = _continue(first, _start(first, X), tol, max_iter, stats, ladder, k)
+        pre, lost = _continue(first, _start(first, X), tol, max_iter, stats, ladder, k, seen)
         if lost:
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": lost, "mode": -1, "level": "coarse" if clev else "fine"})
@@ -335,6 +336,8 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
                               "reason": "returned to a known mode" if known else reason})
                 break
             first.roots.append(ua)
+            if k is not None:
+                seen.add(_wave_number(first.sheet, first.x0 + u.reshape(-1, 3)))
             if clev is not None:
                 xc = clev.x0 + u.reshape(-1, 3)
                 uf = _start(fine, prolong(crs.with_vertices(xc), sheet))

@@ -502,8 +502,10 @@ def _newton_at(sys: _System, u, lam, tol: Tolerances, max_iter, line_search, his
 class NewtonStats:
     """Work counters of a modified-Newton solve: ``iterations`` (accepted + rejected
     steps), ``factorizations`` (numeric LDLᵀ, shifted retries included), ``evaluations``
-    (residual/energy evaluations) and ``symbolic`` (symbolic analyses: 0 when the
-    model's cached analysis was reused)."""
+    (residual/energy evaluations), ``symbolic`` (symbolic analyses: 0 when the
+    model's cached analysis was reused), ``rejected`` (iterations whose line search
+    failed), ``chord_solves`` (triangular solves with a kept factor) and ``max_shift``
+    (largest diagonal shift used, relative to the diagonal)."""
 
     iterations: int = 0
     factorizations: int = 0
@@ -512,11 +514,6 @@ class NewtonStats:
     rejected: int = 0
     chord_solves: int = 0
     max_shift: float = 0.0
-
-    def add(self, other: "NewtonStats") -> None:
-        for k in ("iterations", "factorizations", "evaluations", "symbolic", "rejected", "chord_solves"):
-            setattr(self, k, getattr(self, k) + getattr(other, k))
-        self.max_shift = max(self.max_shift, other.max_shift)
 
 
 class _ShiftedLDL:
