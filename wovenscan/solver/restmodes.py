@@ -18,8 +18,12 @@ sits on the patches. :func:`search_modes` finds them without random starts:
    iterations direct, 499 over (8, 4, 2, 1), 389 over (4, 2, 1), to the same state
    (the coarse Bi5: 138-175 direct, 156 over (8, 4, 2, 1)).
 
-Steps 2 and 3 are for saddle-like corners only (n > 4): the Bi2/Bi3 cones and the
-assemblies converge from their embeddings in about 20 modified-Newton iterations.
+Steps 2-4 are for saddle-like corners only (n > 4). The Bi2-Bi4 cones and the
+assemblies (one seed, nothing to deflate) are solved from their embeddings by the
+line-search Newton of :func:`~wovenscan.solver.solve.minimize_energy` as before: 15-20
+iterations either way, and on the 61-vertex small Bi3 (26 mm patches, h = 6.5 mm) the
+modified Newton reached a different, lower minimum (42.15 vs 44.64 N·mm, both stable)
+than the branch that the finer meshes of that corner continue.
 4. **Modified Newton** (:func:`wovenscan.solver.solve._modified_newton`): steps on the
    smallest diagonal shift of the tangent that is positive definite (LDLᵀ pivot signs),
    an Armijo line search, chord steps with the last factor, exact Newton near a minimum;
@@ -48,7 +52,8 @@ from ..errors import GeometryError, InputError, SolverError
 from ..geometry.sheet import SheetMesh
 from ..tolerances import TOL
 from .sheetmodel import sheet_model
-from .solve import (Deflation, NewtonStats, _modified_newton, _ShiftedLDL, _System, make_supports)
+from .solve import (Deflation, NewtonStats, _modified_newton, _newton_at, _ShiftedLDL, _System,
+                    make_supports)
 
 #: thickness factors of the coarse-mesh continuation (last = the sheet's own thickness)
 THICKNESS_LADDER = (4.0, 2.0, 1.0)
@@ -158,10 +163,23 @@ def _aligned_free(level: _Level, u: np.ndarray, free: np.ndarray) -> np.ndarray:
     return (_align(x, level.x0) - level.x0).reshape(-1)[free]
 
 
-def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonStats, deflate: bool):
+def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonStats, deflate: bool,
+           plain: bool = False):
     model = level.model(factor)
     sys = _System(model, level.sup, None)
     fscale = float(np.linalg.norm(model.evaluate(u=u0, stiffness=False).force[sys.free]))
+    if plain:  # line-search Newton (cones, assemblies), its factorisations counted
+        solve = sys.solve
+
+        def counted(K, b):
+            stats.factorizations += 1
+            return solve(K, b)
+
+        sys.solve = counted
+        u, ok, it, reason = _newton_at(sys, u0.copy(), 0.0, tol, max_iter, True, [], fscale=fscale,
+                                       energy_descent=True)
+        stats.iterations += it
+        return u, ok, it, reason, sys
     defl = None
     if deflate and level.roots:
         defl = Deflation(level.roots, DEFLATION_LENGTH_LBAR * _lbar(level.sheet))
@@ -302,7 +320,8 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     fine = _level(sheet, material, woven)
     n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
     auto = isinstance(coarse, str) and coarse == "auto"
-    if n_topo <= 4 and auto:
+    plain = n_topo <= 4 and auto
+    if plain:
         crs, ladder = None, (1.0,)
     else:
         crs = coarse_sheet(sheet) if auto else coarse
@@ -327,7 +346,8 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             continue
         for attempt in range(1 + int(restarts)):
             lab = label if attempt == 0 else f"{label} deflated {attempt}"
-            u, ok, it, reason, sys = _solve(first, pre, 1.0, tol, max_iter, stats, deflate=True)
+            u, ok, it, reason, sys = _solve(first, pre, 1.0, tol if clev else fine_tol, max_iter, stats,
+                                            deflate=True, plain=plain)
             ua = _aligned_free(first, u, sys.free)
             known = ok and any(_same(first, ua, r, lbar) for r in first.roots)
             if not ok or known:
