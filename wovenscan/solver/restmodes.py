@@ -195,8 +195,10 @@ def _lbar(sheet: SheetMesh) -> float:
 
 def stability(sys: _System, u: np.ndarray):
     """(negative pivots, lowest eigenvalue (N/mm)) of the free-DOF tangent at u: the
-    pivot signs of its LDLᵀ (Sylvester's inertia) and the eigenvalue nearest to a small
-    negative shift by shift-invert Lanczos (ARPACK) on the same factor."""
+    pivot signs of its LDLᵀ (Sylvester's inertia) and the lowest eigenvalue, by
+    shift-invert Lanczos (ARPACK) on the same factor just below 0 where there is no
+    negative pivot, else by Lanczos for the smallest algebraic eigenvalue (NaN where
+    ARPACK does not converge)."""
     import scipy.sparse.linalg as spla
 
     _, _, K, _ = sys.eval(u, 0.0)
@@ -213,8 +215,11 @@ def stability(sys: _System, u: np.ndarray):
         return neg, float("nan")
     op = spla.LinearOperator((nf, nf), matvec=lambda b: fac.resolve(b), dtype=np.float64)
     try:
-        vals = spla.eigsh(Kc, k=1, sigma=shift, which="LM", OPinv=op, tol=1e-6, maxiter=2000,
-                          return_eigenvectors=False)
+        if neg > 0:  # the most negative eigenvalue (shift-invert would give the one nearest 0)
+            vals = spla.eigsh(Kc, k=1, which="SA", tol=1e-6, maxiter=20 * nf, return_eigenvectors=False)
+        else:
+            vals = spla.eigsh(Kc, k=1, sigma=shift, which="LM", OPinv=op, tol=1e-6, maxiter=2000,
+                              return_eigenvectors=False)
     except (spla.ArpackNoConvergence, spla.ArpackError):
         return neg, float("nan")
     return neg, float(vals[0])
@@ -344,10 +349,12 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": lost, "mode": -1, "level": "coarse" if clev else "fine"})
             continue
-        for attempt in range(1 + int(restarts)):
-            lab = label if attempt == 0 else f"{label} deflated {attempt}"
+        attempts = [(label, plain, True)] + [(f"{label} deflated {a}", plain, True)
+                                             for a in range(1, 1 + int(restarts))]
+        while attempts:
+            lab, use_plain, deflate = attempts.pop(0)
             u, ok, it, reason, sys = _solve(first, pre, 1.0, tol if clev else fine_tol, max_iter, stats,
-                                            deflate=True, plain=plain)
+                                            deflate=deflate, plain=use_plain)
             ua = _aligned_free(first, u, sys.free)
             known = ok and any(_same(first, ua, r, lbar) for r in first.roots)
             if not ok or known:
@@ -375,6 +382,10 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
                            -1)
                 if idx < 0:
                     neg, lam = stability(sys, u)
+                    if neg and use_plain:
+                        # line-search Newton stopped at a saddle point: modified Newton
+                        # (positive definite steps, which leave a saddle) from the seed
+                        attempts.insert(0, (f"{label} modified Newton", False, False))
                     strain, seam = _edge_strains(sheet, x)
                     modes.append({"energy": float(ev.energy), "waves": waves_of(x), "stable": neg == 0,
                                   "negative_pivots": neg, "lowest_eigenvalue": lam, "seeds": [lab],
