@@ -297,6 +297,30 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
     return u, None
 
 
+def _record(fine: _Level, sys, u, label, iterations, modes, waves, lbar):
+    """Add a converged fine state to ``modes`` (or its label to the mode it repeats):
+    (mode index, energy, negative pivots of a new mode, else 0)."""
+    from .corner import _edge_strains
+
+    x = fine.x0 + u.reshape(-1, 3)
+    ev = sys.model.evaluate(u=u, stiffness=False)
+    ua = _aligned_free(fine, u, sys.free)
+    for i, m in enumerate(modes):
+        if _same(fine, ua, m["_u"], lbar) or (
+                m["waves"] == waves and abs(m["energy"] - ev.energy) <= SAME_ENERGY_RTOL * abs(m["energy"])):
+            m["seeds"].append(label)
+            return i, float(ev.energy), 0
+    neg, lam = stability(sys, u)
+    strain, seam = _edge_strains(fine.sheet, x)
+    modes.append({"energy": float(ev.energy), "waves": waves, "stable": neg == 0, "negative_pivots": neg,
+                  "lowest_eigenvalue": lam, "seeds": [label],
+                  "residual": float(np.linalg.norm(ev.force[sys.free])), "max_seam_gap": 0.0,
+                  "max_seam_strain": float(strain[seam].max()) if seam.any() else 0.0,
+                  "max_edge_strain": float(strain.max()), "iterations": iterations,
+                  "energy_parts": dict(ev.parts), "x": x, "_u": ua})
+    return len(modes) - 1, float(ev.energy), neg
+
+
 def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, waves=None, restarts: int = 0,
                  tol=TOL, max_iter: int = 1000, coarse="auto", ladder=THICKNESS_LADDER) -> ModeSearch:
     """Distinct rest modes of a sheet by deflated, continued modified-Newton solves
@@ -314,7 +338,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         with n ≤ 4: none).
     """
     from ..geometry.transfer import prolong
-    from .corner import _edge_strains, _wave_number
+    from .corner import _wave_number
 
     if ladder[-1] != 1.0:
         raise SolverError(f"ladder: must end with 1 (the sheet's own thickness), got {ladder!r}")
@@ -371,32 +395,15 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
                 u, ok, it2, reason, sys = _solve(fine, uf, 1.0, fine_tol, max_iter, stats, deflate=False)
                 it += it2
             x = fine.x0 + u.reshape(-1, 3)
-            ev = sys.model.evaluate(u=u, stiffness=False)
-            g = ev.force[sys.free]
-            idx = -1
             if ok:
-                ua = _aligned_free(fine, u, sys.free)
-                w = waves_of(x)
-                idx = next((i for i, m in enumerate(modes) if _same(fine, ua, m["_u"], lbar)
-                            or (m["waves"] == w and abs(m["energy"] - ev.energy) <= SAME_ENERGY_RTOL * abs(m["energy"]))),
-                           -1)
-                if idx < 0:
-                    neg, lam = stability(sys, u)
-                    if neg and use_plain:
-                        # line-search Newton stopped at a saddle point: modified Newton
-                        # (positive definite steps, which leave a saddle) from the seed
-                        attempts.insert(0, (f"{label} modified Newton", False, False))
-                    strain, seam = _edge_strains(sheet, x)
-                    modes.append({"energy": float(ev.energy), "waves": waves_of(x), "stable": neg == 0,
-                                  "negative_pivots": neg, "lowest_eigenvalue": lam, "seeds": [lab],
-                                  "residual": float(np.linalg.norm(g)), "max_seam_gap": 0.0,
-                                  "max_seam_strain": float(strain[seam].max()) if seam.any() else 0.0,
-                                  "max_edge_strain": float(strain.max()), "iterations": it,
-                                  "energy_parts": dict(ev.parts), "x": x, "_u": ua})
-                    idx = len(modes) - 1
-                else:
-                    modes[idx]["seeds"].append(lab)
-            cands.append({"label": lab, "converged": bool(ok), "energy": float(ev.energy), "waves": waves_of(x),
+                idx, energy, neg = _record(fine, sys, u, lab, it, modes, waves_of(x), lbar)
+            else:
+                idx, energy, neg = -1, float(sys.model.evaluate(u=u, stiffness=False).energy), 0
+            if neg and use_plain:
+                # line-search Newton stopped at a saddle point: modified Newton (positive
+                # definite steps, which leave a saddle) from the seed
+                attempts.insert(0, (f"{label} modified Newton", False, False))
+            cands.append({"label": lab, "converged": bool(ok), "energy": energy, "waves": waves_of(x),
                           "iterations": it, "reason": reason, "mode": idx, "level": "fine"})
     order = sorted(range(len(modes)), key=lambda i: modes[i]["energy"])
     remap = {old: new for new, old in enumerate(order)}
