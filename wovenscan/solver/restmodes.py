@@ -70,6 +70,9 @@ SAME_MODE_LBAR = 1e-3
 #: ... or when their energies agree to this (relative) and their wave numbers match:
 #: mirror and rotated images of one state, the same physical mode
 SAME_ENERGY_RTOL = 1e-6
+#: iterations between the wave-number checks of a seed in the continuation (once a
+#: mode has been found): a seed decaying to a found wave number stops within them
+DECAY_CHECK_ITER = 30
 #: the fine level's force tolerance relative to ``tol.force_rtol``
 FINE_RTOL_FACTOR = 1e-2
 #: iterations of a deflated solve (one that finds no new root ends here)
@@ -164,10 +167,11 @@ def _aligned_free(level: _Level, u: np.ndarray, free: np.ndarray) -> np.ndarray:
 
 
 def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonStats, deflate: bool,
-           plain: bool = False):
+           plain: bool = False, fscale: float | None = None):
     model = level.model(factor)
     sys = _System(model, level.sup, None)
-    fscale = float(np.linalg.norm(model.evaluate(u=u0, stiffness=False).force[sys.free]))
+    if fscale is None:
+        fscale = float(np.linalg.norm(model.evaluate(u=u0, stiffness=False).force[sys.free]))
     if plain:  # line-search Newton (cones, assemblies), its factorisations counted
         solve = sys.solve
 
@@ -287,13 +291,20 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
     from .corner import _wave_number
 
     for f in ladder[:-1]:
-        u, ok, it, reason, _ = _solve(level, u, f, tol, max_iter, stats, deflate=False)
-        if not np.all(np.isfinite(u)):
-            raise SolverError(f"rest shape: continuation at thickness x{f:g} diverged ({reason})")
-        if k is not None:
-            w = _wave_number(level.sheet, level.x0 + u.reshape(-1, 3))
-            if w != k and w in seen:
-                return u, f"decayed to {w} waves at thickness x{f:g}, the wave number of a mode found"
+        model = level.model(f)
+        fscale = float(np.linalg.norm(model.evaluate(u=u, stiffness=False).force[level.sup.free]))
+        done, ok = 0, False
+        while not ok and done < max_iter:
+            # in chunks, so that a seed decaying to a known wave number stops early
+            chunk = min(DECAY_CHECK_ITER if k is not None and seen else max_iter, max_iter - done)
+            u, ok, it, reason, _ = _solve(level, u, f, tol, chunk, stats, deflate=False, fscale=fscale)
+            done += max(it, 1)
+            if not np.all(np.isfinite(u)):
+                raise SolverError(f"rest shape: continuation at thickness x{f:g} diverged ({reason})")
+            if k is not None:
+                w = _wave_number(level.sheet, level.x0 + u.reshape(-1, 3))
+                if w != k and w in seen:
+                    return u, f"decayed to {w} waves at thickness x{f:g}, the wave number of a mode found"
     return u, None
 
 
