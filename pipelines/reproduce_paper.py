@@ -43,6 +43,7 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
 from wovenscan.geometry import assembly_mesh, corner_mesh  # noqa: E402
+from wovenscan.geometry.ribbons import DEFAULT_PIN_RADIUS  # noqa: E402
 from wovenscan.solver import (distributed_load, linear_solve, linear_stiffness,  # noqa: E402
                               make_supports, nodal_load, rest_shape, sheet_model)
 
@@ -220,7 +221,8 @@ def rest_item(n: int, h: float, *, modes: bool) -> dict:
 
 
 # ================================================================== item 2/3: stiffness
-def disc_load_stiffness(sheet, rest, *, material=None, woven=None, radius=None, direction=None) -> dict:
+def disc_load_stiffness(sheet, rest, *, material=None, woven=None, radius=None, direction=None,
+                        section=None) -> dict:
     """Axial K_0 with the unit load spread uniformly over a small disc around the centre.
 
     ``linear_stiffness(load="axial", load_model="point", support_radius=0)`` puts P = 1 N
@@ -248,7 +250,7 @@ def disc_load_stiffness(sheet, rest, *, material=None, woven=None, radius=None, 
     area = 0.5 * np.linalg.norm(np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]),
                                 axis=1).sum()
     f = distributed_load(x, faces, traction=d / area)
-    model = sheet_model(sheet, material=material, woven=woven, x=x)
+    model = sheet_model(sheet, material=material, woven=woven, x=x, section=section)
     lin = linear_solve(model, make_supports(len(x), clamp=far), f)
     return {"k0": 1.0 / float(f @ lin.u), "e_stretch": float(lin.e_stretch),
             "bc": f"clamped (x, y, z fixed) at the {len(far)} outer patch corners; 1 N uniform traction over the "
@@ -257,25 +259,25 @@ def disc_load_stiffness(sheet, rest, *, material=None, woven=None, radius=None, 
 
 
 def corner_stiffness(n: int, h: float, *, woven: bool, loads=("axial", "bending"), material=None,
-                     ribbons=None, extra_pins=0, seed: int = 0) -> dict:
+                     ribbons=None, extra_pins=0, seed: int = 0, section=None) -> dict:
     """Linear K_0 of Bi_n about its rest shape (one start from the geometry's embedding:
     the multi-start mode search is item 1's; Bi5/Bi6 K_0 depends on the saddle reached,
     see the discussion)."""
     t0 = time.perf_counter()
     sheet = corner_mesh(n, h=h, woven=woven, ribbons=ribbons, extra_pins=extra_pins, seed=seed)
-    rest = rest_shape(sheet, material=material, n_starts=1)
+    rest = rest_shape(sheet, material=material, n_starts=1, section=section)
     out = {"n": n, "h": h, "woven": woven, "rest_converged": bool(rest.converged),
            "rest_reason": rest.reason, "n_vertices": sheet.n_vertices, "pins": int(len(sheet.pins))}
     for load in loads:
         # point load on point supports (explicit: the solver's axial default became a disc load
         # with clamped jaws, reported separately as "axial_jaws")
         k = linear_stiffness(sheet, load=load, material=material, rest=rest, load_model="point",
-                             support_radius=0.0)
+                             support_radius=0.0, section=section)
         out[load] = {"k0": float(k.k0), "e_stretch": float(k.e_stretch), "bc": k.boundary_conditions}
         if load == "axial":
             out["axial_disc"] = disc_load_stiffness(sheet, rest, material=material, woven=woven,
-                                                    direction=k.direction)
-            kj = linear_stiffness(sheet, load="axial", material=material, rest=rest)
+                                                    direction=k.direction, section=section)
+            kj = linear_stiffness(sheet, load="axial", material=material, rest=rest, section=section)
             out["axial_jaws"] = {"k0": float(kj.k0), "e_stretch": float(kj.e_stretch),
                                  "bc": "solver default: " + kj.boundary_conditions}
     out["time_s"] = time.perf_counter() - t0
@@ -662,9 +664,11 @@ def item4(T: Table, hs, details, log, quick=False):
     out = {}
     # --- ribbon density: 5 x 13 mm (paper) vs 10 x 6.5 mm ribbons on the same 65 mm patches
     dens = {}
-    for label, rib, levels in (("5 x 13 mm", None, lv), ("10 x 6.5 mm", {"count": 10, "width": 6.5},
-                                                         (3.25,) if quick else (3.25, 1.625))):
-        runs = [corner_stiffness(3, h, woven=True, ribbons=rib) for h in levels]
+    # the pins' bonded discs scale with the ribbons (the 3 mm default would reach the bands of 6.5 mm ribbons)
+    for label, rib, levels, sec in (("5 x 13 mm", None, lv, None),
+                                    ("10 x 6.5 mm", {"count": 10, "width": 6.5}, (3.25,) if quick else (3.25, 1.625),
+                                     {"pin_radius": DEFAULT_PIN_RADIUS * 6.5 / 13.0})):
+        runs = [corner_stiffness(3, h, woven=True, ribbons=rib, section=sec) for h in levels]
         dens[label] = runs
         for load in ("axial_disc", "bending"):
             T.add("4", f"Bi3 woven {load} K_0, ribbons {label}", "narrower → slightly lower",

@@ -26,9 +26,15 @@ def bi3():
     return corner_mesh(3, h=10.0)
 
 
+#: the section under which the coarse Bi3's line-search Newton reaches the stable minimum (with the
+#: banded default it stops near a saddle, 33.01 N mm, and the systematic search finds the stable 32.46:
+#: test_default_section_deflation_is_stable_and_not_higher), so both algorithms can be compared
+EDGE_SECTION = {"kind": "edges"}
+
+
 @pytest.fixture(scope="module")
 def bi3_problem(bi3):
-    model = sheet_model(bi3)
+    model = sheet_model(bi3, section=EDGE_SECTION)
     c, f, _ = supports_321(bi3.vertices, bi3.centre)
     return model, make_supports(bi3.n_vertices, clamp=c, fix=f)
 
@@ -166,11 +172,19 @@ def test_modes_reproducible_for_a_seed_and_seams_closed():
 
 
 def test_multistart_path_still_callable(bi3):
-    a = rest_shape(bi3, method="multistart")
-    b = rest_shape(bi3)
+    a = rest_shape(bi3, method="multistart", section=EDGE_SECTION)
+    b = rest_shape(bi3, section=EDGE_SECTION)
     assert a.method == "multistart" and b.method == "deflation"
     assert a.energy == pytest.approx(b.energy, rel=1e-8)
     assert b.stats["factorizations"] >= b.stats["iterations"] >= 1
+
+
+def test_default_section_deflation_is_stable_and_not_higher(bi3):
+    """Where the old path stops at an unstable state, the systematic search keeps a stable lower one."""
+    a = rest_shape(bi3, method="multistart")
+    b = rest_shape(bi3)
+    assert b.energy <= a.energy * (1 + 1e-9)
+    assert b.modes[0]["stable"] and b.modes[0]["lowest_eigenvalue"] > 0
 
 
 def test_wave_numbers_and_coarse_mesh():
