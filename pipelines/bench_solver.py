@@ -412,7 +412,9 @@ def science(h=5.0):
         print(rows[-1], flush=True)
     write_table(rows, "solver_science", "Bi3 linear stiffness: woven vs continuous, beside the paper",
                 "Rest shapes self-morphed (3-2-1 supports), then linear analysis with the tangent at the "
-                "rest state. load_model point: three outer corners clamped, 1 N at the centre along the "
+                "rest state (woven: banded section with physical extent; continuous: the solver's default "
+                "sheet, 0.3556 mm for these ribbons; E_stretch: share of the material stiffness). "
+                "load_model point: three outer corners clamped, 1 N at the centre along the "
                 "axis (axial) or at the middle of patch P1 along its normal (bending); disc (the axial "
                 "default of linear_stiffness): uniform contact pressure on a disc of 0.1 L̄ about the "
                 "centre, the corner patches clamped within the support radius. Paper values are printed "
