@@ -1415,6 +1415,25 @@ def main(argv=None) -> int:
 DISCUSSION = [
     "Numbers quoted here are the committed table's (full mode, finest level).",
     "",
+    "0. **What moved with the last model changes, and why.** Three changes, none tuned to the paper: "
+    "(a) the woven section has physical extent -- bands about the ribbon lines and seams (D/8, half a "
+    "ribbon wide) and pin discs (continuous D, 3 mm radius) are regions of the sheet with area-weighted D "
+    "per face, where before they sat on single edges and nodes and faded under refinement; (b) the "
+    "continuous counterpart is the paper's measured 0.3556 mm sheet instead of 2t = 0.381 mm (D lower by "
+    "(0.3556/0.381)^3 = 0.81); (c) E_stretch is the share of the *material* stiffness (the prestress term "
+    "is reported apart), and saddle rest shapes come from the systematic mode search. Effects: the woven "
+    "corner is softer in bending (Bi3 K_0 0.690 -> 0.606 N/mm, more D/8 area), the continuous one too "
+    "(1.896 -> 1.604, thinner), so the bending ratio moves 2.749 -> 2.645 (seam tips clamped 3.54 -> 3.97); "
+    "axial disc 1.119 -> 1.179, axial point 1.066 -> 1.033; woven E_stretch in bending 35.1 -> 28.4 % and "
+    "axial (disc) 93.0 -> 87.0 %; the column's axial ratio 2.77 -> 2.95 and three-point bending 2.82 -> "
+    "3.31; rest-shape energies drop (Bi3 65.6 -> 37.3, Bi5 76.6 -> 46.2 N·mm: softer bands; Bi7/Bi8 at "
+    "6.5 mm 154 -> 58.7 and 142 -> 79.9: lower minima found by the search). The points below were written "
+    "for the previous model: where their numbers differ from the table, the table is the current result. "
+    "The bending element of the woven corners is still the coupled-hinge triangle; the patch-test-exact "
+    "shell triangle (`bending='ebst'`) is not yet their default. Item 5 (the woven arm) was not rerun "
+    "with these changes (its h = 3.25 mm level ran past a 20-minute limit): its rows are the previous "
+    "model's, including the negative 'E_stretch' of the stiffest direction that the old split (prestress "
+    "folded into the shares) could give.",
     "1. **Axial point-load K_0 is mesh-dependent (not a converged quantity).** The solver's "
     "`linear_stiffness(load='axial', load_model='point', support_radius=0)` applies 1 N at the single centre node. A point force on a membrane has "
     "a logarithmically divergent displacement, so K_0 keeps falling under refinement (Bi3 woven 358.7, 317.1, "
