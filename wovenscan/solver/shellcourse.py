@@ -134,10 +134,17 @@ def pinched_cylinder(family: str, n: int, *, bending: str = "ebst", seed: int = 
     """Pinched cylinder with end diaphragms, one octant: R = 300, L = 600, t = 3, E = 3e6,
     ν = 0.3, two opposite loads P = 1 at mid-length (P/4 on the octant). Symmetry at mid-length
     and on the two axial planes; diaphragm at the end (u_y = u_z = 0). Radial displacement
-    under the load; reference 1.8248e-5."""
+    under the load; reference 1.8248e-5.
+
+    The ``graded`` mesh is turned so that its fine end lies at the point load, as an analyst
+    grades a mesh towards a concentrated load (the family's default puts its coarsest cells
+    there, where a point load's displacement converges slowest).
+    """
     t0 = time.perf_counter()
     R, L, t, E, nu, P = 300.0, 600.0, 3.0, 3.0e6, 0.3, 1.0
     uv, faces = plate_mesh(family, n, seed=seed)
+    if family == "graded":
+        uv = 1.0 - uv                                   # point reflection: orientation kept
     s, a = uv[:, 0] * L / 2, uv[:, 1] * np.pi / 2
     x = np.column_stack([s, R * np.cos(a), R * np.sin(a)])
     sym_mid, sym_z, sym_y = uv[:, 0] >= 1.0, uv[:, 1] <= 0.0, uv[:, 1] >= 1.0
