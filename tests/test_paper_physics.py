@@ -115,20 +115,22 @@ def test_continuous_shell_axial_stretches_more_than_bending():
 @pytest.mark.parametrize("woven", [True, False])
 def test_bending_stiffness_converges_under_refinement(woven):
     """Lateral-bending K_0 of a small Bi3 (26 mm patches, two 13 mm ribbons per group) at
-    h = 6.5, 3.25, 1.625: successive differences shrink (the discretisation converges).
-
-    (The axial K_0 is not asserted: under the solver's point load it has the
-    logarithmic point-force singularity of a membrane, and the rest shape's apex keeps
-    sharpening under refinement; see paper_table.md.)"""
+    h = 3.25, 1.625, 0.8125 mm, loaded by a pressure disc and clamped by jaws of a fixed
+    physical radius (5.2 mm, resolved on every level): successive differences shrink and
+    the Richardson error estimate is small (the discretisation converges to a limit set
+    by the regions, not by h)."""
     ks = []
-    for h in (6.5, 3.25, 1.625):
+    hs = (3.25, 1.625, 0.8125)
+    for h in hs:
         sheet = corner_mesh(3, h=h, woven=woven, patch_lengths=26.0, ribbons={"count": 2, "width": 13.0})
         rest = rest_shape(sheet)
         assert rest.converged, rest.reason
-        ks.append(linear_stiffness(sheet, load="bending", rest=rest).k0)
+        r = linear_stiffness(sheet, load="bending", rest=rest, load_radius=5.2, support_radius=5.2)
+        assert r.load_model == "disc" and len(r.load_nodes) > 1
+        ks.append(r.k0)
     d1, d2 = abs(ks[0] - ks[1]), abs(ks[1] - ks[2])
     assert d2 < 0.8 * d1
-    assert rp.richardson([6.5, 3.25, 1.625], ks)["error"] < 0.1 * ks[-1]
+    assert rp.richardson(list(hs), ks)["error"] < 0.1 * ks[-1]
 
 
 def test_richardson_recovers_order_and_limit():

@@ -3,7 +3,7 @@
     wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
     wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--json]
         [--load-model disc|plate|point] [--load-radius MM] [--support-radius MM]
-        [--model tri|n5b8-ribbon] [--section regions|edges] [--band-width MM] [--pin-radius MM]
+        [--model tri|n5b8-ribbon] [--section regions|edges] [--bending ebst|plate] [--band-width MM] [--pin-radius MM]
         [--continuous-thickness paper|2t|MM]
 
 ``rest`` writes ``DIR/rest_<topology>.ply`` (the rest shape with patch/region scalars)
@@ -11,8 +11,8 @@ and ``DIR/rest_<topology>.json`` (energy, iterations, final residual, largest se
 and seam strain, L̄, the starts tried). ``stiffness`` prints K_0, E_stretch, E_bend and
 the boundary conditions (the load model and radii included; defaults in
 :func:`wovenscan.solver.linear_stiffness`: axial = uniform contact pressure within
-0.1 L̄ of the apex with the corners clamped within 0.1 L̄, bending = point load and
-point clamps); ``--compare`` solves woven and continuous and prints
+0.1 L̄ of the apex, bending = the same pressure within 0.1 L̄ of the middle of
+patch P1, the corners clamped within 0.1 L̄ in both); ``--compare`` solves woven and continuous and prints
 K_cont/K_woven beside the paper's values (never used to tune anything). ``--model
 n5b8-ribbon`` solves the paper's ribbon-scale N5B8 discretisation (one panel per ribbon
 crossing, no pins; ``--h`` is ignored) instead of the refined triangle model. The energy
@@ -51,14 +51,17 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.add_argument("--load-model", choices=["disc", "plate", "point"], default=None,
                         help="stiffness: uniform contact pressure on a disc, rigid frictionless plate, or point "
-                             "load (default: disc for axial, point for bending)")
+                             "load (default: disc)")
     parser.add_argument("--load-radius", type=float, default=None,
                         help="stiffness: radius of the loaded patch (mm), default 0.1 L̄")
     parser.add_argument("--support-radius", type=float, default=None,
                         help="stiffness: radius of the clamped patch at each outer corner (mm); "
-                             "default 0.1 L̄ for axial, 0 (corner vertex alone) for bending")
+                             "default 0.1 L̄")
     parser.add_argument("--model", choices=["tri", "n5b8-ribbon"], default="tri",
                         help="stiffness: refined triangle model (default) or the paper's ribbon-scale N5B8 model")
+    parser.add_argument("--bending", choices=["ebst", "plate"], default=None,
+                        help="bending element: the consistent shell triangle (ebst) or the coupled-hinge "
+                             "triangle (plate); default the section's (plate for --section edges)")
     parser.add_argument("--section", choices=["regions", "edges"], default="regions",
                         help="woven section: bands and pins with physical extent (default) or the earlier "
                              "single-edge model")
@@ -103,7 +106,7 @@ def run(args) -> int:
     n = _topology(args.corner)
     mat = SectionMaterial(args.E, args.nu)
     section = {"kind": args.section, "band_width": args.band_width, "pin_radius": args.pin_radius,
-               "continuous": _continuous(args.continuous_thickness)}
+               "continuous": _continuous(args.continuous_thickness), "bending": args.bending}
     if args.what == "stiffness" and args.model == "n5b8-ribbon":
         from ..solver.ribbonscale import ribbon_scale_sheet
 
@@ -175,6 +178,8 @@ def run(args) -> int:
         sec = v["section"]
         what = (f"continuous {sec['continuous_thickness']:g} mm ({sec['continuous_thickness_rule']})"
                 if "continuous_thickness" in sec else f"section {sec.get('section', sec.get('section_rule', ''))}")
+        if sec.get("bending"):
+            what += f", bending element {sec['bending']}"
         print(f"Bi{n} {args.load} {key} [{args.model}, {what}]: K_0 = {v['k0']:.6g} N/mm, "
               f"E_stretch = {100 * v['e_stretch']:.1f}%, E_bend = {100 * v['e_bend']:.1f}% of the material energy; "
               f"prestress energy {v['energy_prestress']:.3g} N·mm beside "

@@ -30,9 +30,10 @@ Linear stiffness
       clamps reach 0.1 L̄ around each corner, so that K_0 converges under refinement
       (point loads and point supports on a membrane do not); see
       :func:`linear_stiffness` for the rigid-plate and point-load options.
-    - ``bending``: a point load at the vertex of patch P1 closest to the centroid of
-      its development ("the middle of a patch"), along the surface normal there;
-      corner vertices clamped alone.
+    - ``bending``: the load acts at the vertex of patch P1 closest to the centroid of
+      its development ("the middle of a patch"), along the surface normal there, by
+      default as the same uniform pressure within ``load_radius`` (an indenter), with
+      the same clamps.
 
     The energy split is DESIGN.md's: shares of ½uᵀK_mat u with K_mat the material
     stiffness (stretching + bending) at the rest state; the initial-stress energy of the
@@ -571,9 +572,10 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         Include the initial-stress terms of the rest state in the tangent (default).
     load_model : {"disc", "plate", "point"}, optional
         How the load is applied around the load vertex (the centre for "axial", the
-        middle of patch P1 for "bending"). Default "disc" for "axial" -- a compression
-        plate pressing on the apex, modelled as a uniform contact pressure over the
-        patch of radius ``load_radius`` around it -- and "point" for "bending".
+        middle of patch P1 for "bending"). Default "disc" for both -- a compression
+        plate pressing on the apex, or an indenter pressing on the patch, modelled as a
+        uniform contact pressure over the patch of radius ``load_radius`` around it: a
+        reported stiffness never rests on a single node (DESIGN.md, supports and loads).
 
         - ``"disc"``: a uniform traction of resultant P along the load direction on the
           vertices within ``load_radius`` (3-D distance) of the load vertex, lumped by
@@ -600,7 +602,7 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         Radius (mm) of the clamped patch around each outer patch corner: every vertex
         within it of a corner is clamped (x, y, z fixed), as in a clamp's jaws. 0 clamps
         the corner vertices alone -- point supports, singular for a membrane like a
-        point load. Default ``LOAD_RADIUS_LBAR`` · L̄ for "axial" and 0 for "bending".
+        point load. Default ``LOAD_RADIUS_LBAR`` · L̄ for both load cases.
     model : {"tri", "n5b8-ribbon"}
         The refined triangle model (:func:`~wovenscan.solver.sheetmodel.sheet_model`,
         any mesh) or the paper's ribbon-scale N5B8 model
@@ -617,7 +619,7 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
     check_choice(model, ("tri", "n5b8-ribbon"), "model")
     build, solve_rest = _model_builders(sheet, model, material, woven, section)
     if load_model is None:
-        load_model = "disc" if load == "axial" else "point"
+        load_model = "disc"
     check_choice(load_model, ("plate", "disc", "point"), "load_model")
     coerce_material(material)
     times = {}
@@ -636,8 +638,7 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
     if len(far) < 2:
         raise SolverError("sheet: fewer than two outer corners found; cannot support the corner")
     lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x, axis=0)))
-    r_default = LOAD_RADIUS_LBAR * lbar if load == "axial" else 0.0
-    s_radius = r_default if support_radius is None else float(support_radius)
+    s_radius = LOAD_RADIUS_LBAR * lbar if support_radius is None else float(support_radius)
     if not np.isfinite(s_radius) or s_radius < 0:
         raise SolverError(f"support_radius: must be a finite length >= 0 (mm), got {support_radius!r}")
     corners = far
@@ -725,7 +726,7 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
 
 
 _SECTION_KEYS = ("section", "band_width", "pin_radius", "n_pins", "section_areas", "continuous_thickness",
-                 "continuous_thickness_rule", "t_membrane", "thicknesses", "section_rule", "model")
+                 "continuous_thickness_rule", "t_membrane", "thicknesses", "section_rule", "model", "bending")
 
 
 def _model_builders(sheet, model, material, woven, section):
