@@ -211,7 +211,7 @@ def test_plate_energy_exact_for_constant_curvature(pattern):
     """Interior triangles carry exactly ½ A D[(tr K)² − 2(1−ν) det K] for w = ½ xᵀKx."""
     E, nu, t = 1000.0, 0.3, 0.1
     sh = rect_sheet(6.0, 4.0, 6, 4, thickness=t / 2, pattern=pattern)
-    mod = sheet_model(sh, material={"E": E, "nu": nu})
+    mod = sheet_model(sh, material={"E": E, "nu": nu}, bending="plate")
     D = E * t ** 3 / (12 * (1 - nu ** 2))
     pl = mod.plates
     interior = pl.mask.all(1)

@@ -94,7 +94,8 @@ def test_work_equals_stored_energy_large_deflection():
     lam, us = res2.path["load_factor"], res2.path["u"]
     work = sum(0.5 * (lam[i] + lam[i + 1]) * float(f @ (us[i + 1] - us[i])) for i in range(len(lam) - 1))
     assert work == pytest.approx(res2.energy, rel=2e-3)
-    assert res2.energy_parts["plates"] > 0 and res2.energy_parts["membranes"] > 0
+    bend = sum(res2.energy_parts.get(k, 0.0) for k in ("plates", "shells", "hinges"))
+    assert bend > 0 and res2.energy_parts["membranes"] > 0
 
 
 def test_bad_supports_raise():

@@ -215,3 +215,31 @@ MIN_ORDER = {"plate_simply_supported": 1.5, "plate_clamped": 1.5, "scordelis_lo"
 def test_obstacle_course_error_falls_with_h(case):
     e = [abs(run_case(case, "delaunay", n).ratio - 1.0) for n in (12, 32)]
     assert np.log(e[0] / e[1]) / np.log(32 / 12) > MIN_ORDER[case], e
+
+
+# ------------------------------------------------------------------ known limitation
+def _folded_flat(bending):
+    """A 2 x 1 strip folded flat onto itself along u = 1 (a 180° crease, all in z = 0)."""
+    uv, faces = plate_mesh("uniform", 8, 4, Lx=2.0, Ly=1.0)
+    x = np.column_stack([np.where(uv[:, 0] <= 1.0, uv[:, 0], 2.0 - uv[:, 0]), uv[:, 1], np.zeros(len(uv))])
+    x[:, 2] += 1e-9 * uv[:, 0] * (uv[:, 0] - 2.0)         # the layers a hair apart (no exact overlap)
+    mod = model_from_mesh(x, faces, uv[faces], E=1.0e3, nu=0.3, h_membrane=0.01, bending=bending)
+    return mod.evaluate(x)
+
+
+#: bending energy scale of the 180° crease of _folded_flat: D π² per unit length over a
+#: cell width (the crease's curvature π/h over a strip of width h, length 1), D = E h³/12(1−ν²)
+FOLD_SCALE = 1.0e3 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2)) * np.pi ** 2
+
+
+def test_a_flat_fold_costs_bending_energy_with_the_plate_element():
+    ev = _folded_flat("plate")
+    assert ev.parts["plates"] > 0.5 * FOLD_SCALE and ev.parts["membranes"] < 1e-12 * ev.parts["plates"]
+
+
+@pytest.mark.xfail(strict=True, reason="ebst curvature t·∇∇x vanishes where every gradient lies in one plane, so a "
+                                       "sheet folded flat onto itself stores no bending energy (why corners keep "
+                                       "the plate element by default)")
+def test_a_flat_fold_costs_bending_energy_with_ebst():
+    ev = _folded_flat("ebst")
+    assert ev.parts["shells"] > 0.5 * FOLD_SCALE

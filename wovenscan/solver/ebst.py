@@ -36,6 +36,13 @@ in the strip along the edge);
 tangential derivative (the side's secant) and holds the normal derivative vector at its
 reference value. Free edges carry no moment only in the limit h → 0, as for every
 rotation-free triangle.
+
+**Limitation.** κ = t · ∇∇x measures the out-of-plane part of the second derivative, so a
+sheet folded flat onto itself (a 180° crease, every gradient in one plane) stores no
+bending energy, where the dihedral-based plate element sees the crease
+(``tests/test_solver_shells.py``, a strict xfail). Relative rotations between neighbours
+must stay well below 90°; woven corners therefore keep the plate element by default
+(:data:`wovenscan.solver.sheetmodel.DEFAULT_BENDING`).
 """
 
 from __future__ import annotations

@@ -621,7 +621,8 @@ def hinge_stiffness(D_edge, edge_len, area1, area2):
 
 #: bending models of :func:`model_from_mesh` and what each is
 BENDING_MODELS = ("ebst", "plate", "hinge")
-_BENDING_LABELS = {"ebst": "enhanced basic shell triangle (Flores & Onate 2005), quadratic 6-node patch",
+_BENDING_LABELS = {"ebst": "rotation-free shell triangle, least-squares quadratic side gradients over 8-node "
+                           "side stencils (EBST family, Flores & Onate 2005)",
                    "plate": "rotation-free plate triangle (coupled hinges, Onate & Zarate 2000)",
                    "hinge": "k = D |e|^2 / (A1 + A2)"}
 

@@ -26,13 +26,21 @@ Section models (``section.kind``):
   mesh edges along ribbon lines and D(2t) on the edges touching a pin vertex. Its bands
   have the width of one mesh cell, so their effect vanishes as h → 0.
 
-Hinge rest angles are π (the rest metric is the flat development ``face_uv`` of each
-patch, and ribbons continue straight across seams); bar rest lengths come from
-``face_uv``.
+Bending elements (``section.bending``, default :data:`DEFAULT_BENDING`): ``"ebst"``, the
+rotation-free shell triangle of :mod:`wovenscan.solver.ebst`, whose constant-curvature and
+twist patch tests hold on any triangulation, so the rest shape and K_0 do not depend on
+the direction of the cell diagonals; ``"plate"``, the coupled-hinge triangle (exact only
+where all diagonals are parallel, which the corner meshes' default ``uniform`` pattern
+is; the ``edges`` section lives on its hinges); ``"hinge"``, independent hinges.
+
+The rest state is the flat development ``face_uv`` of each patch (zero rest curvature,
+hinge rest angles π; ribbons continue straight across seams); membrane rest lengths come
+from ``face_uv``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,11 +49,19 @@ from ..errors import SolverError
 from ..geometry.corner import DEFAULT_RIBBON_THICKNESS, DEFAULT_RIBBON_WIDTH
 from ..geometry.ribbons import BAND_WIDTH_RIBBON_FRACTION, DEFAULT_PIN_RADIUS
 from ..geometry.sheet import REGION_OVERLAP, SheetMesh
-from .model import Model, bending_modulus, coerce_material, model_from_mesh
+from .model import BENDING_MODELS, Model, bending_modulus, coerce_material, model_from_mesh
 
 #: the paper's measured thickness of the continuous counterpart (mm), for its 0.1905 mm
 #: Mylar ribbons (2t = 0.381 mm)
 PAPER_CONTINUOUS_THICKNESS = 0.3556
+#: bending element of woven corners and their continuous twins (``section.bending``). The
+#: consistent shell triangle (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes the curvature
+#: patch tests on any triangulation and gives rest shapes and K_0 that do not depend on the
+#: cell diagonals (``pipelines/results/corner_bending_models*.md``), but its curvature
+#: t·∇∇x cannot see a sheet folded flat onto itself (every gradient in the plane): the rest
+#: search of a Bi2 falls into that spurious zero-energy double layer. Until the element
+#: measures large relative rotations, corners keep the coupled-hinge triangle.
+DEFAULT_BENDING = "plate"
 
 
 @dataclass(frozen=True)
@@ -64,12 +80,29 @@ class WovenSection:
     continuous : None, "2t", "paper" or float
         Thickness of the continuous counterpart: None (the paper's 0.3556 mm for the
         paper's 0.1905 mm ribbons, 2t otherwise), "2t", "paper" (0.3556 mm) or mm.
+    bending : None, "ebst", "plate" or "hinge"
+        Bending element (:data:`~wovenscan.solver.model.BENDING_MODELS`): None takes
+        :data:`DEFAULT_BENDING` for the ``regions`` section and ``"plate"`` for
+        ``edges`` (whose D lives on single edges, i.e. on the plate element's hinges).
     """
 
     kind: str = "regions"
     band_width: float | None = None
     pin_radius: float | None = None
     continuous: object = None
+    bending: str | None = None
+
+    def bending_model(self) -> str:
+        """The bending element this section is laid on (``bending`` resolved)."""
+        if self.bending is None:
+            return "plate" if self.kind == "edges" else DEFAULT_BENDING
+        if self.bending not in BENDING_MODELS:
+            raise SolverError(f"section.bending: unknown bending model {self.bending!r}; choose one of "
+                              f"{', '.join(BENDING_MODELS)}")
+        if self.kind == "edges" and self.bending == "ebst":
+            raise SolverError("section.bending: the 'edges' section puts D on single edges, which only the "
+                              "hinge-based elements ('plate', 'hinge') carry; use kind 'regions' with 'ebst'")
+        return self.bending
 
     @classmethod
     def coerce(cls, spec) -> "WovenSection":
@@ -78,9 +111,10 @@ class WovenSection:
         if isinstance(spec, cls):
             return spec
         if isinstance(spec, dict):
-            unknown = sorted(set(spec) - {"kind", "band_width", "pin_radius", "continuous"})
+            unknown = sorted(set(spec) - {"kind", "band_width", "pin_radius", "continuous", "bending"})
             if unknown:
-                raise SolverError(f"section: unknown key(s) {unknown}; use kind, band_width, pin_radius, continuous")
+                raise SolverError(f"section: unknown key(s) {unknown}; use kind, band_width, pin_radius, continuous, "
+                                  "bending")
             return cls(**spec)
         raise SolverError(f"section: expected a WovenSection, a dict or None, got {type(spec).__name__}")
 
@@ -114,7 +148,7 @@ def _ribbon_width(sheet: SheetMesh) -> float:
 
 
 def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, strain: str = "engineering",
-                hinge_law: str = "linear", pins: bool = True, x=None, bending: str = "plate",
+                hinge_law: str = "linear", pins: bool = True, x=None, bending: str | None = None,
                 section=None) -> Model:
     """Build the calibrated model of a :class:`SheetMesh`.
 
@@ -131,8 +165,10 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
         Bond the layers at the pins (woven only).
     x : (n, 3) float, optional
         Reference coordinates (default ``sheet.vertices``).
+    bending : {"ebst", "plate", "hinge"}, optional
+        Bending element; default the section's (:meth:`WovenSection.bending_model`).
     section : WovenSection, dict or None
-        Section model and continuous thickness (see :class:`WovenSection`).
+        Section model, continuous thickness and bending element (see :class:`WovenSection`).
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
@@ -140,6 +176,9 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
     sec = WovenSection.coerce(section)
     if sec.kind not in ("regions", "edges"):
         raise SolverError(f"section.kind: unknown section model {sec.kind!r}; choose 'regions' or 'edges'")
+    if bending is not None:
+        sec = dataclasses.replace(sec, bending=bending)
+    bending = sec.bending_model()
     E, nu = mat.E, mat.nu
     t = float(sheet.thickness)
     if not np.isfinite(t) or t <= 0:
