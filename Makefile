@@ -1,13 +1,15 @@
 # wovenscan -- the two commands of README: `make demo` and `make test`.
 # Each creates/reuses .venv, installs the system libraries open3d and off-screen
-# pyvista need (as root; otherwise it prints the apt command and stops), then the
-# package with its test extras.
+# pyvista need, and CHOLMOD (SuiteSparse) with an optimised BLAS and a C compiler for
+# scikit-sparse, which pip builds from source (as root; otherwise it prints the apt
+# command and stops), then the package with its test extras.
 
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-SYSDEPS := libusb-1.0-0 libegl1 libgl1-mesa-dri libosmesa6 libgomp1
+SYSDEPS := libusb-1.0-0 libegl1 libgl1-mesa-dri libosmesa6 libgomp1 \
+           libsuitesparse-dev libopenblas0-pthread gcc libc6-dev python3-dev
 DEMO_SCENE ?= data/samples/bi3_woven
 PYTEST_ARGS ?=
 
@@ -47,7 +49,7 @@ venv: $(STAMP)
 
 # Peers for the benchmarks under pipelines/ (never needed by the tests): Python
 # packages into the venv, and (as root) Octave for MERLIN2 and the CloudCompare CLI.
-BENCH_PIP := libigl point-cloud-utils pymeshlab small-gicp triangle rtree cholespy scikit-fem
+BENCH_PIP := libigl point-cloud-utils pymeshlab small-gicp triangle rtree cholespy scikit-fem pypardiso
 BENCH_APT := octave cloudcompare
 MERLIN ?=
 

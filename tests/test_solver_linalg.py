@@ -9,6 +9,7 @@ import scipy.sparse.linalg as spla
 from wovenscan.errors import SolverError
 from wovenscan.geometry import corner_mesh
 from wovenscan.solver import linalg, linear_solve, make_supports, nodal_load, sheet_model
+from wovenscan.sparse import backends, multifrontal
 
 #: agreement of two direct solves of the same well-conditioned system
 AGREE_RTOL = 1e-9
@@ -110,7 +111,7 @@ def test_linear_stiffness_same_with_nested_dissection(bi3_system, monkeypatch):
     node = int(sheet.centre)
     f = nodal_load(sheet.n_vertices, [node], [0.0, 0.0, -1.0])
     r_mmd = linear_solve(model, sup, f, prestress=False)
-    monkeypatch.setattr(linalg, "ND_MIN_DOFS", 0)
+    monkeypatch.setattr(backends, "ND_MIN_DOFS", 0)
     r_nd = linear_solve(model, sup, f, prestress=False)
     assert "factor_numeric" in r_nd.times and "factor_numeric" not in r_mmd.times
     k_mmd, k_nd = 1.0 / r_mmd.compliance, 1.0 / r_nd.compliance
@@ -145,7 +146,7 @@ def test_bad_arguments():
 
 
 def test_blas_threads_restores_the_thread_count():
-    handles = linalg._openblas_handles()
+    handles = linalg.blas_threads.handles()
     before = [g() for _, g in handles]
     with linalg.blas_threads(1):
         assert all(g() == 1 for _, g in handles)
@@ -156,10 +157,10 @@ def test_threaded_fronts_give_the_same_factor(bi3_system, monkeypatch):
     """Large fronts on several BLAS threads: same solution, thread count restored."""
     sheet, _, sup, K = bi3_system
     b = np.random.default_rng(1).normal(size=K.shape[0])
-    handles = linalg._openblas_handles()
+    handles = linalg.blas_threads.handles()
     before = [g() for _, g in handles]
     x1 = linalg.factorize(K, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd", threads=1).solve(b)
-    monkeypatch.setattr(linalg, "PARALLEL_FRONT_ROWS", 0)  # every front on 2 threads
+    monkeypatch.setattr(multifrontal, "PARALLEL_FRONT_ROWS", 0)  # every front on 2 threads
     x2 = linalg.factorize(K, coords=sheet.vertices, dof_node=sup.free // 3, ordering="nd", threads=2).solve(b)
     assert np.linalg.norm(x2 - x1) / np.linalg.norm(x1) < 1e-10
     assert [g() for _, g in handles] == before
@@ -229,7 +230,7 @@ def test_median_sides_ranks_like_lexsort():
 def test_tree_parallel_factor_is_the_serial_factor(bi3_system, monkeypatch):
     """Subtrees on two worker threads (dynamic schedule) give the serial factor's
     solution; a matrix that is not positive definite fails the same way in both."""
-    monkeypatch.setattr(linalg, "PARALLEL_MIN_FLOPS", 0.0)
+    monkeypatch.setattr(multifrontal, "PARALLEL_MIN_FLOPS", 0.0)
     sheet, _, sup, K = bi3_system
     coords, dn = sheet.vertices, sup.free // 3
     b = np.random.default_rng(2).normal(size=(K.shape[0], 3))
@@ -293,7 +294,7 @@ def test_small_factorisations_run_serially():
 def test_disconnected_parts_and_empty_matrix(monkeypatch):
     """Two disconnected grids: the first separator is empty (a front without own DOFs);
     an empty matrix factorises and solves to an empty vector."""
-    monkeypatch.setattr(linalg, "PARALLEL_MIN_FLOPS", 0.0)
+    monkeypatch.setattr(multifrontal, "PARALLEL_MIN_FLOPS", 0.0)
     K1, c1, d1 = grid_laplacian(10)
     K = sp.block_diag([K1, 2.0 * K1]).tocsr()
     coords = np.vstack([c1, c1 + [100.0, 0.0, 0.0]])
@@ -363,97 +364,6 @@ def test_more_cut_directions_give_a_cheaper_factor():
     assert np.linalg.norm(xs[1] - xs[0]) / np.linalg.norm(xs[0]) < AGREE_RTOL
     with pytest.raises(SolverError, match="dissection_tree: directions must be 1..64, got 65"):
         linalg.dissection_tree(sheet.vertices[used], G, directions=65)
-
-
-def _wait_touched(arena, nbytes, timeout=30.0):
-    import time
-
-    t0 = time.perf_counter()
-    while arena.touched < nbytes and time.perf_counter() - t0 < timeout:
-        time.sleep(0.001)
-    return arena.touched
-
-
-def test_prefault_arena_gives_zero_separate_buffers():
-    arena = linalg._Prefault(4 * linalg._Prefault.CHUNK)
-    assert _wait_touched(arena, linalg._Prefault.CHUNK) >= linalg._Prefault.CHUNK
-    a, b = arena.take([1000, 3])
-    assert a.dtype == np.float64 and a.shape == (1000,) and b.shape == (3,)
-    assert not a.any() and not b.any()
-    assert a.ctypes.data % 64 == 0 and b.ctypes.data % 64 == 0
-    a[:] = 1.0
-    b[:] = 2.0
-    assert a.sum() == 1000.0 and b.sum() == 6.0  # no overlap
-    arena.give_back(a)  # whole pages only: b, on a page shared with a, keeps its values
-    assert not a[:512].any() and a[512:].sum() == 488.0  # a's first page is returned (zero again)
-    assert b.sum() == 6.0
-    assert linalg._Prefault(linalg._Prefault.CHUNK).take([linalg._Prefault.CHUNK]) is None  # does not fit
-
-
-def test_prefault_writes_where_madvise_populate_is_refused(monkeypatch):
-    """Kernels before 5.14 refuse MADV_POPULATE_WRITE: the pages are then written."""
-    calls = []
-
-    def refused(address, length):
-        calls.append(length)
-        return -1
-
-    monkeypatch.setattr(linalg, "_populate_write", lambda: refused)
-    arena = linalg._Prefault(3 * linalg._Prefault.CHUNK)
-    assert _wait_touched(arena, 2 * linalg._Prefault.CHUNK) >= 2 * linalg._Prefault.CHUNK
-    (a,) = arena.take([linalg._Prefault.CHUNK // 8])
-    assert len(calls) == 1 and not a.any()  # asked once, then written
-
-
-def test_prefault_is_skipped_where_it_cannot_map(monkeypatch):
-    import mmap
-
-    import os
-
-    assert linalg._Prefault.for_dofs(linalg.PREFAULT_MIN_DOFS - 1) is None  # small matrix
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
-    arena = linalg._Prefault.for_dofs(10 ** 6)
-    assert isinstance(arena, linalg._Prefault)
-    arena.finish()  # stop its thread (it would map up to its bound, GBs here)
-    assert arena.touched <= arena.size
-    del arena
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
-    assert linalg._Prefault.for_dofs(10 ** 6) is None  # one CPU: nothing runs beside the ordering
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
-
-    def refuse(*args, **kwargs):
-        raise OSError(12, "Cannot allocate memory")
-
-    monkeypatch.setattr(mmap, "mmap", refuse)  # strict overcommit: the reservation fails
-    assert linalg._Prefault.for_dofs(10 ** 6) is None
-
-
-def test_prefaulted_factor_is_the_same(bi3_system, monkeypatch):
-    """L and the update stack cut from a pre-touched mapping give the same solution (to
-    rounding: BLAS results depend on alignment, and on the schedule of the two worker
-    threads, by ~4e-15 here), in the factorisation and through factorize (forced on a
-    small matrix)."""
-    sheet, _, sup, K = bi3_system
-    dn = sup.free // 3
-    b = np.random.default_rng(1).normal(size=K.shape[0])
-    used, local = np.unique(dn, return_inverse=True)
-    key, depth = linalg.dissection_tree(sheet.vertices[used], linalg.node_graph(K, local, len(used)))
-    perm = linalg.dof_permutation(np.argsort(key, kind="stable"), local)
-    ref = linalg.MultifrontalCholesky(K, key[local[perm]], depth, perm=perm)
-    assert ref.prefaulted == 0 and "prefault" not in ref.times
-    arena = linalg._Prefault(64 * linalg._Prefault.CHUNK)
-    _wait_touched(arena, linalg._Prefault.CHUNK)
-    mf = linalg.MultifrontalCholesky(K, key[local[perm]], depth, perm=perm, prefault=arena)
-    assert mf.prefaulted > 0 and "prefault" in mf.times
-    x, xr = mf.solve(b[perm]), ref.solve(b[perm])
-    assert np.linalg.norm(x - xr) / np.linalg.norm(xr) < 1e-12
-    x0 = linalg.factorize(K, coords=sheet.vertices, dof_node=dn, ordering="nd").solve(b)
-    monkeypatch.setattr(linalg, "PREFAULT_MIN_DOFS", 0)
-    monkeypatch.setattr(linalg._Prefault, "CHUNK", 1 << 20)  # the bound for m = 3774 is 16 MB
-    fac = linalg.factorize(K, coords=sheet.vertices, dof_node=dn, ordering="nd")
-    assert "prefault" in fac.times
-    x1 = fac.solve(b)
-    assert np.linalg.norm(x1 - x0) / np.linalg.norm(x0) < 1e-12
 
 
 def test_int64_indices_give_the_same_factor(bi3_system):

@@ -154,7 +154,7 @@ def test_supernodal_ldl_matches_dense_solve(rng):
     import scipy.sparse as sp
 
     from wovenscan.solver._kernels import SupernodalLDL, SymmetricLDL
-    from wovenscan.solver.solve import _fill_reducing_order
+    from wovenscan.sparse import minimum_degree as _fill_reducing_order
 
     n = 60
     A = sp.random(n, n, density=0.08, random_state=np.random.RandomState(3)) + sp.eye(n)

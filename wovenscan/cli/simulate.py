@@ -1,7 +1,7 @@
 """``wovenscan simulate``: bar-and-hinge rest shapes and linear stiffness of corners.
 
     wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
-    wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--json]
+    wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--solver NAME] [--json]
         [--load-model disc|plate|point] [--load-radius MM] [--support-radius MM]
         [--model tri|n5b8-ribbon] [--section regions|edges] [--band-width MM] [--pin-radius MM]
         [--continuous-thickness paper|2t|MM]
@@ -66,6 +66,9 @@ def add_arguments(parser):
                         help="width of the single-layer bands about ribbon lines and seams (mm), default half a "
                              "ribbon width")
     parser.add_argument("--pin-radius", type=float, default=None, help="radius of a pin's bonded disc (mm), default 3")
+    parser.add_argument("--solver", choices=["multifrontal", "cholmod", "pardiso", "superlu"], default=None,
+                        help="stiffness: sparse direct solver backend (default: the fastest installed; "
+                             "see wovenscan.sparse)")
     parser.add_argument("--continuous-thickness", default=None,
                         help="continuous counterpart: 'paper' (0.3556 mm, default for the paper's ribbons), "
                              "'2t', or a thickness in mm")
@@ -144,12 +147,15 @@ def run(args) -> int:
                   f"residual {r.residual:.3g} N, max seam strain {r.max_seam_strain:.3g}, "
                   f"L̄ {r.lbar:g} mm, converged={r.converged} -> {ply}")
         return 0 if r.converged else 1
+    from ..sparse import default_backend, use_backend
+
     cases = [True, False] if args.compare else [not args.continuous]
     res = {}
     for wv in cases:
-        s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv, load_model=args.load_model,
-                             load_radius=args.load_radius, support_radius=args.support_radius,
-                             model=args.model, section=section)
+        with use_backend(args.solver):
+            s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv, load_model=args.load_model,
+                                 load_radius=args.load_radius, support_radius=args.support_radius,
+                                 model=args.model, section=section)
         res["woven" if wv else "continuous"] = {
             "k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "energy_stretch": s.energy_stretch,
             "energy_bend": s.energy_bend, "energy_prestress": s.energy_prestress, "section": s.section,
@@ -161,6 +167,7 @@ def run(args) -> int:
             "rest_energy": s.rest.energy if s.rest else None}
     rec = {"topology": f"Bi{n}", "load": args.load, "model": args.model,
            "h": None if args.model == "n5b8-ribbon" else args.h, "n_vertices": sheet.n_vertices, "results": res,
+           "solver": args.solver or default_backend(),
            "units": {"k0": "N/mm", "displacement": "mm", "P": "N", "load_radius": "mm", "support_radius": "mm",
                      "energy_stretch": "N*mm", "energy_bend": "N*mm", "energy_prestress": "N*mm"},
            "material": {"E": mat.E, "nu": mat.nu}}

@@ -266,17 +266,13 @@ def _spring_diag(sup: Supports) -> np.ndarray:
 
 
 def _factor_solve(K: sp.csr_matrix, b: np.ndarray, *, coords=None, dof_node=None, info: bool = False):
-    """Direct sparse solve; b may be (n,) or (n, k) (see :func:`wovenscan.solver.linalg.solve`).
+    """Direct sparse solve with a residual check and fallbacks; b may be (n,) or (n, k)
+    (:func:`wovenscan.sparse.solve`: the backend of :func:`wovenscan.sparse.use_backend`,
+    else the nested-dissection multifrontal Cholesky where node ``coords`` (n, 3) and
+    ``dof_node`` (node of each row of K) are given and K is large, else SuperLU)."""
+    from .. import sparse
 
-    Without ``coords``: SuperLU in symmetric mode (minimum degree on Aᵀ+A, diagonal
-    pivots), falling back to COLAMD with partial pivoting where that factorization is
-    inaccurate (indefinite tangents near limit points). With node ``coords`` (n, 3)
-    and ``dof_node`` (node of each row of K) and at least ``linalg.ND_MIN_DOFS`` rows:
-    a nested-dissection multifrontal Cholesky first (positive definite K).
-    """
-    from . import linalg
-
-    return linalg.solve(K, b, coords=coords, dof_node=dof_node, info=info)
+    return sparse.solve(K, b, coords=coords, dof_node=dof_node, info=info)
 
 
 class _Tangent:
@@ -351,22 +347,21 @@ class _System:
     def solve(self, K: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
         """Solve ``K x = b`` on the free DOFs.
 
-        Systems up to :data:`LDL_MAX_DOF` unknowns use :class:`~wovenscan.solver._kernels.SupernodalLDL`
-        with the ordering and symbolic analysis of the first call reused for every later
-        matrix of the same pattern (the model's pattern keeps it between solves); a zero
-        pivot or a residual above 1e-8·‖b‖ falls back to the pivoting sparse solver.
+        Systems up to :data:`LDL_MAX_DOF` unknowns are refactored with the analysis of
+        the first matrix of their pattern (:func:`_ldl_for`, kept on the model's
+        pattern between solves); a zero pivot or a residual above 1e-8·‖b‖ falls back
+        to the pivoting sparse solver.
         """
         if K.shape[0] <= LDL_MAX_DOF:
             if K is self._last_K and self._last_ldl is not None:
-                ldl = self._last_ldl  # a tangent of this system: structure already checked
+                fac = self._last_ldl  # a tangent of this system: structure already checked
             else:
-                ldl = _ldl_for(self.model, self.free, K)
+                fac = _ldl_for(self.model, self.free, K)
                 if K is self._last_K:
-                    self._last_ldl = ldl
-            if ldl is not None:
-                x = ldl.solve(K.data, b)
-                if x is not None:
-                    return x
+                    self._last_ldl = fac
+            x = _refactor_solve(fac, K, b)
+            if x is not None:
+                return x
         return _factor_solve(K.tocsr() if isinstance(K, _Tangent) else K, b)
 
     def scale(self, lam):
@@ -388,34 +383,37 @@ def _diagonal_positions(K: sp.csr_matrix) -> np.ndarray:
 
 
 def _ldl_for(model: Model, free: np.ndarray, K: sp.csr_matrix):
-    """The cached :class:`SymmetricLDL` of this pattern (built on first use), or None."""
-    from ._kernels import SupernodalLDL
+    """The cached analysis (:func:`wovenscan.sparse.analyze`, our LDLᵀ: pivots give the
+    inertia) of this pattern, made on first use."""
+    from .. import sparse
 
     pat = model.pattern
     cache = pat.__dict__.setdefault("_ldl_cache", {})
     key = (K.shape[0], len(K.indices), hash(free.tobytes()))
-    ldl = cache.get(key)
-    if ldl is not None and ldl.matches(K.indptr, K.indices):
-        return ldl
-    perm = _fill_reducing_order(K)
-    ldl = SupernodalLDL(K.indptr, K.indices, perm)
+    fac = cache.get(key)
+    if fac is not None and fac.matches(K.indptr, K.indices):
+        return fac
+    fac = sparse.analyze(K.tocsr() if isinstance(K, _Tangent) else K, backend="multifrontal", inertia=True)
     if len(cache) > 8:
         cache.clear()
-    cache[key] = ldl
-    return ldl
+    cache[key] = fac
+    return fac
 
 
-def _fill_reducing_order(K: sp.csr_matrix) -> np.ndarray:
-    """Minimum-degree ordering on Aᵀ+A (SuperLU's, from one symmetric-mode factorisation);
-    reverse Cuthill--McKee where that factorisation fails."""
-    Kc = sp.csc_matrix((K.data, K.indices, K.indptr), shape=K.shape)
+def _refactor_solve(fac, K, b: np.ndarray, data=None, rtol: float = 1e-8):
+    """Refactor ``fac`` with K's values (or ``data`` in K's pattern) and solve; None
+    where the factor fails or ‖K x − b‖ > rtol·‖b‖."""
+    from ..sparse._ldl import csr_residual_norm2
+
+    data = K.data if data is None else data
     try:
-        lu = spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        return np.argsort(lu.perm_c)
-    except RuntimeError:
-        from scipy.sparse.csgraph import reverse_cuthill_mckee
-
-        return np.asarray(reverse_cuthill_mckee(K.tocsr(), symmetric_mode=True), np.int64)
+        fac.refactor(data)
+    except SolverError:
+        return None
+    x = fac.solve(b)
+    b2, x2 = np.reshape(b, (K.shape[0], -1)), np.reshape(x, (K.shape[0], -1))
+    rr, bb = csr_residual_norm2(K.shape[0], K.indptr, K.indices, data, x2, b2)
+    return x if np.isfinite(rr) and rr <= rtol * rtol * max(bb, 1e-300) else None
 
 
 def _norm(v) -> float:
@@ -528,15 +526,16 @@ class NewtonStats:
 
 class _ShiftedLDL:
     """LDLᵀ of ``K + σ·diag(|K_ii|)`` for the tangents of one :class:`_System`, the
-    symbolic analysis done once (kept on the model's pattern) and only the numeric
-    factorisation repeated; the pivots' signs give the inertia (Sylvester), so a
+    analysis done once (kept on the model's pattern, :func:`_ldl_for`) and only the
+    numeric factorisation repeated; the pivots' signs give the inertia (Sylvester), so a
     factor with no pivot ≤ 0 certifies that the shifted matrix is positive definite."""
 
     def __init__(self, sys: "_System", K: "_Tangent", stats: NewtonStats):
         pat = sys.model.pattern
         before = len(pat.__dict__.get("_ldl_cache", {}))
         hit = before and (K.shape[0], len(K.indices), hash(sys.free.tobytes())) in pat.__dict__["_ldl_cache"]
-        self.ldl = _ldl_for(sys.model, sys.free, K)
+        self.fac = _ldl_for(sys.model, sys.free, K)
+        self.K = K
         stats.symbolic += 0 if hit else 1
         self.dpos = _diagonal_positions(K.tocsr()) if sys._diag_pos is None else sys._diag_pos
         self.stats = stats
@@ -549,21 +548,33 @@ class _ShiftedLDL:
             dk = np.abs(data[self.dpos])
             data[self.dpos] += sigma * np.maximum(dk, 1e-12 * max(float(dk.mean()), 1e-300))
         self.stats.factorizations += 1
-        x = self.ldl.solve(data, b)
-        D = self.ldl.D
-        pd = bool(np.all(D > 0)) if x is not None else False
-        return x, pd
+        x = _refactor_solve(self.fac, K, b, data)
+        return x, bool(x is not None and self.fac.info.positive_definite)
 
     def resolve(self, b: np.ndarray) -> np.ndarray:
         """Solve with the last factor again: triangular solves only (a chord step)."""
-        from ._kernels import snode_solve
-
-        f = self.ldl
-        b2 = np.ascontiguousarray(b, dtype=np.float64).reshape(f.n, -1)
-        x = np.empty_like(b2)
-        snode_solve(f.n, f.P, f.sstart, f.rptr, f.xptr, f.rows, f.X, f.D, b2, x)
         self.stats.chord_solves += 1
-        return x.reshape(np.shape(b))
+        return self.fac.solve(np.asarray(b, np.float64))
+
+    @property
+    def ldl(self):
+        """The factor as :func:`wovenscan.solver.restmodes.stability` reads it:
+        ``solve(data, b)`` (refactor and solve; None where that fails) and the pivots ``D``."""
+        return _PivotView(self)
+
+
+class _PivotView:
+    __slots__ = ("_s",)
+
+    def __init__(self, shifted: _ShiftedLDL):
+        self._s = shifted
+
+    def solve(self, data, b):
+        return _refactor_solve(self._s.fac, self._s.K, b, data)
+
+    @property
+    def D(self):
+        return self._s.fac.pivots
 
 
 #: shift of the modified Newton tangent, relative to its diagonal: the first tried when

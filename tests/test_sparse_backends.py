@@ -1,0 +1,149 @@
+"""The sparse-solver interface and its backends against independent truths: dense
+solves, residuals, the inertia from the eigenvalues, and K_0 of one Bi3 through every
+installed backend."""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from wovenscan import sparse
+from wovenscan.errors import SolverError
+from wovenscan.geometry import corner_mesh
+from wovenscan.solver import linear_stiffness, make_supports, sheet_model
+
+#: agreement of two direct solves of the same well-conditioned system (rounding only)
+AGREE_RTOL = 1e-9
+INSTALLED = sparse.available_backends()
+
+
+def spd_and_indefinite(n=80, seed=3):
+    """A random sparse symmetric matrix shifted to be positive definite, and shifted to
+    be indefinite (nonsingular), with their dense forms."""
+    A = sp.random(n, n, density=0.06, random_state=np.random.RandomState(seed))
+    A = (A + A.T + sp.eye(n)).tocsr()
+    lo = np.linalg.eigvalsh(A.toarray()).min()
+    spd = (A + (1.0 - lo) * sp.eye(n)).tocsr()
+    ind = (A + (0.3 - lo - 1.0) * sp.eye(n)).tocsr()  # shifted below its lowest eigenvalue + 1
+    return spd, ind
+
+
+@pytest.fixture(scope="module")
+def bi3():
+    sheet = corner_mesh(3, h=5.0)
+    model = sheet_model(sheet)
+    sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
+    K = model.pattern.reduce(model.evaluate(geometric=False).K, sup.free)
+    return sheet, sup, K
+
+
+def test_multifrontal_and_superlu_are_always_there():
+    assert INSTALLED[0] == sparse.default_backend()
+    assert "multifrontal" in INSTALLED and "superlu" in INSTALLED
+    assert list(INSTALLED) == [b for b in sparse.PREFERENCE if b in INSTALLED]
+
+
+@pytest.mark.parametrize("backend", INSTALLED)
+def test_analyze_factor_refactor_solve_match_a_dense_solve(backend):
+    spd, _ = spd_and_indefinite()
+    rng = np.random.default_rng(0)
+    b = rng.normal(size=(spd.shape[0], 2))
+    fac = sparse.analyze(spd, backend=backend)
+    info = fac.factor(spd)
+    assert info.backend == backend and info.n == spd.shape[0]
+    ref = np.linalg.solve(spd.toarray(), b)
+    assert np.abs(fac.solve(b) - ref).max() < 1e-10 * np.abs(ref).max()
+    # new values, same pattern: the analysis is reused
+    K2 = spd.copy()
+    K2.data = K2.data * 1.5
+    K2 = (K2 + sp.diags(np.linspace(0.1, 1.0, spd.shape[0]))).tocsr()
+    K2.sort_indices()
+    assert fac.matches(K2.indptr, K2.indices)
+    fac.refactor(K2.data)
+    ref2 = np.linalg.solve(K2.toarray(), b[:, 0])
+    assert np.abs(fac.solve(b[:, 0]) - ref2).max() < 1e-10 * np.abs(ref2).max()
+
+
+def test_ldlt_counts_the_negative_eigenvalues():
+    """Sylvester: the pivots of K = L D Lᵀ have the signs of K's eigenvalues."""
+    spd, ind = spd_and_indefinite()
+    neg = int((np.linalg.eigvalsh(ind.toarray()) < 0).sum())
+    assert neg > 0
+    fac = sparse.analyze(ind, backend="multifrontal", inertia=True)
+    info = fac.factor(ind)
+    assert info.method == "ldl-mmd" and info.negative_pivots == neg and info.positive_definite is False
+    assert int((fac.pivots <= 0).sum()) == neg
+    assert fac.factor(spd).positive_definite and fac.info.negative_pivots == 0
+
+
+@pytest.mark.parametrize("backend", [b for b in INSTALLED if b in ("multifrontal", "cholmod")])
+def test_a_cholesky_refuses_an_indefinite_matrix(backend):
+    _, ind = spd_and_indefinite()
+    n = ind.shape[0]
+    coords = np.column_stack([np.arange(n), np.zeros(n), np.zeros(n)]).astype(float)
+    fac = sparse.analyze(ind, coords, dof_node=np.arange(n), backend=backend, ordering="nd" if
+                         backend == "multifrontal" else "amd")
+    with pytest.raises(SolverError, match="not positive definite"):
+        fac.factor(ind)
+
+
+def test_checked_solve_falls_back_to_a_fast_peer_first():
+    """Where ours refuses (indefinite), the next factorisation tried is PARDISO's
+    indefinite one or CHOLMOD where installed -- SuperLU only when neither is."""
+    _, ind = spd_and_indefinite()
+    n = ind.shape[0]
+    coords = np.column_stack([np.arange(n), np.zeros(n), np.zeros(n)]).astype(float)
+    b = np.arange(n, dtype=float)
+    x, info = sparse.solve(ind, b, coords=coords, dof_node=np.arange(n), ordering="nd", info=True)
+    assert np.linalg.norm(ind @ x - b) / np.linalg.norm(b) < 1e-10
+    assert info.tried[0].startswith("nd: ")
+    expect = "pardiso" if "pardiso" in INSTALLED else "superlu"  # CHOLMOD's Cholesky is skipped
+    assert info.backend == expect, info
+
+
+@pytest.mark.parametrize("backend", INSTALLED)
+def test_every_backend_gives_the_same_k0(backend, bi3):
+    """K_0 of a woven Bi3 (axial disc load) through each backend equals ours to 1e-9."""
+    sheet = corner_mesh(3, h=5.0)
+    ref = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
+    with sparse.use_backend(backend):
+        got = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
+    assert abs(got.k0 - ref.k0) / ref.k0 < AGREE_RTOL
+    # the same reduced matrix through the interface, with node coordinates
+    _, sup, K = bi3
+    f = np.zeros(K.shape[0])
+    f[::7] = 1.0
+    fac = sparse.analyze(K, sheet.vertices, dof_node=sup.free // 3, backend=backend)
+    fac.factor(K)
+    u = fac.solve(f)
+    u_ref = sparse.solve(K, f)
+    assert abs(f @ u - f @ u_ref) / abs(f @ u_ref) < AGREE_RTOL
+
+
+def test_cli_solver_option(capsys):
+    from wovenscan.cli import main
+
+    ks = {}
+    for name in INSTALLED:
+        assert main(["simulate", "stiffness", "bi3", "--h", "20", "--json", "--solver", name]) == 0
+        rec = json.loads(capsys.readouterr().out)
+        assert rec["solver"] == name
+        ks[name] = rec["results"]["woven"]["k0"]
+    k = ks["multifrontal"]
+    assert all(abs(v - k) / k < AGREE_RTOL for v in ks.values()), ks
+
+
+def test_bad_backend_names():
+    spd, _ = spd_and_indefinite()
+    with pytest.raises(SolverError, match="unknown backend 'mumps'"):
+        sparse.analyze(spd, backend="mumps")
+    with pytest.raises(SolverError, match="unknown backend"):
+        with sparse.use_backend("nope"):
+            pass
+    fac = sparse.analyze(spd, backend="superlu")
+    with pytest.raises(SolverError, match="factor a matrix first"):
+        fac.solve(np.ones(spd.shape[0]))
+    with pytest.raises(SolverError, match="expected 80 rows"):
+        fac.factor(spd)
+        fac.solve(np.ones(3))

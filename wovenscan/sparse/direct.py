@@ -1,0 +1,246 @@
+"""One-shot direct solves with a residual check and a fallback chain.
+
+:func:`solve` factorises K once and checks ‖K x − b‖/‖b‖; where the factorisation
+fails (not positive definite, singular) or the residual exceeds
+:data:`RESIDUAL_RTOL`, the next factorisation of the chain is tried. The chain starts
+with the backend asked for (:mod:`wovenscan.sparse.backends`; by default ours: the
+nested-dissection multifrontal Cholesky where node coordinates are given and K has
+:data:`~wovenscan.sparse.backends.ND_MIN_DOFS` rows or more, else SuperLU in symmetric
+mode) and goes on with the fastest factorisations that can take a matrix the first
+refused: PARDISO's symmetric indefinite factorisation (where installed), CHOLMOD's
+supernodal Cholesky (where installed, unless the matrix was found indefinite), SuperLU
+with diagonal pivots, and last SuperLU with partial pivoting (indefinite tangents near
+limit points).
+
+:func:`factorize` / :class:`Factor` are the single factorisations of the chain by
+their ordering names ("nd", "mmd", "colamd").
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import SolverError
+from . import backends as bk
+from .multifrontal import _csc
+from .ordering import LEAF_NODES
+
+#: relative residual ‖K x − b‖/‖b‖ above which a factor is rejected (a factor without
+#: pivoting of an ill-conditioned or indefinite K; rounding alone stays orders below)
+RESIDUAL_RTOL = 1e-8
+
+
+@dataclass
+class Factor:
+    """A factorisation of a symmetric matrix K, ready to solve.
+
+    Attributes
+    ----------
+    method : str
+        "multifrontal-nd" (nested-dissection multifrontal Cholesky), "superlu-mmd"
+        (SuperLU, minimum degree on Aᵀ+A, diagonal pivots) or "superlu-colamd"
+        (COLAMD, partial pivoting; indefinite matrices).
+    fill : int
+        Nonzeros of the factor(s): L for the Cholesky, L + U for SuperLU.
+    perm : (m,) int or None
+        DOF permutation (``perm[k]`` eliminated k-th) for "multifrontal-nd".
+    times : dict
+        Seconds per phase ("order", "factor" and the Cholesky's own phases).
+    """
+
+    method: str
+    fill: int
+    perm: np.ndarray | None = None
+    times: dict = field(default_factory=dict)
+    _impl: object = None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """x with K x = b; b (m,) or (m, k)."""
+        b = np.asarray(b, np.float64)
+        if self.perm is None:
+            return self._impl.solve(b)
+        y = self._impl.solve(b[self.perm])
+        x = np.empty_like(y)
+        x[self.perm] = y
+        return x
+
+
+def _resolve_ordering(ordering, m, coords, dof_node):
+    if ordering not in ("auto", "nd", "mmd", "colamd"):
+        raise SolverError(f"ordering: unknown value {ordering!r}; use 'auto', 'nd', 'mmd' or 'colamd'")
+    if ordering == "auto":
+        return "nd" if coords is not None and dof_node is not None and m >= bk.ND_MIN_DOFS else "mmd"
+    if ordering == "nd" and (coords is None or dof_node is None):
+        raise SolverError("ordering 'nd': needs coords (node coordinates) and dof_node (node of each DOF)")
+    return ordering
+
+
+def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.ndarray | None = None,
+              ordering: str = "auto", leaf: int = LEAF_NODES, threads: int | None = None) -> Factor:
+    """Factorise a symmetric stiffness matrix.
+
+    Parameters
+    ----------
+    K : (m, m) sparse
+        Symmetric matrix (CSR or CSC); positive definite for "nd".
+    coords : (n, 3) float, optional
+        Node coordinates (mm), for the nested-dissection ordering.
+    dof_node : (m,) int, optional
+        Node (row of ``coords``) of each DOF (row of K).
+    ordering : {"auto", "nd", "mmd", "colamd"}
+        "nd": nested dissection from ``coords`` and the multifrontal Cholesky;
+        "mmd": SuperLU with minimum degree on Aᵀ+A and diagonal pivots (symmetric
+        mode); "colamd": SuperLU with partial pivoting (indefinite matrices);
+        "auto": "nd" when coordinates are given and K has at least
+        :data:`~wovenscan.sparse.backends.ND_MIN_DOFS` rows, else "mmd".
+    leaf : int
+        Nested dissection: parts below this many nodes are not split.
+    threads : int, optional
+        "nd": worker and BLAS threads (default: OpenBLAS's own thread setting,
+        :func:`~wovenscan.sparse.threads.default_threads`).
+
+    Raises
+    ------
+    SolverError
+        Bad arguments, a singular matrix, or (for "nd") a matrix that is not positive
+        definite.
+    """
+    Kc = _csc(K)
+    method = _resolve_ordering(ordering, Kc.shape[0], coords, dof_node)
+    if method == "nd":
+        fac = bk.analyze(Kc, coords, dof_node=dof_node, backend="multifrontal", ordering="nd", leaf=leaf,
+                         threads=threads)
+        info = fac.factor(Kc)
+        return Factor(info.method, info.fill, fac._impl.perm, _legacy_times(info), fac._impl._mf)
+    fac = bk.analyze(Kc, backend="superlu", ordering=method)
+    info = fac.factor(Kc)
+    return Factor(info.method, info.fill, None, _legacy_times(info), fac._impl._lu)
+
+
+@dataclass
+class SolveInfo:
+    """How :func:`solve` got its answer.
+
+    Attributes
+    ----------
+    method : str
+        The factorisation that was kept (:attr:`FactorInfo.method`).
+    residual : float
+        ‖K x − b‖ / ‖b‖.
+    tried : list of str
+        Factorisations tried before it, with the reason each was rejected.
+    fill : int
+    times : dict
+    backend : str
+        The backend of the kept factorisation.
+    """
+
+    method: str
+    residual: float
+    tried: list = field(default_factory=list)
+    fill: int = 0
+    times: dict = field(default_factory=dict)
+    backend: str = ""
+
+
+#: the steps of the fallback chain: (backend, options)
+_STEPS = {"nd": ("multifrontal", {"ordering": "nd"}), "pardiso": ("pardiso", {"indefinite": True}),
+          "pardiso-spd": ("pardiso", {}),
+          "cholmod": ("cholmod", {"ordering": "amd"}), "mmd": ("superlu", {"ordering": "mmd"}),
+          "colamd": ("superlu", {"ordering": "colamd"})}
+
+
+def _chain(first: str, backend: str | None) -> list:
+    """Step names of the fallback chain (:data:`_STEPS`), from ``first`` (an ordering)
+    or, for a backend other than ours, from that backend."""
+    peers = [s for s in ("pardiso", "cholmod") if bk._BACKENDS[_STEPS[s][0]].installed()]
+    if backend not in (None, "multifrontal"):
+        head = {"pardiso": "pardiso-spd", "cholmod": "cholmod", "superlu": "mmd"}[backend]
+        return [head] + [s for s in peers + ["mmd", "colamd"] if s != head]
+    if first == "nd":
+        return ["nd"] + peers + ["mmd", "colamd"]
+    return {"mmd": ["mmd", "colamd"], "colamd": ["colamd"]}[first]
+
+
+def _factor_step(step: str, K, coords, dof_node):
+    name, opts = _STEPS[step]
+    fac = bk.analyze(K, coords, dof_node=dof_node, backend=name, **opts)
+    fac.factor(K)
+    return fac
+
+
+def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
+          dof_node: np.ndarray | None = None, ordering: str = "auto", info: bool = False,
+          backend: str | None = None):
+    """Direct sparse solve of K x = b (b (m,) or (m, k)) with a residual check.
+
+    Parameters
+    ----------
+    K : (m, m) sparse
+        Symmetric matrix.
+    b : (m,) or (m, k) float
+    coords, dof_node :
+        Node coordinates and the node of each DOF (nested dissection; see
+        :func:`factorize`).
+    ordering : {"auto", "nd", "mmd", "colamd"}
+        First factorisation of our backend (:func:`factorize`).
+    backend : str, optional
+        Start the chain with this backend (:func:`~wovenscan.sparse.backends.available_backends`);
+        default: the one set by :func:`~wovenscan.sparse.backends.use_backend`, else ours.
+
+    Returns
+    -------
+    x : (m,) or (m, k) float
+    info : SolveInfo
+        Only with ``info=True``.
+
+    Raises
+    ------
+    SolverError
+        K is singular (rigid-body modes or mechanisms), or every factorisation failed.
+    """
+    b = np.asarray(b, np.float64)
+    Kc = _csc(K)
+    backend = bk.check_backend(backend) if backend is not None else bk._ACTIVE.get()
+    first = _resolve_ordering(ordering, Kc.shape[0], coords, dof_node)
+    chain = _chain(first, backend)
+    bn = max(float(np.linalg.norm(b)), 1e-300)
+    tried = []
+    for k, step in enumerate(chain):
+        last = k == len(chain) - 1
+        if step == "cholmod" and any("not positive definite" in t for t in tried):
+            continue  # a Cholesky of an indefinite matrix fails as well
+        try:
+            fac = _factor_step(step, Kc, coords, dof_node)
+        except SolverError as exc:
+            if last:
+                raise
+            tried.append(f"{step}: {exc}")
+            continue
+        x = fac.solve(b)
+        if not np.all(np.isfinite(x)):
+            if last:
+                raise SolverError("stiffness matrix is singular (non-finite solution); check the supports")
+            tried.append(f"{step}: non-finite solution")
+            continue
+        res = float(np.linalg.norm(Kc @ x - b)) / bn
+        if res > RESIDUAL_RTOL and not last:
+            tried.append(f"{step}: residual {res:.2e} > {RESIDUAL_RTOL:g}")
+            continue
+        if info:
+            return x, SolveInfo(fac.info.method, res, tried, fac.info.fill, _legacy_times(fac.info), fac.backend)
+        return x
+
+
+def _legacy_times(fi: bk.FactorInfo) -> dict:
+    """Phase times under the names :class:`Factor` uses ("order", "factor", "symbolic",
+    "numeric" for the multifrontal Cholesky; "factor" alone for the others)."""
+    t = fi.times
+    if fi.method == "multifrontal-nd":
+        return {"order": t["order"], "factor": t["analyze"] - t["order"] + t["factor"], "symbolic": t["symbolic"],
+                "numeric": t["numeric"]}
+    return {"factor": t["analyze"] + t["factor"]}
