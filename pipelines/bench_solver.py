@@ -5,14 +5,16 @@
    dissection multifrontal Cholesky) and, alternately on the same reduced matrix, the
    previous SuperLU minimum-degree path, CHOLMOD via cholespy (when installed) and
    scipy's spsolve; time per stage, factor size and K_0 agreement
-   (``--max-nodes 1.1e5`` adds the 10⁵-node case, ``--scaling-only``).
+   (``--max-nodes 1.1e5`` adds the 10⁵-node case, ``--scaling-only``). cholespy runs
+   CHOLMOD's *simplicial* mode; the supernodal CHOLMOD and PARDISO peers are in
+   ``--peers`` (:mod:`bench_solver_peers`, all methods in one process).
 2. (optional, ``--merlin PATH``) MERLIN2 v1.1 as a peer on its GMiura example
    (GMiura_FreeformOri.obj, N5B8 auto calibration, displacement control, 200 steps)
    under GNU Octave, against wovenscan's MERLIN2-compatible N5B8 model on the same
    OBJ: force--displacement path (max relative difference per step) and time per
    Newton iteration. MERLIN2's code is read from PATH (a checkout), never copied.
 
-Usage: ``python pipelines/bench_solver.py [--quick] [--merlin PATH/TO/MERLIN2_v1.1 [--merlin-only]]``
+Usage: ``python pipelines/bench_solver.py [--quick] [--peers] [--merlin PATH/TO/MERLIN2_v1.1 [--merlin-only]]``
 Writes ``pipelines/results/solver_scaling.{md,csv}`` (and ``solver_merlin.{md,csv}``).
 """
 
@@ -48,7 +50,7 @@ def _blas_probe() -> float:
     """GFLOP/s of one-thread dgemm (1000², best of 3): how fast this shared host runs now."""
     from scipy.linalg import blas
 
-    from wovenscan.solver import linalg
+    from wovenscan import sparse as linalg
 
     a = np.asfortranarray(np.random.default_rng(0).random((1000, 1000)))
     best = np.inf
@@ -70,7 +72,7 @@ def _scaling_worker(h, method):
     """
     import resource
 
-    from wovenscan.solver import linalg
+    from wovenscan import sparse as linalg
 
     # warm-up (numba kernels loaded from their cache) outside the timings
     warm = corner_mesh(3, h=20.0)
@@ -105,7 +107,6 @@ def _scaling_worker(h, method):
         u = fac.solve(f)
         fill = fac.fill
         row["t_order_only_s"], row["t_factor_only_s"] = fac.times["order"], fac.times["factor"]
-        row["prefaulted_MiB"] = fac._impl.prefaulted / 2 ** 20
     elif method == "superlu-mmd":
         fac = linalg.factorize(Kff, ordering="mmd")
         u = fac.solve(f)
@@ -451,6 +452,8 @@ def main(argv=None):
                     help="scaling: largest mesh on which the peer solvers run (they are slow at 10^5)")
     ap.add_argument("--scaling-only", action="store_true", help="only the scaling table")
     ap.add_argument("--science-only", action="store_true", help="only the woven/continuous table")
+    ap.add_argument("--peers", nargs=argparse.REMAINDER,
+                    help="only the in-process peer table (bench_solver_peers.py; the arguments after it are its own)")
     ap.add_argument("--scaling-worker", nargs=2, metavar=("H", "METHOD"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.scaling_worker:
@@ -461,6 +464,11 @@ def main(argv=None):
     if args.science_only:
         science(10.0 if args.quick else 5.0)
         return 0
+    if args.peers is not None:
+        sys.path.insert(0, str(ROOT / "pipelines"))
+        import bench_solver_peers
+
+        return bench_solver_peers.main(args.peers)
     if args.merlin_only:
         merlin_compare(args.merlin, args.gmiura, steps=200 if not args.quick else 40, repeats=args.merlin_repeats)
         rest_shape_speed(((3, 10.0),) if args.quick else ((3, 5.0), (3, 2.5), (5, 6.5)))
@@ -477,9 +485,9 @@ def main(argv=None):
              f"end {os.getloadavg()[0]:.1f} (per row: load_1min); numpy {np.__version__}. Woven Bi3, material "
              "stiffness of the initial embedding (rest=False, prestress=False), three corners clamped, unit load "
              "at the centre along the axis. Each row is one run in a fresh process, methods alternating per size: "
-             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.solver.linalg: 12 cut directions per bisection; compiled fronts, in-place LAPACK/BLAS; subtrees and fronts on one worker thread per CPU, one BLAS thread each, the root chain on all of them; from 5e4 DOFs the factor's pages are mapped (madvise MADV_POPULATE_WRITE) by a background thread while the ordering runs, prefaulted_MiB of them); "
+             "wovenscan-nd = nested-dissection multifrontal Cholesky (wovenscan.sparse: 12 cut directions per bisection; compiled fronts, in-place LAPACK/BLAS; subtrees and fronts on one worker thread per CPU, one BLAS thread each, the root chain on all of them); "
              "superlu-mmd = the previous path (SuperLU, minimum degree on A^T+A, symmetric mode); "
-             "cholmod-cholespy = CHOLMOD through the cholespy wheel (peer, not a dependency); spsolve-colamd = "
+             "cholmod-cholespy = CHOLMOD through the cholespy wheel, which runs CHOLMOD's simplicial mode (the supernodal CHOLMOD and PARDISO are in solver_peers.md); spsolve-colamd = "
              "scipy's default. t_solve_s = ordering + factorisation + one solve on the same reduced matrix; "
              "t_order_only_s / t_factor_only_s = its ordering and factorisation; t_solve_repeat_s = the same solve again in the same process (not faster on this VM: it backs memory lazily and takes freed memory back, so the repeat touches fresh memory too); blas_gflops_1thread = one-thread dgemm speed of the host at the start of the row; "
              "t_linear_stiffness_s (ours) = the whole linear_stiffness call with its default disc load; "

@@ -213,13 +213,15 @@ def main(argv=None):
     load0 = os.getloadavg()
     up0 = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     runs = []
+    sheet, sup, K, f = bi3_system(10.0)
+    for m in _methods(sheet.n_vertices, np.inf):  # warm-up: kernels loaded, libraries mapped
+        run_one(m, K, f, sheet.vertices, sup.free // 3, base)
     for h, approx in SIZES:
         if approx > args.max_nodes:
             continue
         sheet, sup, K, f = bi3_system(h)
         coords, dof_node = sheet.vertices, sup.free // 3
         methods = _methods(sheet.n_vertices, args.superlu_max_nodes)
-        run_one("baseline", K, f, coords, dof_node, base)  # warm-up: kernels loaded, libraries mapped
         for r in range(args.rounds):
             time_round(r, methods, K, f, coords, dof_node, base, sheet.n_vertices, runs)
         if sheet.n_vertices <= args.refused_max_nodes:

@@ -147,3 +147,15 @@ def test_bad_backend_names():
     with pytest.raises(SolverError, match="expected 80 rows"):
         fac.factor(spd)
         fac.solve(np.ones(3))
+
+
+def test_default_small_solve_is_the_fastest_measured():
+    """Below ND_MIN_DOFS the default one-shot solve is CHOLMOD's where installed (the
+    fastest there in solver_peers.md), else SuperLU's; our LDLᵀ when named."""
+    spd, _ = spd_and_indefinite()
+    b = np.ones(spd.shape[0])
+    x, info = sparse.solve(spd, b, info=True)
+    assert info.backend == ("cholmod" if "cholmod" in INSTALLED else "superlu") and not info.tried
+    assert np.linalg.norm(spd @ x - b) < 1e-12 * np.linalg.norm(b) * 1e3
+    _, info = sparse.solve(spd, b, info=True, backend="multifrontal")
+    assert info.method == "ldl-mmd"
