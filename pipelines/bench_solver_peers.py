@@ -7,9 +7,11 @@ matrix, in ``--rounds`` rounds whose method order rotates (so that a change of t
 shared machine's load falls on all of them alike):
 
 - ``baseline`` -- the code before :mod:`wovenscan.sparse` (``--baseline-rev``, read with
-  ``git show`` into a cache folder): ``solver.linalg.factorize(..., ordering="nd")``;
-- ``ours`` -- :func:`wovenscan.sparse.analyze` with the default backend and the node
-  coordinates, ``factor``, ``solve``;
+  ``git show`` into a cache folder): its checked ``solver.linalg.solve`` with the node
+  coordinates (the same path choice as ``ours``);
+- ``ours`` -- the default checked :func:`wovenscan.sparse.solve` with the node
+  coordinates (what ``linear_solve`` runs: our multifrontal Cholesky from
+  ``ND_MIN_DOFS`` DOFs, SuperLU below), residual check included;
 - ``cholmod-amd`` / ``cholmod-metis`` / ``cholmod-nesdis`` -- CHOLMOD supernodal
   (scikit-sparse) with each ordering;
 - ``pardiso`` -- MKL PARDISO (pypardiso), symmetric positive definite;
@@ -92,12 +94,15 @@ def run_one(method, K, f, coords, dof_node, base):
     """(seconds for order + factor + solve, u, fill or -1)."""
     t0 = time.perf_counter()
     if method == "baseline":
-        fac = base.factorize(K, coords=coords, dof_node=dof_node, ordering="nd")
-        u, fill = fac.solve(f), fac.fill
+        u, info = base.solve(K, f, coords=coords, dof_node=dof_node, info=True)
+        fill = info.fill
+    elif method == "ours":
+        u, info = sparse.solve(K, f, coords=coords, dof_node=dof_node, info=True)
+        fill = info.fill
     else:
         backend, _, ordering = method.partition("-")
         kw = {"ordering": ordering} if ordering else {}
-        fac = sparse.analyze(K, coords, dof_node=dof_node, backend=None if backend == "ours" else backend, **kw)
+        fac = sparse.analyze(K, coords, dof_node=dof_node, backend=backend, **kw)
         fill = fac.factor(K).fill
         u = fac.solve(f)
     return time.perf_counter() - t0, u, fill
@@ -207,17 +212,20 @@ def main(argv=None):
     ap.add_argument("--superlu-max-nodes", type=float, default=3.1e4)
     ap.add_argument("--refused-max-nodes", type=float, default=1.2e5)
     ap.add_argument("--refactor-max-nodes", type=float, default=3.1e4)
+    ap.add_argument("--min-nodes", type=float, default=0, help="skip smaller meshes")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep the rows of an earlier solver_peers_runs.csv for the meshes skipped")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "pipelines"))
     base = baseline_module(args.baseline_rev)
     load0 = os.getloadavg()
     up0 = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    runs = []
+    runs = _earlier_runs(args.min_nodes, args.max_nodes) if args.keep else []
     sheet, sup, K, f = bi3_system(10.0)
     for m in _methods(sheet.n_vertices, np.inf):  # warm-up: kernels loaded, libraries mapped
         run_one(m, K, f, sheet.vertices, sup.free // 3, base)
     for h, approx in SIZES:
-        if approx > args.max_nodes:
+        if approx > args.max_nodes or approx < args.min_nodes:
             continue
         sheet, sup, K, f = bi3_system(h)
         coords, dof_node = sheet.vertices, sup.free // 3
@@ -231,6 +239,23 @@ def main(argv=None):
             refactor_rounds(max(args.rounds, 5), K, f, sheet.n_vertices, runs)
         write(summarise(runs), runs, _notes(up0, load0, args))
     return 0
+
+
+def _earlier_runs(min_nodes, max_nodes):
+    """Rows of meshes outside [min_nodes, max_nodes] from the last runs table (parsed)."""
+    path = RESULTS / "solver_peers_runs.csv"
+    if not path.exists():
+        return []
+    out = []
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            if not min_nodes <= int(r["nodes"]) <= max_nodes:
+                for k in ("nodes", "dofs", "round", "fill"):
+                    r[k] = int(r[k])
+                for k in ("t_s", "k0_N_per_mm", "residual", "load_1min"):
+                    r[k] = float(r[k])
+                out.append(r)
+    return out
 
 
 def _notes(up0, load0, args):

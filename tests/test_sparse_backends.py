@@ -11,7 +11,9 @@ import scipy.sparse as sp
 from wovenscan import sparse
 from wovenscan.errors import SolverError
 from wovenscan.geometry import corner_mesh
-from wovenscan.solver import linear_stiffness, make_supports, sheet_model
+from wovenscan.solver import linear_stiffness
+
+from test_solver_linalg import bi3_system  # noqa: F401  (the reduced Bi3 stiffness fixture)
 
 #: agreement of two direct solves of the same well-conditioned system (rounding only)
 AGREE_RTOL = 1e-9
@@ -27,15 +29,6 @@ def spd_and_indefinite(n=80, seed=3):
     spd = (A + (1.0 - lo) * sp.eye(n)).tocsr()
     ind = (A + (0.3 - lo - 1.0) * sp.eye(n)).tocsr()  # shifted below its lowest eigenvalue + 1
     return spd, ind
-
-
-@pytest.fixture(scope="module")
-def bi3():
-    sheet = corner_mesh(3, h=5.0)
-    model = sheet_model(sheet)
-    sup = make_supports(sheet.n_vertices, clamp=sheet.meta["patch_far_corners"])
-    K = model.pattern.reduce(model.evaluate(geometric=False).K, sup.free)
-    return sheet, sup, K
 
 
 def test_multifrontal_and_superlu_are_always_there():
@@ -103,7 +96,7 @@ def test_checked_solve_falls_back_to_a_fast_peer_first():
 
 
 @pytest.mark.parametrize("backend", INSTALLED)
-def test_every_backend_gives_the_same_k0(backend, bi3):
+def test_every_backend_gives_the_same_k0(backend, bi3_system):
     """K_0 of a woven Bi3 (axial disc load) through each backend equals ours to 1e-9."""
     sheet = corner_mesh(3, h=5.0)
     ref = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
@@ -111,7 +104,7 @@ def test_every_backend_gives_the_same_k0(backend, bi3):
         got = linear_stiffness(sheet, load="axial", rest=False, prestress=False)
     assert abs(got.k0 - ref.k0) / ref.k0 < AGREE_RTOL
     # the same reduced matrix through the interface, with node coordinates
-    _, sup, K = bi3
+    _, _, sup, K = bi3_system
     f = np.zeros(K.shape[0])
     f[::7] = 1.0
     fac = sparse.analyze(K, sheet.vertices, dof_node=sup.free // 3, backend=backend)
@@ -149,13 +142,13 @@ def test_bad_backend_names():
         fac.solve(np.ones(3))
 
 
-def test_default_small_solve_is_the_fastest_measured():
-    """Below ND_MIN_DOFS the default one-shot solve is CHOLMOD's where installed (the
-    fastest there in solver_peers.md), else SuperLU's; our LDLᵀ when named."""
+def test_small_solves_default_to_superlu_and_ours_when_named():
+    """Below ND_MIN_DOFS the default one-shot solve is SuperLU's symmetric mode; our LDLᵀ
+    when ``multifrontal`` is named."""
     spd, _ = spd_and_indefinite()
     b = np.ones(spd.shape[0])
     x, info = sparse.solve(spd, b, info=True)
-    assert info.backend == ("cholmod" if "cholmod" in INSTALLED else "superlu") and not info.tried
+    assert info.backend == "superlu" and info.method == "superlu-mmd" and not info.tried
     assert np.linalg.norm(spd @ x - b) < 1e-12 * np.linalg.norm(b) * 1e3
     _, info = sparse.solve(spd, b, info=True, backend="multifrontal")
     assert info.method == "ldl-mmd"

@@ -786,10 +786,11 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
     ``prestress=False`` (material stiffness of the current geometry only); their energy
     is ``energy_prestress``, outside the split.
 
-    Large systems (``linalg.ND_MIN_DOFS`` free DOFs or more) are factorised by the
-    nested-dissection multifrontal Cholesky of :mod:`wovenscan.solver.linalg`, ordered
-    from the node coordinates; smaller ones by SuperLU (minimum degree, symmetric
-    mode). Either falls back to partial pivoting where the residual check fails.
+    Large systems (``sparse.ND_MIN_DOFS`` free DOFs or more) are factorised by the
+    nested-dissection multifrontal Cholesky of :mod:`wovenscan.sparse`, ordered from
+    the node coordinates; smaller ones by CHOLMOD where installed, else SuperLU
+    (:func:`wovenscan.sparse.solve`; :func:`wovenscan.sparse.use_backend` picks another
+    backend). A failed factorisation or residual check falls back along its chain.
     ``times`` holds the stages (``factor_*``: ordering and factorisation phases).
     """
     import time

@@ -239,6 +239,12 @@ class _Pardiso(_Backend):
     def solve(self, b):
         return self._solver.solve(self._A, np.asarray(b, np.float64))
 
+    def __del__(self):  # MKL keeps the factor until told to release it
+        try:
+            self._solver.free_memory(everything=True)
+        except Exception:  # noqa: BLE001 - interpreter shutdown, a failed factorisation
+            pass
+
 
 class _SuperLU(_Backend):
     name = "superlu"

@@ -3,11 +3,10 @@
 :func:`solve` factorises K once and checks ‖K x − b‖/‖b‖; where the factorisation
 fails (not positive definite, singular) or the residual exceeds
 :data:`RESIDUAL_RTOL`, the next factorisation of the chain is tried. The chain starts
-with the backend asked for (:mod:`wovenscan.sparse.backends`), by default the fastest
-measured for the size (``pipelines/results/solver_peers.md``): our nested-dissection
-multifrontal Cholesky where node coordinates are given and K has
-:data:`~wovenscan.sparse.backends.ND_MIN_DOFS` rows or more, else CHOLMOD where
-installed, else SuperLU in symmetric mode; and goes on with the fastest factorisations that can take a matrix the first
+with the backend asked for (:mod:`wovenscan.sparse.backends`), by default ours: the
+nested-dissection multifrontal Cholesky where node coordinates are given and K has
+:data:`~wovenscan.sparse.backends.ND_MIN_DOFS` rows or more (the fastest measured there,
+``pipelines/results/solver_peers.md``), else SuperLU in symmetric mode; and goes on with the fastest factorisations that can take a matrix the first
 refused: PARDISO's symmetric indefinite factorisation (where installed), CHOLMOD's
 supernodal Cholesky (where installed, unless the matrix was found indefinite), SuperLU
 with diagonal pivots, and last SuperLU with partial pivoting (indefinite tangents near
@@ -155,14 +154,12 @@ _STEPS = {"nd": ("multifrontal", {"ordering": "nd"}), "ldl": ("multifrontal", {"
           "colamd": ("superlu", {"ordering": "colamd"})}
 
 
-def _chain(first: str, backend: str | None, auto: bool = True) -> list:
+def _chain(first: str, backend: str | None) -> list:
     """Step names of the fallback chain (:data:`_STEPS`).
 
     No backend named: ``first`` (the resolved ordering) decides -- "nd" (large, with
-    coordinates): ours, then the installed peers, then SuperLU; "mmd" (small): CHOLMOD
-    where installed (the fastest one-shot factorisation below
-    :data:`~wovenscan.sparse.backends.ND_MIN_DOFS`, ``solver_peers.md``), then SuperLU.
-    An ordering named (``auto`` False): its legacy chain ("mmd": SuperLU, then COLAMD).
+    coordinates): ours, then the installed peers, then SuperLU; "mmd" (small, or no
+    coordinates): SuperLU, then COLAMD.
     A backend named: that backend first ("multifrontal": "nd" or, small, our LDLᵀ),
     then the others in the same order.
     """
@@ -170,9 +167,7 @@ def _chain(first: str, backend: str | None, auto: bool = True) -> list:
     if backend is None:
         if first == "nd":
             return ["nd"] + peers + ["mmd", "colamd"]
-        if first == "mmd":
-            return [s for s in peers if s == "cholmod" and auto] + ["mmd", "colamd"]
-        return ["colamd"]
+        return {"mmd": ["mmd", "colamd"], "colamd": ["colamd"]}[first]
     head = {"multifrontal": "nd" if first == "nd" else "ldl", "pardiso": "pardiso-spd", "cholmod": "cholmod",
             "superlu": "mmd"}[backend]
     return [head] + [s for s in peers + ["mmd", "colamd"] if s != head]
@@ -219,7 +214,7 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
     Kc = _csc(K)
     backend = bk.check_backend(backend) if backend is not None else bk._ACTIVE.get()
     first = _resolve_ordering(ordering, Kc.shape[0], coords, dof_node)
-    chain = _chain(first, backend, ordering == "auto")
+    chain = _chain(first, backend)
     bn = max(float(np.linalg.norm(b)), 1e-300)
     tried = []
     for k, step in enumerate(chain):
