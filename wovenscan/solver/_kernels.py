@@ -13,8 +13,8 @@ blocks ``bmap[e, a*p + b]`` (block ids of :class:`~wovenscan.solver.assembly.Blo
 entry ``(r, c)`` of block ``q`` sits at ``data[rowpos[q, r] + c]`` (the three columns of a
 block are consecutive in its CSR rows).
 
-The sparse LDLᵀ that solves the Newton systems lives in :mod:`wovenscan.sparse._ldl`
-(its names are re-exported at the end of this module for the old import path).
+The sparse LDLᵀ that solves the Newton systems is :mod:`wovenscan.sparse._ldl` (its
+names are re-exported at the end of this module).
 
 All kernels are compiled with ``cache=True`` (first-call compile time is paid once per
 machine and reported separately by the benchmark).
@@ -801,9 +801,9 @@ def lsq_gradient_weights(P, valid, penalty, out):
             out[k, 1, j] = x2 / scale
 
 
-# the supernodal LDLᵀ moved to wovenscan.sparse; its names stay importable from here
+# the supernodal LDLᵀ of wovenscan.sparse, importable from here by its kernel names
 from ..sparse._ldl import (SupernodalLDL, csr_residual_norm2, ldl_structure, ldl_symbolic,  # noqa: E402,F401
                            snode_assembly_map, snode_factor_solve, snode_layout, snode_numeric, snode_solve)
 
-#: the up-looking LDLᵀ the supernodal one replaced; the name is kept for old imports
+#: the sparse LDLᵀ of the Newton systems under its general name
 SymmetricLDL = SupernodalLDL

@@ -1,5 +1,6 @@
-"""The solver's sparse linear algebra, now :mod:`wovenscan.sparse`; this module keeps
-the old import path and names (ordering, the multifrontal Cholesky, factorize/solve)."""
+"""Import path of :mod:`wovenscan.sparse` under the solver: the nested-dissection
+ordering, the multifrontal Cholesky and the checked ``factorize`` / ``solve`` by the
+names the solver's callers use."""
 
 from ..sparse.backends import ND_MIN_DOFS  # noqa: F401
 from ..sparse.direct import RESIDUAL_RTOL, Factor, SolveInfo, _resolve_ordering, factorize, solve  # noqa: F401
