@@ -67,6 +67,7 @@ bench: bench-setup
 	$(PY) pipelines/bench_registration.py
 	$(PY) pipelines/bench_curvature.py
 	$(PY) pipelines/bench_solver.py --max-nodes 1.2e5 $(if $(MERLIN),--merlin $(MERLIN))
+	$(PY) pipelines/bench_solver.py --peers --max-nodes 1.2e5 --rounds 3
 	$(PY) pipelines/bench_batch.py
 	$(PY) pipelines/bench_meshing.py
 	$(PY) pipelines/bench_io.py

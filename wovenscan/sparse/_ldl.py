@@ -64,6 +64,15 @@ def csr_residual_norm2(n, Ap, Ai, Ax, x, b):
 
 
 @njit(cache=True)
+def _int64_array(values):
+    """A typed list of ints as an int64 array."""
+    out = np.empty(len(values), np.int64)
+    for i in range(len(values)):
+        out[i] = values[i]
+    return out
+
+
+@njit(cache=True)
 def ldl_structure(n, Ap, Ai, P, Pinv, parent, Lp):
     """Row indices (ascending) of every column of L (strictly below the diagonal)."""
     Li = np.empty(Lp[n], np.int64)
@@ -93,10 +102,7 @@ def supernodes(n, parent, Lp):
         if not (parent[j - 1] == j and cnt[j - 1] == cnt[j] + 1):
             starts.append(j)
     starts.append(n)
-    out = np.empty(len(starts), np.int64)
-    for i in range(len(starts)):
-        out[i] = starts[i]
-    return out
+    return _int64_array(starts)
 
 
 @njit(cache=True)
@@ -140,10 +146,7 @@ def amalgamate(n, sstart, parent, Lp):
         l = l2
         true = true2
     out.append(n)
-    res = np.empty(len(out), np.int64)
-    for i in range(len(out)):
-        res[i] = out[i]
-    return res
+    return _int64_array(out)
 
 
 @njit(cache=True)

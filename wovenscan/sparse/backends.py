@@ -44,8 +44,9 @@ import scipy.sparse.linalg as spla
 from ..errors import SolverError
 from .multifrontal import _csc
 
-#: backends, fastest first, as measured at 1e3 to 1e5 nodes (order + factor + solve of
-#: the Bi3 stiffness, ``pipelines/results/solver_peers.md``)
+#: backends in the order of their measured order + factor + solve times on the Bi3
+#: stiffness from 1e3 to 1e5 nodes (``pipelines/results/solver_peers.md``; ours and
+#: PARDISO trade places at 1e5 nodes with the machine's load, CHOLMOD is behind both)
 PREFERENCE = ("multifrontal", "pardiso", "cholmod", "superlu")
 #: below this many DOFs ``"multifrontal"`` uses its supernodal LDLᵀ: the per-front
 #: overhead of the multifrontal tree outweighs its BLAS-3 speed on small systems
