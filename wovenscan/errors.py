@@ -70,3 +70,18 @@ class PipelineError(WovenscanError):
 
 class ForceDisplacementError(WovenscanError):
     """A force–displacement record (test machine CSV) is missing, malformed or unusable."""
+
+
+def one_line(exc: BaseException, *, with_type: bool = False) -> str:
+    """The message of ``exc`` on one line (whitespace runs collapsed), for stderr and logs.
+
+    An empty message gives the exception's type name. ``with_type``: errors that are not
+    :class:`WovenscanError` (a bug, or a library's own error) are prefixed with their type
+    name, which their message alone often does not say (``KeyError: 'x'``).
+    """
+    msg = " ".join(str(exc).split())
+    if not msg:
+        return type(exc).__name__
+    if with_type and not isinstance(exc, WovenscanError):
+        return f"{type(exc).__name__}: {msg}"
+    return msg

@@ -27,6 +27,7 @@ import warnings
 
 from .. import __version__
 from ..errors import WovenscanError
+from ..errors import one_line as _one_line
 
 
 def _command_modules() -> dict[str, str]:
@@ -120,10 +121,6 @@ def _closed_pipe() -> int:
     except (OSError, ValueError):  # stdout is no file (captured): nothing to flush
         pass
     return 141
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _format_warning(message, category, filename, lineno, line=None):

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from ..errors import InputError, PipelineError, WovenscanError
+from ..errors import InputError, PipelineError, one_line
 from ..validation import check_choice, check_positive
 
 
@@ -58,10 +58,7 @@ class TaskOutcome:
 
 
 def _one_line(exc: BaseException) -> str:
-    msg = " ".join(str(exc).split())
-    if isinstance(exc, WovenscanError):
-        return msg or type(exc).__name__
-    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+    return one_line(exc, with_type=True)
 
 
 def _call(fn: Callable, item) -> tuple:

@@ -24,9 +24,9 @@ import dataclasses
 from pathlib import Path
 
 from ..errors import PipelineError
+from ..io.manifest import ANALYSES  # noqa: F401 - the analyses a manifest may ask for
 from .graph import Node, Stage
 
-ANALYSES = ("validation", "curvature", "damage", "stiffness", "force_displacement")
 
 _P = "wovenscan.pipeline."
 
