@@ -45,6 +45,7 @@ sys.path.insert(0, str(REPO))
 
 from wovenscan.files import to_json, write_text_atomic  # noqa: E402
 from wovenscan.io import Scan, write_scan  # noqa: E402
+from wovenscan.primitives import vertex_normals  # noqa: E402
 from wovenscan.pipeline.codehash import stage_code_hash  # noqa: E402
 
 #: (folder, n, woven, seed)
@@ -111,14 +112,6 @@ def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     new = np.concatenate([np.column_stack([a, ab, ca]), np.column_stack([ab, b, bc]),
                           np.column_stack([ca, bc, c]), np.column_stack([ab, bc, ca])])
     return np.vstack([vertices, mid]), new
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    vn = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
-    return vn / np.linalg.norm(vn, axis=1, keepdims=True).clip(1e-300)
 
 
 def crease(vertices: np.ndarray, faces: np.ndarray, *, amplitude: float, width: float,

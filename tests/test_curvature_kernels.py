@@ -1,6 +1,6 @@
 """The compiled curvature kernels agree with their vectorized numpy references.
 
-Truths: the batched numpy quadric fit (``_quadric_fits_numpy`` with the PCA frame from
+Truths: the batched numpy quadric fit (``_curvature_reference.quadric_fits_numpy`` with the PCA frame from
 every neighbour), the vectorized mixed Voronoi areas and cotangents, and cKDTree
 k-nearest-neighbour interpolation. Only the summation order differs, so agreement is
 to rounding (``RTOL``).
@@ -13,6 +13,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from wovenscan.curvature import _geom, _kernels, surfaces
+import _curvature_reference as R
 from wovenscan.curvature import estimators as E
 
 #: rounding-level agreement (different summation order, Cholesky vs LU)
@@ -31,7 +32,7 @@ def test_numba_quadric_fits_match_numpy_reference(name, case):
     idx = np.arange(0, len(s.points), 5)
     kw = dict(case)
     r = kw.pop("radius") * _geom.median_spacing(s.points, tree)
-    a = E._quadric_fits_numpy(s.points, tree, idx, s.normals, r, want_var=True, pca_stride=1, **kw)
+    a = R.quadric_fits_numpy(s.points, tree, idx, s.normals, r, want_var=True, pca_stride=1, **kw)
     b = E._quadric_fits(s.points, tree, idx, s.normals, r, want_var=True, **kw)
     assert a["valid"].sum() > 0.5 * len(idx)
     np.testing.assert_array_equal(a["valid"], b["valid"])
@@ -49,7 +50,7 @@ def test_too_few_neighbours_are_invalid_in_both():
     tree = cKDTree(s.points)
     idx = np.arange(0, 2000, 10)
     r = 1.5 * _geom.median_spacing(s.points, tree)  # a handful of neighbours only
-    a = E._quadric_fits_numpy(s.points, tree, idx, s.normals, r, pca_stride=1)
+    a = R.quadric_fits_numpy(s.points, tree, idx, s.normals, r, pca_stride=1)
     b = E._quadric_fits(s.points, tree, idx, s.normals, r)
     assert (~a["valid"]).sum() > 0
     np.testing.assert_array_equal(a["valid"], b["valid"])
@@ -58,7 +59,7 @@ def test_too_few_neighbours_are_invalid_in_both():
 def test_mixed_voronoi_and_normals_match_numpy():
     s = surfaces.torus(5000, noise_rel=1e-2, seed=5)
     a, c = _geom.mixed_voronoi_areas(s.points, s.faces)
-    a0, c0 = _geom._mixed_voronoi_areas_numpy(s.points, s.faces)
+    a0, c0 = R.mixed_voronoi_areas_numpy(s.points, s.faces)
     np.testing.assert_allclose(a, a0, rtol=1e-12)
     np.testing.assert_allclose(c, c0, rtol=1e-10, atol=1e-12)
     # vertex normals: the area-weighted face normal sum, turned outward on a closed mesh
@@ -79,7 +80,7 @@ def test_grid_interpolation_matches_kdtree(scale):
     sites = _geom.voxel_subsample(s.points, scale)
     vals = np.random.default_rng(0).normal(size=(len(sites), 3))
     a = E._interpolate(s.points, s.points[sites], vals, scale)
-    b = E._interpolate_kdtree(s.points, s.points[sites], vals, scale)
+    b = R.interpolate_kdtree(s.points, s.points[sites], vals, scale)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 

@@ -10,14 +10,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-
-def face_normals_areas(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit face normals ``(m, 3)`` (right-hand winding) and face areas ``(m,)``."""
-    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
-    cr = np.cross(b - a, c - a)
-    area2 = np.linalg.norm(cr, axis=1)
-    nrm = cr / np.where(area2 > 0, area2, 1.0)[:, None]
-    return nrm, 0.5 * area2
+from ..primitives import face_normals_areas, tangent_frames  # noqa: F401 - used here and by estimators
 
 
 def mesh_vertex_normals(points: np.ndarray, faces: np.ndarray, closed: bool | None = None) -> np.ndarray:
@@ -78,37 +71,13 @@ def mixed_voronoi_areas(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
         ``cot[f, k]`` is the cotangent of the angle of face ``f`` at its corner ``k``.
 
     Computed by a compiled loop over faces (:func:`._kernels.mixed_voronoi`);
-    :func:`_mixed_voronoi_areas_numpy` is the vectorized reference.
+    the vectorized version the tests compare it with is
+    ``tests/_curvature_reference.py:mixed_voronoi_areas_numpy``.
     """
     from . import _kernels
 
     return _kernels.mixed_voronoi(np.ascontiguousarray(points, dtype=np.float64),
                                   np.ascontiguousarray(faces, dtype=np.int64), len(points))
-
-
-def _mixed_voronoi_areas_numpy(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorized reference of :func:`mixed_voronoi_areas` (same return values)."""
-    n = len(points)
-    P = [points[faces[:, k]] for k in range(3)]
-    # edge opposite corner k: from corner k+1 to k+2
-    cot = np.empty((len(faces), 3))
-    for k in range(3):
-        u = P[(k + 1) % 3] - P[k]
-        v = P[(k + 2) % 3] - P[k]
-        cr = np.linalg.norm(np.cross(u, v), axis=1)
-        cot[:, k] = np.einsum("ij,ij->i", u, v) / np.where(cr > 0, cr, np.inf)
-    _, farea = face_normals_areas(points, faces)
-    obtuse = cot < 0  # angle > 90 deg
-    any_obtuse = obtuse.any(axis=1)
-    contrib = np.zeros((len(faces), 3))
-    for k in range(3):
-        # Voronoi part at corner k: edges k->k+1 (opposite corner k+2) and k->k+2 (opposite k+1)
-        l01 = np.sum((P[(k + 1) % 3] - P[k]) ** 2, axis=1)
-        l02 = np.sum((P[(k + 2) % 3] - P[k]) ** 2, axis=1)
-        contrib[:, k] = (l01 * cot[:, (k + 2) % 3] + l02 * cot[:, (k + 1) % 3]) / 8.0
-    contrib[any_obtuse] = (farea[any_obtuse, None] / 4.0) * (1 + obtuse[any_obtuse])
-    area = np.bincount(faces.ravel(), weights=contrib.ravel(), minlength=n)
-    return area, cot
 
 
 def median_spacing(points: np.ndarray, tree: cKDTree | None = None) -> float:
@@ -209,19 +178,6 @@ def cloud_areas(points: np.ndarray, tree: cKDTree, k: int = 12) -> np.ndarray:
     k = int(min(k + 1, len(points)))
     d, _ = tree.query(points, k=k)
     return np.pi * d[:, -1] ** 2 / max(k - 1, 1)
-
-
-def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal tangent vectors ``e1, e2`` (each ``(n, 3)``) with ``e1 x e2 = normal``."""
-    nrm = normals
-    # pick the axis least aligned with the normal
-    ax = np.argmin(np.abs(nrm), axis=1)
-    a = np.zeros_like(nrm)
-    a[np.arange(len(nrm)), ax] = 1.0
-    e1 = np.cross(a, nrm)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(nrm, e1)
-    return e1, e2
 
 
 def voxel_subsample(points: np.ndarray, size: float) -> np.ndarray:

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import DeviationError, InputError
 from ..io.scan import Scan
+from ..primitives import face_normals_areas
 from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from .distance import (FEATURE_EDGE_AB, FEATURE_EDGE_BC, FEATURE_EDGE_CA, FEATURE_VERTEX_A,
                        FEATURE_VERTEX_B, FEATURE_VERTEX_C, DistanceResult, MeshDistance)
@@ -171,11 +172,8 @@ def tangential_offset(points, res: DistanceResult, vertices, faces):
         Absolute normal component (``nan`` for a degenerate face).
     """
     r = points - res.closest
-    tri = vertices[faces[res.face]]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    nn = np.linalg.norm(n, axis=1)
-    ok = nn > 0
-    n[ok] /= nn[ok, None]
+    n, area = face_normals_areas(vertices, faces[res.face])
+    ok = area > 0
     rn = np.einsum("ij,ij->i", r, n)
     tang = np.linalg.norm(r - rn[:, None] * n, axis=1)
     tang[~ok] = np.linalg.norm(r[~ok], axis=1)

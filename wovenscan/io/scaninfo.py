@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..primitives import face_areas
 from ..tolerances import TOL
 from .scan import Scan
 
@@ -134,9 +135,7 @@ def scan_info(scan: Scan, *, merge_rtol: float | None = None) -> ScanInfo:
     area = topo = None
     if scan.is_mesh:
         f = scan.faces
-        tri = pts[f]
-        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        areas = 0.5 * np.linalg.norm(cross, axis=1)
+        areas = face_areas(pts, f)
         repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
         degenerate = int((repeated | (areas <= tol * tol)).sum())
         area = float(areas.sum())

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
+from ..primitives import face_normals_areas
 from .registry import FORMATS, RawScan, strip_bom
 
 _BIN_DT = np.dtype([("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")])
@@ -92,9 +93,7 @@ def write_stl(scan, path, *, binary: bool = True, file_unit: str = "mm") -> None
     if scan.faces is None:
         raise FormatError(f"{path}: STL stores triangles only; this scan is a point cloud")
     tri = scan.points[scan.faces]
-    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    ln = np.linalg.norm(nrm, axis=1, keepdims=True)
-    nrm = np.divide(nrm, ln, out=np.zeros_like(nrm), where=ln > 0)
+    nrm, _ = face_normals_areas(scan.points, scan.faces)
     if binary:
         arr = np.zeros(len(tri), _BIN_DT)
         arr["n"], arr["v"] = nrm, tri

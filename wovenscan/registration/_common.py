@@ -7,6 +7,9 @@ import threading
 
 import numpy as np
 
+from ..primitives import apply_transform as apply  # noqa: F401 - the registration's names
+from ..primitives import axis_angle_matrix, homogeneous, rotation_angle, rotvec_to_matrix  # noqa: F401
+
 _O3D_LOCK = threading.RLock()
 
 
@@ -33,40 +36,6 @@ def open3d_single_threaded(fn):
             finally:
                 o3d.utility.set_max_threads(before)
     return wrapper
-
-
-def rotvec_to_matrix(w: np.ndarray) -> np.ndarray:
-    """Rodrigues: ``(3,)`` rotation vector (rad) -> ``(3, 3)`` rotation matrix."""
-    w = np.asarray(w, dtype=np.float64)
-    th = float(np.linalg.norm(w))
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if th < 1e-12:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + np.sin(th) / th * K + (1.0 - np.cos(th)) / th**2 * K @ K
-
-
-def axis_angle_matrix(axis, angle: float) -> np.ndarray:
-    """Rotation by ``angle`` (rad) about the unit ``axis``."""
-    a = np.asarray(axis, dtype=np.float64)
-    return rotvec_to_matrix(a / np.linalg.norm(a) * angle)
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """Angle (rad) of a rotation matrix."""
-    c = (np.trace(np.asarray(R)[:3, :3]) - 1.0) / 2.0
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
-def homogeneous(R: np.ndarray, t) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = np.asarray(t, dtype=np.float64)
-    return T
-
-
-def apply(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Apply a 4x4 transform to ``(n, 3)`` points."""
-    return pts @ T[:3, :3].T + T[:3, 3]
 
 
 def pca_frame(pts: np.ndarray):

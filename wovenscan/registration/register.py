@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import InputError, RegistrationError
 from ..io.scan import Scan
+from ..primitives import face_areas
 from ..tolerances import TOL, Tolerances
 from ..validation import as_points, check_choice, check_positive, check_surface_points
 from ._common import (open3d_single_threaded, apply, axis_angle_matrix, diagonal, estimate_normals, homogeneous,
@@ -402,7 +403,7 @@ def prepare_reference(reference, config: RegistrationConfig | None = None) -> Pr
 
 
 def _mesh_area(v, f) -> float:
-    return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+    return float(face_areas(v, f).sum())
 
 
 def _coerce(obj, name) -> Scan:

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.scan import Scan
+from ..primitives import face_normals_areas, random_rotation  # noqa: F401 - random_rotation: public here
 from ..units import normalize_unit, scale_to_mm
 from ..validation import as_faces, as_points, check_positive
 
@@ -211,16 +212,6 @@ class SimulatedScan:
 
     scan: Scan
     truth: ScanTruth
-
-
-def random_rotation(rng) -> np.ndarray:
-    """A rotation matrix uniformly distributed on SO(3) (unit quaternion)."""
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def _unit(v):
@@ -441,8 +432,7 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         d, prim = d[hit], prim[hit]
         # float64 refinement onto the hit triangle's plane
         a = AV[AF[prim, 0]]
-        nrm = np.cross(AV[AF[prim, 1]] - a, AV[AF[prim, 2]] - a)
-        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True).clip(1e-300)
+        nrm, _ = face_normals_areas(AV, AF[prim])
         dn = np.einsum("ij,ij->i", nrm, d)
         ok = np.abs(dn) > 1e-12
         tt = np.einsum("ij,ij->i", nrm, a - cam) / np.where(ok, dn, 1.0)

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
+from ..primitives import rotation_to_z as _rotation_to_z, vertex_areas as _nodal_areas, vertex_normals as _vertex_normals
 from ..geometry.sheet import SheetMesh
 from ..tolerances import TOL
 from ..validation import check_choice
@@ -206,15 +207,6 @@ class StiffnessResult:
     energy_prestress: float = 0.0
     model: str = "tri"
     section: dict = field(default_factory=dict)
-
-
-def _vertex_normals(x, faces):
-    cr = np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]])
-    nrm = np.zeros_like(x)
-    for c in range(3):
-        np.add.at(nrm, faces[:, c], cr)
-    ln = np.linalg.norm(nrm, axis=1, keepdims=True)
-    return nrm / np.where(ln > 0, ln, 1.0)
 
 
 def _outer_corners(sheet: SheetMesh) -> np.ndarray:
@@ -528,24 +520,6 @@ def _rest_multistart(sheet: SheetMesh, *, n_starts, seed, material, woven, ampli
 #: default radius of the loaded region of the axial load, relative to L̄ (6.5 mm for the
 #: paper's 65 mm patches: half a 13 mm ribbon width)
 LOAD_RADIUS_LBAR = 0.1
-
-
-def _rotation_to_z(d: np.ndarray) -> np.ndarray:
-    """Rotation matrix R with R d = e_z (d a unit vector)."""
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(d, z)
-    c = float(d @ z)
-    s = float(np.linalg.norm(v))
-    if s < 1e-14:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    k = v / s
-    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
-
-
-def _nodal_areas(x, faces):
-    area = 0.5 * np.linalg.norm(np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]), axis=1)
-    return np.bincount(faces.reshape(-1), weights=np.repeat(area / 3.0, 3), minlength=len(x))
 
 
 def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, woven: bool | None = None,
