@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
+from ..materials import MYLAR, MYLAR_THICKNESS
 
 
 def add_material_arguments(parser) -> None:
@@ -22,9 +23,9 @@ def add_material_arguments(parser) -> None:
                         help="ignore a scene.toml beside the scan file")
     parser.add_argument("--material", default=None, metavar="E,NU,SIGMA_Y",
                         help="Young's modulus (MPa), Poisson ratio, yield stress (MPa); "
-                             "default Mylar 4900,0.38,98")
+                             f"default Mylar {MYLAR.E:g},{MYLAR.nu:g},{MYLAR.sigma_y:g}")
     parser.add_argument("--thickness", type=float, default=None, metavar="MM",
-                        help="ribbon thickness t in mm (default 0.1905); the yield threshold "
+                        help=f"ribbon thickness t in mm (default {MYLAR_THICKNESS:g}); the yield threshold "
                              "uses h = t (woven) or h = 2t with --continuous")
     parser.add_argument("--continuous", action="store_true",
                         help="continuous shell: bending thickness h = 2t")

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import re
 
+from ..materials import MYLAR
+
 HELP = "bar-and-hinge simulation of corners: self-morphing rest shape, linear stiffness K_0"
 
 #: the paper's reported values (Tu & Filipov), printed for comparison only
@@ -46,8 +48,8 @@ def add_arguments(parser):
     parser.add_argument("--method", choices=["auto", "deflation", "multistart"], default="auto",
                         help="rest: systematic mode search (deflation, default) or the multi-start search")
     parser.add_argument("--seed", type=int, default=0, help="seed of the symmetry-breaking starts")
-    parser.add_argument("--E", type=float, default=4900.0, help="Young's modulus (MPa), default 4900 (Mylar)")
-    parser.add_argument("--nu", type=float, default=0.38, help="Poisson's ratio, default 0.38")
+    parser.add_argument("--E", type=float, default=MYLAR.E, help=f"Young's modulus (MPa), default {MYLAR.E:g} (Mylar)")
+    parser.add_argument("--nu", type=float, default=MYLAR.nu, help=f"Poisson's ratio, default {MYLAR.nu:g}")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.add_argument("--load-model", choices=["disc", "plate", "point"], default=None,
                         help="stiffness: uniform contact pressure on a disc, rigid frictionless plate, or point "

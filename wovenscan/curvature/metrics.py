@@ -21,10 +21,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import CurvatureError, InputError
+from ..materials import MYLAR as _MYLAR, MYLAR_THICKNESS
 from ..validation import check_positive
 
-#: Mylar defaults (DESIGN.md): E (MPa), nu, sigma_y (MPa), ribbon thickness t (mm)
-MYLAR = {"E": 4900.0, "nu": 0.38, "sigma_y": 98.0, "thickness": 0.1905}
+#: Mylar defaults (:mod:`wovenscan.materials`) as a mapping: E (MPa), nu, sigma_y (MPa),
+#: ribbon thickness t (mm)
+MYLAR = {"E": _MYLAR.E, "nu": _MYLAR.nu, "sigma_y": _MYLAR.sigma_y, "thickness": MYLAR_THICKNESS}
 
 TOP_FRACTION = 0.05
 

@@ -24,13 +24,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import CompatibilityError, GeometryError, InputError
+from ..materials import MYLAR_THICKNESS
 from ..tolerances import TOL
 from ..validation import check_positive
 
 #: the paper's prototype ribbons (Mylar): 135 x 13 x 0.1905 mm, five per group
 DEFAULT_RIBBON_LENGTH = 135.0
 DEFAULT_RIBBON_WIDTH = 13.0
-DEFAULT_RIBBON_THICKNESS = 0.1905
+DEFAULT_RIBBON_THICKNESS = MYLAR_THICKNESS
 DEFAULT_RIBBON_COUNT = 5
 #: patch side of the prototypes: five 13 mm ribbons side by side (dense weave)
 DEFAULT_PATCH_SIDE = DEFAULT_RIBBON_COUNT * DEFAULT_RIBBON_WIDTH

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..materials import MYLAR_THICKNESS
 from ..validation import as_faces, as_points
 
 REGION_GAP = 0
@@ -72,7 +73,7 @@ class SheetMesh:
     ribbon_line_edges: np.ndarray
     centre: int = -1
     pins: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    thickness: float = 0.1905
+    thickness: float = MYLAR_THICKNESS
     woven: bool = True
     lbar: float = float("nan")
     meta: dict = field(default_factory=dict)

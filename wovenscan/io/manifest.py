@@ -101,6 +101,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..errors import ManifestError, UnitError
+from ..materials import MYLAR_THICKNESS, Material
 from ..units import normalize_unit
 from ..validation import did_you_mean
 
@@ -120,18 +121,9 @@ class Ribbons:
 
     count: int = 5
     width: float = 13.0
-    thickness: float = 0.1905
+    thickness: float = MYLAR_THICKNESS
     gap: float = 0.0
     length: float = 135.0
-
-
-@dataclass(frozen=True)
-class Material:
-    """Sheet material: ``E`` and ``sigma_y`` in MPa (N/mm²), ``nu`` dimensionless."""
-
-    E: float = 4900.0
-    nu: float = 0.38
-    sigma_y: float = 98.0
 
 
 @dataclass(frozen=True)

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import re
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..errors import ManifestError, WovenscanError
 from ..units import scale_to_mm
 from ..validation import did_you_mean
 from .core import probe_scan, read_scan
-from .manifest import ANALYSES, MANIFEST_NAME, SceneManifest, known_assemblies, read_manifest
+from ..materials import Material
+from .manifest import ANALYSES, MANIFEST_NAME, Ribbons, SceneManifest, known_assemblies, read_manifest
 from .registry import FORMATS
 from .toml_writer import dumps_toml
 
@@ -196,11 +197,11 @@ def starter_manifest(folder) -> StarterManifest:
     proto["woven"] = woven
     comments["prototype.woven"] = "true: woven ribbons (thickness t); false: continuous sheet (2t)"
     proto["pins"] = 0
-    proto["ribbons"] = {"count": 5, "width": 13.0, "thickness": 0.1905, "gap": 0.0, "length": 135.0}
+    proto["ribbons"] = asdict(Ribbons())
     comments.update({"prototype.ribbons.count": "ribbons per group", "prototype.ribbons.width": "mm",
                      "prototype.ribbons.thickness": "mm (t)", "prototype.ribbons.gap": "mm",
                      "prototype.ribbons.length": "mm"})
-    proto["material"] = {"E": 4900.0, "nu": 0.38, "sigma_y": 98.0}
+    proto["material"] = asdict(Material())
     comments.update({"prototype.material.E": "MPa (Mylar)", "prototype.material.sigma_y": "MPa"})
     doc: dict = {"name": name, "prototype": proto}
     if scans:
