@@ -64,6 +64,17 @@ class Tolerances:
     #: inlier RMSE must stay below this fraction of the registration's fit distance (a wrong
     #: object spreads its residuals over the whole band: RMSE ~ 0.5 x fit distance)
     reg_max_rmse_fit: float = 0.3
+    #: exact ICP between two close shapes (shape distance of two mesh levels) stops when
+    #: its step |w| L + |t| falls below this x L (L the model size): far below the
+    #: adaptive tolerances (1e-2 L), above float64 round-off of the 6x6 solve
+    icp_step_rtol: float = 1e-10
+    # --- input checks -----------------------------------------------------------------
+    #: a user-given pose is accepted as a rotation when |R^T R - I| <= this (entrywise);
+    #: float64 matrices written with 10 or more digits pass, a shear or a scale does not
+    rotation_atol: float = 1e-9
+    #: a 3-column [0, 1] block of a point list counts as unit normals (not colours) when
+    #: every row's length is 1 within this (normals stored with 4 digits are within 1e-4)
+    unit_normal_atol: float = 1e-3
 
     def replaced(self, **changes) -> "Tolerances":
         """Return a copy with some tolerances changed (the original is unchanged)."""

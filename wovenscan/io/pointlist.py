@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, ScanIOError
+from ..tolerances import TOL
 from .registry import FORMATS, RawScan
 
 _NORMALS = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
@@ -138,7 +139,7 @@ def _is_color(a: np.ndarray) -> bool:
     if np.all(a == np.round(a)) and a.min() >= 0 and a.max() <= 255 and a.max() > 1:
         return True
     if a.min() >= 0 and a.max() <= 1:
-        return not np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=1e-3)
+        return not np.allclose(np.linalg.norm(a, axis=1), 1.0, atol=TOL.unit_normal_atol)
     return False
 
 

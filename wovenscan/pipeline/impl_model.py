@@ -31,58 +31,35 @@ def build_sheet(proto: dict, h: float, *, seed: int = 0):
     return fn(name, h=h, woven=bool(proto.get("woven", True)), seed=seed)
 
 
-def _rotation(w: np.ndarray) -> np.ndarray:
-    th = float(np.linalg.norm(w))
-    if th < 1e-300:
-        return np.eye(3)
-    k = w / th
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
-
-
 def shape_distance(coarse, fine, *, iterations: int = 50) -> float:
     """Largest distance (/L̄) from the coarse sheet's nodes to the fine sheet's surface.
 
-    The two solved shapes are aligned rigidly by point-to-plane Gauss–Newton ICP from
-    the identity (both solves use the same supports, so they start close; a small
+    The two solved shapes are aligned rigidly by point-to-plane Gauss–Newton ICP
+    (:func:`wovenscan.registration.icp.point_to_surface_icp`) from the identity (both solves use the same supports, so they start close; a small
     point-to-point term fixes the directions a symmetric surface leaves free), with the
     exact closest points of :func:`wovenscan.deviation.point_to_mesh_distance`. The
     smaller of the aligned and unaligned maxima is returned (both bound the shape
     difference up to a rigid motion).
     """
     from ..deviation import point_to_mesh_distance
+    from ..primitives import face_normals_areas
+    from ..registration.icp import point_to_surface_icp
 
     P = np.asarray(coarse.vertices, dtype=np.float64)
     V, F = np.asarray(fine.vertices, dtype=np.float64), np.asarray(fine.faces)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    fn /= np.linalg.norm(fn, axis=1, keepdims=True).clip(1e-300)
+    fn, _ = face_normals_areas(V, F)
     c = P.mean(0)
     P = P - c  # rotate about the centroid (conditioning)
     V = V - c
-    R, t = np.eye(3), np.zeros(3)
     scale = float(fine.lbar)
-    mu = np.sqrt(0.0001)  # weight of point-to-point rows: keeps tangential sliding in check
-    m = len(P)
-    for _ in range(iterations):
-        Pt = P @ R.T + t
-        res = point_to_mesh_distance(Pt, V, F)
-        n = fn[res.face]
-        r = res.closest - Pt
-        A_pl = np.hstack([np.cross(Pt, n), n])
-        b_pl = np.einsum("ij,ij->i", r, n)
-        # point-to-point rows: omega x p + t = r  ->  [-[p]_x, I] x = r
-        px = np.zeros((m, 3, 3))
-        px[:, 0, 1], px[:, 0, 2] = Pt[:, 2], -Pt[:, 1]
-        px[:, 1, 0], px[:, 1, 2] = -Pt[:, 2], Pt[:, 0]
-        px[:, 2, 0], px[:, 2, 1] = Pt[:, 1], -Pt[:, 0]
-        A_pt = np.concatenate([px, np.broadcast_to(np.eye(3), (m, 3, 3))], axis=2).reshape(-1, 6)
-        A = np.vstack([A_pl, mu * A_pt])
-        b = np.concatenate([b_pl, mu * r.reshape(-1)])
-        x, *_ = np.linalg.lstsq(A, b, rcond=None)
-        dR = _rotation(x[:3])
-        R, t = dR @ R, dR @ t + x[3:]
-        if np.linalg.norm(x[:3]) * scale + np.linalg.norm(x[3:]) < 1e-10 * scale:
-            break
+
+    def closest(X):
+        res = point_to_mesh_distance(X, V, F)
+        return res.closest, fn[res.face]
+
+    # point-to-point weight 1e-2 (rows squared: 1e-4): keeps tangential sliding in check
+    icp = point_to_surface_icp(P, closest, length=scale, iterations=iterations, point_weight=0.01)
+    R, t = icp.rotation, icp.translation
     d_aligned = point_to_mesh_distance(P @ R.T + t, V, F).distance.max()
     # least squares can trade a larger maximum for a smaller sum: both poses give an
     # upper bound of the shape difference up to a rigid motion, keep the smaller

@@ -1,4 +1,4 @@
-"""Robust point-to-plane ICP in float64 (vectorized Gauss-Newton) and its Hessian.
+"""Point-to-plane ICP in float64 (vectorized Gauss-Newton): robust, with its Hessian, and exact.
 
 Used for the final refinement of :func:`wovenscan.registration.register`: both clouds
 are centred first, so absolute coordinates (1e6 mm offsets) never lose precision. The
@@ -155,6 +155,88 @@ def robust_point_to_plane(src: np.ndarray, tree, tgt: np.ndarray, tgt_normals: n
     return ICPResult(matrix=T, scale=scale, iterations=it, converged=converged, rmse=rmse,
                      hessian_eigenvalues=evals, hessian_eigenvectors=evecs, degenerate=degen,
                      length=L, history=hist)
+
+
+@dataclass
+class SurfaceICPResult:
+    """Result of :func:`point_to_surface_icp`.
+
+    Attributes
+    ----------
+    rotation : (3, 3) float
+    translation : (3,) float
+        The pose ``p -> rotation @ p + translation`` of the source points.
+    iterations : int
+    converged : bool
+        The last Gauss-Newton step was below ``step_rtol * length``.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    iterations: int
+    converged: bool
+
+
+def point_to_surface_icp(points: np.ndarray, closest, *, length: float, iterations: int = 50,
+                         point_weight: float = 0.01, step_rtol: float | None = None) -> SurfaceICPResult:
+    """Point-to-plane Gauss-Newton ICP against an exact closest-point function, from the identity.
+
+    Each iteration linearises the rigid motion (rotation vector ``w``, translation ``t``)
+    and solves in the least-squares sense the point-to-plane rows
+    ``(p x n) . w + n . t = (q - p) . n`` (Chen & Medioni 1992) together with
+    ``point_weight`` times the point-to-point rows ``w x p + t = q - p`` (Besl & McKay 1992),
+    which hold the directions a symmetric surface leaves free (sliding, spinning) in
+    check. Unlike :func:`robust_point_to_plane` there is no robust kernel and no
+    correspondence cut-off: it is meant for two shapes already close (two solves of one
+    corner on different meshes), with exact closest points on the target surface.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Source points; centre them first (the rotation is about the origin).
+    closest : callable
+        ``closest(X) -> (Q, N)``: closest points ``(n, 3)`` on the target surface and the
+        target's unit normals there ``(n, 3)``.
+    length : float
+        Model size (mm): the loop stops when ``|w| length + |t| < step_rtol length``.
+    iterations : int
+        Most Gauss-Newton steps.
+    point_weight : float
+        Weight of the point-to-point rows relative to the point-to-plane rows.
+    step_rtol : float, optional
+        Default :attr:`wovenscan.tolerances.Tolerances.icp_step_rtol`.
+    """
+    from ..primitives import rotvec_to_matrix
+    from ..tolerances import TOL
+
+    step_rtol = TOL.icp_step_rtol if step_rtol is None else float(step_rtol)
+
+    P = np.asarray(points, dtype=np.float64)
+    m = len(P)
+    R, t = np.eye(3), np.zeros(3)
+    eye = np.broadcast_to(np.eye(3), (m, 3, 3))
+    it, converged = 0, False
+    for it in range(1, iterations + 1):
+        Pt = P @ R.T + t
+        Q, n = closest(Pt)
+        r = Q - Pt
+        A_pl = np.hstack([np.cross(Pt, n), n])
+        b_pl = np.einsum("ij,ij->i", r, n)
+        # point-to-point rows: omega x p + t = r  ->  [-[p]_x, I] x = r
+        px = np.zeros((m, 3, 3))
+        px[:, 0, 1], px[:, 0, 2] = Pt[:, 2], -Pt[:, 1]
+        px[:, 1, 0], px[:, 1, 2] = -Pt[:, 2], Pt[:, 0]
+        px[:, 2, 0], px[:, 2, 1] = Pt[:, 1], -Pt[:, 0]
+        A_pt = np.concatenate([px, eye], axis=2).reshape(-1, 6)
+        A = np.vstack([A_pl, point_weight * A_pt])
+        b = np.concatenate([b_pl, point_weight * r.reshape(-1)])
+        x, *_ = np.linalg.lstsq(A, b, rcond=None)
+        dR = rotvec_to_matrix(x[:3])
+        R, t = dR @ R, dR @ t + x[3:]
+        if np.linalg.norm(x[:3]) * length + np.linalg.norm(x[3:]) < step_rtol * length:
+            converged = True
+            break
+    return SurfaceICPResult(rotation=R, translation=t, iterations=it, converged=converged)
 
 
 def describe_degenerate(res: ICPResult, frame: np.ndarray | None = None) -> list[dict]:

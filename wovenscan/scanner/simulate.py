@@ -37,6 +37,7 @@ import numpy as np
 from ..errors import InputError
 from ..io.scan import Scan
 from ..primitives import face_normals_areas, random_rotation  # noqa: F401 - random_rotation: public here
+from ..tolerances import TOL
 from ..units import normalize_unit, scale_to_mm
 from ..validation import as_faces, as_points, check_positive
 
@@ -292,7 +293,7 @@ def _pose(cfg, rng):
         if T.shape != (4, 4):
             raise InputError(f"pose: expected a 4x4 matrix, got shape {T.shape}")
         R = T[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+        if not np.allclose(R.T @ R, np.eye(3), atol=TOL.rotation_atol) or np.linalg.det(R) <= 0:
             raise InputError("pose: the 3x3 block is not a rotation")
     T = T.copy()
     T[:3, 3] += np.asarray(cfg.offset, np.float64).reshape(3)
