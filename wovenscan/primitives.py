@@ -10,13 +10,14 @@ Conventions (``CONVENTIONS.md``): points ``(n, 3)`` float64, faces ``(m, 3)`` in
 counter-clockwise winding gives the normal by the right-hand rule, angles in radians,
 rotation matrices act on column vectors.
 
-The area-weighted vertex normals use :func:`trimesh.geometry.mean_vertex_normals` (a
-sparse vertex-face incidence product, about 2.5x faster than a ``numpy.add.at`` scatter
-on an 82k-face sphere); trimesh is imported on first use, because its import costs about
-half a second. The curvature estimators keep their own compiled kernel for the same sum
-(:func:`wovenscan.curvature._geom.mesh_vertex_normals`), which is another 30x faster and
-runs once per estimate on the largest meshes. Rotations are closed forms in numpy (a few
-3x3 products: a library call would cost more than the arithmetic).
+The area-weighted vertex normals use :func:`trimesh.geometry.mean_vertex_normals`, a
+product with the sparse vertex-face incidence matrix, which is faster than a
+``numpy.add.at`` scatter; trimesh is imported on first use, because importing it costs
+more than most callers' whole use of it. The curvature estimators keep their own
+compiled kernel for the same sum (:func:`wovenscan.curvature._geom.mesh_vertex_normals`),
+since they run it on the largest meshes and a serial compiled loop beats any sparse
+product there. Rotations are closed forms in numpy: a few 3x3 products, cheaper than a
+library call.
 
 References
 ----------

@@ -22,8 +22,9 @@ Two estimators, one entry point :func:`estimate_curvature`:
     in a uniform grid that builds the weighted moments and solves the 6x6 normal
     equations by a small Cholesky (:mod:`._kernels`); a batched numpy version (sparse
     segment sums over (centre, neighbour) pairs, ``tests/_curvature_reference.py``)
-    agrees with it to rounding. ``degree=3`` fits a cubic jet (10 coefficients) instead, which removes the bias of curvature gradients in
-    one-sided (rim) neighbourhoods at the cost of variance. Weights are the
+    agrees with it to rounding. ``degree=3`` fits a cubic jet (10 coefficients)
+    instead, which removes the bias of curvature gradients in one-sided (rim)
+    neighbourhoods at the cost of variance. Weights are the
     Wendland-type ``(1 - (d/r)^2)^2``.
 
     On large inputs fits are made at *fit centres*, a voxel subsample of spacing
@@ -71,10 +72,13 @@ from . import _geom
 
 METHODS = ("quadric", "cotan")
 
-#: neighbourhoods larger than this are thinned (seeded) for speed; the variance model
-#: (and hence the automatic radius and H_std) accounts for it. 3000 since the compiled
-#: kernel (was 200): at 1e5 vertices and 0.1 % noise the saddle's median error falls from
-#: 1.01 % to 0.46 %, the sphere's from 0.27 % to 0.10 % (seed 21)
+#: neighbourhoods expected to hold more points than this are thinned to a seeded random
+#: subset, which bounds the cost of one fit independently of the radius; the variance
+#: model (and so the automatic radius and H_std) sees the thinned set. The value trades
+#: the variance of H (which falls as 1/n) against the cost of a fit (linear in n): at
+#: 3000 the thinning's variance is small beside the bias at the radii the automatic
+#: choice picks (``pipelines/bench_curvature.py`` runs a 200 cap beside the default,
+#: table in ``pipelines/results/curvature_bench.md``)
 DEFAULT_MAX_NEIGHBOURS = 3000
 
 
@@ -466,20 +470,16 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         narrow fit within 2 standard deviations. ``1`` disables it.
     rim_degree : {3, None}
         With ``degree=2``: those one-sided fits are instead repeated as cubic jets at
-        ``one_sided_grow`` x r and the jet replaces the quadric wherever it is valid:
-        the quadric's rim bias from the curvature gradient is removed, the wider radius
-        pays for most of the jet's variance. Measured at 1e5 vertices, 0.1 % noise,
-        seed 21 (mesh; clouds the same): saddle top-5 % |H| ratio 0.895 -> 1.001,
-        median error 0.46 -> 0.44 %, p95 1.66 -> 1.15 %; open cylinder (uniform
-        curvature: no bias to remove) median 0.16 -> 0.19 %, p95 0.72 -> 2.3 %, top-5 %
-        1.004 -> 1.012. (Taking the jet only where it differs from the quadric by more
-        than 2 noise standard deviations kept the saddle at 0.926.) ``None`` keeps
-        quadrics at the rim.
+        ``one_sided_grow`` x r and the jet replaces the quadric wherever it is valid. A
+        quadric fitted over a half disc is biased by the curvature *gradient* (odd terms
+        of the height function that a full disc averages out); the jet fits them, and
+        the wider radius pays for most of its extra variance. It helps where curvature
+        varies along the rim (saddles, creases) and costs a little variance where it
+        does not (a cylinder). ``None`` keeps quadrics at the rim.
     degree : {2, 3}
-        Height-function degree: 2 (quadric, default) or 3 (cubic jet: removes the bias of
-        the curvature *gradient* in one-sided rim fits; at 1e5 vertices and 0.1 % noise
-        the saddle's top-5 % |H| ratio goes 0.90 -> 0.97, its median error 0.42 -> 0.55 %
-        because the automatic radius grows; measured, seed 21).
+        Height-function degree: 2 (quadric, default) or 3 (cubic jet, 10 coefficients:
+        removes the gradient bias everywhere, at the cost of variance, so the
+        automatic radius grows).
     seed : int
         Seed of the subsamples used for the noise and radius estimates.
 

@@ -90,7 +90,8 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
     Parameters
     ----------
     manifest : SceneManifest
-        See ``/tmp/interfaces.md``; read by :func:`wovenscan.io.read_manifest`.
+        The scene manifest (:class:`wovenscan.io.SceneManifest`, from
+        :func:`wovenscan.io.read_manifest`): its analyses, scans, prototype and options.
     stages : dict, optional
         Stage registry (default :data:`STAGES`); tests substitute implementations.
     pictures : bool

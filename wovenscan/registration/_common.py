@@ -19,8 +19,8 @@ def open3d_single_threaded(fn):
     Open3D's RANSAC (``registration_ransac_based_on_feature_matching``, ``segment_plane``)
     hands its seeded draws to OpenMP threads and its ICP sums its normal equations in
     per-thread parts, so with several threads the same seed gives a different hypothesis
-    order and different last bits from run to run and with the thread count (one of
-    five identical runs registered differently). One thread makes every Open3D call a
+    order and different last bits from run to run and with the thread count, and a
+    different hypothesis can win the registration. One thread makes every Open3D call a
     fixed sequence: the same input and seed give the same transform bit for bit. The
     limit is process-wide, so calls are serialised by a lock.
     """
