@@ -49,6 +49,7 @@ def run(args) -> int:
     import sys
     from dataclasses import asdict
 
+    from .. import geometry  # noqa: F401 - registers the prototype checks (patch lengths)
     from ..files import to_json
     from ..io.scene import check_scene
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..catalog import ASSEMBLY_NAMES  # noqa: F401 - the names built here, exported
 from ..errors import CompatibilityError, GeometryError, InputError
 from ..tolerances import TOL
 from ..validation import check_positive
@@ -1007,8 +1008,6 @@ def _skirt_start(curve, alpha_p, a_p, b_p, a_sq):
     return place
 
 
-ASSEMBLY_NAMES = ("column8", "column8_rot45", "column_bi2", "half_column", "elbow", "arm",
-                  "open_bi7", "open_bi8", "surface_I")
 
 
 def build_assembly(name: str, **kwargs) -> Assembly:

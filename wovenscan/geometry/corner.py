@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..catalog import register_prototype_check
 from ..errors import CompatibilityError, GeometryError, InputError
 from ..materials import MYLAR_THICKNESS
 from ..tolerances import TOL
@@ -375,3 +376,15 @@ class Corner:
                 "angle_defect_deg": math.degrees(self.angle_defect),
                 "ribbon_groups": [g.as_dict() for g in self.groups],
                 "thickness": self.thickness, "shell_thickness": self.shell_thickness}
+
+
+def _check_patch_lengths(prototype) -> bool:
+    """Manifest check (:data:`wovenscan.catalog.PROTOTYPE_CHECKS`): a corner's given patch
+    sides satisfy the compatibility condition; False where there is nothing to check."""
+    if prototype.corner is None or prototype.patch_lengths is None:
+        return False
+    solve_compatibility(prototype.n, prototype.patch_lengths)
+    return True
+
+
+register_prototype_check("patch lengths", _check_patch_lengths)

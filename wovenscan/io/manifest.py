@@ -100,6 +100,7 @@ import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..catalog import MANIFEST_ASSEMBLIES
 from ..errors import ManifestError, UnitError
 from ..materials import MYLAR_THICKNESS, Material
 from ..units import normalize_unit
@@ -108,9 +109,8 @@ from ..validation import did_you_mean
 MANIFEST_NAME = "scene.toml"
 STATES = ("initial", "loaded", "unloaded")
 ANALYSES = ("validation", "curvature", "damage", "stiffness", "force_displacement")
-#: assembly names the geometry module builds (paper examples)
-KNOWN_ASSEMBLIES = ("column8", "column8_rot45", "column_bi2", "half_column", "elbow", "arm",
-                    "open_bi7", "open_bi8", "surface_I", "metasurface")
+#: assembly names a manifest accepts (:data:`wovenscan.catalog.MANIFEST_ASSEMBLIES`)
+KNOWN_ASSEMBLIES = MANIFEST_ASSEMBLIES
 FORCE_UNITS = {"N": 1.0, "kN": 1000.0, "mN": 1e-3, "lbf": 4.4482216152605}
 _CORNER_RE = re.compile(r"^bi([2-8])$", re.IGNORECASE)
 
@@ -310,12 +310,8 @@ class _Ctx:
 
 
 def known_assemblies() -> tuple:
-    """Assembly names accepted in manifests (asks the geometry module where it can)."""
-    try:  # the geometry module publishes the names it builds
-        from ..geometry.assembly import ASSEMBLY_NAMES
-        return tuple(dict.fromkeys(tuple(ASSEMBLY_NAMES) + KNOWN_ASSEMBLIES))
-    except Exception:  # noqa: BLE001 - geometry absent or broken: the static list
-        return KNOWN_ASSEMBLIES
+    """Assembly names accepted in manifests (:data:`wovenscan.catalog.MANIFEST_ASSEMBLIES`)."""
+    return KNOWN_ASSEMBLIES
 
 
 def _is_length(x) -> bool:

@@ -8,6 +8,7 @@ import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..catalog import PROTOTYPE_CHECKS
 from ..errors import ManifestError, WovenscanError
 from ..units import scale_to_mm
 from ..validation import did_you_mean
@@ -277,22 +278,20 @@ def check_scene(folder) -> SceneCheck:
 
     Raises :class:`ManifestError` for an invalid manifest; problems with the listed files
     are collected in the result (``ok`` False) so that all of them are reported at once.
+    The prototype goes through the checks of :data:`wovenscan.catalog.PROTOTYPE_CHECKS`
+    (importing :mod:`wovenscan.geometry` registers the compatibility condition).
     """
     man = read_manifest(folder)
     out = SceneCheck(manifest=man)
     proto = man.prototype
-    if proto.corner is not None and proto.patch_lengths is not None:
-        try:  # the edge-length compatibility condition L_i1 = L_(i+1)2, from the geometry module
-            from ..geometry.corner import solve_compatibility
-        except ImportError:
-            solve_compatibility = None
-        if solve_compatibility is not None:
-            fc = FileCheck(name="prototype", file=man.path, role="patch lengths", ok=True, format="toml")
-            try:
-                solve_compatibility(proto.n, proto.patch_lengths)
-            except WovenscanError as exc:
-                fc.ok, fc.problem = False, f"{man.path}: [prototype] " + " ".join(str(exc).split())
-            out.files.append(fc)
+    for role, check in PROTOTYPE_CHECKS.items():  # registered by the geometry layer
+        fc = FileCheck(name="prototype", file=man.path, role=role, ok=True, format="toml")
+        try:
+            if check(proto) is False:
+                continue  # does not apply to this prototype
+        except WovenscanError as exc:
+            fc.ok, fc.problem = False, f"{man.path}: [prototype] " + " ".join(str(exc).split())
+        out.files.append(fc)
     for s in man.scans:
         fc = FileCheck(name=s.name, file=s.file, role=f"scan ({s.state})", ok=True)
         try:
