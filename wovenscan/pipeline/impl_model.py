@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import PipelineError
 from .adaptive import choose_mesh_size
 from .graph import StageOutput
 
@@ -23,12 +22,8 @@ def build_sheet(proto: dict, h: float, *, seed: int = 0):
         return geometry.corner_mesh(n, h=h, woven=bool(proto.get("woven", True)),
                                     patch_lengths=proto.get("patch_lengths"), ribbons=ribbons,
                                     seed=seed)
-    name = proto.get("assembly")
-    fn = getattr(geometry, "assembly_mesh", None)
-    if fn is None:
-        raise PipelineError(f"stage rest_shape: assembly {name!r} needs "
-                            f"wovenscan.geometry.assembly_mesh, which is not available")
-    return fn(name, h=h, woven=bool(proto.get("woven", True)), seed=seed)
+    return geometry.assembly_mesh(proto.get("assembly"), h=h, woven=bool(proto.get("woven", True)),
+                                  seed=seed)
 
 
 def shape_distance(coarse, fine, *, iterations: int = 50) -> float:

@@ -20,7 +20,5 @@ from .solve import (LinearResult, SolveResult, Supports, arc_length, displacemen
 
 from .inputs import FoldPattern, fold_model, merlin_n5b8, read_fold, read_obj_panels  # noqa: F401
 
-try:  # corner-level API (needs the geometry module's meshes at call time only)
-    from .corner import RestShapeResult, StiffnessResult, linear_stiffness, rest_shape  # noqa: F401
-except ImportError:  # pragma: no cover - during development
-    pass
+# corner-level API (uses the geometry module's meshes)
+from .corner import RestShapeResult, StiffnessResult, linear_stiffness, rest_shape  # noqa: F401
