@@ -130,8 +130,49 @@ class Node:
 
 
 @dataclass
+class RunRecord:
+    """What a stage may know of the run it is part of (the report reads it).
+
+    Filled by :func:`execute` as the run goes: the lists and the dict are the run's own
+    :class:`ExecutionRecord` entries, so the report sees every node computed before it.
+
+    Attributes
+    ----------
+    computed : list of str
+        Ids of the nodes computed in this run (the others were reused from the cache).
+    seconds : dict of str -> float
+        Wall time (s) of each node computed in this run.
+    warnings : list of str
+        The run's own warnings (cache entries that could not be used).
+    cache : Cache or None
+        The cache the run reads and writes (for the recorded time of a reused node).
+    """
+
+    computed: list = field(default_factory=list)
+    seconds: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    cache: Any = None
+
+    def stage_seconds(self, node: "Node") -> tuple[float | None, bool]:
+        """Wall time (s) of ``node`` and whether it comes from the cached entry's own run
+        (``None, False`` where unknown)."""
+        if node.id in self.seconds:
+            return float(self.seconds[node.id]), False
+        if self.cache is not None:
+            secs = self.cache.meta(node).get("seconds")
+            if secs is not None:
+                return float(secs), True
+        return None, False
+
+
+@dataclass
 class RunContext:
-    """Shared state of one run, handed to every stage implementation."""
+    """Shared state of one run, handed to every stage implementation.
+
+    ``run`` is the typed record of the run so far (:class:`RunRecord`); ``hooks`` holds
+    optional callables a caller injects (``before_swap(tmp)``: the report calls it after
+    writing its files and before moving them into place, to simulate an interruption).
+    """
 
     folder: Path
     manifest: Any
@@ -139,6 +180,7 @@ class RunContext:
     out_dir: Path
     nodes: dict = field(default_factory=dict)
     hooks: dict = field(default_factory=dict)
+    run: RunRecord = field(default_factory=RunRecord)
 
 
 def _canonical(obj) -> str:
@@ -347,10 +389,7 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
     rec = ExecutionRecord()
     by_id = {n.id: n for n in nodes}
     ctx.nodes = by_id
-    ctx.hooks["computed"] = rec.computed
-    ctx.hooks["seconds"] = rec.seconds
-    ctx.hooks["cache"] = cache
-    ctx.hooks["warnings"] = rec.warnings
+    ctx.run = RunRecord(computed=rec.computed, seconds=rec.seconds, warnings=rec.warnings, cache=cache)
     must_run = {}
     # a node runs if forced, not cached, or (transitively) any dependency runs
     for node in nodes:
@@ -396,7 +435,6 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
     finally:
         if bar is not None:
             bar.close()
-    ctx.hooks["get"] = get
     return rec
 
 

@@ -87,14 +87,12 @@ def _write_plots(plots: list, node_id: str, tmp: Path, warnings: list) -> list[d
 def _timing(node, so, ctx) -> dict:
     """``seconds`` (wall time of the stage when it was computed: in this run, or the
     cached entry's record) and the stage's own finer ``timings``, where known."""
-    secs = (ctx.hooks.get("seconds") or {}).get(node.id)
+    secs, from_cache = ctx.run.stage_seconds(node)
     out = {}
-    if secs is None and ctx.hooks.get("cache") is not None:
-        secs = ctx.hooks["cache"].meta(node).get("seconds")
-        if secs is not None:
-            out["seconds_cached_run"] = True
+    if from_cache:
+        out["seconds_cached_run"] = True
     if secs is not None:
-        out["seconds"] = float(secs)
+        out["seconds"] = secs
     fine = ((so.artifacts or {}).get("timings") if so is not None else None)
     if fine:
         out["timings"] = {str(k): float(v) for k, v in fine.items()}
@@ -115,7 +113,7 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
     out = Path(ctx.out_dir)
     folder = Path(ctx.folder)
     nodes = ctx.nodes
-    computed = set(ctx.hooks.get("computed", ()))
+    computed = set(ctx.run.computed)
     warnings: list[str] = []
     metrics: dict = {}
     summary: list[dict] = []
@@ -125,7 +123,7 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             summary.append(dict(row, stage=nid))
         metrics[nid] = m
         warnings.extend(f"{nid}: {w}" for w in so.warnings)
-    warnings.extend(ctx.hooks.get("warnings", ()))  # the run's own (cache entries not used)
+    warnings.extend(ctx.run.warnings)  # the run's own (cache entries not used)
     fd = metrics.get("force_displacement")
     for nid, m in metrics.items():  # simulated vs measured K_0 where both exist
         if nid.startswith("stiffness[") and fd and np.isfinite(fd.get("k0", np.nan)) and fd["k0"]:
