@@ -435,6 +435,18 @@ def _pca_hypotheses(scan_c, ref: PreparedReference, steps: int):
     return out
 
 
+@dataclass
+class _Candidate:
+    """One pose hypothesis through the search (centred coordinates)."""
+
+    source: str
+    matrix: np.ndarray
+    score_initial: float
+    score_coarse: float
+    fitness_coarse: float
+    score_fine: float | None = None
+
+
 @open3d_single_threaded
 def register(scan, reference, config: RegistrationConfig | None = None) -> RegistrationResult:
     """Register ``scan`` onto ``reference``; return ``T_ref_from_scan`` with diagnostics.
@@ -459,30 +471,74 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     RegistrationError
         Unit mismatch (gross scale ratio), empty overlap after cropping, or a best pose
         below the quality thresholds (``tol.min_fitness``, ``tol.max_rmse_rel``).
-    """
-    import open3d as o3d
-    from scipy.spatial import cKDTree
 
+    Notes
+    -----
+    The phases (module docstring): centre the scan and check its unit
+    (:func:`_centre_scan`), downsample, draw hypotheses lazily
+    (:func:`_hypotheses`) and refine each on the coarse clouds until enough agree
+    (:func:`_coarse_search`), refine the best few on the fine clouds
+    (:func:`_fine_refine`), crop and refine once more, resolving degenerate directions by
+    the outline (:func:`_final_refine`), check the similarity scale, measure the quality
+    and accept or reject (:func:`_quality`, :func:`_accept`).
+    """
     t0 = time.perf_counter()
     cfg = config or (reference.config if isinstance(reference, PreparedReference) else RegistrationConfig())
     if not isinstance(cfg, RegistrationConfig):
         raise InputError(f"config: expected a RegistrationConfig, got {type(cfg).__name__}")
     check_choice(cfg.on_degenerate, ("warn", "raise"), "RegistrationConfig.on_degenerate")
-    tol = cfg.tol
     ref = reference if isinstance(reference, PreparedReference) else prepare_reference(reference, cfg)
     sc = _coerce(scan, "scan")
     check_surface_points(sc.points, f"scan {sc.source or ''}".strip(), error=RegistrationError)
     warns: list[str] = []
     voxel, cvox = ref.voxel, ref.coarse_voxel
     fit_d = _length(cfg.fit_distance, 2.5 * voxel, "fit_distance")
+    S, c_s, ratio, s0 = _centre_scan(sc.points, ref, cfg, warns)
+    fineS, _ = voxel_down(S, None, voxel)
+    coarseS, _ = voxel_down(S, None, cvox)
+    if len(coarseS) < 10 or len(fineS) < 10:
+        raise RegistrationError(f"register: the scan has too few points at the working resolution "
+                                f"({len(coarseS)} at {cvox:.4g} mm)")
+    tm = {}
+    cands, n_tried, iters = _coarse_search(_hypotheses(cfg, ref, S, coarseS, c_s, s0), coarseS, ref, cfg)
+    tm["global_s"] = time.perf_counter() - t0
+    rng = np.random.default_rng(cfg.seed)
+    T, it = _fine_refine(cands, fineS, ref, cfg, rng, fit_d)
+    iters += it
+    tm["fine_s"] = time.perf_counter() - t0 - sum(tm.values())
+    pts_final = _crop(T, fineS, ref, cfg)
+    T, ir, degenerate, it = _final_refine(pts_final, T, ref, cfg)
+    iters += it
+    scale = _scale_diagnostic(pts_final, T, ir, ref, cfg, rng, s0, warns)
+    tm["final_s"] = time.perf_counter() - t0 - sum(tm.values())
+    fitness, rmse, overlap = _quality(T, pts_final, ref, fit_d)
+    _report_degenerate(degenerate, cfg, warns)
+    _accept(fitness, rmse, ref, cfg, fit_d, n_tried)
+    # --- back to absolute coordinates ---------------------------------------------------
+    Cr = homogeneous(np.eye(3), ref.centre)
+    Cs = np.diag([s0] * 3 + [1.0]) @ homogeneous(np.eye(3), -c_s)
+    return RegistrationResult(
+        matrix=Cr @ T @ Cs, rmse=rmse, fitness=fitness, overlap=overlap, iterations=iters,
+        hypotheses=_summaries(cands, T), converged=bool(ir.converged), scale=float(scale),
+        unit_ratio=float(ratio), degenerate_directions=degenerate,
+        hessian_eigenvalues=ir.hessian_eigenvalues.copy(), symmetries=ref.symmetry_summaries,
+        equivalent_matrices=[Cr @ G @ T @ Cs for G in ref.symmetry_transforms], voxel=voxel,
+        coarse_voxel=cvox, fit_distance=fit_d, n_points=len(pts_final),
+        time_s=time.perf_counter() - t0, warnings=warns, timings=tm)
 
-    # --- centre and check units -------------------------------------------------------
-    c_s = sc.points.mean(0)
-    S = sc.points - c_s
+
+def _centre_scan(points, ref: PreparedReference, cfg: RegistrationConfig, warns: list):
+    """Centre the scan and check its size against the reference's (a unit mismatch).
+
+    Returns the centred (and, with ``estimate_scale``, pre-scaled) points, the scan's
+    centroid, the gross RMS size ratio and the pre-scale ``s0``.
+    """
+    c_s = points.mean(0)
+    S = points - c_s
     rs = rms_radius(S)
     ratio = ref.rms / max(rs, 1e-300)
     s0 = 1.0
-    rmax = tol.reg_scale_ratio_max
+    rmax = cfg.tol.reg_scale_ratio_max
     if not (1.0 / rmax <= ratio <= rmax):
         what = "smaller" if ratio > 1 else "larger"
         hint = min(_UNIT_RATIOS, key=lambda u: abs(np.log(ratio / u)))
@@ -495,50 +551,54 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
         s0 = hint if abs(np.log(ratio / hint)) < np.log(1.3) else ratio
         warns.append(f"scan pre-scaled by {s0:.6g} (gross size ratio {ratio:.4g})")
         S = S * s0
+    return S, c_s, ratio, s0
 
-    # --- downsample the scan ----------------------------------------------------------
-    fineS, _ = voxel_down(S, None, voxel)
-    coarseS, _ = voxel_down(S, None, cvox)
-    if len(coarseS) < 10 or len(fineS) < 10:
-        raise RegistrationError(f"register: the scan has too few points at the working resolution "
-                                f"({len(coarseS)} at {cvox:.4g} mm)")
-    # Hypotheses are generated lazily (a RANSAC draw costs as much as refining it) and
-    # each is refined on the coarse clouds at once, so that agreeing draws end the search.
+
+def _hypotheses(cfg: RegistrationConfig, ref: PreparedReference, S, coarseS, c_s, s0):
+    """Pose hypotheses ``(tag, T)`` in centred coordinates, drawn lazily (a RANSAC draw
+    costs as much as refining it, so agreeing draws can end the search early): the
+    given initial pose alone, else FPFH-RANSAC draws and the PCA-frame candidates."""
+    import open3d as o3d
+
+    if cfg.init is not None:
+        Ti = np.asarray(cfg.init, dtype=np.float64).reshape(4, 4)
+        # centred: p_ref_c = T (p_scan) - c_r, p_scan = p_c/s0 + c_s
+        yield "init", (homogeneous(np.eye(3), -ref.centre) @ Ti @ homogeneous(np.eye(3), c_s)
+                       @ np.diag([1 / s0] * 3 + [1]))
+        return
     reg = o3d.pipelines.registration
-    tm = {}
+    cvox = ref.coarse_voxel
+    coarseS_n = estimate_normals(coarseS, 2.5 * cvox, orient="centroid")
+    src_pc, src_f = _fpfh(coarseS, coarseS_n, cvox)
+    tgt_pc = o3d_cloud(ref.coarse, ref.coarse_normals)
+    for k in range(int(cfg.n_ransac)):
+        o3d.utility.random.seed(int(cfg.seed) + k)
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            res = reg.registration_ransac_based_on_feature_matching(
+                src_pc, tgt_pc, src_f, ref.coarse_fpfh, True, 1.5 * cvox,
+                reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+                 reg.CorrespondenceCheckerBasedOnDistance(1.5 * cvox)],
+                reg.RANSACConvergenceCriteria(int(cfg.ransac_iterations), float(cfg.ransac_confidence)))
+        yield f"ransac#{k}", np.asarray(res.transformation).copy()
+    if cfg.pca_hypotheses:
+        yield from _pca_hypotheses(S, ref, int(cfg.inplane_steps))
 
-    def _hypotheses():
-        if cfg.init is not None:
-            Ti = np.asarray(cfg.init, dtype=np.float64).reshape(4, 4)
-            # centred: p_ref_c = T (p_scan) - c_r, p_scan = p_c/s0 + c_s
-            yield "init", (homogeneous(np.eye(3), -ref.centre) @ Ti @ homogeneous(np.eye(3), c_s)
-                           @ np.diag([1 / s0] * 3 + [1]))
-            return
-        coarseS_n = estimate_normals(coarseS, 2.5 * cvox, orient="centroid")
-        src_pc, src_f = _fpfh(coarseS, coarseS_n, cvox)
-        tgt_pc = o3d_cloud(ref.coarse, ref.coarse_normals)
-        for k in range(int(cfg.n_ransac)):
-            o3d.utility.random.seed(int(cfg.seed) + k)
-            with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-                res = reg.registration_ransac_based_on_feature_matching(
-                    src_pc, tgt_pc, src_f, ref.coarse_fpfh, True, 1.5 * cvox,
-                    reg.TransformationEstimationPointToPoint(False), 3,
-                    [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-                     reg.CorrespondenceCheckerBasedOnDistance(1.5 * cvox)],
-                    reg.RANSACConvergenceCriteria(int(cfg.ransac_iterations), float(cfg.ransac_confidence)))
-            yield f"ransac#{k}", np.asarray(res.transformation).copy()
-        if cfg.pca_hypotheses:
-            yield from _pca_hypotheses(S, ref, int(cfg.inplane_steps))
 
-    # --- coarse refinement and ranking ------------------------------------------------
+def _coarse_search(hypotheses, coarseS, ref: PreparedReference, cfg: RegistrationConfig):
+    """Refine each hypothesis on the coarse clouds (Open3D Tukey point-to-plane ICP at two
+    widths) until ``cfg.consensus`` of them agree; returns the candidates sorted by
+    their coarse score, the number tried and the ICP iterations spent."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    cvox = ref.coarse_voxel
     src_c = o3d_cloud(coarseS)
     tgt_c = o3d_cloud(ref.coarse, ref.coarse_normals)
     tau_c = 2.0 * cvox
     iters = 0
-    coarse_res = []
-    n_tried = 0
-    for tag, T in _hypotheses():
-        n_tried += 1
+    cands: list[_Candidate] = []
+    for tag, T in hypotheses:
         s_init, _ = _truncated(ref.coarse_tree, apply(T, coarseS), tau_c)
         Tr = T
         for dist in (3.0 * cvox, 1.5 * cvox):
@@ -547,93 +607,110 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
             Tr = np.asarray(r.transformation).copy()
             iters += 15
         s_c, f_c = _truncated(ref.coarse_tree, apply(Tr, coarseS), tau_c)
-        coarse_res.append([tag, Tr, s_init, s_c, f_c, None])
-        if cfg.consensus and len(coarse_res) >= cfg.consensus:
+        cands.append(_Candidate(tag, Tr, s_init, s_c, f_c))
+        if cfg.consensus and len(cands) >= cfg.consensus:
             # independent hypotheses that agree after refinement: stop the search
-            best_c = min(coarse_res, key=lambda h: h[3])
-            agree = [h for h in coarse_res if h[4] >= 0.8 and _same_pose(h[1], best_c[1], cvox)]
+            best_c = min(cands, key=lambda h: h.score_coarse)
+            agree = [h for h in cands if h.fitness_coarse >= 0.8 and _same_pose(h.matrix, best_c.matrix, cvox)]
             if len(agree) >= cfg.consensus:
                 break
-    tm["global_s"] = time.perf_counter() - t0
-    coarse_res.sort(key=lambda h: h[3])
+    n_tried = len(cands)
+    cands.sort(key=lambda h: h.score_coarse)
+    return cands, n_tried, iters
 
-    # --- fine refinement of the best few ------------------------------------------------
-    best = None
-    chosen = []
-    for h in coarse_res:
-        if len(chosen) >= int(cfg.n_refine) or h[3] > cfg.refine_ratio * coarse_res[0][3]:
+
+def _fine_refine(cands: list, fineS, ref: PreparedReference, cfg: RegistrationConfig, rng, fit_d: float):
+    """Refine the best few distinct candidates on a 3000-point subsample of the fine scan
+    with the robust float64 ICP; returns the best pose by fine score and the iterations."""
+    cvox, voxel = ref.coarse_voxel, ref.voxel
+    chosen: list[_Candidate] = []
+    for h in cands:
+        if len(chosen) >= int(cfg.n_refine) or h.score_coarse > cfg.refine_ratio * cands[0].score_coarse:
             break
-        if any(rotation_angle(h[1][:3, :3] @ c[1][:3, :3].T) < np.radians(2.0)
-               and np.linalg.norm(h[1][:3, 3] - c[1][:3, 3]) < cvox for c in chosen):
+        if any(rotation_angle(h.matrix[:3, :3] @ c.matrix[:3, :3].T) < np.radians(2.0)
+               and np.linalg.norm(h.matrix[:3, 3] - c.matrix[:3, 3]) < cvox for c in chosen):
             continue
         chosen.append(h)
-    rng = np.random.default_rng(cfg.seed)
     subS = fineS[rng.permutation(len(fineS))[:3000]]
+    best, iters = None, 0
     for h in chosen:
-        T = h[1]
+        T = h.matrix
         for dist, cmin in ((1.5 * cvox, cvox / 4), (3.0 * voxel, voxel / 2)):
             ir = robust_point_to_plane(subS, ref.fine_tree, ref.fine, ref.fine_normals, T,
                                        max_dist=dist, c_min=cmin, max_iter=15, rtol=1e-5,
-                                       degenerate_rel=tol.reg_degenerate_rel)
+                                       degenerate_rel=cfg.tol.reg_degenerate_rel)
             T = ir.matrix
             iters += ir.iterations
         s_f, _ = _truncated(ref.fine_tree, apply(T, subS), fit_d)
-        h[5] = s_f
+        h.score_fine = s_f
         if best is None or s_f < best[0]:
-            best = (s_f, T, h[0])
-    _, T, best_tag = best
+            best = (s_f, T)
+    return best[1], iters
 
-    tm["fine_s"] = time.perf_counter() - t0 - sum(tm.values())
-    # --- optional crop (clamps, fixtures) and final refinement ------------------------
-    pts_final = fineS
-    if cfg.crop_distance is not None:
-        cd = _length(cfg.crop_distance, 5.0 * voxel, "crop_distance")
-        d, _ = ref.fine_tree.query(apply(T, fineS), distance_upper_bound=cd, workers=-1)
-        keep = np.isfinite(d)
-        if keep.sum() < 10:
-            raise RegistrationError(
-                f"register: empty overlap after cropping: {int(keep.sum())} of {len(fineS)} scan points "
-                f"lie within crop_distance {cd:.4g} mm of the reference after coarse alignment")
-        pts_final = fineS[keep]
-    ir = robust_point_to_plane(pts_final, ref.fine_tree, ref.fine, ref.fine_normals, T,
-                               max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=cfg.max_iter,
-                               rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
-                               estimate_scale=cfg.estimate_scale)
-    T = ir.matrix
-    iters += ir.iterations
+
+def _crop(T, fineS, ref: PreparedReference, cfg: RegistrationConfig):
+    """The fine scan points within ``crop_distance`` of the reference (clamps and
+    fixtures dropped), or all of them when no crop is asked for."""
+    if cfg.crop_distance is None:
+        return fineS
+    cd = _length(cfg.crop_distance, 5.0 * ref.voxel, "crop_distance")
+    d, _ = ref.fine_tree.query(apply(T, fineS), distance_upper_bound=cd, workers=-1)
+    keep = np.isfinite(d)
+    if keep.sum() < 10:
+        raise RegistrationError(
+            f"register: empty overlap after cropping: {int(keep.sum())} of {len(fineS)} scan points "
+            f"lie within crop_distance {cd:.4g} mm of the reference after coarse alignment")
+    return fineS[keep]
+
+
+def _icp(pts, T, ref: PreparedReference, cfg: RegistrationConfig, *, max_iter: int, estimate_scale: bool):
+    """The robust ICP of the final phases (width 3 voxels, the configured tolerances)."""
+    tol, voxel = cfg.tol, ref.voxel
+    return robust_point_to_plane(pts, ref.fine_tree, ref.fine, ref.fine_normals, T,
+                                 max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=max_iter,
+                                 rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
+                                 estimate_scale=estimate_scale)
+
+
+def _final_refine(pts, T, ref: PreparedReference, cfg: RegistrationConfig):
+    """Final ICP on every kept point; directions the surface leaves free are moved by the
+    outline where it pins them (:func:`resolve_degenerate`) and refined once more.
+
+    Returns the pose, the last ICP result, the degenerate directions (each with
+    ``resolved_by_boundary`` and a ``boundary_bound``) and the iterations.
+    """
+    voxel = ref.voxel
+    ir = _icp(pts, T, ref, cfg, max_iter=cfg.max_iter, estimate_scale=cfg.estimate_scale)
+    T, iters = ir.matrix, ir.iterations
     degenerate = describe_degenerate(ir)
-    if degenerate:
-        T2, resolved, unc, it2 = resolve_degenerate(pts_final, ref.fine_tree, ref.fine, ir,
-                                                    max_dist=3.0 * voxel, fit_dist=voxel,
-                                                    min_drop=tol.reg_boundary_drop)
-        iters += it2
-        for g, rs, u in zip(degenerate, resolved, unc):
-            g["resolved_by_boundary"] = bool(rs)
-            # conservative bound of the outline fix: a step this large either way visibly breaks
-            # the outline match (mm along a translation, degrees about a rotation)
-            g["boundary_bound"] = (float(np.degrees(u / ir.length)) if g["kind"] == "rotation"
-                                   else float(u))
-            g["boundary_bound_unit"] = "deg" if g["kind"] == "rotation" else "mm"
-        if resolved.any():
-            ir2 = robust_point_to_plane(pts_final, ref.fine_tree, ref.fine, ref.fine_normals, T2,
-                                        max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=cfg.max_iter,
-                                        rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
-                                        estimate_scale=cfg.estimate_scale)
-            iters += ir2.iterations
-            T = ir2.matrix
-            ir = replace_ir(ir, ir2)
-        else:
-            T = T2
-    # similarity diagnostic from the final pose (not applied unless estimate_scale)
+    if not degenerate:
+        return T, ir, degenerate, iters
+    T2, resolved, unc, it2 = resolve_degenerate(pts, ref.fine_tree, ref.fine, ir, max_dist=3.0 * voxel,
+                                                fit_dist=voxel, min_drop=cfg.tol.reg_boundary_drop)
+    iters += it2
+    for g, rs, u in zip(degenerate, resolved, unc):
+        g["resolved_by_boundary"] = bool(rs)
+        # conservative bound of the outline fix: a step this large either way visibly breaks
+        # the outline match (mm along a translation, degrees about a rotation)
+        g["boundary_bound"] = (float(np.degrees(u / ir.length)) if g["kind"] == "rotation"
+                               else float(u))
+        g["boundary_bound_unit"] = "deg" if g["kind"] == "rotation" else "mm"
+    if not resolved.any():
+        return T2, ir, degenerate, iters
+    ir2 = _icp(pts, T2, ref, cfg, max_iter=cfg.max_iter, estimate_scale=cfg.estimate_scale)
+    return ir2.matrix, replace_ir(ir, ir2), degenerate, iters + ir2.iterations
+
+
+def _scale_diagnostic(pts, T, ir, ref: PreparedReference, cfg: RegistrationConfig, rng, s0: float,
+                      warns: list) -> float:
+    """Similarity scale of the final pose (estimated, or checked on a subsample: a
+    diagnostic, never applied unless ``estimate_scale``); warns when far from 1."""
+    tol = cfg.tol
     if cfg.estimate_scale:
         scale = ir.scale * s0
     else:
-        sub = pts_final[rng.permutation(len(pts_final))[:3000]]
-        sr = robust_point_to_plane(sub, ref.fine_tree, ref.fine, ref.fine_normals, T,
-                                   max_dist=3.0 * voxel, c_min=voxel / 2, max_iter=6,
-                                   rtol=tol.icp_rtol, degenerate_rel=tol.reg_degenerate_rel,
-                                   estimate_scale=True)
-        scale = sr.scale
+        sub = pts[rng.permutation(len(pts))[:3000]]
+        scale = _icp(sub, T, ref, cfg, max_iter=6, estimate_scale=True).scale
     if not np.isfinite(scale):  # a diagnostic only (never applied): nothing to act on
         logging.getLogger(__name__).info(
             "register: similarity scale check skipped: the surface is self-similar (a cone "
@@ -641,40 +718,55 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
     elif abs(scale - 1.0) > tol.reg_scale_rtol:
         warns.append(f"similarity scale diagnostic {scale:.6g} differs from 1 by more than "
                      f"{tol.reg_scale_rtol:g}: check the scan's unit / scanner calibration")
+    return scale
 
-    tm["final_s"] = time.perf_counter() - t0 - sum(tm.values())
-    # --- quality ----------------------------------------------------------------------
-    X = apply(T, pts_final)
+
+def _quality(T, pts, ref: PreparedReference, fit_d: float):
+    """Fitness (fraction of scan points within ``fit_d``), inlier point-to-plane RMSE and
+    overlap (fraction of the reference covered, on at most 20000 of its samples)."""
+    from scipy.spatial import cKDTree
+
+    X = apply(T, pts)
     d, idx = ref.fine_tree.query(X, distance_upper_bound=fit_d, workers=-1)
     ok = np.isfinite(d)
     fitness = float(ok.mean())
     rp = np.einsum("ij,ij->i", X[ok] - ref.fine[idx[ok]], ref.fine_normals[idx[ok]])
     rmse = float(np.sqrt(np.mean(rp**2))) if ok.any() else float("inf")
-    # coverage of the reference, estimated on at most 20000 of its samples (random order)
     dr, _ = cKDTree(X).query(ref.fine[:: max(1, len(ref.fine) // 20000)], distance_upper_bound=fit_d,
                              workers=-1)
-    overlap = float(np.isfinite(dr).mean())
-    unresolved = [g for g in degenerate if not g["resolved_by_boundary"]]
-    if degenerate:
-        msg = ("register: the surface does not fix the pose along " +
-               ", ".join(f"{g['kind']} {np.round(g['axis'], 3).tolist()}" for g in degenerate) +
-               " (relative Hessian eigenvalues " +
-               ", ".join(f"{g['eigenvalue_rel']:.2g}" for g in degenerate) + "); " +
-               (f"{len(degenerate) - len(unresolved)} of them fixed by the outline (boundary), "
-                if len(unresolved) < len(degenerate) else "") +
-               (f"{len(unresolved)} left at the initial estimate (not determined)" if unresolved
-                else "all fixed by the outline"))
-        if unresolved:
-            msg += ("; deviations along it are not measured (the pose there is the initial "
-                    "guess): scan more of the outline or pass the pose (--matrix)")
-            warns.append(msg)
-        else:  # the outline fixed it: the pose is determined, nothing to act on
-            logging.getLogger(__name__).info(msg)
-    if unresolved:
-        if cfg.on_degenerate == "raise":
-            raise RegistrationError(msg)
-        warnings.warn(msg, stacklevel=2)
+    return fitness, rmse, float(np.isfinite(dr).mean())
 
+
+def _report_degenerate(degenerate: list, cfg: RegistrationConfig, warns: list) -> None:
+    """Say which directions the surface leaves free and which the outline fixed; those
+    left free warn (or raise with ``on_degenerate="raise"``)."""
+    if not degenerate:
+        return
+    unresolved = [g for g in degenerate if not g["resolved_by_boundary"]]
+    msg = ("register: the surface does not fix the pose along " +
+           ", ".join(f"{g['kind']} {np.round(g['axis'], 3).tolist()}" for g in degenerate) +
+           " (relative Hessian eigenvalues " +
+           ", ".join(f"{g['eigenvalue_rel']:.2g}" for g in degenerate) + "); " +
+           (f"{len(degenerate) - len(unresolved)} of them fixed by the outline (boundary), "
+            if len(unresolved) < len(degenerate) else "") +
+           (f"{len(unresolved)} left at the initial estimate (not determined)" if unresolved
+            else "all fixed by the outline"))
+    if not unresolved:  # the outline fixed it: the pose is determined, nothing to act on
+        logging.getLogger(__name__).info(msg)
+        return
+    msg += ("; deviations along it are not measured (the pose there is the initial "
+            "guess): scan more of the outline or pass the pose (--matrix)")
+    warns.append(msg)
+    if cfg.on_degenerate == "raise":
+        raise RegistrationError(msg)
+    warnings.warn(msg, stacklevel=4)  # register's caller (through the open3d wrapper)
+
+
+def _accept(fitness: float, rmse: float, ref: PreparedReference, cfg: RegistrationConfig, fit_d: float,
+            n_tried: int) -> None:
+    """Reject a best pose below the quality thresholds (a wrong object, too little
+    overlap or a wrong unit)."""
+    tol = cfg.tol
     scale_len = float(cfg.lbar) if cfg.lbar else ref.size
     rmse_max = min(tol.max_rmse_rel * scale_len, tol.reg_max_rmse_fit * fit_d)
     if fitness < tol.min_fitness or not np.isfinite(rmse) or rmse > rmse_max:
@@ -685,22 +777,11 @@ def register(scan, reference, config: RegistrationConfig | None = None) -> Regis
             f"too little overlap or wrong unit? (a scan expected to deviate more from its reference "
             f"needs a larger fit_distance)")
 
-    # --- back to absolute coordinates ---------------------------------------------------
-    Cr = homogeneous(np.eye(3), ref.centre)
-    Cs = np.diag([s0] * 3 + [1.0]) @ homogeneous(np.eye(3), -c_s)
-    M = Cr @ T @ Cs
-    equiv = [Cr @ G @ T @ Cs for G in ref.symmetry_transforms]
+
+def _summaries(cands: list, T) -> list:
+    """One :class:`Hypothesis` per candidate, with its angle to the chosen pose."""
     Rb = T[:3, :3] / np.cbrt(np.linalg.det(T[:3, :3]))
-    summaries = []
-    for tag, Tr, s_i, s_c, f_c, s_f in coarse_res:
-        Rh = Tr[:3, :3]
-        summaries.append(Hypothesis(source=tag, score_initial=s_i, score_coarse=s_c, score_fine=s_f,
-                                    fitness_coarse=f_c,
-                                    angle_to_best_deg=float(np.degrees(rotation_angle(Rh @ Rb.T)))))
-    return RegistrationResult(
-        matrix=M, rmse=rmse, fitness=fitness, overlap=overlap, iterations=iters, hypotheses=summaries,
-        converged=bool(ir.converged), scale=float(scale), unit_ratio=float(ratio),
-        degenerate_directions=degenerate, hessian_eigenvalues=ir.hessian_eigenvalues.copy(),
-        symmetries=ref.symmetry_summaries, equivalent_matrices=equiv, voxel=voxel, coarse_voxel=cvox,
-        fit_distance=fit_d, n_points=len(pts_final), time_s=time.perf_counter() - t0, warnings=warns,
-        timings=tm)
+    return [Hypothesis(source=h.source, score_initial=h.score_initial, score_coarse=h.score_coarse,
+                       score_fine=h.score_fine, fitness_coarse=h.fitness_coarse,
+                       angle_to_best_deg=float(np.degrees(rotation_angle(h.matrix[:3, :3] @ Rb.T))))
+            for h in cands]
