@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy import sparse
@@ -262,10 +262,59 @@ _REFINE_TILT = 0.01
 #: (0 for a full disc, about 0.35 for a half disc with the Wendland weights)
 _ONE_SIDED_OFFSET = 0.1
 
+@dataclass(eq=False)
+class QuadricFits:
+    """Per-centre results of the local height fits (:func:`_quadric_fits`), ``(c,)`` each.
+
+    Attributes
+    ----------
+    H, k1, k2 : (c,) float
+        Mean and principal curvatures (1/mm), NaN where the fit failed.
+    ssr_dof : (c,) float
+        Weighted residual variance (SSR / sum w, times n_eff / (n_eff - p)), with
+        ``want_residual``.
+    var_factor : (c,) float
+        Standard deviation of H per unit noise sigma, with ``want_var`` (else NaN).
+    offset : (c,) float
+        Tangential offset of the neighbourhood's weighted centroid over the radius
+        (0 for a full disc; large in one-sided rim neighbourhoods).
+    n_nb : (c,) float
+        Neighbours used.
+    normal : (c, 3) float
+        Fitted unit normals.
+    valid : (c,) bool
+        Finite ``H``.
+
+    Item access by name (``fits["H"]``) is kept for the callers that used the mapping
+    this replaces.
+    """
+
+    H: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    ssr_dof: np.ndarray
+    var_factor: np.ndarray
+    offset: np.ndarray
+    n_nb: np.ndarray
+    normal: np.ndarray
+    valid: np.ndarray
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return getattr(self, key)
+
+    def keys(self) -> tuple:
+        return tuple(f.name for f in fields(self))
+
+    def take(self, rows: np.ndarray, other: "QuadricFits", mask: np.ndarray, keys) -> None:
+        """Overwrite ``rows[mask]`` of the fields ``keys`` with ``other``'s ``mask`` rows."""
+        for key in keys:
+            getattr(self, key)[rows[mask]] = getattr(other, key)[mask]
+
+
 def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=True,
                   weight="wendland", want_var=False, min_neighbours=10, density=None,
                   max_neighbours=None, want_residual=False, seed=0, degree=2):
-    """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
+    """Quadric fits at ``points[centre_idx]`` (:class:`QuadricFits`).
 
     Runs the compiled per-centre kernel of :mod:`wovenscan.curvature._kernels` over a
     uniform grid (no pair arrays), with the initial PCA frame from every neighbour. The
@@ -291,12 +340,10 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
                                start, r, weight == "uniform", bool(correction), bool(want_var),
                                bool(want_residual), int(min_neighbours), _REFINE_TILT,
                                PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32)
-    out = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
-    out["normal"] = np.ascontiguousarray(res[:, 7:10])
+    cols = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
     if not want_var:
-        out["var_factor"][:] = np.nan
-    out["valid"] = np.isfinite(out["H"])
-    return out
+        cols["var_factor"][:] = np.nan
+    return QuadricFits(**cols, normal=np.ascontiguousarray(res[:, 7:10]), valid=np.isfinite(cols["H"]))
 
 
 # ----------------------------------------------------------------------------------
@@ -495,23 +542,95 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         Invalid arrays or parameters.
     """
     t0 = time.perf_counter()
+    method, weight = _check_options(method, weight, degree, rim_degree)
+    pts, faces, nrm, name = _unpack_surface(surface, normals)
+    if len(pts) < 10:
+        raise CurvatureError(f"{name}: {len(pts)} points; curvature needs at least 10")
+    radius = None if radius is None else check_positive(radius, "radius")
+    noise = None if noise is None else check_positive(noise, "noise", allow_zero=True)
+    tick = _Ticker()
+    surf = _prepare_surface(pts, faces, nrm, name, boundary_offset_rel, tick)
+    if noise is None:
+        noise = estimate_noise(surf.points, surf.normals, surf.tree, surf.spacing, seed=seed)
+    if method == "cotan":
+        return _cotan_result(surf, noise, t0)
+    tick("noise")
+    warn: list[str] = []
+    scan_table: list = []
+    if radius is None:
+        radius, scan_table = choose_radius(surf.points, surf.tree, surf.normals, surf.spacing, noise,
+                                           boundary=surf.boundary, correction=correction,
+                                           max_neighbours=max_neighbours, seed=seed, degree=degree)
+    tick("radius")
+    if radius < 2.0 * surf.spacing:
+        warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
+                    f"({surf.spacing:.4g} mm): fits may be underdetermined")
+    cs = radius / 4.0 if centre_spacing is None else float(centre_spacing)
+    dens = _density(surf.points, surf.tree, seed=seed)
+    centres = _fit_centres(surf.points, cs, dens)
+    tick("centres")
+
+    def fits(idx, r, deg=degree):
+        return _quadric_fits(surf.points, surf.tree, centres[idx], surf.normals, r, correction=correction,
+                             weight=weight, want_var=True, density=dens, max_neighbours=max_neighbours,
+                             seed=seed, degree=deg)
+
+    fit = fits(slice(None), radius)
+    _grow_sparse_fits(fit, fits, radius, warn)
+    n_wide = 0
+    if one_sided_grow and one_sided_grow > 1:
+        deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
+        n_wide = _refit_one_sided(fit, fits, radius * one_sided_grow, deg_rim, deg_rim > degree, noise)
+    tick("fits")
+    H, k1, k2, vf = _carry_to_nodes(surf, fit, centres, cs, radius)
+    tick("interpolation")
+    valid = np.isfinite(H)
+    if (~valid).any():
+        warn.append(f"{int((~valid).sum())} node(s) without a valid fit (fewer than 10 neighbours "
+                    f"within {radius:.4g} mm)")
+    for wmsg in warn:
+        warnings.warn(f"{surf.name}: {wmsg}", stacklevel=2)
+    return CurvatureResult(
+        H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=surf.area, normals=surf.normals, boundary=surf.boundary,
+        valid=valid, H_std=noise * vf, radius_mm=float(radius), spacing_mm=surf.spacing,
+        noise_mm=float(noise), method=method, points=surf.points, faces=surf.faces,
+        n_centres=len(centres), neighbours_median=float(np.median(fit.n_nb)), radius_scan=scan_table,
+        timings=tick.times, n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
+        rim_degree=None if rim_degree is None else max(int(degree), int(rim_degree)),
+        elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+
+
+def _check_options(method, weight, degree, rim_degree):
+    """Validate the choices of :func:`estimate_curvature`; returns ``method, weight``."""
     method = check_choice(method, METHODS, "method")
     if degree not in (2, 3):
         raise InputError(f"degree: expected 2 (quadric) or 3 (cubic jet), got {degree!r}")
     if rim_degree not in (None, 2, 3):
         raise InputError(f"rim_degree: expected 3 (cubic jet), 2 or None, got {rim_degree!r}")
-    weight = check_choice(weight, ("wendland", "uniform"), "weight")
-    pts, faces, nrm, name = _unpack_surface(surface, normals)
+    return method, check_choice(weight, ("wendland", "uniform"), "weight")
+
+
+@dataclass(eq=False)
+class _Surface:
+    """A surface ready for curvature estimation: points and their index and spacing, the
+    oriented normals, boundary and area weights per node, the cotangents of a mesh."""
+
+    points: np.ndarray
+    faces: np.ndarray | None
+    name: str
+    tree: cKDTree
+    spacing: float
+    normals: np.ndarray
+    boundary: np.ndarray
+    area: np.ndarray
+    cot: np.ndarray | None
+
+
+def _prepare_surface(pts, faces, nrm, name, boundary_offset_rel, tick) -> _Surface:
+    """Index the points, check they span a surface, and find the oriented normals, the
+    boundary and the node areas (on clouds one k-NN query serves all three)."""
     n = len(pts)
-    if n < 10:
-        raise CurvatureError(f"{name}: {n} points; curvature needs at least 10")
-    if radius is not None:
-        radius = check_positive(radius, "radius")
-    if noise is not None:
-        noise = check_positive(noise, "noise", allow_zero=True)
     off_rel = TOL.curv_boundary_offset_rel if boundary_offset_rel is None else float(boundary_offset_rel)
-    warn: list[str] = []
-    tick = _Ticker()
     tree = cKDTree(pts)
     spacing = _geom.median_spacing(pts, tree)
     if not spacing > 0:
@@ -519,7 +638,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     check_surface_points(pts, name, faces=faces, error=CurvatureError)  # few distinct, a line
     tick("tree+spacing")
     knn_d = knn = None
-    if faces is None:  # one k-NN query serves the cloud's normals, boundary and areas
+    if faces is None:
         knn_d, knn = tree.query(pts, k=min(32, n))
     bedges = _geom.mesh_boundary_edges(faces) if faces is not None else None
     ref = _reference_normals(pts, faces, nrm, tree, knn,
@@ -534,108 +653,83 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         area = np.pi * knn_d[:, kk] ** 2 / max(kk, 1)
         cot = None
     tick("boundary+areas")
-    if noise is None:
-        noise = estimate_noise(pts, ref, tree, spacing, seed=seed)
-    if method == "cotan":
-        if faces is None:
-            raise CurvatureError(f"{name}: method 'cotan' needs a triangle mesh; "
-                                 f"use method='quadric' for point clouds")
-        H, k1, k2 = _cotan(pts, faces, ref, area, cot)
-        H[boundary] = np.nan
-        k1[boundary] = np.nan
-        k2[boundary] = np.nan
-        valid = np.isfinite(H)
-        return CurvatureResult(
-            H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=area, normals=ref, boundary=boundary,
-            valid=valid, H_std=np.full(n, np.nan), radius_mm=float("nan"), spacing_mm=spacing,
-            noise_mm=float(noise), method=method, points=pts, faces=faces, n_centres=n,
-            neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=tuple(warn),
-            degree=0, max_neighbours=None)
+    return _Surface(points=pts, faces=faces, name=name, tree=tree, spacing=spacing, normals=ref,
+                    boundary=boundary, area=area, cot=cot)
 
-    tick("noise")
-    scan_table: list = []
-    if radius is None:
-        radius, scan_table = choose_radius(pts, tree, ref, spacing, noise, boundary=boundary,
-                                           correction=correction, max_neighbours=max_neighbours,
-                                           seed=seed, degree=degree)
-    tick("radius")
-    if radius < 2.0 * spacing:
-        warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
-                    f"({spacing:.4g} mm): fits may be underdetermined")
-    cs = radius / 4.0 if centre_spacing is None else float(centre_spacing)
-    dens = _density(pts, tree, seed=seed)
-    centres = np.arange(n)
-    if cs > 0 and cs * cs * dens > 2.0:  # at least ~2 nodes per centre cell
-        centres = _geom.voxel_subsample(pts, cs)
-    tick("centres")
-    fit = _quadric_fits(pts, tree, centres, ref, radius, correction=correction, weight=weight,
-                        want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed, degree=degree)
-    # sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
-    # 1.5x, 2.25x, 3.4x the radius, so every node gets a (wider, still local) fit
+
+def _cotan_result(surf: _Surface, noise: float, t0: float) -> CurvatureResult:
+    """The cotangent-Laplacian estimate (meshes only; boundary vertices NaN)."""
+    if surf.faces is None:
+        raise CurvatureError(f"{surf.name}: method 'cotan' needs a triangle mesh; "
+                             f"use method='quadric' for point clouds")
+    n = len(surf.points)
+    H, k1, k2 = _cotan(surf.points, surf.faces, surf.normals, surf.area, surf.cot)
+    for a in (H, k1, k2):
+        a[surf.boundary] = np.nan
+    return CurvatureResult(
+        H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=surf.area, normals=surf.normals, boundary=surf.boundary,
+        valid=np.isfinite(H), H_std=np.full(n, np.nan), radius_mm=float("nan"), spacing_mm=surf.spacing,
+        noise_mm=float(noise), method="cotan", points=surf.points, faces=surf.faces, n_centres=n,
+        neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=(),
+        degree=0, max_neighbours=None)
+
+
+def _fit_centres(pts, spacing: float, density: float) -> np.ndarray:
+    """Indices of the fit centres: a voxel subsample of edge ``spacing`` where that leaves
+    at least ~2 nodes per cell, else every node."""
+    if spacing > 0 and spacing * spacing * density > 2.0:
+        return _geom.voxel_subsample(pts, spacing)
+    return np.arange(len(pts))
+
+
+def _grow_sparse_fits(fit: QuadricFits, fits, radius: float, warn: list) -> None:
+    """Sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
+    1.5x, 2.25x, 3.4x the radius, so every node gets a (wider, still local) fit."""
     grown = 0
     for step in range(1, 4):
-        bad = np.flatnonzero(~fit["valid"])
+        bad = np.flatnonzero(~fit.valid)
         if bad.size == 0:
             break
-        sub = _quadric_fits(pts, tree, centres[bad], ref, radius * 1.5**step, correction=correction,
-                            weight=weight, want_var=True, density=dens,
-                            max_neighbours=max_neighbours, seed=seed, degree=degree)
-        got = sub["valid"]
-        for key in ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal", "offset"):
-            fit[key][bad[got]] = sub[key][got]
-        fit["valid"][bad[got]] = True
-        grown += int(got.sum())
+        sub = fits(bad, radius * 1.5**step)
+        fit.take(bad, sub, sub.valid, ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal", "offset"))
+        fit.valid[bad[sub.valid]] = True
+        grown += int(sub.valid.sum())
     if grown:
         warn.append(f"{grown} fit(s) had fewer than 10 neighbours within {radius:.4g} mm and "
                     f"used a larger radius (up to {radius * 1.5**3:.4g} mm): |H| there is smoothed "
                     f"over the wider neighbourhood; scan denser or set a larger curvature radius")
-    # one-sided neighbourhoods (open edges) hold fewer points and fit worse: refit them
-    # at a larger radius and keep the wider fit where its model variance is smaller and
-    # it agrees with the narrow one within 2 standard deviations (no bias detected)
-    n_wide = 0
-    if one_sided_grow and one_sided_grow > 1:
-        cand = np.flatnonzero(fit["valid"] & (fit["offset"] > _ONE_SIDED_OFFSET))
-        if cand.size:
-            deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
-            sub = _quadric_fits(pts, tree, centres[cand], ref, radius * one_sided_grow,
-                                correction=correction, weight=weight, want_var=True, density=dens,
-                                max_neighbours=max_neighbours, seed=seed, degree=deg_rim)
-            if deg_rim > degree:  # a jet removes a bias: taken wherever it is valid
-                take = sub["valid"]
-            else:
-                vs = fit["var_factor"][cand]
-                vb = sub["var_factor"]
-                agree = np.abs(sub["H"] - fit["H"][cand]) <= 2.0 * noise * vs
-                take = sub["valid"] & (vb < vs) & agree
-            for key in ("H", "k1", "k2", "var_factor", "n_nb", "normal"):
-                fit[key][cand[take]] = sub[key][take]
-            n_wide = int(take.sum())
-    tick("fits")
-    if len(centres) == n:
-        H, k1, k2 = fit["H"], fit["k1"], fit["k2"]
-        vf = fit["var_factor"]
+
+
+def _refit_one_sided(fit: QuadricFits, fits, radius: float, degree: int, jet: bool, noise: float) -> int:
+    """One-sided neighbourhoods (open edges) hold fewer points and fit worse: refit them at
+    ``radius`` (and ``degree``). A jet (``jet``) removes a bias, so it is taken wherever it
+    is valid; a same-degree wider fit is kept where its model variance is smaller and it
+    agrees with the narrow one within 2 standard deviations (no bias detected). Returns
+    the number of centres that kept the wider fit."""
+    cand = np.flatnonzero(fit.valid & (fit.offset > _ONE_SIDED_OFFSET))
+    if not cand.size:
+        return 0
+    sub = fits(cand, radius, degree)
+    if jet:
+        take = sub.valid
     else:
-        good = fit["valid"]
-        if not good.any():
-            raise CurvatureError(f"{name}: no valid quadric fit at radius {radius:.4g} mm")
-        H, k1, k2, vf = _interpolate(pts, pts[centres[good]],
-                                     np.stack([fit[k][good] for k in ("H", "k1", "k2", "var_factor")], 1),
-                                     cs).T
-    tick("interpolation")
-    valid = np.isfinite(H)
-    if (~valid).any():
-        warn.append(f"{int((~valid).sum())} node(s) without a valid fit (fewer than 10 neighbours "
-                    f"within {radius:.4g} mm)")
-    for wmsg in warn:
-        warnings.warn(f"{name}: {wmsg}", stacklevel=2)
-    return CurvatureResult(
-        H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=area, normals=ref, boundary=boundary, valid=valid,
-        H_std=noise * vf, radius_mm=float(radius), spacing_mm=spacing, noise_mm=float(noise),
-        method=method, points=pts, faces=faces, n_centres=len(centres),
-        neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
-        n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
-        rim_degree=None if rim_degree is None else max(int(degree), int(rim_degree)),
-        elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+        vs = fit.var_factor[cand]
+        agree = np.abs(sub.H - fit.H[cand]) <= 2.0 * noise * vs
+        take = sub.valid & (sub.var_factor < vs) & agree
+    fit.take(cand, sub, take, ("H", "k1", "k2", "var_factor", "n_nb", "normal"))
+    return int(take.sum())
+
+
+def _carry_to_nodes(surf: _Surface, fit: QuadricFits, centres, spacing: float, radius: float):
+    """``H, k1, k2, var_factor`` per node: the fits themselves where every node is a
+    centre, else Gaussian-weighted interpolation from the valid centres."""
+    if len(centres) == len(surf.points):
+        return fit.H, fit.k1, fit.k2, fit.var_factor
+    good = fit.valid
+    if not good.any():
+        raise CurvatureError(f"{surf.name}: no valid quadric fit at radius {radius:.4g} mm")
+    vals = np.stack([fit[k][good] for k in ("H", "k1", "k2", "var_factor")], 1)
+    return tuple(_interpolate(surf.points, surf.points[centres[good]], vals, spacing).T)
 
 
 def _interpolate(points, sites, values, scale, k=8):
