@@ -29,7 +29,7 @@ written as ``truth.json`` (+ ``truth.npz`` per-point labels) by
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -328,6 +328,30 @@ def _range_image_faces(P, PT, LB, VI, PX, cams, w, h, max_edge_per_depth):
     return np.vstack(out) if out else np.zeros((0, 3), np.int64)
 
 
+@dataclass(eq=False)
+class _Hits:
+    """Per-point arrays of a simulated scan while it is built (centred true frame).
+
+    ``P`` measured points, ``PT`` true points, ``S`` noise sigma, ``LB`` labels, ``FI``
+    object face index (-1 elsewhere), ``VI`` view index, ``PX`` pixel index in the view.
+    """
+
+    P: np.ndarray
+    PT: np.ndarray
+    S: np.ndarray
+    LB: np.ndarray
+    FI: np.ndarray
+    VI: np.ndarray
+    PX: np.ndarray
+
+    def select(self, idx) -> "_Hits":
+        """The points ``idx`` (a boolean mask or indices), in that order."""
+        return _Hits(*(getattr(self, f.name)[idx] for f in fields(self)))
+
+    def __len__(self) -> int:
+        return len(self.P)
+
+
 def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **changes) -> SimulatedScan:
     """Simulate a structured-light scan of the triangle surface ``(vertices, faces)``.
 
@@ -345,8 +369,16 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
     SimulatedScan
         ``scan`` (points in mm in the scan frame, colours, ``unit`` = ``config.unit``)
         and its :class:`ScanTruth`.
+
+    Notes
+    -----
+    Phases: check the configuration, centre the object and place the cameras, build the
+    ray-casting scene (object and fixtures), cast every view's rays and refine the hits
+    in float64 with depth-dependent noise (:func:`_cast_views`), drop points (grazing
+    angles, dropout, transparency, holes; :func:`_drop_points`), subsample, add outliers,
+    colour, pose, and triangulate each range image for a mesh. One seeded generator
+    draws every random number, in that order.
     """
-    import open3d as o3d
     from dataclasses import replace
 
     cfg = config or ScannerConfig()
@@ -354,6 +386,53 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         cfg = replace(cfg, **changes)
     V = as_points(vertices, "vertices")
     F = as_faces(faces, len(V), "faces")
+    unit, noise, labels_face = _check_config(cfg, F)
+    rng = np.random.default_rng(cfg.seed)
+    used = V[np.unique(F)]
+    centre = 0.5 * (used.min(0) + used.max(0))
+    vc = V - centre
+    radius = float(np.linalg.norm(used - centre, axis=1).max())
+    dist = float(cfg.distance) if cfg.distance is not None else 3.0 * radius
+    if dist <= radius:
+        raise InputError(f"distance: cameras at {dist:g} mm would sit inside the object "
+                         f"(bounding radius {radius:g} mm)")
+    up = _unit(cfg.up)
+    scene = _scene(vc, F, up, cfg, radius)
+    dirs_view = _view_directions(cfg, rng)
+    w, h = _image_size(cfg, len(dirs_view))
+    half = np.arctan(1.1 * radius / np.sqrt(dist ** 2 - radius ** 2))     # half field of view
+    hits, cos, cams = _cast_views(scene, dirs_view, w, h, half, dist, up, noise, cfg, rng)
+    cams = cams + centre
+    diag = float(np.linalg.norm(used.max(0) - used.min(0)))
+    hr = float(cfg.hole_radius) if cfg.hole_radius is not None else 0.08 * diag
+    hits, holes = _drop_points(hits, cos, cfg, labels_face, hr, rng)
+    if cfg.n_points is not None and len(hits) > int(cfg.n_points) and not cfg.mesh:
+        hits = hits.select(np.sort(rng.choice(len(hits), size=int(cfg.n_points), replace=False)))
+    hits = _add_outliers(hits, float(cfg.outliers), rng)
+    if len(hits) == 0:
+        raise InputError("simulate_scan: every point was dropped (dropout/holes/transparency too strong)")
+    col = _colours(hits, labels_face, cfg, rng)
+    T = _pose(cfg, rng)
+    # back to the true frame (un-centre), then into the scan frame
+    P_true_frame = hits.P + centre
+    PT = hits.PT + centre
+    faces_out = None
+    if cfg.mesh:
+        pitch = 2.0 * np.tan(half) / (max(w, h) - 1)
+        faces_out = _range_image_faces(P_true_frame, PT, hits.LB, hits.VI, hits.PX, cams, w, h,
+                                       float(cfg.mesh_max_edge_factor) * pitch)
+    scan = Scan(points=P_true_frame @ T[:3, :3].T + T[:3, 3], faces=faces_out, colors=col, unit=unit)
+    truth = ScanTruth(matrix=T, noise_sigma=noise,
+                      noise_model=f"sigma(z) = {noise:g} mm * (z / {dist:g} mm)^{cfg.noise_depth_exponent:g} along the ray",
+                      unit=unit, label=hits.LB, face_index=hits.FI, true_points=PT, point_sigma=hits.S,
+                      view=hits.VI, camera_positions=cams, hole_centres=holes + centre, hole_radius=hr,
+                      vertices=V, faces=F, config=_config_record(cfg, labels_face))
+    return SimulatedScan(scan=scan, truth=truth)
+
+
+def _check_config(cfg: ScannerConfig, F):
+    """Validate the configuration against the surface; returns the unit, the noise and
+    the per-face labels (or None)."""
     if len(F) == 0:
         raise InputError("faces: the surface has no triangles")
     unit = normalize_unit(cfg.unit, "unit")
@@ -369,19 +448,25 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         labels_face = np.asarray(cfg.face_labels).reshape(-1)
         if len(labels_face) != len(F):
             raise InputError(f"face_labels: expected {len(F)} labels (one per face), got {len(labels_face)}")
-    rng = np.random.default_rng(cfg.seed)
+    return unit, noise, labels_face
 
-    used = V[np.unique(F)]
-    centre = 0.5 * (used.min(0) + used.max(0))
-    vc = V - centre
-    radius = float(np.linalg.norm(used - centre, axis=1).max())
-    dist = float(cfg.distance) if cfg.distance is not None else 3.0 * radius
-    if dist <= radius:
-        raise InputError(f"distance: cameras at {dist:g} mm would sit inside the object "
-                         f"(bounding radius {radius:g} mm)")
-    up = _unit(cfg.up)
 
-    # scene geometry: object + fixtures, one combined float64 mesh with labels
+@dataclass(eq=False)
+class _Scene:
+    """The object and its fixtures as one float64 mesh (``V``, ``F``) with per-face
+    labels and object face indices, and Open3D's ray-casting scene of it."""
+
+    V: np.ndarray
+    F: np.ndarray
+    label: np.ndarray
+    object_face: np.ndarray
+    rays: object
+
+
+def _scene(vc, F, up, cfg: ScannerConfig, radius: float) -> _Scene:
+    """Combine the centred object and its fixtures (table, plates) into one labelled mesh."""
+    import open3d as o3d
+
     parts = [(vc, F, LABEL_OBJECT)] + _fixtures(vc[np.unique(F)], up, cfg, radius)
     allV, allF, face_lab, face_obj = [], [], [], []
     off = 0
@@ -391,40 +476,48 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         face_lab.append(np.full(len(Fp), lab))
         face_obj.append(np.arange(len(Fp)) if lab == LABEL_OBJECT else np.full(len(Fp), -1))
         off += len(Vp)
-    AV = np.vstack(allV)
-    AF = np.vstack(allF)
-    face_lab = np.concatenate(face_lab)
-    face_obj = np.concatenate(face_obj)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(AV.astype(np.float32)), o3d.core.Tensor(AF.astype(np.uint32)))
+    AV, AF = np.vstack(allV), np.vstack(allF)
+    rays = o3d.t.geometry.RaycastingScene()
+    rays.add_triangles(o3d.core.Tensor(AV.astype(np.float32)), o3d.core.Tensor(AF.astype(np.uint32)))
+    return _Scene(V=AV, F=AF, label=np.concatenate(face_lab), object_face=np.concatenate(face_obj), rays=rays)
 
-    dirs_view = _view_directions(cfg, rng)
-    n_views = len(dirs_view)
+
+def _image_size(cfg: ScannerConfig, n_views: int) -> tuple[int, int]:
+    """Range-image size ``(w, h)``: the configured resolution, or square images with
+    enough rays for ``n_points`` (point clouds cast more rays and subsample; meshes keep
+    every hit)."""
     if cfg.resolution is not None:
         w, h = (int(x) for x in cfg.resolution)
-    else:
-        target = int(cfg.n_points or 30000)
-        # point clouds: cast more rays and subsample; meshes keep every hit
-        side = int(np.clip(np.sqrt((2.0 if cfg.mesh else 6.0) * target / n_views), 32, 2048))
-        w, h = side, side
-    half = np.arctan(1.1 * radius / np.sqrt(dist ** 2 - radius ** 2))     # half field of view
+        return w, h
+    target = int(cfg.n_points or 30000)
+    side = int(np.clip(np.sqrt((2.0 if cfg.mesh else 6.0) * target / n_views), 32, 2048))
+    return side, side
+
+
+def _cast_views(scene: _Scene, dirs_view, w: int, h: int, half: float, dist: float, up, noise: float,
+                cfg: ScannerConfig, rng):
+    """Cast each view's ``w x h`` rays from a camera at ``dist`` (centred frame), refine the
+    hits onto their triangles' planes in float64 and add depth-dependent noise along the
+    ray. Returns the hits, the |cosine| between ray and surface normal per hit, and the
+    camera positions ``(views, 3)`` (centred)."""
+    import open3d as o3d
+
     tx = np.tan(half) * np.linspace(-1, 1, w)
     ty = np.tan(half) * np.linspace(-1, 1, h)
     gx, gy = np.meshgrid(tx, ty, indexing="xy")
     gx, gy = gx.ravel(), gy.ravel()
-
-    pts, tru, sig, lab, fidx, vidx, nrm_dot, pix = [], [], [], [], [], [], [], []
-    cams = []
+    AV, AF = scene.V, scene.F
+    parts, cos, cams = [], [], []
     for vi, dv in enumerate(dirs_view):
         cam = dist * dv
-        cams.append(cam + centre)
+        cams.append(cam)
         fwd = -dv
         ref = up if abs(fwd @ up) < 0.95 else _basis(up)[0]
         right = _unit(np.cross(fwd, ref))
         upv = np.cross(right, fwd)
         d = _unit(fwd[None, :] + gx[:, None] * right[None, :] + gy[:, None] * upv[None, :])
         rays = np.hstack([np.broadcast_to(cam, d.shape), d]).astype(np.float32)
-        ans = scene.cast_rays(o3d.core.Tensor(rays))
+        ans = scene.rays.cast_rays(o3d.core.Tensor(rays))
         t = ans["t_hit"].numpy()
         prim = ans["primitive_ids"].numpy().astype(np.int64)
         hit = np.isfinite(t)
@@ -439,87 +532,80 @@ def simulate_scan(vertices, faces, config: ScannerConfig | None = None, **change
         tt = np.einsum("ij,ij->i", nrm, a - cam) / np.where(ok, dn, 1.0)
         tt = np.where(ok, tt, t[hit].astype(np.float64))
         p_true = cam + tt[:, None] * d
-        cosang = np.abs(dn)
         sigma = noise * (tt / dist) ** float(cfg.noise_depth_exponent)
         p_noisy = p_true + (rng.normal(size=len(tt)) * sigma)[:, None] * d
-        pts.append(p_noisy); tru.append(p_true); sig.append(sigma)
-        lab.append(face_lab[prim]); fidx.append(face_obj[prim]); vidx.append(np.full(len(tt), vi))
-        pix.append(np.flatnonzero(hit))
-        nrm_dot.append(cosang)
+        parts.append(_Hits(p_noisy, p_true, sigma, scene.label[prim], scene.object_face[prim],
+                           np.full(len(tt), vi), np.flatnonzero(hit)))
+        cos.append(np.abs(dn))
     cams = np.array(cams).reshape(-1, 3)
-    if not pts:
+    if not parts:
         raise InputError("simulate_scan: no ray hit the surface (check view_directions/distance)")
-    P = np.vstack(pts); PT = np.vstack(tru); S = np.concatenate(sig)
-    LB = np.concatenate(lab); FI = np.concatenate(fidx); VI = np.concatenate(vidx)
-    PX = np.concatenate(pix)
-    COS = np.concatenate(nrm_dot)
+    hits = _Hits(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(_Hits)))
+    return hits, np.concatenate(cos), cams
 
-    keep = COS >= np.cos(np.deg2rad(cfg.grazing_deg))
+
+def _transparent(hits: _Hits, labels_face, cfg: ScannerConfig) -> np.ndarray:
+    """Object points on faces whose label is one of ``cfg.transparent_labels``."""
+    return (hits.LB == LABEL_OBJECT) & np.isin(labels_face[np.maximum(hits.FI, 0)],
+                                                list(cfg.transparent_labels))
+
+
+def _drop_points(hits: _Hits, cos, cfg: ScannerConfig, labels_face, hole_radius: float, rng):
+    """Drop grazing hits, random dropout, transparent faces (with their own dropout) and
+    holes (object points within ``hole_radius`` of ``cfg.holes`` random object points).
+    Returns the kept hits and the hole centres (centred frame)."""
+    keep = cos >= np.cos(np.deg2rad(cfg.grazing_deg))
     if cfg.dropout > 0:
-        keep &= rng.random(len(P)) >= cfg.dropout
+        keep &= rng.random(len(hits)) >= cfg.dropout
     if labels_face is not None and len(cfg.transparent_labels):
-        transp = (LB == LABEL_OBJECT) & np.isin(labels_face[np.maximum(FI, 0)], list(cfg.transparent_labels))
-        keep &= ~(transp & (rng.random(len(P)) < cfg.transparent_dropout))
-    diag = float(np.linalg.norm(used.max(0) - used.min(0)))
-    hr = float(cfg.hole_radius) if cfg.hole_radius is not None else 0.08 * diag
+        keep &= ~(_transparent(hits, labels_face, cfg) & (rng.random(len(hits)) < cfg.transparent_dropout))
     centres = np.zeros((0, 3))
     if cfg.holes > 0:
         from scipy.spatial import cKDTree
 
-        obj = np.flatnonzero(LB == LABEL_OBJECT)
+        obj = np.flatnonzero(hits.LB == LABEL_OBJECT)
         if obj.size:
-            centres = PT[rng.choice(obj, size=min(int(cfg.holes), obj.size), replace=False)]
-            dmin, _ = cKDTree(centres).query(PT, k=1)
-            keep &= ~((LB == LABEL_OBJECT) & (dmin < hr))
-    P, PT, S, LB, FI, VI, PX = P[keep], PT[keep], S[keep], LB[keep], FI[keep], VI[keep], PX[keep]
-    if cfg.n_points is not None and len(P) > int(cfg.n_points) and not cfg.mesh:
-        sel = np.sort(rng.choice(len(P), size=int(cfg.n_points), replace=False))
-        P, PT, S, LB, FI, VI, PX = P[sel], PT[sel], S[sel], LB[sel], FI[sel], VI[sel], PX[sel]
-    n_out = int(round(float(cfg.outliers) * len(P)))
-    if n_out:
-        lo, hi = P.min(0), P.max(0)
-        pad = 0.1 * (hi - lo)
-        O = rng.uniform(lo - pad, hi + pad, size=(n_out, 3))
-        P = np.vstack([P, O]); PT = np.vstack([PT, O]); S = np.concatenate([S, np.zeros(n_out)])
-        LB = np.concatenate([LB, np.full(n_out, LABEL_OUTLIER)])
-        FI = np.concatenate([FI, np.full(n_out, -1)]); VI = np.concatenate([VI, np.full(n_out, -1)])
-        PX = np.concatenate([PX, np.full(n_out, -1)])
-        perm = rng.permutation(len(P))
-        P, PT, S, LB, FI, VI, PX = P[perm], PT[perm], S[perm], LB[perm], FI[perm], VI[perm], PX[perm]
-    if len(P) == 0:
-        raise InputError("simulate_scan: every point was dropped (dropout/holes/transparency too strong)")
+            centres = hits.PT[rng.choice(obj, size=min(int(cfg.holes), obj.size), replace=False)]
+            dmin, _ = cKDTree(centres).query(hits.PT, k=1)
+            keep &= ~((hits.LB == LABEL_OBJECT) & (dmin < hole_radius))
+    return hits.select(keep), centres
 
-    # colours: opaque vs transparent ribbons, fixtures grey, outliers random
-    col = np.tile([0.85, 0.25, 0.2], (len(P), 1))
+
+def _add_outliers(hits: _Hits, fraction: float, rng) -> _Hits:
+    """Add ``fraction x len(hits)`` uniform outliers in the padded bounding box, then
+    shuffle every point."""
+    n_out = int(round(fraction * len(hits)))
+    if not n_out:
+        return hits
+    lo, hi = hits.P.min(0), hits.P.max(0)
+    pad = 0.1 * (hi - lo)
+    O = rng.uniform(lo - pad, hi + pad, size=(n_out, 3))
+    out = _Hits(O, O, np.zeros(n_out), np.full(n_out, LABEL_OUTLIER), np.full(n_out, -1),
+                np.full(n_out, -1), np.full(n_out, -1))
+    both = _Hits(*(np.concatenate([getattr(hits, f.name), getattr(out, f.name)]) for f in fields(_Hits)))
+    return both.select(rng.permutation(len(both)))
+
+
+def _colours(hits: _Hits, labels_face, cfg: ScannerConfig, rng) -> np.ndarray:
+    """RGB per point: opaque vs transparent ribbons, fixtures grey, outliers random."""
+    col = np.tile([0.85, 0.25, 0.2], (len(hits), 1))
     if labels_face is not None:
-        is_t = (LB == LABEL_OBJECT) & np.isin(labels_face[np.maximum(FI, 0)], list(cfg.transparent_labels))
-        col[is_t] = [0.75, 0.85, 0.95]
-    col[LB == LABEL_TABLE] = [0.5, 0.5, 0.5]
-    col[LB == LABEL_PLATE] = [0.3, 0.3, 0.35]
-    col[LB == LABEL_OUTLIER] = rng.random((int((LB == LABEL_OUTLIER).sum()), 3))
+        col[_transparent(hits, labels_face, cfg)] = [0.75, 0.85, 0.95]
+    col[hits.LB == LABEL_TABLE] = [0.5, 0.5, 0.5]
+    col[hits.LB == LABEL_PLATE] = [0.3, 0.3, 0.35]
+    col[hits.LB == LABEL_OUTLIER] = rng.random((int((hits.LB == LABEL_OUTLIER).sum()), 3))
+    return col
 
-    T = _pose(cfg, rng)
-    # back to the true frame (un-centre), then into the scan frame
-    P_true_frame = P + centre
-    PT = PT + centre
-    P_scan = P_true_frame @ T[:3, :3].T + T[:3, 3]
-    faces_out = None
-    if cfg.mesh:
-        pitch = 2.0 * np.tan(half) / (max(w, h) - 1)
-        faces_out = _range_image_faces(P_true_frame, PT, LB, VI, PX, cams, w, h,
-                                       float(cfg.mesh_max_edge_factor) * pitch)
-    scan = Scan(points=P_scan, faces=faces_out, colors=col, unit=unit)
+
+def _config_record(cfg: ScannerConfig, labels_face) -> dict:
+    """The configuration as JSON-friendly values (arrays as lists, labels counted)."""
     cdict = asdict(cfg)
     if cfg.face_labels is not None:
         cdict["face_labels"] = f"{len(labels_face)} labels"
     if cfg.view_directions is not None:
         cdict["view_directions"] = np.asarray(cfg.view_directions, float).reshape(-1, 3).tolist()
     cdict["pose"] = cfg.pose if isinstance(cfg.pose, str) else np.asarray(cfg.pose).tolist()
-    truth = ScanTruth(matrix=T, noise_sigma=noise,
-                      noise_model=f"sigma(z) = {noise:g} mm * (z / {dist:g} mm)^{cfg.noise_depth_exponent:g} along the ray",
-                      unit=unit, label=LB, face_index=FI, true_points=PT, point_sigma=S, view=VI,
-                      camera_positions=cams, hole_centres=centres + centre, hole_radius=hr, vertices=V, faces=F, config=cdict)
-    return SimulatedScan(scan=scan, truth=truth)
+    return cdict
 
 
 def write_simulated_scan(sim: SimulatedScan, folder, *, name: str = "scan.ply") -> dict:
