@@ -35,3 +35,7 @@ class Material:
 MYLAR = Material()
 #: thickness t (mm) of the paper's Mylar ribbon stock (0.0075 in; [2]_)
 MYLAR_THICKNESS = 0.1905
+#: the paper's prototype ribbons ([2]_): width and length (mm), ribbons per group
+RIBBON_WIDTH = 13.0
+RIBBON_LENGTH = 135.0
+RIBBON_COUNT = 5

@@ -262,6 +262,7 @@ _REFINE_TILT = 0.01
 #: (0 for a full disc, about 0.35 for a half disc with the Wendland weights)
 _ONE_SIDED_OFFSET = 0.1
 
+
 @dataclass(eq=False)
 class QuadricFits:
     """Per-centre results of the local height fits (:func:`_quadric_fits`), ``(c,)`` each.

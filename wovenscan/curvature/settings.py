@@ -23,13 +23,14 @@ import dataclasses
 from dataclasses import dataclass
 
 from ..errors import InputError
+from ..materials import RIBBON_WIDTH
 from ..validation import check_choice, check_positive
 from .metrics import MYLAR
 
 #: default radius = this x the ribbon width (see the module docstring)
 RADIUS_PER_RIBBON_WIDTH = 0.4
-#: the paper's ribbon width (mm): 135 x 13 x 0.1905 mm Mylar ribbons
-DEFAULT_RIBBON_WIDTH = 13.0
+#: the paper's ribbon width (mm; :data:`wovenscan.materials.RIBBON_WIDTH`)
+DEFAULT_RIBBON_WIDTH = RIBBON_WIDTH
 
 
 @dataclass(frozen=True)

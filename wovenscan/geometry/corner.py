@@ -25,15 +25,15 @@ import numpy as np
 
 from ..catalog import register_prototype_check
 from ..errors import CompatibilityError, GeometryError, InputError
-from ..materials import MYLAR_THICKNESS
+from ..materials import MYLAR_THICKNESS, RIBBON_COUNT, RIBBON_LENGTH, RIBBON_WIDTH
 from ..tolerances import TOL
 from ..validation import check_positive
 
 #: the paper's prototype ribbons (Mylar): 135 x 13 x 0.1905 mm, five per group
-DEFAULT_RIBBON_LENGTH = 135.0
-DEFAULT_RIBBON_WIDTH = 13.0
+DEFAULT_RIBBON_LENGTH = RIBBON_LENGTH
+DEFAULT_RIBBON_WIDTH = RIBBON_WIDTH
 DEFAULT_RIBBON_THICKNESS = MYLAR_THICKNESS
-DEFAULT_RIBBON_COUNT = 5
+DEFAULT_RIBBON_COUNT = RIBBON_COUNT
 #: patch side of the prototypes: five 13 mm ribbons side by side (dense weave)
 DEFAULT_PATCH_SIDE = DEFAULT_RIBBON_COUNT * DEFAULT_RIBBON_WIDTH
 

@@ -102,7 +102,7 @@ from pathlib import Path
 
 from ..catalog import MANIFEST_ASSEMBLIES
 from ..errors import ManifestError, UnitError
-from ..materials import MYLAR_THICKNESS, Material
+from ..materials import MYLAR_THICKNESS, RIBBON_COUNT, RIBBON_LENGTH, RIBBON_WIDTH, Material
 from ..units import normalize_unit
 from ..validation import did_you_mean
 
@@ -119,11 +119,11 @@ _CORNER_RE = re.compile(r"^bi([2-8])$", re.IGNORECASE)
 class Ribbons:
     """Ribbon layout: ``count`` per group, ``width``/``thickness``/``gap``/``length`` in mm."""
 
-    count: int = 5
-    width: float = 13.0
+    count: int = RIBBON_COUNT
+    width: float = RIBBON_WIDTH
     thickness: float = MYLAR_THICKNESS
     gap: float = 0.0
-    length: float = 135.0
+    length: float = RIBBON_LENGTH
 
 
 @dataclass(frozen=True)
