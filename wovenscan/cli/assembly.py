@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-HELP = ("build and mesh an assembly (column8, column8_rot45, column_bi2, half_column, elbow, arm, "
-        "open_bi7, open_bi8, surface_I, metasurface) or count metasurface designs ('designs')")
+from ..catalog import MANIFEST_ASSEMBLIES
+from .corner import add_sheet_arguments
+
+HELP = (f"build and mesh an assembly ({', '.join(MANIFEST_ASSEMBLIES)}) "
+        "or count metasurface designs ('designs')")
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("name", help="assembly name, 'metasurface' (with --pattern) or 'designs'")
     parser.add_argument("--out", required=True, help="output folder")
-    g = parser.add_mutually_exclusive_group()
-    g.add_argument("--woven", dest="woven", action="store_true", default=True,
-                   help="woven ribbons (default)")
-    g.add_argument("--continuous", dest="woven", action="store_false",
-                   help="the continuous counterpart (shell thickness 2t)")
-    parser.add_argument("--h", type=float, default=5.0, help="target edge length, mm (default 5)")
+    add_sheet_arguments(parser)
     parser.add_argument("--side", type=float, default=None, help="patch side, mm (default 65)")
     parser.add_argument("--height", type=float, default=None, help="wall / half height, mm")
     parser.add_argument("--upper-side", type=float, default=None, help="column8: upper patch side")

@@ -5,15 +5,20 @@ from __future__ import annotations
 HELP = "mesh a Bi2..Bi8 corner (ribbon-aligned, exact rest metric); write mesh files + summary.json"
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("topology", help="bi2 .. bi8 (or the number of patches, 2..8)")
-    parser.add_argument("--out", required=True, help="output folder")
+def add_sheet_arguments(parser) -> None:
+    """``--woven`` / ``--continuous`` and ``--h``: shared by the corner and assembly commands."""
     g = parser.add_mutually_exclusive_group()
     g.add_argument("--woven", dest="woven", action="store_true", default=True,
                    help="woven ribbons (default)")
     g.add_argument("--continuous", dest="woven", action="store_false",
                    help="the continuous counterpart (shell thickness 2t)")
     parser.add_argument("--h", type=float, default=5.0, help="target edge length, mm (default 5)")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("topology", help="bi2 .. bi8 (or the number of patches, 2..8)")
+    parser.add_argument("--out", required=True, help="output folder")
+    add_sheet_arguments(parser)
     parser.add_argument("--patch-lengths", default=None,
                         help="patch sides 'L11,L12;L21,L22;...' in mm ('-' = unknown, filled "
                              "from the compatibility system)")

@@ -79,6 +79,18 @@ def read_scan(path, *, unit: str | None = None, fmt: str | None = None, **option
     return _finish(raw, path, unit, file_hash(path))
 
 
+def _finite_rows(a, n: int, path: Path, what: str, warns: list):
+    """Optional per-point ``(n, 3)`` rows as float64, or None (with a warning) when any is
+    not finite."""
+    if a is None:
+        return None
+    a = np.asarray(a, dtype=np.float64).reshape(n, 3)
+    if not np.isfinite(a).all():
+        warns.append(f"{path}: {what} contain NaN/inf; {what} dropped")
+        return None
+    return a
+
+
 def _finish(raw: RawScan, path: Path, unit: str | None, content_hash: str) -> Scan:
     """Validate a reader's output, convert to mm and build the :class:`Scan`."""
     warns = list(raw.warnings)
@@ -109,20 +121,10 @@ def _finish(raw: RawScan, path: Path, unit: str | None, content_hash: str) -> Sc
                 bad = int(np.flatnonzero((faces < 0).any(1) | (faces >= n).any(1))[0])
                 raise ScanIOError(f"{path}: face {bad} has a vertex index out of range "
                                   f"(indices {lo}..{hi}, {n} vertices)")
-    normals = raw.normals
-    if normals is not None:
-        normals = np.asarray(normals, dtype=np.float64).reshape(n, 3)
-        if not np.isfinite(normals).all():
-            warns.append(f"{path}: normals contain NaN/inf; normals dropped")
-            normals = None
-    colors = raw.colors
+    normals = _finite_rows(raw.normals, n, path, "normals", warns)
+    colors = _finite_rows(raw.colors, n, path, "colours", warns)
     if colors is not None:
-        colors = np.asarray(colors, dtype=np.float64).reshape(n, 3)
-        if not np.isfinite(colors).all():
-            warns.append(f"{path}: colours contain NaN/inf; colours dropped")
-            colors = None
-        else:
-            colors = np.clip(colors, 0.0, 1.0)
+        colors = np.clip(colors, 0.0, 1.0)
     scalars = {}
     for k, v in raw.scalars.items():
         v = np.asarray(v, dtype=np.float64).reshape(-1)
