@@ -46,6 +46,9 @@ def test_vertex_normals_of_a_sphere_are_radial():
     V, F = np.asarray(m.vertices), np.asarray(m.faces)
     vn = P.vertex_normals(V, F)
     np.testing.assert_allclose(np.einsum("ij,ij->i", vn, V / R), 1.0, atol=1e-3)
+    # the same area-weighted sum as trimesh's sparse incidence product
+    peer = trimesh.geometry.mean_vertex_normals(len(V), F, P.face_cross(V, F))
+    np.testing.assert_allclose(vn, peer, atol=1e-14)
     area = P.face_areas(V, F).sum()
     assert area == pytest.approx(4 * np.pi * R**2, rel=2e-3)
     assert P.vertex_areas(V, F).sum() == pytest.approx(area, rel=RTOL)

@@ -10,13 +10,13 @@ Conventions (``CONVENTIONS.md``): points ``(n, 3)`` float64, faces ``(m, 3)`` in
 counter-clockwise winding gives the normal by the right-hand rule, angles in radians,
 rotation matrices act on column vectors.
 
-The area-weighted vertex normals use :func:`trimesh.geometry.mean_vertex_normals`, a
-product with the sparse vertex-face incidence matrix, which is faster than a
-``numpy.add.at`` scatter; trimesh is imported on first use, because importing it costs
-more than most callers' whole use of it. The curvature estimators keep their own
-compiled kernel for the same sum (:func:`wovenscan.curvature._geom.mesh_vertex_normals`),
-since they run it on the largest meshes and a serial compiled loop beats any sparse
-product there. Rotations are closed forms in numpy: a few 3x3 products, cheaper than a
+The area-weighted vertex normals are a weighted ``numpy.bincount`` over the face
+corners (the sum trimesh forms as a sparse incidence product in
+``trimesh.geometry.mean_vertex_normals``, which the tests compare with): importing
+trimesh costs more than any caller's whole use of the sum, so the package does without
+it. The curvature estimators keep their own compiled kernel for the same sum
+(:func:`wovenscan.curvature._geom.mesh_vertex_normals`), since they run it on the
+largest meshes. Rotations are closed forms in numpy: a few 3x3 products, cheaper than a
 library call.
 
 References
@@ -25,6 +25,8 @@ References
    solide dans l'espace", J. Math. Pures Appl. 5 (1840) 380-440 (the rotation formula).
 .. [2] K. Shoemake, "Uniform random rotations", Graphics Gems III (1992) 124-132.
 .. [3] M. Dawson-Haggerty et al., trimesh, https://trimesh.org (``trimesh.geometry``).
+.. [4] G. Thürmer and C. A. Wüthrich, "Computing vertex normals from polygonal facets",
+   J. Graphics Tools 3 (1998) 43-46 (weightings of face normals; area weights here).
 """
 
 from __future__ import annotations
@@ -73,13 +75,15 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals ``(n, 3)`` following the face winding.
 
     The normal of vertex ``i`` is the normalised sum of ``(b - a) x (c - a)`` over the
-    faces around it (each face weighted by its area). Vertices used by no face, or whose
-    faces cancel, get the zero vector.
+    faces around it (each face weighted by its area, [4]_). Vertices used by no face, or
+    whose faces cancel, get the zero vector.
     """
-    from trimesh.geometry import mean_vertex_normals
-
     f = np.asarray(faces, dtype=np.int64)
-    return mean_vertex_normals(len(points), f, face_cross(points, f))
+    cr = face_cross(points, f)
+    n, idx = len(points), f.reshape(-1)
+    vn = np.stack([np.bincount(idx, weights=np.repeat(cr[:, k], 3), minlength=n) for k in range(3)], 1)
+    ln = np.linalg.norm(vn, axis=1, keepdims=True)
+    return vn / np.where(ln > 0, ln, 1.0)
 
 
 def skew(v) -> np.ndarray:
