@@ -9,7 +9,7 @@ correction and the variance of H). The initial frame is the weighted PCA normal 
 form 3x3 eigenvector). Nothing of size (pairs, k) is materialised.
 
 For ``deg = 2`` the arithmetic is that of the batched numpy reference
-:func:`wovenscan.curvature.estimators._quadric_fits_numpy` (same frames, weights,
+``quadric_fits_numpy`` in ``tests/_curvature_reference.py`` (same frames, weights,
 regularisation, refinement and correction); only the summation order differs.
 """
 
