@@ -20,11 +20,11 @@ Two estimators, one entry point :func:`estimate_curvature`:
     normal matrix is reused). The remaining bias comes from curvature *variation* over
     the neighbourhood. Each fit is one compiled (numba) pass over the centre's neighbours
     in a uniform grid that builds the weighted moments and solves the 6x6 normal
-    equations by a small Cholesky (:mod:`._kernels`); the batched numpy version
-    (sparse segment sums over (centre, neighbour) pairs) is kept as the reference
-    ``_quadric_fits_numpy`` and agrees to rounding. ``degree=3`` fits a cubic jet
-    (10 coefficients) instead, which removes the bias of curvature gradients in
-    one-sided (rim) neighbourhoods at the cost of variance. Weights are the
+    equations by a small Cholesky (:mod:`._kernels`); a batched numpy version (sparse
+    segment sums over (centre, neighbour) pairs, ``tests/_curvature_reference.py``)
+    agrees with it to rounding. ``degree=3`` fits a cubic jet (10 coefficients)
+    instead, which removes the bias of curvature gradients in one-sided (rim)
+    neighbourhoods at the cost of variance. Weights are the
     Wendland-type ``(1 - (d/r)^2)^2``.
 
     On large inputs fits are made at *fit centres*, a voxel subsample of spacing
@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy import sparse
@@ -72,10 +72,13 @@ from . import _geom
 
 METHODS = ("quadric", "cotan")
 
-#: neighbourhoods larger than this are thinned (seeded) for speed; the variance model
-#: (and hence the automatic radius and H_std) accounts for it. 3000 since the compiled
-#: kernel (was 200): at 1e5 vertices and 0.1 % noise the saddle's median error falls from
-#: 1.01 % to 0.46 %, the sphere's from 0.27 % to 0.10 % (seed 21)
+#: neighbourhoods expected to hold more points than this are thinned to a seeded random
+#: subset, which bounds the cost of one fit independently of the radius; the variance
+#: model (and so the automatic radius and H_std) sees the thinned set. The value trades
+#: the variance of H (which falls as 1/n) against the cost of a fit (linear in n): at
+#: 3000 the thinning's variance is small beside the bias at the radii the automatic
+#: choice picks (``pipelines/bench_curvature.py`` runs a 200 cap beside the default,
+#: table in ``pipelines/results/curvature_bench.md``)
 DEFAULT_MAX_NEIGHBOURS = 3000
 
 
@@ -253,63 +256,72 @@ def _reference_normals(pts, faces, nrm, tree, knn=None, closed=None):
 # the batched quadric fit
 
 
-# monomials u^a v^b of the quadric basis phi = [1, u, v, u^2, uv, v^2]
-_PHI_AB = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
-# the 15 moments u^a v^b, a + b <= 4, that make up the normal matrix
-_MOM_AB = tuple((a, d - a) for d in range(5) for a in range(d, -1, -1))
-_MOM_INDEX = {ab: k for k, ab in enumerate(_MOM_AB)}
-_PHI_ROWS = [_MOM_INDEX[ab] for ab in _PHI_AB]
 #: fitted tangent-plane tilt (|grad f|) above which a fit is repeated in the refined frame
 _REFINE_TILT = 0.01
 #: tangential centroid offset / r above which a neighbourhood counts as one-sided
 #: (0 for a full disc, about 0.35 for a half disc with the Wendland weights)
 _ONE_SIDED_OFFSET = 0.1
-#: the initial PCA frame of large neighbourhoods uses every _PCA_STRIDE-th pair
-_PCA_STRIDE = 4
-_M_FROM_MOM = np.array([[_MOM_INDEX[(pa + qa, pb + qb)] for (qa, qb) in _PHI_AB]
-                        for (pa, pb) in _PHI_AB])
 
 
-def _dot_rows(dT, e, ii):
-    """Per-pair dot products ``d_p . e[ii_p]`` with ``dT`` of shape (3, m)."""
-    return dT[0] * e[:, 0][ii] + dT[1] * e[:, 1][ii] + dT[2] * e[:, 2][ii]
+@dataclass(eq=False)
+class QuadricFits:
+    """Per-centre results of the local height fits (:func:`_quadric_fits`), ``(c,)`` each.
 
+    Attributes
+    ----------
+    H, k1, k2 : (c,) float
+        Mean and principal curvatures (1/mm), NaN where the fit failed.
+    ssr_dof : (c,) float
+        Weighted residual variance (SSR / sum w, times n_eff / (n_eff - p)), with
+        ``want_residual``.
+    var_factor : (c,) float
+        Standard deviation of H per unit noise sigma, with ``want_var`` (else NaN).
+    offset : (c,) float
+        Tangential offset of the neighbourhood's weighted centroid over the radius
+        (0 for a full disc; large in one-sided rim neighbourhoods).
+    n_nb : (c,) float
+        Neighbours used.
+    normal : (c, 3) float
+        Fitted unit normals.
+    valid : (c,) bool
+        Finite ``H``.
 
-def _monomials(u, v):
-    """Rows ``u^a v^b`` for every (a, b) in :data:`_MOM_AB` -> (15, m)."""
-    m = len(u)
-    up = [np.ones(m), u, u * u]
-    up += [up[2] * u, up[2] * up[2]]
-    vp = [np.ones(m), v, v * v]
-    vp += [vp[2] * v, vp[2] * vp[2]]
-    out = np.empty((len(_MOM_AB), m))
-    for k, (a, b) in enumerate(_MOM_AB):
-        if a == 0:
-            out[k] = vp[b]
-        elif b == 0:
-            out[k] = up[a]
-        else:
-            np.multiply(up[a], vp[b], out=out[k])
-    return out
+    Item access by name (``fits["H"]``) is kept for the callers that used the mapping
+    this replaces.
+    """
+
+    H: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    ssr_dof: np.ndarray
+    var_factor: np.ndarray
+    offset: np.ndarray
+    n_nb: np.ndarray
+    normal: np.ndarray
+    valid: np.ndarray
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return getattr(self, key)
+
+    def keys(self) -> tuple:
+        return tuple(f.name for f in fields(self))
+
+    def take(self, rows: np.ndarray, other: "QuadricFits", mask: np.ndarray, keys) -> None:
+        """Overwrite ``rows[mask]`` of the fields ``keys`` with ``other``'s ``mask`` rows."""
+        for key in keys:
+            getattr(self, key)[rows[mask]] = getattr(other, key)[mask]
 
 
 def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=True,
                   weight="wendland", want_var=False, min_neighbours=10, density=None,
-                  max_neighbours=None, want_residual=False, seed=0, backend="numba", degree=2):
-    """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
+                  max_neighbours=None, want_residual=False, seed=0, degree=2):
+    """Quadric fits at ``points[centre_idx]`` (:class:`QuadricFits`).
 
-    Same keys and arithmetic as :func:`_quadric_fits_numpy` (the batched reference);
-    ``backend="numba"`` (default) runs the compiled per-centre kernel of
-    :mod:`wovenscan.curvature._kernels` over a uniform grid (no pair arrays), with the
-    initial PCA frame from every neighbour. ``"numpy"`` calls the reference.
+    Runs the compiled per-centre kernel of :mod:`wovenscan.curvature._kernels` over a
+    uniform grid (no pair arrays), with the initial PCA frame from every neighbour. The
+    batched numpy version of the same arithmetic, which the tests compare it with, is
+    ``tests/_curvature_reference.py:quadric_fits_numpy``.
     """
-    if backend == "numpy":
-        if degree != 2:
-            raise InputError(f"degree: the numpy reference fits quadrics only, got {degree!r}")
-        return _quadric_fits_numpy(points, tree, centre_idx, ref_normals, radius, correction=correction,
-                                   weight=weight, want_var=want_var, min_neighbours=min_neighbours,
-                                   density=density, max_neighbours=max_neighbours,
-                                   want_residual=want_residual, seed=seed)
     from . import _kernels
 
     r = float(radius)
@@ -329,181 +341,10 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
                                start, r, weight == "uniform", bool(correction), bool(want_var),
                                bool(want_residual), int(min_neighbours), _REFINE_TILT,
                                PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32)
-    out = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
-    out["normal"] = np.ascontiguousarray(res[:, 7:10])
+    cols = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
     if not want_var:
-        out["var_factor"][:] = np.nan
-    out["valid"] = np.isfinite(out["H"])
-    return out
-
-
-def _quadric_fits_numpy(points, tree, centre_idx, ref_normals, radius, *, correction=True,
-                        weight="wendland", want_var=False, min_neighbours=10,
-                        block_pairs=500_000, density=None, max_neighbours=None, want_residual=False,
-                        seed=0, pca_stride=None):
-    """Quadric fits at ``points[centre_idx]``; returns a dict of per-centre arrays.
-
-    Keys: ``H, k1, k2, normal, n_nb, ssr_dof, var_factor, valid`` where ``ssr_dof`` is
-    the weighted residual variance (SSR / sum w, times n_eff / (n_eff - 6)) and
-    ``var_factor`` the standard deviation of H per unit noise sigma (if ``want_var``).
-
-    Every neighbourhood sum is a weighted segment sum over (centre, neighbour) pairs
-    (``np.bincount``); the normal matrix is assembled from the 15 moments
-    ``sum w u^a v^b`` (a + b <= 4) and the 6x6 systems are solved batched.
-    """
-    r = float(radius)
-    C = points[centre_idx]
-    nc = len(C)
-    out = {k: np.full(nc, np.nan) for k in ("H", "k1", "k2", "ssr_dof", "var_factor", "offset")}
-    out["normal"] = np.full((nc, 3), np.nan)
-    out["n_nb"] = np.zeros(nc)
-    if density is None:
-        density = _density(points, tree)
-    est_nb = max(8.0, density * np.pi * r * r)
-    npts = points
-    ref_n = ref_normals
-    if max_neighbours is not None and est_nb > max_neighbours:
-        # thin the neighbour set (seeded): cost per fit bounded; the variance model
-        # below sees the thinned set, so H_std stays honest
-        keep = np.random.default_rng(seed).random(len(points)) < max_neighbours / est_nb
-        npts = points[keep]
-        ref_n = ref_normals[keep]
-        tree = cKDTree(npts)
-        est_nb = float(max_neighbours)
-    bsize = int(max(1, min(nc, block_pairs // est_nb)))
-    eye6 = np.eye(6)
-    for s0 in range(0, nc, bsize):  # blocks of centres bound the memory, not a per-node loop
-        sl = slice(s0, min(nc, s0 + bsize))
-        Cb = C[sl]
-        B = len(Cb)
-        pr = cKDTree(Cb).sparse_distance_matrix(tree, r, output_type="ndarray")
-        ii = np.ascontiguousarray(pr["i"])
-        jj = np.ascontiguousarray(pr["j"])
-        dist = np.ascontiguousarray(pr["v"])
-        del pr
-        m = len(ii)
-        # per-pair arrays are rows (k, m); sums over pairs are weighted bincounts
-        dT = npts.T[:, jj] - Cb.T[:, ii]
-        w = np.ones(m) if weight == "uniform" else (1.0 - (dist / r) ** 2) ** 2
-
-        def ssum(rows, wt=w):
-            return np.stack([np.bincount(ii, weights=wt * row, minlength=B) for row in rows], axis=1)
-
-        cnt = np.bincount(ii, minlength=B).astype(float)
-        sw = np.bincount(ii, weights=w, minlength=B)
-        ok = cnt >= min_neighbours
-        # initial frame: weighted PCA normal of the neighbourhood, oriented by the
-        # summed reference normals (robust to single flipped normals on noisy input)
-        # (on every _PCA_STRIDE-th pair for large neighbourhoods: the frame only has to be
-        # roughly tangent, pass 2 and the exact H formula take care of the rest)
-        stride = pca_stride or (_PCA_STRIDE if est_nb >= 8 * _PCA_STRIDE * min_neighbours else 1)
-        ps = slice(None, None, stride)
-        iip, dTp, wp = ii[ps], dT[:, ps], w[ps]
-        swp = np.bincount(iip, weights=wp, minlength=B)
-        swd = np.where(swp > 0, swp, 1.0)
-
-        def psum(rows):
-            return np.stack([np.bincount(iip, weights=wp * row, minlength=B) for row in rows], axis=1)
-
-        mu = psum(dTp) / swd[:, None]
-        pairs6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-        cv = psum([dTp[ka] * dTp[kb] for ka, kb in pairs6]) / swd[:, None]
-        cov = np.empty((B, 3, 3))
-        for k, (ka, kb) in enumerate(pairs6):
-            cov[:, ka, kb] = cov[:, kb, ka] = cv[:, k] - mu[:, ka] * mu[:, kb]
-        cov[~ok | (swp <= 0)] = np.eye(3)
-        nrm = np.linalg.eigh(cov)[1][:, :, 0]
-        nref = psum(ref_n.T[:, jj[ps]])
-        sgn = np.sign(np.einsum("ij,ij->i", nrm, nref))
-        nrm *= np.where(sgn == 0, 1.0, sgn)[:, None]
-        e3 = -nrm  # fit axis: H > 0 where the surface bends away from the normal
-        # pass 1 in that frame; pass 2 in the frame refined by the fitted gradient, for
-        # the centres whose fitted tangent plane is tilted by more than _REFINE_TILT
-        # (one-sided neighbourhoods at open edges; interior PCA frames are already
-        # tangent to O(sigma / (r sqrt(N))) and the H formula is exact for the tilt)
-        e1, e2 = _geom.tangent_frames(e3)
-        x = _dot_rows(dT, e1, ii)
-        y = _dot_rows(dT, e2, ii)
-        z = _dot_rows(dT, e3, ii)
-        mono = _monomials(x / r, y / r)
-        phiT = mono[_PHI_ROWS]
-        M = ssum(mono)[:, _M_FROM_MOM]
-        M[~ok] = eye6
-        M += eye6[None] * (1e-12 * np.trace(M, axis1=1, axis2=2))[:, None, None]
-        b = ssum(phiT * z)
-        c = np.linalg.solve(M, b[:, :, None])[:, :, 0]
-        fx, fy = c[:, 1] / r, c[:, 2] / r
-        need = ok & (np.hypot(fx, fy) > _REFINE_TILT)
-        if need.any():
-            g = e3 - fx[:, None] * e1 - fy[:, None] * e2
-            e3 = np.where(need[:, None], g / np.linalg.norm(g, axis=1, keepdims=True), e3)
-            e1, e2 = _geom.tangent_frames(e3)
-            sel = np.flatnonzero(need[ii])
-            iis = ii[sel]
-            dTs = dT[:, sel]
-            x[sel] = _dot_rows(dTs, e1, iis)
-            y[sel] = _dot_rows(dTs, e2, iis)
-            z[sel] = _dot_rows(dTs, e3, iis)
-            mono_s = _monomials(x[sel] / r, y[sel] / r)
-            mono[:, sel] = mono_s
-            phiT = mono[_PHI_ROWS]
-            ws = w[sel]
-
-            def ssum_s(rows):
-                return np.stack([np.bincount(iis, weights=ws * row, minlength=B) for row in rows], axis=1)
-
-            Mn = ssum_s(mono_s)[:, _M_FROM_MOM]
-            Mn += eye6[None] * (1e-12 * np.trace(Mn, axis1=1, axis2=2))[:, None, None]
-            M[need] = Mn[need]
-            b[need] = ssum_s(mono_s[_PHI_ROWS] * z[sel])[need]
-            c[need] = np.linalg.solve(M[need], b[need][:, :, None])[:, :, 0]
-        nrm = -e3
-        if correction:
-            # one fixed-point pass: the quartic Monge term from the uncorrected fit
-            fxx, fxy, fyy = 2 * c[:, 3] / r**2, c[:, 4] / r**2, 2 * c[:, 5] / r**2
-            s2xx = fxx * fxx + fxy * fxy
-            s2xy = fxy * (fxx + fyy)
-            s2yy = fxy * fxy + fyy * fyy
-            xx, xy2, yy = x * x, 2 * x * y, y * y
-            q4 = ((fxx[ii] * xx + fxy[ii] * xy2 + fyy[ii] * yy)
-                  * (s2xx[ii] * xx + s2xy[ii] * xy2 + s2yy[ii] * yy)) / 8.0
-            b = b - ssum(phiT * q4)
-            c = np.linalg.solve(M, b[:, :, None])[:, :, 0]
-            zc = z - q4
-        else:
-            zc = z
-        sw2 = np.bincount(ii, weights=w * w, minlength=B)
-        if want_residual:
-            res = zc - np.einsum("ji,ij->i", phiT, c[ii])
-            ssr = np.bincount(ii, weights=w * res * res, minlength=B)
-            neff = sw * sw / np.where(sw2 > 0, sw2, 1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                out["ssr_dof"][sl] = np.where(neff > 7, ssr / np.where(sw > 0, sw, 1) * neff / (neff - 6),
-                                              np.nan)
-        fx, fy = c[:, 1] / r, c[:, 2] / r
-        fxx, fxy, fyy = 2 * c[:, 3] / r**2, c[:, 4] / r**2, 2 * c[:, 5] / r**2
-        g2 = 1 + fx * fx + fy * fy
-        H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2**1.5)
-        K = (fxx * fyy - fxy * fxy) / (g2 * g2)
-        disc = np.sqrt(np.maximum(H * H - K, 0.0))
-        if want_var:
-            # Cov(c) = sigma^2 M^-1 M2 M^-1 with M2 = sum w^2 phi phi^T, approximated by
-            # M2 ~ (sum w^2 / sum w) M (exact for uniform weights); H ~ (c3 + c5) / r^2
-            gv = np.zeros((B, 6))
-            gv[:, 3] = gv[:, 5] = 1.0 / r**2
-            yv = np.linalg.solve(M, gv[:, :, None])[:, :, 0]
-            q = np.einsum("ni,ni->n", yv, gv) * sw2 / np.where(sw > 0, sw, 1)
-            out["var_factor"][sl] = np.sqrt(np.maximum(q, 0))
-        H[~ok] = np.nan
-        out["H"][sl] = H
-        out["k1"][sl] = H + disc
-        out["k2"][sl] = H - disc
-        out["normal"][sl] = nrm
-        off = mu - np.einsum("ij,ij->i", mu, nrm)[:, None] * nrm
-        out["offset"][sl] = np.linalg.norm(off, axis=1) / r
-        out["n_nb"][sl] = cnt
-    out["valid"] = np.isfinite(out["H"])
-    return out
+        cols["var_factor"][:] = np.nan
+    return QuadricFits(**cols, normal=np.ascontiguousarray(res[:, 7:10]), valid=np.isfinite(cols["H"]))
 
 
 # ----------------------------------------------------------------------------------
@@ -677,20 +518,16 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         narrow fit within 2 standard deviations. ``1`` disables it.
     rim_degree : {3, None}
         With ``degree=2``: those one-sided fits are instead repeated as cubic jets at
-        ``one_sided_grow`` x r and the jet replaces the quadric wherever it is valid:
-        the quadric's rim bias from the curvature gradient is removed, the wider radius
-        pays for most of the jet's variance. Measured at 1e5 vertices, 0.1 % noise,
-        seed 21 (mesh; clouds the same): saddle top-5 % |H| ratio 0.895 -> 1.001,
-        median error 0.46 -> 0.44 %, p95 1.66 -> 1.15 %; open cylinder (uniform
-        curvature: no bias to remove) median 0.16 -> 0.19 %, p95 0.72 -> 2.3 %, top-5 %
-        1.004 -> 1.012. (Taking the jet only where it differs from the quadric by more
-        than 2 noise standard deviations kept the saddle at 0.926.) ``None`` keeps
-        quadrics at the rim.
+        ``one_sided_grow`` x r and the jet replaces the quadric wherever it is valid. A
+        quadric fitted over a half disc is biased by the curvature *gradient* (odd terms
+        of the height function that a full disc averages out); the jet fits them, and
+        the wider radius pays for most of its extra variance. It helps where curvature
+        varies along the rim (saddles, creases) and costs a little variance where it
+        does not (a cylinder). ``None`` keeps quadrics at the rim.
     degree : {2, 3}
-        Height-function degree: 2 (quadric, default) or 3 (cubic jet: removes the bias of
-        the curvature *gradient* in one-sided rim fits; at 1e5 vertices and 0.1 % noise
-        the saddle's top-5 % |H| ratio goes 0.90 -> 0.97, its median error 0.42 -> 0.55 %
-        because the automatic radius grows; measured, seed 21).
+        Height-function degree: 2 (quadric, default) or 3 (cubic jet, 10 coefficients:
+        removes the gradient bias everywhere, at the cost of variance, so the
+        automatic radius grows).
     seed : int
         Seed of the subsamples used for the noise and radius estimates.
 
@@ -706,23 +543,95 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         Invalid arrays or parameters.
     """
     t0 = time.perf_counter()
+    method, weight = _check_options(method, weight, degree, rim_degree)
+    pts, faces, nrm, name = _unpack_surface(surface, normals)
+    if len(pts) < 10:
+        raise CurvatureError(f"{name}: {len(pts)} points; curvature needs at least 10")
+    radius = None if radius is None else check_positive(radius, "radius")
+    noise = None if noise is None else check_positive(noise, "noise", allow_zero=True)
+    tick = _Ticker()
+    surf = _prepare_surface(pts, faces, nrm, name, boundary_offset_rel, tick)
+    if noise is None:
+        noise = estimate_noise(surf.points, surf.normals, surf.tree, surf.spacing, seed=seed)
+    if method == "cotan":
+        return _cotan_result(surf, noise, t0)
+    tick("noise")
+    warn: list[str] = []
+    scan_table: list = []
+    if radius is None:
+        radius, scan_table = choose_radius(surf.points, surf.tree, surf.normals, surf.spacing, noise,
+                                           boundary=surf.boundary, correction=correction,
+                                           max_neighbours=max_neighbours, seed=seed, degree=degree)
+    tick("radius")
+    if radius < 2.0 * surf.spacing:
+        warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
+                    f"({surf.spacing:.4g} mm): fits may be underdetermined")
+    cs = radius / 4.0 if centre_spacing is None else float(centre_spacing)
+    dens = _density(surf.points, surf.tree, seed=seed)
+    centres = _fit_centres(surf.points, cs, dens)
+    tick("centres")
+
+    def fits(idx, r, deg=degree):
+        return _quadric_fits(surf.points, surf.tree, centres[idx], surf.normals, r, correction=correction,
+                             weight=weight, want_var=True, density=dens, max_neighbours=max_neighbours,
+                             seed=seed, degree=deg)
+
+    fit = fits(slice(None), radius)
+    _grow_sparse_fits(fit, fits, radius, warn)
+    n_wide = 0
+    if one_sided_grow and one_sided_grow > 1:
+        deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
+        n_wide = _refit_one_sided(fit, fits, radius * one_sided_grow, deg_rim, deg_rim > degree, noise)
+    tick("fits")
+    H, k1, k2, vf = _carry_to_nodes(surf, fit, centres, cs, radius)
+    tick("interpolation")
+    valid = np.isfinite(H)
+    if (~valid).any():
+        warn.append(f"{int((~valid).sum())} node(s) without a valid fit (fewer than 10 neighbours "
+                    f"within {radius:.4g} mm)")
+    for wmsg in warn:
+        warnings.warn(f"{surf.name}: {wmsg}", stacklevel=2)
+    return CurvatureResult(
+        H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=surf.area, normals=surf.normals, boundary=surf.boundary,
+        valid=valid, H_std=noise * vf, radius_mm=float(radius), spacing_mm=surf.spacing,
+        noise_mm=float(noise), method=method, points=surf.points, faces=surf.faces,
+        n_centres=len(centres), neighbours_median=float(np.median(fit.n_nb)), radius_scan=scan_table,
+        timings=tick.times, n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
+        rim_degree=None if rim_degree is None else max(int(degree), int(rim_degree)),
+        elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+
+
+def _check_options(method, weight, degree, rim_degree):
+    """Validate the choices of :func:`estimate_curvature`; returns ``method, weight``."""
     method = check_choice(method, METHODS, "method")
     if degree not in (2, 3):
         raise InputError(f"degree: expected 2 (quadric) or 3 (cubic jet), got {degree!r}")
     if rim_degree not in (None, 2, 3):
         raise InputError(f"rim_degree: expected 3 (cubic jet), 2 or None, got {rim_degree!r}")
-    weight = check_choice(weight, ("wendland", "uniform"), "weight")
-    pts, faces, nrm, name = _unpack_surface(surface, normals)
+    return method, check_choice(weight, ("wendland", "uniform"), "weight")
+
+
+@dataclass(eq=False)
+class _Surface:
+    """A surface ready for curvature estimation: points and their index and spacing, the
+    oriented normals, boundary and area weights per node, the cotangents of a mesh."""
+
+    points: np.ndarray
+    faces: np.ndarray | None
+    name: str
+    tree: cKDTree
+    spacing: float
+    normals: np.ndarray
+    boundary: np.ndarray
+    area: np.ndarray
+    cot: np.ndarray | None
+
+
+def _prepare_surface(pts, faces, nrm, name, boundary_offset_rel, tick) -> _Surface:
+    """Index the points, check they span a surface, and find the oriented normals, the
+    boundary and the node areas (on clouds one k-NN query serves all three)."""
     n = len(pts)
-    if n < 10:
-        raise CurvatureError(f"{name}: {n} points; curvature needs at least 10")
-    if radius is not None:
-        radius = check_positive(radius, "radius")
-    if noise is not None:
-        noise = check_positive(noise, "noise", allow_zero=True)
     off_rel = TOL.curv_boundary_offset_rel if boundary_offset_rel is None else float(boundary_offset_rel)
-    warn: list[str] = []
-    tick = _Ticker()
     tree = cKDTree(pts)
     spacing = _geom.median_spacing(pts, tree)
     if not spacing > 0:
@@ -730,7 +639,7 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     check_surface_points(pts, name, faces=faces, error=CurvatureError)  # few distinct, a line
     tick("tree+spacing")
     knn_d = knn = None
-    if faces is None:  # one k-NN query serves the cloud's normals, boundary and areas
+    if faces is None:
         knn_d, knn = tree.query(pts, k=min(32, n))
     bedges = _geom.mesh_boundary_edges(faces) if faces is not None else None
     ref = _reference_normals(pts, faces, nrm, tree, knn,
@@ -745,108 +654,83 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         area = np.pi * knn_d[:, kk] ** 2 / max(kk, 1)
         cot = None
     tick("boundary+areas")
-    if noise is None:
-        noise = estimate_noise(pts, ref, tree, spacing, seed=seed)
-    if method == "cotan":
-        if faces is None:
-            raise CurvatureError(f"{name}: method 'cotan' needs a triangle mesh; "
-                                 f"use method='quadric' for point clouds")
-        H, k1, k2 = _cotan(pts, faces, ref, area, cot)
-        H[boundary] = np.nan
-        k1[boundary] = np.nan
-        k2[boundary] = np.nan
-        valid = np.isfinite(H)
-        return CurvatureResult(
-            H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=area, normals=ref, boundary=boundary,
-            valid=valid, H_std=np.full(n, np.nan), radius_mm=float("nan"), spacing_mm=spacing,
-            noise_mm=float(noise), method=method, points=pts, faces=faces, n_centres=n,
-            neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=tuple(warn),
-            degree=0, max_neighbours=None)
+    return _Surface(points=pts, faces=faces, name=name, tree=tree, spacing=spacing, normals=ref,
+                    boundary=boundary, area=area, cot=cot)
 
-    tick("noise")
-    scan_table: list = []
-    if radius is None:
-        radius, scan_table = choose_radius(pts, tree, ref, spacing, noise, boundary=boundary,
-                                           correction=correction, max_neighbours=max_neighbours,
-                                           seed=seed, degree=degree)
-    tick("radius")
-    if radius < 2.0 * spacing:
-        warn.append(f"radius {radius:.4g} mm is below 2x the sampling spacing "
-                    f"({spacing:.4g} mm): fits may be underdetermined")
-    cs = radius / 4.0 if centre_spacing is None else float(centre_spacing)
-    dens = _density(pts, tree, seed=seed)
-    centres = np.arange(n)
-    if cs > 0 and cs * cs * dens > 2.0:  # at least ~2 nodes per centre cell
-        centres = _geom.voxel_subsample(pts, cs)
-    tick("centres")
-    fit = _quadric_fits(pts, tree, centres, ref, radius, correction=correction, weight=weight,
-                        want_var=True, density=dens, max_neighbours=max_neighbours, seed=seed, degree=degree)
-    # sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
-    # 1.5x, 2.25x, 3.4x the radius, so every node gets a (wider, still local) fit
+
+def _cotan_result(surf: _Surface, noise: float, t0: float) -> CurvatureResult:
+    """The cotangent-Laplacian estimate (meshes only; boundary vertices NaN)."""
+    if surf.faces is None:
+        raise CurvatureError(f"{surf.name}: method 'cotan' needs a triangle mesh; "
+                             f"use method='quadric' for point clouds")
+    n = len(surf.points)
+    H, k1, k2 = _cotan(surf.points, surf.faces, surf.normals, surf.area, surf.cot)
+    for a in (H, k1, k2):
+        a[surf.boundary] = np.nan
+    return CurvatureResult(
+        H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=surf.area, normals=surf.normals, boundary=surf.boundary,
+        valid=np.isfinite(H), H_std=np.full(n, np.nan), radius_mm=float("nan"), spacing_mm=surf.spacing,
+        noise_mm=float(noise), method="cotan", points=surf.points, faces=surf.faces, n_centres=n,
+        neighbours_median=float("nan"), elapsed_s=time.perf_counter() - t0, warnings=(),
+        degree=0, max_neighbours=None)
+
+
+def _fit_centres(pts, spacing: float, density: float) -> np.ndarray:
+    """Indices of the fit centres: a voxel subsample of edge ``spacing`` where that leaves
+    at least ~2 nodes per cell, else every node."""
+    if spacing > 0 and spacing * spacing * density > 2.0:
+        return _geom.voxel_subsample(pts, spacing)
+    return np.arange(len(pts))
+
+
+def _grow_sparse_fits(fit: QuadricFits, fits, radius: float, warn: list) -> None:
+    """Sparse spots (rims, uneven sampling): refit the centres with too few neighbours at
+    1.5x, 2.25x, 3.4x the radius, so every node gets a (wider, still local) fit."""
     grown = 0
     for step in range(1, 4):
-        bad = np.flatnonzero(~fit["valid"])
+        bad = np.flatnonzero(~fit.valid)
         if bad.size == 0:
             break
-        sub = _quadric_fits(pts, tree, centres[bad], ref, radius * 1.5**step, correction=correction,
-                            weight=weight, want_var=True, density=dens,
-                            max_neighbours=max_neighbours, seed=seed, degree=degree)
-        got = sub["valid"]
-        for key in ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal", "offset"):
-            fit[key][bad[got]] = sub[key][got]
-        fit["valid"][bad[got]] = True
-        grown += int(got.sum())
+        sub = fits(bad, radius * 1.5**step)
+        fit.take(bad, sub, sub.valid, ("H", "k1", "k2", "ssr_dof", "var_factor", "n_nb", "normal", "offset"))
+        fit.valid[bad[sub.valid]] = True
+        grown += int(sub.valid.sum())
     if grown:
         warn.append(f"{grown} fit(s) had fewer than 10 neighbours within {radius:.4g} mm and "
                     f"used a larger radius (up to {radius * 1.5**3:.4g} mm): |H| there is smoothed "
                     f"over the wider neighbourhood; scan denser or set a larger curvature radius")
-    # one-sided neighbourhoods (open edges) hold fewer points and fit worse: refit them
-    # at a larger radius and keep the wider fit where its model variance is smaller and
-    # it agrees with the narrow one within 2 standard deviations (no bias detected)
-    n_wide = 0
-    if one_sided_grow and one_sided_grow > 1:
-        cand = np.flatnonzero(fit["valid"] & (fit["offset"] > _ONE_SIDED_OFFSET))
-        if cand.size:
-            deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
-            sub = _quadric_fits(pts, tree, centres[cand], ref, radius * one_sided_grow,
-                                correction=correction, weight=weight, want_var=True, density=dens,
-                                max_neighbours=max_neighbours, seed=seed, degree=deg_rim)
-            if deg_rim > degree:  # a jet removes a bias: taken wherever it is valid
-                take = sub["valid"]
-            else:
-                vs = fit["var_factor"][cand]
-                vb = sub["var_factor"]
-                agree = np.abs(sub["H"] - fit["H"][cand]) <= 2.0 * noise * vs
-                take = sub["valid"] & (vb < vs) & agree
-            for key in ("H", "k1", "k2", "var_factor", "n_nb", "normal"):
-                fit[key][cand[take]] = sub[key][take]
-            n_wide = int(take.sum())
-    tick("fits")
-    if len(centres) == n:
-        H, k1, k2 = fit["H"], fit["k1"], fit["k2"]
-        vf = fit["var_factor"]
+
+
+def _refit_one_sided(fit: QuadricFits, fits, radius: float, degree: int, jet: bool, noise: float) -> int:
+    """One-sided neighbourhoods (open edges) hold fewer points and fit worse: refit them at
+    ``radius`` (and ``degree``). A jet (``jet``) removes a bias, so it is taken wherever it
+    is valid; a same-degree wider fit is kept where its model variance is smaller and it
+    agrees with the narrow one within 2 standard deviations (no bias detected). Returns
+    the number of centres that kept the wider fit."""
+    cand = np.flatnonzero(fit.valid & (fit.offset > _ONE_SIDED_OFFSET))
+    if not cand.size:
+        return 0
+    sub = fits(cand, radius, degree)
+    if jet:
+        take = sub.valid
     else:
-        good = fit["valid"]
-        if not good.any():
-            raise CurvatureError(f"{name}: no valid quadric fit at radius {radius:.4g} mm")
-        H, k1, k2, vf = _interpolate(pts, pts[centres[good]],
-                                     np.stack([fit[k][good] for k in ("H", "k1", "k2", "var_factor")], 1),
-                                     cs).T
-    tick("interpolation")
-    valid = np.isfinite(H)
-    if (~valid).any():
-        warn.append(f"{int((~valid).sum())} node(s) without a valid fit (fewer than 10 neighbours "
-                    f"within {radius:.4g} mm)")
-    for wmsg in warn:
-        warnings.warn(f"{name}: {wmsg}", stacklevel=2)
-    return CurvatureResult(
-        H=H, h_abs=np.abs(H), k1=k1, k2=k2, area=area, normals=ref, boundary=boundary, valid=valid,
-        H_std=noise * vf, radius_mm=float(radius), spacing_mm=spacing, noise_mm=float(noise),
-        method=method, points=pts, faces=faces, n_centres=len(centres),
-        neighbours_median=float(np.median(fit["n_nb"])), radius_scan=scan_table, timings=tick.times,
-        n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
-        rim_degree=None if rim_degree is None else max(int(degree), int(rim_degree)),
-        elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+        vs = fit.var_factor[cand]
+        agree = np.abs(sub.H - fit.H[cand]) <= 2.0 * noise * vs
+        take = sub.valid & (sub.var_factor < vs) & agree
+    fit.take(cand, sub, take, ("H", "k1", "k2", "var_factor", "n_nb", "normal"))
+    return int(take.sum())
+
+
+def _carry_to_nodes(surf: _Surface, fit: QuadricFits, centres, spacing: float, radius: float):
+    """``H, k1, k2, var_factor`` per node: the fits themselves where every node is a
+    centre, else Gaussian-weighted interpolation from the valid centres."""
+    if len(centres) == len(surf.points):
+        return fit.H, fit.k1, fit.k2, fit.var_factor
+    good = fit.valid
+    if not good.any():
+        raise CurvatureError(f"{surf.name}: no valid quadric fit at radius {radius:.4g} mm")
+    vals = np.stack([fit[k][good] for k in ("H", "k1", "k2", "var_factor")], 1)
+    return tuple(_interpolate(surf.points, surf.points[centres[good]], vals, spacing).T)
 
 
 def _interpolate(points, sites, values, scale, k=8):
@@ -858,17 +742,6 @@ def _interpolate(points, sites, values, scale, k=8):
     return _kernels.knn_interpolate(points, np.ascontiguousarray(sites[order]),
                                     np.ascontiguousarray(values[order]), start, lo, dims, float(size),
                                     int(k), float(scale))
-
-
-def _interpolate_kdtree(points, sites, values, scale, k=8):
-    """cKDTree reference of :func:`_interpolate`."""
-    kk = min(k, len(sites))
-    dist, j = cKDTree(sites).query(points, k=kk)
-    if kk == 1:
-        dist, j = dist[:, None], j[:, None]
-    wgt = np.exp(-((dist / scale) ** 2))
-    wgt[:, 0] = np.maximum(wgt[:, 0], 1e-300)
-    return np.einsum("nk,nkv->nv", wgt, values[j]) / wgt.sum(axis=1)[:, None]
 
 
 def _cotan(pts, faces, normals, area, cot):

@@ -23,15 +23,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..catalog import register_prototype_check
 from ..errors import CompatibilityError, GeometryError, InputError
+from ..materials import MYLAR_THICKNESS, RIBBON_COUNT, RIBBON_LENGTH, RIBBON_WIDTH
 from ..tolerances import TOL
 from ..validation import check_positive
 
 #: the paper's prototype ribbons (Mylar): 135 x 13 x 0.1905 mm, five per group
-DEFAULT_RIBBON_LENGTH = 135.0
-DEFAULT_RIBBON_WIDTH = 13.0
-DEFAULT_RIBBON_THICKNESS = 0.1905
-DEFAULT_RIBBON_COUNT = 5
+DEFAULT_RIBBON_LENGTH = RIBBON_LENGTH
+DEFAULT_RIBBON_WIDTH = RIBBON_WIDTH
+DEFAULT_RIBBON_THICKNESS = MYLAR_THICKNESS
+DEFAULT_RIBBON_COUNT = RIBBON_COUNT
 #: patch side of the prototypes: five 13 mm ribbons side by side (dense weave)
 DEFAULT_PATCH_SIDE = DEFAULT_RIBBON_COUNT * DEFAULT_RIBBON_WIDTH
 
@@ -374,3 +376,15 @@ class Corner:
                 "angle_defect_deg": math.degrees(self.angle_defect),
                 "ribbon_groups": [g.as_dict() for g in self.groups],
                 "thickness": self.thickness, "shell_thickness": self.shell_thickness}
+
+
+def _check_patch_lengths(prototype) -> bool:
+    """Manifest check (:data:`wovenscan.catalog.PROTOTYPE_CHECKS`): a corner's given patch
+    sides satisfy the compatibility condition; False where there is nothing to check."""
+    if prototype.corner is None or prototype.patch_lengths is None:
+        return False
+    solve_compatibility(prototype.n, prototype.patch_lengths)
+    return True
+
+
+register_prototype_check("patch lengths", _check_patch_lengths)

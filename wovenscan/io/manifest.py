@@ -100,16 +100,17 @@ import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..catalog import MANIFEST_ASSEMBLIES
 from ..errors import ManifestError, UnitError
+from ..materials import MYLAR_THICKNESS, RIBBON_COUNT, RIBBON_LENGTH, RIBBON_WIDTH, Material
 from ..units import normalize_unit
 from ..validation import did_you_mean
 
 MANIFEST_NAME = "scene.toml"
 STATES = ("initial", "loaded", "unloaded")
 ANALYSES = ("validation", "curvature", "damage", "stiffness", "force_displacement")
-#: assembly names the geometry module builds (paper examples)
-KNOWN_ASSEMBLIES = ("column8", "column8_rot45", "column_bi2", "half_column", "elbow", "arm",
-                    "open_bi7", "open_bi8", "surface_I", "metasurface")
+#: assembly names a manifest accepts (:data:`wovenscan.catalog.MANIFEST_ASSEMBLIES`)
+KNOWN_ASSEMBLIES = MANIFEST_ASSEMBLIES
 FORCE_UNITS = {"N": 1.0, "kN": 1000.0, "mN": 1e-3, "lbf": 4.4482216152605}
 _CORNER_RE = re.compile(r"^bi([2-8])$", re.IGNORECASE)
 
@@ -118,20 +119,11 @@ _CORNER_RE = re.compile(r"^bi([2-8])$", re.IGNORECASE)
 class Ribbons:
     """Ribbon layout: ``count`` per group, ``width``/``thickness``/``gap``/``length`` in mm."""
 
-    count: int = 5
-    width: float = 13.0
-    thickness: float = 0.1905
+    count: int = RIBBON_COUNT
+    width: float = RIBBON_WIDTH
+    thickness: float = MYLAR_THICKNESS
     gap: float = 0.0
-    length: float = 135.0
-
-
-@dataclass(frozen=True)
-class Material:
-    """Sheet material: ``E`` and ``sigma_y`` in MPa (N/mm²), ``nu`` dimensionless."""
-
-    E: float = 4900.0
-    nu: float = 0.38
-    sigma_y: float = 98.0
+    length: float = RIBBON_LENGTH
 
 
 @dataclass(frozen=True)
@@ -318,12 +310,8 @@ class _Ctx:
 
 
 def known_assemblies() -> tuple:
-    """Assembly names accepted in manifests (asks the geometry module where it can)."""
-    try:  # the geometry module publishes the names it builds
-        from ..geometry.assembly import ASSEMBLY_NAMES
-        return tuple(dict.fromkeys(tuple(ASSEMBLY_NAMES) + KNOWN_ASSEMBLIES))
-    except Exception:  # noqa: BLE001 - geometry absent or broken: the static list
-        return KNOWN_ASSEMBLIES
+    """Assembly names accepted in manifests (:data:`wovenscan.catalog.MANIFEST_ASSEMBLIES`)."""
+    return KNOWN_ASSEMBLIES
 
 
 def _is_length(x) -> bool:

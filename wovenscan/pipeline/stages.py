@@ -24,9 +24,9 @@ import dataclasses
 from pathlib import Path
 
 from ..errors import PipelineError
+from ..io.manifest import ANALYSES  # noqa: F401 - the analyses a manifest may ask for
 from .graph import Node, Stage
 
-ANALYSES = ("validation", "curvature", "damage", "stiffness", "force_displacement")
 
 _P = "wovenscan.pipeline."
 
@@ -90,7 +90,8 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
     Parameters
     ----------
     manifest : SceneManifest
-        See ``/tmp/interfaces.md``; read by :func:`wovenscan.io.read_manifest`.
+        The scene manifest (:class:`wovenscan.io.SceneManifest`, from
+        :func:`wovenscan.io.read_manifest`): its analyses, scans, prototype and options.
     stages : dict, optional
         Stage registry (default :data:`STAGES`); tests substitute implementations.
     pictures : bool
