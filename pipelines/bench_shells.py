@@ -15,7 +15,7 @@ A second table (``--speed N``) times one linear solve of the simply supported pl
 N × N-cell Delaunay mesh (N = 316: about 10⁵ nodes) for both bending models, split into
 model build, assembly of K and factorisation + solve, with the stiffness's nonzeros.
 
-Usage: ``python pipelines/bench_shells.py [--sizes 16,32,64] [--cases a,b] [--families a,b] [--speed N]``
+Usage: ``python pipelines/bench_shells.py [--sizes 18,35,70] [--cases a,b] [--families a,b] [--speed N]``
 Writes ``pipelines/results/shells.{md,csv}`` (and ``shells_speed.md``).
 """
 
@@ -127,7 +127,7 @@ def _richardson(ns, ratios):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="16,32,64", help="cells per side, comma-separated")
+    ap.add_argument("--sizes", default="18,35,70", help="cells per side, comma-separated (70: 5,041 nodes)")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--families", default=",".join(MESH_FAMILIES))
     ap.add_argument("--speed", type=int, default=0, help="cells per side of the speed table only (316: 1e5 nodes)")
