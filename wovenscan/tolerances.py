@@ -36,6 +36,12 @@ class Tolerances:
     newton_max_iter: int = 50
     #: self-morphing: seams must close to below seam_gap_rtol * L_bar
     seam_gap_rtol: float = 1e-6
+    #: a node lies on a support plane or line when closer than this times the bounding-box
+    #: diagonal (start geometries are exact to float64 round-off, ~1e-16; far below a mesh step)
+    region_rtol: float = 1e-9
+    #: a rigid-body mode is left free by the supports when the singular value of its
+    #: constrained-DOF components is below this (a unit translation of one DOF is 1)
+    rigid_mode_rtol: float = 1e-9
     # --- registration / deviation -----------------------------------------------------
     #: ICP relative change in RMSE below which ICP stops
     icp_rtol: float = 1e-7
