@@ -59,6 +59,18 @@ Schema (every key; all tables but ``[prototype]`` optional; lengths in mm, modul
     displacement_unit = "mm"               # mm | cm | m | in
     force_unit = "N"                       # N | kN | mN | lbf
 
+    [test]                    # optional: the lab test the simulated load-unload path follows
+    clamp_radius = 6.5        # mm, the jaws grip every node within this of each clamped
+                              #     vertex (default: 0.1 L_bar, 6.5 mm on 65 mm patches)
+    plates = "both"           # both (top plate driven down, bottom plate fixed) | top
+    load = "axial"            # load direction: axial (the corner's axis, apex towards the
+                              #     clamped vertices); the only one the plates drive
+    max_displacement = 30.0   # mm, the path goes 0 -> max_displacement (default: the
+                              #     largest displacement of a scan or of the force record)
+    unload = true             # and back to 0 (permanent set, simulated P_norm)
+    steps = 30                # displacement increments of the loading half
+    plastic = true            # elastic-plastic bending (yield at material.sigma_y)
+
     [analyses]
     wanted = ["validation", "curvature", "damage", "stiffness", "force_displacement"]
     # options (all optional):
@@ -85,6 +97,13 @@ Analyses: ``validation`` (register each scan to the simulated rest shape, δ/L̄
 scan), ``stiffness`` (K_0 and energy split from the solver), ``force_displacement``
 (K_0 from the measured curve; needs ``[force_displacement]``). Without ``[analyses]`` the
 manifest asks for every analysis its files allow.
+
+With a ``[test]`` table (its keys all optional: the defaults are the paper's set-up, a Bi3
+clamped at its three vertices and compressed between two flat plates), ``validation`` also
+compares every scan that has a displacement with the simulated shape at that displacement,
+``force_displacement`` overlays the simulated curve on the measured one, and the report
+puts simulated and measured K_0, permanent set and P_norm side by side. Scenes without it
+never run the path.
 
 Validation is strict: an unknown key anywhere raises :class:`~wovenscan.errors.ManifestError`
 naming the file, the table and the key, with the closest valid key ("did you mean");
@@ -160,6 +179,27 @@ class Prototype:
 
 
 @dataclass(frozen=True)
+class LabTest:
+    """The ``[test]`` table: supports, plates and displacement range of the lab test.
+
+    Defaults are the paper's set-up (Tu & Filipov, Fig. 2a): clamp jaws at the corner's
+    vertices, compression between two flat plates along the corner's axis, loaded and
+    unloaded.
+    """
+
+    #: mm; None: the solver's default jaw, 0.1 L̄ round each clamped vertex
+    clamp_radius: float | None = None
+    #: "both" (top plate driven, bottom plate fixed) or "top" (the jaws alone hold the corner)
+    plates: str = "both"
+    load: str = "axial"
+    #: mm; None: the largest displacement among the scans and the force record
+    max_displacement: float | None = None
+    unload: bool = True
+    steps: int = 30
+    plastic: bool = True
+
+
+@dataclass(frozen=True)
 class ScanEntry:
     """One scan file: ``file`` absolute; ``displacement`` in mm; ``unit`` as written."""
 
@@ -197,6 +237,8 @@ class SceneManifest:
     force_displacement: ForceDisplacementEntry | None = None
     analyses: list = field(default_factory=list)
     options: dict = field(default_factory=dict)
+    #: the ``[test]`` table, or None where the scene does not simulate the test
+    test: LabTest | None = None
     name: str = ""
     description: str = ""
     path: Path | None = None
@@ -229,7 +271,10 @@ class SceneManifest:
 # schema: table -> {key: (kind, check)}
 # --------------------------------------------------------------------------------------
 _TOP_KEYS = ("name", "description", "allow_outside", "prototype", "scans", "force_displacement",
-             "analyses")
+             "analyses", "test")
+_TEST_KEYS = tuple(LabTest.__dataclass_fields__)
+TEST_PLATES = ("both", "top")
+TEST_LOADS = ("axial",)
 _PROTO_KEYS = ("corner", "assembly", "patch_lengths", "woven", "pins", "ribbons", "material")
 _RIBBON_KEYS = tuple(Ribbons.__dataclass_fields__)
 _MATERIAL_KEYS = tuple(Material.__dataclass_fields__)
@@ -519,6 +564,28 @@ def _analyses(ctx: _Ctx, doc: dict, scans: list, fd) -> tuple[list, dict]:
     return wanted, options
 
 
+def _test(ctx: _Ctx, doc: dict, prototype: Prototype) -> LabTest | None:
+    if "test" not in doc:
+        return None
+    t = ctx.table(doc, "test", "")
+    w = "[test]"
+    ctx.keys(t, _TEST_KEYS, w)
+    if prototype.corner is None:
+        raise ctx.err(w, f"the simulated test needs a corner prototype (Bi2..Bi8); assembly "
+                         f"{prototype.assembly!r} has no clamped vertices to grip")
+    choices = {"plates": TEST_PLATES, "load": TEST_LOADS}
+    picked = {}
+    for key, allowed in choices.items():
+        v = ctx.string(t, key, w, allowed[0])
+        if v not in allowed:
+            raise ctx.err(w, f"{key} = {v!r} is not one of {', '.join(allowed)}{did_you_mean(v, allowed)}")
+        picked[key] = v
+    return LabTest(clamp_radius=ctx.number(t, "clamp_radius", w, None, unit="mm"),
+                   max_displacement=ctx.number(t, "max_displacement", w, None, unit="mm"),
+                   unload=ctx.boolean(t, "unload", w, True), steps=ctx.integer(t, "steps", w, 30, minimum=1),
+                   plastic=ctx.boolean(t, "plastic", w, True), **picked)
+
+
 def manifest_path(folder_or_file) -> Path:
     """``scene.toml`` of a folder (or the file itself)."""
     p = Path(folder_or_file)
@@ -573,6 +640,7 @@ def read_manifest(folder_or_file, *, check_files: bool = True,
     scans = _scans(ctx, doc, folder, check_files, allow_outside)
     fd = _force_displacement(ctx, doc, folder, check_files, allow_outside)
     analyses, options = _analyses(ctx, doc, scans, fd)
+    test = _test(ctx, doc, prototype)
     return SceneManifest(folder=folder, prototype=prototype, scans=scans, force_displacement=fd,
-                         analyses=analyses, options=options, name=name, description=description,
+                         analyses=analyses, options=options, test=test, name=name, description=description,
                          path=path, allow_outside=allow_outside)
