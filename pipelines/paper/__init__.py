@@ -1,0 +1,1 @@
+"""The paper reproduction, one script per reproduced quantity (see ``pipelines/reproduce_paper.py``)."""
