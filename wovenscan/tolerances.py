@@ -42,6 +42,9 @@ class Tolerances:
     #: a rigid-body mode is left free by the supports when the singular value of its
     #: constrained-DOF components is below this (a unit translation of one DOF is 1)
     rigid_mode_rtol: float = 1e-9
+    #: a stored shape of the simulated path answers a requested displacement Δ when within
+    #: this × max(1 mm, Δ) (the path is asked for those Δ; only step-sum round-off remains)
+    path_shape_rtol: float = 1e-9
     # --- registration / deviation -----------------------------------------------------
     #: ICP relative change in RMSE below which ICP stops
     icp_rtol: float = 1e-7

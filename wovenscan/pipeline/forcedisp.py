@@ -471,17 +471,18 @@ _PLOT_LOCK = threading.Lock()
 
 
 def plot_force_displacement(result: ForceDisplacementResult, path, *, title: str = "",
-                            label: str = "") -> Path:
+                            label: str = "", simulated=None) -> Path:
     """Plot the record by cycle with the K_0 line and the linear range (PNG, atomic).
 
     Loading branches are solid, unloading dashed, one colour per cycle (paper Fig. 2c).
+    ``simulated`` = (displacement (k,), force (k,)) overlays the simulated path's curve.
     Safe to call from several threads (Dask workers): plots are drawn one at a time.
     """
     with _PLOT_LOCK:
-        return _plot(result, path, title=title, label=label)
+        return _plot(result, path, title=title, label=label, simulated=simulated)
 
 
-def _plot(result: ForceDisplacementResult, path, *, title: str, label: str) -> Path:
+def _plot(result: ForceDisplacementResult, path, *, title: str, label: str, simulated=None) -> Path:
     # the object-oriented API (no pyplot state): safe in threads (Dask workers)
     import matplotlib as mpl
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -510,6 +511,9 @@ def _plot(result: ForceDisplacementResult, path, *, title: str, label: str) -> P
         ax.plot([x0 + result.permanent_set], [0.0], "kv", ms=7,
                 label=f"permanent set {result.permanent_set:.3g} mm")
     ax.set_xlabel("Displacement Δ (mm)")
+    if simulated is not None:
+        ax.plot(np.asarray(simulated[0], float), np.asarray(simulated[1], float), "-", color="0.35", lw=1.0,
+                marker=".", ms=3, label="simulated path")
     ax.set_ylabel("Force F (N)")
     if title:
         ax.set_title(title)

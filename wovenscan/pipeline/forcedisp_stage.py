@@ -30,6 +30,9 @@ def force_displacement(inputs: dict, params: dict, ctx) -> StageOutput:
     if r.comparison:
         m["summary"].append({"label": "max change vs cycle 1",
                              "value": r.comparison["max_relative_change"], "unit": "1"})
-    return StageOutput(value=r, metrics=m, warnings=list(r.warnings),
-                       artifacts={"plots": [{"kind": "force_displacement", "result": r,
-                                             "title": "Force–displacement (Fig. 2c style)"}]})
+    plot = {"kind": "force_displacement", "result": r, "title": "Force–displacement (Fig. 2c style)"}
+    sim = inputs.get("simulated")
+    if sim is not None:  # the scene's [test]: the simulated path over the measured record
+        plot["simulated"] = (sim.value["displacement"], sim.value["force"])
+        plot["caption"] = "measured record by cycle; grey: the simulated load-unload path of the [test] set-up"
+    return StageOutput(value=r, metrics=m, warnings=list(r.warnings), artifacts={"plots": [plot]})

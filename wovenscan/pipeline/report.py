@@ -71,7 +71,7 @@ def _write_plots(plots: list, node_id: str, tmp: Path, warnings: list) -> list[d
             from .forcedisp import plot_force_displacement
 
             p = tmp / "plots" / f"{_safe(node_id)}.png"
-            plot_force_displacement(pl["result"], p, title=pl.get("title", ""))
+            plot_force_displacement(pl["result"], p, title=pl.get("title", ""), simulated=pl.get("simulated"))
             out.append({"file": _rel(p, tmp), "title": pl.get("title", "Force–displacement"),
                         "caption": pl.get("caption", "")})
             csvp = tmp / "plots" / f"{_safe(node_id)}.csv"
@@ -79,6 +79,11 @@ def _write_plots(plots: list, node_id: str, tmp: Path, warnings: list) -> list[d
             np.savetxt(csvp, np.column_stack([r.displacement, r.force]), delimiter=",",
                        header="displacement_mm,force_N", comments="", fmt="%.9g")
             out[-1]["data"] = _rel(csvp, tmp)
+            if pl.get("simulated") is not None:
+                simp = tmp / "plots" / f"{_safe(node_id)}_simulated.csv"
+                np.savetxt(simp, np.column_stack(pl["simulated"]), delimiter=",",
+                           header="displacement_mm,force_N", comments="", fmt="%.9g")
+                out[-1]["simulated_data"] = _rel(simp, tmp)
         else:
             warnings.append(f"{node_id}: unknown plot kind {pl.get('kind')!r}")
     return out
@@ -133,6 +138,8 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
             m["k0_simulated_over_measured"] = ratio
             summary.append({"label": f"K_0 simulated / measured ({m.get('load', '')})",
                             "value": ratio, "unit": "1", "stage": nid})
+    if "compression" in metrics:
+        metrics["compression"]["versus_measured"] = lab_test_comparison(metrics)
     src = {}
     for n in nodes.values():
         for name, path in n.sources.items():
@@ -179,7 +186,8 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
         if pictures_on:
             pictures = _scene_pictures(inputs, params, tmp, warnings) + pictures
         viewer = _viewer(inputs, params, tmp, warnings)
-        files += [p["file"] for p in pictures] + [p["data"] for p in pictures if p.get("data")]
+        files += [p["file"] for p in pictures] + [p[k] for p in pictures for k in ("data", "simulated_data")
+                                                  if p.get(k)]
         doc["files"] = sorted(set(files)) + ["metrics.json", "report.html"]
         doc["warnings"] = warnings
         (tmp / "metrics.json").write_text(to_json(doc), encoding="utf-8")
@@ -193,6 +201,30 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
 
         (tmp / REPORT_KEY_FILE).write_text((report_node.key if report_node else "") + "\n")
     return StageOutput(value={"metrics": doc}, metrics={})
+
+
+def lab_test_comparison(metrics: dict) -> list[dict]:
+    """Simulated (the ``compression`` path) against measured K_0, permanent set and P_norm.
+
+    Parameters
+    ----------
+    metrics : dict
+        Node id -> metrics of the run (``compression``, ``force_displacement``,
+        ``damage[...]``).
+
+    Returns
+    -------
+    list of dict
+        ``quantity``, ``simulated``, ``measured`` (None where the scene has no such
+        measurement), ``unit``; measured P_norm from the first ``damage[...]`` node.
+    """
+    sim = metrics.get("compression") or {}
+    fd = metrics.get("force_displacement") or {}
+    dmg = next((m for nid, m in sorted(metrics.items()) if nid.startswith("damage[")), {})
+    rows = [("K_0", sim.get("k0"), fd.get("k0"), "N/mm"),
+            ("permanent set", sim.get("permanent_set"), fd.get("permanent_set"), "mm"),
+            ("P_norm", sim.get("p_norm"), dmg.get("p_norm"), "1")]
+    return [{"quantity": q, "simulated": s, "measured": m, "unit": u} for q, s, m, u in rows]
 
 
 def _synthetic(folder: Path, description: str) -> bool:

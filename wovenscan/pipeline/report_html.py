@@ -123,6 +123,10 @@ def scene_rows(m: dict) -> list[str]:
             if "k0_simulated_over_measured" in d:
                 rows.append(_row(f"K<sub>0</sub> simulated / measured ({E(str(load))})",
                                  fmt(d["k0_simulated_over_measured"]), "1"))
+    for c in (m.get("compression") or {}).get("versus_measured", []):
+        rows.append(_row(f"{E(c['quantity'])}: simulated path | measured",
+                         f"{fmt(c['simulated'])} | {fmt(c['measured'])}", E(c["unit"]),
+                         "the [test] set-up simulated, against the scene's record"))
     if fd:
         rows.append(_row("K<sub>0</sub> measured", fmt(fd.get("k0")), "N/mm",
                          f"line fit for Δ ≤ {fmt(fd.get('linear_range'))} mm, "

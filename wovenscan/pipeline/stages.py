@@ -15,6 +15,13 @@ Analyses (manifest ``[analyses] wanted``) and the stages they need:
 ``force_displacement`` force–displacement analysis of the test machine's CSV
 =====================  ==============================================================
 
+With a manifest ``[test]`` table, ``validation``, ``damage`` and ``force_displacement``
+also run the simulated load-unload path (one ``compression`` node): each loaded scan with
+a displacement is registered to and compared with the simulated shape at that
+displacement (``shape_at``), the force–displacement plot overlays the simulated curve,
+and the report sets simulated against measured K_0, permanent set and P_norm. Scenes
+without ``[test]`` never run the path.
+
 Every plan ends with the report stage.
 """
 
@@ -55,6 +62,11 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
     Stage("force_displacement", inputs=("csv",), outputs=("k0", "cycles"),
           impl=_P + "forcedisp_stage:force_displacement",
           description="K_0, cycles, energy, permanent set from the test machine's CSV"),
+    Stage("compression", inputs=("rest",), outputs=("path", "k0_fit", "permanent_set_mm", "p_norm"),
+          impl=_P + "impl_compression:compression",
+          description="simulate the lab test: clamp jaws, rigid plates, the load-unload path"),
+    Stage("shape_at", inputs=("path",), outputs=("sheet",), impl=_P + "impl_compression:shape_at",
+          description="the simulated shape at a scan's displacement"),
     Stage("report", inputs=("*",), outputs=("results/",), impl=_P + "report:report",
           description="metrics.json, per-node files, maps, plots, report.html"),
 )}
@@ -82,6 +94,34 @@ def scene_parameters(manifest) -> dict:
 def _material(manifest) -> dict:
     m = manifest.prototype.material
     return {"E": float(m.E), "nu": float(m.nu), "sigma_y": float(m.sigma_y)}
+
+
+def compression_parameters(manifest) -> dict:
+    """Parameters of the ``compression`` node: the ``[test]`` table with its defaults resolved.
+
+    ``to`` is the path's end: ``max_displacement``, or None (the stage then takes the
+    largest displacement of a loaded scan, of the force record and ``linear_range``:
+    ``to_floor`` holds the first and last of these); ``shapes_at`` the loaded scans'
+    displacements.
+    """
+    from ..curvature.settings import settings_from_manifest
+
+    test = manifest.test
+    opts = manifest.options or {}
+    disps = sorted({float(s.displacement) for s in manifest.scans
+                    if s.state == "loaded" and s.displacement is not None})
+    fd = manifest.force_displacement
+    return {"clamp_radius": test.clamp_radius, "plates": test.plates, "load": test.load,
+            "to": test.max_displacement, "to_floor": max(disps + [float(opts.get("linear_range", 10.0))]),
+            "unload": bool(test.unload), "steps": int(test.steps),
+            "plastic": bool(test.plastic), "shapes_at": disps, "material": _material(manifest),
+            "thickness": float(manifest.prototype.thickness),
+            "linear_range": float(opts.get("linear_range", 10.0)),
+            "curvature": settings_from_manifest(manifest).to_dict(),
+            "record": None if fd is None else {"displacement_column": fd.displacement_column,
+                                               "force_column": fd.force_column,
+                                               "displacement_unit": fd.displacement_unit,
+                                               "force_unit": fd.force_unit}}
 
 
 def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -> list[Node]:
@@ -145,6 +185,16 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
                        "load": opts.get("load", "axial")})
         return add(Node("rest_shape", S["rest_shape"], params=params))
 
+    def compression() -> str | None:
+        """The path node where the scene asks for the simulated test, else None."""
+        test = getattr(manifest, "test", None)
+        if test is None or not {"validation", "damage", "force_displacement"} & set(wanted):
+            return None
+        fd = manifest.force_displacement
+        return add(Node("compression", S["compression"], deps={"rest": rest()},
+                        sources={} if fd is None else {"csv": Path(fd.file)},
+                        params=compression_parameters(manifest)))
+
     by_state = {}
     for s in manifest.scans:
         by_state.setdefault(s.state, []).append(s.name)
@@ -168,11 +218,18 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
             raise PipelineError(f"plan: {manifest.folder}: 'validation' needs an initial "
                                 f"(or unloaded) scan")
         rid = rest()
-        for name in names:
+        cid = compression()
+        targets = {name: rid for name in names}
+        if cid is not None:  # loaded scans against the simulated shape at their displacement
+            for s in manifest.scans:
+                if s.state == "loaded" and s.displacement is not None:
+                    targets[s.name] = add(Node(f"shape_at[{s.name}]", S["shape_at"], deps={"path": cid},
+                                               params={"displacement": float(s.displacement)}))
+        for name, tid in targets.items():
             pid = scan_chain(name)
-            reg = add(Node(f"register[{name}]", S["register"], deps={"scan": pid, "rest": rid},
+            reg = add(Node(f"register[{name}]", S["register"], deps={"scan": pid, "rest": tid},
                            params={k: opts[k] for k in sorted(opts) if k.startswith("register_")}))
-            add(Node(f"deviation[{name}]", S["deviation"], deps={"registered": reg, "rest": rid},
+            add(Node(f"deviation[{name}]", S["deviation"], deps={"registered": reg, "rest": tid},
                      params={"coverage_radius": opts.get("coverage_radius")}))
     if "stiffness" in wanted:
         rid = rest()
@@ -187,11 +244,14 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
         if fd is None:
             raise PipelineError(f"plan: {manifest.folder}: 'force_displacement' is wanted but "
                                 f"the manifest has no [force_displacement] table")
+        cid = compression()
         add(Node("force_displacement", S["force_displacement"], sources={"csv": Path(fd.file)},
+                 deps={} if cid is None else {"simulated": cid},
                  params={"displacement_column": fd.displacement_column,
                          "force_column": fd.force_column,
                          "displacement_unit": fd.displacement_unit, "force_unit": fd.force_unit,
                          "linear_range": float(opts.get("linear_range", 10.0))}))
+    compression()  # damage alone: the simulated P_norm beside the measured one
     ordered = _toposort(list(nodes.values()))
     report = Node("report", S["report"], deps={n.id: n.id for n in ordered},
                   params={"analyses": wanted, "scene": _asdict(manifest.prototype),
