@@ -59,3 +59,20 @@ def test_documented_example_carries_the_papers_test(tmp_path):
     (tmp_path / "scene.toml").write_text(documented_example())
     t = read_manifest(tmp_path, check_files=False).test
     assert t == LabTest(clamp_radius=6.5, max_displacement=30.0, steps=30)
+
+
+def test_starter_manifest_asks_for_the_test_where_loaded_scans_have_displacements(tmp_path):
+    import numpy as np
+
+    from wovenscan.io import Scan, write_scan
+    from wovenscan.io.scene import starter_manifest
+
+    rng = np.random.default_rng(0)
+    for sub, names in (("bi3_woven", ("initial", "loaded_10mm")), ("bi3_plain", ("initial", "after"))):
+        d = tmp_path / sub
+        d.mkdir()
+        for n in names:
+            write_scan(Scan(points=rng.uniform(0, 60, (40, 3))), d / f"{n}.ply")
+        (d / "scene.toml").write_text(starter_manifest(d).text)
+    assert read_manifest(tmp_path / "bi3_woven").test == LabTest()
+    assert read_manifest(tmp_path / "bi3_plain").test is None

@@ -209,6 +209,11 @@ def starter_manifest(folder) -> StarterManifest:
         notes.append("no scan files found")
     if fd is not None:
         doc["force_displacement"] = fd
+    if "corner" in proto and any(s.get("displacement") is not None for s in scans):
+        # loaded scans at known displacements: simulate the test to compare them with
+        doc["test"] = {"plates": "both", "load": "axial", "unload": True, "plastic": True}
+        comments["test.plates"] = ("the paper's set-up (jaws at the vertices, two flat plates): check; "
+                                   "clamp_radius, max_displacement and steps are optional")
     states = {s["state"] for s in scans}
     wanted = []
     if scans:
