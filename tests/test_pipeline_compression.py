@@ -94,3 +94,16 @@ def test_overlay_plot_and_comparison_rows(tmp_path):
         [("K_0", 1.4, 1.5), ("permanent set", 0.5, 0.1), ("P_norm", 0.2, 0.3)]
     none = comparison_rows({"compression": {"k0": 1.4}})
     assert [r["measured"] for r in none] == [None, None, None]
+
+
+def test_simulated_damage_of_an_unchanged_surface_is_zero():
+    """No plastic set: the after-unloading surface is the initial one, so P_norm = 0."""
+    from wovenscan.curvature.settings import CurvatureSettings
+    from wovenscan.pipeline.impl_compression import simulated_damage
+    from wovenscan.solver.testmeshes import rect_sheet
+
+    sh = rect_sheet(60.0, 60.0, 24, 24, z=lambda u, v: 0.004 * ((u - 30) ** 2 + (v - 30) ** 2))
+    cs = CurvatureSettings(radius=6.0, radius_source="given", E=4900.0, sigma_y=98.0, thickness=0.1905, woven=True)
+    d = simulated_damage(sh.vertices, sh.vertices.copy(), sh.faces, cs.to_dict())
+    assert d["p_norm"] == 0.0
+    assert d["h_abs_top5_initial"] == pytest.approx(0.008, rel=0.1)  # paraboloid z = a r², H ≈ 2a at the apex
