@@ -8,26 +8,25 @@ truth (``truth/<scan>.json``: the true surface's source, the pose T_scan_from_tr
 noise σ, and for the unloaded state the damage that was imposed) and a test machine's
 force–displacement CSV.
 
-The shapes are simulated: the rest shape from the bundled solver
-(:func:`wovenscan.solver.rest_shape` on :func:`wovenscan.geometry.corner_mesh`) where the
-solver is available, else the geometry module's isometric embedding; the scans come from
-the scanner simulator (:func:`wovenscan.scanner.simulate_scan`) where available, else
-from seeded area-uniform sampling with Gaussian noise and a random rigid pose. The
-loaded state is the rest shape under a prescribed smooth axial compression (not a
-mechanics solve); the unloaded woven corner recovers its rest shape, the continuous one
-keeps a plastic crease (a Gaussian ridge of known amplitude, width and length).
+Everything is simulated, and every scene says so (its description, ``truth/`` beside the
+scans; the report flags synthetic data). The shapes come from the bundled solver's
+simulation of the lab test (issue 15; the manifest's ``[test]`` table, which the scene
+carries so the pipeline runs the same path): the rest shape
+(:func:`wovenscan.solver.rest_shape` on :func:`wovenscan.geometry.corner_mesh`, h = 5 mm),
+then the load-unload path of :func:`wovenscan.solver.compression.compression_path` -- clamp
+jaws at the corner's vertices, rigid plates with unilateral contact, displacement control of
+the top plate 0 -> ``TO_MM`` -> 0, elastic-plastic bending (:mod:`wovenscan.solver.plasticity`,
+yield at κ_y = 2σ_y/(E h)). The scans are the scanner simulator's
+(:func:`wovenscan.scanner.simulate_scan`) of the initial (rest) shape, of the simulated
+shape at Δ = ``DELTA`` on the loading branch, and of the simulated shape after unloading
+(its damage is what the plastic law left, nothing imposed by hand).
 
-The force–displacement record (:func:`fd_curve`) starts from the sample's own simulated
-model: its initial slope is the linear K_0 of the simulated rest shape
-(:func:`wovenscan.solver.linear_stiffness` with its default axial load model: uniform
-contact pressure on a disc of 0.1 L̄ about the centre, the n outer corner patches
-clamped; mesh h = 5 mm), so the report's simulated/measured K_0 ratio compares
-the pipeline's model (at its adaptive h) with the model the record came from. Beyond
-the linear range (Δ > 10 mm) the curve is a documented phenomenological model, not a
-simulation: softening, densification, a hysteresis loop on unloading and the permanent
-set (woven recovers fully; continuous buckles at 20 mm and keeps a 20 mm set, as in the
-paper's Fig. 2c), plus seeded Gaussian force noise of σ = 0.3 % of the peak force. The
-truth file (``truth/force_displacement.json``) records K_0, σ, the set and the model.
+The force–displacement record (:func:`fd_record`) is the simulated path (plate force
+against plate displacement) resampled at a test machine's 0.1 mm spacing, plus seeded
+Gaussian force noise of σ = ``FD_NOISE_REL`` × the peak force. Its truth file
+(``truth/force_displacement.json``) records the noise-free record's K_0 (least-squares
+slope over Δ ≤ 10 mm), σ, the permanent set (where the noise-free unloading force first
+reaches zero) and how the record was made.
 """
 
 from __future__ import annotations
@@ -36,6 +35,7 @@ import argparse
 import json
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,57 +45,73 @@ sys.path.insert(0, str(REPO))
 
 from wovenscan.files import to_json, write_text_atomic  # noqa: E402
 from wovenscan.io import Scan, write_scan  # noqa: E402
+from wovenscan.io.manifest import Material, Ribbons  # noqa: E402
 from wovenscan.pipeline.codehash import stage_code_hash  # noqa: E402
 
 #: (folder, n, woven, seed)
 SAMPLES = [("bi3_woven", 3, True, 3), ("bi3_continuous", 3, False, 31),
            ("bi2_woven", 2, True, 2), ("bi5_woven", 5, True, 5)]
 DELTA = 10.0  # mm, loaded state
-#: hash of the solver source the shapes and K_0 come from (the samples change with it)
-SOLVER_CODE = stage_code_hash("wovenscan.solver.corner:rest_shape")
+#: mm, the path's largest plate displacement (the paper's corners buckle near 20 mm)
+TO_MM = 30.0
+#: displacement increments of the loading half of the path
+STEPS = 30
+#: the solver function the shapes and the record come from; its code hash goes into every
+#: truth file (the samples change with it)
+SOLVER_FUNCTION = "wovenscan.solver.compression:compression_path"
 H_MESH = 5.0  # mm, solver mesh of the ground-truth shape
+#: the manifest's defaults (Mylar, 0.1905 mm ribbons): what the sample scenes declare
+MATERIAL = {"E": Material().E, "sigma_y": Material().sigma_y, "thickness": Ribbons().thickness}
 
 
-def rest_shape(n: int, woven: bool, seed: int):
-    """(vertices, faces, lbar, source, k0 or None) of the simulated rest shape."""
+@dataclass
+class SimulatedTest:
+    """One sample's simulated lab test: the three shapes, the path's record and its provenance."""
+
+    faces: np.ndarray
+    shapes: dict          # state -> (n, 3) positions (the set-up's frame: axis +z)
+    lbar: float
+    displacement: np.ndarray
+    force: np.ndarray
+    permanent_set: float
+    dissipated: float
+    p_norm: float
+    provenance: dict
+
+
+def simulate_test(n: int, woven: bool, seed: int) -> SimulatedTest:
+    """Rest shape, then the load-unload path of the paper's set-up (module docstring)."""
     from wovenscan.geometry import corner_mesh
+    from wovenscan.solver import rest_shape
+    from wovenscan.solver.compression import compression_path, corner_compression_setup, simulated_p_norm
+    from wovenscan.solver.plasticity import PlasticBending, yield_curvature
 
     sheet = corner_mesh(n, h=H_MESH, woven=woven, seed=seed)
-    try:
-        from wovenscan import solver
-
-        if not hasattr(solver, "rest_shape"):
-            raise ImportError("wovenscan.solver.rest_shape not available yet")
-        res = solver.rest_shape(sheet, seed=seed)
-        k0 = None
-        try:
-            k0 = float(solver.linear_stiffness(res.sheet, load="axial", rest=res).k0)
-        except Exception as exc:  # noqa: BLE001 - K_0 is optional for the samples
-            print(f"  (no simulated K_0: {type(exc).__name__}: {exc})")
-        return res.sheet.vertices, res.sheet.faces, float(res.sheet.lbar), "solver.rest_shape", k0
-    except ImportError:
-        return sheet.vertices, sheet.faces, float(sheet.lbar), "geometry.corner_mesh embedding", None
-
-
-def compress(vertices: np.ndarray, delta: float) -> np.ndarray:
-    """Prescribed smooth axial compression by ``delta`` along the axis of the corner.
-
-    The axis is the principal direction of least variance; heights are scaled so the
-    extent along it shrinks by ``delta``, and points bulge outwards radially by a
-    parabolic profile (zero at the top and bottom) to mimic buckling.
-    """
-    c = vertices.mean(0)
-    X = vertices - c
-    _, _, Vt = np.linalg.svd(X, full_matrices=False)
-    axis = Vt[2]
-    z = X @ axis
-    lo, hi = z.min(), z.max()
-    H = hi - lo
-    s = (H - delta) / H
-    t = (z - lo) / H
-    radial = X - np.outer(z, axis)
-    bulge = 1.0 + 0.15 * (delta / H) * 4 * t * (1 - t)
-    return c + radial * bulge[:, None] + np.outer(lo + (z - lo) * s, axis)
+    rest = rest_shape(sheet, seed=seed)
+    if not rest.converged:
+        raise SystemExit(f"Bi{n}: the rest shape did not converge ({rest.reason})")
+    setup = corner_compression_setup(sheet, woven=woven, rest=rest)
+    t = MATERIAL["thickness"] if woven else 2 * MATERIAL["thickness"]
+    kappa_y = yield_curvature(MATERIAL["E"], MATERIAL["sigma_y"], t)
+    path = compression_path(setup, TO_MM, unload=True, steps=STEPS,
+                            plastic=PlasticBending.for_model(setup.model, kappa_y), shapes_at=(DELTA,))
+    if not path.converged:
+        raise SystemExit(f"Bi{n}: the simulated path stopped at {path.last_converged_mm:g} mm ({path.reason})")
+    x0 = np.asarray(setup.model.x0, float)
+    shapes = {"initial": x0, "loaded": np.asarray(path.shapes[(DELTA, "loading")], float),
+              "unloaded": np.asarray(path.x_final, float)}
+    dmg = simulated_p_norm(sheet.faces, x0, shapes["unloaded"], woven=woven, E=MATERIAL["E"],
+                           sigma_y=MATERIAL["sigma_y"], thickness=MATERIAL["thickness"])
+    prov = {"rest_shape": f"solver.rest_shape (corner_mesh h={H_MESH:g} mm, seed {seed})",
+            "path": f"solver.compression.compression_path: jaws at the vertices (0.1 L_bar), two rigid plates, "
+                    f"0 -> {TO_MM:g} -> 0 mm in {STEPS} steps per branch, plastic bending kappa_y = "
+                    f"2 sigma_y / (E h) = {float(np.max(kappa_y)):.4g} /mm",
+            "clamps": setup.meta.get("clamps", ""), "steps_accepted": int(len(path.displacement_mm)),
+            "time_s": float(path.time_s)}
+    return SimulatedTest(faces=np.asarray(sheet.faces), shapes=shapes, lbar=float(sheet.lbar),
+                         displacement=np.asarray(path.displacement_mm, float), force=np.asarray(path.force_N, float),
+                         permanent_set=float(path.permanent_set_mm), dissipated=float(path.dissipated_Nmm[-1]),
+                         p_norm=float(dmg["p_norm"]), provenance=prov)
 
 
 def subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,31 +135,6 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for k in range(3):
         np.add.at(vn, faces[:, k], fn)
     return vn / np.linalg.norm(vn, axis=1, keepdims=True).clip(1e-300)
-
-
-def crease(vertices: np.ndarray, faces: np.ndarray, *, amplitude: float, width: float,
-           length: float, seed: int) -> tuple:
-    """The shape with a plastic crease: a Gaussian ridge along a line on one patch.
-
-    The ridge (displacement ``amplitude * exp(-(d/width)^2)`` along the normal, ``d`` the
-    distance to the line, tapered beyond ``length/2`` along it) mimics the permanent
-    buckle a continuous corner keeps after overload. The mesh is subdivided once first
-    so the ridge is resolved.
-    """
-    V, F = subdivide(vertices, faces)
-    rng = np.random.default_rng(seed)
-    c = V.mean(0)
-    r = np.linalg.norm(V - c, axis=1)
-    centre = int(rng.choice(np.flatnonzero((r > np.percentile(r, 40)) & (r < np.percentile(r, 60)))))
-    N = vertex_normals(V, F)
-    radial = V[centre] - c
-    u = np.cross(N[centre], radial)
-    u /= np.linalg.norm(u)
-    X = V - V[centre]
-    along = X @ u
-    across = np.linalg.norm(X - np.outer(along, u), axis=1)
-    w = np.exp(-(across / width) ** 2) * np.exp(-(np.abs(along) / (0.5 * length)) ** 6)
-    return V + amplitude * w[:, None] * N, F, centre
 
 
 def random_pose(rng) -> np.ndarray:
@@ -199,53 +190,50 @@ FD_NOISE_REL = 0.003
 FD_LINEAR = 10.0
 
 
-def fd_curve(k0: float, woven: bool, seed: int, *, cycles: int) -> tuple[np.ndarray, dict]:
-    """Synthetic test record (Fig. 2c-like) with initial slope ``k0`` (N/mm).
+def fd_record(displacement, force, seed: int) -> tuple[np.ndarray, dict]:
+    """The simulated path as a test machine's record: resampled at 0.1 mm, seeded noise.
 
-    Loading: ``F = k0 Δ`` up to ``FD_LINEAR``; then softer (woven: slope 0.35 k0;
-    continuous: 0.6 k0, buckling at 20 mm with a falling branch of slope -0.4 k0);
-    densification ``c k0 (Δ - 30)²`` after 30 mm (c = 0.08 woven, 0.12 continuous), to
-    Δ = 40 mm. Unloading: woven ``F_up(Δ) (0.55 + 0.45 (Δ/40)²)`` (a hysteresis loop,
-    back to zero force at Δ = 0: no set); continuous a linear spring-back from the peak
-    to zero force at Δ = 20 mm (the permanent set), then zero force. Repeated cycles:
-    woven identical; continuous at 0.98 of the force. Noise: Gaussian, σ =
-    ``FD_NOISE_REL`` × peak force, seeded.
+    Parameters
+    ----------
+    displacement, force : (s,) float
+        The path's plate displacement (mm; 0 -> max -> 0) and force (N).
+    seed : int
 
     Returns
     -------
     record : (m, 3) float64
         Columns time (s), displacement (mm), force (N).
     truth : dict
-        ``noise_sigma_N``, ``peak_force_N`` (noise-free), ``permanent_set_mm``,
-        ``linear_range_mm``, ``unloading_slope_at_set`` (N/mm: slope of the unloading
-        branch where it reaches zero force).
+        ``k0`` (N/mm, least-squares slope of the noise-free record over Δ ≤ ``FD_LINEAR``),
+        ``noise_sigma_N``, ``peak_force_N``, ``permanent_set_mm`` (first Δ on unloading
+        where the noise-free force reaches zero), ``unloading_slope_at_set`` (N/mm).
     """
+    d = np.asarray(displacement, float)
+    f = np.asarray(force, float)
+    top = int(np.argmax(d))
+    up = np.arange(0.0, d[top] + 1e-9, 0.1)
+    f_up = np.interp(up, d[:top + 1], f[:top + 1])
+    dd, fd = d[top:][::-1], f[top:][::-1]  # the unloading branch, increasing Δ for interp
+    down = up[::-1][1:]
+    f_down = np.interp(down, dd, fd)
+    rec_d = np.concatenate([up, down])
+    rec_f = np.concatenate([f_up, f_down])
+    lin = up <= FD_LINEAR + 1e-9
+    k0 = float(np.polyfit(up[lin], f_up[lin], 1)[0])
+    zero = np.flatnonzero(f_down <= 0.0)
+    if zero.size:
+        j = int(zero[0])
+        set_mm = float(down[j]) if j == 0 else float(np.interp(0.0, [f_down[j], f_down[j - 1]],
+                                                                 [down[j], down[j - 1]]))
+        slope = float((f_down[max(j - 1, 0)] - f_down[j]) / 0.1) if j > 0 else k0
+    else:
+        set_mm, slope = 0.0, k0
     rng = np.random.default_rng(seed)
-    up = np.linspace(0.0, 40.0, 401)
-    L = FD_LINEAR
-    if woven:  # linear to 10 mm, then softer but monotonic, densification after 30 mm
-        f_up = np.where(up <= L, k0 * up, k0 * L + 0.35 * k0 * (up - L))
-        f_up = f_up + np.where(up > 30, 0.08 * k0 * (up - 30) ** 2, 0.0)
-        down = up[::-1]
-        f_down = np.interp(down, up, f_up) * (0.55 + 0.45 * (down / 40.0) ** 2)
-        set_mm, slope_set = 0.0, 0.55 * k0
-    else:  # linear, global buckling at 20 mm (force drops), densification, 20 mm set
-        f_up = np.where(up <= L, k0 * up, k0 * L + 0.6 * k0 * (up - L))
-        f_up = np.where(up > 20, k0 * 16 - 0.4 * k0 * (up - 20), f_up)
-        f_up = f_up + np.where(up > 30, 0.12 * k0 * (up - 30) ** 2, 0.0)
-        down = up[::-1]
-        f_down = np.clip(f_up[-1] * (down - 20.0) / 20.0, 0.0, None)  # elastic springback
-        set_mm, slope_set = 20.0, f_up[-1] / 20.0
-    one_d = np.concatenate([up, down[1:]])
-    one_f = np.concatenate([f_up, f_down[1:]])
-    d = np.concatenate([one_d] + [one_d[1:]] * (cycles - 1))
-    f = np.concatenate([one_f] + [one_f[1:] * (0.98 if not woven else 1.0)] * (cycles - 1))
-    sigma = FD_NOISE_REL * float(f.max())
-    f = f + rng.normal(0.0, sigma, f.shape)
-    t = np.arange(len(d)) * 0.1
-    return np.column_stack([t, d, f]), {"noise_sigma_N": sigma, "peak_force_N": float(one_f.max()),
-                                        "permanent_set_mm": set_mm, "linear_range_mm": L,
-                                        "unloading_slope_at_set": float(slope_set)}
+    sigma = FD_NOISE_REL * float(rec_f.max())
+    noisy = rec_f + rng.normal(0.0, sigma, rec_f.shape)
+    t = np.arange(len(rec_d)) * 0.1
+    return np.column_stack([t, rec_d, noisy]), {"k0": k0, "noise_sigma_N": sigma, "peak_force_N": float(rec_f.max()),
+                                                 "permanent_set_mm": set_mm, "unloading_slope_at_set": max(slope, 1e-9)}
 
 
 SCENE = """# bundled sample scene, generated by pipelines/make_samples.py (seed {seed})
@@ -282,6 +270,10 @@ force_column = "Force (N)"
 displacement_unit = "mm"
 force_unit = "N"
 
+[test]                    # the simulated test the samples come from (pipelines/make_samples.py)
+max_displacement = {to}
+steps = {steps}
+
 [analyses]
 wanted = {wanted}
 {extra}"""
@@ -297,66 +289,53 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
     if folder.exists():
         shutil.rmtree(folder)
     (folder / "truth").mkdir(parents=True)
-    V, F, lbar, source, k0 = rest_shape(n, woven, seed)
+    sim = simulate_test(n, woven, seed)
+    code = stage_code_hash(SOLVER_FUNCTION)
     # quantise to 1e-6 mm: the solver's last-bit round-off (threaded sparse LU) must not
     # change which rays the scanner simulator keeps, so the files are byte-reproducible
-    V = np.round(V, 6)
-    k0 = float(f"{k0:.9g}") if k0 else k0
-    noise = 0.05
-    shapes = {"initial": V, "loaded": compress(V, DELTA), "unloaded": V.copy()}
-    imposed = {"damage": "none (woven corner recovers its rest shape)"}
-    meshes = {k: (v, F) for k, v in shapes.items()}
-    if not woven:
-        Vc, Fc, centre = crease(V, F, amplitude=2.0, width=3.0, length=50.0, seed=seed)
-        meshes["unloaded"] = (Vc, Fc)
-        imposed = {"damage": "plastic crease: Gaussian ridge along a line on one patch",
-                   "amplitude_mm": 2.0, "width_mm": 3.0, "length_mm": 50.0,
-                   "centre": Vc[centre].tolist()}
+    shapes = {k: np.round(v, 6) for k, v in sim.shapes.items()}
     files = {"initial": "initial.ply", "loaded": "loaded_10mm.ply", "unloaded": "unloaded.ply"}
-    for i, (state, (verts, faces)) in enumerate(meshes.items()):
-        scan, truth = scan_of(verts, faces, n_points=n_points, noise=noise, seed=seed * 10 + i)
+    for i, (state, verts) in enumerate(shapes.items()):
+        scan, truth = scan_of(verts, sim.faces, n_points=n_points, noise=0.05, seed=seed * 10 + i)
         write_scan(scan, folder / files[state], precision="float")
-        truth.update({"state": state, "shape_source": source, "lbar_mm": lbar,
-                      "n_points": scan.n_points, "mesh_h_mm": H_MESH,
-                      "solver_code_sha256": SOLVER_CODE})
+        truth.update({"state": state, "shape_source": sim.provenance["rest_shape"], "lbar_mm": sim.lbar,
+                      "n_points": scan.n_points, "mesh_h_mm": H_MESH, "solver_code_sha256": code,
+                      "synthetic": True})
+        if state != "initial":
+            truth["deformation"] = sim.provenance["path"]
         if state == "loaded":
             truth["displacement_mm"] = DELTA
-            truth["deformation"] = "prescribed smooth axial compression (make_samples.compress)"
         if state == "unloaded":
-            truth.update(imposed)
+            truth.update({"damage": "what the simulated plastic bending left after unloading (not imposed)",
+                          "permanent_set_mm": sim.permanent_set, "dissipated_Nmm": sim.dissipated,
+                          "p_norm_simulated": sim.p_norm})
         write_text_atomic(folder / "truth" / f"{state}.json", to_json(truth))
-    np.savez_compressed(folder / "truth" / "rest_shape.npz", vertices=V.astype(np.float32),
-                        faces=F.astype(np.int32))
-    # the record's initial slope is the sample's own simulated K_0 (see the docstring)
-    if not k0:
-        raise SystemExit(f"{name}: no simulated K_0 (solver unavailable); cannot make the "
-                         f"force-displacement record")
-    cycles = 2 if woven else 1
-    rec, fd_truth = fd_curve(k0, woven, seed, cycles=cycles)
+    np.savez_compressed(folder / "truth" / "rest_shape.npz", vertices=shapes["initial"].astype(np.float32),
+                        faces=sim.faces.astype(np.int32))
+    rec, fd_truth = fd_record(sim.displacement, sim.force, seed)
     lines = ["Time (s),Displacement (mm),Force (N)"] + [f"{a:.1f},{b:.4f},{c:.4f}" for a, b, c in rec]
     write_text_atomic(folder / "force_displacement.csv", "\n".join(lines) + "\n")
     write_text_atomic(folder / "truth" / "force_displacement.json", to_json(
-        {"k0_N_per_mm": k0,
-         "k0_source": f"simulated: solver.linear_stiffness(load='axial', default load_model 'disc') of the rest shape "
-                      f"(corner_mesh h={H_MESH:g} mm, seed {seed})",
+        {"k0_N_per_mm": float(f"{fd_truth['k0']:.9g}"),
+         "k0_source": f"simulated path, least-squares slope over displacement <= {FD_LINEAR:g} mm of the "
+                      "noise-free record",
          "noise_sigma_N": float(f"{fd_truth['noise_sigma_N']:.9g}"),
-         "noise_model": f"Gaussian force noise, sigma = {FD_NOISE_REL:g} x peak force, "
-                        f"seed {seed}",
-         "peak_force_N": float(f"{fd_truth['peak_force_N']:.9g}"),
-         "linear_range_mm": FD_LINEAR,
-         "permanent_set_mm": fd_truth["permanent_set_mm"], "cycles": cycles,
+         "noise_model": f"Gaussian force noise, sigma = {FD_NOISE_REL:g} x peak force, seed {seed}",
+         "peak_force_N": float(f"{fd_truth['peak_force_N']:.9g}"), "linear_range_mm": FD_LINEAR,
+         "permanent_set_mm": float(f"{fd_truth['permanent_set_mm']:.9g}"), "cycles": 1,
          "unloading_slope_at_set_N_per_mm": float(f"{fd_truth['unloading_slope_at_set']:.9g}"),
-         "solver_code_sha256": SOLVER_CODE,
-         "model": "make_samples.fd_curve: F = K_0 * displacement up to the linear range, "
-                  "then a phenomenological softening/buckling, densification, hysteresis "
-                  "and permanent-set model (not simulated)"}))
-    desc = (f"Bi{n} {'woven' if woven else 'continuous'} corner: simulated shape ({source}), "
-            f"simulated scans, synthetic force-displacement record")
+         "solver_code_sha256": code, "synthetic": True,
+         "model": sim.provenance["path"] + "; resampled at 0.1 mm, plus the noise above",
+         "provenance": sim.provenance}))
+    desc = (f"SYNTHETIC Bi{n} {'woven' if woven else 'continuous'} corner: scans simulated (scanner simulator) "
+            f"from the solver's rest shape and its simulated load-unload path (jaws, rigid plates, plastic "
+            f"bending; loaded at {DELTA:g} mm, after unloading); force-displacement = that path plus seeded "
+            f"test-machine noise. Made by pipelines/make_samples.py")
     write_text_atomic(folder / "scene.toml", SCENE.format(
-        seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false",
+        seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false", to=TO_MM, steps=STEPS,
         wanted=json.dumps(wanted), extra=EXTRA_OPTIONS.get(name, "")))
     size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
-    return {"name": name, "source": source, "bytes": size, "k0": k0}
+    return {"name": name, "source": sim.provenance["path"], "bytes": size, "k0": fd_truth["k0"]}
 
 
 def main(argv=None) -> int:
