@@ -39,8 +39,6 @@ def item2(T: Table, hs, details, log):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.bi3_stiffness [--quick] [--out DIR]: item 2 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "2", *sys.argv[1:]]))
+    run_item("2")

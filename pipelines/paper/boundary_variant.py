@@ -71,8 +71,6 @@ def item_bc(T: Table, hs, details, log, quick=False):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.boundary_variant [--quick] [--out DIR]: item bc alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "bc", *sys.argv[1:]]))
+    run_item("bc")

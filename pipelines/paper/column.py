@@ -82,8 +82,6 @@ def item2_column(T: Table, hs, details, log):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.column [--quick] [--out DIR]: item col alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "col", *sys.argv[1:]]))
+    run_item("col")

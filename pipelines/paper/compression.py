@@ -112,8 +112,6 @@ def item7(T: Table, hs, details, log, quick=False):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.compression [--quick] [--out DIR]: item 7 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "7", *sys.argv[1:]]))
+    run_item("7")

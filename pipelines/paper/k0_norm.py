@@ -56,8 +56,6 @@ def item3(T: Table, hs, details, log, bi3_runs=None, column_runs=None, quick=Fal
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.k0_norm [--quick] [--out DIR]: item 3 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "3", *sys.argv[1:]]))
+    run_item("3")

@@ -255,8 +255,6 @@ def plot_metasurfaces(ms: dict, path: Path):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.metasurfaces [--quick] [--out DIR]: item 6 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "6", *sys.argv[1:]]))
+    run_item("6")

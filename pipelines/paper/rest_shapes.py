@@ -151,8 +151,6 @@ def plot_rest_shapes(rest: dict, path: Path):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.rest_shapes [--quick] [--out DIR]: item 1 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "1", *sys.argv[1:]]))
+    run_item("1")

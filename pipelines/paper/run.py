@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import math
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -88,6 +89,12 @@ def merge_runs(dirs, out: Path) -> Table:
             [m.replace("Mode: ", "Run: ", 1) for m in modes])
     (out / "paper_details.json").write_text(json.dumps(details, indent=1, default=str))
     return T
+
+
+def run_item(key: str) -> None:
+    """``python -m pipelines.paper.NAME [--quick] [--out DIR]``: that script's item alone
+    (``--only key``), then exit with main's status."""
+    raise SystemExit(main(["--only", key, *sys.argv[1:]]))
 
 
 def main(argv=None) -> int:

@@ -67,8 +67,6 @@ def item4(T: Table, hs, details, log, quick=False):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.sensitivity [--quick] [--out DIR]: item 4 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "4", *sys.argv[1:]]))
+    run_item("4")

@@ -154,8 +154,6 @@ def item5(T: Table, hs, details, log, quick=False):
 
 
 if __name__ == "__main__":  # python -m pipelines.paper.woven_arm [--quick] [--out DIR]: item 5 alone
-    import sys
+    from .run import run_item
 
-    from .run import main
-
-    sys.exit(main(["--only", "5", *sys.argv[1:]]))
+    run_item("5")

@@ -256,6 +256,7 @@ written {E(prov['created_utc'])}. Every number below is in <a href="metrics.json
 
 
 SYNTHETIC = ("<p class=synthetic><b>Synthetic data.</b> These scans were made by wovenscan's "
-             "scanner simulator from the solver's own rest shapes (with noise, holes and "
+             "scanner simulator from the solver's own shapes (the rest shape and the simulated "
+             "load–unload path's; with noise, holes and "
              "outliers; ground truth in <code>truth/</code>), so scan and simulation agree by "
              "construction: the numbers test the pipeline, not the model or a prototype.</p>")
