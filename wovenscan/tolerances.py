@@ -65,6 +65,20 @@ class Tolerances:
     #: object spreads its residuals over the whole band: RMSE ~ 0.5 x fit distance)
     reg_max_rmse_fit: float = 0.3
 
+    # --- contact and plasticity (appended) ----------------------------------------------
+    #: a contact node is released when the plate pulls it by more than this times the
+    #: force scale (N): 10x the Newton tolerance force_rtol, so that the residual a
+    #: converged Newton solve leaves can never flip a grazing node (zero gap, zero force)
+    contact_force_rtol: float = 1e-7
+    #: a free node enters contact when it penetrates a plate by more than this times the
+    #: model size (mm): 10x disp_rtol, far below any physical gap, far above round-off
+    contact_gap_rtol: float = 1e-9
+    #: return mapping: an element yields when its equivalent curvature exceeds the yield
+    #: curvature by more than this fraction (the plastic fixed point stops when none does)
+    plastic_rtol: float = 1e-6
+    #: return-mapping / equilibrium passes per load step before the step is cut
+    plastic_max_iter: int = 60
+
     def replaced(self, **changes) -> "Tolerances":
         """Return a copy with some tolerances changed (the original is unchanged)."""
         return replace(self, **changes)

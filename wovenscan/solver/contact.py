@@ -1,0 +1,350 @@
+"""Rigid flat plates in unilateral, frictionless contact with the sheet.
+
+A :class:`RigidPlate` is a plane normal to the model's z axis, of infinite extent or a
+disc of finite radius. A node in contact lies on the plate (zero gap) and may slide
+freely in x and y (no friction); a node out of contact has a positive gap. The contact
+conditions at every node are the Signorini conditions
+
+    g ≥ 0,    λ ≥ 0,    g·λ = 0,
+
+with g the gap and λ the compressive contact force (N).
+
+Method: exact active set
+    The nodes in contact are a set A. For a given A the equilibrium is solved with the
+    z displacement of every node in A prescribed at the plate (eliminated, never
+    penalised); then nodes of A pulled by the plate (λ < 0) are released and nodes
+    outside A that penetrate (g < 0) are added, until nothing changes. Elimination
+    keeps the gap of contact nodes exactly zero; the only tolerances decide whether a
+    tiny tension or penetration left by the Newton tolerance counts as a violation
+    (:attr:`~wovenscan.tolerances.Tolerances.contact_force_rtol`,
+    :attr:`~wovenscan.tolerances.Tolerances.contact_gap_rtol`), so a grazing node (zero
+    gap and zero force, e.g. on a plate's edge) cannot chatter between the sets. If an
+    active set repeats, the loop changes only the single worst violation per pass
+    (which cannot cycle on a convex energy); a loop that still does not settle stops
+    with its reason.
+
+    The eliminated DOFs are kept in the Newton system as identity rows and columns
+    (``K_ii = 1``, residual 0), which is the same linear system as elimination but
+    keeps one sparsity pattern for every active set, so the LDLᵀ symbolic analysis of
+    :mod:`wovenscan.solver.solve` is done once per model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SolverError
+from ..tolerances import TOL, Tolerances
+from .model import Model
+from .solve import Supports, _newton_at, _ref_length, _System
+
+
+@dataclass(frozen=True)
+class RigidPlate:
+    """A flat rigid plate normal to z.
+
+    Attributes
+    ----------
+    level : float
+        z of the plate's surface (mm).
+    side : {-1, +1}
+        -1: a top plate, the body below it (gap = level − z); +1: a bottom plate, the
+        body above it (gap = z − level).
+    radius : float
+        Radius of a disc plate (mm); inf for an unbounded plate.
+    centre : (float, float)
+        (x, y) of the disc's centre (mm).
+    """
+
+    level: float
+    side: int = -1
+    radius: float = float("inf")
+    centre: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        if self.side not in (-1, 1):
+            raise SolverError(f"plate side: expected -1 (top plate) or +1 (bottom plate), got {self.side!r}")
+        if not np.isfinite(self.level):
+            raise SolverError(f"plate level: must be finite (mm), got {self.level!r}")
+        if not (self.radius > 0):
+            raise SolverError(f"plate radius: must be > 0 (mm), got {self.radius!r}")
+
+    def moved(self, offset: float) -> "RigidPlate":
+        """The plate moved by ``offset`` along z (mm)."""
+        return RigidPlate(self.level + float(offset), self.side, self.radius, self.centre)
+
+    def gap(self, x) -> np.ndarray:
+        """(n,) signed gap of the points ``x`` (n, 3) (mm; negative: penetration)."""
+        x = np.asarray(x, float).reshape(-1, 3)
+        return self.side * (x[:, 2] - self.level)
+
+    def covers(self, x) -> np.ndarray:
+        """(n,) bool: points whose (x, y) lie over the plate."""
+        x = np.asarray(x, float).reshape(-1, 3)
+        if not np.isfinite(self.radius):
+            return np.ones(len(x), bool)
+        d = np.hypot(x[:, 0] - self.centre[0], x[:, 1] - self.centre[1])
+        return d <= self.radius
+
+
+@dataclass
+class ContactResult:
+    """Equilibrium with contact.
+
+    Attributes
+    ----------
+    u : (3n,) float
+        Displacements (mm).
+    x : (n, 3) float
+    converged : bool
+    reason : str
+    active : list of (k_p,) int
+        Nodes in contact with each plate.
+    contact_force : list of (k_p,) float
+        Compressive force of each plate on each of its contact nodes (N, ≥ 0 at a
+        converged state to the tolerance).
+    plate_force : list of float
+        Resultant compressive force on each plate (N).
+    iterations : int
+        Newton iterations, all active-set passes together.
+    active_set_iterations : int
+        Passes of the active-set loop.
+    max_penetration : float
+        Largest penetration of a node into a plate (mm, ≥ 0).
+    energy : float
+        Stored energy (N·mm).
+    reactions : (3n,) float
+        Internal force at every DOF (N): the support reactions at clamped DOFs, the
+        contact forces at contact DOFs, the residual elsewhere.
+    """
+
+    u: np.ndarray
+    x: np.ndarray
+    converged: bool
+    reason: str
+    active: list = field(default_factory=list)
+    contact_force: list = field(default_factory=list)
+    plate_force: list = field(default_factory=list)
+    iterations: int = 0
+    active_set_iterations: int = 0
+    max_penetration: float = 0.0
+    energy: float = float("nan")
+    reactions: np.ndarray | None = None
+
+    @property
+    def n_contact(self) -> int:
+        return int(sum(len(a) for a in self.active))
+
+
+class _ContactSystem(_System):
+    """:class:`~wovenscan.solver.solve._System` whose contact DOFs are held by identity rows."""
+
+    def __init__(self, model: Model, sup: Supports):
+        super().__init__(model, sup, None)
+        _, ind, ptr, nf = model.pattern.reduction(self.free)
+        self._rows = np.repeat(np.arange(nf), np.diff(ptr))
+        self._cols = np.asarray(ind, np.int64)
+        self.set_active(np.zeros(0, np.int64))
+
+    def set_active(self, dofs: np.ndarray) -> None:
+        """Hold the global DOFs ``dofs`` (all free in the base supports) where they are."""
+        dofs = np.asarray(dofs, np.int64)
+        loc = np.searchsorted(self.free, dofs)
+        if len(dofs) and not np.array_equal(self.free[np.minimum(loc, len(self.free) - 1)], dofs):
+            raise SolverError("contact: a contact node is also clamped")
+        mark = np.zeros(len(self.free), bool)
+        mark[loc] = True
+        self.active_dofs = dofs
+        self._zero = np.flatnonzero(mark[self._rows] | mark[self._cols])
+        self._diag = self._zero[self._rows[self._zero] == self._cols[self._zero]]
+
+    def eval(self, u, lam, stiffness=True, split=False):
+        ev, g, K, pot = super().eval(u, lam, stiffness, split)
+        if len(self.active_dofs):
+            self.raw_force = g[self.active_dofs].copy()
+            g = g.copy()
+            g[self.active_dofs] = 0.0
+            if K is not None:
+                K.data[self._zero] = 0.0
+                K.data[self._diag] = 1.0
+        return ev, g, K, pot
+
+
+class ContactSolver:
+    """Equilibrium of one model under fixed supports and rigid plates (module docstring).
+
+    Built once per set-up and reused along a load path (the active set of one state is
+    the starting guess of the next).
+
+    Parameters
+    ----------
+    model : Model
+    supports : Supports
+        The clamps (and any other fixed DOFs); clamped nodes never enter contact.
+    tol : Tolerances
+    max_iter : int, optional
+        Newton iterations per active-set pass (default ``tol.newton_max_iter``).
+    max_passes : int
+        Active-set passes before the solve gives up.
+    """
+
+    def __init__(self, model: Model, supports: Supports, *, tol: Tolerances = TOL, max_iter: int | None = None,
+                 max_passes: int = 60):
+        if np.any(supports.value != 0):
+            raise SolverError("contact: supports with prescribed non-zero values are not supported; "
+                              "move a plate instead")
+        self.model, self.supports, self.tol = model, supports, tol
+        self.max_iter = tol.newton_max_iter if max_iter is None else int(max_iter)
+        self.max_passes = int(max_passes)
+        self.sys = _ContactSystem(model, supports)
+        self.candidates = ~supports.fixed[:, 2]  # a node whose z is held never enters contact
+        self.ref = _ref_length(model)
+
+    # ------------------------------------------------------------------------------
+    def solve(self, plates, u0=None, active0=None, fscale: float | None = None) -> ContactResult:
+        """Equilibrium with the plates where they are now.
+
+        Parameters
+        ----------
+        plates : sequence of RigidPlate
+        u0 : (3n,) float, optional
+            Start (default: the reference state).
+        active0 : list of (k_p,) int, optional
+            Starting active set per plate (default: the nodes touching or penetrating
+            each plate at ``u0``).
+        fscale : float, optional
+            Force scale (N) of the convergence and contact-force tolerances (default:
+            the largest of the stiffness-weighted trial reactions and the force floor).
+        """
+        model, tol = self.model, self.tol
+        plates = list(plates)
+        u = np.zeros(model.n_dof) if u0 is None else np.asarray(u0, float).reshape(-1).copy()
+        x = model.x0 + u.reshape(-1, 3)
+        if active0 is None:
+            gtol = tol.contact_gap_rtol * self.ref
+            active = [np.flatnonzero(self.candidates & p.covers(x) & (p.gap(x) <= gtol)) for p in plates]
+        else:
+            active = [np.asarray(a, np.int64) for a in active0]
+        seen, single, iters, history = set(), False, 0, []
+        for npass in range(1, self.max_passes + 1):
+            u, ok, it, reason, fsc = self._equilibrium(plates, active, u, fscale, history)
+            iters += it
+            if not ok:
+                return self._result(u, plates, active, False, f"Newton failed with {self._count(active)} "
+                                    f"contact nodes: {reason}", iters, npass)
+            fscale = fsc if fscale is None else fscale
+            key = tuple(a.tobytes() for a in active)
+            single = single or key in seen
+            seen.add(key)
+            new, changed = self._update(plates, active, u, fsc, single)
+            if not changed:
+                return self._result(u, plates, active, True, "converged", iters, npass)
+            active = new
+        return self._result(u, plates, active, False, f"active set did not settle in {self.max_passes} passes",
+                            iters, self.max_passes)
+
+    @staticmethod
+    def _count(active) -> int:
+        return int(sum(len(a) for a in active))
+
+    def _equilibrium(self, plates, active, u, fscale, history):
+        """Newton with the contact nodes held on their plates."""
+        sys, x0 = self.sys, self.model.x0
+        dofs, vals = [], []
+        for p, a in zip(plates, active):
+            dofs.append(3 * a + 2)
+            vals.append(p.level - x0[a, 2])
+        dofs = np.concatenate(dofs) if dofs else np.zeros(0, np.int64)
+        vals = np.concatenate(vals) if vals else np.zeros(0)
+        if len(np.unique(dofs)) != len(dofs):
+            raise SolverError("contact: a node is in contact with two plates at once (the plates overlap)")
+        order = np.argsort(dofs)
+        sys.set_active(dofs[order])
+        trial = u.copy()
+        trial[dofs] = vals
+        if fscale is None:
+            _, g, _, _ = _System.eval(sys, trial, 0.0, stiffness=False)
+            fscale = float(np.linalg.norm(g[dofs])) + float(np.linalg.norm(g[sys.fixed]))
+        fscale = max(fscale, self.tol.force_floor)
+        un, ok, it, reason = _newton_at(sys, trial, 0.0, self.tol, self.max_iter, True, history, fscale=fscale)
+        return un, ok, it, reason, fscale
+
+    def _forces(self, u):
+        _, g, _, _ = _System.eval(self.sys, u, 0.0, stiffness=False)
+        return g
+
+    def _update(self, plates, active, u, fscale, single):
+        """Release pulled nodes and add penetrating ones; returns (new active, changed)."""
+        tol = self.tol
+        x = self.model.x0 + u.reshape(-1, 3)
+        g = self._forces(u)
+        ftol = tol.contact_force_rtol * fscale
+        gtol = tol.contact_gap_rtol * self.ref
+        worst, new, changed = (0.0, None, None), [], False
+        for k, (p, a) in enumerate(zip(plates, active)):
+            lam = p.side * g[3 * a + 2]
+            off_edge = ~p.covers(x[a])
+            release = (lam < -ftol) | off_edge
+            gap = p.gap(x)
+            inside = np.zeros(len(x), bool)
+            inside[a] = True
+            add = np.flatnonzero(self.candidates & ~inside & p.covers(x) & (gap < -gtol))
+            if release.any() or len(add):
+                changed = True
+            # scores for the single-change mode: force violation and penetration, relative
+            if release.any():
+                i = int(np.argmax(np.where(off_edge, np.inf, -lam)))
+                s = np.inf if off_edge[i] else -lam[i] / max(ftol, 1e-300)
+                if s > worst[0]:
+                    worst = (s, k, ("release", a[i]))
+            if len(add):
+                i = int(add[np.argmin(gap[add])])
+                s = -gap[i] / max(gtol, 1e-300)
+                if s > worst[0]:
+                    worst = (s, k, ("add", i))
+            new.append(np.union1d(a[~release], add))
+        if single and changed:
+            new = [a.copy() for a in active]
+            _, k, (what, node) = worst
+            new[k] = np.setdiff1d(new[k], [node]) if what == "release" else np.union1d(new[k], [node])
+        return new, changed
+
+    def _result(self, u, plates, active, ok, reason, iters, npass) -> ContactResult:
+        g = self._forces(u)
+        x = self.model.x0 + u.reshape(-1, 3)
+        ev = self.model.evaluate(u=u, stiffness=False)
+        forces = [p.side * g[3 * a + 2] for p, a in zip(plates, active)]
+        pen = 0.0
+        for p, a in zip(plates, active):
+            mask = self.candidates & p.covers(x)
+            gp = p.gap(x)[mask]
+            pen = max(pen, float(-gp.min()) if len(gp) else 0.0)
+        energy = float(ev.energy) + 0.5 * float(self.sys.ks @ (u * u))
+        return ContactResult(u=u, x=x, converged=bool(ok), reason=reason, active=[a.copy() for a in active],
+                             contact_force=forces, plate_force=[float(f.sum()) for f in forces],
+                             iterations=int(iters), active_set_iterations=int(npass),
+                             max_penetration=max(pen, 0.0), energy=energy, reactions=g)
+
+
+def solve_contact(model: Model, supports: Supports, plates, *, u0=None, tol: Tolerances = TOL,
+                  max_iter: int | None = None, active0=None) -> ContactResult:
+    """Equilibrium of ``model`` under ``supports`` and the rigid ``plates`` (module docstring).
+
+    Parameters
+    ----------
+    model : Model
+    supports : Supports
+        Fixed DOFs (clamp jaws); no non-zero prescribed values.
+    plates : sequence of RigidPlate
+    u0 : (3n,) float, optional
+    tol : Tolerances
+    max_iter : int, optional
+    active0 : list of (k_p,) int, optional
+
+    Returns
+    -------
+    ContactResult
+    """
+    return ContactSolver(model, supports, tol=tol, max_iter=max_iter).solve(plates, u0=u0, active0=active0)
