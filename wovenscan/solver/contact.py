@@ -268,7 +268,10 @@ class ContactSolver:
             _, g, _, _ = _System.eval(sys, trial, 0.0, stiffness=False)
             fscale = float(np.linalg.norm(g[dofs])) + float(np.linalg.norm(g[sys.fixed]))
         fscale = max(fscale, self.tol.force_floor)
-        un, ok, it, reason = _newton_at(sys, trial, 0.0, self.tol, self.max_iter, True, history, fscale=fscale)
+        # energy descent: every accepted Newton step lowers the potential, so a released node
+        # settles in a stable state (a minimum), never on an unstable equilibrium nearby
+        un, ok, it, reason = _newton_at(sys, trial, 0.0, self.tol, self.max_iter, True, history, fscale=fscale,
+                                        energy_descent=True)
         return un, ok, it, reason, fscale
 
     def _forces(self, u):

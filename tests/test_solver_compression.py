@@ -1,0 +1,149 @@
+"""The load--unload path and plastic bending against closed forms and energy balances."""
+
+import numpy as np
+import pytest
+
+from wovenscan.errors import SolverError, WovenscanError
+from wovenscan.solver.clamps import jaws_from_regions
+from wovenscan.solver.compression import CompressionSetup, compression_path
+from wovenscan.solver.contact import RigidPlate
+from wovenscan.solver.model import BarSet, HingeSet, Model, model_from_mesh
+from wovenscan.solver.plasticity import PlasticBending, yield_curvature
+from wovenscan.solver.testmeshes import plate_mesh
+
+# --------------------------------------------------------------------- von Mises truss
+A_HALF, H_TRUSS, EA = 10.0, 1.0, 100.0
+
+
+def _truss():
+    """Two bars from clamped bases (±a, 0, 0) to the apex (0, 0, h), apex y held; the top
+    plate starts on the apex."""
+    x = np.array([[-A_HALF, 0, 0], [A_HALF, 0, 0], [0, 0, H_TRUSS]], float)
+    L0 = np.hypot(A_HALF, H_TRUSS)
+    bars = BarSet(np.array([[0, 2], [1, 2]]), np.array([L0, L0]), np.array([EA * L0] * 2), np.ones(2))
+    model = Model(x, bars=bars)
+    jaws = jaws_from_regions({"left": [0], "right": [1]}, x=x)
+    return CompressionSetup(model, jaws, RigidPlate(H_TRUSS, -1), None, apex=2, fix=((2, 1),))
+
+
+def _truss_force(w):
+    """Closed form: F = 2 EA (−e) (h − w)/L with L = √(a² + (h − w)²), e = L/L0 − 1."""
+    L0 = np.hypot(A_HALF, H_TRUSS)
+    L = np.hypot(A_HALF, H_TRUSS - w)
+    return 2 * EA * (1 - L / L0) * (H_TRUSS - w) / L
+
+
+def test_truss_path_passes_its_limit_point_reverses_and_returns_to_the_start():
+    r = compression_path(_truss(), 0.9, steps=18)
+    assert r.converged, r.reason
+    w = r.displacement_mm
+    assert np.allclose(r.force_N, _truss_force(w), rtol=1e-7, atol=1e-12)
+    i_max = int(np.argmax(r.force_N))
+    w_limit = H_TRUSS * (1 - 1 / np.sqrt(3))  # dF/dw = 0 of the shallow-truss closed form (≈ 0.42 h)
+    assert 0.3 < w[i_max] < 0.5 and abs(w[i_max] - w_limit) < 0.1
+    assert r.force_N[w.argmax()] < 0.3 * r.force_N.max()  # well past the limit point
+    # load reversal: the unloading branch (checked above against the same closed form) ends at the start
+    assert np.any(np.diff(w) < 0) and w[-1] == 0.0
+    assert np.allclose(r.x_final, _truss().model.x0, atol=1e-9)
+    assert abs(r.permanent_set_mm) < 1e-9
+    # work done = stored energy along the path (elastic), trapezoid error only
+    peak = int(np.argmax(w))
+    assert r.work_Nmm[peak] == pytest.approx(r.energy_Nmm[peak], rel=0.01)
+    assert abs(r.work_Nmm[-1]) < 1e-3 * r.work_Nmm[peak]
+
+
+def test_plate_leaves_the_truss_when_it_would_have_to_pull():
+    """Past w = h the truss would pull the plate (F < 0): contact is lost, force stays 0."""
+    r = compression_path(_truss(), 1.2, steps=12, unload=False)
+    w, f = r.displacement_mm, r.force_N
+    assert r.converged, r.reason
+    assert np.all(f >= -1e-12)
+    assert np.all(r.contact_top[w > H_TRUSS + 1e-9] == 0)
+
+
+# ------------------------------------------------------------------- plastic hinge
+K_HINGE, KY = 1.0, 0.2
+
+
+def _hinge():
+    """A hinge about the y axis (nodes 0, 1; wing 2 clamped); the free wing tip 3 at unit
+    lever arm is pushed down by the plate, so φ = asin(Δ) and F = M(φ)/cos φ. With these
+    triangles (areas 1/2, axis length 1) the hinge's equivalent curvature is |ψ|."""
+    x = np.array([[0, 0, 0], [0, 1, 0], [-1, 0.5, 0], [1, 0.5, 0]], float)
+    bn = np.array([[0, 3], [1, 3]])
+    rest = np.linalg.norm(x[bn[:, 0]] - x[bn[:, 1]], axis=1)
+    model = Model(x, bars=BarSet(bn, rest, 1e7 * rest, np.ones(2)),
+                  hinges=HingeSet(np.array([[0, 1, 2, 3]]), [np.pi], [K_HINGE]))
+    jaws = jaws_from_regions({"axis": [0, 1, 2]}, x=x)
+    return CompressionSetup(model, jaws, RigidPlate(0.0, -1), None, apex=3, fix=((3, 1),))
+
+
+@pytest.mark.parametrize("H", [0.0, 0.5])
+def test_elastic_plastic_hinge_moment_rotation_and_permanent_set(H):
+    setup = _hinge()
+    pb = PlasticBending.for_model(setup.model, KY, hardening=H)
+    dmax = 0.5
+    r = compression_path(setup, dmax, steps=50, plastic=pb)
+    assert r.converged, r.reason
+    load = slice(0, int(np.argmax(r.displacement_mm)) + 1)
+    phi = np.arcsin(r.displacement_mm[load])
+    # closed form: M = kφ below yield, k(κ_y + H (φ − κ_y)/(1 + H)) above
+    M = np.where(phi <= KY, K_HINGE * phi, K_HINGE * (KY + H * (phi - KY) / (1 + H)))
+    assert np.allclose(r.force_N[load], M / np.cos(phi), rtol=1e-6, atol=1e-9)
+    phi_max = np.arcsin(dmax)
+    psi_p = (phi_max - KY) / (1 + H)
+    assert r.permanent_set_mm == pytest.approx(np.sin(psi_p), rel=1e-6)
+    # plastic work of the cycle: ∫ M dψ_p
+    w_p = K_HINGE * (KY * psi_p + 0.5 * H * psi_p ** 2)
+    assert r.dissipated_Nmm[-1] == pytest.approx(w_p, rel=1e-6)
+    # work done = stored + dissipated at every step (within 1 %)
+    tot = r.energy_Nmm + r.dissipated_Nmm
+    assert np.allclose(r.work_Nmm, tot, rtol=0.01, atol=1e-3 * tot.max())
+    assert abs(r.energy_Nmm[-1]) < 1e-9  # unloaded hinge: no stored energy left
+
+
+def test_plasticity_inputs_are_checked():
+    setup = _hinge()
+    with pytest.raises(SolverError, match="hardening"):
+        PlasticBending.for_model(setup.model, KY, hardening=-1)
+    with pytest.raises(SolverError, match="kappa_y"):
+        PlasticBending.for_model(setup.model, 0.0)
+    with pytest.raises(WovenscanError, match="sigma_y"):
+        yield_curvature(4900.0, -1.0, 0.19)
+    assert yield_curvature(4900.0, 98.0, 0.1905) == pytest.approx(2 * 98.0 / (4900.0 * 0.1905))
+    with pytest.raises(SolverError, match="largest displacement"):
+        compression_path(setup, -1.0)
+
+
+# ---------------------------------------------------------- plastic shell cantilever
+@pytest.mark.slow
+def test_shell_cantilever_yields_at_the_root_moment_and_keeps_a_set():
+    """A strip (ν = 0, so a beam) rising at 0.1 rad, clamped over 10 mm, pressed at its tip:
+    elastic slope 3EI/(L³cos²α); the force levels off at the root yield moment,
+    F_y = M_y/(L cos α) with M_y = EI κ_y (the whole section yields at the first-fibre
+    curvature in this law); elastic unloading leaves δ_p = δ_max − F_y/k."""
+    E, h, b, length, a, alpha = 1000.0, 0.5, 10.0, 100.0, 10.0, 0.1
+    uv, faces = plate_mesh("alternating", 80, 8, Lx=length, Ly=b)
+    x = np.c_[uv[:, 0] * np.cos(alpha), uv[:, 1], uv[:, 0] * np.sin(alpha)]
+    model = model_from_mesh(x, faces, uv[faces], E=E, nu=0.0, h_membrane=h)
+    jaws = jaws_from_regions({"root": np.flatnonzero(uv[:, 0] <= a + 1e-9)}, x=x, faces=faces)
+    setup = CompressionSetup(model, jaws, RigidPlate(float(x[:, 2].max()), -1), None,
+                             apex=int(np.argmax(x[:, 2])))
+    ky = 0.0005  # 1/mm: yield at δ ≈ κ_y L²/3 ≈ 1.35 mm
+    pb = PlasticBending.for_model(model, ky)
+    L = length - a
+    EI = E * b * h ** 3 / 12
+    k_el = 3 * EI / L ** 3 / np.cos(alpha) ** 2
+    F_y = EI * ky / (L * np.cos(alpha))
+    dmax = 3.0
+    r = compression_path(setup, dmax, steps=6, plastic=pb)
+    assert r.converged, r.reason
+    d, f = r.displacement_mm, r.force_N
+    assert f[1] / d[1] == pytest.approx(k_el, rel=0.04)  # EBST free-edge error O(h), 2.6 % here
+    peak = int(np.argmax(d))
+    # the plateau: within 5 % of the root yield force (discretisation of the root region)
+    assert f[peak] == pytest.approx(F_y, rel=0.05)
+    assert r.dissipated_Nmm[-1] > 0
+    assert r.permanent_set_mm == pytest.approx(dmax - f[peak] / k_el, rel=0.1)
+    tot = r.energy_Nmm + r.dissipated_Nmm
+    assert np.allclose(r.work_Nmm, tot, rtol=0.01, atol=0.01 * tot.max())
