@@ -52,13 +52,20 @@ def test_truss_path_passes_its_limit_point_reverses_and_returns_to_the_start():
     assert abs(r.work_Nmm[-1]) < 1e-3 * r.work_Nmm[peak]
 
 
-def test_plate_leaves_the_truss_when_it_would_have_to_pull():
-    """Past w = h the truss would pull the plate (F < 0): contact is lost, force stays 0."""
-    r = compression_path(_truss(), 1.2, steps=12, unload=False)
+def test_shallow_arch_snaps_through_between_the_plates():
+    """Past w = h the truss would pull the top plate (F < 0): contact is lost and the arch
+    snaps through onto the bottom plate at z = −h/2, which then carries its closed-form pull."""
+    setup = _truss()
+    setup.bottom = RigidPlate(-0.5 * H_TRUSS, +1)
+    r = compression_path(setup, 1.2, steps=12, unload=False)
     w, f = r.displacement_mm, r.force_N
     assert r.converged, r.reason
     assert np.all(f >= -1e-12)
-    assert np.all(r.contact_top[w > H_TRUSS + 1e-9] == 0)
+    past = w > H_TRUSS + 1e-9
+    assert past.any() and np.all(r.contact_top[past] == 0) and np.all(r.contact_nodes[past] == 1)
+    assert r.x_final[2, 2] == pytest.approx(-0.5 * H_TRUSS, abs=1e-12)  # resting on the bottom plate
+    assert r.jumps >= 1  # the snap released energy the plate did not take back
+    assert r.work_Nmm[-1] > r.energy_Nmm[-1] + 1e-6
 
 
 # ------------------------------------------------------------------- plastic hinge

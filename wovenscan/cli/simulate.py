@@ -1,6 +1,7 @@
 """``wovenscan simulate``: bar-and-hinge rest shapes and linear stiffness of corners.
 
     wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
+    wovenscan simulate compression bi3 [--woven|--continuous] --to MM [--unload] [--steps N] [--plastic] --out DIR
     wovenscan simulate stiffness bi3 --load axial|bending [--woven|--continuous|--compare] [--json]
         [--load-model disc|plate|point] [--load-radius MM] [--support-radius MM]
         [--model tri|n5b8-ribbon] [--section regions|edges] [--band-width MM] [--pin-radius MM]
@@ -32,7 +33,8 @@ PAPER = {"axial": {"ratio": 1.5, "e_stretch": 0.82}, "bending": {"ratio": 3.5, "
 
 
 def add_arguments(parser):
-    parser.add_argument("what", choices=["rest", "stiffness"], help="rest shape or linear stiffness")
+    parser.add_argument("what", choices=["rest", "stiffness", "compression"],
+                        help="rest shape, linear stiffness, or the compression test's load-unload path")
     parser.add_argument("corner", help="corner topology: bi2 .. bi8")
     parser.add_argument("--h", type=float, default=5.0, help="target mesh size (mm), default 5")
     parser.add_argument("--out", help="output folder (rest)")
@@ -66,6 +68,18 @@ def add_arguments(parser):
                         help="width of the single-layer bands about ribbon lines and seams (mm), default half a "
                              "ribbon width")
     parser.add_argument("--pin-radius", type=float, default=None, help="radius of a pin's bonded disc (mm), default 3")
+    parser.add_argument("--to", type=float, default=None, help="compression: largest plate displacement (mm)")
+    parser.add_argument("--unload", action="store_true", help="compression: return the plate to 0")
+    parser.add_argument("--steps", type=int, default=20, help="compression: steps per branch, default 20")
+    parser.add_argument("--plastic", action="store_true",
+                        help="compression: elastic-plastic bending (yield at 2 sigma_y/(E h))")
+    parser.add_argument("--sigma-y", type=float, default=98.0, help="compression: yield stress (MPa), default 98")
+    parser.add_argument("--hardening", type=float, default=0.0,
+                        help="compression: linear hardening ratio, default 0 (perfectly plastic)")
+    parser.add_argument("--clamp-radius", type=float, default=None,
+                        help="compression: clamp jaw radius at each outer corner (mm), default 0.1 L̄")
+    parser.add_argument("--shapes-at", default="",
+                        help="compression: comma-separated displacements (mm) whose shapes are written")
     parser.add_argument("--continuous-thickness", default=None,
                         help="continuous counterpart: 'paper' (0.3556 mm, default for the paper's ribbons), "
                              "'2t', or a thickness in mm")
@@ -116,6 +130,10 @@ def run(args) -> int:
         for w in check_mesh_size(args.h, lambda h: corner_mesh(n, h=h, woven=True), name="--h").warnings:
             warnings.warn(w)
         sheet = corner_mesh(n, h=args.h, woven=True)
+    if args.what == "compression":
+        from ._compression import run_compression
+
+        return run_compression(args, sheet, n, mat, section)
     if args.what == "rest":
         if not args.out:
             raise InputError("simulate rest: --out DIR is required")

@@ -1,0 +1,68 @@
+"""The compression set-up on a Bi3 corner and the ``simulate compression`` command."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wovenscan.geometry import corner_mesh
+from wovenscan.solver.compression import compression_path, corner_compression_setup
+from wovenscan.solver.corner import linear_stiffness, rest_shape
+
+H_MESH, CLAMP_R = 10.0, 13.0  # a coarse Bi3 (331 nodes); jaws of 13 mm hold whole faces
+
+
+@pytest.fixture(scope="module")
+def bi3():
+    sheet = corner_mesh(3, h=H_MESH, woven=True)
+    rest = rest_shape(sheet)
+    assert rest.converged
+    return sheet, rest
+
+
+def test_apex_alone_touches_at_zero_and_first_increment_equals_linear_k0(bi3):
+    sheet, rest = bi3
+    setup = corner_compression_setup(sheet, rest=rest, clamp_radius=CLAMP_R)
+    r = compression_path(setup, 0.002, steps=1, unload=False)
+    assert r.converged, r.reason
+    # Δ = 0: the top plate touches the apex alone (zero gap there, positive elsewhere; a
+    # grazing node with zero force may sit in either set), and pushes it alone at once
+    gap = setup.top.gap(setup.model.x0)
+    assert gap[sheet.centre] == 0.0 and np.delete(gap, sheet.centre).min() > 0.1
+    assert r.contact_top[0] <= 1 and r.contact_top[1] == 1 and r.force_N[1] > 0
+    # bonded to the node it first touches, the increment is the linear K_0 of that set-up:
+    # a rigid frictionless plate on the apex (the vertices within 0 mm), the same jaws
+    lin = linear_stiffness(sheet, rest=rest, load_model="plate", load_radius=0.0, support_radius=CLAMP_R)
+    k_path = r.force_N[1] / r.displacement_mm[1]
+    assert k_path == pytest.approx(lin.k0, rel=0.01)
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "wovenscan", "simulate", "compression", "bi3", *args],
+                          capture_output=True, text=True)
+
+
+def test_cli_writes_the_path_and_refuses_bad_input(tmp_path):
+    out = tmp_path / "res"
+    p = _run("--h", str(H_MESH), "--clamp-radius", str(CLAMP_R), "--to", "0.2", "--steps", "2", "--unload",
+             "--shapes-at", "0.2", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    rec = json.loads((out / "compression.json").read_text())
+    d, f = np.array(rec["displacement_mm"]), np.array(rec["force_N"])
+    for key in ("energy_Nmm", "dissipated_Nmm", "iterations", "contact_nodes", "k0_fit", "permanent_set_mm"):
+        assert key in rec
+    assert d[0] == 0 and d.max() == pytest.approx(0.2) and d[-1] == 0
+    assert len(f) == len(d) == len(rec["iterations"]) == len(rec["contact_nodes"])
+    assert (out / "shape_0.2mm_loading.ply").exists() and (out / "shape_0.2mm_loading.vtp").exists()
+    assert (out / "force_displacement.png").exists()
+    # bad input: one line, exit 2
+    p = _run("--to", "-1", "--out", str(tmp_path / "x"))
+    assert p.returncode == 2 and "--to" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    # a folder holding the user's files is never replaced
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    p = _run("--h", str(H_MESH), "--to", "0.1", "--out", str(mine))
+    assert p.returncode == 2 and (mine / "notes.txt").read_text() == "keep"
