@@ -154,3 +154,35 @@ def test_shell_cantilever_yields_at_the_root_moment_and_keeps_a_set():
     assert r.permanent_set_mm == pytest.approx(dmax - f[peak] / k_el, rel=0.1)
     tot = r.energy_Nmm + r.dissipated_Nmm
     assert np.allclose(r.work_Nmm, tot, rtol=0.01, atol=0.01 * tot.max())
+
+
+# ------------------------------------------------- equivalent curvature of the families
+@pytest.mark.parametrize("bending,pattern", [("ebst", "alternating"), ("plate", "uniform"), ("hinge", "uniform")])
+def test_equivalent_curvature_of_a_cylinder_is_its_curvature(bending, pattern):
+    """A flat sheet wrapped on a cylinder of radius R (no stretching) has κ11 = 1/R, κ22 = 0,
+    so its equivalent curvature is 1/R (hinges: on the edges across the bending direction);
+    return mapping at κ_y = 0.4/R leaves exactly κ_y elastic (radial return)."""
+    R, Lx, Ly = 40.0, 20.0, 10.0
+    uv, faces = plate_mesh(pattern, 16, 8, Lx=Lx, Ly=Ly)
+    x0 = np.c_[uv, np.zeros(len(uv))]
+    model = model_from_mesh(x0, faces, uv[faces], E=1000.0, nu=0.3, h_membrane=0.5, bending=bending)
+    phi = uv[:, 0] / R
+    x = np.c_[R * np.sin(phi), uv[:, 1], R * (1 - np.cos(phi))]
+    pb = PlasticBending.for_model(model, 0.4 / R)
+    fam = pb.families[0]
+    keq = pb.equivalent_curvature(x)[fam.name]
+    if fam.name == "shells":
+        c = model.x0[faces].mean(1)
+        inner = (c[:, 0] > 3) & (c[:, 0] < Lx - 3) & (c[:, 1] > 3) & (c[:, 1] < Ly - 3)
+    elif fam.name == "plates":
+        inner = model.plates.mask.all(1)
+    else:
+        hn = model.hinges.nodes[fam.sel]
+        d = model.x0[hn[:, 1]] - model.x0[hn[:, 0]]
+        inner = np.abs(d[:, 0]) < 1e-9  # edges along y: the bending is across them
+    assert np.allclose(keq[inner], 1.0 / R, rtol=1e-3)
+    rm = pb.return_map(x)
+    assert rm.n_yielding >= inner.sum()
+    pb.commit()
+    after = pb.equivalent_curvature(x)[fam.name]
+    assert np.allclose(after[inner], 0.4 / R, rtol=1e-9)
