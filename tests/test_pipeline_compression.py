@@ -107,3 +107,28 @@ def test_simulated_damage_of_an_unchanged_surface_is_zero():
     d = simulated_damage(sh.vertices, sh.vertices.copy(), sh.faces, cs.to_dict())
     assert d["p_norm"] == 0.0
     assert d["h_abs_top5_initial"] == pytest.approx(0.008, rel=0.1)  # paraboloid z = a r², H ≈ 2a at the apex
+
+
+@pytest.mark.slow
+def test_compression_stage_runs_the_path_and_hands_over_the_loaded_shape():
+    """The stage about a real rest shape (Bi3, h = 6.5 mm): the apex, pressed by the top
+    plate, has dropped by exactly Δ in the shape handed to the loaded scan's validation."""
+    import types
+
+    from wovenscan.geometry import corner_mesh
+    from wovenscan.pipeline.impl_compression import compression, shape_at
+    from wovenscan.solver import rest_shape
+
+    sheet = corner_mesh(3, h=6.5, woven=True)
+    rest = rest_shape(sheet)
+    params = {"clamp_radius": 10.0, "plates": "both", "load": "axial", "to": 2.0, "to_floor": 2.0,
+              "unload": False, "steps": 2, "plastic": False, "shapes_at": [1.0],
+              "material": {"E": 4900.0, "nu": 0.38, "sigma_y": 98.0}, "thickness": 0.1905,
+              "linear_range": 10.0, "curvature": None, "record": None}
+    out = compression({"rest": types.SimpleNamespace(value={"sheet": rest.sheet, "result": rest, "h": 6.5})},
+                      params, None)
+    assert out.metrics["converged"], out.metrics["reason"]
+    assert out.metrics["k0"] > 0 and "p_norm" not in out.metrics
+    x = shape_at({"path": out}, {"displacement": 1.0}, None).value["sheet"].vertices
+    apex = sheet.centre
+    assert out.value["x0"][apex, 2] - x[apex, 2] == pytest.approx(1.0, abs=1e-6)

@@ -43,7 +43,7 @@ def compression(inputs: dict, params: dict, ctx) -> StageOutput:
          "k0": record["k0"], "permanent_set": float(path.permanent_set_mm),
          "permanent_set_record": record["permanent_set"], "n_steps": int(len(path.displacement_mm)),
          "units": {"k0": "N/mm", "permanent_set": "mm", "permanent_set_record": "mm", "to_mm": "mm"}}
-    if params["unload"] and params.get("curvature") is not None:
+    if params["unload"] and path.converged and params.get("curvature") is not None:  # after unloading only
         m.update(simulated_damage(x0, np.asarray(path.x_final, float), faces, params["curvature"]))
     m["summary"] = [
         {"label": "K_0 (simulated path, Δ ≤ %g mm)" % params.get("linear_range", 10.0), "value": m["k0"],
