@@ -6,6 +6,8 @@ import csv
 import math
 from pathlib import Path
 
+from wovenscan.files import write_text_atomic
+
 from .common import DISCUSSION_FILE, ROOT
 
 
@@ -107,15 +109,10 @@ class Table:
                   f"The discussion is kept beside this table, in [{DISCUSSION_FILE}]({DISCUSSION_FILE}) "
                   "(written by hand; the scripts never rewrite it)."]
         lines += ["", "## Notes", ""] + [f"- {s}" for s in self.notes]
-        _write_atomic(out / "paper_table.md", "\n".join(lines) + "\n")
+        write_text_atomic(out / "paper_table.md", "\n".join(lines) + "\n")
         disc = out / DISCUSSION_FILE
         if not disc.exists():  # a run into another folder gets a copy of the committed discussion
-            _write_atomic(disc, (ROOT / "pipelines" / "results" / DISCUSSION_FILE).read_text())
+            write_text_atomic(disc, (ROOT / "pipelines" / "results" / DISCUSSION_FILE).read_text())
 
-
-def _write_atomic(path: Path, text: str):
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
