@@ -10,8 +10,8 @@ force–displacement CSV.
 
 Everything is simulated, and every scene says so (its description, ``truth/`` beside the
 scans; the report flags synthetic data). The shapes come from the bundled solver's
-simulation of the lab test (issue 15; the manifest's ``[test]`` table, which the scene
-carries so the pipeline runs the same path): the rest shape
+simulation of the lab test (issue 15; with ``--test-table`` each scene carries the manifest's ``[test]``
+table, so the pipeline reruns the same path and validates the loaded scan against it): the rest shape
 (:func:`wovenscan.solver.rest_shape` on :func:`wovenscan.geometry.corner_mesh`, h = 5 mm),
 then the load-unload path of :func:`wovenscan.solver.compression.compression_path` -- clamp
 jaws at the corner's vertices, rigid plates with unilateral contact, displacement control of
@@ -270,11 +270,7 @@ force_column = "Force (N)"
 displacement_unit = "mm"
 force_unit = "N"
 
-[test]                    # the simulated test the samples come from (pipelines/make_samples.py)
-max_displacement = {to}
-steps = {steps}
-
-[analyses]
+{test}[analyses]
 wanted = {wanted}
 {extra}"""
 
@@ -283,8 +279,17 @@ wanted = {wanted}
 EXTRA_OPTIONS: dict = {}
 
 
+#: the scene's [test] table with --test-table: the pipeline then reruns the path the
+#: samples come from (minutes per scene), so it is opt-in
+TEST_TABLE = """[test]                    # the simulated test the samples come from
+max_displacement = {to}
+steps = {steps}
+
+"""
+
+
 def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_points: int,
-                wanted: list) -> dict:
+                wanted: list, test_table: bool = False) -> dict:
     folder = out / name
     if folder.exists():
         shutil.rmtree(folder)
@@ -332,7 +337,8 @@ def make_sample(out: Path, name: str, n: int, woven: bool, seed: int, *, n_point
             f"bending; loaded at {DELTA:g} mm, after unloading); force-displacement = that path plus seeded "
             f"test-machine noise. Made by pipelines/make_samples.py")
     write_text_atomic(folder / "scene.toml", SCENE.format(
-        seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false", to=TO_MM, steps=STEPS,
+        seed=seed, name=name, desc=desc, n=n, woven="true" if woven else "false",
+        test=TEST_TABLE.format(to=TO_MM, steps=STEPS) if test_table else "",
         wanted=json.dumps(wanted), extra=EXTRA_OPTIONS.get(name, "")))
     size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     return {"name": name, "source": sim.provenance["path"], "bytes": size, "k0": fd_truth["k0"]}
@@ -345,6 +351,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="sample names to (re)generate")
     ap.add_argument("--analyses", nargs="*", default=None,
                     help="analyses written into scene.toml (default: every analysis)")
+    ap.add_argument("--test-table", action="store_true",
+                    help="write the [test] table into each scene.toml (process then reruns the simulated path)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -354,7 +362,8 @@ def main(argv=None) -> int:
     for name, n, woven, seed in SAMPLES:
         if args.only and name not in args.only:
             continue
-        info = make_sample(out, name, n, woven, seed, n_points=args.points, wanted=wanted)
+        info = make_sample(out, name, n, woven, seed, n_points=args.points, wanted=wanted,
+                           test_table=args.test_table)
         total += info["bytes"]
         print(f"{name:16s} {info['bytes'] / 1e6:6.2f} MB  shape: {info['source']}")
     print(f"total {total / 1e6:.2f} MB in {out}")
