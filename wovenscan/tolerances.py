@@ -36,6 +36,15 @@ class Tolerances:
     newton_max_iter: int = 50
     #: self-morphing: seams must close to below seam_gap_rtol * L_bar
     seam_gap_rtol: float = 1e-6
+    #: a node lies on a support plane or line when closer than this times the bounding-box
+    #: diagonal (start geometries are exact to float64 round-off, ~1e-16; far below a mesh step)
+    region_rtol: float = 1e-9
+    #: a rigid-body mode is left free by the supports when the singular value of its
+    #: constrained-DOF components is below this (a unit translation of one DOF is 1)
+    rigid_mode_rtol: float = 1e-9
+    #: a stored shape of the simulated path answers a requested displacement Δ when within
+    #: this × max(1 mm, Δ) (the path is asked for those Δ; only step-sum round-off remains)
+    path_shape_rtol: float = 1e-9
     # --- registration / deviation -----------------------------------------------------
     #: ICP relative change in RMSE below which ICP stops
     icp_rtol: float = 1e-7
@@ -75,6 +84,20 @@ class Tolerances:
     #: a 3-column [0, 1] block of a point list counts as unit normals (not colours) when
     #: every row's length is 1 within this (normals stored with 4 digits are within 1e-4)
     unit_normal_atol: float = 1e-3
+
+    # --- contact and plasticity (appended) ----------------------------------------------
+    #: a contact node is released when the plate pulls it by more than this times the
+    #: force scale (N): 10x the Newton tolerance force_rtol, so that the residual a
+    #: converged Newton solve leaves can never flip a grazing node (zero gap, zero force)
+    contact_force_rtol: float = 1e-7
+    #: a free node enters contact when it penetrates a plate by more than this times the
+    #: model size (mm): 10x disp_rtol, far below any physical gap, far above round-off
+    contact_gap_rtol: float = 1e-9
+    #: return mapping: an element yields when its equivalent curvature exceeds the yield
+    #: curvature by more than this fraction (the plastic fixed point stops when none does)
+    plastic_rtol: float = 1e-6
+    #: return-mapping / equilibrium passes per load step before the step is cut
+    plastic_max_iter: int = 60
 
     def replaced(self, **changes) -> "Tolerances":
         """Return a copy with some tolerances changed (the original is unchanged)."""
