@@ -16,7 +16,7 @@ regularisation, refinement and correction); only the summation order differs.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 #: output columns of :func:`fit_centres`
 COLS = ("H", "k1", "k2", "ssr_dof", "var_factor", "offset", "n_nb", "nx", "ny", "nz")
@@ -61,7 +61,7 @@ def basis(deg):
     return PA, PB, MA, MB, MI
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _chol(M, L, nb):
     """Cholesky factor ``L`` (lower) of the SPD ``M[:nb, :nb]``; False if not positive."""
     for i in range(nb):
@@ -78,7 +78,7 @@ def _chol(M, L, nb):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _cho_solve(L, b, x, nb):
     for i in range(nb):
         s = b[i]
@@ -92,7 +92,7 @@ def _cho_solve(L, b, x, nb):
         x[i] = s / L[i, i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _frame(e3, e1, e2):
     """Tangent vectors e1, e2 with e1 x e2 = e3 (as ``_geom.tangent_frames``)."""
     ax = 0
@@ -113,7 +113,7 @@ def _frame(e3, e1, e2):
     e2[2] = e3[0] * e1[1] - e3[1] * e1[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _smallest_eigvec(A, out):
     """Unit eigenvector of the symmetric 3x3 ``A`` for its smallest eigenvalue.
 
@@ -157,7 +157,7 @@ def _smallest_eigvec(A, out):
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom):
     """Degree-2 normal matrix M and rhs b in the frame (e1, e2, e3); stores x, y, z."""
     for k in range(15):
@@ -211,7 +211,7 @@ def _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom):
         M[i, i] += 1e-12 * tr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _phi_d2(u, v, out):
     """The degree-2 basis at (u, v)."""
     u1 = u
@@ -226,7 +226,7 @@ def _phi_d2(u, v, out):
     out[5] = v2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom):
     """Degree-3 normal matrix M and rhs b in the frame (e1, e2, e3); stores x, y, z."""
     for k in range(28):
@@ -301,7 +301,7 @@ def _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom):
         M[i, i] += 1e-12 * tr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _phi_d3(u, v, out):
     """The degree-3 basis at (u, v)."""
     u1 = u
@@ -368,84 +368,108 @@ def _gather(P, Nref, start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, unifor
     return m
 
 
-@njit(cache=True, parallel=True)
 def fit_centres(C, P, Nref, order_start, r, uniform, correction, want_var, want_residual,
-                min_nb, refine_tilt, PA, PB, MA, MB, MI, lo, dims, size, cap):
+                min_nb, refine_tilt, PA, PB, MA, MB, MI, lo, dims, size, cap, threads=1):
     """Polynomial height fits at centres ``C`` (nc, 3) over grid-sorted points ``P``.
 
     ``Nref`` are the reference normals of ``P`` (same order); ``order_start`` the cell
     offsets of :func:`build_grid`; ``PA, PB, MA, MB, MI`` the basis of :func:`basis`;
-    ``cap`` the initial neighbour-buffer length. Returns an ``(nc, len(COLS))`` array
-    (NaN where a fit is not valid).
+    ``cap`` the initial neighbour-buffer length; ``threads`` how many threads share the
+    centres (:func:`wovenscan._parallel.run_ranges`; the fits are independent, so the
+    result is the same for any count). Returns an ``(nc, len(COLS))`` array (NaN where a
+    fit is not valid).
     """
-    nc = C.shape[0]
+    from .._parallel import run_ranges
+
+    out = np.full((C.shape[0], 10), np.nan)
+    run_ranges(_fit_range, (C, P, Nref, order_start, float(r), bool(uniform), bool(correction),
+                            bool(want_var), bool(want_residual), int(min_nb), float(refine_tilt),
+                            PA, PB, MA, MB, MI, lo, dims, float(size), int(cap), out),
+               C.shape[0], threads=threads, parts=64)
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _fit_range(C, P, Nref, order_start, r, uniform, correction, want_var, want_residual,
+               min_nb, refine_tilt, PA, PB, MA, MB, MI, lo, dims, size, cap, out, i0, i1):
+    """The fits of :func:`fit_centres` for centres ``i0 <= i < i1``, into ``out``."""
     nb = PA.shape[0]
-    out = np.full((nc, 10), np.nan)
     r2 = r * r
     span = int(np.ceil(r / size))
-    nchunk = min(nc, 64)
-    for ch in prange(nchunk):
-        i0 = ch * nc // nchunk
-        i1 = (ch + 1) * nc // nchunk
-        capc = max(cap, 16)
-        dx = np.empty(capc)
-        dy = np.empty(capc)
-        dz = np.empty(capc)
-        w = np.empty(capc)
-        xs = np.empty(capc)
-        ys = np.empty(capc)
-        zs = np.empty(capc)
-        ph = np.empty(nb)
-        mom = np.empty(MA.shape[0])
-        M = np.empty((nb, nb))
-        L = np.zeros((nb, nb))
-        b = np.empty(nb)
-        bq = np.empty(nb)
-        c = np.empty(nb)
-        gv = np.zeros(nb)
-        yv = np.empty(nb)
-        cov = np.empty((3, 3))
-        sums = np.empty(14)
-        nrm = np.empty(3)
-        e1 = np.empty(3)
-        e2 = np.empty(3)
-        e3 = np.empty(3)
-        for i in range(i0, i1):
-            cx, cy, cz = C[i, 0], C[i, 1], C[i, 2]
-            ix = int(np.floor((cx - lo[0]) / size))
-            iy = int(np.floor((cy - lo[1]) / size))
-            iz = int(np.floor((cz - lo[2]) / size))
-            x0, x1 = max(ix - span, 0), min(ix + span, dims[0] - 1)
-            y0, y1 = max(iy - span, 0), min(iy + span, dims[1] - 1)
-            z0, z1 = max(iz - span, 0), min(iz + span, dims[2] - 1)
-            # gather offsets, weights, the weighted PCA sums and the reference normal (again
-            # into larger buffers in the rare case the neighbourhood overflows them)
+    capc = max(cap, 16)
+    dx = np.empty(capc)
+    dy = np.empty(capc)
+    dz = np.empty(capc)
+    w = np.empty(capc)
+    xs = np.empty(capc)
+    ys = np.empty(capc)
+    zs = np.empty(capc)
+    ph = np.empty(nb)
+    mom = np.empty(MA.shape[0])
+    M = np.empty((nb, nb))
+    L = np.zeros((nb, nb))
+    b = np.empty(nb)
+    bq = np.empty(nb)
+    c = np.empty(nb)
+    gv = np.zeros(nb)
+    yv = np.empty(nb)
+    cov = np.empty((3, 3))
+    sums = np.empty(14)
+    nrm = np.empty(3)
+    e1 = np.empty(3)
+    e2 = np.empty(3)
+    e3 = np.empty(3)
+    for i in range(i0, i1):
+        cx, cy, cz = C[i, 0], C[i, 1], C[i, 2]
+        ix = int(np.floor((cx - lo[0]) / size))
+        iy = int(np.floor((cy - lo[1]) / size))
+        iz = int(np.floor((cz - lo[2]) / size))
+        x0, x1 = max(ix - span, 0), min(ix + span, dims[0] - 1)
+        y0, y1 = max(iy - span, 0), min(iy + span, dims[1] - 1)
+        z0, z1 = max(iz - span, 0), min(iz + span, dims[2] - 1)
+        # gather offsets, weights, the weighted PCA sums and the reference normal (again
+        # into larger buffers in the rare case the neighbourhood overflows them)
+        m = _gather(P, Nref, order_start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform,
+                    dx, dy, dz, w, sums)
+        if m > dx.shape[0]:
+            capc = 2 * m
+            dx, dy, dz, w = np.empty(capc), np.empty(capc), np.empty(capc), np.empty(capc)
+            xs, ys, zs = np.empty(capc), np.empty(capc), np.empty(capc)
             m = _gather(P, Nref, order_start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform,
                         dx, dy, dz, w, sums)
-            if m > dx.shape[0]:
-                capc = 2 * m
-                dx, dy, dz, w = np.empty(capc), np.empty(capc), np.empty(capc), np.empty(capc)
-                xs, ys, zs = np.empty(capc), np.empty(capc), np.empty(capc)
-                m = _gather(P, Nref, order_start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform,
-                            dx, dy, dz, w, sums)
-            sw, sw2, s0, s1, s2 = sums[0], sums[1], sums[2], sums[3], sums[4]
-            S00, S01, S02, S11, S12, S22 = sums[5], sums[6], sums[7], sums[8], sums[9], sums[10]
-            nr0, nr1, nr2 = sums[11], sums[12], sums[13]
-            out[i, 6] = m
-            if m < min_nb or m == 0 or not sw > 0.0:
-                continue
-            mu0, mu1, mu2 = s0 / sw, s1 / sw, s2 / sw
-            cov[0, 0] = S00 / sw - mu0 * mu0
-            cov[0, 1] = cov[1, 0] = S01 / sw - mu0 * mu1
-            cov[0, 2] = cov[2, 0] = S02 / sw - mu0 * mu2
-            cov[1, 1] = S11 / sw - mu1 * mu1
-            cov[1, 2] = cov[2, 1] = S12 / sw - mu1 * mu2
-            cov[2, 2] = S22 / sw - mu2 * mu2
-            if not _smallest_eigvec(cov, nrm):
-                nrm[:] = np.linalg.eigh(cov)[1][:, 0]
-            if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
-                nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
-            e3[0], e3[1], e3[2] = -nrm[0], -nrm[1], -nrm[2]
+        sw, sw2, s0, s1, s2 = sums[0], sums[1], sums[2], sums[3], sums[4]
+        S00, S01, S02, S11, S12, S22 = sums[5], sums[6], sums[7], sums[8], sums[9], sums[10]
+        nr0, nr1, nr2 = sums[11], sums[12], sums[13]
+        out[i, 6] = m
+        if m < min_nb or m == 0 or not sw > 0.0:
+            continue
+        mu0, mu1, mu2 = s0 / sw, s1 / sw, s2 / sw
+        cov[0, 0] = S00 / sw - mu0 * mu0
+        cov[0, 1] = cov[1, 0] = S01 / sw - mu0 * mu1
+        cov[0, 2] = cov[2, 0] = S02 / sw - mu0 * mu2
+        cov[1, 1] = S11 / sw - mu1 * mu1
+        cov[1, 2] = cov[2, 1] = S12 / sw - mu1 * mu2
+        cov[2, 2] = S22 / sw - mu2 * mu2
+        if not _smallest_eigvec(cov, nrm):
+            nrm[:] = np.linalg.eigh(cov)[1][:, 0]
+        if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
+            nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
+        e3[0], e3[1], e3[2] = -nrm[0], -nrm[1], -nrm[2]
+        _frame(e3, e1, e2)
+        if nb == 6:
+            _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+        else:
+            _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+        if not _chol(M, L, nb):
+            continue
+        _cho_solve(L, b, c, nb)
+        fx, fy = c[1] / r, c[2] / r
+        if np.sqrt(fx * fx + fy * fy) > refine_tilt:
+            g0 = e3[0] - fx * e1[0] - fy * e2[0]
+            g1 = e3[1] - fx * e1[1] - fy * e2[1]
+            g2_ = e3[2] - fx * e1[2] - fy * e2[2]
+            gn = np.sqrt(g0 * g0 + g1 * g1 + g2_ * g2_)
+            e3[0], e3[1], e3[2] = g0 / gn, g1 / gn, g2_ / gn
             _frame(e3, e1, e2)
             if nb == 6:
                 _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
@@ -454,80 +478,64 @@ def fit_centres(C, P, Nref, order_start, r, uniform, correction, want_var, want_
             if not _chol(M, L, nb):
                 continue
             _cho_solve(L, b, c, nb)
-            fx, fy = c[1] / r, c[2] / r
-            if np.sqrt(fx * fx + fy * fy) > refine_tilt:
-                g0 = e3[0] - fx * e1[0] - fy * e2[0]
-                g1 = e3[1] - fx * e1[1] - fy * e2[1]
-                g2_ = e3[2] - fx * e1[2] - fy * e2[2]
-                gn = np.sqrt(g0 * g0 + g1 * g1 + g2_ * g2_)
-                e3[0], e3[1], e3[2] = g0 / gn, g1 / gn, g2_ / gn
-                _frame(e3, e1, e2)
-                if nb == 6:
-                    _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
-                else:
-                    _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
-                if not _chol(M, L, nb):
-                    continue
-                _cho_solve(L, b, c, nb)
-            if correction:
-                fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
-                s2xx = fxx * fxx + fxy * fxy
-                s2xy = fxy * (fxx + fyy)
-                s2yy = fxy * fxy + fyy * fyy
-                for k in range(nb):
-                    bq[k] = 0.0
-                for p in range(m):
-                    x, y = xs[p], ys[p]
-                    xx, xy2, yy = x * x, 2 * x * y, y * y
-                    q4 = (fxx * xx + fxy * xy2 + fyy * yy) * (s2xx * xx + s2xy * xy2 + s2yy * yy) / 8.0
-                    zs[p] -= q4
-                    if nb == 6:
-                        _phi_d2(x / r, y / r, ph)
-                    else:
-                        _phi_d3(x / r, y / r, ph)
-                    wq = w[p] * q4
-                    for k in range(nb):
-                        bq[k] += wq * ph[k]
-                for k in range(nb):
-                    b[k] -= bq[k]
-                _cho_solve(L, b, c, nb)
-            if want_residual:
-                ssr = 0.0
-                for p in range(m):
-                    if nb == 6:
-                        _phi_d2(xs[p] / r, ys[p] / r, ph)
-                    else:
-                        _phi_d3(xs[p] / r, ys[p] / r, ph)
-                    fit = 0.0
-                    for k in range(nb):
-                        fit += c[k] * ph[k]
-                    res = zs[p] - fit
-                    ssr += w[p] * res * res
-                neff = sw * sw / sw2 if sw2 > 0 else sw * sw
-                if neff > nb + 1:
-                    out[i, 3] = ssr / sw * neff / (neff - nb)
-            fx, fy = c[1] / r, c[2] / r
+        if correction:
             fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
-            g2 = 1 + fx * fx + fy * fy
-            H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2 ** 1.5)
-            K = (fxx * fyy - fxy * fxy) / (g2 * g2)
-            disc = np.sqrt(max(H * H - K, 0.0))
-            if want_var:
+            s2xx = fxx * fxx + fxy * fxy
+            s2xy = fxy * (fxx + fyy)
+            s2yy = fxy * fxy + fyy * fyy
+            for k in range(nb):
+                bq[k] = 0.0
+            for p in range(m):
+                x, y = xs[p], ys[p]
+                xx, xy2, yy = x * x, 2 * x * y, y * y
+                q4 = (fxx * xx + fxy * xy2 + fyy * yy) * (s2xx * xx + s2xy * xy2 + s2yy * yy) / 8.0
+                zs[p] -= q4
+                if nb == 6:
+                    _phi_d2(x / r, y / r, ph)
+                else:
+                    _phi_d3(x / r, y / r, ph)
+                wq = w[p] * q4
                 for k in range(nb):
-                    gv[k] = 0.0
-                gv[3] = gv[5] = 1.0 / r2
-                _cho_solve(L, gv, yv, nb)
-                qv = (yv[3] * gv[3] + yv[5] * gv[5]) * sw2 / sw
-                out[i, 4] = np.sqrt(max(qv, 0.0))
-            out[i, 0] = H
-            out[i, 1] = H + disc
-            out[i, 2] = H - disc
-            nx, ny, nz = -e3[0], -e3[1], -e3[2]
-            dot = mu0 * nx + mu1 * ny + mu2 * nz
-            ox, oy, oz = mu0 - dot * nx, mu1 - dot * ny, mu2 - dot * nz
-            out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
-            out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
-    return out
+                    bq[k] += wq * ph[k]
+            for k in range(nb):
+                b[k] -= bq[k]
+            _cho_solve(L, b, c, nb)
+        if want_residual:
+            ssr = 0.0
+            for p in range(m):
+                if nb == 6:
+                    _phi_d2(xs[p] / r, ys[p] / r, ph)
+                else:
+                    _phi_d3(xs[p] / r, ys[p] / r, ph)
+                fit = 0.0
+                for k in range(nb):
+                    fit += c[k] * ph[k]
+                res = zs[p] - fit
+                ssr += w[p] * res * res
+            neff = sw * sw / sw2 if sw2 > 0 else sw * sw
+            if neff > nb + 1:
+                out[i, 3] = ssr / sw * neff / (neff - nb)
+        fx, fy = c[1] / r, c[2] / r
+        fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
+        g2 = 1 + fx * fx + fy * fy
+        H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2 ** 1.5)
+        K = (fxx * fyy - fxy * fxy) / (g2 * g2)
+        disc = np.sqrt(max(H * H - K, 0.0))
+        if want_var:
+            for k in range(nb):
+                gv[k] = 0.0
+            gv[3] = gv[5] = 1.0 / r2
+            _cho_solve(L, gv, yv, nb)
+            qv = (yv[3] * gv[3] + yv[5] * gv[5]) * sw2 / sw
+            out[i, 4] = np.sqrt(max(qv, 0.0))
+        out[i, 0] = H
+        out[i, 1] = H + disc
+        out[i, 2] = H - disc
+        nx, ny, nz = -e3[0], -e3[1], -e3[2]
+        dot = mu0 * nx + mu1 * ny + mu2 * nz
+        ox, oy, oz = mu0 - dot * nx, mu1 - dot * ny, mu2 - dot * nz
+        out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
+        out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
 
 
 # ----------------------------------------------------------------------------------
@@ -616,21 +624,30 @@ def _counting_sort(flat, ncell):
     return order, start
 
 
-@njit(cache=True, parallel=True)
-def knn_interpolate(Q, S, V, start, lo, dims, size, k, scale):
+def knn_interpolate(Q, S, V, start, lo, dims, size, k, scale, threads=1):
     """Gaussian-weighted mean of the values ``V`` (m, nv) at the ``k`` nearest of the
     grid-sorted sites ``S`` (m, 3) to each query ``Q`` (n, 3), with weights
-    ``exp(-(d / scale)^2)`` (the nearest one at least 1e-300).
+    ``exp(-(d / scale)^2)`` (the nearest one at least 1e-300); ``threads`` share the
+    queries (:func:`wovenscan._parallel.run_ranges`).
 
     The search widens ring by ring until the k-th distance is inside the searched
     block, so the neighbours are the exact k nearest (ties in any order).
     """
-    n = Q.shape[0]
+    from .._parallel import run_ranges
+
+    out = np.empty((Q.shape[0], V.shape[1]))
+    run_ranges(_knn_range, (Q, S, V, start, lo, dims, float(size), int(k), float(scale), out),
+               Q.shape[0], threads=threads)
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _knn_range(Q, S, V, start, lo, dims, size, k, scale, out, i0, i1):
+    """:func:`knn_interpolate` for the queries ``i0 <= i < i1``, into ``out``."""
     nv = V.shape[1]
-    out = np.empty((n, nv))
     kk = min(k, S.shape[0])
     maxring = max(dims[0], max(dims[1], dims[2]))
-    for i in prange(n):
+    for i in range(i0, i1):
         qx, qy, qz = Q[i, 0], Q[i, 1], Q[i, 2]
         ix = min(max(int(np.floor((qx - lo[0]) / size)), 0), dims[0] - 1)
         iy = min(max(int(np.floor((qy - lo[1]) / size)), 0), dims[1] - 1)
@@ -687,4 +704,3 @@ def knn_interpolate(Q, S, V, start, lo, dims, size, k, scale):
                 out[i, c] += w * V[j, c]
         for c in range(nv):
             out[i, c] /= wsum
-    return out

@@ -310,6 +310,7 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
                                    weight=weight, want_var=want_var, min_neighbours=min_neighbours,
                                    density=density, max_neighbours=max_neighbours,
                                    want_residual=want_residual, seed=seed)
+    from .._parallel import num_threads
     from . import _kernels
 
     r = float(radius)
@@ -328,7 +329,8 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
     res = _kernels.fit_centres(C, np.ascontiguousarray(npts[order]), np.ascontiguousarray(ref_n[order]),
                                start, r, weight == "uniform", bool(correction), bool(want_var),
                                bool(want_residual), int(min_neighbours), _REFINE_TILT,
-                               PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32)
+                               PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32,
+                               threads=num_threads())
     out = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
     out["normal"] = np.ascontiguousarray(res[:, 7:10])
     if not want_var:
@@ -852,12 +854,13 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
 def _interpolate(points, sites, values, scale, k=8):
     """Values ``(m, nv)`` at ``sites`` carried to ``points``: Gaussian weights
     ``exp(-(d / scale)^2)`` over the ``k`` nearest sites (compiled grid search)."""
+    from .._parallel import num_threads
     from . import _kernels
 
     order, start, lo, dims, size = _kernels.build_grid(sites, 2.0 * scale, max(8 * len(sites), 1 << 12))
     return _kernels.knn_interpolate(points, np.ascontiguousarray(sites[order]),
                                     np.ascontiguousarray(values[order]), start, lo, dims, float(size),
-                                    int(k), float(scale))
+                                    int(k), float(scale), threads=num_threads())
 
 
 def _interpolate_kdtree(points, sites, values, scale, k=8):

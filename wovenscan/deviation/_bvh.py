@@ -12,7 +12,8 @@ are the exact (min/max, no rounding) bounds of the triangles' centred vertices.
 
 Query
 -----
-One query per iteration of a ``prange`` loop over blocks of spatially sorted queries.
+Blocks of spatially sorted queries, shared among threads (a serial ``nogil`` kernel per
+range of blocks, :func:`wovenscan._parallel.run_ranges`), one query after the other.
 Per query: the closest face of the previous query in the block is tested first (a
 bound), then a depth-first traversal, nearer child first, prunes a node when its box
 squared distance exceeds ``(sqrt(best) + margin)^2``. The box contains every triangle
@@ -28,11 +29,13 @@ the lowest face index, so the answer does not depend on the traversal order.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
+
+from .._parallel import run_ranges
 
 #: triangles per leaf
 LEAF_SIZE = 4
-#: queries per prange work item (sequential inside: warm start from the previous query)
+#: queries per block, the unit shared among threads (sequential inside: warm start from the previous query)
 BLOCK = 256
 #: relative slack on the pruning radius: the computed box and triangle squared
 #: distances carry a relative rounding error of a few 1e-16 each (plus an absolute one
@@ -189,7 +192,7 @@ def _sliver(px, py, pz, bx, by, bz, cx, cy, cz):
     return v, w, f, best, inside
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _triangle(T, deg, j, qx, qy, qz):
     """Exact squared distance and (v, w, feature) from q to triangle ``j`` of ``T``.
 
@@ -289,12 +292,12 @@ def bounds(pts):
     return lo, hi
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True, error_model="numpy")
 def gather(pts, order):
-    """``pts[order]`` (rows, (n, 3)), in parallel."""
+    """``pts[order]`` (rows, (n, 3))."""
     n = order.shape[0]
     out = np.empty((n, 3))
-    for k in prange(n):
+    for k in range(n):
         i = order[k]
         out[k, 0] = pts[i, 0]
         out[k, 1] = pts[i, 1]
@@ -302,25 +305,35 @@ def gather(pts, order):
     return out
 
 
-@njit(parallel=True, cache=True, fastmath=False)
-def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, block):
+def _outputs(n):
+    """The arrays :func:`query` fills: distance, face, closest, barycentric, feature, pairs."""
+    return (np.empty(n), np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3)),
+            np.empty(n, np.int8), np.empty(n, np.int64))
+
+
+def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, block, threads=1):
     """Closest points on the mesh for the rows ``order`` of ``pts`` (n, 3).
 
     Queries are visited in the sequence ``order`` (ideally spatially sorted) and worked
     on in centred coordinates ``pts - centre``; ``T``/``deg`` are in BVH (permuted)
     order, ``tri`` (m, 9) = (a, ab, ac) centred in original face order. Outputs are at
     the queries' original rows: ``(distance, face, closest, barycentric, feature,
-    pairs)``.
+    pairs)``. ``threads`` share the blocks of ``block`` queries (each block starts
+    afresh, so the result is the same for any count).
     """
+    outs = _outputs(pts.shape[0])
+    run_ranges(_query_blocks, (pts, centre, order, box, first, count, perm, T, deg, tri,
+                               float(margin), int(block)) + outs,
+               (pts.shape[0] + block - 1) // block, threads=threads)
+    return outs
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _query_blocks(pts, centre, order, box, first, count, perm, T, deg, tri, margin, block,
+                  out_d, out_face, out_c, out_b, out_f, out_pairs, b0, b1):
+    """:func:`query` for the blocks ``b0 <= bi < b1``, into the ``out_*`` arrays."""
     n = pts.shape[0]
-    out_d = np.empty(n)
-    out_face = np.empty(n, np.int64)
-    out_c = np.empty((n, 3))
-    out_b = np.empty((n, 3))
-    out_f = np.empty(n, np.int8)
-    out_pairs = np.empty(n, np.int64)
-    nblocks = (n + block - 1) // block
-    for bi in prange(nblocks):
+    for bi in range(b0, b1):
         st_node = np.empty(_STACK, np.int64)
         st_d = np.empty(_STACK)
         prev = -1
@@ -387,7 +400,6 @@ def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, bloc
             out_f[i] = bf
             out_pairs[i] = pairs
             prev = bj
-    return out_d, out_face, out_c, out_b, out_f, out_pairs
 
 
 # -- 4-wide BVH ---------------------------------------------------------------------
@@ -481,7 +493,7 @@ def _wbox_d2(WB, nd, k, qx, qy, qz):
     return dx * dx + dy * dy + dz * dz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _leaf(T, deg, perm, s, c, qx, qy, qz, best, bj, bface, bv, bw, bf, margin, bound):
     """Exact tests of triangles ``s .. s + c - 1``; keeps (squared distance, lowest face
     id) lexicographically smallest and updates the pruning bound."""
@@ -495,8 +507,7 @@ def _leaf(T, deg, perm, s, c, qx, qy, qz, best, bj, bface, bv, bw, bf, margin, b
     return best, bj, bface, bv, bw, bf, bound
 
 
-@njit(parallel=True, cache=True, fastmath=False)
-def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block):
+def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block, threads=1):
     """As :func:`query`, on the 4-wide tree of :func:`build_wide`, except that ``pts``
     (n, 3) are already in visiting order: row ``ii`` is answered into output row
     ``order[ii]`` (gathering the points first reads them sequentially; the scattered
@@ -507,16 +518,20 @@ def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block):
     computes the four child box distances of a node together, tests leaf children at
     once and pushes internal ones nearest-on-top, pruning as :func:`query` does.
     """
+    outs = _outputs(pts.shape[0])
+    run_ranges(_query_wide_blocks, (pts, centre, order, WB, WC, perm, T, deg, tri,
+                                    float(margin), int(block)) + outs,
+               (pts.shape[0] + block - 1) // block, threads=threads)
+    return outs
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _query_wide_blocks(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block,
+                       out_d, out_face, out_c, out_b, out_f, out_pairs, b0, b1):
+    """:func:`query_wide` for the blocks ``b0 <= bi < b1``, into the ``out_*`` arrays."""
     n = pts.shape[0]
-    out_d = np.empty(n)
-    out_face = np.empty(n, np.int64)
-    out_c = np.empty((n, 3))
-    out_b = np.empty((n, 3))
-    out_f = np.empty(n, np.int8)
-    out_pairs = np.empty(n, np.int64)
-    nblocks = (n + block - 1) // block
     imax = np.iinfo(np.int64).max
-    for bi in prange(nblocks):
+    for bi in range(b0, b1):
         st_node = np.empty(_STACK, np.int64)
         st_d = np.empty(_STACK)
         prev = -1
@@ -595,4 +610,3 @@ def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block):
             out_f[i] = bf
             out_pairs[i] = pairs
             prev = bj
-    return out_d, out_face, out_c, out_b, out_f, out_pairs

@@ -93,18 +93,6 @@ def _resolve_backend(backend):
     return "numba"
 
 
-def _num_threads(workers):
-    """numba thread count for ``workers`` (``-1`` or ``None``: all, else 1..cores)."""
-    import numba
-    top = numba.config.NUMBA_NUM_THREADS
-    if workers is None or workers == -1:
-        return top
-    w = int(workers)
-    if w < 1:
-        raise InputError(f"workers: expected -1 (all cores) or a positive integer, got {workers!r}")
-    return min(w, top)
-
-
 @dataclass(frozen=True, eq=False)
 class DistanceResult:
     """Closest points on a triangle mesh.
@@ -493,44 +481,33 @@ class MeshDistance:
                               feature=feat, pairs_tested=int(pairs), levels=self.levels)
 
     def _query_numba(self, pts, workers):
-        import warnings
-
-        import numba
-
+        from .._parallel import num_threads
         from . import _bvh
         n = len(pts)
-        nthreads = _num_threads(workers)
+        nthreads = num_threads(workers)
         if n == 0:
             z = np.empty(0)
             return self._result(z, np.empty(0, np.int64), z, z, np.empty(0, np.int8), 0)
         box, first, count, perm, T, deg, tri = self._bvh
         pts = np.ascontiguousarray(pts, dtype=np.float64)
-        with warnings.catch_warnings():
-            # numba probes its threading layers once; an old TBB is skipped with a warning
-            warnings.filterwarnings("ignore", message=".*TBB.*")
-            old = numba.get_num_threads()
-            numba.set_num_threads(nthreads)
-            try:
-                if n > _bvh.BLOCK:
-                    # visit queries along a Morton curve of their bounding box: neighbouring
-                    # queries share tree nodes in cache and warm-start each other
-                    lo, hi = _bvh.bounds(pts)
-                    ext = float((hi - lo).max())
-                    scale = 1023.0 / ext if ext > 0 else 0.0
-                    order = np.argsort(_bvh.morton_codes(pts, lo, scale))
-                else:
-                    order = np.arange(n)
-                if self._wide is not None:
-                    WB, WC = self._wide
-                    dist, face, closest, bary, feat, pairs = _bvh.query_wide(
-                        _bvh.gather(pts, order), self.centre, order, WB, WC, perm, T, deg, tri,
-                        self.margin, _bvh.BLOCK)
-                else:
-                    dist, face, closest, bary, feat, pairs = _bvh.query(
-                        pts, self.centre, order, box, first, count, perm, T, deg, tri,
-                        self.margin, _bvh.BLOCK)
-            finally:
-                numba.set_num_threads(old)
+        if n > _bvh.BLOCK:
+            # visit queries along a Morton curve of their bounding box: neighbouring
+            # queries share tree nodes in cache and warm-start each other
+            lo, hi = _bvh.bounds(pts)
+            ext = float((hi - lo).max())
+            scale = 1023.0 / ext if ext > 0 else 0.0
+            order = np.argsort(_bvh.morton_codes(pts, lo, scale))
+        else:
+            order = np.arange(n)
+        if self._wide is not None:
+            WB, WC = self._wide
+            dist, face, closest, bary, feat, pairs = _bvh.query_wide(
+                _bvh.gather(pts, order), self.centre, order, WB, WC, perm, T, deg, tri,
+                self.margin, _bvh.BLOCK, threads=nthreads)
+        else:
+            dist, face, closest, bary, feat, pairs = _bvh.query(
+                pts, self.centre, order, box, first, count, perm, T, deg, tri,
+                self.margin, _bvh.BLOCK, threads=nthreads)
         return DistanceResult(distance=dist, closest=closest, face=face, barycentric=bary,
                               feature=feat, pairs_tested=int(pairs.sum()), levels=self.levels)
 

@@ -35,7 +35,7 @@ BAR_LINEAR, BAR_OGDEN = 0, 1
 
 
 # ================================================================== scatter helpers
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _scatter(data, rowpos, bmap, e, p, H):
     for a in range(p):
         for b in range(p):
@@ -50,7 +50,7 @@ def _scatter(data, rowpos, bmap, e, p, H):
 
 
 # ======================================================================= dihedral
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath={'contract'})
 def _cross_add(W, row0, col0, v0, v1, v2, sgn):
     """W[row0:row0+3, col0:col0+3] += sgn * [v]x."""
     W[row0 + 0, col0 + 1] -= sgn * v2
@@ -188,7 +188,7 @@ def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
     return theta
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath={'contract'})
 def _hinge_law(code, th, th0, k, t1, t2):
     d = th - th0
     if code == LAW_LINEAR:
