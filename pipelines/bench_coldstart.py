@@ -11,7 +11,8 @@ Each row is a fresh Python process running ``wovenscan process`` on a copy of th
 - ``no-op``: nothing changed: every stage reused.
 
 Prints and saves ``pipelines/results/coldstart.md`` / ``coldstart.csv`` with the
-machine's load average at the start (the time of a shared machine varies with it).
+machine's load average before and after each run (the time of a shared machine varies
+with it; the CPU time less so).
 """
 
 from __future__ import annotations
@@ -60,11 +61,14 @@ def main(argv=None) -> int:
             for label, extra in (("cold (empty kernel and stage caches)", ()),
                                  ("warm --force (kernels cached, every stage recomputed)", ("--force",)),
                                  ("no-op (every stage reused)", ())):
+                load0 = os.getloadavg()[0]
                 wall, cpu, err = _run(folder, env, *extra)
                 noted = "compiling" in err
                 rows.append({"round": k + 1, "run": label, "wall_s": round(wall, 2),
-                             "cpu_s": round(cpu, 2), "compile_notice": noted})
-                print(f"{label:55s} wall {wall:7.2f} s  CPU {cpu:7.2f} s  notice: {noted}", flush=True)
+                             "cpu_s": round(cpu, 2), "compile_notice": noted,
+                             "load_before": round(load0, 1), "load_after": round(os.getloadavg()[0], 1)})
+                print(f"{label:55s} wall {wall:7.2f} s  CPU {cpu:7.2f} s  notice: {noted}  "
+                      f"load {load0:.1f} -> {os.getloadavg()[0]:.1f}", flush=True)
     out = REPO / "pipelines" / "results"
     with open(out / "coldstart.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -74,9 +78,11 @@ def main(argv=None) -> int:
              f"`{' '.join(['python', 'pipelines/bench_coldstart.py'] + (argv or sys.argv[1:]))}`; "
              f"{time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, load average at start "
              f"{load:.1f}. Wall clock of a fresh process each, and its CPU time.", "",
-             "| round | run | wall (s) | CPU (s) | compile notice printed |", "|---|---|---|---|---|"]
+             "| round | run | wall (s) | CPU (s) | compile notice printed | load average before → after |",
+             "|---|---|---|---|---|---|"]
     lines += [f"| {r['round']} | {r['run']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
-              f"{'yes' if r['compile_notice'] else 'no'} |" for r in rows]
+              f"{'yes' if r['compile_notice'] else 'no'} | {r['load_before']} → {r['load_after']} |"
+              for r in rows]
     (out / "coldstart.md").write_text("\n".join(lines) + "\n")
     return 0
 

@@ -28,11 +28,12 @@ def add_arguments(parser) -> None:
 
 def _compile_notice(args) -> None:
     """One line on stderr when the run will first compile numba kernels."""
+    import os
     import sys
 
     from ..errors import WovenscanError
     from ..io import read_manifest
-    from ..pipeline.coldstart import uncompiled_kernels
+    from ..pipeline.coldstart import kernel_cache_dirs, uncompiled_kernels
 
     try:
         analyses = read_manifest(args.folder).analyses
@@ -41,9 +42,10 @@ def _compile_notice(args) -> None:
     todo = uncompiled_kernels(analyses)
     if todo:
         parts = sorted({k.split(".")[1] for k in todo})
-        print(f"note: compiling the {', '.join(parts)} kernels once (numba); this first run takes a "
-              f"minute or more longer, later runs load them from the cache",
-              file=sys.stderr, flush=True)
+        where = kernel_cache_dirs(analyses)
+        into = f" into {os.path.commonpath(where)}" if where else ""
+        print(f"note: compiling the {', '.join(parts)} kernels once (numba){into}; this first run "
+              f"takes longer, later runs load them from the cache", file=sys.stderr, flush=True)
 
 
 def run(args) -> int:

@@ -47,6 +47,42 @@ _STACK = 128
 
 
 @njit(cache=True)
+def _stable_argsort(keys):
+    """The permutation sorting ``keys`` (n,) with ties in index order, i.e. that of
+    ``np.argsort(keys, kind="stable")`` (a stable sort is unique), by a bottom-up merge
+    sort: numba's own mergesort compiles several times longer (7 s of 13 s CPU of
+    :func:`build`, ``pipelines/results/coldstart.md``)."""
+    n = keys.shape[0]
+    a = np.arange(n)
+    b = np.empty(n, np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if keys[a[j]] < keys[a[i]]:
+                    b[k] = a[j]
+                    j += 1
+                else:
+                    b[k] = a[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                b[k] = a[i]
+                i += 1
+                k += 1
+            while j < hi:
+                b[k] = a[j]
+                j += 1
+                k += 1
+        a, b = b, a
+        width *= 2
+    return a
+
+
+@njit(cache=True)
 def build(lo, hi, cen, leaf_size):
     """BVH over triangles with boxes ``lo``/``hi`` (m, 3) and centroids ``cen`` (m, 3).
 
@@ -100,7 +136,7 @@ def build(lo, hi, cen, leaf_size):
         keys = np.empty(e - s)
         for k in range(e - s):
             keys[k] = cen[sub[k], axis]
-        order = np.argsort(keys, kind="mergesort")
+        order = _stable_argsort(keys)
         for k in range(e - s):
             perm[s + k] = sub[order[k]]
         mid = (s + e) // 2
@@ -336,7 +372,7 @@ def _query_blocks(pts, centre, order, box, first, count, perm, T, deg, tri, marg
     for bi in range(b0, b1):
         st_node = np.empty(_STACK, np.int64)
         st_d = np.empty(_STACK)
-        prev = -1
+        prev = np.int64(-1)  # not the literal -1: one specialisation of _triangle
         i1 = min(n, (bi + 1) * block)
         for ii in range(bi * block, i1):
             i = order[ii]
@@ -534,7 +570,7 @@ def _query_wide_blocks(pts, centre, order, WB, WC, perm, T, deg, tri, margin, bl
     for bi in range(b0, b1):
         st_node = np.empty(_STACK, np.int64)
         st_d = np.empty(_STACK)
-        prev = -1
+        prev = np.int64(-1)  # not the literal -1: one specialisation of _triangle
         i1 = min(n, (bi + 1) * block)
         for ii in range(bi * block, i1):
             i = order[ii]

@@ -1,10 +1,11 @@
 """Which compiled (numba) kernels a run will compile because their cache is missing.
 
 numba compiles each ``@njit(cache=True)`` kernel on its first call and stores the
-machine code beside the source (``__pycache__``, or ``NUMBA_CACHE_DIR``); every later
-process loads it in well under a second. On a fresh install that first compile is
-most of the first ``process`` (a minute or more on 2 cores), so the CLI says so before
-it starts instead of appearing to hang.
+machine code in ``NUMBA_CACHE_DIR`` when set, else beside the source (``__pycache__``),
+else, where the installed package is not writable, in the user's cache folder
+(``$XDG_CACHE_HOME/numba``, by default ``~/.cache/numba``); every later process loads
+it in well under a second. On a fresh install that first compile is most of the first
+``process``, so the CLI says so before it starts instead of appearing to hang.
 """
 
 from __future__ import annotations
@@ -23,6 +24,26 @@ KERNELS = {
 }
 
 
+def _dispatchers(module_name: str) -> list:
+    """The cached, separately compiled kernels of a module (``inline="always"`` helpers
+    are compiled into their callers and never get a cache entry of their own)."""
+    from numba.core.registry import CPUDispatcher
+
+    mod = importlib.import_module(module_name)
+    return [obj for obj in vars(mod).values()
+            if isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") != "always"]
+
+
+def kernel_cache_dirs(analyses=("curvature", "validation", "stiffness")) -> list[str]:
+    """The folders that hold (or will hold) the kernels of these analyses; empty when
+    numba's cache layout cannot be read."""
+    try:
+        return sorted({d._cache._cache_path for name in {m for a in analyses for m in KERNELS.get(a, ())}
+                       for d in _dispatchers(name)})
+    except Exception:  # noqa: BLE001 - numba internals changed
+        return []
+
+
 def uncompiled_kernels(analyses) -> list[str]:
     """The kernel modules the analyses use of which no kernel is cached yet.
 
@@ -35,14 +56,10 @@ def uncompiled_kernels(analyses) -> list[str]:
     modules = sorted({m for a in analyses for m in KERNELS.get(a, ())})
     out = []
     try:
-        from numba.core.registry import CPUDispatcher
-
         for name in modules:
-            mod = importlib.import_module(name)
             index = [getattr(getattr(getattr(obj, "_cache", None), "_cache_file", None),
                              "_index_path", None)
-                     for obj in vars(mod).values()
-                     if isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") != "always"]
+                     for obj in _dispatchers(name)]
             index = [p for p in index if p is not None]
             if index and not any(os.path.exists(p) for p in index):
                 out.append(name)

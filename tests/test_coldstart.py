@@ -1,0 +1,104 @@
+"""Cold start: the compile notice, the kernel cache location, threads in place of parfors."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wovenscan
+
+RNG = np.random.default_rng(17)
+NOTICE = "note: compiling the"
+
+
+def _env(**extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def test_stable_argsort_is_numpys_stable_permutation():
+    from wovenscan.deviation._bvh import _stable_argsort
+
+    for n in (0, 1, 2, 3, 7, 64, 1000, 4097):
+        for keys in (RNG.integers(0, 5, n).astype(float), RNG.normal(size=n), np.zeros(n)):
+            assert np.array_equal(_stable_argsort(keys), np.argsort(keys, kind="stable"))
+
+
+def test_curvature_fit_and_interpolation_do_not_depend_on_the_thread_count():
+    from wovenscan.curvature import _kernels
+
+    P = RNG.random((3000, 3)) * [40.0, 40.0, 0.0]
+    P[:, 2] = 0.01 * (P[:, 0] - 20.0) ** 2 - 0.02 * (P[:, 1] - 20.0) ** 2
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    order, start, lo, dims, size = _kernels.build_grid(P, 4.0, 1 << 16)
+    PA, PB, MA, MB, MI = _kernels.basis(3)
+    args = (P, np.ascontiguousarray(P[order]), np.ascontiguousarray(N[order]), start, 4.0, False,
+            True, True, True, 10, 0.05, PA, PB, MA, MB, MI, lo, dims, float(size), 40)
+    one = _kernels.fit_centres(*args, threads=1)
+    four = _kernels.fit_centres(*args, threads=4)
+    assert np.isfinite(one[:, 0]).sum() > 2900
+    np.testing.assert_array_equal(one, four)
+    V = RNG.random((len(P), 2))
+    q = RNG.random((500, 3)) * 40.0
+    grid = _kernels.build_grid(P, 2.0, 1 << 12)
+    S, Vs = np.ascontiguousarray(P[grid[0]]), np.ascontiguousarray(V[grid[0]])
+    a = _kernels.knn_interpolate(q, S, Vs, grid[1], grid[2], grid[3], grid[4], 8, 1.0, threads=1)
+    b = _kernels.knn_interpolate(q, S, Vs, grid[1], grid[2], grid[3], grid[4], 8, 1.0, threads=3)
+    np.testing.assert_array_equal(a, b)
+    # the nearest site alone (k = 1) carries its own value: an independent check
+    nn = np.argmin(((q[:, None, :] - S[None]) ** 2).sum(-1), axis=1)
+    c = _kernels.knn_interpolate(q, S, Vs, grid[1], grid[2], grid[3], grid[4], 1, 1.0, threads=2)
+    np.testing.assert_allclose(c, Vs[nn], rtol=2 * np.finfo(float).eps)  # (w v) / w: two roundings
+
+
+def test_kernel_cache_falls_back_to_the_user_cache_when_the_package_is_not_writable(tmp_path):
+    # a copy of the package whose kernel folder cannot hold a __pycache__ (a file of that
+    # name: chmod would not stop root), NUMBA_CACHE_DIR unset: numba's user-wide cache
+    # (XDG_CACHE_HOME/numba) takes the kernels, and a second process loads them from it
+    pkg = tmp_path / "site" / "wovenscan"
+    shutil.copytree(Path(wovenscan.__file__).parent, pkg,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    (pkg / "curvature" / "__pycache__").write_text("not a folder")
+    xdg = tmp_path / "xdg"
+    code = ("from wovenscan.pipeline.coldstart import uncompiled_kernels, kernel_cache_dirs\n"
+            "from wovenscan.curvature import _kernels as K\n"
+            "import numpy as np\n"
+            "before = uncompiled_kernels(['curvature'])\n"
+            "P = np.eye(3); F = np.array([[0, 1, 2]])\n"
+            "K.vertex_normals_faces(P, F, 3)\n"
+            "print(before, uncompiled_kernels(['curvature']),"
+            " K.vertex_normals_faces.stats.cache_hits.__len__(), kernel_cache_dirs())\n")
+    env = _env(PYTHONPATH=tmp_path / "site", XDG_CACHE_HOME=xdg)
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                           timeout=300, cwd=tmp_path) for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr
+    first, second = (r.stdout.strip() for r in runs)
+    assert first.startswith("['wovenscan.curvature._kernels'] [] 0")
+    assert second.startswith("[] [] 1")  # loaded from the cache, not compiled again
+    assert str(xdg / "numba") in first
+    assert list((xdg / "numba").rglob("*vertex_normals_faces*.nbi"))
+    assert not (pkg / "curvature" / "__pycache__").is_dir()
+
+
+@pytest.mark.slow
+def test_process_says_once_that_it_compiles_and_not_when_the_cache_is_warm(tmp_path):
+    from _sample_scene import curvature_scene
+
+    folder = curvature_scene(tmp_path)
+    env = _env(NUMBA_CACHE_DIR=tmp_path / "numba-cache")
+    cmd = [sys.executable, "-m", "wovenscan", "process", str(folder), "--no-pictures", "--no-progress"]
+    cold = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+    warm = subprocess.run(cmd + ["--force"], capture_output=True, text=True, env=env, timeout=900)
+    assert cold.returncode == 0 and warm.returncode == 0, cold.stderr + warm.stderr
+    assert cold.stderr.count(NOTICE) == 1
+    assert "curvature kernels once" in cold.stderr
+    assert NOTICE not in warm.stderr
