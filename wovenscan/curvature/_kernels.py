@@ -322,6 +322,22 @@ def _phi_d3(u, v, out):
     out[9] = v3
 
 
+@njit(cache=True, error_model="numpy")
+def _fit_in_frame(dx, dy, dz, w, m, e1, e2, e3, r, M, L, b, c, xs, ys, zs, MI, mom, nb):
+    """The frame of normal ``e3`` (into ``e1``, ``e2``), the height fit of ``nb`` terms
+    (6 quadric, 10 cubic) assembled, factorised (``L``) and solved (``c``); False when
+    the normal matrix is not positive definite."""
+    _frame(e3, e1, e2)
+    if nb == 6:
+        _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+    else:
+        _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
+    if not _chol(M, L, nb):
+        return False
+    _cho_solve(L, b, c, nb)
+    return True
+
+
 @njit(cache=True)
 def _gather(P, Nref, start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform, dx, dy, dz, w, sums):
     """Neighbours of (cx, cy, cz) within sqrt(r2) in the cells [x0..x1] x [y0..y1] x [z0..z1].
@@ -455,14 +471,8 @@ def _fit_range(C, P, Nref, order_start, r, uniform, correction, want_var, want_r
         if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
             nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
         e3[0], e3[1], e3[2] = -nrm[0], -nrm[1], -nrm[2]
-        _frame(e3, e1, e2)
-        if nb == 6:
-            _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
-        else:
-            _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
-        if not _chol(M, L, nb):
+        if not _fit_in_frame(dx, dy, dz, w, m, e1, e2, e3, r, M, L, b, c, xs, ys, zs, MI, mom, nb):
             continue
-        _cho_solve(L, b, c, nb)
         fx, fy = c[1] / r, c[2] / r
         if np.sqrt(fx * fx + fy * fy) > refine_tilt:
             g0 = e3[0] - fx * e1[0] - fy * e2[0]
@@ -470,14 +480,8 @@ def _fit_range(C, P, Nref, order_start, r, uniform, correction, want_var, want_r
             g2_ = e3[2] - fx * e1[2] - fy * e2[2]
             gn = np.sqrt(g0 * g0 + g1 * g1 + g2_ * g2_)
             e3[0], e3[1], e3[2] = g0 / gn, g1 / gn, g2_ / gn
-            _frame(e3, e1, e2)
-            if nb == 6:
-                _assemble_d2(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
-            else:
-                _assemble_d3(dx, dy, dz, w, m, e1, e2, e3, r, M, b, xs, ys, zs, MI, mom)
-            if not _chol(M, L, nb):
+            if not _fit_in_frame(dx, dy, dz, w, m, e1, e2, e3, r, M, L, b, c, xs, ys, zs, MI, mom, nb):
                 continue
-            _cho_solve(L, b, c, nb)
         if correction:
             fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
             s2xx = fxx * fxx + fxy * fxy
