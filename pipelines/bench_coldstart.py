@@ -51,6 +51,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     rows = []
     load = os.getloadavg()[0]
+    started = time.strftime("%Y-%m-%d %H:%M")
     for k in range(a.repeat):
         with tempfile.TemporaryDirectory(prefix="wovenscan-coldstart-") as tmp:
             tmp = Path(tmp)
@@ -76,7 +77,7 @@ def main(argv=None) -> int:
         w.writerows(rows)
     lines = [f"# Cold and warm start of `wovenscan process {Path(a.scene).name}`", "",
              f"`{' '.join(['python', 'pipelines/bench_coldstart.py'] + (argv or sys.argv[1:]))}`; "
-             f"{time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, load average at start "
+             f"{started}, {os.cpu_count()} cores, load average at start "
              f"{load:.1f}. Wall clock of a fresh process each, and its CPU time.", "",
              "| round | run | wall (s) | CPU (s) | compile notice printed | load average before → after |",
              "|---|---|---|---|---|---|"]

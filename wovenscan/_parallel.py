@@ -1,12 +1,11 @@
 """Compiled kernels run over independent index ranges on a few Python threads.
 
 numba's ``parallel=True`` (parfors) multiplies the compile time of a large kernel: the
-quadric fit compiled in 24 s CPU as a serial ``nogil`` kernel against 56 s as a parfor
-(both without IR inlining), and about 15 s against 24 s with it, for the same run time
-(``pipelines/results/coldstart.md``). A serial kernel that releases the GIL
-(``@njit(nogil=True)``), called on disjoint ranges of its work items from a thread pool,
-runs on every core as well and compiles once like any serial kernel; it also never
-starts numba's threading layer (nor its TBB probe).
+quadric fit compiles in 23.8 s CPU as a parfor and in 14.5 s as a serial kernel, for the
+same run time (``pipelines/results/coldstart_profile.md``). A serial kernel that
+releases the GIL (``@njit(nogil=True)``), called on disjoint ranges of its work items
+from a thread pool, runs on every core as well and compiles like any serial kernel; it
+also never starts numba's threading layer (nor its TBB probe).
 
 Each range is computed on its own (the kernels write disjoint rows of their outputs), so
 the result does not depend on the number of threads.
