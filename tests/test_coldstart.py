@@ -102,3 +102,32 @@ def test_process_says_once_that_it_compiles_and_not_when_the_cache_is_warm(tmp_p
     assert cold.stderr.count(NOTICE) == 1
     assert "curvature kernels once" in cold.stderr
     assert NOTICE not in warm.stderr
+
+
+_ONE_SIGNATURE = """
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from wovenscan.deviation import MeshDistance, _bvh
+
+t = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
+V = np.array([[10.0 * np.cos(a), 10.0 * np.sin(a), h] for h in np.linspace(-5.0, 5.0, 8) for a in t])
+F = [(i * 24 + j, i * 24 + (j + 1) % 24, (i + 1) * 24 + j) for i in range(7) for j in range(24)]
+F += [((i + 1) * 24 + j, i * 24 + (j + 1) % 24, (i + 1) * 24 + (j + 1) % 24)
+      for i in range(7) for j in range(24)]
+q = np.random.default_rng(17).normal(size=(2000, 3)) * 8.0
+for width in (4, 2):
+    assert (MeshDistance(V, np.array(F), bvh_width=width).query(q, workers=1).distance >= 0).all()
+print({name: [str(s) for s in obj.signatures] for name, obj in vars(_bvh).items()
+       if isinstance(obj, CPUDispatcher) and len(obj.signatures) != 1
+       and obj.targetoptions.get("inline") != "always"})
+"""
+
+
+def test_each_bvh_kernel_is_compiled_for_one_signature(tmp_path):
+    # a second specialisation (an int32 index, a literal argument) is a second compile
+    # on every fresh install; on a fresh cache (where every kernel called is compiled
+    # and listed) the queries of both tree widths reach every kernel once
+    r = subprocess.run([sys.executable, "-c", _ONE_SIGNATURE], capture_output=True, text=True,
+                       env=_env(NUMBA_CACHE_DIR=tmp_path / "numba-cache"), timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "{}"

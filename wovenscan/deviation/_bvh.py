@@ -576,9 +576,9 @@ def _query_wide_blocks(pts, centre, order, WB, WC, perm, T, deg, tri, margin, bl
             i = order[ii]
             qx = pts[ii, 0] - centre[0]; qy = pts[ii, 1] - centre[1]; qz = pts[ii, 2] - centre[2]
             best = np.inf
-            bj = -1
+            bj = np.int64(-1)  # typed, not literal: _leaf gets one specialisation
             bface = imax
-            bv = 0.0; bw = 0.0; bf = 0
+            bv = 0.0; bw = 0.0; bf = np.int64(0)
             bound = np.inf
             pairs = 0
             if prev >= 0:
