@@ -322,6 +322,7 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
     batched numpy version of the same arithmetic, which the tests compare it with, is
     ``tests/_curvature_reference.py:quadric_fits_numpy``.
     """
+    from .._parallel import num_threads
     from . import _kernels
 
     r = float(radius)
@@ -340,7 +341,8 @@ def _quadric_fits(points, tree, centre_idx, ref_normals, radius, *, correction=T
     res = _kernels.fit_centres(C, np.ascontiguousarray(npts[order]), np.ascontiguousarray(ref_n[order]),
                                start, r, weight == "uniform", bool(correction), bool(want_var),
                                bool(want_residual), int(min_neighbours), _REFINE_TILT,
-                               PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32)
+                               PA, PB, MA, MB, MI, lo, dims, float(size), int(1.5 * est) + 32,
+                               threads=num_threads())
     cols = {k: np.ascontiguousarray(res[:, j]) for j, k in enumerate(_kernels.COLS[:7])}
     if not want_var:
         cols["var_factor"][:] = np.nan
@@ -736,12 +738,13 @@ def _carry_to_nodes(surf: _Surface, fit: QuadricFits, centres, spacing: float, r
 def _interpolate(points, sites, values, scale, k=8):
     """Values ``(m, nv)`` at ``sites`` carried to ``points``: Gaussian weights
     ``exp(-(d / scale)^2)`` over the ``k`` nearest sites (compiled grid search)."""
+    from .._parallel import num_threads
     from . import _kernels
 
     order, start, lo, dims, size = _kernels.build_grid(sites, 2.0 * scale, max(8 * len(sites), 1 << 12))
     return _kernels.knn_interpolate(points, np.ascontiguousarray(sites[order]),
                                     np.ascontiguousarray(values[order]), start, lo, dims, float(size),
-                                    int(k), float(scale))
+                                    int(k), float(scale), threads=num_threads())
 
 
 def _cotan(pts, faces, normals, area, cot):
