@@ -88,13 +88,11 @@ def test_stiffness_scene_chooses_coarsest_h_from_two_solver_levels(tmp_path):
     from wovenscan.geometry import corner_mesh
     from wovenscan.pipeline import process
 
-    from wovenscan.pipeline.impl_model import prolong
-
     k = {}
     coarse = solver.rest_shape(corner_mesh(3, h=6.5))
     fine = corner_mesh(3, h=3.25)  # the finer level starts from the coarse shape
     rests = {6.5: coarse,
-             3.25: solver.rest_shape(fine.with_vertices(prolong(coarse.sheet, fine)), n_starts=1)}
+             3.25: solver.rest_shape(fine, start=coarse.sheet)}
     for h, rest in rests.items():
         k[h] = solver.linear_stiffness(rest.sheet, load="axial", rest=rest).k0
     est = abs(k[6.5] - k[3.25]) / abs(k[3.25]) / (1 - 0.5)  # first order assumed
@@ -132,8 +130,10 @@ def test_prolong_is_exact_for_the_folded_embedding():
 
 
 def test_finer_levels_start_from_the_coarser_shape_with_one_start(monkeypatch):
-    """The adaptive rest shape solves the coarsest level with the solver's own starts and
-    every finer level once, from the coarser solution carried onto the finer mesh."""
+    """The adaptive rest shape solves the coarsest level with the solver's own search and
+    every finer level once, from the coarser solution (``start``: carried onto the finer
+    mesh by the solver); an explicit ``n_starts`` keeps the multi-start path, one start
+    from the prolonged shape."""
     import types
 
     from wovenscan import solver
@@ -142,10 +142,12 @@ def test_finer_levels_start_from_the_coarser_shape_with_one_start(monkeypatch):
     calls = []
 
     def fake_rest_shape(sheet, **kw):
-        calls.append({"h": sheet.meta["h"], "n_starts": kw.get("n_starts"),
+        calls.append({"h": sheet.meta["h"], "n_starts": kw.get("n_starts"), "start": kw.get("start"),
                       "vertices": sheet.vertices.copy(), "sheet": sheet})
-        # a "solved" shape: the start bent by a smooth field (so levels differ a little)
-        V = sheet.vertices + 0.01 * np.sin(sheet.vertices[:, [1, 2, 0]] / 20.0)
+        # a "solved" shape: the start (the prolonged coarser shape, like the solver's
+        # seed) bent by a smooth field (so levels differ a little)
+        X = sheet.vertices if kw.get("start") is None else impl_model.prolong(kw["start"], sheet)
+        V = X + 0.01 * np.sin(X[:, [1, 2, 0]] / 20.0)
         return types.SimpleNamespace(sheet=sheet.with_vertices(V), energy=1.0, iterations=3,
                                      residual=0.0, max_seam_gap=0.0, converged=True,
                                      candidates=[{}])
@@ -156,13 +158,37 @@ def test_finer_levels_start_from_the_coarser_shape_with_one_start(monkeypatch):
               "max_levels": 3}
     out = impl_model.rest_shape({}, params, None)
     assert [c["h"] for c in calls] == [13.0, 6.5, 3.25]
-    assert [c["n_starts"] for c in calls] == [None, 1, 1]
+    assert [c["n_starts"] for c in calls] == [None, None, None]
+    assert calls[0]["start"] is None
     for prev, cur in zip(calls, calls[1:]):
-        solved_prev = prev["sheet"].vertices + 0.01 * np.sin(prev["sheet"].vertices[:, [1, 2, 0]] / 20.0)
-        expect = impl_model.prolong(prev["sheet"].with_vertices(solved_prev), cur["sheet"])
-        np.testing.assert_array_equal(cur["vertices"], expect)
+        X = prev["vertices"] if prev["start"] is None else impl_model.prolong(prev["start"], prev["sheet"])
+        np.testing.assert_array_equal(cur["start"].vertices, X + 0.01 * np.sin(X[:, [1, 2, 0]] / 20.0))
+        # the solver gets the level's own mesh (its embedding), the start beside it
+        np.testing.assert_array_equal(cur["vertices"], cur["sheet"].vertices)
+        assert cur["start"].n_vertices == prev["sheet"].n_vertices
     solves = out.metrics["solves"]
     assert [s["start"] for s in solves] == ["solver default starts"] + \
         ["prolonged from the coarser level"] * 2
     assert set(out.artifacts["timings"]) == {"solve h=13 mm", "solve h=6.5 mm",
                                              "solve h=3.25 mm"}
+
+
+def test_explicit_n_starts_keeps_one_multistart_from_the_prolonged_shape(monkeypatch):
+    import types
+
+    from wovenscan import solver
+    from wovenscan.pipeline import impl_model
+
+    calls = []
+
+    def fake_rest_shape(sheet, **kw):
+        calls.append({"n_starts": kw.get("n_starts"), "start": kw.get("start"), "vertices": sheet.vertices.copy()})
+        return types.SimpleNamespace(sheet=sheet, energy=1.0, iterations=3, residual=0.0, max_seam_gap=0.0,
+                                     converged=True, candidates=[{}])
+
+    monkeypatch.setattr(solver, "rest_shape", fake_rest_shape)
+    params = {"prototype": {"corner": "Bi3", "woven": True}, "h": None, "h_max": 13.0,
+              "deviation_tolerance": 1e-12, "target": "deviation", "seed": 0, "max_levels": 2, "n_starts": 2}
+    impl_model.rest_shape({}, params, None)
+    assert [c["n_starts"] for c in calls] == [2, 1]
+    assert [c["start"] for c in calls] == [None, None]

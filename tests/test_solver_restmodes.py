@@ -193,3 +193,40 @@ def test_wave_numbers_and_coarse_mesh():
     c = RM.coarse_sheet(fine)
     assert c is not None and c.n_vertices <= RM.COARSE_MAX_FRACTION * fine.n_vertices
     assert RM.coarse_sheet(c) is None  # the mesher's floor: no coarser mesh
+
+
+def test_start_from_a_solved_state_of_the_same_mesh_is_a_fixed_point(bi3):
+    """A converged mode prolonged onto its own mesh is already an equilibrium: the
+    mesh-level continuation (``start=``) returns it in at most a few iterations, with the
+    same energy and seams closed."""
+    a = rest_shape(bi3)
+    b = rest_shape(bi3, start=a.sheet)
+    assert b.converged and b.method == "deflation" and len(b.modes) == 1
+    assert b.energy == pytest.approx(a.energy, rel=1e-9)
+    assert b.stats["iterations"] <= 3, b.stats
+    assert b.modes[0]["seeds"][0].startswith("prolonged")
+    assert _seam_gap(bi3, b.sheet.vertices) <= TOL.seam_gap_rtol * bi3.lbar
+    with pytest.raises(Exception, match="start"):
+        rest_shape(bi3, start=a.sheet, n_starts=1)
+
+
+def test_coarse_mode_prolonged_onto_a_finer_mesh_keeps_its_wave_number():
+    coarse = rest_shape(corner_mesh(5, h=10.0), waves=(2,))
+    fine = corner_mesh(5, h=6.5)
+    r = rest_shape(fine, start=coarse.sheet)
+    assert r.converged and r.modes[0]["waves"] == 2
+    assert r.modes[0]["residual"] <= 1e-6
+    assert _seam_gap(fine, r.sheet.vertices) <= TOL.seam_gap_rtol * fine.lbar
+
+
+def test_stagnation_needs_a_flat_residual_near_the_tolerance():
+    from wovenscan.solver.solve import _STALL_ITER, _stagnated
+
+    tol = TOL.replaced(force_rtol=1e-10)
+    flat = [1.0] + [2e-8 * (0.99 ** k) for k in range(_STALL_ITER + 1)]
+    assert _stagnated(flat, 60.0, tol)  # 2e-8 N against a 6e-9 N tolerance, falling 1 % a step
+    falling = [1.0] + [2e-8 * (0.5 ** k) for k in range(_STALL_ITER + 1)]
+    assert not _stagnated(falling, 60.0, tol)  # still converging: keep iterating
+    far = [1.0] + [1e-3] * (_STALL_ITER + 1)
+    assert not _stagnated(far, 60.0, tol)  # flat but far from equilibrium: not converged
+    assert not _stagnated(flat[:_STALL_ITER], 60.0, tol)

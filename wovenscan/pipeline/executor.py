@@ -417,14 +417,19 @@ def _model_cost(node, scan_factor: float) -> float:
     name = node.stage.name
     if name == "rest_shape":
         n = _corner_n(node.params)
+        # the default mode search of n > 4 costs about the 4-start multi-start it replaced
+        # (0.9-1.5x on Bi5/Bi6 at h = 10 mm, pipelines/results/restshape.md)
         starts = node.params.get("n_starts") or (4 if n > 4 else 1)
         per_start = 0.1 * n ** 2.5  # at h = L/10: Bi2 0.6, Bi3 1.6, Bi5 5.6 s per start
         h = node.params.get("h")
         if h is not None:
             return per_start * starts * (6.5 / max(float(h), 0.1)) ** 2
-        # adaptive: the coarse level's starts, and the finer level (4x the nodes) from
-        # the prolonged coarse shape, ~2.7 starts' worth (Bi5: 22 s + 15 s)
-        return per_start * (starts + 2.7 * (int(node.params.get("max_levels") or 2) - 1))
+        # adaptive: the coarse level's search, and each finer level (4x the nodes) from
+        # the prolonged coarse mode: ~2.7 starts' worth by one line-search Newton start
+        # (Bi5: 22 s + 15 s), 1.7x that by the modified Newton with its stability check
+        # (Bi3, Bi5 at L/20 in the same run: 4.3 vs 2.4 s, 12.7 vs 7.3 s)
+        fine = 2.7 if node.params.get("n_starts") else 4.6
+        return per_start * (starts + fine * (int(node.params.get("max_levels") or 2) - 1))
     if name == "stiffness":
         return 1.0
     if name == "report":

@@ -99,9 +99,9 @@ def prolong(coarse, fine) -> np.ndarray:
 
 
 def _solve(proto: dict, h: float, params: dict, *, start=None, log: list | None = None):
-    """Rest shape at mesh size ``h``; with ``start`` (a solved coarser sheet) one solve
-    from that shape carried onto the new mesh (its mode is kept), else the solver's
-    default starts."""
+    """Rest shape at mesh size ``h``; with ``start`` (a solved coarser sheet) one
+    modified-Newton solve from that shape carried onto the new mesh (its mode is kept;
+    ``rest_shape(start=...)``), else the solver's default search."""
     import time
 
     from .. import solver
@@ -109,7 +109,9 @@ def _solve(proto: dict, h: float, params: dict, *, start=None, log: list | None 
     t0 = time.perf_counter()
     sheet = build_sheet(proto, h, seed=int(params.get("seed", 0)))
     kw = {"seed": int(params.get("seed", 0)), "material": proto.get("material")}
-    if start is not None:
+    if start is not None and params.get("n_starts") is None:
+        kw["start"] = start
+    elif start is not None:  # the multi-start path asked for: one start, the prolonged shape
         sheet = sheet.with_vertices(prolong(start, sheet))
         kw["n_starts"] = 1
     elif params.get("n_starts") is not None:
@@ -121,6 +123,7 @@ def _solve(proto: dict, h: float, params: dict, *, start=None, log: list | None 
                 "n_vertices": int(sheet.n_vertices),
                 "iterations": int(getattr(res, "iterations", -1)),
                 "n_starts": int(kw.get("n_starts") or len(getattr(res, "candidates", ()) or [0])),
+                "method": getattr(res, "method", ""),
                 "start": "prolonged from the coarser level" if start is not None
                 else "solver default starts", "converged": bool(res.converged)})
     return res

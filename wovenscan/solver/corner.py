@@ -349,7 +349,7 @@ def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
                tol=TOL, waves=None, section=None, method: str = "auto", restarts: int | None = None,
-               coarse="auto") -> RestShapeResult:
+               coarse="auto", start: SheetMesh | None = None) -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
     Parameters
@@ -371,6 +371,10 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
     coarse : "auto", SheetMesh or None
         "deflation": the coarse mesh of the mesh-level continuation ("auto": the same
         corner at 4 h where that has at most half the vertices; None: none).
+    start : SheetMesh, optional
+        "deflation": a solved state of the same sheet on a coarser mesh; its shape,
+        carried onto this mesh, is the one seed (mesh-level continuation: the coarse
+        mode is kept; :func:`~wovenscan.solver.restmodes.search_modes`).
     n_starts : int, optional
         "multistart": number of starts from the embedding (the first unperturbed, the
         others with random out-of-plane bumps); default 1 for n ≤ 4 and 4 for the
@@ -404,13 +408,15 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         method = "multistart" if n_starts is not None else "deflation"
     if method == "deflation":
         return _rest_deflation(sheet, seed=seed, material=material, woven=woven, max_iter=max_iter, tol=tol,
-                               waves=waves, restarts=restarts, coarse=coarse, section=section)
+                               waves=waves, restarts=restarts, coarse=coarse, section=section, start=start)
+    if start is not None:
+        raise SolverError('start: a prolonged start is solved by method="deflation" (give no n_starts)')
     return _rest_multistart(sheet, n_starts=n_starts, seed=seed, material=material, woven=woven,
                             amplitude=amplitude, max_iter=max_iter, tol=tol, waves=waves, section=section)
 
 
 def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, waves, restarts,
-                    coarse, section=None) -> RestShapeResult:
+                    coarse, section=None, start=None) -> RestShapeResult:
     """rest_shape(method="deflation"): the lowest stable mode of the systematic search."""
     from .restmodes import search_modes
 
@@ -421,7 +427,7 @@ def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, w
     if int(restarts) < 0:
         raise SolverError(f"restarts: must be >= 0, got {restarts}")
     found = search_modes(sheet, material=material, woven=woven, seed=seed, waves=waves, restarts=int(restarts),
-                         tol=tol, max_iter=max_iter, coarse=coarse, section=section)
+                         tol=tol, max_iter=max_iter, coarse=coarse, section=section, start=start)
     modes = found.modes
     lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(sheet.vertices, axis=0)))
     _, _, text = supports_321(sheet.vertices, sheet.centre)

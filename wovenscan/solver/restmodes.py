@@ -336,7 +336,7 @@ def _record(fine: _Level, sys, u, label, iterations, modes, waves, lbar):
 
 def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, waves=None, restarts: int = 0,
                  tol=TOL, max_iter: int = 1000, coarse="auto", ladder=THICKNESS_LADDER,
-                 section=None) -> ModeSearch:
+                 section=None, start: SheetMesh | None = None) -> ModeSearch:
     """Distinct rest modes of a sheet by deflated, continued modified-Newton solves
     from the k-wave seeds (module docstring).
 
@@ -352,6 +352,12 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     ladder : tuple of float
         Thickness factors of the continuation, ending with 1 ("auto" coarse on a sheet
         with n ≤ 4: none).
+    start : SheetMesh, optional
+        A solved state of the same sheet on another mesh (a mode of a coarser level):
+        its shape carried onto this mesh (:func:`wovenscan.geometry.transfer.prolong`)
+        is the only seed, solved by the modified Newton on this mesh alone (no coarse
+        level, no thickness ladder) -- the mesh-level continuation of an adaptive
+        refinement, which keeps the coarse level's mode.
     """
     from ..geometry.transfer import prolong
     from .corner import _wave_number
@@ -365,8 +371,12 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     fine = _level(sheet, material, woven, section)
     n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
     auto = isinstance(coarse, str) and coarse == "auto"
-    plain = n_topo <= 4 and auto
-    if plain:
+    plain = n_topo <= 4 and auto and start is None
+    if start is not None:
+        if not isinstance(start, SheetMesh):
+            raise SolverError(f"start: expected a solved SheetMesh, got {type(start).__name__}")
+        crs, ladder = None, (1.0,)
+    elif plain:
         crs, ladder = None, (1.0,)
     else:
         crs = coarse_sheet(sheet) if auto else coarse
@@ -378,8 +388,12 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     def waves_of(x):
         return _wave_number(sheet, x) if n_topo > 4 else 0
 
-    for label, k in _seeds(sheet, waves):
-        X = first.sheet.vertices if k is None else _saddle(first.sheet, k, seed)
+    seeds = [(f"prolonged from {start.n_vertices} vertices", None)] if start is not None else _seeds(sheet, waves)
+    for label, k in seeds:
+        if start is not None:
+            X = prolong(start, sheet)
+        else:
+            X = first.sheet.vertices if k is None else _saddle(first.sheet, k, seed)
         if isinstance(X, str):
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": f"skipped: {X}", "mode": -1, "level": "seed"})

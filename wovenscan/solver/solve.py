@@ -620,6 +620,24 @@ class Deflation:
         return 1.0 / den if abs(den) > 1e-3 else math.copysign(1e3, den)
 
 
+#: a modified-Newton residual that has not halved over this many iterations while
+#: within _STALL_RTOL_FACTOR of the force tolerance is at its round-off floor
+_STALL_ITER, _STALL_RTOL_FACTOR = 8, 1e2
+
+
+def _stagnated(history, fscale, tol: Tolerances) -> bool:
+    """Whether the residual has stopped falling at the level of round-off: it has not
+    halved over the last ``_STALL_ITER`` iterations and is within ``_STALL_RTOL_FACTOR``
+    of the force tolerance. Where the tangent has a near-zero eigenvalue (the sliding
+    of a saddle's wave, lowest eigenvalue ~1e-7 N/mm) the residual of the banded woven
+    Bi6 at h = 5 mm stalls at ~2e-8 N, 3.6× a tolerance of 1e-10 relative, and fell
+    by 1 % an iteration there for 300 iterations."""
+    if len(history) <= _STALL_ITER:
+        return False
+    lim = tol.force_rtol * fscale + tol.force_floor
+    return history[-1] <= _STALL_RTOL_FACTOR * lim and history[-1] > 0.5 * history[-1 - _STALL_ITER]
+
+
 def _shifted_step(fac: "_ShiftedLDL", K, gf, sigma, definite: bool = True):
     """Step of the smallest shift on the ×4 ladder from ``sigma`` with a positive
     definite factor (``definite``; else any accurate factor): (d, sigma), d None when
@@ -738,6 +756,8 @@ def _modified_newton(sys: _System, u, tol: Tolerances, max_iter: int, history, f
         history.append(rn)
         if _converged(rn, alpha * _norm(d), fscale, ref, tol) and deflation is None:
             return u, True, it, "converged"
+        if deflation is None and _stagnated(history, fscale, tol):
+            return u, True, it, "converged (residual stagnated at round-off)"
         if alpha == 1.0 and deflation is None and chord > 0:
             u, gf, pot, rn, taken = _chord_steps(sys, fac, u, gf, pot, rn, chord, gain, stats, history)
             if taken:
