@@ -15,7 +15,9 @@ wrapping its solver), energies of the kept mode and of the other modes found, th
 wave numbers and the kept mode's stability.
 
 Usage: ``python pipelines/bench_restshape.py [--h 5 10] [--corners 2 3 4 5 6 7 8]
-[--assemblies] [--quick] [--name NAME]``. Writes ``pipelines/results/NAME.{md,csv}``
+[--assemblies [NAME ...]] [--quick] [--name NAME]``; ``target_s`` is the issue's target
+(Bi5-Bi8 at h = 5 mm: 10 s; an assembly: 5 x its corner count x Bi3's time at the same
+h in the same run, so run Bi3 with the assemblies). Writes ``pipelines/results/NAME.{md,csv}``
 (default ``restshape``).
 """
 
@@ -37,8 +39,12 @@ from wovenscan.solver import rest_shape  # noqa: E402
 from wovenscan.solver import solve as solve_mod  # noqa: E402
 
 RESULTS = ROOT / "pipelines" / "results"
-FIELDS = ("case", "h", "vertices", "method", "time_s", "iterations", "factorizations", "energy", "waves",
-          "stable", "lowest_eigenvalue", "modes", "other_modes", "converged", "load_1min")
+FIELDS = ("case", "h", "vertices", "method", "time_s", "target_s", "iterations", "factorizations", "energy",
+          "waves", "stable", "lowest_eigenvalue", "modes", "other_modes", "max_seam_strain", "converged",
+          "load_1min")
+#: the issue's targets (s): Bi5-Bi8 at h = 5 mm, and an assembly within this many times its
+#: corner count x Bi3's time at the same h (same run)
+TARGET_SADDLE_S, TARGET_ASSEMBLY_PER_CORNER = 10.0, 5.0
 
 
 class _CountSolves:
@@ -83,8 +89,21 @@ def _run(sheet, method: str) -> dict:
             "waves": kept["waves"] if kept else "", "stable": kept.get("stable", "") if kept else "",
             "lowest_eigenvalue": kept.get("lowest_eigenvalue", "") if kept else "",
             "modes": len(r.modes),
+            "max_seam_strain": kept.get("max_seam_strain", r.max_seam_strain) if kept else r.max_seam_strain,
             "other_modes": "; ".join(f"{m['energy']:.4f} (k={m['waves']})" for m in others),
             "converged": r.converged, "load_1min": round(os.getloadavg()[0], 1)}
+
+
+def _target(case, h, sheet, method, rows):
+    """The issue's time target of a case (s), or "" where it has none (or no Bi3 of the
+    same h and method ran before it)."""
+    if case in ("Bi5", "Bi6", "Bi7", "Bi8") and h == 5.0:
+        return TARGET_SADDLE_S
+    if case.startswith("Bi"):
+        return ""
+    bi3 = next((r for r in rows if r["case"] == "Bi3" and r["h"] == h and r["method"] == method), None)
+    n = int(sheet.meta.get("n_units", 0)) if isinstance(sheet.meta, dict) else 0
+    return round(TARGET_ASSEMBLY_PER_CORNER * n * bi3["time_s"], 2) if bi3 and n else ""
 
 
 def _fmt(v):
@@ -123,13 +142,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--h", type=float, nargs="+", default=[5.0, 10.0], help="mesh sizes (mm)")
     ap.add_argument("--corners", type=int, nargs="+", default=[2, 3, 4, 5, 6, 7, 8])
-    ap.add_argument("--assemblies", action="store_true", help="add column8, elbow, surface_I")
+    ap.add_argument("--assemblies", nargs="*", default=None,
+                    help="add assemblies (no names: column8, elbow, surface_I)")
+    ap.add_argument("--assembly-max-vertices", type=int, default=60000,
+                    help="skip an assembly mesh with more vertices (default 60000)")
     ap.add_argument("--quick", action="store_true", help="Bi3 and Bi5 at h = 10 only")
     ap.add_argument("--methods", nargs="+", default=["deflation", "multistart"],
                     choices=["deflation", "multistart"], help="methods to run (default both)")
     ap.add_argument("--name", default="restshape", help="table name under pipelines/results/ (default restshape)")
     args = ap.parse_args(argv)
-    cases = [f"Bi{n}" for n in args.corners] + (["column8", "elbow", "surface_I"] if args.assemblies else [])
+    assemblies = [] if args.assemblies is None else (args.assemblies or ["column8", "elbow", "surface_I"])
+    cases = [f"Bi{n}" for n in args.corners] + assemblies
     hs = args.h
     if args.quick:
         cases, hs = ["Bi3", "Bi5"], [10.0]
@@ -142,8 +165,12 @@ def main(argv=None):
     for h in hs:
         for case in cases:
             sheet = _sheet(case, h)
+            if not case.startswith("Bi") and sheet.n_vertices > args.assembly_max_vertices:
+                print(f"skipped {case} at h={h:g}: {sheet.n_vertices} vertices", flush=True)
+                continue
             for method in args.methods:
                 row = {"case": case, "h": h, "vertices": sheet.n_vertices, **_run(sheet, method)}
+                row["target_s"] = _target(case, h, sheet, method, rows)
                 rows.append(row)
                 print(" ".join(f"{k}={_fmt(row.get(k, ''))}" for k in FIELDS), flush=True)
             header = (f"# Rest shape: systematic mode search (deflation) vs multi-start\n\n"
