@@ -55,13 +55,21 @@ def main(argv=None):
     ap.add_argument("--to", type=float, default=10.0)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--append", action="store_true", help="keep the rows already in compression.csv")
     a = ap.parse_args(argv)
+    out = Path(a.out)
     rows = []
+    if a.append and (out / "compression.csv").exists():
+        with open(out / "compression.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
     for h in a.h:
         row = one(h, a.to, a.steps)
         rows.append(row)
         print(" ".join(f"{k}={row[k]}" for k in FIELDS), flush=True)
-    out = Path(a.out)
+        _write(out, rows, a)
+
+
+def _write(out: Path, rows: list, a) -> None:
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "compression.csv.tmp"
     with open(tmp, "w", newline="") as fh:
@@ -74,8 +82,8 @@ def main(argv=None):
              "", "| " + " | ".join(FIELDS) + " |", "|" + "---|" * len(FIELDS)]
     lines += ["| " + " | ".join(str(r[k]) for k in FIELDS) + " |" for r in rows]
     if len(rows) >= 2:
-        n = np.array([r["nodes"] for r in rows], float)
-        t = np.array([r["path_s"] for r in rows], float)
+        n = np.array([float(r["nodes"]) for r in rows])
+        t = np.array([float(r["path_s"]) for r in rows])
         p = np.polyfit(np.log(n), np.log(t), 1)[0]
         lines += ["", f"Path time grows as nodes^{p:.2f} over this range."]
     tmp = out / "compression.md.tmp"

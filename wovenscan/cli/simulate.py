@@ -1,4 +1,4 @@
-"""``wovenscan simulate``: bar-and-hinge rest shapes and linear stiffness of corners.
+"""``wovenscan simulate``: bar-and-hinge rest shapes, linear stiffness and compression of corners.
 
     wovenscan simulate rest bi3 --out DIR [--h 5] [--continuous] [--starts N] [--seed S]
     wovenscan simulate compression bi3 [--woven|--continuous] --to MM [--unload] [--steps N] [--plastic] --out DIR
@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import re
 
-HELP = "bar-and-hinge simulation of corners: self-morphing rest shape, linear stiffness K_0"
+HELP = "bar-and-hinge simulation of corners: self-morphing rest shape, linear stiffness K_0, compression path"
 
 #: the paper's reported values (Tu & Filipov), printed for comparison only
 PAPER = {"axial": {"ratio": 1.5, "e_stretch": 0.82}, "bending": {"ratio": 3.5, "e_stretch": 0.43}}
