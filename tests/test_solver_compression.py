@@ -186,3 +186,15 @@ def test_equivalent_curvature_of_a_cylinder_is_its_curvature(bending, pattern):
     pb.commit()
     after = pb.equivalent_curvature(x)[fam.name]
     assert np.allclose(after[inner], 0.4 / R, rtol=1e-9)
+
+
+def test_a_path_that_cannot_continue_stops_with_its_reason_and_last_converged_step():
+    from wovenscan.tolerances import TOL
+
+    # one Newton iteration per try and an unreachable residual: every step after Δ = 0 fails
+    r = compression_path(_hinge(), 0.3, steps=6, max_cuts=2,
+                         tol=TOL.replaced(newton_max_iter=1, force_rtol=1e-30, force_floor=1e-30, disp_rtol=1e-30))
+    assert not r.converged
+    assert "step cutting exhausted" in r.reason
+    assert r.last_converged_mm == r.displacement_mm[-1] < 0.3
+    assert np.isnan(r.permanent_set_mm)

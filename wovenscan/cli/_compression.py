@@ -69,11 +69,10 @@ def run_compression(args, sheet, n: int, mat, section) -> int:
     if args.plastic:
         pb = PlasticBending.for_model(setup.model, yield_curvature(mat.E, args.sigma_y, h_yield),
                                       hardening=args.hardening)
-    x_start = setup.model.x0.copy()
     r = compression_path(setup, args.to, unload=args.unload, steps=args.steps, plastic=pb, shapes_at=shapes_at)
     rec = _record(args, n, woven, mat, setup, r, h_yield)
     if args.plastic and args.unload and r.converged:
-        rec["p_norm"] = simulated_p_norm(sheet.faces, x_start, r.x_final, woven=woven, E=mat.E,
+        rec["p_norm"] = simulated_p_norm(sheet.faces, r.x_initial, r.x_final, woven=woven, E=mat.E,
                                          sigma_y=args.sigma_y, thickness=t, ribbon_width=_ribbon_width(sheet))
     with atomic_folder(out) as tmp:
         rec["shapes"] = _write_shapes(tmp, sheet, r.shapes)

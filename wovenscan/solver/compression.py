@@ -94,6 +94,11 @@ class CompressionResult:
     time_s : float
     cuts : int
         Steps halved.
+    x_initial : (n, 3) float
+        Positions at Δ = 0 (after forming, with plasticity).
+    forming_work_Nmm : float
+        Plastic work of the elements the rest shape bends beyond yield, spent at Δ = 0
+        before the test (not in ``dissipated_Nmm``).
     jumps : int
         Steps accepted at the smallest size with an energy balance still off (a
         snap-through: the released energy is the gap between work and stored +
@@ -120,6 +125,8 @@ class CompressionResult:
     time_s: float = 0.0
     cuts: int = 0
     jumps: int = 0
+    forming_work_Nmm: float = 0.0
+    x_initial: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready arrays and scalars (shapes excluded)."""
@@ -130,7 +137,8 @@ class CompressionResult:
                 "active_set_passes": self.passes.tolist(), "plastic_passes": self.plastic_passes.tolist(),
                 "n_yielding": self.n_yielding.tolist(), "converged": self.converged, "reason": self.reason,
                 "last_converged_mm": self.last_converged_mm, "permanent_set_mm": self.permanent_set_mm,
-                "time_s": self.time_s, "cuts": self.cuts, "jumps": self.jumps}
+                "time_s": self.time_s, "cuts": self.cuts, "jumps": self.jumps,
+                "forming_work_Nmm": self.forming_work_Nmm}
 
 
 def _schedule(to: float, unload: bool, steps: int, extra=()) -> list:
@@ -204,13 +212,15 @@ class _PathRun:
         self.active = None
         self.delta = 0.0
         self.e0 = 0.0
+        self.top0 = setup.top
+        self.forming_work = 0.0
 
     def _top(self, x) -> float:
         a = self.setup.apex
         return float(x[a, 2]) if a >= 0 else float(x[:, 2].max())
 
     def _plates(self, delta):
-        top = self.setup.top.moved(-delta)
+        top = self.top0.moved(-delta)
         return [top] if self.setup.bottom is None else [top, self.setup.bottom]
 
     def _solve(self, delta):
@@ -248,15 +258,31 @@ class _PathRun:
         rec.setdefault("dis", []).append(dis)
 
     def start(self):
+        """Equilibrium at Δ = 0. With plasticity, elements that the rest shape already bends
+        beyond yield (self-morphing from the flat development) first yield without the top
+        plate ("forming"); their plastic work is kept apart (``forming_work``) and the top
+        plate is re-seated on the relaxed body, so the test starts stress-free at the plate."""
+        if self.plastic is not None:
+            saved, self.top0 = self.top0, self.top0.moved(1e3 * _size(self.setup.model))
+            r, info = self._solve(0.0)
+            self.top0 = saved
+            if r is None:
+                return False, f"the initial state (forming, Δ = 0) did not converge: {info}"
+            self.forming_work = self.plastic.commit()
+            self.plastic.dissipated = 0.0
+            self.u = r.u
+            self.top0 = RigidPlate(float(r.x[:, 2].max()), -1, saved.radius, saved.centre)
         r, info = self._solve(0.0)
         if r is None:
             return False, f"the initial state (Δ = 0) did not converge: {info}"
         if self.plastic is not None:
             self.plastic.commit()
+            self.plastic.dissipated = 0.0
         self.e0 = r.energy
         self.u, self.active, self.x0_top = r.u, r.active, self._top(r.x)
         self._record(0.0, r, info)
         self._keep(0.0, "loading", r.x)
+        self.x_initial = r.x.copy()
         return True, "converged"
 
     def _keep(self, delta, branch, x):
@@ -326,10 +352,15 @@ class _PathRun:
             contact_top=arr("nt", np.int64), passes=arr("ps", np.int64), plastic_passes=arr("pp", np.int64),
             n_yielding=arr("ny", np.int64), converged=bool(ok), reason=reason, last_converged_mm=float(self.delta),
             shapes=self.shapes, x_final=x, permanent_set_mm=pset, time_s=float(elapsed), cuts=int(self.cuts),
-            jumps=int(self.jumps))
+            jumps=int(self.jumps), forming_work_Nmm=float(self.forming_work),
+            x_initial=getattr(self, "x_initial", None))
 
 
 # ============================================================================ corners
+def _size(model) -> float:
+    return float(np.linalg.norm(np.ptp(model.x0, axis=0))) or 1.0
+
+
 def _rotation_to_z(d: np.ndarray) -> np.ndarray:
     from .corner import _rotation_to_z as rot
 
