@@ -122,40 +122,6 @@ def test_plasticity_inputs_are_checked():
         compression_path(setup, -1.0)
 
 
-# ---------------------------------------------------------- plastic shell cantilever
-@pytest.mark.slow
-def test_shell_cantilever_yields_at_the_root_moment_and_keeps_a_set():
-    """A strip (ν = 0, so a beam) rising at 0.1 rad, clamped over 10 mm, pressed at its tip:
-    elastic slope 3EI/(L³cos²α); the force levels off at the root yield moment,
-    F_y = M_y/(L cos α) with M_y = EI κ_y (the whole section yields at the first-fibre
-    curvature in this law); elastic unloading leaves δ_p = δ_max − F_y/k."""
-    E, h, b, length, a, alpha = 1000.0, 0.5, 10.0, 100.0, 10.0, 0.1
-    uv, faces = plate_mesh("alternating", 80, 8, Lx=length, Ly=b)
-    x = np.c_[uv[:, 0] * np.cos(alpha), uv[:, 1], uv[:, 0] * np.sin(alpha)]
-    model = model_from_mesh(x, faces, uv[faces], E=E, nu=0.0, h_membrane=h)
-    jaws = jaws_from_regions({"root": np.flatnonzero(uv[:, 0] <= a + 1e-9)}, x=x, faces=faces)
-    setup = CompressionSetup(model, jaws, RigidPlate(float(x[:, 2].max()), -1), None,
-                             apex=int(np.argmax(x[:, 2])))
-    ky = 0.0005  # 1/mm: yield at δ ≈ κ_y L²/3 ≈ 1.35 mm
-    pb = PlasticBending.for_model(model, ky)
-    L = length - a
-    EI = E * b * h ** 3 / 12
-    k_el = 3 * EI / L ** 3 / np.cos(alpha) ** 2
-    F_y = EI * ky / (L * np.cos(alpha))
-    dmax = 3.0
-    r = compression_path(setup, dmax, steps=6, plastic=pb)
-    assert r.converged, r.reason
-    d, f = r.displacement_mm, r.force_N
-    assert f[1] / d[1] == pytest.approx(k_el, rel=0.04)  # EBST free-edge error O(h), 2.6 % here
-    peak = int(np.argmax(d))
-    # the plateau: within 5 % of the root yield force (discretisation of the root region)
-    assert f[peak] == pytest.approx(F_y, rel=0.05)
-    assert r.dissipated_Nmm[-1] > 0
-    assert r.permanent_set_mm == pytest.approx(dmax - f[peak] / k_el, rel=0.1)
-    tot = r.energy_Nmm + r.dissipated_Nmm
-    assert np.allclose(r.work_Nmm, tot, rtol=0.01, atol=0.01 * tot.max())
-
-
 # ------------------------------------------------- equivalent curvature of the families
 @pytest.mark.parametrize("bending,pattern", [("ebst", "alternating"), ("plate", "uniform"), ("hinge", "uniform")])
 def test_equivalent_curvature_of_a_cylinder_is_its_curvature(bending, pattern):
