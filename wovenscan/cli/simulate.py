@@ -81,7 +81,8 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int, default=20, help="compression: steps per branch, default 20")
     parser.add_argument("--plastic", action="store_true",
                         help="compression: elastic-plastic bending (yield at 2 sigma_y/(E h))")
-    parser.add_argument("--sigma-y", type=float, default=98.0, help="compression: yield stress (MPa), default 98")
+    parser.add_argument("--sigma-y", type=float, default=MYLAR.sigma_y,
+                        help=f"compression: yield stress (MPa), default Mylar's {MYLAR.sigma_y:g}")
     parser.add_argument("--hardening", type=float, default=0.0,
                         help="compression: linear hardening ratio, default 0 (perfectly plastic)")
     parser.add_argument("--clamp-radius", type=float, default=None,
