@@ -245,3 +245,19 @@ def test_bi3_banded_section_converges_under_refinement():
     for load, v in ks.items():
         d = np.abs(np.diff(v))
         assert d[1] < 0.6 * d[0], (load, v)
+
+
+def test_section_picks_the_bending_element_and_records_it():
+    from wovenscan.solver.sheetmodel import DEFAULT_BENDING
+
+    sheet = corner_mesh(3, h=20.0)
+    assert sheet_model(sheet).meta["bending"] == DEFAULT_BENDING
+    m = sheet_model(sheet, section={"bending": "ebst"})
+    assert m.meta["bending"] == "ebst" and m.shells is not None and m.plates is None
+    assert sheet_model(sheet, section={"kind": "edges"}).meta["bending"] == "plate"
+    with pytest.raises(SolverError, match="section.bending"):
+        sheet_model(sheet, section={"kind": "edges", "bending": "ebst"})
+    with pytest.raises(SolverError, match="unknown bending model"):
+        sheet_model(sheet, section={"bending": "dkt"})
+    r = linear_stiffness(sheet, load="bending", rest=False, prestress=False, section={"bending": "ebst"})
+    assert r.section["bending"] == "ebst" and r.load_model == "disc"
