@@ -403,9 +403,12 @@ def science(h=5.0):
     rest = {wv: rest_shape(sheet, woven=wv) for wv in (True, False)}
     paper = {"axial": (1.5, 0.82), "bending": (3.5, 0.43)}
     rows = []
-    for load, model in (("axial", "point"), ("axial", "disc"), ("bending", "point")):
-        kw = linear_stiffness(sheet, load=load, woven=True, rest=rest[True], load_model=model)
-        kc = linear_stiffness(sheet, load=load, woven=False, rest=rest[False], load_model=model)
+    for load, model in (("axial", "point"), ("axial", "disc"), ("bending", "point"), ("bending", "disc")):
+        # point: one loaded node and the three corner nodes clamped alone (the earlier set-up,
+        # for comparison); disc: linear_stiffness's defaults (pressure disc and clamp jaws of 0.1 L̄)
+        kw_ = {"load_model": model, "support_radius": 0.0 if model == "point" else None}
+        kw = linear_stiffness(sheet, load=load, woven=True, rest=rest[True], **kw_)
+        kc = linear_stiffness(sheet, load=load, woven=False, rest=rest[False], **kw_)
         rows.append({"load": load, "load_model": model, "h_mm": h, "nodes": sheet.n_vertices, "K0_woven_N_per_mm": kw.k0,
                      "K0_cont_N_per_mm": kc.k0, "K_cont_over_K_woven": kc.k0 / kw.k0,
                      "paper_ratio": paper[load][0], "E_stretch_woven": kw.e_stretch,
@@ -415,11 +418,12 @@ def science(h=5.0):
                 "Rest shapes self-morphed (3-2-1 supports), then linear analysis with the tangent at the "
                 "rest state (woven: banded section with physical extent; continuous: the solver's default "
                 "sheet, 0.3556 mm for these ribbons; E_stretch: share of the material stiffness). "
-                "load_model point: three outer corners clamped, 1 N at the centre along the "
-                "axis (axial) or at the middle of patch P1 along its normal (bending); disc (the axial "
-                "default of linear_stiffness): uniform contact pressure on a disc of 0.1 L̄ about the "
-                "centre, the corner patches clamped within the support radius. Paper values are printed "
-                "for comparison only; nothing is tuned to them.")
+                "load_model point: the three outer corner nodes clamped alone, 1 N on one node, at the "
+                "centre along the axis (axial) or at the middle of patch P1 along its normal (bending) -- "
+                "single nodes, for comparison with earlier tables only; disc (linear_stiffness's default "
+                "for both cases): uniform contact pressure on a disc of 0.1 L̄ about that node, the corners "
+                "clamped by jaws of 0.1 L̄. Paper values are printed for comparison only; nothing is tuned "
+                "to them.")
     return rows
 
 
