@@ -725,22 +725,80 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
     hm = np.broadcast_to(np.asarray(h_membrane, float), (m,))
     C, rest = el.cst_matrix(uv, E, nu, hm)
     membranes = MembraneSet(faces.copy(), rest, C, strain)
-    nodes, f1, f2, eidx, edges, nonman = build_hinges_from_faces(faces, uv)
-    areas = tri_areas(uv)
     if D_face is None:
         D_face = bending_modulus(E, nu, hm)
     D_face = np.broadcast_to(np.asarray(D_face, float), (m,))
-    edges_all, inv, face_of, local = mesh_edges(faces)
+    hg = _hinge_geometry(x, faces, uv, rest, D_face, D_edge_override, crease_mask, crease_theta0, crease_k,
+                         hinge_law)
+    plates = shells = None
+    if bending == "ebst":
+        cl = _clamped_sides(faces, clamped_edges, len(x))
+        shells = _shell_bending(x, faces, uv, D_face, nu, hg, cl, stress_free)
+        sel = hg.crease[hg.eidx] | hg.nonmanifold
+    elif bending == "plate":
+        plates = _plate_bending(faces, uv, nu, hg)
+        sel = hg.crease[hg.eidx] | hg.nonmanifold            # independent hinges: creases, non-manifold edges
+    else:
+        sel = np.ones(len(hg.nodes), bool)
+    hinges = HingeSet(hg.nodes[sel], hg.theta0[sel], hg.k[sel], law=np.full(int(sel.sum()), hg.law),
+                      kind=hg.kind[sel]) if sel.any() or bending == "hinge" else None
+    info = dict(meta or {})
+    info.update({"n_nodes": len(x), "n_faces": m, "n_edges": len(hg.edges), "n_bending_edges": len(hg.nodes),
+                 "n_nonmanifold_edges": int(hg.n_nonmanifold), "E": float(E), "nu": float(nu),
+                 "strain": strain, "membrane": "cst", "bending": bending,
+                 "hinge_calibration": _BENDING_LABELS[bending], "stress_free": bool(stress_free),
+                 "mesh_size": float(np.median(hg.L_edge))})
+    model = Model(x, None, membranes, hinges, info, plates, shells)
+    model.hinge_edges = hg.edges[hg.eidx][sel]
+    model.hinge_faces = np.stack([hg.f1, hg.f2], 1)[sel]
+    return model
+
+
+@dataclass
+class _HingeGeometry:
+    """Interior edges of a triangulated sheet as hinges, and the per-edge data every bending
+    model draws on (:func:`model_from_mesh`).
+
+    nodes : (h, 4) int -- hinge vertices (a, b, c1, c2); f1, f2 : (h,) faces on each side;
+    eidx : (h,) unique edge of each hinge; nonmanifold : (h,) bool, hinges on edges with three
+    or more faces; edges : (e, 2) unique edges; inv, counts : half-edge → edge map and faces
+    per edge (:func:`mesh_edges`); L_edge, D_edge : (e,) rest length and bending modulus;
+    crease : (e,) bool; theta0, k, kind : (h,) rest angle, stiffness and kind of each hinge;
+    law : index of the hinge law; n_nonmanifold : number of non-manifold edges.
+    """
+
+    nodes: np.ndarray
+    f1: np.ndarray
+    f2: np.ndarray
+    eidx: np.ndarray
+    nonmanifold: np.ndarray
+    edges: np.ndarray
+    inv: np.ndarray
+    counts: np.ndarray
+    L_edge: np.ndarray
+    D_edge: np.ndarray
+    crease: np.ndarray
+    theta0: np.ndarray
+    k: np.ndarray
+    kind: np.ndarray
+    law: int
+    n_nonmanifold: int
+
+
+def _hinge_geometry(x, faces, uv, rest, D_face, D_edge_override, crease_mask, crease_theta0, crease_k,
+                    hinge_law) -> _HingeGeometry:
+    """Hinges of every interior edge with rest angles π (the flat development) except at
+    non-manifold edges (the embedded angle) and creases (their own rest angle and stiffness)."""
+    nodes, f1, f2, eidx, edges, nonman = build_hinges_from_faces(faces, uv)
+    areas = tri_areas(uv)
+    _, inv, face_of, _ = mesh_edges(faces)
     counts = np.bincount(inv, minlength=len(edges))
     L_edge = np.bincount(inv, weights=rest.reshape(-1), minlength=len(edges)) / counts
     # per-edge D: mean of the faces carrying the edge, then the sheet's overrides
-    D_sum = np.bincount(inv, weights=D_face[face_of], minlength=len(edges))
-    D_e_all = D_sum / counts
+    D_e_all = np.bincount(inv, weights=D_face[face_of], minlength=len(edges)) / counts
     if D_edge_override is not None:
         D_e_all = D_edge_override(edges, D_e_all)
     crease = np.zeros(len(edges), bool) if crease_mask is None else np.asarray(crease_mask, bool)
-    law_code = HingeSet.LAWS.index(hinge_law)
-    info = dict(meta or {})
     th0_all = np.full(len(nodes), np.pi)
     kind = np.zeros(len(nodes), np.int64)
     is_nonman = np.isin(eidx, nonman)
@@ -753,47 +811,31 @@ def model_from_mesh(x, faces, face_uv, *, E=4900.0, nu=0.38, h_membrane=1.0, D_f
     k = hinge_stiffness(D_e_all[eidx], L_edge[eidx], areas[f1], areas[f2])
     if is_crease.any():
         k[is_crease] = np.asarray(crease_k, float)[eidx][is_crease] * L_edge[eidx][is_crease]
-    plates = shells = None
-    if bending == "ebst":
-        usable = (counts == 2) & ~crease
-        nbr, nbr_local = ebst.side_neighbours(faces, inv, counts, usable)
-        cl = _clamped_sides(faces, clamped_edges, len(x))
-        shells = ebst.shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=cl, stress_free=stress_free)
-        sel = is_crease | is_nonman
-        hinges = HingeSet(nodes[sel], th0_all[sel], k[sel], law=np.full(int(sel.sum()), law_code),
-                          kind=kind[sel]) if sel.any() else None
-        h_edges, h_faces = edges[eidx][sel], np.stack([f1, f2], 1)[sel]
-    elif bending == "plate":
-        # independent hinges only for creases and non-manifold edges
-        indep = is_crease | is_nonman
-        he_edge = inv.reshape(m, 3)
-        # opposite vertex across each half-edge (manifold, non-crease edges only)
-        opp = np.full((m, 3), -1, np.int64)
-        ok = (counts[he_edge] == 2) & ~crease[he_edge]
-        two = ~is_nonman & ~is_crease
-        # hinge (a, b, c1, c2) with f1 on the a->b side: f1 sees c2, f2 sees c1
-        loc1 = np.argmax(faces[f1[two]] == nodes[two, 0][:, None], axis=1)
-        opp[f1[two], loc1] = nodes[two, 3]
-        loc2 = np.argmax(faces[f2[two]] == nodes[two, 1][:, None], axis=1)
-        opp[f2[two], loc2] = nodes[two, 2]
-        ok &= opp >= 0
-        nodes6 = np.concatenate([faces, np.where(ok, opp, np.roll(faces, -2, axis=1))], axis=1)
-        D_he = D_e_all[he_edge]
-        Cp = el.plate_matrix(uv, D_he, nu, ok)
-        plates = PlateSet(nodes6, ok, np.full((m, 3), np.pi), Cp)
-        sel = indep
-        hinges = HingeSet(nodes[sel], th0_all[sel], k[sel], law=np.full(int(sel.sum()), law_code),
-                          kind=kind[sel]) if sel.any() else None
-        h_edges, h_faces = edges[eidx][sel], np.stack([f1, f2], 1)[sel]
-    else:
-        hinges = HingeSet(nodes, th0_all, k, law=np.full(len(nodes), law_code), kind=kind)
-        h_edges, h_faces = edges[eidx], np.stack([f1, f2], 1)
-    info.update({"n_nodes": len(x), "n_faces": m, "n_edges": len(edges), "n_bending_edges": len(nodes),
-                 "n_nonmanifold_edges": int(len(nonman)), "E": float(E), "nu": float(nu),
-                 "strain": strain, "membrane": "cst", "bending": bending,
-                 "hinge_calibration": _BENDING_LABELS[bending], "stress_free": bool(stress_free),
-                 "mesh_size": float(np.median(L_edge))})
-    model = Model(x, None, membranes, hinges, info, plates, shells)
-    model.hinge_edges = h_edges
-    model.hinge_faces = h_faces
-    return model
+    return _HingeGeometry(nodes, f1, f2, eidx, is_nonman, edges, inv, counts, L_edge, D_e_all, crease, th0_all,
+                          k, kind, HingeSet.LAWS.index(hinge_law), len(nonman))
+
+
+def _shell_bending(x, faces, uv, D_face, nu, hg: _HingeGeometry, clamped, stress_free) -> "ebst.ShellSet":
+    """EBST triangles whose stencils extend across manifold, non-crease edges."""
+    usable = (hg.counts == 2) & ~hg.crease
+    nbr, nbr_local = ebst.side_neighbours(faces, hg.inv, hg.counts, usable)
+    return ebst.shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, clamped=clamped, stress_free=stress_free)
+
+
+def _plate_bending(faces, uv, nu, hg: _HingeGeometry) -> PlateSet:
+    """Coupled-hinge triangles: each face with the vertices across its manifold, non-crease sides."""
+    m = len(faces)
+    he_edge = hg.inv.reshape(m, 3)
+    opp = np.full((m, 3), -1, np.int64)                  # opposite vertex across each half-edge
+    ok = (hg.counts[he_edge] == 2) & ~hg.crease[he_edge]
+    two = ~hg.nonmanifold & ~hg.crease[hg.eidx]
+    # hinge (a, b, c1, c2) with f1 on the a->b side: f1 sees c2, f2 sees c1
+    nodes, f1, f2 = hg.nodes, hg.f1, hg.f2
+    loc1 = np.argmax(faces[f1[two]] == nodes[two, 0][:, None], axis=1)
+    opp[f1[two], loc1] = nodes[two, 3]
+    loc2 = np.argmax(faces[f2[two]] == nodes[two, 1][:, None], axis=1)
+    opp[f2[two], loc2] = nodes[two, 2]
+    ok &= opp >= 0
+    nodes6 = np.concatenate([faces, np.where(ok, opp, np.roll(faces, -2, axis=1))], axis=1)
+    Cp = el.plate_matrix(uv, hg.D_edge[he_edge], nu, ok)
+    return PlateSet(nodes6, ok, np.full((m, 3), np.pi), Cp)
