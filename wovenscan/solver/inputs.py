@@ -208,51 +208,9 @@ def merlin_n5b8(nodes, panels, *, E=1e3, nu=0.3, t=0.25, ls=None, zero_bend="asi
         three vertices (MERLIN2's order). ``model.meta['merlin']`` holds the bar, bend
         and fold lists in MERLIN2's order.
     """
-    X = [np.asarray(nodes, float)]
-    Nn = len(X[0])
-    bend, centres = [], []
-    for p in panels:
-        p = np.asarray(p, np.int64)
-        if len(p) < 4:
-            centres.append(-1)
-            continue
-        P = X[0][p]
-        c = _quad_centre(P) if len(p) == 4 else _poly_centre(P)
-        cid = Nn + len(X) - 1
-        X.append(c[None])
-        centres.append(cid)
-        k = len(p)
-        for i in range(k):
-            bend.append([cid, p[i], p[(i - 1) % k], p[(i + 1) % k]])
-    Xall = np.vstack(X)
-    bend = np.array(bend, np.int64).reshape(-1, 4)
-    tri = [bend[:, [0, 1, 2]], bend[:, [0, 1, 3]]] + [np.asarray(p)[None] for p in panels if len(p) == 3]
-    Trigl = np.unique(np.sort(np.concatenate(tri), axis=1), axis=0)
-    # folds: pairs of triangles sharing an edge that is not a spoke
-    he = np.concatenate([Trigl[:, [0, 1]], Trigl[:, [1, 2]], Trigl[:, [0, 2]]])
-    opp = np.concatenate([Trigl[:, 2], Trigl[:, 0], Trigl[:, 1]])
-    tid = np.tile(np.arange(len(Trigl)), 3)
-    ekey, inv, cnt = np.unique(he, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
-    spokes = {tuple(sorted(r)) for r in bend[:, :2].tolist()}
-    fold = []
-    order = np.argsort(inv, kind="stable")
-    starts = np.concatenate([[0], np.cumsum(cnt)[:-1]])
-    pairs = []
-    for e in np.flatnonzero(cnt == 2):
-        a, b = order[starts[e]], order[starts[e] + 1]
-        ta, tb = tid[a], tid[b]
-        if ta > tb:
-            a, b, ta, tb = b, a, tb, ta
-        pairs.append((tb, ta, e, a, b))
-    pairs.sort()  # MERLIN's find(triu(Ge==2)) order: by second triangle, then first
-    for tb, ta, e, a, b in pairs:
-        link = tuple(ekey[e])
-        if link in spokes:
-            continue
-        fold.append([link[0], link[1], opp[a], opp[b]])
-    fold = np.array(fold, np.int64).reshape(-1, 4)
-    bdry = ekey[cnt == 1]
+    Nn = len(nodes)
+    Xall, bend, centres = _merlin_centres(np.asarray(nodes, float), panels)
+    fold, bdry = _merlin_folds(bend, panels)
     Bars = np.concatenate([bend[:, :2], fold[:, :2], bdry])
     L = np.linalg.norm(Xall[Bars[:, 1]] - Xall[Bars[:, 0]], axis=1)
     Nb, Nf = len(bend), len(fold)
@@ -262,68 +220,7 @@ def merlin_n5b8(nodes, panels, *, E=1e3, nu=0.3, t=0.25, ls=None, zero_bend="asi
     Kl = G / Ls
     Km = 0.55 * G * (Lf / t) ** (1.0 / 3.0)
     kpf = (1.0 / (1.0 / Kl + 1.0 / Km)) / Lf
-    Abar = np.zeros(len(Bars))
-    kpb = np.zeros(Nb)
-    fold_idx = {tuple(sorted(r)): i for i, r in enumerate(fold[:, :2].tolist())}
-    bdry_idx = {tuple(r): i for i, r in enumerate(bdry.tolist())}
-    bend_idx = {tuple(sorted(r)): i for i, r in enumerate(bend[:, :2].tolist())}
-    for p, cid in zip(panels, centres):
-        p = np.asarray(p, np.int64)
-        k = len(p)
-        pairs_p = np.sort(np.stack([p, np.roll(p, -1)], 1), axis=1)
-        Lp = np.linalg.norm(Xall[pairs_p[:, 1]] - Xall[pairs_p[:, 0]], axis=1)
-        edge_bar = []  # (bar index, Pairs index)
-        for j, pr in enumerate(map(tuple, pairs_p.tolist())):
-            if pr in fold_idx:
-                edge_bar.append((Nb + fold_idx[pr], j, True))
-            elif pr in bdry_idx:
-                edge_bar.append((Nb + Nf + bdry_idx[pr], j, False))
-        if k == 3:
-            S = 0.5 * np.linalg.norm(np.cross(Xall[p[1]] - Xall[p[0]], Xall[p[2]] - Xall[p[0]]))
-            A = t * 2 * S / (Lp.sum() * (1 - nu))
-            nfold = sum(1 for e in edge_bar if e[2])
-            for bi, j, isf in edge_bar:
-                if isf or nfold < 3:
-                    Abar[bi] += A
-            continue
-        spk = np.sort(np.stack([p, np.full(k, cid)], 1), axis=1)
-        Lb = np.linalg.norm(Xall[p] - Xall[cid], axis=1)
-        # MERLIN assigns per-spoke values in the lexicographic order of the spoke rows
-        lex = np.lexsort((spk[:, 1], spk[:, 0]))
-        spoke_bars = np.array([bend_idx[tuple(spk[i])] for i in lex])
-        if k == 4:
-            Dsl = Lb + Lb[[2, 3, 0, 1]]
-            kb = G * (Dsl / t) ** (1.0 / 3.0) / Dsl
-            kpb[spoke_bars] += kb  # i-th sorted spoke gets kb[i] (MERLIN's intersect order)
-            W = (Lp[0] + Lp[2]) / 2
-            H = (Lp[1] + Lp[3]) / 2
-            Af = np.zeros(4)
-            Af[[0, 2]] = t * abs(H ** 2 - nu * W ** 2) / (2 * H * (1 - nu ** 2))
-            Af[[1, 3]] = t * abs(W ** 2 - nu * H ** 2) / (2 * W * (1 - nu ** 2))
-            Ab = t * nu * (H ** 2 + W ** 2) ** 1.5 / (2 * H * W * (1 - nu ** 2))
-            Abar[spoke_bars] += Ab
-            folds_here = [(bi, j) for bi, j, isf in edge_bar if isf]
-            if len(folds_here) == k:
-                # all edges are folds: MERLIN pairs Af (panel order) with the folds in
-                # the lexicographic order of their rows
-                lexf = np.lexsort((pairs_p[:, 1], pairs_p[:, 0]))
-                for rank, j in enumerate(lexf):
-                    Abar[Nb + fold_idx[tuple(pairs_p[j])]] += Af[rank]
-            else:
-                for bi, j, isf in edge_bar:
-                    Abar[bi] += Af[j]
-        else:
-            cr = np.cross(Xall[p] - Xall[cid], Xall[np.roll(p, -1)] - Xall[cid])
-            S = 0.5 * np.linalg.norm(cr, axis=1).sum()
-            A = t * 2 * S / ((Lp.sum() + Lb.sum()) * (1 - nu))
-            Abar[spoke_bars] += A
-            for bi, j, isf in edge_bar:
-                Abar[bi] += A
-            Sa = (Xall[p] - Xall[cid]) / Lb[:, None]
-            Id = np.argmin(Sa @ Sa.T, axis=0)
-            Dsl = Lb + Lb[Id]
-            kb = G * (Dsl / t) ** (1.0 / 3.0) / Dsl
-            kpb[spoke_bars] += kb
+    Abar, kpb = _merlin_calibration(Xall, panels, centres, bend, fold, bdry, E=E, nu=nu, t=t)
     bars = BarSet(Bars, L, E * Abar * L, Abar, "green", "ogden")
     rot = np.concatenate([bend, fold])
     th_now = el.dihedral(*(Xall[rot[:, c]] for c in range(4)), hessian=False)[0]
@@ -337,3 +234,128 @@ def merlin_n5b8(nodes, panels, *, E=1e3, nu=0.3, t=0.25, ls=None, zero_bend="asi
     return Model(Xall, bars=bars, hinges=hinges,
                  meta={"model": "MERLIN2 N5B8 auto", "E": E, "nu": nu, "t": t, "Ls": Ls,
                        "merlin": {"bars": Bars, "bend": bend, "fold": fold, "n_input_nodes": Nn}})
+
+
+def _merlin_centres(nodes, panels):
+    """Centre node of every panel with more than three vertices and its bending hinges
+    (centre, vertex, previous, next), in MERLIN2's order.
+
+    Returns the nodes with the centres appended (N', 3), the bends (b, 4) and each
+    panel's centre node (−1 for triangles)."""
+    X = [nodes]
+    Nn = len(nodes)
+    bend, centres = [], []
+    for p in panels:
+        p = np.asarray(p, np.int64)
+        if len(p) < 4:
+            centres.append(-1)
+            continue
+        P = nodes[p]
+        c = _quad_centre(P) if len(p) == 4 else _poly_centre(P)
+        cid = Nn + len(X) - 1
+        X.append(c[None])
+        centres.append(cid)
+        k = len(p)
+        for i in range(k):
+            bend.append([cid, p[i], p[(i - 1) % k], p[(i + 1) % k]])
+    return np.vstack(X), np.array(bend, np.int64).reshape(-1, 4), centres
+
+
+def _merlin_folds(bend, panels):
+    """Fold hinges -- pairs of triangles sharing an edge that is not a spoke, in MERLIN's
+    ``find(triu(Ge==2))`` order -- and the boundary edges (one triangle)."""
+    tri = [bend[:, [0, 1, 2]], bend[:, [0, 1, 3]]] + [np.asarray(p)[None] for p in panels if len(p) == 3]
+    Trigl = np.unique(np.sort(np.concatenate(tri), axis=1), axis=0)
+    he = np.concatenate([Trigl[:, [0, 1]], Trigl[:, [1, 2]], Trigl[:, [0, 2]]])
+    opp = np.concatenate([Trigl[:, 2], Trigl[:, 0], Trigl[:, 1]])
+    tid = np.tile(np.arange(len(Trigl)), 3)
+    ekey, inv, cnt = np.unique(he, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    spokes = {tuple(sorted(r)) for r in bend[:, :2].tolist()}
+    order = np.argsort(inv, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(cnt)[:-1]])
+    pairs = []
+    for e in np.flatnonzero(cnt == 2):
+        a, b = order[starts[e]], order[starts[e] + 1]
+        ta, tb = tid[a], tid[b]
+        if ta > tb:
+            a, b, ta, tb = b, a, tb, ta
+        pairs.append((tb, ta, e, a, b))
+    pairs.sort()  # by second triangle, then first
+    fold = []
+    for tb, ta, e, a, b in pairs:
+        link = tuple(ekey[e])
+        if link in spokes:
+            continue
+        fold.append([link[0], link[1], opp[a], opp[b]])
+    return np.array(fold, np.int64).reshape(-1, 4), ekey[cnt == 1]
+
+
+def _merlin_calibration(Xall, panels, centres, bend, fold, bdry, *, E, nu, t):
+    """MERLIN2's automatic bar areas ``Abar`` (one per bar: bends' spokes, folds, boundary
+    edges) and panel-bending stiffnesses per unit length ``kpb`` (one per bend)."""
+    Nb, Nf = len(bend), len(fold)
+    G = E * t ** 3 / (12 * (1 - nu ** 2))
+    Abar = np.zeros(Nb + Nf + len(bdry))
+    kpb = np.zeros(Nb)
+    fold_idx = {tuple(sorted(r)): i for i, r in enumerate(fold[:, :2].tolist())}
+    bdry_idx = {tuple(r): i for i, r in enumerate(bdry.tolist())}
+    bend_idx = {tuple(sorted(r)): i for i, r in enumerate(bend[:, :2].tolist())}
+    for p, cid in zip(panels, centres):
+        p = np.asarray(p, np.int64)
+        pairs_p = np.sort(np.stack([p, np.roll(p, -1)], 1), axis=1)
+        Lp = np.linalg.norm(Xall[pairs_p[:, 1]] - Xall[pairs_p[:, 0]], axis=1)
+        edge_bar = []  # (bar index, Pairs index, is a fold)
+        for j, pr in enumerate(map(tuple, pairs_p.tolist())):
+            if pr in fold_idx:
+                edge_bar.append((Nb + fold_idx[pr], j, True))
+            elif pr in bdry_idx:
+                edge_bar.append((Nb + Nf + bdry_idx[pr], j, False))
+        if len(p) == 3:
+            S = 0.5 * np.linalg.norm(np.cross(Xall[p[1]] - Xall[p[0]], Xall[p[2]] - Xall[p[0]]))
+            A = t * 2 * S / (Lp.sum() * (1 - nu))
+            nfold = sum(1 for e in edge_bar if e[2])
+            for bi, j, isf in edge_bar:
+                if isf or nfold < 3:
+                    Abar[bi] += A
+            continue
+        spk = np.sort(np.stack([p, np.full(len(p), cid)], 1), axis=1)
+        Lb = np.linalg.norm(Xall[p] - Xall[cid], axis=1)
+        # MERLIN assigns per-spoke values in the lexicographic order of the spoke rows
+        lex = np.lexsort((spk[:, 1], spk[:, 0]))
+        spoke_bars = np.array([bend_idx[tuple(spk[i])] for i in lex])
+        if len(p) == 4:
+            _merlin_quad(Abar, kpb, Lp, Lb, pairs_p, spoke_bars, edge_bar, fold_idx, Nb, G=G, nu=nu, t=t)
+        else:
+            cr = np.cross(Xall[p] - Xall[cid], Xall[np.roll(p, -1)] - Xall[cid])
+            S = 0.5 * np.linalg.norm(cr, axis=1).sum()
+            A = t * 2 * S / ((Lp.sum() + Lb.sum()) * (1 - nu))
+            Abar[spoke_bars] += A
+            for bi, j, isf in edge_bar:
+                Abar[bi] += A
+            Sa = (Xall[p] - Xall[cid]) / Lb[:, None]
+            Id = np.argmin(Sa @ Sa.T, axis=0)
+            Dsl = Lb + Lb[Id]
+            kpb[spoke_bars] += G * (Dsl / t) ** (1.0 / 3.0) / Dsl
+    return Abar, kpb
+
+
+def _merlin_quad(Abar, kpb, Lp, Lb, pairs_p, spoke_bars, edge_bar, fold_idx, Nb, *, G, nu, t):
+    """A quadrilateral panel's share of ``Abar`` and ``kpb`` (MERLIN2's N5B8 formulas), in place."""
+    Dsl = Lb + Lb[[2, 3, 0, 1]]
+    kpb[spoke_bars] += G * (Dsl / t) ** (1.0 / 3.0) / Dsl    # i-th sorted spoke gets kb[i] (MERLIN's order)
+    W = (Lp[0] + Lp[2]) / 2
+    H = (Lp[1] + Lp[3]) / 2
+    Af = np.zeros(4)
+    Af[[0, 2]] = t * abs(H ** 2 - nu * W ** 2) / (2 * H * (1 - nu ** 2))
+    Af[[1, 3]] = t * abs(W ** 2 - nu * H ** 2) / (2 * W * (1 - nu ** 2))
+    Abar[spoke_bars] += t * nu * (H ** 2 + W ** 2) ** 1.5 / (2 * H * W * (1 - nu ** 2))
+    if sum(1 for e in edge_bar if e[2]) == 4:
+        # all edges are folds: MERLIN pairs Af (panel order) with the folds in the
+        # lexicographic order of their rows
+        lexf = np.lexsort((pairs_p[:, 1], pairs_p[:, 0]))
+        for rank, j in enumerate(lexf):
+            Abar[Nb + fold_idx[tuple(pairs_p[j])]] += Af[rank]
+    else:
+        for bi, j, isf in edge_bar:
+            Abar[bi] += Af[j]
