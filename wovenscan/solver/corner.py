@@ -566,12 +566,10 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
           K_0 = F/δ with F the resultant of their reactions along the direction.
           Solved by elimination (a prescribed displacement in a frame rotated so that
           the direction is z), never a penalty. The rigid edge concentrates the contact
-          force: measured on a woven Bi3 (rest=False, radii 6.5 mm), K_0 rose 513 →
-          518 → 527 → 532 N/mm at h = 5, 2.5, 1.25, 0.7 mm, while "disc" gave
-          474 → 504 → 502 → 501 N/mm.
+          force, so K_0 creeps up under refinement where "disc" converges.
         - ``"point"``: P at the load vertex alone; K_0 = P/δ. A membrane point load is
-          singular: K_0 keeps falling as the mesh is refined (420 → 402 → 374 → 357
-          N/mm on the same meshes).
+          singular: K_0 keeps falling as the mesh is refined
+          (``tests/test_solver_corner.py``).
 
         With radii below the mesh spacing (only the load vertex inside) all three give
         the same K_0.
@@ -604,50 +602,12 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
     coerce_material(material)
     times = {}
     t0 = time.perf_counter()
-    if rest is True:
-        rest = solve_rest()
-        if not rest.converged:
-            raise SolverError(f"linear_stiffness: the rest shape did not converge ({rest.reason})")
-        x = rest.sheet.vertices
-    elif isinstance(rest, RestShapeResult):
-        x = rest.sheet.vertices
-    else:
-        rest, x = None, sheet.vertices
+    rest, x = _rest_positions(sheet, rest, solve_rest)
     times["rest_shape"] = time.perf_counter() - t0
-    far = _outer_corners(sheet)
-    if len(far) < 2:
-        raise SolverError("sheet: fewer than two outer corners found; cannot support the corner")
-    lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x, axis=0)))
-    s_radius = LOAD_RADIUS_LBAR * lbar if support_radius is None else float(support_radius)
-    if not np.isfinite(s_radius) or s_radius < 0:
-        raise SolverError(f"support_radius: must be a finite length >= 0 (mm), got {support_radius!r}")
-    corners = far
-    if s_radius > 0:
-        dist = np.min(np.linalg.norm(x[:, None, :] - x[far][None], axis=2), axis=1)
-        corners = np.flatnonzero(dist <= s_radius)
-    nrm = _vertex_normals(x, sheet.faces)
-    if load == "axial":
-        if sheet.centre < 0:
-            raise SolverError("sheet: no centre vertex; the axial load needs one")
-        node = int(sheet.centre)
-        d = x[far].mean(0) - x[node]
-        if np.linalg.norm(d) < 1e-6 * max(float(sheet.lbar), 1.0):
-            d = nrm[node]
-        where = "centre vertex"
-    else:
-        fs = np.flatnonzero(sheet.face_patch == 0)
-        if not len(fs):
-            fs = np.arange(sheet.n_faces)
-        cen_uv = sheet.face_uv[fs].reshape(-1, 2).mean(0)
-        verts = sheet.faces[fs].reshape(-1)
-        duv = np.linalg.norm(sheet.face_uv[fs].reshape(-1, 2) - cen_uv, axis=1)
-        node = int(verts[np.argmin(duv)])
-        d = nrm[node]
-        where = "middle of patch P1"
-    d = d / np.linalg.norm(d)
+    far, corners, s_radius, lbar = _clamp_region(sheet, x, support_radius)
+    node, d, where = _load_vertex(sheet, x, load)
     if load_model == "point":
-        radius = 0.0
-        nodes = np.array([node], np.int64)
+        radius, nodes = 0.0, np.array([node], np.int64)
     else:
         radius = LOAD_RADIUS_LBAR * lbar if load_radius is None else float(load_radius)
         if not np.isfinite(radius) or radius < 0:
@@ -657,35 +617,12 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
             raise SolverError(f"load_radius: {radius:g} mm reaches a clamped corner; use a smaller radius")
     t1 = time.perf_counter()
     if load_model == "plate":
-        # rotate so that the load direction is +z; the plate prescribes u_z = δ
-        R = _rotation_to_z(d)
-        xr = x @ R.T
-        mdl = build(xr)
-        delta0 = 1.0  # mm (linear: any value)
-        sup = make_supports(len(x), clamp=corners, prescribed=[(int(v), 2, delta0) for v in nodes])
-        lin = linear_solve(mdl, sup, np.zeros(3 * len(x)), prestress=prestress)
-        F = float(lin.reactions.reshape(-1, 3)[nodes, 2].sum())
-        if not F > 0:
-            raise SolverError(f"linear_stiffness: non-positive plate force {F:g} N for a {delta0:g} mm "
-                              "displacement (unstable rest state or mechanism)")
-        k0 = F / delta0
-        delta = P / k0
+        k0, delta, lin, mdl = _plate_stiffness(build, x, corners, nodes, d, P, prestress)
         how = (f"a rigid frictionless plate (kinematic coupling: equal displacement along the load) on the "
                f"{len(nodes)} vertices within {radius:g} mm of node {node} ({where}), resultant {P:g} N")
     else:
-        mdl = build(x)
-        sup = make_supports(len(x), clamp=corners)
-        if load_model == "point":
-            w = np.ones(1)
-        else:
-            w = _nodal_areas(x, sheet.faces)[nodes]
-        f = nodal_load(len(x), nodes, (P * w / w.sum())[:, None] * d[None, :])
-        lin = linear_solve(mdl, sup, f, prestress=prestress)
-        delta = float(f @ lin.u) / P
-        if not delta > 0:
-            raise SolverError(f"linear_stiffness: non-positive displacement {delta:g} mm along the load "
-                              "(unstable rest state or mechanism)")
-        k0 = P / delta
+        w = np.ones(1) if load_model == "point" else _nodal_areas(x, sheet.faces)[nodes]
+        k0, delta, lin, mdl = _traction_stiffness(build, x, corners, nodes, w, d, P, prestress)
         how = (f"{P:g} N at node {node} ({where})" if load_model == "point" else
                f"{P:g} N as a uniform traction (lumped by nodal area) on the {len(nodes)} vertices within "
                f"{radius:g} mm of node {node} ({where})")
@@ -703,6 +640,90 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
                            support_radius=s_radius, energy_stretch=lin.energy_stretch, energy_bend=lin.energy_bend,
                            energy_prestress=lin.energy_prestress, model=model,
                            section={k: v for k, v in mdl.meta.items() if k in _SECTION_KEYS})
+
+
+def _rest_positions(sheet, rest, solve_rest):
+    """The rest state to linearise about: (result or None, (n, 3) positions)."""
+    if rest is True:
+        rest = solve_rest()
+        if not rest.converged:
+            raise SolverError(f"linear_stiffness: the rest shape did not converge ({rest.reason})")
+        return rest, rest.sheet.vertices
+    if isinstance(rest, RestShapeResult):
+        return rest, rest.sheet.vertices
+    return None, sheet.vertices
+
+
+def _clamp_region(sheet, x, support_radius):
+    """Clamp jaws: the outer patch corners, every vertex within ``support_radius`` of one
+    (default ``LOAD_RADIUS_LBAR`` · L̄). Returns (corners, clamped vertices, radius, L̄)."""
+    far = _outer_corners(sheet)
+    if len(far) < 2:
+        raise SolverError("sheet: fewer than two outer corners found; cannot support the corner")
+    lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(x, axis=0)))
+    s_radius = LOAD_RADIUS_LBAR * lbar if support_radius is None else float(support_radius)
+    if not np.isfinite(s_radius) or s_radius < 0:
+        raise SolverError(f"support_radius: must be a finite length >= 0 (mm), got {support_radius!r}")
+    corners = far
+    if s_radius > 0:
+        dist = np.min(np.linalg.norm(x[:, None, :] - x[far][None], axis=2), axis=1)
+        corners = np.flatnonzero(dist <= s_radius)
+    return far, corners, s_radius, lbar
+
+
+def _load_vertex(sheet, x, load):
+    """Load vertex, unit direction and a description: the centre along the axis to the
+    outer corners' mean ("axial"), or the middle of patch P1 along its normal ("bending")."""
+    nrm = _vertex_normals(x, sheet.faces)
+    if load == "axial":
+        if sheet.centre < 0:
+            raise SolverError("sheet: no centre vertex; the axial load needs one")
+        node = int(sheet.centre)
+        d = x[_outer_corners(sheet)].mean(0) - x[node]
+        if np.linalg.norm(d) < 1e-6 * max(float(sheet.lbar), 1.0):
+            d = nrm[node]
+        where = "centre vertex"
+    else:
+        fs = np.flatnonzero(sheet.face_patch == 0)
+        if not len(fs):
+            fs = np.arange(sheet.n_faces)
+        cen_uv = sheet.face_uv[fs].reshape(-1, 2).mean(0)
+        verts = sheet.faces[fs].reshape(-1)
+        duv = np.linalg.norm(sheet.face_uv[fs].reshape(-1, 2) - cen_uv, axis=1)
+        node = int(verts[np.argmin(duv)])
+        d = nrm[node]
+        where = "middle of patch P1"
+    return node, d / np.linalg.norm(d), where
+
+
+def _plate_stiffness(build, x, corners, nodes, d, P, prestress):
+    """K_0 = F/δ of a rigid frictionless plate pressing ``nodes`` along ``d`` (elimination in
+    a frame where ``d`` is z). Returns (k0, displacement under P, LinearResult, model)."""
+    R = _rotation_to_z(d)
+    mdl = build(x @ R.T)
+    delta0 = 1.0  # mm (linear: any value)
+    sup = make_supports(len(x), clamp=corners, prescribed=[(int(v), 2, delta0) for v in nodes])
+    lin = linear_solve(mdl, sup, np.zeros(3 * len(x)), prestress=prestress)
+    F = float(lin.reactions.reshape(-1, 3)[nodes, 2].sum())
+    if not F > 0:
+        raise SolverError(f"linear_stiffness: non-positive plate force {F:g} N for a {delta0:g} mm "
+                          "displacement (unstable rest state or mechanism)")
+    k0 = F / delta0
+    return k0, P / k0, lin, mdl
+
+
+def _traction_stiffness(build, x, corners, nodes, w, d, P, prestress):
+    """K_0 = P/δ̄ of a traction of resultant P along ``d`` on ``nodes`` (weights ``w``), δ̄
+    the load-weighted mean displacement along ``d``. Returns (k0, δ̄, LinearResult, model)."""
+    mdl = build(x)
+    sup = make_supports(len(x), clamp=corners)
+    f = nodal_load(len(x), nodes, (P * w / w.sum())[:, None] * d[None, :])
+    lin = linear_solve(mdl, sup, f, prestress=prestress)
+    delta = float(f @ lin.u) / P
+    if not delta > 0:
+        raise SolverError(f"linear_stiffness: non-positive displacement {delta:g} mm along the load "
+                          "(unstable rest state or mechanism)")
+    return P / delta, delta, lin, mdl
 
 
 _SECTION_KEYS = ("section", "band_width", "pin_radius", "n_pins", "section_areas", "continuous_thickness",
