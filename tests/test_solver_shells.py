@@ -36,7 +36,7 @@ def _interior(shells):
 def _linear_curvature(shells, x, u):
     """Curvature of the small displacement u (linearised by a tiny amplitude)."""
     s = 1e-8
-    k = ebst.shell_energy(x + s * u, shells.nodes, shells.W, shells.q, shells.kappa0, shells.Dm, hessian=False)[3]
+    k = ebst.shell_curvature(x + s * u, shells)
     return k / s
 
 
@@ -82,13 +82,31 @@ def test_old_plate_element_fails_the_twist_patch_test():
         assert abs(_twist_energy_ratio("ebst", n) - 1.0) < 1e-8
 
 
-def test_derivatives_match_finite_differences_and_kernels_agree():
+def _fold(x, uv, degrees):
+    """x with the part u > 0.5 rotated by ``degrees`` about the line u = 0.5, z = 0 (a crease across faces)."""
+    a = np.radians(degrees)
+    out = x.copy()
+    right = uv[:, 0] > 0.5
+    d = uv[right, 0] - 0.5
+    out[right, 0] = 0.5 + d * np.cos(a) - x[right, 2] * np.sin(a)
+    out[right, 2] = d * np.sin(a) + x[right, 2] * np.cos(a)
+    return out
+
+
+@pytest.mark.parametrize("fold", [0, 120, 170])
+def test_derivatives_match_finite_differences_and_kernels_agree(fold):
+    """Exact gradient and Hessian (central differences, numpy reference) at a generic curved state and at
+    states folded by 120° and 170° across a line through the faces (side angles up to that size), and the
+    compiled kernel equal to the reference."""
     rng = np.random.default_rng(5)
     uv, faces = plate_mesh("delaunay", 4, seed=3)
     x = np.column_stack([uv, 0.1 * np.sin(3 * uv[:, 0]) + 0.05 * uv[:, 1] ** 2])
     mod = model_from_mesh(x, faces, None, E=1000.0, nu=0.3, h_membrane=0.1, bending="ebst", stress_free=True,
                           clamped_edges=[[0, 1], [1, 2]])
-    xs = x + 0.05 * rng.standard_normal(x.shape)
+    xs = _fold(x, uv, fold) + (0.05 if fold == 0 else 0.005) * rng.standard_normal(x.shape)
+    phi = ebst._side_angles(xs[mod.shells.nodes], mod.shells.R, mod.shells.qr, False)[0]
+    inner = mod.shells.nodes[:, 3:6] != mod.shells.nodes[:, :1]      # sides with a neighbour
+    assert np.degrees(np.abs(phi[inner])).max() > max(0.9 * fold, 30)   # φ there: the relative rotation
     ev = mod.evaluate(xs, backend="numpy")
     K = ev.K.toarray()
     eps = 1e-6
@@ -217,7 +235,7 @@ def test_obstacle_course_error_falls_with_h(case):
     assert np.log(e[0] / e[1]) / np.log(32 / 12) > MIN_ORDER[case], e
 
 
-# ------------------------------------------------------------------ known limitation
+# ------------------------------------------------------------------ large rotations, folds
 def _folded_flat(bending):
     """A 2 x 1 strip folded flat onto itself along u = 1 (a 180° crease, all in z = 0)."""
     uv, faces = plate_mesh("uniform", 8, 4, Lx=2.0, Ly=1.0)
@@ -237,9 +255,36 @@ def test_a_flat_fold_costs_bending_energy_with_the_plate_element():
     assert ev.parts["plates"] > 0.5 * FOLD_SCALE and ev.parts["membranes"] < 1e-12 * ev.parts["plates"]
 
 
-@pytest.mark.xfail(strict=True, reason="ebst curvature t·∇∇x vanishes where every gradient lies in one plane, so a "
-                                       "sheet folded flat onto itself stores no bending energy (why corners keep "
-                                       "the plate element by default)")
-def test_a_flat_fold_costs_bending_energy_with_ebst():
+def test_a_flat_fold_costs_the_energy_of_a_crease_of_rotation_pi_with_ebst():
+    """Folded flat, the sides on the crease turn by ±π/2 (half the rotation π, the rest on the other side)
+    and every other side by 0 (all gradients lie in the sheet's plane), so each of the 2 x 4 triangles along
+    the crease has κ11 = ±(ℓ/2A)·π = π/h and the strip stores ½ D (π/h)² h · 1 = 2 D π² (h = 0.25, length
+    1), the closed form of a crease of rotation π spread over one cell width; bound: the 1e-9 hair."""
     ev = _folded_flat("ebst")
-    assert ev.parts["shells"] > 0.5 * FOLD_SCALE
+    assert abs(ev.parts["shells"] / (2.0 * FOLD_SCALE) - 1.0) < 1e-6
+    assert ev.parts["membranes"] < 1e-12 * ev.parts["shells"]
+
+
+def _crease_energy(bending, degrees, n=16):
+    """Bending energy of a 2 x 1 strip (uniform n x n/2 mesh) creased by ``degrees`` along u = 1, and the
+    closed form ½ D θ² L / h of that rotation spread over one cell width h = 2/n (L = 1)."""
+    uv, faces = plate_mesh("uniform", n, n // 2, Lx=2.0, Ly=1.0)
+    th, d = np.radians(degrees), uv[:, 0] - 1.0
+    x = np.column_stack([np.where(d <= 0, uv[:, 0], 1.0 + d * np.cos(th)), uv[:, 1],
+                         np.where(d <= 0, 0.0, d * np.sin(th))])
+    mod = model_from_mesh(np.column_stack([uv, 0 * d]), faces, uv[faces], E=1.0e3, nu=0.3, h_membrane=0.01,
+                          bending=bending)
+    ev = mod.evaluate(x, stiffness=False)
+    D = 1.0e3 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2))
+    return ev.parts["shells" if bending == "ebst" else "plates"], 0.5 * D * th ** 2 / (2.0 / n)
+
+
+def test_crease_energy_keeps_growing_up_to_a_flat_fold():
+    """The side angle keeps the stiffness of a crease up to 180°: the energy grows monotonically and stays
+    within 0.55-1.0 of ½ D θ² L / h at every fold angle (0.59-0.62 in the linear range, where the element
+    spreads the kink over ~1.6 cells, 1 at the flat fold); the sine measure t·g_n would give 0.25 at 90°,
+    0.002 at 170° and 0 at 180°, and the energy would fall past 90°."""
+    angles = [10, 45, 90, 135, 170, 180]
+    e, closed = np.array([_crease_energy("ebst", a) for a in angles]).T
+    assert np.all(np.diff(e) > 0)
+    assert np.all((e / closed > 0.55) & (e / closed < 1.0 + 1e-9)), e / closed

@@ -590,9 +590,9 @@ def _skew_into(S, v0, v1, v2, sgn):
 
 
 @njit(cache=True, fastmath={'contract'})
-def shells_kernel(x, nodes, W, q, kappa0, Dm, want_K, geometric, force, data, rowpos, bmap):
-    """Shell triangles (:mod:`wovenscan.solver.ebst`, p stencil nodes): κ_c = t · (Σ_j W_cj x_j + q_c), energy
-    ½ (κ − κ0)ᵀ Dm (κ − κ0); the same quantities as :func:`~wovenscan.solver.ebst.shell_energy`."""
+def shells_kernel(x, nodes, Ws, R, qr, Ar, kappa0, Dm, want_K, geometric, force, data, rowpos, bmap):
+    """Shell triangles (:mod:`wovenscan.solver.ebst`, p stencil nodes): κ_c = t · Σ_j Ws_cj x_j + Σ_k Ar_ck φ_k,
+    energy ½ (κ − κ0)ᵀ Dm (κ − κ0); the same quantities as :func:`~wovenscan.solver.ebst.shell_energy`."""
     p = nodes.shape[1]
     X = np.empty((p, 3))
     Q = np.empty((3, 3))
@@ -612,25 +612,35 @@ def shells_kernel(x, nodes, W, q, kappa0, Dm, want_K, geometric, force, data, ro
     Qb = np.empty(3)
     Wb = np.empty(p)
     pb = np.empty(3)
+    x4 = np.empty((4, 3))
+    phi = np.empty(3)
+    g4 = np.empty((3, 12))
+    H4 = np.empty((3, 12, 12))
+    ws = np.empty((12, 12))
+    Y = np.empty((12, 3 * p))
+    dphi = np.empty((3, 3 * p))
     energy = 0.0
+    want_H = want_K and geometric
     for e in range(nodes.shape[0]):
         for j in range(p):
             for d in range(3):
                 X[j, d] = x[nodes[e, j], d]
         for c in range(3):
             for d in range(3):
-                s = q[e, c, d]
+                s = 0.0
                 for j in range(p):
-                    s += W[e, c, j] * X[j, d]
+                    s += Ws[e, c, j] * X[j, d]
                 Q[c, d] = s
         a0, a1, a2 = X[1, 0] - X[0, 0], X[1, 1] - X[0, 1], X[1, 2] - X[0, 2]
         b0, b1, b2 = X[2, 0] - X[0, 0], X[2, 1] - X[0, 1], X[2, 2] - X[0, 2]
         n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
         nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         t[0], t[1], t[2] = n0 / nn, n1 / nn, n2 / nn
+        for k in range(3):
+            phi[k] = _shell_side_angle(X, t, R[e, k], qr[e, k], k, x4, g4, H4, ws, dphi, want_H)
         for c in range(3):
             kap[c] = Q[c, 0] * t[0] + Q[c, 1] * t[1] + Q[c, 2] * t[2]
-            ev[c] = kap[c] - kappa0[e, c]
+            ev[c] = kap[c] + Ar[e, c, 0] * phi[0] + Ar[e, c, 1] * phi[1] + Ar[e, c, 2] * phi[2] - kappa0[e, c]
         en = 0.0
         for c in range(3):
             M[c] = Dm[e, c, 0] * ev[0] + Dm[e, c, 1] * ev[1] + Dm[e, c, 2] * ev[2]
@@ -645,7 +655,9 @@ def shells_kernel(x, nodes, W, q, kappa0, Dm, want_K, geometric, force, data, ro
                 P[c, d] = (Q[c, d] - kap[c] * t[d]) / nn
             for j in range(p):
                 for d in range(3):
-                    dk[c, 3 * j + d] = W[e, c, j] * t[d]
+                    col = 3 * j + d
+                    dk[c, col] = Ws[e, c, j] * t[d] + Ar[e, c, 0] * dphi[0, col] + Ar[e, c, 1] * dphi[1, col] \
+                        + Ar[e, c, 2] * dphi[2, col]
             for v in range(3):
                 for i in range(3):
                     dk[c, 3 * v + i] += J[v, 0, i] * P[c, 0] + J[v, 1, i] * P[c, 1] + J[v, 2, i] * P[c, 2]
@@ -663,12 +675,71 @@ def shells_kernel(x, nodes, W, q, kappa0, Dm, want_K, geometric, force, data, ro
             for j in range(3 * p):
                 H[i, j] = c0 * dk[0, j] + c1 * dk[1, j] + c2 * dk[2, j]
         if geometric:
-            _shell_normal_hessian(M, W[e], Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb)
+            _shell_normal_hessian(M, Ws[e], Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb)
+            for k in range(3):
+                w = M[0] * Ar[e, 0, k] + M[1] * Ar[e, 1, k] + M[2] * Ar[e, 2, k]
+                _shell_side_hessian(H, H4[k], R[e, k], k, -w, Y)
         _scatter(data, rowpos, bmap, e, p, H)
     return energy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath={'contract'})
+def _shell_side_angle(X, t, Rk, qrk, k, x4, g4, H4, ws, dphi, want_H):
+    """Angle φ_k of side k (:func:`wovenscan.solver.ebst._side_angles`), the fold angle π − θ of the hinge
+    (A, B; C, A + r_k); θ's Hessian from :func:`_dihedral` into H4[k], ∂φ_k/∂x into dphi[k] (3p,)."""
+    p = X.shape[0]
+    k1, k2 = (k + 1) % 3, (k + 2) % 3
+    for d in range(3):
+        r = qrk[d]
+        for j in range(p):
+            r += Rk[j] * X[j, d]
+        x4[0, d] = X[k, d]
+        x4[1, d] = X[k1, d]
+        x4[2, d] = X[k2, d]
+        x4[3, d] = X[k, d] + r
+    _dihedral(x4, 0, 1, 2, 3, g4, k, H4, k, want_H, ws)
+    e0, e1, e2 = x4[1, 0] - x4[0, 0], x4[1, 1] - x4[0, 1], x4[1, 2] - x4[0, 2]
+    r0, r1, r2 = x4[3, 0] - x4[0, 0], x4[3, 1] - x4[0, 1], x4[3, 2] - x4[0, 2]
+    tr = t[0] * r0 + t[1] * r1 + t[2] * r2                   # φ = atan2(t·r, m·r), m = ê × t, accurate near 0
+    mr = ((e1 * t[2] - e2 * t[1]) * r0 + (e2 * t[0] - e0 * t[2]) * r1 + (e0 * t[1] - e1 * t[0]) * r2) \
+        / np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    for j in range(p):
+        for d in range(3):
+            dphi[k, 3 * j + d] = -Rk[j] * g4[k, 9 + d]
+    for d in range(3):
+        dphi[k, 3 * k + d] -= g4[k, d] + g4[k, 9 + d]
+        dphi[k, 3 * k1 + d] -= g4[k, 3 + d]
+        dphi[k, 3 * k2 + d] -= g4[k, 6 + d]
+    return np.arctan2(tr, mr)
+
+
+@njit(cache=True, fastmath={'contract'})
+def _shell_side_hessian(H, H4k, Rk, k, w, Y):
+    """H += w Lᵀ H4k L, L the linear map from the stencil to the hinge points (A, B, C, A + r_k)."""
+    p = Rk.shape[0]
+    k1, k2 = (k + 1) % 3, (k + 2) % 3
+    for r in range(12):                                 # Y = H4k L (12, 3p)
+        for j in range(p):
+            for d in range(3):
+                Y[r, 3 * j + d] = Rk[j] * H4k[r, 9 + d]
+        for d in range(3):
+            Y[r, 3 * k + d] += H4k[r, d] + H4k[r, 9 + d]
+            Y[r, 3 * k1 + d] += H4k[r, 3 + d]
+            Y[r, 3 * k2 + d] += H4k[r, 6 + d]
+    for j in range(p):                                  # H += w Lᵀ Y
+        for d in range(3):
+            i = 3 * j + d
+            cj = w * Rk[j]
+            for col in range(3 * p):
+                H[i, col] += cj * Y[9 + d, col]
+    for d in range(3):
+        for col in range(3 * p):
+            H[3 * k + d, col] += w * (Y[d, col] + Y[9 + d, col])
+            H[3 * k1 + d, col] += w * Y[3 + d, col]
+            H[3 * k2 + d, col] += w * Y[6 + d, col]
+
+
+@njit(cache=True, fastmath={'contract'})
 def _shell_normal_hessian(M, We, Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb):
     """H += Σ_c M_c ∂²κ_c (the Hessian of t · Q̄, Q̄ = Σ_c M_c Q_c)."""
     p = We.shape[1]

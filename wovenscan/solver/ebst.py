@@ -21,10 +21,28 @@ checkerboard mode (−1)^(i+j) as a smooth quadratic of the same mean curvature 
 triangle, and the discrete solution converges to a plate that is far too soft; the
 8-node side stencil has no such alias (``tests/test_solver_shells.py``).
 
-κ is written ``t · Σ_j W_cj x_j + t · q_c`` with fixed weights W (3 × 12 per triangle,
-Voigt order κ11, κ22, 2κ12) and a constant q (clamped sides only), so the energy
-``½ (κ − κ0)ᵀ A D (κ − κ0)`` is exactly differentiable twice (the only nonlinearity is
-the normal t; rigid motions leave κ unchanged since Σ_j W_cj = 0).
+**Large rotations.** Splitting each side gradient into its parts along the side normal n
+and along the side s, ``(n_α φ_,β + n_β φ_,α) · t = 2 n_α n_β (t · g_n) + (n_α s_β + n_β s_α)(t · g_s)``.
+The first term is the rotation of the surface across the side, which ``t · g_n`` measures
+only as a sine: it falls like cos of the relative rotation and vanishes for a sheet folded
+flat onto itself. It is replaced by the side angle φ_k -- the signed angle, about the
+side, from the central triangle's outward in-plane normal m_k to a rotation vector r_k
+(towards t positive): at an interior side r_k = 2 g_n − g_n,CST, the neighbour's slope
+(the midpoint gradient of a quadratic is the mean of the slopes on either side, which
+shrinks to nothing at a 180° fold), its angle halved; at a boundary side r_k = g_n, its
+angle as is. To first order about a flat state this side rotation (φ_k/2 or φ_k) is
+t · g_n, so the linear element and its patch test are unchanged; a flat fold gives the crease sides ±π/2 and costs the energy
+of a crease of rotation π. The tangential term stays linear, t · g_s (g_s ≈ the side's
+secant, t · g_s vanishes for quadratic fields):
+
+    κ_c = t · Σ_j Ws_cj x_j + Σ_k Ar_ck φ_k,   φ_k = atan2(t · r_k, m_k · r_k),   r_k = Σ_j R_kj x_j + qr_k,
+
+with fixed weights (Voigt order κ11, κ22, 2κ12) and constants qr (clamped sides only).
+φ_k is the fold angle of the hinge (side ends; opposite vertex, side start + r_k), so its
+exact derivatives are those of the dihedral angle, and the energy
+``½ (κ − κ0)ᵀ A D (κ − κ0)`` is exactly differentiable twice; rigid motions leave κ
+unchanged (the weights of every r_k and of Ws sum to zero). φ_k ∈ (−π, π]: the branch
+cut is a sheet folded through itself.
 
 **Boundary sides** (no neighbour): ``free`` -- the default, which also serves simply
 supported edges (the displacement is fixed by supports, the rotation stays free) -- takes
@@ -37,12 +55,11 @@ tangential derivative (the side's secant) and holds the normal derivative vector
 reference value. Free edges carry no moment only in the limit h → 0, as for every
 rotation-free triangle.
 
-**Limitation.** κ = t · ∇∇x measures the out-of-plane part of the second derivative, so a
-sheet folded flat onto itself (a 180° crease, every gradient in one plane) stores no
-bending energy, where the dihedral-based plate element sees the crease
-(``tests/test_solver_shells.py``, a strict xfail). Relative rotations between neighbours
-must stay well below 90°; woven corners therefore keep the plate element by default
-(:data:`wovenscan.solver.sheetmodel.DEFAULT_BENDING`).
+**Crease energy.** A crease along mesh lines of a uniform mesh folded by θ stores
+0.59 (θ → 0) to 1.00 (θ = π) times ½ D θ² L / h, the closed form of the rotation spread
+over one cell width h (the linear element spreads a kink over about 1.6 cells); the
+sine measure t · g_n would store 0.24 of it at 90° and nothing at 180°
+(``tests/test_solver_shells.py``).
 """
 
 from __future__ import annotations
@@ -52,6 +69,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SolverError
+from . import elements as el
 
 #: Voigt components κ11, κ22, 2κ12 as (α, β, f): κ_c = f Σ_k (ℓ_k/2A)(n_α φ_,β + n_β φ_,α) · t
 _VOIGT = ((0, 0, 1.0), (1, 1, 1.0), (0, 1, 2.0))
@@ -67,10 +85,14 @@ class ShellSet:
         Stencil of each triangle (:func:`_stencil`): v0, v1, v2, the vertices o0, o1, o2
         across its sides, and for each side k the two vertices across the neighbour's
         other sides; a slot without a vertex holds any valid index (its weights are zero).
-    W : (m, 3, 12) float
-        Curvature weights (1/mm²): κ_c = t · (Σ_j W[c, j] x_j + q[c]).
-    q : (m, 3, 3) float
-        Constant part of the curvature vectors (1/mm), nonzero at clamped sides only.
+    Ws : (m, 3, 12) float
+        Tangential curvature weights (1/mm²), see :func:`shell_operator`.
+    R : (m, 3, 12) float
+        Side rotation vectors r_k = Σ_j R[k, j] x_j + qr[k].
+    qr : (m, 3, 3) float
+        Their constant part (nonzero at clamped sides only).
+    Ar : (m, 3, 3) float
+        Weights (1/mm) of the side angles: κ_c = t · Σ_j Ws[c, j] x_j + Σ_k Ar[c, k] φ_k.
     kappa0 : (m, 3) float
         Rest curvatures (1/mm), Voigt (κ11, κ22, 2κ12).
     Dm : (m, 3, 3) float
@@ -78,10 +100,19 @@ class ShellSet:
     """
 
     nodes: np.ndarray
-    W: np.ndarray
-    q: np.ndarray
+    Ws: np.ndarray
+    R: np.ndarray
+    qr: np.ndarray
+    Ar: np.ndarray
     kappa0: np.ndarray
     Dm: np.ndarray
+
+    #: the operator arrays in the order of :func:`shell_energy` and the compiled kernel
+    OPERATORS = ("Ws", "R", "qr", "Ar", "kappa0", "Dm")
+
+    def operators(self, rows=slice(None)) -> tuple:
+        """The operator arrays (``OPERATORS``) of the rows ``rows``."""
+        return tuple(getattr(self, f)[rows] for f in self.OPERATORS)
 
     def __len__(self):
         return len(self.nodes)
@@ -212,7 +243,13 @@ def _side_gradients(P, valid, has_opp, clamped, x_ref_cst):
 
 
 def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
-    """Curvature weights of the shell triangles.
+    """Curvature operators of the shell triangles.
+
+    Each side gradient ∇φ|_k = Σ_β e_β g_β is split into its parts along the side normal,
+    g_n = Σ_β n_β g_β, and along the side, g_s = Σ_β s_β g_β, so that
+    ``(n_α g_β + n_β g_α) · t = 2 n_α n_β (t · g_n) + (n_α s_β + n_β s_α)(t · g_s)``. The
+    tangential part stays linear in t (weights ``Ws``); the normal part becomes the side
+    rotation ψ_k (:func:`side_rotation_vectors`), whose operator is ``R``, ``qr``, ``Ar``.
 
     Parameters
     ----------
@@ -231,21 +268,37 @@ def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
 
     Returns
     -------
-    W : (m, 3, 12) float
-    q : (m, 3, 3) float
+    Ws : (m, 3, 12) float
+        Tangential curvature weights (1/mm²): the linear part t · Σ_j Ws[c, j] x_j of κ_c.
+    R : (m, 3, 12) float
+        Side rotation vectors r_k = Σ_j R[k, j] x_j + qr[k] (dimensionless).
+    qr : (m, 3, 3) float
+        Their constant part (clamped sides only).
+    Ar : (m, 3, 3) float
+        Weight (1/mm) of the side angle φ_k in κ_c: κ_c = t · Σ_j Ws[c, j] x_j + Σ_k Ar[c, k] φ_k.
     area : (m,) float
     """
-    m = len(P)
     G, qs, twoA, ell, nrm = _side_gradients(P, valid, has_opp, clamped, x_ref_cst)
+    tang = np.stack([-nrm[..., 1], nrm[..., 0]], 2)                         # side tangents s
+    Gn = np.einsum("mka,mkaj->mkj", nrm, G)
+    Gs = np.einsum("mka,mkaj->mkj", tang, G)
+    qn = np.einsum("mka,mkac->mkc", nrm, qs)                                # (qs has no tangential part)
+    # interior side: the neighbour's slope 2 g_n − g_n,CST (the midpoint gradient is the mean of the two
+    # triangles' slopes), whose angle is halved; boundary side: the side's own slope, angle as is
+    gL = _area_gradients(P[:, :3])[1]
+    inner = has_opp[:, :, None]
+    R = np.where(inner, 2.0 * Gn, Gn)
+    R[:, :, :3] -= np.where(inner, np.einsum("mka,mia->mki", nrm, gL), 0.0)
+    half = np.where(has_opp, 0.5, 1.0)
     w = ell / twoA[:, None]                                                 # ℓ_k / (2A)
-    W = np.empty((m, 3, N_STENCIL))
-    q = np.empty((m, 3, 3))
+    m = len(P)
+    Ws = np.empty((m, 3, N_STENCIL))
+    Ar = np.empty((m, 3, 3))
     for c, (a, b, f) in enumerate(_VOIGT):
-        W[:, c] = f * (np.einsum("mk,mk,mkj->mj", w, nrm[:, :, a], G[:, :, b]) +
-                       np.einsum("mk,mk,mkj->mj", w, nrm[:, :, b], G[:, :, a]))
-        q[:, c] = f * (np.einsum("mk,mk,mkc->mc", w, nrm[:, :, a], qs[:, :, b]) +
-                       np.einsum("mk,mk,mkc->mc", w, nrm[:, :, b], qs[:, :, a]))
-    return W, q, 0.5 * twoA
+        ns = nrm[:, :, a] * tang[:, :, b] + nrm[:, :, b] * tang[:, :, a]
+        Ws[:, c] = f * np.einsum("mk,mk,mkj->mj", w, ns, Gs)
+        Ar[:, c] = f * 2.0 * w * nrm[:, :, a] * nrm[:, :, b] * half
+    return Ws, R, qn, Ar, 0.5 * twoA
 
 
 # ------------------------------------------------------------------------- energy
@@ -258,19 +311,71 @@ def _skew(v):
     return out
 
 
-def shell_energy(x, nodes, W, q, kappa0, Dm, *, hessian: bool = True, geometric: bool = True):
+#: central vertices (A, B, C) of the hinge of side k: the side's ends and the opposite vertex
+_SIDE_HINGE = np.array([[k, (k + 1) % 3, (k + 2) % 3] for k in range(3)])
+
+
+def _side_angles(X, R, qr, hessian):
+    """Side angles φ_k (m, 3) with derivatives: the signed angle, about the side, from the central
+    triangle's outward in-plane normal to the rotation vector r_k (positive towards its normal t).
+
+    It is the fold angle of the hinge (A, B; C, A + r_k) with A, B the side's ends and C the
+    opposite vertex, π − θ for :func:`~wovenscan.solver.elements.dihedral`'s θ, so φ ∈ (−π, π].
+    Returns φ, its gradient (m, 3, 4, 3) and Hessian (m, 3, 12, 12) or None, with respect to
+    (A, B, C, D = A + r_k).
+    """
+    m = len(X)
+    r = np.einsum("mkj,mjd->mkd", R, X) + qr
+    abc = X[:, _SIDE_HINGE]                                     # (m, 3, 3, 3)
+    n = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    t = n / np.linalg.norm(n, axis=1)[:, None]
+    e = abc[:, :, 1] - abc[:, :, 0]
+    mk = np.cross(e / np.linalg.norm(e, axis=2)[:, :, None], t[:, None])     # outward in-plane normals
+    phi = np.arctan2(np.einsum("mkd,md->mk", r, t), np.einsum("mkd,mkd->mk", r, mk))  # (accurate near 0)
+    pts = [abc[:, :, i].reshape(-1, 3) for i in range(3)]
+    _, g, H = el.dihedral(pts[0], pts[1], pts[2], pts[0] + r.reshape(-1, 3), hessian=hessian)
+    return phi, -g.reshape(m, 3, 4, 3), None if H is None else -H.reshape(m, 3, 12, 12)
+
+
+def _side_chain(R):
+    """Coefficients (m, 3, 4, p) of the stencil positions in the hinge points (A, B, C, A + r_k)."""
+    m, _, p = R.shape
+    c = np.zeros((m, 3, 4, p))
+    k = np.arange(3)
+    c[:, k, 0, _SIDE_HINGE[:, 0]] = 1.0
+    c[:, k, 1, _SIDE_HINGE[:, 1]] = 1.0
+    c[:, k, 2, _SIDE_HINGE[:, 2]] = 1.0
+    c[:, :, 3] = R
+    c[:, k, 3, _SIDE_HINGE[:, 0]] += 1.0
+    return c
+
+
+def shell_curvature(x, shells) -> np.ndarray:
+    """Curvatures (m, 3), Voigt κ11, κ22, 2κ12 (1/mm), of the :class:`ShellSet` at positions x (n, 3)."""
+    X = np.asarray(x, float).reshape(-1, 3)[shells.nodes]
+    n = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    t = n / np.linalg.norm(n, axis=1)[:, None]
+    phi = _side_angles(X, shells.R, shells.qr, False)[0]
+    return np.einsum("mcj,mjd,md->mc", shells.Ws, X, t) + np.einsum("mck,mk->mc", shells.Ar, phi)
+
+
+def shell_energy(x, nodes, Ws, R, qr, Ar, kappa0, Dm, *, hessian: bool = True, geometric: bool = True):
     """Bending energy of EBST triangles with exact gradient and Hessian (numpy reference).
+
+    κ_c = t · Σ_j Ws[c, j] x_j + Σ_k Ar[c, k] φ_k, with φ_k the side angles of
+    :func:`_side_angles`; energy ½ (κ − κ0)ᵀ Dm (κ − κ0).
 
     Parameters
     ----------
     x : (N, 3) float
         Positions.
-    nodes, W, q, kappa0, Dm
+    nodes, Ws, R, qr, Ar, kappa0, Dm
         As in :class:`ShellSet` (m elements).
     hessian : bool
         Return the (m, 3p, 3p) element Hessians (p = 12 stencil nodes).
     geometric : bool
-        Include the terms from the change of the normal (zero at a moment-free state).
+        Include the terms from the change of the normal and of the side angles' gradients
+        (zero at a moment-free state).
 
     Returns
     -------
@@ -282,18 +387,22 @@ def shell_energy(x, nodes, W, q, kappa0, Dm, *, hessian: bool = True, geometric:
     """
     m, p = nodes.shape
     X = x[nodes]                                                # (m, p, 3)
-    Q = np.einsum("mcj,mjd->mcd", W, X) + q                     # (m, 3, 3)
+    Q = np.einsum("mcj,mjd->mcd", Ws, X)                        # (m, 3, 3)
     a, b = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
     n = np.cross(a, b)
     nn = np.linalg.norm(n, axis=1)
     t = n / nn[:, None]
-    kappa = np.einsum("mcd,md->mc", Q, t)
+    phi, gphi, Hphi = _side_angles(X, R, qr, hessian and geometric)
+    tau = np.einsum("mcd,md->mc", Q, t)
+    kappa = tau + np.einsum("mck,mk->mc", Ar, phi)
     e = kappa - kappa0
     M = np.einsum("mcd,md->mc", Dm, e)
     energy = 0.5 * np.einsum("mc,mc->m", e, M)
     J = np.stack([_skew(b - a), -_skew(b), _skew(a)], 1)        # ∂n/∂x_v (m, 3, 3, 3)
-    P = (Q - kappa[:, :, None] * t[:, None, :]) / nn[:, None, None]   # ∂κ_c/∂n (m, 3, 3)
-    dk = W[:, :, :, None] * t[:, None, None, :]
+    P = (Q - tau[:, :, None] * t[:, None, :]) / nn[:, None, None]   # ∂τ_c/∂n (m, 3, 3)
+    chain = _side_chain(R)                                      # (m, 3, 4, p)
+    dphi = np.einsum("mkaj,mkai->mkji", chain, gphi)            # ∂φ_k/∂x_j (m, 3, p, 3)
+    dk = Ws[:, :, :, None] * t[:, None, None, :] + np.einsum("mck,mkji->mcji", Ar, dphi)
     dk[:, :, :3] += np.einsum("mvdi,mcd->mcvi", J, P)
     dk = dk.reshape(m, 3, 3 * p)
     grad = np.einsum("mc,mci->mi", M, dk)
@@ -301,7 +410,10 @@ def shell_energy(x, nodes, W, q, kappa0, Dm, *, hessian: bool = True, geometric:
         return energy, grad, None, kappa
     hess = np.einsum("mci,mcd,mdj->mij", dk, Dm, dk)
     if geometric:
-        hess += _normal_hessian(M, W, Q, t, nn, J)
+        hess += _normal_hessian(M, Ws, Q, t, nn, J)
+        ab = np.einsum("mc,mck->mk", M, Ar)                     # moment on each side angle
+        H4 = Hphi.reshape(m, 3, 4, 3, 4, 3)
+        hess += np.einsum("mk,mkaj,mkaibe,mkbl->mjile", ab, chain, H4, chain).reshape(m, 3 * p, 3 * p)
     return energy, grad, hess, kappa
 
 
@@ -444,10 +556,10 @@ def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_
     has = nbr >= 0
     nodes, P, valid = _stencil(faces, uv, nbr, nbr_local)
     cl = np.zeros((m, 3), bool) if clamped is None else np.asarray(clamped, bool) & ~has
-    W, q, area = shell_operator(P, valid, has, cl, x[faces])
+    Ws, R, qr, Ar, area = shell_operator(P, valid, has, cl, x[faces])
     iso = np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
     Dm = (area * np.asarray(D_face, float))[:, None, None] * iso
-    shells = ShellSet(nodes, W, q, np.zeros((m, 3)), Dm)
+    shells = ShellSet(nodes, Ws, R, qr, Ar, np.zeros((m, 3)), Dm)
     if stress_free:
-        shells.kappa0 = shell_energy(x, nodes, W, q, shells.kappa0, Dm, hessian=False)[3]
+        shells.kappa0 = shell_curvature(x, shells)
     return shells

@@ -293,8 +293,8 @@ class Model:
                     e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
                                                  hessian=stiffness, geometric=geometric)
                 elif name == "shells":
-                    e, g, H, _ = ebst.shell_energy(x, nodes, s.W[rows], s.q[rows], s.kappa0[rows], s.Dm[rows],
-                                                   hessian=stiffness, geometric=geometric)
+                    e, g, H, _ = ebst.shell_energy(x, nodes, *s.operators(rows), hessian=stiffness,
+                                                   geometric=geometric)
                 elif name == "plates":
                     e, g, H, _ = el.coupled_hinge_energy(x, nodes, s.mask[rows], s.theta0[rows], s.C[rows],
                                                          hessian=stiffness, geometric=geometric)
@@ -354,7 +354,7 @@ class Model:
     _KERNEL_FIELDS = {"bars": ("nodes", "rest", "C", "measure", "law"),
                       "membranes": ("nodes", "rest", "C", "measure"),
                       "plates": ("nodes", "mask", "theta0", "C"),
-                      "shells": ("nodes", "W", "q", "kappa0", "Dm"),
+                      "shells": ("nodes",) + ebst.ShellSet.OPERATORS,
                       "hinges": ("nodes", "theta0", "k", "law", "theta1", "theta2")}
 
     def _kernel_args(self):
@@ -382,7 +382,7 @@ class Model:
             elif name == "plates":
                 args = (nodes, np.ascontiguousarray(s.mask, dtype=np.bool_), _f64(s.theta0), _f64(s.C))
             elif name == "shells":
-                args = (nodes, _f64(s.W), _f64(s.q), _f64(s.kappa0), _f64(s.Dm))
+                args = (nodes,) + tuple(map(_f64, s.operators()))
             else:
                 args = (nodes, _f64(s.theta0), _f64(s.k), np.ascontiguousarray(s.law, np.int64), _f64(s.theta1),
                         _f64(s.theta2))

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..tolerances import TOL, Tolerances
-from . import elements as el
+from . import ebst, elements as el
 from .model import HINGE_BEND, Model
 
 
@@ -184,12 +184,7 @@ class PlasticBending:
         """(m, c) current curvature (shells) or hinge angles (plates, hinges)."""
         m = self.model
         if fam.name == "shells":
-            s = m.shells
-            X = x[s.nodes]
-            Q = np.einsum("mcj,mjd->mcd", s.W, X) + s.q
-            n = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-            t = n / np.linalg.norm(n, axis=1)[:, None]
-            return np.einsum("mcd,md->mc", Q, t)
+            return ebst.shell_curvature(x, m.shells)
         if fam.name == "plates":
             p = m.plates
             return el.coupled_hinge_energy(x, p.nodes, p.mask, p.theta0, p.C, hessian=False)[3]
