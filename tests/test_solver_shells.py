@@ -288,3 +288,46 @@ def test_crease_energy_keeps_growing_up_to_a_flat_fold():
     e, closed = np.array([_crease_energy("ebst", a) for a in angles]).T
     assert np.all(np.diff(e) > 0)
     assert np.all((e / closed > 0.55) & (e / closed < 1.0 + 1e-9)), e / closed
+
+
+def _ring(nx, ny=2, L=10.0, b=1.0):
+    """A flat L x b strip (uniform nx x ny mesh) closed into a ring: the vertices at u = L are those at
+    u = 0, placed on the regular prism with chord h = L/nx (every triangle isometric to its rest shape)."""
+    uv, faces = plate_mesh("uniform", nx, ny, Lx=L, Ly=b)
+    ring_id = (np.round(uv[:, 0] * nx / L).astype(int) % nx) * (ny + 1) + np.round(uv[:, 1] * ny / b).astype(int)
+    al = 2 * np.pi / nx
+    rho = (L / nx) / (2 * np.sin(al / 2))
+    a = np.repeat(np.arange(nx) * al, ny + 1)
+    y = np.tile(np.arange(ny + 1) * b / ny, nx)
+    x = np.column_stack([rho * np.sin(a), y, rho * (1 - np.cos(a))])
+    mod = model_from_mesh(x, ring_id[faces], uv[faces], E=E, nu=0.0, h_membrane=H, bending="ebst")
+    return mod, x, a, rho
+
+
+@pytest.mark.parametrize("nx", [8, 16, 32])
+def test_a_strip_closed_into_a_ring_carries_the_pure_bending_moment_and_newton_converges_quadratically(nx):
+    """A strip of length L closed into a ring has total rotation 2π, so it is bent uniformly by the moment
+    M = D b κ, κ = 2π/L (R = D b / M), and stores ½ M² L/(D b) = 2π² D b / L (ν = 0). The element stores
+    exactly that at 45°, 22.5° and 11.25° of relative rotation per cell (the sine measure t·g_n: 0.77 of it
+    at 45°). From a 10 % oval, Newton returns to the round ring: the energy and roundness of the ring, and
+    quadratic convergence at the end (the residual's order estimate log(r_n/r_n−1)/log(r_n−1/r_n−2) is
+    1.9-7.5 in the three cases; linear convergence would give 1)."""
+    from wovenscan.solver.solve import make_supports, newton_solve
+
+    mod, x, a, rho = _ring(nx)
+    D, L, b = E * H ** 3 / 12, 10.0, 1.0
+    closed = 2 * np.pi ** 2 * D * b / L
+    assert abs(mod.evaluate(x, stiffness=False).parts["shells"] / closed - 1) < 1e-9
+    r_oval = rho * (1 + 0.1 * np.cos(2 * a))
+    oval = np.column_stack([r_oval * np.sin(a), x[:, 1], rho - r_oval * np.cos(a)])
+    n = len(x)
+    opposite = int(np.flatnonzero(np.isclose(a, np.pi))[0])
+    sup = make_supports(n, fix=[(v, 1) for v in range(n)] + [(0, 0), (0, 2), (opposite, 0)])
+    r = newton_solve(mod, sup, np.zeros(3 * n), u0=(oval - x).ravel())
+    assert r.converged
+    assert abs(r.energy / closed - 1) < 1e-6
+    xz = r.x[:, [0, 2]]
+    radius = np.linalg.norm(xz - xz.mean(0), axis=1)
+    assert np.abs(radius / rho - 1).max() < 1e-4
+    res = np.array(r.residual_history)
+    assert np.log(res[-1] / res[-2]) / np.log(res[-2] / res[-3]) > 1.5, res[-4:]
