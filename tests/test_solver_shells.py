@@ -36,7 +36,7 @@ def _interior(shells):
 def _linear_curvature(shells, x, u):
     """Curvature of the small displacement u (linearised by a tiny amplitude)."""
     s = 1e-8
-    k = ebst.shell_energy(x + s * u, shells.nodes, shells.W, shells.q, shells.kappa0, shells.Dm, hessian=False)[3]
+    k = ebst.shell_curvature(x + s * u, shells)
     return k / s
 
 
@@ -82,13 +82,31 @@ def test_old_plate_element_fails_the_twist_patch_test():
         assert abs(_twist_energy_ratio("ebst", n) - 1.0) < 1e-8
 
 
-def test_derivatives_match_finite_differences_and_kernels_agree():
+def _fold(x, uv, degrees):
+    """x with the part u > 0.5 rotated by ``degrees`` about the line u = 0.5, z = 0 (a crease across faces)."""
+    a = np.radians(degrees)
+    out = x.copy()
+    right = uv[:, 0] > 0.5
+    d = uv[right, 0] - 0.5
+    out[right, 0] = 0.5 + d * np.cos(a) - x[right, 2] * np.sin(a)
+    out[right, 2] = d * np.sin(a) + x[right, 2] * np.cos(a)
+    return out
+
+
+@pytest.mark.parametrize("fold", [0, 120, 170])
+def test_derivatives_match_finite_differences_and_kernels_agree(fold):
+    """Exact gradient and Hessian (central differences, numpy reference) at a generic curved state and at
+    states folded by 120° and 170° across a line through the faces (side angles up to that size), and the
+    compiled kernel equal to the reference."""
     rng = np.random.default_rng(5)
     uv, faces = plate_mesh("delaunay", 4, seed=3)
     x = np.column_stack([uv, 0.1 * np.sin(3 * uv[:, 0]) + 0.05 * uv[:, 1] ** 2])
     mod = model_from_mesh(x, faces, None, E=1000.0, nu=0.3, h_membrane=0.1, bending="ebst", stress_free=True,
                           clamped_edges=[[0, 1], [1, 2]])
-    xs = x + 0.05 * rng.standard_normal(x.shape)
+    xs = _fold(x, uv, fold) + (0.05 if fold == 0 else 0.005) * rng.standard_normal(x.shape)
+    phi = ebst._side_angles(xs[mod.shells.nodes], mod.shells.R, mod.shells.qr, False)[0]
+    inner = mod.shells.nodes[:, 3:6] != mod.shells.nodes[:, :1]      # sides with a neighbour
+    assert np.degrees(np.abs(phi[inner])).max() > max(0.9 * fold, 30)   # φ there: the relative rotation
     ev = mod.evaluate(xs, backend="numpy")
     K = ev.K.toarray()
     eps = 1e-6
@@ -217,7 +235,7 @@ def test_obstacle_course_error_falls_with_h(case):
     assert np.log(e[0] / e[1]) / np.log(32 / 12) > MIN_ORDER[case], e
 
 
-# ------------------------------------------------------------------ known limitation
+# ------------------------------------------------------------------ large rotations, folds
 def _folded_flat(bending):
     """A 2 x 1 strip folded flat onto itself along u = 1 (a 180° crease, all in z = 0)."""
     uv, faces = plate_mesh("uniform", 8, 4, Lx=2.0, Ly=1.0)
@@ -237,9 +255,79 @@ def test_a_flat_fold_costs_bending_energy_with_the_plate_element():
     assert ev.parts["plates"] > 0.5 * FOLD_SCALE and ev.parts["membranes"] < 1e-12 * ev.parts["plates"]
 
 
-@pytest.mark.xfail(strict=True, reason="ebst curvature t·∇∇x vanishes where every gradient lies in one plane, so a "
-                                       "sheet folded flat onto itself stores no bending energy (why corners keep "
-                                       "the plate element by default)")
-def test_a_flat_fold_costs_bending_energy_with_ebst():
+def test_a_flat_fold_costs_the_energy_of_a_crease_of_rotation_pi_with_ebst():
+    """Folded flat, the sides on the crease turn by ±π/2 (half the rotation π, the rest on the other side)
+    and every other side by 0 (all gradients lie in the sheet's plane), so each of the 2 x 4 triangles along
+    the crease has κ11 = ±(ℓ/2A)·π = π/h and the strip stores ½ D (π/h)² h · 1 = 2 D π² (h = 0.25, length
+    1), the closed form of a crease of rotation π spread over one cell width; bound: the 1e-9 hair."""
     ev = _folded_flat("ebst")
-    assert ev.parts["shells"] > 0.5 * FOLD_SCALE
+    assert abs(ev.parts["shells"] / (2.0 * FOLD_SCALE) - 1.0) < 1e-6
+    assert ev.parts["membranes"] < 1e-12 * ev.parts["shells"]
+
+
+def _crease_energy(bending, degrees, n=16):
+    """Bending energy of a 2 x 1 strip (uniform n x n/2 mesh) creased by ``degrees`` along u = 1, and the
+    closed form ½ D θ² L / h of that rotation spread over one cell width h = 2/n (L = 1)."""
+    uv, faces = plate_mesh("uniform", n, n // 2, Lx=2.0, Ly=1.0)
+    th, d = np.radians(degrees), uv[:, 0] - 1.0
+    x = np.column_stack([np.where(d <= 0, uv[:, 0], 1.0 + d * np.cos(th)), uv[:, 1],
+                         np.where(d <= 0, 0.0, d * np.sin(th))])
+    mod = model_from_mesh(np.column_stack([uv, 0 * d]), faces, uv[faces], E=1.0e3, nu=0.3, h_membrane=0.01,
+                          bending=bending)
+    ev = mod.evaluate(x, stiffness=False)
+    D = 1.0e3 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2))
+    return ev.parts["shells" if bending == "ebst" else "plates"], 0.5 * D * th ** 2 / (2.0 / n)
+
+
+def test_crease_energy_keeps_growing_up_to_a_flat_fold():
+    """The side angle keeps the stiffness of a crease up to 180°: the energy grows monotonically and stays
+    within 0.55-1.0 of ½ D θ² L / h at every fold angle (0.59-0.62 in the linear range, where the element
+    spreads the kink over ~1.6 cells, 1 at the flat fold); the sine measure t·g_n would give 0.25 at 90°,
+    0.002 at 170° and 0 at 180°, and the energy would fall past 90°."""
+    angles = [10, 45, 90, 135, 170, 180]
+    e, closed = np.array([_crease_energy("ebst", a) for a in angles]).T
+    assert np.all(np.diff(e) > 0)
+    assert np.all((e / closed > 0.55) & (e / closed < 1.0 + 1e-9)), e / closed
+
+
+def _ring(nx, ny=2, L=10.0, b=1.0):
+    """A flat L x b strip (uniform nx x ny mesh) closed into a ring: the vertices at u = L are those at
+    u = 0, placed on the regular prism with chord h = L/nx (every triangle isometric to its rest shape)."""
+    uv, faces = plate_mesh("uniform", nx, ny, Lx=L, Ly=b)
+    ring_id = (np.round(uv[:, 0] * nx / L).astype(int) % nx) * (ny + 1) + np.round(uv[:, 1] * ny / b).astype(int)
+    al = 2 * np.pi / nx
+    rho = (L / nx) / (2 * np.sin(al / 2))
+    a = np.repeat(np.arange(nx) * al, ny + 1)
+    y = np.tile(np.arange(ny + 1) * b / ny, nx)
+    x = np.column_stack([rho * np.sin(a), y, rho * (1 - np.cos(a))])
+    mod = model_from_mesh(x, ring_id[faces], uv[faces], E=E, nu=0.0, h_membrane=H, bending="ebst")
+    return mod, x, a, rho
+
+
+@pytest.mark.parametrize("nx", [8, 16, 32])
+def test_a_strip_closed_into_a_ring_carries_the_pure_bending_moment_and_newton_converges_quadratically(nx):
+    """A strip of length L closed into a ring has total rotation 2π, so it is bent uniformly by the moment
+    M = D b κ, κ = 2π/L (R = D b / M), and stores ½ M² L/(D b) = 2π² D b / L (ν = 0). The element stores
+    exactly that at 45°, 22.5° and 11.25° of relative rotation per cell (the sine measure t·g_n: 0.77 of it
+    at 45°). From a 10 % oval, Newton returns to the round ring: the energy and roundness of the ring, and
+    quadratic convergence at the end (the residual's order estimate log(r_n/r_n−1)/log(r_n−1/r_n−2) is
+    1.9-7.5 in the three cases; linear convergence would give 1)."""
+    from wovenscan.solver.solve import make_supports, newton_solve
+
+    mod, x, a, rho = _ring(nx)
+    D, L, b = E * H ** 3 / 12, 10.0, 1.0
+    closed = 2 * np.pi ** 2 * D * b / L
+    assert abs(mod.evaluate(x, stiffness=False).parts["shells"] / closed - 1) < 1e-9
+    r_oval = rho * (1 + 0.1 * np.cos(2 * a))
+    oval = np.column_stack([r_oval * np.sin(a), x[:, 1], rho - r_oval * np.cos(a)])
+    n = len(x)
+    opposite = int(np.flatnonzero(np.isclose(a, np.pi))[0])
+    sup = make_supports(n, fix=[(v, 1) for v in range(n)] + [(0, 0), (0, 2), (opposite, 0)])
+    r = newton_solve(mod, sup, np.zeros(3 * n), u0=(oval - x).ravel())
+    assert r.converged
+    assert abs(r.energy / closed - 1) < 1e-6
+    xz = r.x[:, [0, 2]]
+    radius = np.linalg.norm(xz - xz.mean(0), axis=1)
+    assert np.abs(radius / rho - 1).max() < 1e-4
+    res = np.array(r.residual_history)
+    assert np.log(res[-1] / res[-2]) / np.log(res[-2] / res[-3]) > 1.5, res[-4:]
