@@ -271,12 +271,15 @@ class Model:
             return self._evaluate_kernels(x, stiffness, split, geometric)
         if backend != "numpy":
             raise SolverError(f"backend: unknown evaluation backend {backend!r}; choose 'numba' or 'numpy'")
+        return self._evaluate_numpy(x, stiffness, split, geometric)
+
+    def _evaluate_numpy(self, x, stiffness, split, geometric) -> Evaluation:
+        """:meth:`evaluate` by the vectorized reference implementation, family by family in chunks."""
         n = len(x)
         force = np.zeros(3 * n)
         parts = {"bars": 0.0, "membranes": 0.0, "hinges": 0.0, "plates": 0.0, "shells": 0.0}
         contrib = {"stretch": [], "bend": []}
         theta_all = None
-        pat = self.pattern if stiffness else None
         for fam, (name, s) in enumerate(self.families()):
             m = len(s)
             if name == "hinges":
@@ -285,29 +288,7 @@ class Model:
             for c0 in range(0, m, chunk):
                 rows = slice(c0, min(m, c0 + chunk))
                 nodes = s.nodes[rows]
-                if name == "bars":
-                    e, g, H, _ = el.group_energy(x, nodes, _BAR_PAIRS, s.rest[rows, None], s.C[rows, None, None],
-                                                 s.measure, stress_law=el.bar_law(s.law), hessian=stiffness,
-                                                 geometric=geometric)
-                elif name == "membranes":
-                    e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
-                                                 hessian=stiffness, geometric=geometric)
-                elif name == "shells":
-                    e, g, H, _ = ebst.shell_energy(x, nodes, *s.operators(rows), hessian=stiffness,
-                                                   geometric=geometric)
-                elif name == "plates":
-                    e, g, H, _ = el.coupled_hinge_energy(x, nodes, s.mask[rows], s.theta0[rows], s.C[rows],
-                                                         hessian=stiffness, geometric=geometric)
-                else:
-                    th, dth, d2th = el.dihedral(x[nodes[:, 0]], x[nodes[:, 1]], x[nodes[:, 2]], x[nodes[:, 3]],
-                                                hessian=stiffness and geometric)
-                    theta_all[rows] = th
-                    M, dM, e = _hinge_moments(s, rows, th)
-                    g = M[:, None] * dth
-                    if stiffness:
-                        H = dM[:, None, None] * dth[:, :, None] * dth[:, None, :]
-                        if geometric:
-                            H = H + M[:, None, None] * d2th
+                e, g, H = self._family_energy(name, s, x, rows, stiffness, geometric, theta_all)
                 parts[name] += float(e.sum())
                 dofs = (3 * nodes[:, :, None] + np.arange(3)).reshape(len(nodes), -1)
                 force += np.bincount(dofs.reshape(-1), weights=g.reshape(-1), minlength=3 * n)
@@ -316,6 +297,7 @@ class Model:
                     contrib["bend" if name in ("hinges", "plates", "shells") else "stretch"].append((fam, arr, H))
         K = K_parts = None
         if stiffness:
+            pat = self.pattern
             if split:
                 bs = pat.assemble_blocks(contrib["stretch"])
                 bb = pat.assemble_blocks(contrib["bend"])
@@ -325,6 +307,35 @@ class Model:
                 K = pat.to_csr(pat.assemble_blocks(contrib["stretch"] + contrib["bend"]))
         return Evaluation(energy=sum(parts.values()), parts=parts, force=force, K=K, K_parts=K_parts,
                           theta=theta_all)
+
+    @staticmethod
+    def _family_energy(name, s, x, rows, stiffness, geometric, theta_all):
+        """Energies (k,), gradients (k, 3p) and Hessians (k, 3p, 3p) or None of the elements
+        ``rows`` of one family (numpy reference); hinge angles go into ``theta_all``."""
+        nodes = s.nodes[rows]
+        if name == "bars":
+            e, g, H, _ = el.group_energy(x, nodes, _BAR_PAIRS, s.rest[rows, None], s.C[rows, None, None],
+                                         s.measure, stress_law=el.bar_law(s.law), hessian=stiffness,
+                                         geometric=geometric)
+        elif name == "membranes":
+            e, g, H, _ = el.group_energy(x, nodes, _TRI_PAIRS, s.rest[rows], s.C[rows], s.measure,
+                                         hessian=stiffness, geometric=geometric)
+        elif name == "shells":
+            e, g, H, _ = ebst.shell_energy(x, nodes, *s.operators(rows), hessian=stiffness, geometric=geometric)
+        elif name == "plates":
+            e, g, H, _ = el.coupled_hinge_energy(x, nodes, s.mask[rows], s.theta0[rows], s.C[rows],
+                                                 hessian=stiffness, geometric=geometric)
+        else:
+            th, dth, d2th = el.dihedral(x[nodes[:, 0]], x[nodes[:, 1]], x[nodes[:, 2]], x[nodes[:, 3]],
+                                        hessian=stiffness and geometric)
+            theta_all[rows] = th
+            M, dM, e = _hinge_moments(s, rows, th)
+            g, H = M[:, None] * dth, None
+            if stiffness:
+                H = dM[:, None, None] * dth[:, :, None] * dth[:, None, :]
+                if geometric:
+                    H = H + M[:, None, None] * d2th
+        return e, g, H
 
     def kernel_layout(self):
         """CSR structure of the full stiffness and the index maps of the kernels.
