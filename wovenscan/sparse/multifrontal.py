@@ -208,6 +208,47 @@ def _run_tasks(tasks, parent_task, workers, run, release):
     return state["error"]
 
 
+def _checked_inputs(K, dof_key, perm):
+    """K as CSC, and the elimination keys and permutation checked against its size."""
+    K = _csc(K)
+    m = K.shape[0]
+    dof_key = np.asarray(dof_key, np.int64)
+    if dof_key.shape != (m,):
+        raise SolverError(f"MultifrontalCholesky: dof_key must have {m} entries, got {dof_key.shape}")
+    if m and np.any(np.diff(dof_key) < 0):
+        raise SolverError("MultifrontalCholesky: dof_key must be non-decreasing (elimination order)")
+    perm = np.arange(m, dtype=np.int64) if perm is None else np.asarray(perm, np.int64)
+    return K, dof_key, perm
+
+
+def _update_layout(workers, parent, cptr, cidx, flops, q, packed, uoff) -> dict:
+    """Where each front's update matrix lives (offsets into ``uoff``, in place) and the
+    size of the update storage: one stack, or with several workers one stack per
+    subtree's worker plus an arena for the top fronts."""
+    from . import _frontal as fr
+
+    T = len(parent)
+    if workers <= 1:
+        seq = np.arange(T, dtype=np.int64)
+        return {"size_S": fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)}
+    subtrees, top, sub = _split_tree(parent, cptr, cidx, flops, workers)
+    # every subtree is laid out from 0 and placed on its worker's stack when it runs (its
+    # root's update stays there, for a top front to consume)
+    region = np.full(T, -1, np.int64)
+    peaks = np.zeros(len(subtrees), np.int64)
+    for i, seq in enumerate(subtrees):
+        region[seq] = i
+        peaks[i] = fr.stack_layout(seq, q, cptr, cidx, region, i, 0, uoff)
+    roots = [int(seq[-1]) for seq in subtrees]
+    cap = int(packed[roots].sum() + peaks.max())
+    # the top fronts' updates: an arena (first fit) after the workers' stacks; twice their
+    # total size, so that first fit never runs out (the end beyond the highest offset used
+    # grows by at most that total); untouched, the reserve costs no memory
+    top_base = workers * cap
+    return {"size_S": top_base + 2 * int(packed[top].sum()), "subtrees": subtrees, "top": top, "sub": sub,
+            "cap": cap, "top_base": top_base}
+
+
 class MultifrontalCholesky:
     """Sparse Cholesky K = L Lᵀ on a nested-dissection tree (multifrontal, dense fronts).
 
@@ -278,17 +319,10 @@ class MultifrontalCholesky:
         self.threads = max(1, int(threads))
         clock = time.perf_counter
         t0 = clock()
-        K = _csc(K)
-        m = K.shape[0]
-        dof_key = np.asarray(dof_key, np.int64)
-        if dof_key.shape != (m,):
-            raise SolverError(f"MultifrontalCholesky: dof_key must have {m} entries, got {dof_key.shape}")
-        if m and np.any(np.diff(dof_key) < 0):
-            raise SolverError("MultifrontalCholesky: dof_key must be non-decreasing (elimination order)")
-        perm = np.arange(m, dtype=np.int64) if perm is None else np.asarray(perm, np.int64)
+        K, dof_key, perm = _checked_inputs(K, dof_key, perm)
+        m = self.m = K.shape[0]
         iperm = np.empty(m, np.int64)
         iperm[perm] = np.arange(m)
-        self.m = m
         if m == 0:
             tkey, parent = np.zeros(0, np.int64), np.zeros(0, np.int64)
             cptr, cidx = np.zeros(1, np.int64), np.zeros(0, np.int64)
@@ -303,48 +337,23 @@ class MultifrontalCholesky:
         T = len(start)
         p = (stop - start).astype(np.int64)
         q = np.diff(bptr)
-        k = p + q
         if T and q[parent < 0].any():
             raise SolverError("MultifrontalCholesky: a root front has boundary DOFs (inconsistent tree)")
         sizes = p * (p + 1) // 2 + p * q  # each front's nonzeros of L (packed L11, L21)
         # L holds the fronts in reverse post-order: the root first
         loff = (int(sizes.sum()) - np.cumsum(sizes)).astype(np.int64)
         self.fill = int(sizes.sum())
-        self.max_front = int(k.max()) if T else 0
+        self.max_front = int((p + q).max()) if T else 0
         pf = p.astype(np.float64)
         flops = pf ** 3 / 3 + pf * pf * q + pf * q.astype(np.float64) ** 2
         self.flops = float(flops.sum())
-        workers = self.threads if T > 1 and self.flops >= PARALLEL_MIN_FLOPS else 1
-        self.workers = workers
-        lapack = fr.lapack_addresses()
-        setters = setter_addresses()
+        self.workers = self.threads if T > 1 and self.flops >= PARALLEL_MIN_FLOPS else 1
         packed = q * (q + 1) // 2
         uoff = np.zeros(T, np.int64)
-        if workers > 1:
-            subtrees, top, sub = _split_tree(parent, cptr, cidx, flops, workers)
-            # every subtree is laid out from 0 and placed on its worker's stack when it
-            # runs (its root's update stays there, for a top front to consume)
-            region = np.full(T, -1, np.int64)
-            peaks = np.zeros(len(subtrees), np.int64)
-            for i, seq in enumerate(subtrees):
-                region[seq] = i
-                peaks[i] = fr.stack_layout(seq, q, cptr, cidx, region, i, 0, uoff)
-            roots = [int(seq[-1]) for seq in subtrees]
-            cap = int(packed[roots].sum() + peaks.max())
-            # the top fronts' updates: an arena (first fit) after the workers' stacks;
-            # twice their total size, so that first fit never runs out (the end beyond
-            # the highest offset used grows by at most that total); untouched, the
-            # reserve costs no memory
-            top_base = workers * cap
-            size_S = top_base + 2 * int(packed[top].sum())
-        else:
-            seq = np.arange(T, dtype=np.int64)
-            size_S = fr.stack_layout(seq, q, cptr, cidx, np.zeros(T, np.int64), 0, 0, uoff)
+        layout = _update_layout(self.workers, parent, cptr, cidx, flops, q, packed, uoff)
         self._sym = dict(Ap=Ap, Ai=Ai, perm=perm, iperm=iperm, start=start, stop=stop, bptr=bptr, bidx=bidx,
                          cptr=cptr, cidx=cidx, loff=loff, uoff=uoff, p=p, q=q, T=T, parent=parent, flops=flops,
-                         packed=packed, size_S=size_S, lapack=lapack, setters=setters)
-        if workers > 1:
-            self._sym.update(subtrees=subtrees, top=top, sub=sub, cap=cap, top_base=top_base)
+                         packed=packed, lapack=fr.lapack_addresses(), setters=setter_addresses(), **layout)
         self.times = {"symbolic": clock() - t0}
         self._set_solve_layout()
         if numeric:
