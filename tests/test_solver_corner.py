@@ -42,7 +42,8 @@ def test_bi3_rest_shape_converges_and_closes_seams(bi3, bi3_rest):
         assert r.max_seam_gap < TOL.seam_gap_rtol * bi3.lbar
         assert r.max_edge_strain < 5e-3  # nearly isometric: the developments are stress-free
         assert r.energy > 0  # a cone cannot be flat: bending energy is stored
-        assert r.energy_parts["plates"] > r.energy_parts["membranes"]
+        bend = sum(r.energy_parts.get(k, 0.0) for k in ("shells", "plates", "hinges"))
+        assert bend > r.energy_parts["membranes"]            # a cone is bent, nearly unstretched
         assert r.supports.startswith("3-2-1")
     # the rest shape is an equilibrium: rotating it does not change the energy (sanity)
     assert bi3_rest[True].sheet.n_vertices == bi3.n_vertices

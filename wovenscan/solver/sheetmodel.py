@@ -55,12 +55,14 @@ from .model import BENDING_MODELS, Model, bending_modulus, coerce_material, mode
 #: Mylar ribbons (2t = 0.381 mm)
 PAPER_CONTINUOUS_THICKNESS = 0.3556
 #: bending element of woven corners and their continuous twins (``section.bending``). The
-#: consistent shell triangle (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes the curvature
-#: patch tests on any triangulation and gives rest shapes and K_0 that do not depend on the
-#: cell diagonals (``pipelines/results/corner_bending_models*.md``), but its curvature
-#: t·∇∇x cannot see a sheet folded flat onto itself (every gradient in the plane): the rest
-#: search of a Bi2 falls into that spurious zero-energy double layer. Until the element
-#: measures large relative rotations, corners keep the coupled-hinge triangle.
+#: corner meshes are structured with parallel diagonals, where the coupled-hinge triangle
+#: (``"plate"``) passes the constant-curvature patch tests; the consistent shell triangle
+#: (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes them on any triangulation but resists a
+#: one-node bump about ten times less than the plate element, so compressed rest states of
+#: Bi2 and Bi3 come out as saddles with a single-node mode, and its 12-node stencils make
+#: rest shapes several times slower (``pipelines/results/corner_bending_models*.md``).
+#: Corners therefore keep ``"plate"``; ``model_from_mesh`` defaults to ``"ebst"`` for
+#: unstructured input.
 DEFAULT_BENDING = "plate"
 
 
