@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from wovenscan.geometry import corner_mesh
-from wovenscan.pipeline.forcedisp import analyse_force_displacement
+from wovenscan.forcedisp.analysis import analyse_force_displacement
 from wovenscan.solver.compression import compression_path, corner_compression_setup
 from wovenscan.solver.corner import rest_shape
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from wovenscan.errors import ForceDisplacementError
-from wovenscan.pipeline.forcedisp import (
+from wovenscan.forcedisp.analysis import (
     analyse_force_displacement,
     analyse_force_displacement_file,
     plot_force_displacement,

@@ -13,7 +13,7 @@ from test_pipeline_graph import make_scene
 from wovenscan.errors import PipelineError
 from wovenscan.io import read_manifest
 from wovenscan.io.manifest import LabTest
-from wovenscan.pipeline.forcedisp import analyse_force_displacement, plot_force_displacement
+from wovenscan.forcedisp.analysis import analyse_force_displacement, plot_force_displacement
 from wovenscan.pipeline.impl_compression import loading_shape, path_end, simulated_record
 from wovenscan.pipeline.report import lab_test_comparison as comparison_rows
 from wovenscan.pipeline.stages import compression_parameters, plan_nodes

@@ -317,7 +317,7 @@ def test_edited_module_recomputes_only_dependants_on_the_next_run(tmp_path, monk
     reg = registry()
     process(folder, stages=reg, pictures=False)
     assert process(folder, stages=reg, pictures=False).noop
-    _edited(monkeypatch, "wovenscan/pipeline/forcedisp.py")
+    _edited(monkeypatch, "wovenscan/forcedisp/analysis.py")
     r = process(folder, stages=reg, pictures=False)
     assert sorted(r.computed) == ["force_displacement", "report"]
     # the forcedisp edit stays in place; the solver's code reaches no stage of this scene

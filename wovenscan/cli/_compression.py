@@ -98,7 +98,7 @@ def _ribbon_width(sheet) -> float:
 
 def _record(args, n, woven, mat, setup, r, h_yield) -> dict:
     from .. import __version__
-    from ..pipeline.forcedisp import analyse_force_displacement
+    from ..forcedisp.analysis import analyse_force_displacement
 
     rec = {"topology": f"Bi{n}", "woven": woven, "h": args.h, "n_vertices": int(setup.model.n_nodes),
            **r.to_dict(), "to_mm": args.to, "unload": bool(args.unload), "steps": args.steps,
@@ -132,7 +132,7 @@ def _write_shapes(tmp, sheet, shapes) -> list:
 
 
 def _plot(tmp, r, n, woven) -> str | None:
-    from ..pipeline.forcedisp import analyse_force_displacement, plot_force_displacement
+    from ..forcedisp.analysis import analyse_force_displacement, plot_force_displacement
 
     if len(r.displacement_mm) < 3:
         return None

@@ -24,9 +24,9 @@ _LAZY = {
     "LocalPool": "wovenscan.pipeline.executor",
     "estimate_folder": "wovenscan.pipeline.executor",
     "stage_code_hash": "wovenscan.pipeline.codehash",
-    "analyse_force_displacement": "wovenscan.pipeline.forcedisp",
-    "ForceDisplacementResult": "wovenscan.pipeline.forcedisp",
-    "read_force_displacement_csv": "wovenscan.pipeline.forcedisp",
+    "analyse_force_displacement": "wovenscan.forcedisp.analysis",
+    "ForceDisplacementResult": "wovenscan.forcedisp.analysis",
+    "read_force_displacement_csv": "wovenscan.forcedisp.analysis",
 }
 
 __all__ = sorted(_LAZY)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .forcedisp import UNITS, analyse_force_displacement, read_force_displacement_csv
+from ..forcedisp.analysis import UNITS, analyse_force_displacement, read_force_displacement_csv
 from .graph import StageOutput
 
 

@@ -4,7 +4,7 @@
 ``[test]`` table (clamp jaws, rigid plates, displacement range, plastic bending) about the
 scene's rest shape, and measures the simulated record with the same code as the measured
 one: K_0 and the permanent set by
-:func:`~wovenscan.pipeline.forcedisp.analyse_force_displacement`, P_norm by
+:func:`~wovenscan.forcedisp.analysis.analyse_force_displacement`, P_norm by
 :func:`~wovenscan.curvature.settings.surface_curvature` on the simulated initial and
 after-unloading surfaces. ``shape_at`` hands one loaded shape to the register and
 deviation stages in the rest shape's place.
@@ -66,7 +66,7 @@ def path_end(params: dict, csv=None) -> float:
     end = float(params["to_floor"])
     rec = params.get("record")
     if csv is not None and rec is not None:
-        from .forcedisp import read_force_displacement_csv
+        from ..forcedisp.analysis import read_force_displacement_csv
 
         data = read_force_displacement_csv(csv, rec["displacement_column"], rec["force_column"],
                                            displacement_unit=rec["displacement_unit"], force_unit=rec["force_unit"])
@@ -98,7 +98,7 @@ def simulated_record(displacement, force, *, linear_range: float = 10.0) -> dict
         ``k0`` (N/mm), ``permanent_set`` (mm, NaN without an unloading branch) and the
         analysis result itself (``result``).
     """
-    from .forcedisp import analyse_force_displacement
+    from ..forcedisp.analysis import analyse_force_displacement
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a noise-free record trips the measured-data checks' warnings

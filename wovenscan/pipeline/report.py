@@ -68,7 +68,7 @@ def _write_plots(plots: list, node_id: str, tmp: Path, warnings: list) -> list[d
     (tmp / "plots").mkdir(exist_ok=True)
     for pl in plots:
         if pl.get("kind") == "force_displacement":
-            from .forcedisp import plot_force_displacement
+            from ..forcedisp.analysis import plot_force_displacement
 
             p = tmp / "plots" / f"{_safe(node_id)}.png"
             plot_force_displacement(pl["result"], p, title=pl.get("title", ""), simulated=pl.get("simulated"))
