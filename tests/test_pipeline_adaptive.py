@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from wovenscan.errors import InputError
-from wovenscan.pipeline.adaptive import choose_mesh_size
+from wovenscan.geometry.adaptive import choose_mesh_size
 
 
 def test_estimate_equals_true_error_for_power_law_and_coarsest_h_is_chosen():

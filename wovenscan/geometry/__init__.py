@@ -1,4 +1,4 @@
-"""Woven geometry: Bi_n corners, ribbons, developments, meshes and assemblies."""
+"""Woven geometry: Bi_n corners, ribbons, developments, meshes, assemblies, mesh adaptivity."""
 
 from .sheet import REGION_GAP, REGION_OVERLAP, REGION_SINGLE, SheetMesh  # noqa: F401
 from .corner import (  # noqa: F401
@@ -12,3 +12,4 @@ from .assembly import (  # noqa: F401
 )
 from .export import export_sheet  # noqa: F401
 from .refine import refine  # noqa: F401
+from .adaptive import AdaptiveResult, choose_mesh_size  # noqa: F401

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .adaptive import choose_mesh_size
 from .graph import StageOutput
 
 
@@ -117,6 +116,8 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     (max node-to-surface distance /L̄ against ``deviation_tolerance``) for validation,
     K_0 (relative, against ``stiffness_tolerance``) for stiffness-only scenes.
     """
+    from ..geometry.adaptive import choose_mesh_size
+
     proto = params["prototype"]
     warnings: list[str] = []
     adaptive = None
