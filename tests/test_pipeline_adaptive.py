@@ -60,7 +60,7 @@ def test_shape_distance_is_rigid_invariant_and_sees_shape_change():
     from scipy.spatial.transform import Rotation
 
     from wovenscan.geometry import corner_mesh
-    from wovenscan.pipeline.impl_model import shape_distance
+    from wovenscan.deviation.shape import shape_distance
 
     a = corner_mesh(3, h=10.0)
     R = Rotation.from_rotvec([0.05, -0.03, 0.08]).as_matrix()

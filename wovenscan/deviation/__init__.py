@@ -5,7 +5,8 @@
 - :func:`point_to_cloud_distance` / :class:`CloudSurface`: distance to a point-cloud
   surface model (local quadric or plane fit) with a measured error;
 - :func:`compute_deviation`: δ and δ/L̄ per node, statistics, coverage, both directions;
-- :func:`write_deviation_outputs`: PNG map, PLY/VTP with δ per node, JSON summary.
+- :func:`write_deviation_outputs`: PNG map, PLY/VTP with δ per node, JSON summary;
+- :func:`shape_distance`: two solved shapes of one prototype compared up to a rigid motion.
 """
 
 from .deviation import DeviationResult, compute_deviation  # noqa: F401
@@ -14,3 +15,4 @@ from .distance import (  # noqa: F401
 )
 from .output import write_deviation_outputs  # noqa: F401
 from .surface import SURFACE_MODELS, CloudDistanceResult, CloudSurface, point_to_cloud_distance  # noqa: F401
+from .shape import shape_distance  # noqa: F401

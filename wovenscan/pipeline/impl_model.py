@@ -25,42 +25,6 @@ def build_sheet(proto: dict, h: float, *, seed: int = 0):
                                   seed=seed)
 
 
-def shape_distance(coarse, fine, *, iterations: int = 50) -> float:
-    """Largest distance (/L̄) from the coarse sheet's nodes to the fine sheet's surface.
-
-    The two solved shapes are aligned rigidly by point-to-plane Gauss–Newton ICP
-    (:func:`wovenscan.registration.icp.point_to_surface_icp`) from the identity (both solves use the same supports, so they start close; a small
-    point-to-point term fixes the directions a symmetric surface leaves free), with the
-    exact closest points of :func:`wovenscan.deviation.point_to_mesh_distance`. The
-    smaller of the aligned and unaligned maxima is returned (both bound the shape
-    difference up to a rigid motion).
-    """
-    from ..deviation import point_to_mesh_distance
-    from ..primitives import face_normals_areas
-    from ..registration.icp import point_to_surface_icp
-
-    P = np.asarray(coarse.vertices, dtype=np.float64)
-    V, F = np.asarray(fine.vertices, dtype=np.float64), np.asarray(fine.faces)
-    fn, _ = face_normals_areas(V, F)
-    c = P.mean(0)
-    P = P - c  # rotate about the centroid (conditioning)
-    V = V - c
-    scale = float(fine.lbar)
-
-    def closest(X):
-        res = point_to_mesh_distance(X, V, F)
-        return res.closest, fn[res.face]
-
-    # point-to-point weight 1e-2 (rows squared: 1e-4): keeps tangential sliding in check
-    icp = point_to_surface_icp(P, closest, length=scale, iterations=iterations, point_weight=0.01)
-    R, t = icp.rotation, icp.translation
-    d_aligned = point_to_mesh_distance(P @ R.T + t, V, F).distance.max()
-    # least squares can trade a larger maximum for a smaller sum: both poses give an
-    # upper bound of the shape difference up to a rigid motion, keep the smaller
-    d_identity = point_to_mesh_distance(P, V, F).distance.max()
-    return float(min(d_aligned, d_identity) / scale)
-
-
 def prolong(coarse, fine) -> np.ndarray:
     """The coarse sheet's shape carried onto the fine sheet's vertices
     (:func:`wovenscan.geometry.transfer.prolong`, imported when first needed)."""
@@ -116,6 +80,7 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     (max node-to-surface distance /L̄ against ``deviation_tolerance``) for validation,
     K_0 (relative, against ``stiffness_tolerance``) for stiffness-only scenes.
     """
+    from ..deviation.shape import shape_distance
     from ..geometry.adaptive import choose_mesh_size
 
     proto = params["prototype"]
