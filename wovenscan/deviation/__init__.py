@@ -14,5 +14,5 @@ from .distance import (  # noqa: F401
     FEATURE_NAMES, DistanceResult, MeshDistance, closest_point_on_triangles, point_to_mesh_distance,
 )
 from .output import write_deviation_outputs  # noqa: F401
-from .surface import SURFACE_MODELS, CloudDistanceResult, CloudSurface, point_to_cloud_distance  # noqa: F401
+from .cloud_surface import SURFACE_MODELS, CloudDistanceResult, CloudSurface, point_to_cloud_distance  # noqa: F401
 from .shape import shape_distance  # noqa: F401

@@ -6,7 +6,7 @@ Forward direction (the definition of δ): for every node x of the simulated mesh
 - for a **mesh scan**: the exact float64 point-to-triangle distance
   (:class:`~wovenscan.deviation.distance.MeshDistance`);
 - for a **point-cloud scan**: the distance to a local surface model fitted to the scan
-  points (:mod:`wovenscan.deviation.surface`, default a k-nearest quadric patch; its
+  points (:mod:`wovenscan.deviation.cloud_surface`, default a k-nearest quadric patch; its
   error is measured in the tests). Never the distance to the nearest scan point.
 
 Coverage: holes in a scan must not be reported as deviation. A node is *covered* when
@@ -45,7 +45,7 @@ from ..primitives import face_normals_areas
 from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from .distance import (FEATURE_EDGE_AB, FEATURE_EDGE_BC, FEATURE_EDGE_CA, FEATURE_VERTEX_A,
                        FEATURE_VERTEX_B, FEATURE_VERTEX_C, DistanceResult, MeshDistance)
-from .surface import SURFACE_MODELS, CloudSurface
+from .cloud_surface import SURFACE_MODELS, CloudSurface
 
 #: default coverage radius, in median scan-point spacings (clouds) ...
 COVERAGE_SPACINGS = 3.0
