@@ -60,7 +60,7 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
     Stage("damage", inputs=("initial", "unloaded"), outputs=("p_norm",),
           impl=_P + "impl_curvature:damage", description="damage index P_norm"),
     Stage("force_displacement", inputs=("csv",), outputs=("k0", "cycles"),
-          impl=_P + "forcedisp_stage:force_displacement",
+          impl=_P + "impl_forcedisp:force_displacement",
           description="K_0, cycles, energy, permanent set from the test machine's CSV"),
     Stage("compression", inputs=("rest",), outputs=("path", "k0_fit", "permanent_set_mm", "p_norm"),
           impl=_P + "impl_compression:compression",
