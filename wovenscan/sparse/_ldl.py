@@ -24,24 +24,42 @@ import numpy as np
 from numba import njit, uint64
 
 @njit(cache=True)
-def ldl_symbolic(n, Ap, Ai, P, Pinv):
-    """Elimination tree and column counts of L for P A Pᵀ (A symmetric, full CSC)."""
-    parent = np.empty(n, np.int64)
-    lnz = np.zeros(n, np.int64)
+def _row_patterns(n, Ap, Ai, P, Pinv, parent, Lp, Li, build_tree):
+    """One pass over the rows of L for P A Pᵀ: row k's nonzeros are the nodes met walking
+    up the elimination tree from A's entries in column k (Davis 2005, "LDL").
+
+    ``build_tree``: grow the tree in ``parent`` (Lp, Li unused); otherwise the tree is
+    given and every column's row indices are written into ``Li`` at ``Lp``. Returns the
+    column counts of L (strictly below the diagonal).
+    """
     flag = np.empty(n, np.int64)
+    lnz = np.zeros(n, np.int64)
     for k in range(n):
-        parent[k] = -1
+        if build_tree:
+            parent[k] = -1
         flag[k] = k
         kk = P[k]
         for p in range(Ap[kk], Ap[kk + 1]):
             i = Pinv[Ai[p]]
             if i < k:
                 while flag[i] != k:
-                    if parent[i] == -1:
-                        parent[i] = k
+                    if build_tree:
+                        if parent[i] == -1:
+                            parent[i] = k
+                    else:
+                        Li[Lp[i] + lnz[i]] = k
                     lnz[i] += 1
                     flag[i] = k
                     i = parent[i]
+    return lnz
+
+
+@njit(cache=True)
+def ldl_symbolic(n, Ap, Ai, P, Pinv):
+    """Elimination tree and column counts of L for P A Pᵀ (A symmetric, full CSC)."""
+    parent = np.empty(n, np.int64)
+    unused = np.empty(0, np.int64)
+    lnz = _row_patterns(n, Ap, Ai, P, Pinv, parent, unused, unused, True)
     Lp = np.zeros(n + 1, np.int64)
     for k in range(n):
         Lp[k + 1] = Lp[k] + lnz[k]
@@ -76,19 +94,7 @@ def _int64_array(values):
 def ldl_structure(n, Ap, Ai, P, Pinv, parent, Lp):
     """Row indices (ascending) of every column of L (strictly below the diagonal)."""
     Li = np.empty(Lp[n], np.int64)
-    flag = np.empty(n, np.int64)
-    lnz = np.zeros(n, np.int64)
-    for k in range(n):
-        flag[k] = k
-        kk = P[k]
-        for p in range(Ap[kk], Ap[kk + 1]):
-            i = Pinv[Ai[p]]
-            if i < k:
-                while flag[i] != k:
-                    Li[Lp[i] + lnz[i]] = k
-                    lnz[i] += 1
-                    flag[i] = k
-                    i = parent[i]
+    _row_patterns(n, Ap, Ai, P, Pinv, parent, Lp, Li, False)
     # rows are appended in increasing k: each column's list is sorted
     return Li
 
