@@ -217,6 +217,15 @@ def snode_layout(n, sstart, Lp, Li):
 
 
 @njit(cache=True)
+def _block(s, sstart, rptr, xptr):
+    """Supernode ``s``'s first column f, column count nc, first row slot r0, row count nr
+    and offset x0 of its dense column-major block in X."""
+    f = sstart[s]
+    r0 = rptr[s]
+    return f, sstart[s + 1] - f, r0, rptr[s + 1] - r0, xptr[s]
+
+
+@njit(cache=True)
 def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, amap, X, D):
     """Left-looking supernodal LDLᵀ (no pivoting) of P A Pᵀ. Values of supernode s are
     stored column-major in ``X[xptr[s]:xptr[s+1]]`` (nr × nc, unit diagonal implied).
@@ -231,11 +240,7 @@ def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, am
         maxnr = max(maxnr, rptr[s + 1] - rptr[s])
     W = np.empty(maxnr * maxnr)
     for s in range(ns):
-        f = sstart[s]
-        nc = sstart[s + 1] - f
-        r0 = rptr[s]
-        nr = rptr[s + 1] - r0
-        x0 = xptr[s]
+        f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
         for q in range(nr * nc):
             X[x0 + q] = 0.0
         for q in range(nr):
@@ -325,10 +330,7 @@ def snode_assembly_map(n, Ap, Ai, P, Pinv, sstart, rptr, xptr, rows):
     rmap = np.full(n, -1, np.int64)
     ns = len(sstart) - 1
     for s in range(ns):
-        f = sstart[s]
-        nc = sstart[s + 1] - f
-        r0 = rptr[s]
-        nr = rptr[s + 1] - r0
+        f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
         for q in range(nr):
             rmap[rows[r0 + q]] = q
         for c in range(nc):
@@ -352,11 +354,7 @@ def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
         for k in range(n):
             y[k] = b[P[k], col]
         for s in range(ns):
-            f = sstart[s]
-            nc = sstart[s + 1] - f
-            r0 = rptr[s]
-            nr = rptr[s + 1] - r0
-            x0 = xptr[s]
+            f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
             for c in range(nc):
                 yj = y[f + c]
                 if yj != 0.0:
@@ -366,11 +364,7 @@ def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
         for j in range(n):
             y[j] /= D[j]
         for s in range(ns - 1, -1, -1):
-            f = sstart[s]
-            nc = sstart[s + 1] - f
-            r0 = rptr[s]
-            nr = rptr[s + 1] - r0
-            x0 = xptr[s]
+            f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
             for c in range(nc - 1, -1, -1):
                 colc = x0 + c * nr
                 acc = y[f + c]
