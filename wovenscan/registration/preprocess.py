@@ -221,146 +221,200 @@ def preprocess(scan, config: PreprocessConfig | None = None, *, reference: Scan 
     -------
     PreprocessResult
     """
-    import open3d as o3d
+    cfg, s, n_nan = _validated(scan, config)
+    report = [PreprocessStep("drop_nonfinite", s.n_points + n_nan, s.n_points, "NaN or inf coordinates")]
+    size = diagonal(reference.points) if reference is not None else diagonal(s.points)
+    size = max(size, 1e-12)
+    sel = _Selection(s.n_points, report)
+    P = s.points
+    if cfg.drop_duplicates:
+        _drop_duplicates(sel, P, cfg, size)
+    if cfg.crop_box is not None:
+        _crop(sel, P, cfg)
+    _drop_outliers(sel, P, cfg, size)
+    planes = _remove_planes(sel, P, cfg, size, reference) if cfg.remove_planes else []
+    if reference is not None and initial is not None and cfg.reference_distance is not None:
+        _drop_far_from_reference(sel, P, cfg, size, reference, initial)
+    out, kept = _subset(s, sel.idx), sel.idx
+    if cfg.voxel is not None:
+        out, kept = _downsample(out, s, cfg, size, report), None
+    if cfg.normals and out.n_points >= 3:
+        out = _with_normals(out, cfg, size, report)
+    return PreprocessResult(scan=out, report=report, kept=kept, planes=planes, size=size, warnings=[])
 
+
+def _validated(scan, config) -> tuple[PreprocessConfig, Scan, int]:
+    """The configuration checked, the scan as a Scan, and the number of non-finite rows dropped."""
     cfg = config or PreprocessConfig()
     if not isinstance(cfg, PreprocessConfig):
         raise InputError(f"config: expected a PreprocessConfig, got {type(cfg).__name__}")
     check_choice(cfg.normal_orientation, _ORIENT, "PreprocessConfig.normal_orientation")
     s, n_nan = _as_scan(scan)
     check_surface_points(s.points, f"scan {s.source or ''}".strip(), error=RegistrationError)
-    report: list[PreprocessStep] = []
-    warns: list[str] = []
-    n0 = s.n_points + n_nan
-    report.append(PreprocessStep("drop_nonfinite", n0, s.n_points, "NaN or inf coordinates"))
-    idx = np.arange(s.n_points)
-    size = diagonal(reference.points) if reference is not None else diagonal(s.points)
-    size = max(size, 1e-12)
+    return cfg, s, n_nan
 
-    def keep(mask, name, reason, **params):
-        nonlocal idx
-        nb = len(idx)
-        idx = idx[mask]
-        report.append(PreprocessStep(name, nb, len(idx), reason, params))
-        if len(idx) == 0:
+
+class _Selection:
+    """The input rows still kept (``idx``) and the report of the steps that removed the others."""
+
+    def __init__(self, n: int, report: list):
+        self.idx = np.arange(n)
+        self.report = report
+
+    def keep(self, mask, name, reason, **params):
+        nb = len(self.idx)
+        self.idx = self.idx[mask]
+        self.report.append(PreprocessStep(name, nb, len(self.idx), reason, params))
+        if len(self.idx) == 0:
             raise RegistrationError(f"preprocess: step {name!r} removed all {nb} points ({reason}); "
                                     f"empty scan after this step")
 
-    P = s.points
-    if cfg.drop_duplicates:
-        q = np.round((P[idx] - P.min(0)) / (cfg.duplicate_rtol * size)).astype(np.int64)
-        _, first = np.unique(q, axis=0, return_index=True)
-        m = np.zeros(len(idx), bool)
-        m[first] = True
-        keep(m, "drop_duplicates", "coincident with an earlier point",
+
+def _drop_duplicates(sel: _Selection, P, cfg: PreprocessConfig, size: float):
+    q = np.round((P[sel.idx] - P.min(0)) / (cfg.duplicate_rtol * size)).astype(np.int64)
+    _, first = np.unique(q, axis=0, return_index=True)
+    m = np.zeros(len(sel.idx), bool)
+    m[first] = True
+    sel.keep(m, "drop_duplicates", "coincident with an earlier point",
              tolerance_mm=cfg.duplicate_rtol * size)
-    if cfg.crop_box is not None:
-        box = np.asarray(cfg.crop_box, dtype=np.float64)
-        if box.shape != (2, 3):
-            raise InputError(f"PreprocessConfig.crop_box: expected [[xmin, ymin, zmin], [xmax, ymax, zmax]], "
-                             f"got shape {box.shape}")
-        pp = P[idx]
-        keep(np.all((pp >= box[0]) & (pp <= box[1]), axis=1), "crop_box", "outside the crop box",
+
+
+def _crop(sel: _Selection, P, cfg: PreprocessConfig):
+    box = np.asarray(cfg.crop_box, dtype=np.float64)
+    if box.shape != (2, 3):
+        raise InputError(f"PreprocessConfig.crop_box: expected [[xmin, ymin, zmin], [xmax, ymax, zmax]], "
+                         f"got shape {box.shape}")
+    pp = P[sel.idx]
+    sel.keep(np.all((pp >= box[0]) & (pp <= box[1]), axis=1), "crop_box", "outside the crop box",
              box=box.tolist())
-    if cfg.statistical_outliers and len(idx) > cfg.stat_neighbors + 1:
-        _, inl = o3d_cloud(P[idx]).remove_statistical_outlier(int(cfg.stat_neighbors), float(cfg.stat_std_ratio))
-        m = np.zeros(len(idx), bool)
+
+
+def _drop_outliers(sel: _Selection, P, cfg: PreprocessConfig, size: float):
+    """open3d's statistical and radius outlier filters, each where switched on."""
+    if cfg.statistical_outliers and len(sel.idx) > cfg.stat_neighbors + 1:
+        _, inl = o3d_cloud(P[sel.idx]).remove_statistical_outlier(int(cfg.stat_neighbors),
+                                                                  float(cfg.stat_std_ratio))
+        m = np.zeros(len(sel.idx), bool)
         m[np.asarray(inl, dtype=np.int64)] = True
-        keep(m, "statistical_outliers",
-             f"mean distance to {cfg.stat_neighbors} neighbours above mean + {cfg.stat_std_ratio} std",
-             neighbors=cfg.stat_neighbors, std_ratio=cfg.stat_std_ratio)
+        sel.keep(m, "statistical_outliers",
+                 f"mean distance to {cfg.stat_neighbors} neighbours above mean + {cfg.stat_std_ratio} std",
+                 neighbors=cfg.stat_neighbors, std_ratio=cfg.stat_std_ratio)
     if cfg.radius_outliers:
         r = _auto(cfg.radius, size / 50.0, "radius")
-        _, inl = o3d_cloud(P[idx]).remove_radius_outlier(int(cfg.radius_min_points), float(r))
-        m = np.zeros(len(idx), bool)
+        _, inl = o3d_cloud(P[sel.idx]).remove_radius_outlier(int(cfg.radius_min_points), float(r))
+        m = np.zeros(len(sel.idx), bool)
         m[np.asarray(inl, dtype=np.int64)] = True
-        keep(m, "radius_outliers", f"fewer than {cfg.radius_min_points} neighbours within {r:.4g} mm",
-             radius_mm=r, min_points=cfg.radius_min_points)
+        sel.keep(m, "radius_outliers", f"fewer than {cfg.radius_min_points} neighbours within {r:.4g} mm",
+                 radius_mm=r, min_points=cfg.radius_min_points)
+
+
+def _remove_planes(sel: _Selection, P, cfg: PreprocessConfig, size: float, reference) -> list:
+    """Remove up to ``max_planes`` dominant planes (RANSAC) that are fixtures, not the object;
+    returns the removed planes."""
+    dist = _auto(cfg.plane_distance, size / 200.0, "plane_distance")
+    skip = None
+    facet = 0.0
+    if reference is not None:
+        if _planarity(reference.points, dist) >= cfg.plane_max_fraction:
+            skip = "reference is planar: planes are the object, none removed"
+        else:
+            facet = _largest_facet_extent(reference.points, dist, cfg.seed)
     planes = []
-    if cfg.remove_planes:
-        dist = _auto(cfg.plane_distance, size / 200.0, "plane_distance")
-        skip = None
-        facet = 0.0
-        if reference is not None:
-            if _planarity(reference.points, dist) >= cfg.plane_max_fraction:
-                skip = "reference is planar: planes are the object, none removed"
-            else:
-                facet = _largest_facet_extent(reference.points, dist, cfg.seed)
-        for k in range(int(cfg.max_planes)):
-            if skip or len(idx) < 10:
-                break
-            o3d.utility.random.seed(int(cfg.seed) + k)
-            model, inl = o3d_cloud(P[idx]).segment_plane(float(dist), 3, 1000)
-            inl = np.asarray(inl, dtype=np.int64)
-            frac = len(inl) / len(idx)
-            if frac < cfg.plane_min_fraction:
-                break
-            if frac > cfg.plane_max_fraction:
-                skip = (f"the dominant plane holds {frac:.0%} of the remaining points: the object "
-                        f"looks planar, kept")
-                break
-            # a real plane's inliers sit within the noise of it; a curved band cut out of
-            # the object by the same slab spreads over the whole slab (RMS ~ dist / sqrt 3)
-            pin = P[idx[inl]]
-            thick = float(np.sqrt(np.mean((pin @ np.asarray(model[:3]) + model[3]) ** 2)))
-            if thick > cfg.plane_flatness * dist:
-                skip = (f"plane {k} candidate is a curved band (inlier RMS {thick:.3g} mm > "
-                        f"{cfg.plane_flatness:g} x {dist:.3g} mm): part of the object, kept")
-                break
-            extent = _extent(pin)
-            if reference is not None and extent <= 1.2 * facet:
-                skip = (f"plane {k} (extent {extent:.4g} mm) is no larger than the reference's largest "
-                        f"flat facet ({facet:.4g} mm): kept as part of the object")
-                break
-            m = np.ones(len(idx), bool)
-            m[inl] = False
-            planes.append(np.asarray(model, dtype=np.float64))
-            keep(m, f"remove_plane_{k}",
+    for k in range(int(cfg.max_planes)):
+        if skip or len(sel.idx) < 10:
+            break
+        found, skip = _plane_candidate(sel.idx, P, cfg, dist, k, reference, facet)
+        if found is None:
+            break
+        model, inl, frac, extent = found
+        m = np.ones(len(sel.idx), bool)
+        m[inl] = False
+        planes.append(np.asarray(model, dtype=np.float64))
+        sel.keep(m, f"remove_plane_{k}",
                  f"within {dist:.4g} mm of a dominant plane holding {frac:.0%} of the points "
                  f"(table / compression plate)", plane=list(map(float, model)), distance_mm=dist,
                  extent_mm=extent)
-        if skip:
-            report.append(PreprocessStep("remove_planes", len(idx), len(idx), skip))
-    if reference is not None and initial is not None and cfg.reference_distance is not None:
-        from scipy.spatial import cKDTree
+    if skip:
+        sel.report.append(PreprocessStep("remove_planes", len(sel.idx), len(sel.idx), skip))
+    return planes
 
-        dmax = _auto(cfg.reference_distance, size / 20.0, "reference_distance")
-        T = np.asarray(initial, dtype=np.float64).reshape(4, 4)
-        rc = reference.points.mean(0)
-        rp = reference.points - rc
-        if reference.is_mesh:
-            from ._common import sample_mesh
 
-            rp, _ = sample_mesh(rp, reference.faces, dmax / 4.0, np.random.default_rng(cfg.seed))
-        d, _ = cKDTree(rp).query(apply(T, P[idx]) - rc, distance_upper_bound=dmax, workers=-1)
-        keep(np.isfinite(d), "remove_far_from_reference",
+def _plane_candidate(idx, P, cfg: PreprocessConfig, dist: float, k: int, reference, facet: float):
+    """RANSAC plane ``k`` of the kept points ``P[idx]``.
+
+    Returns ``((model, inliers, fraction, extent), None)`` for a fixture to remove, or
+    ``(None, reason)`` when the search stops (``reason`` None: too few inliers).
+    """
+    import open3d as o3d
+
+    o3d.utility.random.seed(int(cfg.seed) + k)
+    model, inl = o3d_cloud(P[idx]).segment_plane(float(dist), 3, 1000)
+    inl = np.asarray(inl, dtype=np.int64)
+    frac = len(inl) / len(idx)
+    if frac < cfg.plane_min_fraction:
+        return None, None
+    if frac > cfg.plane_max_fraction:
+        return None, (f"the dominant plane holds {frac:.0%} of the remaining points: the object "
+                      f"looks planar, kept")
+    # a real plane's inliers sit within the noise of it; a curved band cut out of
+    # the object by the same slab spreads over the whole slab (RMS ~ dist / sqrt 3)
+    pin = P[idx[inl]]
+    thick = float(np.sqrt(np.mean((pin @ np.asarray(model[:3]) + model[3]) ** 2)))
+    if thick > cfg.plane_flatness * dist:
+        return None, (f"plane {k} candidate is a curved band (inlier RMS {thick:.3g} mm > "
+                      f"{cfg.plane_flatness:g} x {dist:.3g} mm): part of the object, kept")
+    extent = _extent(pin)
+    if reference is not None and extent <= 1.2 * facet:
+        return None, (f"plane {k} (extent {extent:.4g} mm) is no larger than the reference's largest "
+                      f"flat facet ({facet:.4g} mm): kept as part of the object")
+    return (model, inl, frac, extent), None
+
+
+def _drop_far_from_reference(sel: _Selection, P, cfg: PreprocessConfig, size: float, reference, initial):
+    """Remove points farther than ``reference_distance`` from the reference posed by ``initial``."""
+    from scipy.spatial import cKDTree
+
+    dmax = _auto(cfg.reference_distance, size / 20.0, "reference_distance")
+    T = np.asarray(initial, dtype=np.float64).reshape(4, 4)
+    rc = reference.points.mean(0)
+    rp = reference.points - rc
+    if reference.is_mesh:
+        from ._common import sample_mesh
+
+        rp, _ = sample_mesh(rp, reference.faces, dmax / 4.0, np.random.default_rng(cfg.seed))
+    d, _ = cKDTree(rp).query(apply(T, P[sel.idx]) - rc, distance_upper_bound=dmax, workers=-1)
+    sel.keep(np.isfinite(d), "remove_far_from_reference",
              f"farther than {dmax:.4g} mm from the reference after coarse alignment (clamps, fixtures)",
              distance_mm=dmax)
-    out = _subset(s, idx)
-    kept = idx
-    if cfg.voxel is not None:
-        v = _auto(cfg.voxel, size / 250.0, "voxel")
-        pc = o3d_cloud(out.points, out.normals).voxel_down_sample(float(v))
-        nb = out.n_points
-        nrm = np.asarray(pc.normals).copy() if out.normals is not None else None
-        out = Scan(points=np.asarray(pc.points).copy(), normals=nrm, unit=s.unit, source=s.source)
-        report.append(PreprocessStep("voxel_downsample", nb, out.n_points,
-                                     f"merged into {v:.4g} mm voxels (centroids)", {"voxel_mm": v}))
-        kept = None
-    if cfg.normals and out.n_points >= 3:
-        from scipy.spatial import cKDTree
 
-        if isinstance(cfg.normal_radius, str):
-            _auto(cfg.normal_radius, 1.0, "normal_radius")
-            dd, _ = cKDTree(out.points).query(out.points[:: max(1, out.n_points // 2000)], k=2)
-            r = 3.0 * max(float(np.mean(dd[:, 1])), 1e-9 * size)
-        else:
-            r = check_positive(cfg.normal_radius, "PreprocessConfig.normal_radius")
-        if cfg.normal_orientation == "camera" and cfg.camera is None:
-            raise InputError("PreprocessConfig.camera: normal_orientation='camera' needs a camera position")
-        n = estimate_normals(out.points, r, orient=cfg.normal_orientation, camera=cfg.camera)
-        out = replace(out, normals=n)
-        report.append(PreprocessStep("normals", out.n_points, out.n_points,
-                                     f"estimated in a {r:.4g} mm ball, oriented by {cfg.normal_orientation}",
-                                     {"radius_mm": r, "orientation": cfg.normal_orientation}))
-    return PreprocessResult(scan=out, report=report, kept=kept, planes=planes, size=size, warnings=warns)
+
+def _downsample(out: Scan, s: Scan, cfg: PreprocessConfig, size: float, report: list) -> Scan:
+    """Voxel-grid downsampling (centroids): new points, so the kept indices are lost."""
+    v = _auto(cfg.voxel, size / 250.0, "voxel")
+    pc = o3d_cloud(out.points, out.normals).voxel_down_sample(float(v))
+    nb = out.n_points
+    nrm = np.asarray(pc.normals).copy() if out.normals is not None else None
+    out = Scan(points=np.asarray(pc.points).copy(), normals=nrm, unit=s.unit, source=s.source)
+    report.append(PreprocessStep("voxel_downsample", nb, out.n_points,
+                                 f"merged into {v:.4g} mm voxels (centroids)", {"voxel_mm": v}))
+    return out
+
+
+def _with_normals(out: Scan, cfg: PreprocessConfig, size: float, report: list) -> Scan:
+    """Normals estimated in a ball (``"auto"``: 3 x the mean spacing) and oriented."""
+    from scipy.spatial import cKDTree
+
+    if isinstance(cfg.normal_radius, str):
+        _auto(cfg.normal_radius, 1.0, "normal_radius")
+        dd, _ = cKDTree(out.points).query(out.points[:: max(1, out.n_points // 2000)], k=2)
+        r = 3.0 * max(float(np.mean(dd[:, 1])), 1e-9 * size)
+    else:
+        r = check_positive(cfg.normal_radius, "PreprocessConfig.normal_radius")
+    if cfg.normal_orientation == "camera" and cfg.camera is None:
+        raise InputError("PreprocessConfig.camera: normal_orientation='camera' needs a camera position")
+    n = estimate_normals(out.points, r, orient=cfg.normal_orientation, camera=cfg.camera)
+    out = replace(out, normals=n)
+    report.append(PreprocessStep("normals", out.n_points, out.n_points,
+                                 f"estimated in a {r:.4g} mm ball, oriented by {cfg.normal_orientation}",
+                                 {"radius_mm": r, "orientation": cfg.normal_orientation}))
+    return out
