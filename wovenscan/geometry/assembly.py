@@ -185,77 +185,11 @@ class Assembly:
         unit (its centre kept), so units whose placements do not meet exactly (the
         rotated column, Bi2 tops) bend smoothly instead of kinking at the joint.
         """
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
         h = check_positive(h, "h")
         self.check()
-        sheets, X, v_off, rib_off, patch_off = [], [], [0], [0], [0]
-        cache = {}
-        for k, u in enumerate(self.units):
-            # identical units (same lengths and ribbons) share one mesh unless pins are random
-            key = (u.corner.n, u.corner.lengths.tobytes(), u.corner.groups)
-            s = cache.get(key) if not extra_pins else None
-            if s is None:
-                s = corner_mesh(u.corner, h=h, woven=woven, extra_pins=extra_pins,
-                                seed=seed + k, element=element)
-                cache[key] = s
-            if u.place is not None:
-                x = np.asarray(u.place(s), dtype=np.float64)
-            elif u.seam_dirs is not None:
-                E = np.asarray(u.seam_dirs, dtype=np.float64)
-                vp = np.asarray(s.meta["vertex_patch"])
-                uv = np.asarray(s.meta["vertex_uv"])
-                x = u.origin + uv[:, :1] * E[vp] + uv[:, 1:] * E[(vp - 1) % u.corner.n]
-            else:
-                x = s.vertices @ np.asarray(u.rotation).T + u.origin
-            sheets.append(s)
-            X.append(x)
-            v_off.append(v_off[-1] + s.n_vertices)
-            nrib = len(s.meta["ribbons"]["group"])
-            rib_off.append(rib_off[-1] + nrib)
-            patch_off.append(patch_off[-1] + u.corner.n)
-        nv = v_off[-1]
-        tol = 1e-6 * h
-        pa, pb = [], []
-        for j, J in enumerate(self.joints):
-            ta, va = self._chain_nodes(sheets, v_off, J.a)
-            tb, vb = self._chain_nodes(sheets, v_off, J.b)
-            L = ta[-1]
-            tb = L - tb
-            t = np.concatenate([ta, tb])
-            side = np.concatenate([np.zeros(len(ta), bool), np.ones(len(tb), bool)])
-            vid = np.concatenate([va, vb])
-            order = np.argsort(t, kind="stable")
-            t, side, vid = t[order], side[order], vid[order]
-            cl = np.concatenate([[0], np.cumsum(np.diff(t) > tol)])
-            has_a = np.bincount(cl, weights=~side) > 0
-            has_b = np.bincount(cl, weights=side) > 0
-            if not (has_a.all() and has_b.all()):
-                bad = int(np.flatnonzero(~(has_a & has_b))[0])
-                tt = float(t[cl == bad][0])
-                which = J.a if not has_a[bad] else J.b
-                raise GeometryError(
-                    f"assembly {self.name}: joint {j + 1}: mesh nodes do not match at "
-                    f"{_fmt(tt)} mm along {_edge_name(self.units, J.a[0])}: no node on the "
-                    f"side of {_edge_name(self.units, which[0])} (the ribbon layouts along "
-                    f"the joint differ; use the same ribbon width on both sides)")
-            first = np.zeros(cl[-1] + 1, dtype=np.int64)
-            first[cl[::-1]] = vid[::-1]
-            pa.append(first[cl])
-            pb.append(vid)
-        if pa:
-            pa, pb = np.concatenate(pa), np.concatenate(pb)
-            g = coo_matrix((np.ones(len(pa)), (pa, pb)), shape=(nv, nv))
-            _, labels = connected_components(g, directed=False)
-        else:
-            labels = np.arange(nv)
-        # relabel in order of first appearance
-        _, first_idx, inv = np.unique(labels, return_index=True, return_inverse=True)
-        rank = np.empty(len(first_idx), dtype=np.int64)
-        rank[np.argsort(first_idx)] = np.arange(len(first_idx))
-        new = rank[inv]
-        n_new = len(first_idx)
+        sheets, X, off = self._unit_meshes(h, woven, extra_pins, seed, element)
+        nv = off["v"][-1]
+        new, n_new = self._merged_labels(sheets, off["v"], h, nv)
         Xall = np.concatenate(X)
         cnt = np.bincount(new, minlength=n_new).astype(np.float64)
 
@@ -266,34 +200,100 @@ class Assembly:
         V = average(Xall)
         joint_gap = float(np.linalg.norm(Xall - V[new], axis=1).max()) if nv else 0.0
         if smooth_start and joint_gap > 1e-9 * self.lbar:
-            Xall = self._smooth_units(sheets, Xall, V[new] - Xall, v_off, cnt[new] > 1)
+            Xall = self._smooth_units(sheets, Xall, V[new] - Xall, off["v"], cnt[new] > 1)
             V = average(Xall)
-        faces, fuv, fpatch, freg, frib, rl, pins, funit, centres = [], [], [], [], [], [], [], [], []
-        any_rib = all(s.face_ribbons is not None for s in sheets)
-        for k, s in enumerate(sheets):
-            o = v_off[k]
-            faces.append(new[s.faces + o])
-            fuv.append(s.face_uv)
-            fpatch.append(s.face_patch + patch_off[k])
-            freg.append(s.face_region)
-            if any_rib:
-                fr = s.face_ribbons
-                frib.append(np.where(fr >= 0, fr + rib_off[k], -1))
-            rl.append(new[s.ribbon_line_edges + o])
-            pins.append(new[s.pins + o])
-            funit.append(np.full(s.n_faces, k, dtype=np.int64))
-            centres.append(int(new[o + s.centre]))
-        faces = np.concatenate(faces)
-        funit = np.concatenate(funit)
-        rl = np.concatenate(rl)
-        rl = np.unique(np.sort(rl, axis=1), axis=0) if len(rl) else np.zeros((0, 2), np.int64)
+        parts = _joined_parts(sheets, new, off)
         vertex_unit = np.full(n_new, -1, dtype=np.int64)
-        vertex_unit[faces[::-1].ravel()] = np.repeat(funit[::-1], 3)
-        face_uv = np.concatenate(fuv)
-        face_region = np.concatenate(freg)
-        area = uv_areas(face_uv)
+        vertex_unit[parts["faces"][::-1].ravel()] = np.repeat(parts["funit"][::-1], 3)
+        meta = self._mesh_meta(h, woven, element, parts, vertex_unit, n_new, nv, off["patch"][-1])
+        if element == "n5b8":
+            meta["n5b8"] = _joined_panels(sheets, new, off)
+        meta["start_max_strain"] = _max_strain(V, parts["faces"], parts["face_uv"])
+        meta["start_joint_gap"] = joint_gap  # largest move of a joined vertex when averaged (mm)
+        t0 = self.units[0].corner.thickness
+        return SheetMesh(vertices=V, faces=parts["faces"], face_uv=parts["face_uv"],
+                         face_patch=parts["face_patch"], face_region=parts["face_region"],
+                         ribbon_line_edges=parts["ribbon_lines"], centre=-1, pins=parts["pins"],
+                         thickness=t0, woven=bool(woven), lbar=self.lbar, meta=meta,
+                         face_ribbons=parts["face_ribbons"])
+
+    def _unit_meshes(self, h, woven, extra_pins, seed, element):
+        """Every unit's corner mesh, its placed start vertices, and the offsets of its
+        vertices, ribbons and patches in the merged numbering (``off["v"|"rib"|"patch"]``)."""
+        sheets, X = [], []
+        off = {"v": [0], "rib": [0], "patch": [0]}
+        cache = {}
+        for k, u in enumerate(self.units):
+            # identical units (same lengths and ribbons) share one mesh unless pins are random
+            key = (u.corner.n, u.corner.lengths.tobytes(), u.corner.groups)
+            s = cache.get(key) if not extra_pins else None
+            if s is None:
+                s = corner_mesh(u.corner, h=h, woven=woven, extra_pins=extra_pins,
+                                seed=seed + k, element=element)
+                cache[key] = s
+            sheets.append(s)
+            X.append(_placed(u, s))
+            off["v"].append(off["v"][-1] + s.n_vertices)
+            off["rib"].append(off["rib"][-1] + len(s.meta["ribbons"]["group"]))
+            off["patch"].append(off["patch"][-1] + u.corner.n)
+        return sheets, X, off
+
+    def _merged_labels(self, sheets, v_off, h, nv) -> tuple[np.ndarray, int]:
+        """The merged vertex of every unit vertex (joined nodes share one), numbered in
+        order of first appearance, and the number of merged vertices."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        pa, pb = [], []
+        for j, J in enumerate(self.joints):
+            a, b = self._joint_pairs(sheets, v_off, j, J, 1e-6 * h)
+            pa.append(a)
+            pb.append(b)
+        if pa:
+            pa, pb = np.concatenate(pa), np.concatenate(pb)
+            g = coo_matrix((np.ones(len(pa)), (pa, pb)), shape=(nv, nv))
+            _, labels = connected_components(g, directed=False)
+        else:
+            labels = np.arange(nv)
+        # relabel in order of first appearance
+        _, first_idx, inv = np.unique(labels, return_index=True, return_inverse=True)
+        rank = np.empty(len(first_idx), dtype=np.int64)
+        rank[np.argsort(first_idx)] = np.arange(len(first_idx))
+        return rank[inv], len(first_idx)
+
+    def _joint_pairs(self, sheets, v_off, j, J, tol):
+        """Pairs of vertices that joint ``J`` glues (nodes at the same arc length, within
+        ``tol``); refused where a node of one side has no partner on the other."""
+        ta, va = self._chain_nodes(sheets, v_off, J.a)
+        tb, vb = self._chain_nodes(sheets, v_off, J.b)
+        L = ta[-1]
+        tb = L - tb
+        t = np.concatenate([ta, tb])
+        side = np.concatenate([np.zeros(len(ta), bool), np.ones(len(tb), bool)])
+        vid = np.concatenate([va, vb])
+        order = np.argsort(t, kind="stable")
+        t, side, vid = t[order], side[order], vid[order]
+        cl = np.concatenate([[0], np.cumsum(np.diff(t) > tol)])
+        has_a = np.bincount(cl, weights=~side) > 0
+        has_b = np.bincount(cl, weights=side) > 0
+        if not (has_a.all() and has_b.all()):
+            bad = int(np.flatnonzero(~(has_a & has_b))[0])
+            tt = float(t[cl == bad][0])
+            which = J.a if not has_a[bad] else J.b
+            raise GeometryError(
+                f"assembly {self.name}: joint {j + 1}: mesh nodes do not match at "
+                f"{_fmt(tt)} mm along {_edge_name(self.units, J.a[0])}: no node on the "
+                f"side of {_edge_name(self.units, which[0])} (the ribbon layouts along "
+                f"the joint differ; use the same ribbon width on both sides)")
+        first = np.zeros(cl[-1] + 1, dtype=np.int64)
+        first[cl[::-1]] = vid[::-1]
+        return first[cl], vid
+
+    def _mesh_meta(self, h, woven, element, parts, vertex_unit, n_new, nv, n_patches) -> dict:
+        face_region = parts["face_region"]
+        area = uv_areas(parts["face_uv"])
         names = {REGION_OVERLAP: "overlap", REGION_SINGLE: "single", REGION_GAP: "gap"}
-        meta = {
+        return {
             "kind": "assembly", "name": self.name, "h": h, "woven": bool(woven), "element": element,
             "n_units": len(self.units),
             "units": [{"label": u.corner.name + (" " + u.label if u.label else ""), "n": u.corner.n,
@@ -301,31 +301,13 @@ class Assembly:
                       for u in self.units],
             "joints": [{"a": [list(r) for r in J.a], "b": [list(r) for r in J.b], "kind": J.kind}
                        for J in self.joints],
-            "unit_centres": centres, "face_unit": funit, "vertex_unit": vertex_unit,
-            "n_vertices": n_new, "n_faces": int(len(faces)), "lbar": self.lbar,
-            "n_patches": patch_off[-1],
+            "unit_centres": parts["centres"], "face_unit": parts["funit"], "vertex_unit": vertex_unit,
+            "n_vertices": n_new, "n_faces": int(len(parts["faces"])), "lbar": self.lbar,
+            "n_patches": n_patches,
             "face_counts": {names[c]: int((face_region == c).sum()) for c in names},
             "region_areas": {names[c]: float(area[face_region == c].sum()) for c in names},
             "merged_vertices": int(nv - n_new), **self.meta,
         }
-        if element == "n5b8":
-            P = [s.meta["n5b8"] for s in sheets]
-            meta["n5b8"] = {
-                "panels": np.concatenate([new[p["panels"] + v_off[k]] for k, p in enumerate(P)]),
-                "panel_centres": np.concatenate([new[p["panel_centres"] + v_off[k]]
-                                                 for k, p in enumerate(P)]),
-                "panel_uv": np.concatenate([p["panel_uv"] for p in P]),
-                "panel_patch": np.concatenate([p["panel_patch"] + patch_off[k] for k, p in enumerate(P)]),
-                "panel_region": np.concatenate([p["panel_region"] for p in P]),
-            }
-        meta["start_max_strain"] = _max_strain(V, faces, face_uv)
-        meta["start_joint_gap"] = joint_gap  # largest move of a joined vertex when averaged (mm)
-        t0 = self.units[0].corner.thickness
-        return SheetMesh(vertices=V, faces=faces, face_uv=face_uv,
-                         face_patch=np.concatenate(fpatch), face_region=face_region,
-                         ribbon_line_edges=rl, centre=-1, pins=np.unique(np.concatenate(pins)),
-                         thickness=t0, woven=bool(woven), lbar=self.lbar, meta=meta,
-                         face_ribbons=np.concatenate(frib) if any_rib else None)
 
     @staticmethod
     def _smooth_units(sheets, Xall, disp, v_off, joined):
@@ -369,6 +351,59 @@ class Assembly:
         # the chain's arc length runs to its total length (last node = total)
         t[-1] = base
         return t, np.concatenate(vs)
+
+
+def _placed(u, s) -> np.ndarray:
+    """Start vertices of unit ``u``'s mesh ``s``: its placement function, its seam
+    directions (each patch spanned by its two seams), or its rotation and origin."""
+    if u.place is not None:
+        return np.asarray(u.place(s), dtype=np.float64)
+    if u.seam_dirs is not None:
+        E = np.asarray(u.seam_dirs, dtype=np.float64)
+        vp = np.asarray(s.meta["vertex_patch"])
+        uv = np.asarray(s.meta["vertex_uv"])
+        return u.origin + uv[:, :1] * E[vp] + uv[:, 1:] * E[(vp - 1) % u.corner.n]
+    return s.vertices @ np.asarray(u.rotation).T + u.origin
+
+
+def _joined_parts(sheets, new, off) -> dict:
+    """The units' faces, rest metric, patches, regions, ribbons, ribbon lines, pins and
+    centres in the merged numbering."""
+    faces, fuv, fpatch, freg, frib, rl, pins, funit, centres = [], [], [], [], [], [], [], [], []
+    any_rib = all(s.face_ribbons is not None for s in sheets)
+    for k, s in enumerate(sheets):
+        o = off["v"][k]
+        faces.append(new[s.faces + o])
+        fuv.append(s.face_uv)
+        fpatch.append(s.face_patch + off["patch"][k])
+        freg.append(s.face_region)
+        if any_rib:
+            fr = s.face_ribbons
+            frib.append(np.where(fr >= 0, fr + off["rib"][k], -1))
+        rl.append(new[s.ribbon_line_edges + o])
+        pins.append(new[s.pins + o])
+        funit.append(np.full(s.n_faces, k, dtype=np.int64))
+        centres.append(int(new[o + s.centre]))
+    rl = np.concatenate(rl)
+    rl = np.unique(np.sort(rl, axis=1), axis=0) if len(rl) else np.zeros((0, 2), np.int64)
+    return {"faces": np.concatenate(faces), "funit": np.concatenate(funit), "ribbon_lines": rl,
+            "face_uv": np.concatenate(fuv), "face_region": np.concatenate(freg),
+            "face_patch": np.concatenate(fpatch), "pins": np.unique(np.concatenate(pins)),
+            "face_ribbons": np.concatenate(frib) if any_rib else None, "centres": centres}
+
+
+def _joined_panels(sheets, new, off) -> dict:
+    """The units' N5B8 panels in the merged numbering."""
+    v_off, patch_off = off["v"], off["patch"]
+    P = [s.meta["n5b8"] for s in sheets]
+    return {
+        "panels": np.concatenate([new[p["panels"] + v_off[k]] for k, p in enumerate(P)]),
+        "panel_centres": np.concatenate([new[p["panel_centres"] + v_off[k]]
+                                         for k, p in enumerate(P)]),
+        "panel_uv": np.concatenate([p["panel_uv"] for p in P]),
+        "panel_patch": np.concatenate([p["panel_patch"] + patch_off[k] for k, p in enumerate(P)]),
+        "panel_region": np.concatenate([p["panel_region"] for p in P]),
+    }
 
 
 def _max_strain(V, faces, face_uv) -> float:
