@@ -376,60 +376,18 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
         Bad parameters (the message names the parameter).
     """
     h = _check_h(h)
-    if isinstance(n, Corner) and (patch_lengths is not None or ribbons is not None):
-        raise InputError("corner_mesh: give either a Corner or n with patch_lengths/ribbons, "
-                         "not both")
-    corner = n if isinstance(n, Corner) else Corner.build(n, patch_lengths=patch_lengths,
-                                                          ribbons=ribbons, woven=woven)
-    if isinstance(n, Corner) and bool(woven) != corner.woven:
-        from dataclasses import replace
-        corner = replace(corner, woven=bool(woven))
+    corner = _corner_arg(n, patch_lengths, ribbons, woven)
     element = check_choice(element, ("tri", "n5b8"), "element")
     diagonal = check_choice(diagonal, ("uniform", "alternate"), "diagonal")
     extra = _extra_pins_arg(extra_pins)
     G = _structured(corner, h, bool(centrelines))
     qregion, qrib = _quad_tags(G)
-    q = G.quads
-    quv = G.quad_uv
-    nq = len(q)
     X, curve, r, theta = _embed(G, embedding, saddle_k, amplitude, seed)
-    n_grid_vertices = len(X)
-    meta_n5b8 = None
     if element == "tri":
-        if diagonal == "uniform":
-            flip = np.zeros(nq, dtype=bool)
-        else:
-            flip = (G.quad_ab.sum(axis=1) % 2) == 1
-        t1 = np.where(flip[:, None], [0, 1, 3], [0, 1, 2])
-        t2 = np.where(flip[:, None], [1, 2, 3], [0, 2, 3])
-        loc = np.stack([t1, t2], axis=1).reshape(-1, 3)          # (2P, 3) local corners
-        qi = np.repeat(np.arange(nq), 2)
-        faces = np.take_along_axis(q[qi], loc, axis=1)
-        face_uv = np.take_along_axis(quv[qi], loc[:, :, None], axis=1)
-        face_quad = qi
-        vertices = X
-        vpatch, vuv = G.vert_patch, G.vert_uv
+        m = _tri_cells(G, X, diagonal, r, theta)
     else:
-        cid = n_grid_vertices + np.arange(nq)
-        cuv = quv.mean(axis=1)
-        # panel centres: embedded like every other point of the development
-        alpha = np.array([patch_angle(corner.n, p) for p in range(corner.n)])
-        rc = np.hypot(cuv[:, 0], cuv[:, 1])
-        thc = alpha[G.quad_patch] + np.arctan2(cuv[:, 1], cuv[:, 0])
-        Xc = _embed_points(corner.n, curve, G.quad_patch, cuv)
-        vertices = np.concatenate([X, Xc])
-        vpatch = np.concatenate([G.vert_patch, G.quad_patch])
-        vuv = np.concatenate([G.vert_uv, cuv])
-        r = np.concatenate([r, rc])
-        theta = np.concatenate([theta, thc])
-        nxt = np.array([1, 2, 3, 0])
-        faces = np.stack([q, q[:, nxt], np.repeat(cid[:, None], 4, axis=1)], axis=2).reshape(-1, 3)
-        cu = np.repeat(cuv[:, None, :], 4, axis=1)
-        face_uv = np.stack([quv, quv[:, nxt], cu], axis=2).reshape(-1, 3, 2)
-        face_quad = np.repeat(np.arange(nq), 4)
-        meta_n5b8 = {"panels": q, "panel_centres": cid, "panel_uv": quv,
-                     "panel_patch": G.quad_patch, "panel_region": qregion if corner.woven
-                     else np.full(nq, REGION_OVERLAP)}
+        m = _n5b8_cells(G, corner, X, curve, r, theta, qregion)
+    faces, face_uv, face_quad = m["faces"], m["face_uv"], m["face_quad"]
     face_patch = G.quad_patch[face_quad]
     if corner.woven:
         face_region = qregion[face_quad]
@@ -444,16 +402,70 @@ def corner_mesh(n, *, h: float = 5.0, woven: bool = True, patch_lengths=None, ri
     meta = _corner_meta(corner, G, h, curve, faces, face_uv, face_region, face_patch,
                         element, diagonal, extra, seed)
     meta["centrelines"] = bool(centrelines)
-    meta["vertex_r"] = r
-    meta["vertex_theta"] = theta
-    meta["vertex_patch"] = vpatch
-    meta["vertex_uv"] = vuv
-    if meta_n5b8 is not None:
-        meta["n5b8"] = meta_n5b8
-    return SheetMesh(vertices=vertices, faces=faces, face_uv=face_uv, face_patch=face_patch,
+    meta["vertex_r"] = m["r"]
+    meta["vertex_theta"] = m["theta"]
+    meta["vertex_patch"] = m["vpatch"]
+    meta["vertex_uv"] = m["vuv"]
+    if "n5b8" in m:
+        meta["n5b8"] = m["n5b8"]
+    return SheetMesh(vertices=m["vertices"], faces=faces, face_uv=face_uv, face_patch=face_patch,
                      face_region=face_region, ribbon_line_edges=rl, centre=0, pins=pins,
                      thickness=corner.thickness, woven=corner.woven, lbar=corner.lbar,
                      meta=meta, face_ribbons=face_ribbons)
+
+
+def _corner_arg(n, patch_lengths, ribbons, woven) -> Corner:
+    """The Corner of :func:`corner_mesh`'s ``n`` (a Corner, or built from n, lengths, ribbons)."""
+    if isinstance(n, Corner) and (patch_lengths is not None or ribbons is not None):
+        raise InputError("corner_mesh: give either a Corner or n with patch_lengths/ribbons, "
+                         "not both")
+    corner = n if isinstance(n, Corner) else Corner.build(n, patch_lengths=patch_lengths,
+                                                          ribbons=ribbons, woven=woven)
+    if isinstance(n, Corner) and bool(woven) != corner.woven:
+        from dataclasses import replace
+        corner = replace(corner, woven=bool(woven))
+    return corner
+
+
+def _tri_cells(G, X, diagonal: str, r, theta) -> dict:
+    """Two triangles per grid cell (diagonal along +u+v, or alternating per cell)."""
+    q, quv = G.quads, G.quad_uv
+    nq = len(q)
+    if diagonal == "uniform":
+        flip = np.zeros(nq, dtype=bool)
+    else:
+        flip = (G.quad_ab.sum(axis=1) % 2) == 1
+    t1 = np.where(flip[:, None], [0, 1, 3], [0, 1, 2])
+    t2 = np.where(flip[:, None], [1, 2, 3], [0, 2, 3])
+    loc = np.stack([t1, t2], axis=1).reshape(-1, 3)          # (2P, 3) local corners
+    qi = np.repeat(np.arange(nq), 2)
+    return {"faces": np.take_along_axis(q[qi], loc, axis=1),
+            "face_uv": np.take_along_axis(quv[qi], loc[:, :, None], axis=1), "face_quad": qi,
+            "vertices": X, "vpatch": G.vert_patch, "vuv": G.vert_uv, "r": r, "theta": theta}
+
+
+def _n5b8_cells(G, corner: Corner, X, curve, r, theta, qregion) -> dict:
+    """Four triangles around a node at every cell's centre (N5B8 panels)."""
+    q, quv = G.quads, G.quad_uv
+    nq = len(q)
+    cid = len(X) + np.arange(nq)
+    cuv = quv.mean(axis=1)
+    # panel centres: embedded like every other point of the development
+    alpha = np.array([patch_angle(corner.n, p) for p in range(corner.n)])
+    rc = np.hypot(cuv[:, 0], cuv[:, 1])
+    thc = alpha[G.quad_patch] + np.arctan2(cuv[:, 1], cuv[:, 0])
+    Xc = _embed_points(corner.n, curve, G.quad_patch, cuv)
+    nxt = np.array([1, 2, 3, 0])
+    cu = np.repeat(cuv[:, None, :], 4, axis=1)
+    return {"faces": np.stack([q, q[:, nxt], np.repeat(cid[:, None], 4, axis=1)], axis=2).reshape(-1, 3),
+            "face_uv": np.stack([quv, quv[:, nxt], cu], axis=2).reshape(-1, 3, 2),
+            "face_quad": np.repeat(np.arange(nq), 4),
+            "vertices": np.concatenate([X, Xc]), "vpatch": np.concatenate([G.vert_patch, G.quad_patch]),
+            "vuv": np.concatenate([G.vert_uv, cuv]), "r": np.concatenate([r, rc]),
+            "theta": np.concatenate([theta, thc]),
+            "n5b8": {"panels": q, "panel_centres": cid, "panel_uv": quv,
+                     "panel_patch": G.quad_patch, "panel_region": qregion if corner.woven
+                     else np.full(nq, REGION_OVERLAP)}}
 
 
 def uv_areas(face_uv: np.ndarray) -> np.ndarray:
