@@ -150,33 +150,66 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
     if not wanted:
         raise PipelineError(f"plan: {manifest.folder}: the manifest asks for no analyses "
                             f"([analyses] wanted = [...] from {', '.join(ANALYSES)})")
-    opts = dict(manifest.options or {})
-    material = _material(manifest)
-    nodes: dict[str, Node] = {}
-    scans = {s.name: s for s in manifest.scans}
+    plan = _Planner(manifest, S, wanted)
+    if "curvature" in wanted:
+        for name in plan.scans:
+            plan.curvature(name)
+    if "damage" in wanted:
+        plan.damage()
+    if "validation" in wanted:
+        plan.validation()
+    if "stiffness" in wanted:
+        plan.stiffness()
+    if "force_displacement" in wanted:
+        plan.force_displacement()
+    plan.compression()  # damage alone: the simulated P_norm beside the measured one
+    ordered = _toposort(list(plan.nodes.values()))
+    report = Node("report", S["report"], deps={n.id: n.id for n in ordered},
+                  params={"analyses": wanted, "scene": _asdict(manifest.prototype),
+                          "name": getattr(manifest, "name", "") or Path(manifest.folder).name,
+                          "description": getattr(manifest, "description", ""),
+                          "scans": [{"name": s.name, "state": s.state,
+                                     "displacement": s.displacement} for s in manifest.scans],
+                          "options": _asdict(plan.opts), "pictures": bool(pictures)})
+    return ordered + [report]
 
-    def add(node: Node) -> str:
-        nodes.setdefault(node.id, node)
+
+class _Planner:
+    """The nodes of one plan, added once each (by id, in order of first request)."""
+
+    def __init__(self, manifest, stages: dict, wanted: list):
+        self.manifest, self.S, self.wanted = manifest, stages, wanted
+        self.opts = dict(manifest.options or {})
+        self.material = _material(manifest)
+        self.nodes: dict[str, Node] = {}
+        self.scans = {s.name: s for s in manifest.scans}
+        self.by_state: dict[str, list] = {}
+        for s in manifest.scans:
+            self.by_state.setdefault(s.state, []).append(s.name)
+
+    def add(self, node: Node) -> str:
+        self.nodes.setdefault(node.id, node)
         return node.id
 
-    def scan_chain(name: str) -> str:
-        s = scans[name]
-        lid = add(Node(f"load[{name}]", S["load"], sources={"file": Path(s.file)},
-                       params={"unit": s.unit, "state": s.state}))
-        pre = {k: opts[k] for k in sorted(opts) if k.startswith("preprocess_")}
-        return add(Node(f"preprocess[{name}]", S["preprocess"], deps={"scan": lid}, params=pre))
+    def scan_chain(self, name: str) -> str:
+        s = self.scans[name]
+        lid = self.add(Node(f"load[{name}]", self.S["load"], sources={"file": Path(s.file)},
+                            params={"unit": s.unit, "state": s.state}))
+        pre = {k: self.opts[k] for k in sorted(self.opts) if k.startswith("preprocess_")}
+        return self.add(Node(f"preprocess[{name}]", self.S["preprocess"], deps={"scan": lid}, params=pre))
 
-    def curvature(name: str) -> str:
-        pid = scan_chain(name)
+    def curvature(self, name: str) -> str:
+        pid = self.scan_chain(name)
         # one parameter set (and radius) for every scan of the scene and for the
         # standalone commands: wovenscan.curvature.settings
         from ..curvature.settings import settings_from_manifest
 
-        params = settings_from_manifest(manifest).to_dict()
-        return add(Node(f"curvature[{name}]", S["curvature"], deps={"scan": pid}, params=params))
+        params = settings_from_manifest(self.manifest).to_dict()
+        return self.add(Node(f"curvature[{name}]", self.S["curvature"], deps={"scan": pid}, params=params))
 
-    def rest() -> str:
-        params = dict(scene_parameters(manifest))
+    def rest(self) -> str:
+        opts, wanted = self.opts, self.wanted
+        params = dict(scene_parameters(self.manifest))
         params.update({"h": opts.get("h"), "h_max": opts.get("h_max"),
                        "deviation_tolerance": opts.get("deviation_tolerance", 0.01),
                        "stiffness_tolerance": opts.get("stiffness_tolerance", 0.05),
@@ -184,84 +217,73 @@ def plan_nodes(manifest, *, stages: dict | None = None, pictures: bool = True) -
                        else "deviation",
                        "seed": int(opts.get("seed", 0)), "n_starts": opts.get("n_starts"),
                        "load": opts.get("load", "axial")})
-        return add(Node("rest_shape", S["rest_shape"], params=params))
+        return self.add(Node("rest_shape", self.S["rest_shape"], params=params))
 
-    def compression() -> str | None:
+    def compression(self) -> str | None:
         """The path node where the scene asks for the simulated test, else None."""
-        test = getattr(manifest, "test", None)
-        if test is None or not {"validation", "damage", "force_displacement"} & set(wanted):
+        test = getattr(self.manifest, "test", None)
+        if test is None or not {"validation", "damage", "force_displacement"} & set(self.wanted):
             return None
-        fd = manifest.force_displacement
-        return add(Node("compression", S["compression"], deps={"rest": rest()},
-                        sources={} if fd is None else {"csv": Path(fd.file)},
-                        params=compression_parameters(manifest)))
+        fd = self.manifest.force_displacement
+        return self.add(Node("compression", self.S["compression"], deps={"rest": self.rest()},
+                             sources={} if fd is None else {"csv": Path(fd.file)},
+                             params=compression_parameters(self.manifest)))
 
-    by_state = {}
-    for s in manifest.scans:
-        by_state.setdefault(s.state, []).append(s.name)
-
-    if "curvature" in wanted:
-        for name in scans:
-            curvature(name)
-    if "damage" in wanted:
+    def damage(self):
+        by_state = self.by_state
         if not by_state.get("initial") or not by_state.get("unloaded"):
-            raise PipelineError(f"plan: {manifest.folder}: 'damage' needs an initial and an "
+            raise PipelineError(f"plan: {self.manifest.folder}: 'damage' needs an initial and an "
                                 f"unloaded scan; the manifest has states "
                                 f"{sorted(by_state) or 'none'}")
         ini = by_state["initial"][0]
         for un in by_state["unloaded"]:
-            add(Node(f"damage[{un}]", S["damage"],
-                     deps={"initial": curvature(ini), "unloaded": curvature(un)},
-                     params={"pnorm_min_rel_initial": opts.get("pnorm_min_rel_initial")}))
-    if "validation" in wanted:
-        names = by_state.get("initial", []) + by_state.get("unloaded", [])
+            self.add(Node(f"damage[{un}]", self.S["damage"],
+                          deps={"initial": self.curvature(ini), "unloaded": self.curvature(un)},
+                          params={"pnorm_min_rel_initial": self.opts.get("pnorm_min_rel_initial")}))
+
+    def validation(self):
+        names = self.by_state.get("initial", []) + self.by_state.get("unloaded", [])
         if not names:
-            raise PipelineError(f"plan: {manifest.folder}: 'validation' needs an initial "
+            raise PipelineError(f"plan: {self.manifest.folder}: 'validation' needs an initial "
                                 f"(or unloaded) scan")
-        rid = rest()
-        cid = compression()
+        rid = self.rest()
+        cid = self.compression()
         targets = {name: rid for name in names}
         if cid is not None:  # loaded scans against the simulated shape at their displacement
-            for s in manifest.scans:
+            for s in self.manifest.scans:
                 if s.state == "loaded" and s.displacement is not None:
-                    targets[s.name] = add(Node(f"shape_at[{s.name}]", S["shape_at"], deps={"path": cid},
-                                               params={"displacement": float(s.displacement)}))
+                    targets[s.name] = self.add(Node(f"shape_at[{s.name}]", self.S["shape_at"],
+                                                    deps={"path": cid},
+                                                    params={"displacement": float(s.displacement)}))
+        opts = self.opts
         for name, tid in targets.items():
-            pid = scan_chain(name)
-            reg = add(Node(f"register[{name}]", S["register"], deps={"scan": pid, "rest": tid},
-                           params={k: opts[k] for k in sorted(opts) if k.startswith("register_")}))
-            add(Node(f"deviation[{name}]", S["deviation"], deps={"registered": reg, "rest": tid},
-                     params={"coverage_radius": opts.get("coverage_radius")}))
-    if "stiffness" in wanted:
-        rid = rest()
-        loads = opts.get("load_cases", [opts.get("load", "axial")])
+            pid = self.scan_chain(name)
+            reg = self.add(Node(f"register[{name}]", self.S["register"], deps={"scan": pid, "rest": tid},
+                                params={k: opts[k] for k in sorted(opts) if k.startswith("register_")}))
+            self.add(Node(f"deviation[{name}]", self.S["deviation"], deps={"registered": reg, "rest": tid},
+                          params={"coverage_radius": opts.get("coverage_radius")}))
+
+    def stiffness(self):
+        rid = self.rest()
+        loads = self.opts.get("load_cases", [self.opts.get("load", "axial")])
         if isinstance(loads, str):
             loads = [loads]
         for load in loads:
-            add(Node(f"stiffness[{load}]", S["stiffness"], deps={"rest": rid},
-                     params={"load": load, "material": material}))
-    if "force_displacement" in wanted:
-        fd = manifest.force_displacement
+            self.add(Node(f"stiffness[{load}]", self.S["stiffness"], deps={"rest": rid},
+                          params={"load": load, "material": self.material}))
+
+    def force_displacement(self):
+        fd = self.manifest.force_displacement
         if fd is None:
-            raise PipelineError(f"plan: {manifest.folder}: 'force_displacement' is wanted but "
+            raise PipelineError(f"plan: {self.manifest.folder}: 'force_displacement' is wanted but "
                                 f"the manifest has no [force_displacement] table")
-        cid = compression()
-        add(Node("force_displacement", S["force_displacement"], sources={"csv": Path(fd.file)},
-                 deps={} if cid is None else {"simulated": cid},
-                 params={"displacement_column": fd.displacement_column,
-                         "force_column": fd.force_column,
-                         "displacement_unit": fd.displacement_unit, "force_unit": fd.force_unit,
-                         "linear_range": float(opts.get("linear_range", 10.0))}))
-    compression()  # damage alone: the simulated P_norm beside the measured one
-    ordered = _toposort(list(nodes.values()))
-    report = Node("report", S["report"], deps={n.id: n.id for n in ordered},
-                  params={"analyses": wanted, "scene": _asdict(manifest.prototype),
-                          "name": getattr(manifest, "name", "") or Path(manifest.folder).name,
-                          "description": getattr(manifest, "description", ""),
-                          "scans": [{"name": s.name, "state": s.state,
-                                     "displacement": s.displacement} for s in manifest.scans],
-                          "options": _asdict(opts), "pictures": bool(pictures)})
-    return ordered + [report]
+        cid = self.compression()
+        self.add(Node("force_displacement", self.S["force_displacement"], sources={"csv": Path(fd.file)},
+                      deps={} if cid is None else {"simulated": cid},
+                      params={"displacement_column": fd.displacement_column,
+                              "force_column": fd.force_column,
+                              "displacement_unit": fd.displacement_unit, "force_unit": fd.force_unit,
+                              "linear_range": float(self.opts.get("linear_range", 10.0))}))
 
 
 def _toposort(nodes: list[Node]) -> list[Node]:
