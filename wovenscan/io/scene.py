@@ -108,14 +108,38 @@ def starter_manifest(folder) -> StarterManifest:
     CSV whose header names a force and a displacement column becomes the
     force–displacement table. Every guess is marked with a comment.
     """
-    from .depth import find_intrinsics
-    from .obj import _parse_mtl
-
     folder = Path(folder)
     if not folder.is_dir():
         raise ManifestError(f"{folder}: not a folder")
     files = list(_iter_files(folder))
     notes: list[str] = []
+    comments: dict = {}
+    scans, fd = _listed_files(folder, files, notes, comments)
+    name = folder.resolve().name
+    proto = _guessed_prototype(name, comments)
+    doc: dict = {"name": name, "prototype": proto}
+    if scans:
+        doc["scans"] = scans
+    else:
+        notes.append("no scan files found")
+    if fd is not None:
+        doc["force_displacement"] = fd
+    if "corner" in proto and any(s.get("displacement") is not None for s in scans):
+        # loaded scans at known displacements: simulate the test to compare them with
+        doc["test"] = {"plates": "both", "load": "axial", "unload": True, "plastic": True}
+        comments["test.plates"] = ("the paper's set-up (jaws at the vertices, two flat plates): check; "
+                                   "clamp_radius, max_displacement and steps are optional")
+    doc["analyses"] = {"wanted": _wanted(scans, fd)}
+    comments["analyses.wanted"] = f"any of: {', '.join(ANALYSES)}"
+    header = (f"scene.toml for {name}: written by 'wovenscan init'. Check every line marked\n"
+              f"'check' or 'TODO', then run 'wovenscan check {folder}'. Lengths in mm, E and sigma_y in MPa.")
+    return StarterManifest(text=dumps_toml(doc, comments, header), doc=doc, notes=notes)
+
+
+def _mtl_textures(files) -> set:
+    """The image files OBJ material libraries name (textures, not depth images)."""
+    from .obj import _parse_mtl
+
     textures = set()
     for p in files:
         if p.suffix.lower() == ".mtl":
@@ -123,8 +147,15 @@ def starter_manifest(folder) -> StarterManifest:
                 textures |= {(p.parent / t).resolve() for t in _parse_mtl(p).values()}
             except OSError:
                 pass
+    return textures
+
+
+def _listed_files(folder: Path, files, notes: list, comments: dict):
+    """The scan entries and the force-displacement table (or None) of a starter manifest."""
+    from .depth import find_intrinsics
+
+    textures = _mtl_textures(files)
     exts = FORMATS.extensions()
-    comments: dict = {}
     scans, fd = [], None
     for p in files:
         rel = p.relative_to(folder).as_posix()
@@ -143,10 +174,7 @@ def starter_manifest(folder) -> StarterManifest:
             cols = force_displacement_columns(cells) if cells else None
             if cols is not None:
                 if fd is None:
-                    fd = {"file": rel, "displacement_column": cols[0], "force_column": cols[1]}
-                    du, fu = _column_unit(cols[0]), _column_unit(cols[1])
-                    fd["displacement_unit"] = {"in": "in", "cm": "cm", "m": "m"}.get((du or "mm").lower(), "mm")
-                    fd["force_unit"] = {"kn": "kN", "mn": "mN", "lbf": "lbf"}.get((fu or "N").lower(), "N")
+                    fd = _force_displacement_entry(rel, cols)
                     comments["force_displacement"] = "columns guessed from the header: check"
                 else:
                     notes.append(f"{rel}: another force-displacement table; not listed")
@@ -155,33 +183,49 @@ def starter_manifest(folder) -> StarterManifest:
                     re.match(r"^[-+.\deE]+$", c) for c in cells):
                 notes.append(f"{rel}: a table that is neither a point list nor force-displacement; not listed")
                 continue
-        i = len(scans)
-        entry = {"name": p.stem if p.stem not in {s["name"] for s in scans} else rel.replace("/", "_"),
-                 "file": rel}
-        state = guess_state(p.stem)
-        entry["state"] = state or "initial"
-        if state is None:
-            comments[f"scans[{i}].state"] = "could not tell from the name: check"
-        disp = guess_displacement(p.stem)
-        if disp is not None and entry["state"] == "loaded":
-            entry["displacement"] = disp
-            comments[f"scans[{i}].displacement"] = "mm, from the file name"
-        elif entry["state"] == "loaded":
-            comments[f"scans[{i}].state"] = "set displacement = ... (mm)"
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sc = read_scan(p)
-            entry["unit"] = sc.unit
-            if sc.unit_guessed:
-                lo, hi = sc.bounds()
-                diag = float(((hi - lo) ** 2).sum() ** 0.5) / scale_to_mm(sc.unit)
-                comments[f"scans[{i}].unit"] = f"guessed from the bounding box (diagonal {diag:.4g} {sc.unit}): check"
-        except WovenscanError as exc:
-            comments[f"scans[{i}].file"] = f"cannot be read: {' '.join(str(exc).split())[:120]}"
-            notes.append(f"{rel}: cannot be read ({exc})")
-        scans.append(entry)
-    name = folder.resolve().name
+        scans.append(_scan_entry(p, rel, len(scans), scans, notes, comments))
+    return scans, fd
+
+
+def _force_displacement_entry(rel: str, cols) -> dict:
+    fd = {"file": rel, "displacement_column": cols[0], "force_column": cols[1]}
+    du, fu = _column_unit(cols[0]), _column_unit(cols[1])
+    fd["displacement_unit"] = {"in": "in", "cm": "cm", "m": "m"}.get((du or "mm").lower(), "mm")
+    fd["force_unit"] = {"kn": "kN", "mn": "mN", "lbf": "lbf"}.get((fu or "N").lower(), "N")
+    return fd
+
+
+def _scan_entry(p: Path, rel: str, i: int, scans: list, notes: list, comments: dict) -> dict:
+    """Scan ``i``: name, file, state and displacement guessed from the name, unit from the file."""
+    entry = {"name": p.stem if p.stem not in {s["name"] for s in scans} else rel.replace("/", "_"),
+             "file": rel}
+    state = guess_state(p.stem)
+    entry["state"] = state or "initial"
+    if state is None:
+        comments[f"scans[{i}].state"] = "could not tell from the name: check"
+    disp = guess_displacement(p.stem)
+    if disp is not None and entry["state"] == "loaded":
+        entry["displacement"] = disp
+        comments[f"scans[{i}].displacement"] = "mm, from the file name"
+    elif entry["state"] == "loaded":
+        comments[f"scans[{i}].state"] = "set displacement = ... (mm)"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sc = read_scan(p)
+        entry["unit"] = sc.unit
+        if sc.unit_guessed:
+            lo, hi = sc.bounds()
+            diag = float(((hi - lo) ** 2).sum() ** 0.5) / scale_to_mm(sc.unit)
+            comments[f"scans[{i}].unit"] = f"guessed from the bounding box (diagonal {diag:.4g} {sc.unit}): check"
+    except WovenscanError as exc:
+        comments[f"scans[{i}].file"] = f"cannot be read: {' '.join(str(exc).split())[:120]}"
+        notes.append(f"{rel}: cannot be read ({exc})")
+    return entry
+
+
+def _guessed_prototype(name: str, comments: dict) -> dict:
+    """The [prototype] table guessed from the folder name, with the default ribbons and material."""
     proto: dict = {}
     m = re.search(r"bi([2-8])", name.lower())
     asm = [a for a in known_assemblies() if a.lower() in name.lower()]
@@ -204,18 +248,11 @@ def starter_manifest(folder) -> StarterManifest:
                      "prototype.ribbons.length": "mm"})
     proto["material"] = asdict(Material())
     comments.update({"prototype.material.E": "MPa (Mylar)", "prototype.material.sigma_y": "MPa"})
-    doc: dict = {"name": name, "prototype": proto}
-    if scans:
-        doc["scans"] = scans
-    else:
-        notes.append("no scan files found")
-    if fd is not None:
-        doc["force_displacement"] = fd
-    if "corner" in proto and any(s.get("displacement") is not None for s in scans):
-        # loaded scans at known displacements: simulate the test to compare them with
-        doc["test"] = {"plates": "both", "load": "axial", "unload": True, "plastic": True}
-        comments["test.plates"] = ("the paper's set-up (jaws at the vertices, two flat plates): check; "
-                                   "clamp_radius, max_displacement and steps are optional")
+    return proto
+
+
+def _wanted(scans: list, fd) -> list:
+    """The analyses the files allow, in :data:`ANALYSES` order."""
     states = {s["state"] for s in scans}
     wanted = []
     if scans:
@@ -225,11 +262,7 @@ def starter_manifest(folder) -> StarterManifest:
     wanted.append("stiffness")
     if fd is not None:
         wanted.append("force_displacement")
-    doc["analyses"] = {"wanted": [a for a in ANALYSES if a in wanted]}
-    comments["analyses.wanted"] = f"any of: {', '.join(ANALYSES)}"
-    header = (f"scene.toml for {name}: written by 'wovenscan init'. Check every line marked\n"
-              f"'check' or 'TODO', then run 'wovenscan check {folder}'. Lengths in mm, E and sigma_y in MPa.")
-    return StarterManifest(text=dumps_toml(doc, comments, header), doc=doc, notes=notes)
+    return [a for a in ANALYSES if a in wanted]
 
 
 @dataclass
