@@ -249,40 +249,13 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     warns: list[str] = []
     notes: list[str] = []
     if scan.is_mesh:
-        V, F = scan.points, scan.faces
         model = "mesh"
-        if coverage_radius is None:
-            coverage_radius = COVERAGE_EDGES * _median_edge(V, F)
-        cr = check_positive(coverage_radius, "coverage_radius")
-        res = MeshDistance(V, F).query(X)
-        delta = res.distance.copy()
-        at_rim = on_open_boundary(F, len(V), res)
-        tang, nrm = tangential_offset(X, res, V, F)
-        covered = ~(at_rim & (tang > cr))
-        # nodes just beside a hole or the scan's edge: the distance to the rim would
-        # count the tangential gap as deviation; the local surface fit of the scan's
-        # vertices (the point-cloud model) extends the surface across the gap instead
-        ext = at_rim & covered & (tang > 0)
-        if ext.any():
-            used = V[np.unique(F)]          # isolated vertices are not surface samples
-            if len(used) >= k:
-                delta[ext] = CloudSurface(used, model=surface_model, k=k).query(X[ext]).distance
-            else:
-                ok = ext & np.isfinite(nrm)
-                delta[ok] = nrm[ok]
-        closest = res.closest
-        scan_pts = V
+        delta, covered, closest, cr = _to_mesh(X, scan.points, scan.faces, coverage_radius,
+                                               surface_model, k)
     else:
         model = surface_model
-        cloud = CloudSurface(scan.points, model=surface_model, k=k)
-        if coverage_radius is None:
-            coverage_radius = COVERAGE_SPACINGS * cloud.spacing()
-        cr = check_positive(coverage_radius, "coverage_radius")
-        cres = cloud.query(X)
-        delta = cres.distance.copy()
-        covered = (cres.foot_gap <= cr) & (cres.spread >= MIN_SPREAD)
-        closest = cres.foot
-        scan_pts = scan.points
+        delta, covered, closest, cr = _to_cloud(X, scan.points, coverage_radius, surface_model, k)
+    scan_pts = scan.points
     n_cov = int(covered.sum())
     if n_cov == 0:
         raise DeviationError(
@@ -298,22 +271,7 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     h_rev = float("nan")
     n_rev = 0
     if reference_faces is not None:
-        RF = as_faces(reference_faces, len(X), "reference_faces")
-        if len(RF) == 0:
-            raise InputError("reference_faces: no triangles")
-        rres = MeshDistance(X, RF).query(scan_pts)
-        rim = on_open_boundary(RF, len(X), rres)
-        rtang, rnrm = tangential_offset(scan_pts, rres, X, RF)
-        beyond = rim & (rtang > cr)
-        rev = rres.distance.copy()
-        ext = rim & ~beyond & np.isfinite(rnrm) & (rtang > 0)
-        rev[ext] = rnrm[ext]
-        rev[beyond] = np.nan
-        n_rev = int((~beyond).sum())
-        if n_rev:
-            h_rev = float(np.nanmax(rev) / L)
-        else:
-            warns.append("reverse direction: no scan point lies over the simulated surface")
+        rev, h_rev, n_rev = _reverse(X, reference_faces, scan_pts, cr, L, warns)
     else:
         notes.append("reverse direction not computed (no reference_faces): hausdorff is NaN")
     haus = max(fwd, h_rev) if np.isfinite(h_rev) else float("nan")
@@ -330,3 +288,63 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
         hausdorff=haus, hausdorff_forward=fwd, hausdorff_reverse=h_rev, coverage=coverage,
         lbar=L, coverage_radius=cr, surface_model=model, closest=closest, reverse_delta=rev,
         n_nodes=len(X), n_covered=n_cov, n_reverse=n_rev, warnings=tuple(warns + notes))
+
+
+def _to_mesh(X, V, F, coverage_radius, surface_model, k):
+    """δ of the nodes ``X`` to a mesh scan: exact distances, the local surface fit beside
+    the scan's rim; returns delta, covered, closest points and the coverage radius."""
+    if coverage_radius is None:
+        coverage_radius = COVERAGE_EDGES * _median_edge(V, F)
+    cr = check_positive(coverage_radius, "coverage_radius")
+    res = MeshDistance(V, F).query(X)
+    delta = res.distance.copy()
+    at_rim = on_open_boundary(F, len(V), res)
+    tang, nrm = tangential_offset(X, res, V, F)
+    covered = ~(at_rim & (tang > cr))
+    # nodes just beside a hole or the scan's edge: the distance to the rim would
+    # count the tangential gap as deviation; the local surface fit of the scan's
+    # vertices (the point-cloud model) extends the surface across the gap instead
+    ext = at_rim & covered & (tang > 0)
+    if ext.any():
+        used = V[np.unique(F)]          # isolated vertices are not surface samples
+        if len(used) >= k:
+            delta[ext] = CloudSurface(used, model=surface_model, k=k).query(X[ext]).distance
+        else:
+            ok = ext & np.isfinite(nrm)
+            delta[ok] = nrm[ok]
+    return delta, covered, res.closest, cr
+
+
+def _to_cloud(X, P, coverage_radius, surface_model, k):
+    """δ of the nodes ``X`` to a point-cloud scan through its local surface model."""
+    cloud = CloudSurface(P, model=surface_model, k=k)
+    if coverage_radius is None:
+        coverage_radius = COVERAGE_SPACINGS * cloud.spacing()
+    cr = check_positive(coverage_radius, "coverage_radius")
+    cres = cloud.query(X)
+    delta = cres.distance.copy()
+    covered = (cres.foot_gap <= cr) & (cres.spread >= MIN_SPREAD)
+    return delta, covered, cres.foot, cr
+
+
+def _reverse(X, reference_faces, scan_pts, cr, L, warns):
+    """Scan points to the simulated mesh: distances (NaN beyond its rim), the reverse
+    Hausdorff distance /L̄ and the number of scan points over the simulated surface."""
+    RF = as_faces(reference_faces, len(X), "reference_faces")
+    if len(RF) == 0:
+        raise InputError("reference_faces: no triangles")
+    rres = MeshDistance(X, RF).query(scan_pts)
+    rim = on_open_boundary(RF, len(X), rres)
+    rtang, rnrm = tangential_offset(scan_pts, rres, X, RF)
+    beyond = rim & (rtang > cr)
+    rev = rres.distance.copy()
+    ext = rim & ~beyond & np.isfinite(rnrm) & (rtang > 0)
+    rev[ext] = rnrm[ext]
+    rev[beyond] = np.nan
+    n_rev = int((~beyond).sum())
+    h_rev = float("nan")
+    if n_rev:
+        h_rev = float(np.nanmax(rev) / L)
+    else:
+        warns.append("reverse direction: no scan point lies over the simulated surface")
+    return rev, h_rev, n_rev
