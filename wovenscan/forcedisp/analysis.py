@@ -363,16 +363,7 @@ def analyse_force_displacement(displacement, force, *, linear_range: float = 10.
     -------
     ForceDisplacementResult
     """
-    d = np.array(displacement, dtype=np.float64).reshape(-1)
-    f = np.array(force, dtype=np.float64).reshape(-1)
-    if d.shape != f.shape:
-        raise ForceDisplacementError(
-            f"displacement and force: lengths differ ({len(d)} vs {len(f)})")
-    if len(d) < min_fit_points:
-        raise ForceDisplacementError(f"force-displacement record: only {len(d)} samples; "
-                                     f"need at least {min_fit_points}")
-    if not (np.isfinite(d).all() and np.isfinite(f).all()):
-        raise ForceDisplacementError("force-displacement record: non-finite values")
+    d, f = _validated_record(displacement, force, min_fit_points)
     linear_range = check_positive(linear_range, "linear_range")
     check_positive(zero_force_rel, "zero_force_rel", allow_zero=True)
     warn: list[str] = []
@@ -384,14 +375,7 @@ def analyse_force_displacement(displacement, force, *, linear_range: float = 10.
     if sign_flipped:
         d, f = -d, -f
     thr = 0.02 * span if turn_threshold is None else check_positive(turn_threshold, "turn_threshold")
-    tp = turning_points(d, threshold=thr)
-    # branches between successive turning points; rising = loading
-    branches = [(int(a), int(b) + 1, d[b] > d[a]) for a, b in zip(tp[:-1], tp[1:])]
-    # drop a leading falling branch (e.g. the crosshead backing off before the test)
-    while branches and not branches[0][2]:
-        branches.pop(0)
-    if not branches:
-        raise ForceDisplacementError("force-displacement record: no loading branch found")
+    branches = _branches(d, thr)
     d_ref = float(d[branches[0][0]])
     cycles: list[CycleResult] = []
     i = 0
@@ -401,55 +385,11 @@ def analyse_force_displacement(displacement, force, *, linear_range: float = 10.
             i += 1
             continue
         unl = branches[i + 1] if i + 1 < len(branches) and not branches[i + 1][2] else None
-        dl, fl = d[a:b], f[a:b]
-        sel = (dl - dl[0]) <= linear_range + 1e-12 * max(1.0, abs(dl[0]))
-        if sel.sum() < min_fit_points:
-            raise ForceDisplacementError(
-                f"force-displacement record: cycle {len(cycles) + 1} has only {int(sel.sum())} "
-                f"loading samples within linear_range={linear_range:g} mm; need {min_fit_points}")
-        k, b0, r2 = _line_fit(dl[sel], fl[sel])
-        if dl[-1] - dl[0] < linear_range:
-            warn.append(f"cycle {len(cycles) + 1}: loading spans only {dl[-1] - dl[0]:.3g} mm, "
-                        f"less than linear_range={linear_range:g} mm")
-        stop = unl[1] if unl is not None else b
-        seg_d, seg_f = d[a:stop], f[a:stop]
-        ip = int(np.argmax(seg_f))
-        peak_f, peak_d = float(seg_f[ip]), float(seg_d[ip])
-        e_load = _trapz(fl, dl)
-        if unl is not None:
-            du, fu = d[unl[0]:unl[1]], f[unl[0]:unl[1]]
-            e_ret = -_trapz(fu, du)
-            e_diss = e_load - e_ret
-            zero = zero_force_rel * peak_f
-            below = np.flatnonzero(fu <= zero)
-            if below.size:
-                j = int(below[0])
-                d0 = _zero_force_displacement(du, fu, j, zero)
-            else:
-                d0 = float(du[-1])
-                if du[-1] - d_ref > thr:
-                    warn.append(f"cycle {len(cycles) + 1}: unloading ends at F={fu[-1]:.3g} N "
-                                f"above the zero-force threshold; permanent set is an upper bound")
-            pset = max(d0 - d_ref, 0.0)
-        else:
-            e_ret = e_diss = pset = float("nan")
-        cycles.append(CycleResult(index=len(cycles) + 1, loading=(a, b),
-                                  unloading=None if unl is None else (unl[0], unl[1]),
-                                  k0=k, k0_intercept=b0, r2=r2, n_fit=int(sel.sum()),
-                                  peak_force=peak_f, peak_displacement=peak_d,
-                                  energy_loading=e_load, energy_returned=e_ret,
-                                  energy_dissipated=e_diss, permanent_set=pset))
+        cycles.append(_cycle(d, f, (a, b), unl, len(cycles) + 1, d_ref, thr, linear_range,
+                             zero_force_rel, min_fit_points, warn))
         i += 2 if unl is not None else 1
     first = cycles[0]
-    comparison = {}
-    if len(cycles) > 1:
-        def rel(key):
-            ref = getattr(first, key)
-            return [float(getattr(c, key) / ref) if ref else float("nan") for c in cycles]
-        comparison = {"k0_ratio": rel("k0"), "peak_force_ratio": rel("peak_force"),
-                      "energy_dissipated_ratio": rel("energy_dissipated")}
-        finite = [abs(x - 1.0) for key in comparison for x in comparison[key] if np.isfinite(x)]
-        comparison["max_relative_change"] = float(max(finite)) if finite else float("nan")
+    comparison = _comparison(cycles)
     if first.r2 < 0.95:
         warn.append(f"K_0 fit R²={first.r2:.3f} < 0.95: the record is not linear within "
                     f"{linear_range:g} mm")
@@ -464,6 +404,95 @@ def analyse_force_displacement(displacement, force, *, linear_range: float = 10.
         displacement=d, force=f, warnings=warn,
         parameters={"linear_range": linear_range, "turn_threshold": thr,
                     "zero_force_rel": zero_force_rel, "min_fit_points": min_fit_points})
+
+
+def _validated_record(displacement, force, min_fit_points: int):
+    """The record as two float64 vectors of one length, finite, with enough samples."""
+    d = np.array(displacement, dtype=np.float64).reshape(-1)
+    f = np.array(force, dtype=np.float64).reshape(-1)
+    if d.shape != f.shape:
+        raise ForceDisplacementError(
+            f"displacement and force: lengths differ ({len(d)} vs {len(f)})")
+    if len(d) < min_fit_points:
+        raise ForceDisplacementError(f"force-displacement record: only {len(d)} samples; "
+                                     f"need at least {min_fit_points}")
+    if not (np.isfinite(d).all() and np.isfinite(f).all()):
+        raise ForceDisplacementError("force-displacement record: non-finite values")
+    return d, f
+
+
+def _branches(d: np.ndarray, thr: float) -> list:
+    """``(start, stop, rising)`` of the branches between turning points, from the first
+    loading (rising) branch on."""
+    tp = turning_points(d, threshold=thr)
+    # branches between successive turning points; rising = loading
+    branches = [(int(a), int(b) + 1, d[b] > d[a]) for a, b in zip(tp[:-1], tp[1:])]
+    # drop a leading falling branch (e.g. the crosshead backing off before the test)
+    while branches and not branches[0][2]:
+        branches.pop(0)
+    if not branches:
+        raise ForceDisplacementError("force-displacement record: no loading branch found")
+    return branches
+
+
+def _cycle(d, f, loading, unl, index: int, d_ref: float, thr: float, linear_range: float,
+           zero_force_rel: float, min_fit_points: int, warn: list) -> CycleResult:
+    """One load cycle: K_0 fit on its loading branch, peak, energies and permanent set
+    from its unloading branch (``unl``, None where the record ends loaded)."""
+    a, b = loading
+    dl, fl = d[a:b], f[a:b]
+    sel = (dl - dl[0]) <= linear_range + 1e-12 * max(1.0, abs(dl[0]))
+    if sel.sum() < min_fit_points:
+        raise ForceDisplacementError(
+            f"force-displacement record: cycle {index} has only {int(sel.sum())} "
+            f"loading samples within linear_range={linear_range:g} mm; need {min_fit_points}")
+    k, b0, r2 = _line_fit(dl[sel], fl[sel])
+    if dl[-1] - dl[0] < linear_range:
+        warn.append(f"cycle {index}: loading spans only {dl[-1] - dl[0]:.3g} mm, "
+                    f"less than linear_range={linear_range:g} mm")
+    stop = unl[1] if unl is not None else b
+    seg_d, seg_f = d[a:stop], f[a:stop]
+    ip = int(np.argmax(seg_f))
+    peak_f, peak_d = float(seg_f[ip]), float(seg_d[ip])
+    e_load = _trapz(fl, dl)
+    if unl is not None:
+        du, fu = d[unl[0]:unl[1]], f[unl[0]:unl[1]]
+        e_ret = -_trapz(fu, du)
+        e_diss = e_load - e_ret
+        zero = zero_force_rel * peak_f
+        below = np.flatnonzero(fu <= zero)
+        if below.size:
+            j = int(below[0])
+            d0 = _zero_force_displacement(du, fu, j, zero)
+        else:
+            d0 = float(du[-1])
+            if du[-1] - d_ref > thr:
+                warn.append(f"cycle {index}: unloading ends at F={fu[-1]:.3g} N "
+                            f"above the zero-force threshold; permanent set is an upper bound")
+        pset = max(d0 - d_ref, 0.0)
+    else:
+        e_ret = e_diss = pset = float("nan")
+    return CycleResult(index=index, loading=(a, b),
+                       unloading=None if unl is None else (unl[0], unl[1]),
+                       k0=k, k0_intercept=b0, r2=r2, n_fit=int(sel.sum()),
+                       peak_force=peak_f, peak_displacement=peak_d,
+                       energy_loading=e_load, energy_returned=e_ret,
+                       energy_dissipated=e_diss, permanent_set=pset)
+
+
+def _comparison(cycles: list) -> dict:
+    """Ratios of every cycle's K_0, peak force and dissipated energy to the first's."""
+    first = cycles[0]
+    comparison = {}
+    if len(cycles) > 1:
+        def rel(key):
+            ref = getattr(first, key)
+            return [float(getattr(c, key) / ref) if ref else float("nan") for c in cycles]
+        comparison = {"k0_ratio": rel("k0"), "peak_force_ratio": rel("peak_force"),
+                      "energy_dissipated_ratio": rel("energy_dissipated")}
+        finite = [abs(x - 1.0) for key in comparison for x in comparison[key] if np.isfinite(x)]
+        comparison["max_relative_change"] = float(max(finite)) if finite else float("nan")
+    return comparison
 
 
 #: matplotlib (its mathtext parser in particular) is not thread-safe: one plot at a time
