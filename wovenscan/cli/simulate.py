@@ -115,62 +115,80 @@ def _continuous(spec):
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from ..errors import InputError
-    from ..files import to_json, write_json_atomic
-    from ..geometry import corner_mesh
-    from ..solver import linear_stiffness, rest_shape
     from ..solver.model import SectionMaterial
 
     n = _topology(args.corner)
     mat = SectionMaterial(args.E, args.nu)
     section = {"kind": args.section, "band_width": args.band_width, "pin_radius": args.pin_radius,
                "continuous": _continuous(args.continuous_thickness), "bending": args.bending}
-    if args.what == "stiffness" and args.model == "n5b8-ribbon":
-        from ..solver.ribbonscale import ribbon_scale_sheet
-
-        sheet = ribbon_scale_sheet(n, woven=True)
-    else:
-        import warnings
-
-        from ..solver.meshsize import check_mesh_size
-
-        for w in check_mesh_size(args.h, lambda h: corner_mesh(n, h=h, woven=True), name="--h").warnings:
-            warnings.warn(w)
-        sheet = corner_mesh(n, h=args.h, woven=True)
+    sheet = _sheet(args, n)
     if args.what == "compression":
         from ._compression import run_compression
 
         return run_compression(args, sheet, n, mat, section)
     if args.what == "rest":
-        if not args.out:
-            raise InputError("simulate rest: --out DIR is required")
-        out = Path(args.out)
-        r = rest_shape(sheet, n_starts=args.starts, seed=args.seed, material=mat,
-                       woven=False if args.continuous else None, section=section, method=args.method)
-        from ..geometry.export import export_sheet
+        return _run_rest(args, sheet, n, mat, section)
+    return _run_stiffness(args, sheet, n, mat, section)
 
-        ply = out / f"rest_bi{n}.ply"
-        out.mkdir(parents=True, exist_ok=True)
-        export_sheet(r.sheet, ply)
-        rec = {"topology": f"Bi{n}", "woven": not args.continuous, "h": args.h, "converged": r.converged,
-               "reason": r.reason, "energy": r.energy, "energy_parts": r.energy_parts,
-               "iterations": r.iterations, "residual": r.residual, "max_seam_gap": r.max_seam_gap,
-               "max_seam_strain": r.max_seam_strain, "max_edge_strain": r.max_edge_strain, "lbar": r.lbar,
-               "supports": r.supports, "candidates": r.candidates, "n_vertices": sheet.n_vertices,
-               "method": r.method, "modes": r.modes, "stats": r.stats,
-               "time_s": r.time_s, "ply": ply.name,
-               "units": {"energy": "N*mm", "residual": "N", "max_seam_gap": "mm", "lbar": "mm"},
-               "material": {"E": mat.E, "nu": mat.nu}}
-        write_json_atomic(out / f"rest_bi{n}.json", rec)
-        if args.json:
-            print(to_json(rec), end="")
-        else:
-            print(f"Bi{n} rest shape: energy {r.energy:.6g} N·mm, {r.iterations} Newton iterations, "
-                  f"residual {r.residual:.3g} N, max seam strain {r.max_seam_strain:.3g}, "
-                  f"L̄ {r.lbar:g} mm, converged={r.converged} -> {ply}")
-        return 0 if r.converged else 1
+
+def _sheet(args, n: int):
+    """The corner's mesh: the ribbon-scale N5B8 sheet, or a checked mesh of size --h."""
+    from ..geometry import corner_mesh
+
+    if args.what == "stiffness" and args.model == "n5b8-ribbon":
+        from ..solver.ribbonscale import ribbon_scale_sheet
+
+        return ribbon_scale_sheet(n, woven=True)
+    import warnings
+
+    from ..solver.meshsize import check_mesh_size
+
+    for w in check_mesh_size(args.h, lambda h: corner_mesh(n, h=h, woven=True), name="--h").warnings:
+        warnings.warn(w)
+    return corner_mesh(n, h=args.h, woven=True)
+
+
+def _run_rest(args, sheet, n: int, mat, section) -> int:
+    """``simulate rest``: the rest shape as PLY + JSON in --out; exit 1 where not converged."""
+    from pathlib import Path
+
+    from ..errors import InputError
+    from ..files import to_json, write_json_atomic
+    from ..solver import rest_shape
+
+    if not args.out:
+        raise InputError("simulate rest: --out DIR is required")
+    out = Path(args.out)
+    r = rest_shape(sheet, n_starts=args.starts, seed=args.seed, material=mat,
+                   woven=False if args.continuous else None, section=section, method=args.method)
+    from ..geometry.export import export_sheet
+
+    ply = out / f"rest_bi{n}.ply"
+    out.mkdir(parents=True, exist_ok=True)
+    export_sheet(r.sheet, ply)
+    rec = {"topology": f"Bi{n}", "woven": not args.continuous, "h": args.h, "converged": r.converged,
+           "reason": r.reason, "energy": r.energy, "energy_parts": r.energy_parts,
+           "iterations": r.iterations, "residual": r.residual, "max_seam_gap": r.max_seam_gap,
+           "max_seam_strain": r.max_seam_strain, "max_edge_strain": r.max_edge_strain, "lbar": r.lbar,
+           "supports": r.supports, "candidates": r.candidates, "n_vertices": sheet.n_vertices,
+           "method": r.method, "modes": r.modes, "stats": r.stats,
+           "time_s": r.time_s, "ply": ply.name,
+           "units": {"energy": "N*mm", "residual": "N", "max_seam_gap": "mm", "lbar": "mm"},
+           "material": {"E": mat.E, "nu": mat.nu}}
+    write_json_atomic(out / f"rest_bi{n}.json", rec)
+    if args.json:
+        print(to_json(rec), end="")
+    else:
+        print(f"Bi{n} rest shape: energy {r.energy:.6g} N·mm, {r.iterations} Newton iterations, "
+              f"residual {r.residual:.3g} N, max seam strain {r.max_seam_strain:.3g}, "
+              f"L̄ {r.lbar:g} mm, converged={r.converged} -> {ply}")
+    return 0 if r.converged else 1
+
+
+def _run_stiffness(args, sheet, n: int, mat, section) -> int:
+    """``simulate stiffness``: K_0 and the energy split, woven and/or continuous."""
+    from ..files import to_json
+    from ..solver import linear_stiffness
     from ..sparse import default_backend, use_backend
 
     cases = [True, False] if args.compare else [not args.continuous]
@@ -180,15 +198,7 @@ def run(args) -> int:
             s = linear_stiffness(sheet, load=args.load, material=mat, woven=wv, load_model=args.load_model,
                                  load_radius=args.load_radius, support_radius=args.support_radius,
                                  model=args.model, section=section)
-        res["woven" if wv else "continuous"] = {
-            "k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "energy_stretch": s.energy_stretch,
-            "energy_bend": s.energy_bend, "energy_prestress": s.energy_prestress, "section": s.section,
-            "displacement": s.displacement,
-            "P": s.P, "load_node": s.load_node, "direction": s.direction,
-            "boundary_conditions": s.boundary_conditions, "load_model": s.load_model,
-            "load_radius": s.load_radius, "support_radius": s.support_radius,
-            "n_load_nodes": int(len(s.load_nodes)),
-            "rest_energy": s.rest.energy if s.rest else None}
+        res["woven" if wv else "continuous"] = _stiffness_entry(s)
     rec = {"topology": f"Bi{n}", "load": args.load, "model": args.model,
            "h": None if args.model == "n5b8-ribbon" else args.h, "n_vertices": sheet.n_vertices, "results": res,
            "solver": args.solver or default_backend(),
@@ -202,6 +212,22 @@ def run(args) -> int:
     if args.json:
         print(to_json(rec), end="")
         return 0
+    _print_stiffness(args, n, res, rec)
+    return 0
+
+
+def _stiffness_entry(s) -> dict:
+    return {"k0": s.k0, "e_stretch": s.e_stretch, "e_bend": s.e_bend, "energy_stretch": s.energy_stretch,
+            "energy_bend": s.energy_bend, "energy_prestress": s.energy_prestress, "section": s.section,
+            "displacement": s.displacement,
+            "P": s.P, "load_node": s.load_node, "direction": s.direction,
+            "boundary_conditions": s.boundary_conditions, "load_model": s.load_model,
+            "load_radius": s.load_radius, "support_radius": s.support_radius,
+            "n_load_nodes": int(len(s.load_nodes)),
+            "rest_energy": s.rest.energy if s.rest else None}
+
+
+def _print_stiffness(args, n: int, res: dict, rec: dict) -> None:
     for key, v in res.items():
         sec = v["section"]
         what = (f"continuous {sec['continuous_thickness']:g} mm ({sec['continuous_thickness_rule']})"
@@ -217,4 +243,3 @@ def run(args) -> int:
         p = PAPER[args.load]
         print(f"K_cont/K_woven = {rec['k_cont_over_k_woven']:.3f} (paper ≈ {p['ratio']}); "
               f"woven E_stretch = {100 * res['woven']['e_stretch']:.1f}% (paper ≈ {100 * p['e_stretch']:.0f}%)")
-    return 0
