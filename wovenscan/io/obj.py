@@ -139,8 +139,40 @@ def read_obj(path, **_options) -> RawScan:
     v = [ln[2:] for ln in lines if ln[:2] == "v "]
     vt = [ln[3:] for ln in lines if ln[:3] == "vt "]
     vn = [ln[3:] for ln in lines if ln[:3] == "vn "]
-    f_idx = [i for i, ln in enumerate(lines) if ln[:2] == "f " or ln == "f"]
     mtllibs = [ln[7:].strip() for ln in lines if ln[:7] == "mtllib "]
+    face_v, face_t, face_n, face_len, face_mat = _face_records(lines, path, warns)
+    V = _floats(v, path, "vertex", (3,))
+    if V.shape[0] == 0:
+        return RawScan(points=np.zeros((0, 3)), unit=unit, warnings=warns)
+    pts = V[:, :3]
+    n = len(pts)
+    colors = None
+    if V.shape[1] >= 6:
+        colors = V[:, 3:6]
+        if colors.max() > 1.0:
+            colors = colors / 255.0
+    normals_src = _floats(vn, path, "normal", (3,))[:, :3] if vn else None
+    uv_src = _floats(vt, path, "texture coordinate", (2,))[:, :2] if vt else None
+    faces = None
+    normals = None
+    corner_v = np.array(face_v, dtype=np.int64)
+    if corner_v.size:
+        corner_v, faces = _triangulated(corner_v, face_v, face_len, n, path)
+        if normals_src is not None:
+            normals = _vertex_normals_from_corners(face_n, normals_src, corner_v, n)
+        if mtllibs:
+            colors_t = _texture_colors(path, mtllibs, face_mat, face_len, face_t, corner_v, uv_src, n, warns)
+            if colors_t is not None:
+                colors = colors_t
+    elif len(vn) == n and n:
+        normals = normals_src
+    return RawScan(points=pts, faces=faces, normals=normals, colors=colors, unit=unit, warnings=warns)
+
+
+def _face_records(lines: list, path, warns: list):
+    """Corner vertex/texture/normal indices of the faces (those with fewer than 3
+    vertices dropped, with a warning), each face's corner count and material."""
+    f_idx = [i for i, ln in enumerate(lines) if ln[:2] == "f " or ln == "f"]
     u_idx = [i for i, ln in enumerate(lines) if ln[:7] == "usemtl " or ln == "usemtl"]
     f_text = [lines[i][2:] for i in f_idx]
     flat = "\n".join(f_text).split()
@@ -162,58 +194,45 @@ def read_obj(path, **_options) -> RawScan:
     else:
         face_mat = [None] * len(f_idx)
     face_v, face_t, face_n = _face_indices(flat, counts, [i + 1 for i in f_idx], path)
-    face_len = counts.tolist()
-    V = _floats(v, path, "vertex", (3,))
-    if V.shape[0] == 0:
-        return RawScan(points=np.zeros((0, 3)), unit=unit, warnings=warns)
-    pts = V[:, :3]
-    n = len(pts)
-    colors = None
-    if V.shape[1] >= 6:
-        colors = V[:, 3:6]
-        if colors.max() > 1.0:
-            colors = colors / 255.0
-    normals_src = _floats(vn, path, "normal", (3,))[:, :3] if vn else None
-    uv_src = _floats(vt, path, "texture coordinate", (2,))[:, :2] if vt else None
-    faces = None
-    normals = None
-    corner_v = np.array(face_v, dtype=np.int64)
-    if corner_v.size:
-        # negative = relative to the end; 1-based otherwise
-        corner_v = np.where(corner_v < 0, n + corner_v, corner_v - 1)
-        lens = np.array(face_len, dtype=np.int64)
-        starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
-        ntri = lens - 2
-        first = np.repeat(starts, ntri)
-        local = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
-        faces = np.stack([corner_v[first], corner_v[first + local + 1], corner_v[first + local + 2]], 1)
-        bad = (corner_v < 0) | (corner_v >= n)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            face = int(np.searchsorted(np.cumsum(lens), i, side="right"))
-            raise ScanIOError(f"{path}: face {face} has a vertex index out of range "
-                              f"(index {face_v[i]}, {n} vertices)")
-        valid = corner_v
-        if normals_src is not None:
-            cn = np.array(face_n, dtype=np.int64)
-            cn = np.where(cn < 0, len(normals_src) + cn, cn - 1)
-            ok = (cn >= 0) & (cn < len(normals_src)) & (np.array(face_n) != 0)
-            if len(normals_src) == n and np.array_equal(cn, corner_v):
-                normals = normals_src
-            elif ok.any():
-                normals = np.zeros((n, 3))
-                normals[valid[ok]] = normals_src[cn[ok]]
-                seen = np.zeros(n, bool)
-                seen[valid[ok]] = True
-                if not seen.all():
-                    normals = None
-        if mtllibs:
-            colors_t = _texture_colors(path, mtllibs, face_mat, face_len, face_t, valid, uv_src, n, warns)
-            if colors_t is not None:
-                colors = colors_t
-    elif len(vn) == n and n:
-        normals = normals_src
-    return RawScan(points=pts, faces=faces, normals=normals, colors=colors, unit=unit, warnings=warns)
+    return face_v, face_t, face_n, counts.tolist(), face_mat
+
+
+def _triangulated(corner_v, face_v, face_len, n: int, path):
+    """0-based corner vertices (negative OBJ indices count from the end) and the faces
+    fan-triangulated; refused where an index is out of range."""
+    # negative = relative to the end; 1-based otherwise
+    corner_v = np.where(corner_v < 0, n + corner_v, corner_v - 1)
+    lens = np.array(face_len, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    ntri = lens - 2
+    first = np.repeat(starts, ntri)
+    local = np.arange(ntri.sum()) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+    faces = np.stack([corner_v[first], corner_v[first + local + 1], corner_v[first + local + 2]], 1)
+    bad = (corner_v < 0) | (corner_v >= n)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        face = int(np.searchsorted(np.cumsum(lens), i, side="right"))
+        raise ScanIOError(f"{path}: face {face} has a vertex index out of range "
+                          f"(index {face_v[i]}, {n} vertices)")
+    return corner_v, faces
+
+
+def _vertex_normals_from_corners(face_n, normals_src, corner_v, n: int):
+    """Per-vertex normals from the faces' corner normals, or None where a vertex has none."""
+    cn = np.array(face_n, dtype=np.int64)
+    cn = np.where(cn < 0, len(normals_src) + cn, cn - 1)
+    ok = (cn >= 0) & (cn < len(normals_src)) & (np.array(face_n) != 0)
+    if len(normals_src) == n and np.array_equal(cn, corner_v):
+        return normals_src
+    if ok.any():
+        normals = np.zeros((n, 3))
+        normals[corner_v[ok]] = normals_src[cn[ok]]
+        seen = np.zeros(n, bool)
+        seen[corner_v[ok]] = True
+        if not seen.all():
+            normals = None
+        return normals
+    return None
 
 
 def _texture_colors(path, mtllibs, face_mat, face_len, face_t, corner_v, uv_src, n, warns):
