@@ -80,12 +80,9 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     (max node-to-surface distance /L̄ against ``deviation_tolerance``) for validation,
     K_0 (relative, against ``stiffness_tolerance``) for stiffness-only scenes.
     """
-    from ..deviation.shape import shape_distance
-    from ..geometry.adaptive import choose_mesh_size
-
     proto = params["prototype"]
     warnings: list[str] = []
-    adaptive = None
+    adaptive = quantity = None
     solves: list[dict] = []  # every solve: h, seconds, iterations, starts
     if params.get("h") is not None:
         h = float(params["h"])
@@ -95,47 +92,66 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
                                     name="[analyses] h").warnings
         rest = _solve(proto, h, params, log=solves)
     else:
-        lbar = float(build_sheet(proto, 20.0).lbar)
-        h0 = float(params.get("h_max") or lbar / 10.0)
-        memo: dict = {}
-        carry = params.get("prolong", True)
-
-        def evaluate(hh):
-            # finer levels start from the finest coarser level solved so far (its mode
-            # carried over, one start); the coarsest level tries the solver's starts
-            if hh not in memo:
-                coarser = [k for k in memo if k > hh]
-                start = memo[min(coarser)].sheet if (carry and coarser) else None
-                memo[hh] = _solve(proto, hh, params, start=start, log=solves)
-            return memo[hh]
-
-        if params.get("target") == "stiffness":
-            load = params.get("load") or "axial"
-            load = load[0] if isinstance(load, (list, tuple)) else load
-            mat = proto.get("material")
-            k_memo: dict = {}
-
-            def k_of(r):
-                if id(r) not in k_memo:
-                    k_memo[id(r)] = _k0(r, load, mat)
-                return k_memo[id(r)]
-
-            adaptive = choose_mesh_size(
-                evaluate, lambda a, b: abs(k_of(a) - k_of(b)) / abs(k_of(b)),
-                h0=h0, tol=float(params.get("stiffness_tolerance") or 0.05),
-                max_levels=int(params.get("max_levels") or 2))
-            quantity = "K_0 (relative)"
-        else:
-            adaptive = choose_mesh_size(evaluate, lambda a, b: shape_distance(a.sheet, b.sheet),
-                                        h0=h0,
-                                        tol=float(params.get("deviation_tolerance") or 0.01),
-                                        max_levels=int(params.get("max_levels") or 2))
-            quantity = "shape (max node distance / L̄)"
+        adaptive, quantity = _adaptive_rest(proto, params, solves)
         h, rest = adaptive.h, adaptive.value
         warnings += adaptive.warnings
     sheet = rest.sheet
     if not bool(getattr(rest, "converged", True)):
         warnings.append(f"rest shape did not converge (residual {getattr(rest, 'residual', np.nan):.3g})")
+    m = _rest_metrics(h, rest, adaptive, quantity, solves)
+    r = np.linalg.norm(sheet.vertices - sheet.vertices.mean(0), axis=1)
+    return StageOutput(value={"sheet": sheet, "result": rest, "h": h}, metrics=m,
+                       warnings=warnings,
+                       artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
+                                             "scalars": {"radius": r}},
+                                  "timings": {f"solve h={d['h']:g} mm": d["seconds"]
+                                              for d in solves}})
+
+
+def _adaptive_rest(proto: dict, params: dict, solves: list):
+    """The levels ``h0, h0/2, ...`` solved until the requested quantity's error estimate
+    meets its tolerance; returns the AdaptiveResult and the quantity's name."""
+    from ..deviation.shape import shape_distance
+    from ..geometry.adaptive import choose_mesh_size
+
+    lbar = float(build_sheet(proto, 20.0).lbar)
+    h0 = float(params.get("h_max") or lbar / 10.0)
+    memo: dict = {}
+    carry = params.get("prolong", True)
+
+    def evaluate(hh):
+        # finer levels start from the finest coarser level solved so far (its mode
+        # carried over, one start); the coarsest level tries the solver's starts
+        if hh not in memo:
+            coarser = [k for k in memo if k > hh]
+            start = memo[min(coarser)].sheet if (carry and coarser) else None
+            memo[hh] = _solve(proto, hh, params, start=start, log=solves)
+        return memo[hh]
+
+    if params.get("target") == "stiffness":
+        load = params.get("load") or "axial"
+        load = load[0] if isinstance(load, (list, tuple)) else load
+        mat = proto.get("material")
+        k_memo: dict = {}
+
+        def k_of(r):
+            if id(r) not in k_memo:
+                k_memo[id(r)] = _k0(r, load, mat)
+            return k_memo[id(r)]
+
+        adaptive = choose_mesh_size(
+            evaluate, lambda a, b: abs(k_of(a) - k_of(b)) / abs(k_of(b)),
+            h0=h0, tol=float(params.get("stiffness_tolerance") or 0.05),
+            max_levels=int(params.get("max_levels") or 2))
+        return adaptive, "K_0 (relative)"
+    adaptive = choose_mesh_size(evaluate, lambda a, b: shape_distance(a.sheet, b.sheet),
+                                h0=h0, tol=float(params.get("deviation_tolerance") or 0.01),
+                                max_levels=int(params.get("max_levels") or 2))
+    return adaptive, "shape (max node distance / L̄)"
+
+
+def _rest_metrics(h: float, rest, adaptive, quantity, solves: list) -> dict:
+    sheet = rest.sheet
     m = {"h": h, "n_vertices": int(sheet.n_vertices), "n_faces": int(sheet.n_faces),
          "lbar": float(sheet.lbar), "energy": float(getattr(rest, "energy", np.nan)),
          "iterations": int(getattr(rest, "iterations", -1)),
@@ -152,13 +168,7 @@ def rest_shape(inputs: dict, params: dict, ctx) -> StageOutput:
     if adaptive is not None:
         m["summary"].append({"label": f"estimated discretisation error ({quantity})",
                              "value": adaptive.estimate, "unit": "1"})
-    r = np.linalg.norm(sheet.vertices - sheet.vertices.mean(0), axis=1)
-    return StageOutput(value={"sheet": sheet, "result": rest, "h": h}, metrics=m,
-                       warnings=warnings,
-                       artifacts={"fields": {"points": sheet.vertices, "faces": sheet.faces,
-                                             "scalars": {"radius": r}},
-                                  "timings": {f"solve h={d['h']:g} mm": d["seconds"]
-                                              for d in solves}})
+    return m
 
 
 def stiffness(inputs: dict, params: dict, ctx) -> StageOutput:
