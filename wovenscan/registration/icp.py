@@ -108,36 +108,17 @@ def robust_point_to_plane(src: np.ndarray, tree, tgt: np.ndarray, tgt_normals: n
         ok = np.isfinite(d)
         if ok.sum() < npar + 1:
             break
-        Xo = X[ok]
-        n = tgt_normals[idx[ok]]
-        r = np.einsum("ij,ij->i", Xo - tgt[idx[ok]], n)
-        mad = 1.4826 * np.median(np.abs(r - np.median(r)))
-        c = float(np.clip(mad_factor * mad, c_min, max_dist))
-        w = _tukey(r, c)
-        J = np.empty((len(r), npar))
-        J[:, :3] = np.cross(Xo, n) / L
-        J[:, 3:6] = n
-        if estimate_scale:
-            J[:, 6] = np.einsum("ij,ij->i", Xo, n) / L
+        r, w, J, c = _tukey_rows(X[ok], tgt[idx[ok]], tgt_normals[idx[ok]], L, estimate_scale,
+                                 c_min, max_dist, mad_factor)
         Jw = J * w[:, None]
         H = Jw.T @ J
         g = Jw.T @ r
         sw = float(w.sum())
         rmse = float(np.sqrt(np.sum(w * r * r) / max(sw, 1e-300)))
         hist.append(rmse)
-        H6 = H[:6, :6]
-        evH, VH = np.linalg.eigh(H6)
-        evals = evH / max(evH[-1], 1e-300)
-        evecs = VH
-        degen = np.flatnonzero(evals < degenerate_rel)
-        # solve only in the well-conditioned subspace (of all parameters when scaling)
-        evA, VA = (evH, VH) if npar == 6 else np.linalg.eigh(H)
-        good = evA >= degenerate_rel * evA[-1]
-        B = VA[:, good]
-        delta = -(B @ ((B.T @ g) / evA[good]))
+        delta, evals, evecs, degen, free = _subspace_step(H, g, npar, degenerate_rel)
         if npar == 7:
-            bad = VA[:, ~good]
-            scale_free = bool(bad.size and np.max(np.abs(bad[6])) > 0.1)
+            scale_free = free
         w_rot = delta[:3] / L
         dT = np.eye(4)
         sc = 1.0 + (delta[6] / L if estimate_scale else 0.0)
@@ -155,6 +136,41 @@ def robust_point_to_plane(src: np.ndarray, tree, tgt: np.ndarray, tgt_normals: n
     return ICPResult(matrix=T, scale=scale, iterations=it, converged=converged, rmse=rmse,
                      hessian_eigenvalues=evals, hessian_eigenvectors=evecs, degenerate=degen,
                      length=L, history=hist)
+
+
+def _tukey_rows(Xo, Q, n, L: float, estimate_scale: bool, c_min: float, max_dist: float,
+                mad_factor: float):
+    """Point-to-plane residuals of the matched points, their Tukey weights (width from the
+    MAD, clipped to ``[c_min, max_dist]``), the Jacobian rows and the width."""
+    r = np.einsum("ij,ij->i", Xo - Q, n)
+    mad = 1.4826 * np.median(np.abs(r - np.median(r)))
+    c = float(np.clip(mad_factor * mad, c_min, max_dist))
+    w = _tukey(r, c)
+    J = np.empty((len(r), 7 if estimate_scale else 6))
+    J[:, :3] = np.cross(Xo, n) / L
+    J[:, 3:6] = n
+    if estimate_scale:
+        J[:, 6] = np.einsum("ij,ij->i", Xo, n) / L
+    return r, w, J, c
+
+
+def _subspace_step(H, g, npar: int, degenerate_rel: float):
+    """Gauss-Newton step solved only in the well-conditioned subspace of ``H`` (of all
+    parameters when scaling), the normalised eigenpairs of the 6x6 rigid block, its
+    degenerate directions, and whether the scale is left free (7 parameters)."""
+    H6 = H[:6, :6]
+    evH, VH = np.linalg.eigh(H6)
+    evals = evH / max(evH[-1], 1e-300)
+    degen = np.flatnonzero(evals < degenerate_rel)
+    evA, VA = (evH, VH) if npar == 6 else np.linalg.eigh(H)
+    good = evA >= degenerate_rel * evA[-1]
+    B = VA[:, good]
+    delta = -(B @ ((B.T @ g) / evA[good]))
+    free = False
+    if npar == 7:
+        bad = VA[:, ~good]
+        free = bool(bad.size and np.max(np.abs(bad[6])) > 0.1)
+    return delta, evals, VH, degen, free
 
 
 @dataclass
@@ -285,25 +301,45 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
     k = Bd.shape[1]
     if k == 0:
         return T0, np.zeros(0, bool), np.zeros(0), 0
+    T, it = _slide(src, tree, tgt, T0, Bd, L, max_dist, fit_dist, max_iter)
+    resolved, uncertainty = _pinned(src, tree, T, Bd, L, fit_dist, min_drop)
+    if not resolved.all():
+        # undo the motion along unresolved directions: project the total motion
+        Tr = T @ np.linalg.inv(T0)
+        th = np.concatenate([_log_rot(Tr[:3, :3]) * L, Tr[:3, 3]])
+        a_tot = Bd.T @ th
+        a_tot[~resolved] = 0.0
+        T = _move(T0, a_tot, Bd, L)
+    return T, resolved, uncertainty, it
 
-    def move(T, a):
-        th = Bd @ a
-        dT = np.eye(4)
-        dT[:3, :3] = rotvec_to_matrix(th[:3] / L)
-        dT[:3, 3] = th[3:]
-        return dT @ T
 
-    def fitness(T):
-        d, _ = tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=fit_dist, workers=-1)
-        return float(np.isfinite(d).mean())
+def _move(T, a, Bd, L):
+    """``T`` moved by ``a`` along the degenerate directions ``Bd`` (rotations scaled by L)."""
+    th = Bd @ a
+    dT = np.eye(4)
+    dT[:3, :3] = rotvec_to_matrix(th[:3] / L)
+    dT[:3, 3] = th[3:]
+    return dT @ T
 
-    def objective(T):
-        d, _ = tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=max_dist, workers=-1)
-        d = np.where(np.isfinite(d), d, max_dist)
-        return float(np.mean(d * d))
 
+def _fitness(T, src, tree, fit_dist):
+    """Fraction of the posed source points within ``fit_dist`` of the target."""
+    d, _ = tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=fit_dist, workers=-1)
+    return float(np.isfinite(d).mean())
+
+
+def _objective(T, src, tree, max_dist):
+    """Mean squared point-to-point distance, capped at ``max_dist``."""
+    d, _ = tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=max_dist, workers=-1)
+    d = np.where(np.isfinite(d), d, max_dist)
+    return float(np.mean(d * d))
+
+
+def _slide(src, tree, tgt, T0, Bd, L, max_dist, fit_dist, max_iter):
+    """Point-to-point Gauss-Newton inside the degenerate subspace, with a line search."""
+    k = Bd.shape[1]
     T = T0
-    f_cur = objective(T)
+    f_cur = _objective(T, src, tree, max_dist)
     it = 0
     for it in range(1, max_iter + 1):
         X = src @ T[:3, :3].T + T[:3, 3]
@@ -321,18 +357,25 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
         # point-to-point steps are far too short where only the outline pulls: line search
         best_s, best_f = 0.0, f_cur
         for sc in (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0):
-            f_try = objective(move(T, sc * a))
+            f_try = _objective(_move(T, sc * a, Bd, L), src, tree, max_dist)
             if f_try < best_f:
                 best_s, best_f = sc, f_try
             elif sc >= 1.0 and f_try > best_f:
                 break
         if best_s == 0.0:
             break
-        T = move(T, best_s * a)
+        T = _move(T, best_s * a, Bd, L)
         f_cur = best_f
         if np.linalg.norm(best_s * a) < 1e-4 * fit_dist:
             break
-    f0 = fitness(T)
+    return T, it
+
+
+def _pinned(src, tree, T, Bd, L, fit_dist, min_drop):
+    """Per degenerate direction: whether stepping to either side loses ``min_drop`` of the
+    fitness, and the smallest such step tried (``inf`` where none)."""
+    k = Bd.shape[1]
+    f0 = _fitness(T, src, tree, fit_dist)
     resolved = np.zeros(k, bool)
     uncertainty = np.full(k, np.inf)
     for j in range(k):
@@ -340,20 +383,13 @@ def resolve_degenerate(src: np.ndarray, tree, tgt: np.ndarray, res: ICPResult, *
         e_j[j] = 1.0
         step = 3.0 * fit_dist
         while step > fit_dist / 64:
-            drops = [f0 - fitness(move(T, s * step * e_j)) for s in (1.0, -1.0)]
+            drops = [f0 - _fitness(_move(T, s * step * e_j, Bd, L), src, tree, fit_dist) for s in (1.0, -1.0)]
             if min(drops) < min_drop:
                 break
             resolved[j] = True
             uncertainty[j] = step
             step /= 2.0
-    if not resolved.all():
-        # undo the motion along unresolved directions: project the total motion
-        Tr = T @ np.linalg.inv(T0)
-        th = np.concatenate([_log_rot(Tr[:3, :3]) * L, Tr[:3, 3]])
-        a_tot = Bd.T @ th
-        a_tot[~resolved] = 0.0
-        T = move(T0, a_tot)
-    return T, resolved, uncertainty, it
+    return resolved, uncertainty
 
 
 def _log_rot(R: np.ndarray) -> np.ndarray:
