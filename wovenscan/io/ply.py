@@ -589,21 +589,7 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
         raise FormatError(f"{path}: precision must be 'double' or 'float', got {precision!r}")
     fcode = "f8" if precision == "double" else "f4"
     n = scan.n_points
-    cols = [("x", fcode, scan.points[:, 0]), ("y", fcode, scan.points[:, 1]), ("z", fcode, scan.points[:, 2])]
-    if scan.normals is not None:
-        cols += [(c, fcode, scan.normals[:, j]) for j, c in enumerate(_NORMAL_NAMES)]
-    if scan.colors is not None:
-        rgb = np.clip(np.round(np.asarray(scan.colors) * 255.0), 0, 255)
-        cols += [(c, "u1", rgb[:, j]) for j, c in enumerate(("red", "green", "blue"))]
-    taken = {c[0] for c in cols}
-    names = {}  # scalar name -> property name
-    for name, vals in scan.scalars.items():
-        nm = _safe_name(name)
-        while nm in taken:
-            nm += "_"
-        taken.add(nm)
-        names[name] = nm
-        cols.append((nm, fcode, vals))
+    cols, names = _vertex_columns(scan, fcode)
     tname = {"f8": "double", "f4": "float", "u1": "uchar"}
     enc = "ascii" if not binary else ("binary_little_endian" if byte_order == "<" else "binary_big_endian")
     lines = ["ply", f"format {enc} 1.0", "comment written by wovenscan"]
@@ -621,30 +607,59 @@ def write_ply(scan, path, *, binary: bool = True, byte_order: str = "<", precisi
     buf = io.BytesIO()
     buf.write(("\n".join(lines) + "\n").encode("ascii"))
     if binary:
-        dt = np.dtype([(nm, byte_order + c) for nm, c, _ in cols])
-        arr = np.empty(n, dtype=dt)
-        for nm, _, vals in cols:
-            arr[nm] = vals
-        buf.write(arr.tobytes())
-        if scan.faces is not None:
-            fdt = np.dtype([("n", "u1"), ("v", byte_order + "i4", (3,))])
-            fa = np.empty(len(faces), dtype=fdt)
-            fa["n"] = 3
-            fa["v"] = faces
-            buf.write(fa.tobytes())
+        _binary_body(buf, cols, None if scan.faces is None else faces, n, byte_order)
     else:
-        fmt_f = f"%.{int(ascii_digits)}g"
-        fmts = [("%d" if c == "u1" else fmt_f) for _, c, _ in cols]
-        table = np.column_stack([np.asarray(v, dtype=np.float64) for _, _, v in cols]) if n else np.zeros((0, len(cols)))
-        tbuf = io.StringIO()
-        np.savetxt(tbuf, table, fmt=fmts, delimiter=" ")
-        buf.write(tbuf.getvalue().encode("ascii"))
-        if scan.faces is not None and len(faces):
-            fbuf = io.StringIO()
-            np.savetxt(fbuf, np.column_stack([np.full(len(faces), 3), faces]), fmt="%d", delimiter=" ")
-            buf.write(fbuf.getvalue().encode("ascii"))
+        _ascii_body(buf, cols, None if scan.faces is None else faces, n, ascii_digits)
     with open(path, "wb") as fh:
         fh.write(buf.getvalue())
+
+
+def _vertex_columns(scan, fcode: str):
+    """``(property name, type code, values)`` of every vertex property, and the property
+    name each scalar got (prefixed, made unique)."""
+    cols = [("x", fcode, scan.points[:, 0]), ("y", fcode, scan.points[:, 1]), ("z", fcode, scan.points[:, 2])]
+    if scan.normals is not None:
+        cols += [(c, fcode, scan.normals[:, j]) for j, c in enumerate(_NORMAL_NAMES)]
+    if scan.colors is not None:
+        rgb = np.clip(np.round(np.asarray(scan.colors) * 255.0), 0, 255)
+        cols += [(c, "u1", rgb[:, j]) for j, c in enumerate(("red", "green", "blue"))]
+    taken = {c[0] for c in cols}
+    names = {}  # scalar name -> property name
+    for name, vals in scan.scalars.items():
+        nm = _safe_name(name)
+        while nm in taken:
+            nm += "_"
+        taken.add(nm)
+        names[name] = nm
+        cols.append((nm, fcode, vals))
+    return cols, names
+
+
+def _binary_body(buf, cols, faces, n: int, byte_order: str) -> None:
+    dt = np.dtype([(nm, byte_order + c) for nm, c, _ in cols])
+    arr = np.empty(n, dtype=dt)
+    for nm, _, vals in cols:
+        arr[nm] = vals
+    buf.write(arr.tobytes())
+    if faces is not None:
+        fdt = np.dtype([("n", "u1"), ("v", byte_order + "i4", (3,))])
+        fa = np.empty(len(faces), dtype=fdt)
+        fa["n"] = 3
+        fa["v"] = faces
+        buf.write(fa.tobytes())
+
+
+def _ascii_body(buf, cols, faces, n: int, ascii_digits: int) -> None:
+    fmt_f = f"%.{int(ascii_digits)}g"
+    fmts = [("%d" if c == "u1" else fmt_f) for _, c, _ in cols]
+    table = np.column_stack([np.asarray(v, dtype=np.float64) for _, _, v in cols]) if n else np.zeros((0, len(cols)))
+    tbuf = io.StringIO()
+    np.savetxt(tbuf, table, fmt=fmts, delimiter=" ")
+    buf.write(tbuf.getvalue().encode("ascii"))
+    if faces is not None and len(faces):
+        fbuf = io.StringIO()
+        np.savetxt(fbuf, np.column_stack([np.full(len(faces), 3), faces]), fmt="%d", delimiter=" ")
+        buf.write(fbuf.getvalue().encode("ascii"))
 
 
 FORMATS.register("ply", [".ply"], reader=read_ply, writer=write_ply, probe=probe_ply,
