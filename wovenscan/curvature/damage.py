@@ -172,6 +172,37 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
     from .estimators import _unpack_surface
 
     check_choice(on_flat, ("raise", "flag"), "on_flat")
+    T, reg_info = _unloaded_pose(initial, unloaded, matrix, register, registration_config)
+    pi, fi, ni, _ = _unpack_surface(initial)
+    pu, fu, nu, _ = _unpack_surface(unloaded)
+    pu = pu @ T[:3, :3].T + T[:3, 3]
+    if nu is not None:
+        nu = nu @ T[:3, :3].T
+    ci = estimate_curvature((pi, fi) if fi is not None else pi, method=method, radius=radius,
+                            normals=ni, seed=seed, **estimator_options)
+    r = ci.radius_mm if method == "quadric" else None
+    cu = estimate_curvature((pu, fu) if fu is not None else pu, method=method, radius=r,
+                            normals=nu, seed=seed, **estimator_options)
+    mi = mu = None
+    if overlap:
+        mi, mu = _overlap_masks(pi, pu, ci, cu, overlap_distance)
+    kw = dict(E=E, thickness=thickness, sigma_y=sigma_y, woven=woven, h_yield=h_yield, seed=seed)
+    m_i = curvature_metrics(ci, mask=mi, exclude_boundary=(method == "cotan"), **kw)
+    m_u = curvature_metrics(cu, mask=mu, exclude_boundary=(method == "cotan"), **kw)
+    p, pstd, meaningful, flags = p_norm_from_metrics(m_i, m_u, min_rel_initial=min_rel_initial,
+                                                     on_flat=on_flat)
+    return DamageResult(
+        p_norm=p, p_norm_std=pstd, h_abs_top5_initial=m_i.h_abs_top5_mean,
+        h_abs_top5_unloaded=m_u.h_abs_top5_mean, h_yield=m_i.h_yield, meaningful=meaningful,
+        flags=flags, radius_mm=float(ci.radius_mm), method=method, matrix=T.tolist(),
+        overlap_initial=float(1.0 if mi is None else mi.mean()),
+        overlap_unloaded=float(1.0 if mu is None else mu.mean()),
+        initial=m_i, unloaded=m_u, registration=reg_info, curvature_initial=ci, curvature_unloaded=cu)
+
+
+def _unloaded_pose(initial, unloaded, matrix, register: bool, registration_config):
+    """``T_initial_from_unloaded`` (given, registered, or the identity) and the
+    registration's diagnostics (None unless registered)."""
     reg_info = None
     T = np.eye(4)
     if matrix is not None:
@@ -188,40 +219,22 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
         T = np.asarray(res.matrix, dtype=np.float64)
         reg_info = {k: getattr(res, k) for k in ("rmse", "fitness", "iterations", "converged")
                     if hasattr(res, k)}
-    pi, fi, ni, _ = _unpack_surface(initial)
-    pu, fu, nu, _ = _unpack_surface(unloaded)
-    pu = pu @ T[:3, :3].T + T[:3, 3]
-    if nu is not None:
-        nu = nu @ T[:3, :3].T
-    ci = estimate_curvature((pi, fi) if fi is not None else pi, method=method, radius=radius,
-                            normals=ni, seed=seed, **estimator_options)
-    r = ci.radius_mm if method == "quadric" else None
-    cu = estimate_curvature((pu, fu) if fu is not None else pu, method=method, radius=r,
-                            normals=nu, seed=seed, **estimator_options)
-    mi = mu = None
-    if overlap:
-        if overlap_distance is None:
-            diag = float(np.linalg.norm(pi.max(0) - pi.min(0)))
-            dmax = max(3.0 * max(ci.spacing_mm, cu.spacing_mm), 0.05 * diag)
-        else:
-            dmax = float(overlap_distance)
-        mi = _overlap_mask(pi, pu, dmax)
-        mu = _overlap_mask(pu, pi, dmax)
-        if not mi.any() or not mu.any():
-            raise CurvatureError("damage: the initial and unloaded scans do not overlap "
-                                 f"(no node within {dmax:.3g} mm of the other); register them first")
-    kw = dict(E=E, thickness=thickness, sigma_y=sigma_y, woven=woven, h_yield=h_yield, seed=seed)
-    m_i = curvature_metrics(ci, mask=mi, exclude_boundary=(method == "cotan"), **kw)
-    m_u = curvature_metrics(cu, mask=mu, exclude_boundary=(method == "cotan"), **kw)
-    p, pstd, meaningful, flags = p_norm_from_metrics(m_i, m_u, min_rel_initial=min_rel_initial,
-                                                     on_flat=on_flat)
-    return DamageResult(
-        p_norm=p, p_norm_std=pstd, h_abs_top5_initial=m_i.h_abs_top5_mean,
-        h_abs_top5_unloaded=m_u.h_abs_top5_mean, h_yield=m_i.h_yield, meaningful=meaningful,
-        flags=flags, radius_mm=float(ci.radius_mm), method=method, matrix=T.tolist(),
-        overlap_initial=float(1.0 if mi is None else mi.mean()),
-        overlap_unloaded=float(1.0 if mu is None else mu.mean()),
-        initial=m_i, unloaded=m_u, registration=reg_info, curvature_initial=ci, curvature_unloaded=cu)
+    return T, reg_info
+
+
+def _overlap_masks(pi, pu, ci, cu, overlap_distance):
+    """Nodes of each scan within the overlap distance of the other; refused if either is empty."""
+    if overlap_distance is None:
+        diag = float(np.linalg.norm(pi.max(0) - pi.min(0)))
+        dmax = max(3.0 * max(ci.spacing_mm, cu.spacing_mm), 0.05 * diag)
+    else:
+        dmax = float(overlap_distance)
+    mi = _overlap_mask(pi, pu, dmax)
+    mu = _overlap_mask(pu, pi, dmax)
+    if not mi.any() or not mu.any():
+        raise CurvatureError("damage: the initial and unloaded scans do not overlap "
+                             f"(no node within {dmax:.3g} mm of the other); register them first")
+    return mi, mu
 
 
 @dataclass(frozen=True)

@@ -169,17 +169,7 @@ def curvature_metrics(result, *, E: float = MYLAR["E"], thickness: float = MYLAR
     else:
         h_yield = check_positive(h_yield, "h_yield")
         hb = float("nan") if h is None else float(h)
-    use = np.isfinite(result.h_abs)
-    if exclude_boundary:
-        use &= ~result.boundary
-    if mask is not None:
-        m = np.asarray(mask, dtype=bool).reshape(-1)
-        if m.shape[0] != n:
-            raise InputError(f"mask: expected {n} values, got {m.shape[0]}")
-        use &= m
-    if not use.any():
-        raise CurvatureError(f"curvature metrics: no usable node among {n} "
-                             f"(all NaN, masked or on the boundary)")
+    use = _usable_nodes(result, mask, exclude_boundary)
     v = result.h_abs[use]
     a = result.area[use]
     a = np.where(np.isfinite(a) & (a > 0), a, 0.0)
@@ -188,26 +178,8 @@ def curvature_metrics(result, *, E: float = MYLAR["E"], thickness: float = MYLAR
     top = top_mean(v)
     top_a = top_mean_area(v, a)
     above = v > h_yield
-    # bootstrap over nodes
-    std, ci = float("nan"), (float("nan"), float("nan"))
-    if n_bootstrap and len(v) > 1:
-        rng = np.random.default_rng(seed)
-        k = max(1, int(math.ceil(TOP_FRACTION * len(v))))
-        boots = np.empty(n_bootstrap)
-        for b in range(n_bootstrap):  # resamples, not nodes: each is one vectorized partition
-            s = v[rng.integers(0, len(v), len(v))]
-            boots[b] = np.mean(np.partition(s, len(s) - k)[len(s) - k:])
-        std = float(boots.std(ddof=1))
-        ci = (float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5)))
-    # noise model: mean H_std of the top nodes / sqrt(independent fits among them)
-    noise_std = float("nan")
-    hs = result.H_std[use]
-    if np.isfinite(hs).any() and np.isfinite(result.radius_mm):
-        k = max(1, int(math.ceil(TOP_FRACTION * len(v))))
-        idx = np.argpartition(v, len(v) - k)[len(v) - k:]
-        area_top = a[idx].sum()
-        n_indep = max(1.0, area_top / (np.pi * result.radius_mm**2))
-        noise_std = float(np.sqrt(np.nanmean(hs[idx] ** 2) / n_indep))
+    std, ci = _bootstrap_top(v, n_bootstrap, seed)
+    noise_std = _noise_top(result, use, v, a)
     parts = [x for x in (std, noise_std) if np.isfinite(x)]
     total = float(np.sqrt(sum(x * x for x in parts))) if parts else float("nan")
     return CurvatureMetrics(
@@ -221,6 +193,51 @@ def curvature_metrics(result, *, E: float = MYLAR["E"], thickness: float = MYLAR
         parameters={"E": E, "sigma_y": sigma_y, "thickness": thickness, "h": hb, "woven": woven,
                     "factor": factor, "exclude_boundary": exclude_boundary,
                     "n_bootstrap": n_bootstrap, "seed": seed, "top_fraction": TOP_FRACTION})
+
+
+def _usable_nodes(result, mask, exclude_boundary: bool) -> np.ndarray:
+    """Nodes with a finite |H|, in ``mask``, off the boundary where asked; refused if none."""
+    n = result.n
+    use = np.isfinite(result.h_abs)
+    if exclude_boundary:
+        use &= ~result.boundary
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool).reshape(-1)
+        if m.shape[0] != n:
+            raise InputError(f"mask: expected {n} values, got {m.shape[0]}")
+        use &= m
+    if not use.any():
+        raise CurvatureError(f"curvature metrics: no usable node among {n} "
+                             f"(all NaN, masked or on the boundary)")
+    return use
+
+
+def _bootstrap_top(v: np.ndarray, n_bootstrap: int, seed: int):
+    """Bootstrap (over nodes) standard deviation and 95 % interval of the top-5 % mean."""
+    std, ci = float("nan"), (float("nan"), float("nan"))
+    if n_bootstrap and len(v) > 1:
+        rng = np.random.default_rng(seed)
+        k = max(1, int(math.ceil(TOP_FRACTION * len(v))))
+        boots = np.empty(n_bootstrap)
+        for b in range(n_bootstrap):  # resamples, not nodes: each is one vectorized partition
+            s = v[rng.integers(0, len(v), len(v))]
+            boots[b] = np.mean(np.partition(s, len(s) - k)[len(s) - k:])
+        std = float(boots.std(ddof=1))
+        ci = (float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5)))
+    return std, ci
+
+
+def _noise_top(result, use, v: np.ndarray, a: np.ndarray) -> float:
+    """Noise model: mean H_std of the top nodes / sqrt(independent fits among them)."""
+    noise_std = float("nan")
+    hs = result.H_std[use]
+    if np.isfinite(hs).any() and np.isfinite(result.radius_mm):
+        k = max(1, int(math.ceil(TOP_FRACTION * len(v))))
+        idx = np.argpartition(v, len(v) - k)[len(v) - k:]
+        area_top = a[idx].sum()
+        n_indep = max(1.0, area_top / (np.pi * result.radius_mm**2))
+        noise_std = float(np.sqrt(np.nanmean(hs[idx] ** 2) / n_indep))
+    return noise_std
 
 
 def render_curvature_map(result, path, *, h_yield: float | None = None, title: str = "",
