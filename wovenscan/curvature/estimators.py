@@ -572,18 +572,9 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
     dens = _density(surf.points, surf.tree, seed=seed)
     centres = _fit_centres(surf.points, cs, dens)
     tick("centres")
-
-    def fits(idx, r, deg=degree):
-        return _quadric_fits(surf.points, surf.tree, centres[idx], surf.normals, r, correction=correction,
-                             weight=weight, want_var=True, density=dens, max_neighbours=max_neighbours,
-                             seed=seed, degree=deg)
-
-    fit = fits(slice(None), radius)
-    _grow_sparse_fits(fit, fits, radius, warn)
-    n_wide = 0
-    if one_sided_grow and one_sided_grow > 1:
-        deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
-        n_wide = _refit_one_sided(fit, fits, radius * one_sided_grow, deg_rim, deg_rim > degree, noise)
+    fit, n_wide = _fit_at_centres(surf, centres, dens, radius, noise, warn, correction=correction,
+                                  weight=weight, max_neighbours=max_neighbours, seed=seed,
+                                  degree=degree, rim_degree=rim_degree, one_sided_grow=one_sided_grow)
     tick("fits")
     H, k1, k2, vf = _carry_to_nodes(surf, fit, centres, cs, radius)
     tick("interpolation")
@@ -601,6 +592,24 @@ def estimate_curvature(surface, *, method: str = "quadric", radius: float | None
         timings=tick.times, n_one_sided_wide=n_wide, degree=int(degree), max_neighbours=max_neighbours,
         rim_degree=None if rim_degree is None else max(int(degree), int(rim_degree)),
         elapsed_s=time.perf_counter() - t0, warnings=tuple(warn))
+
+
+def _fit_at_centres(surf, centres, dens, radius, noise, warn, *, correction, weight,
+                    max_neighbours, seed, degree, rim_degree, one_sided_grow):
+    """Local fits at every centre, regrown where too sparse and refitted (wider, or as
+    cubic jets) where one-sided; returns the fits and the number refitted wider."""
+    def fits(idx, r, deg=degree):
+        return _quadric_fits(surf.points, surf.tree, centres[idx], surf.normals, r, correction=correction,
+                             weight=weight, want_var=True, density=dens, max_neighbours=max_neighbours,
+                             seed=seed, degree=deg)
+
+    fit = fits(slice(None), radius)
+    _grow_sparse_fits(fit, fits, radius, warn)
+    n_wide = 0
+    if one_sided_grow and one_sided_grow > 1:
+        deg_rim = degree if rim_degree is None else max(degree, int(rim_degree))
+        n_wide = _refit_one_sided(fit, fits, radius * one_sided_grow, deg_rim, deg_rim > degree, noise)
+    return fit, n_wide
 
 
 def _check_options(method, weight, degree, rim_degree):
