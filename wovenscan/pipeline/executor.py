@@ -259,31 +259,37 @@ def run_tasks(fn: Callable, items: Iterable, *, workers: int = 2, scheduler=None
             _run_dask(fn, items, scheduler, done, connect_timeout, order=order,
                       warm_modules=warm_modules)
         else:
-            workers = int(check_positive(workers, "workers", allow_zero=True))
-            if workers == 0 and pool is None:
-                for i in order:
-                    done(i, _call(fn, items[i]))
-            else:
-                own = pool is None
-                if own:
-                    pool = LocalPool(min(workers, n), modules=warm_modules)
-                try:
-                    ex = pool.executor
-                    futs = {ex.submit(_call, fn, items[i]): i for i in order}
-                    for fut in as_completed(futs):
-                        i = futs[fut]
-                        try:
-                            res = fut.result()
-                        except Exception as exc:  # worker died (killed, out of memory)
-                            res = (False, None, f"worker failed: {_one_line(exc)}", 0.0)
-                        done(i, res)
-                finally:
-                    if own:
-                        pool.close()
+            _run_local(fn, items, order, workers, pool, warm_modules, done)
     finally:
         if bar is not None:
             bar.close()
     return out  # type: ignore[return-value]
+
+
+def _run_local(fn, items: list, order: list, workers, pool, warm_modules, done) -> None:
+    """Run the items in this process (``workers=0``, no pool) or on local worker processes
+    (``pool``, or one started here for this call), reporting each through ``done``."""
+    workers = int(check_positive(workers, "workers", allow_zero=True))
+    if workers == 0 and pool is None:
+        for i in order:
+            done(i, _call(fn, items[i]))
+        return
+    own = pool is None
+    if own:
+        pool = LocalPool(min(workers, len(items)), modules=warm_modules)
+    try:
+        ex = pool.executor
+        futs = {ex.submit(_call, fn, items[i]): i for i in order}
+        for fut in as_completed(futs):
+            i = futs[fut]
+            try:
+                res = fut.result()
+            except Exception as exc:  # worker died (killed, out of memory)
+                res = (False, None, f"worker failed: {_one_line(exc)}", 0.0)
+            done(i, res)
+    finally:
+        if own:
+            pool.close()
 
 
 def _run_dask(fn, items, scheduler, done, connect_timeout: float = 20.0, *, order=None,
