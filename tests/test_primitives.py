@@ -102,3 +102,18 @@ def test_one_line_collapses_whitespace_and_names_foreign_types():
     assert one_line(KeyError("x"), with_type=True) == "KeyError: 'x'"
     assert one_line(KeyError("x")) == "'x'"
     assert one_line(ValueError()) == "ValueError"
+
+
+def test_trimesh_is_imported_only_when_vertex_normals_are_asked_for():
+    """The vertex normals are trimesh's sum; its import (~0.3 s) stays off the CLI's start
+    and off every module import, and lands only with the first call."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "import wovenscan.primitives as P, wovenscan.cli, wovenscan.io, wovenscan.geometry\n"
+            "before = 'trimesh' in sys.modules\n"
+            "P.vertex_normals(np.eye(3), np.array([[0, 1, 2]]))\n"
+            "print(before, 'trimesh' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]

@@ -10,14 +10,15 @@ Conventions (``CONVENTIONS.md``): points ``(n, 3)`` float64, faces ``(m, 3)`` in
 counter-clockwise winding gives the normal by the right-hand rule, angles in radians,
 rotation matrices act on column vectors.
 
-The area-weighted vertex normals are a weighted ``numpy.bincount`` over the face
-corners (the sum trimesh forms as a sparse incidence product in
-``trimesh.geometry.mean_vertex_normals``, which the tests compare with): importing
-trimesh costs more than any caller's whole use of the sum, so the package does without
-it. The curvature estimators keep their own compiled kernel for the same sum
-(:func:`wovenscan.curvature._geom.mesh_vertex_normals`), since they run it on the
-largest meshes. Rotations are closed forms in numpy: a few 3x3 products, cheaper than a
-library call.
+The area-weighted vertex normals are trimesh's sparse incidence product
+(``trimesh.geometry.mean_vertex_normals`` [3]_ fed the un-normalised face normals, so
+each face counts with its area): it gives the same normals as a weighted
+``numpy.bincount`` over the face corners to the last bit or two, in the same time, and
+is imported only when first called (importing trimesh costs ~0.3 s of CPU, which
+commands that need no vertex normals do not pay). The curvature estimators keep their
+own compiled kernel for the same sum (:func:`wovenscan.curvature._geom.mesh_vertex_normals`),
+since they run it on the largest meshes inside a compiled pipeline. Rotations are
+closed forms in numpy: a few 3x3 products, cheaper than a library call.
 
 References
 ----------
@@ -75,15 +76,17 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals ``(n, 3)`` following the face winding.
 
     The normal of vertex ``i`` is the normalised sum of ``(b - a) x (c - a)`` over the
-    faces around it (each face weighted by its area, [4]_). Vertices used by no face, or
-    whose faces cancel, get the zero vector.
+    faces around it (each face weighted by its area, [4]_), summed by trimesh [3]_.
+    Vertices used by no face, or whose faces cancel, get the zero vector (a sum shorter
+    than trimesh's zero tolerance, ~1e-13 mm², is left unnormalised, so it stays below
+    that length).
     """
+    from trimesh.geometry import mean_vertex_normals
+
     f = np.asarray(faces, dtype=np.int64)
-    cr = face_cross(points, f)
-    n, idx = len(points), f.reshape(-1)
-    vn = np.stack([np.bincount(idx, weights=np.repeat(cr[:, k], 3), minlength=n) for k in range(3)], 1)
-    ln = np.linalg.norm(vn, axis=1, keepdims=True)
-    return vn / np.where(ln > 0, ln, 1.0)
+    if len(f) == 0:
+        return np.zeros((len(points), 3))
+    return np.asarray(mean_vertex_normals(len(points), f, face_cross(points, f)), dtype=np.float64)
 
 
 def skew(v) -> np.ndarray:
