@@ -9,24 +9,27 @@ from pathlib import Path
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "bi3_woven"
 
+def scan_tables(*scans) -> str:
+    """The ``[[scans]]`` tables of a test manifest (mm), separated by blank lines: one
+    ``(name, file, state)`` or ``(name, file, state, displacement)`` per scan."""
+    tables = []
+    for name, file, state, *disp in scans:
+        rows = [f'name = "{name}"', f'file = "{file}"', f'state = "{state}"']
+        rows += [f"displacement = {disp[0]}"] if disp else []
+        tables.append("[[scans]]\n" + "\n".join(rows + ['unit = "mm"']) + "\n")
+    return "\n".join(tables)
+
+
+#: the initial and unloaded scans of the curvature / damage scenes
+TWO_SCANS = scan_tables(("initial", "initial.ply", "initial"), ("unloaded", "unloaded.ply", "unloaded"))
+
 SCENE = """
 name = "bi3_woven"
 [prototype]
 corner = "Bi3"
 woven = true
 {ribbons}
-[[scans]]
-name = "initial"
-file = "initial.ply"
-state = "initial"
-unit = "mm"
-
-[[scans]]
-name = "unloaded"
-file = "unloaded.ply"
-state = "unloaded"
-unit = "mm"
-
+""" + TWO_SCANS + """
 [analyses]
 wanted = ["curvature", "damage"]
 """

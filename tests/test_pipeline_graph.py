@@ -21,6 +21,8 @@ from wovenscan.pipeline.graph import StageOutput
 from wovenscan.pipeline.scene import format_plan, process
 from wovenscan.pipeline.stages import STAGES, plan_nodes
 
+from _sample_scene import scan_tables
+
 MOD = __name__
 
 
@@ -73,25 +75,8 @@ SCENE = """
 corner = "Bi3"
 woven = true
 
-[[scans]]
-name = "initial"
-file = "initial.ply"
-state = "initial"
-unit = "mm"
-
-[[scans]]
-name = "loaded"
-file = "loaded.ply"
-state = "loaded"
-displacement = 10.0
-unit = "mm"
-
-[[scans]]
-name = "unloaded"
-file = "unloaded.ply"
-state = "unloaded"
-unit = "mm"
-
+""" + scan_tables(("initial", "initial.ply", "initial"), ("loaded", "loaded.ply", "loaded", 10.0),
+                  ("unloaded", "unloaded.ply", "unloaded")) + """
 [force_displacement]
 file = "fd.csv"
 displacement_column = "disp"

@@ -13,6 +13,8 @@ import pytest
 from wovenscan.cli import main
 from wovenscan.io import Scan, write_scan
 
+from _sample_scene import TWO_SCANS
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -46,18 +48,7 @@ SCENE = """
 corner = "Bi3"
 woven = {woven}
 
-[[scans]]
-name = "initial"
-file = "initial.ply"
-state = "initial"
-unit = "mm"
-
-[[scans]]
-name = "unloaded"
-file = "unloaded.ply"
-state = "unloaded"
-unit = "mm"
-
+""" + TWO_SCANS + """
 [force_displacement]
 file = "fd.csv"
 displacement_column = "d"
@@ -164,18 +155,7 @@ VALIDATION_SCENE = """
 corner = "Bi3"
 woven = true
 
-[[scans]]
-name = "initial"
-file = "initial.ply"
-state = "initial"
-unit = "mm"
-
-[[scans]]
-name = "unloaded"
-file = "unloaded.ply"
-state = "unloaded"
-unit = "mm"
-
+""" + TWO_SCANS + """
 [analyses]
 wanted = ["validation", "stiffness"]
 h = 6.5
