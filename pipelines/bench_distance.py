@@ -39,6 +39,8 @@ from pathlib import Path
 import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from _distance_reference import segment_d2  # noqa: E402  (the tests' brute-force edge distance)
 
 
 def height_field(n_side: int, size: float = 200.0, amp: float = 4.0, lam: float = 26.0):
@@ -63,16 +65,6 @@ def queries(V, F, n, rng, kind):
     return rng.uniform(lo, hi, (n, 3))
 
 
-def _seg_d2(p, s0, s1):
-    d = s1 - s0
-    L2 = np.einsum("...i,...i->...", d, d)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.einsum("...i,...i->...", p - s0, d) / L2
-    t = np.where(L2 > 0, np.clip(t, 0, 1), 0.0)
-    r = p - s0 - t[..., None] * d
-    return np.einsum("...i,...i->...", r, r)
-
-
 def brute_force(P, V, F, block=8):
     """All-pairs float64 truth by plane projection + inside test, else nearest edge."""
     a, b, c = V[F[:, 0]][None], V[F[:, 1]][None], V[F[:, 2]][None]
@@ -88,7 +80,7 @@ def brute_force(P, V, F, block=8):
             v = np.einsum("...i,...i->...", np.cross(e1, r), n) / n2
             h2 = np.einsum("...i,...i->...", r, n) ** 2 / n2
         inside = (n2 > 0) & (u >= 0) & (v >= 0) & (u + v <= 1)
-        ed = np.minimum(np.minimum(_seg_d2(p, a, b), _seg_d2(p, b, c)), _seg_d2(p, c, a))
+        ed = np.minimum(np.minimum(segment_d2(p, a, b), segment_d2(p, b, c)), segment_d2(p, c, a))
         out[s:s + block] = np.sqrt(np.where(inside, np.minimum(h2, ed), ed).min(1))
     return out
 

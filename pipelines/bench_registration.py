@@ -38,22 +38,11 @@ from wovenscan.io import Scan, read_scan  # noqa: E402
 from wovenscan.registration import RegistrationConfig, prepare_reference, register  # noqa: E402
 from wovenscan.registration._common import apply, o3d_cloud, rotation_angle, voxel_down  # noqa: E402
 
+sys.path.insert(0, str(REPO / "tests"))
+from _registration_helpers import bunny_truth  # noqa: E402  (the tests' ground-truth reader)
+
 BUNNY = REPO.parent / "shared" / "data" / "stanford-bunny"
 OK_DEG, OK_MM = 0.5, 1.0
-
-
-def bunny_truth(name):
-    from scipy.spatial.transform import Rotation
-
-    for line in (BUNNY / "scans" / "bun.conf").read_text().splitlines():
-        f = line.split()
-        if f and f[0] == "bmesh" and f[1] == name:
-            tx, ty, tz, qx, qy, qz, qw = map(float, f[2:9])
-            T = np.eye(4)
-            T[:3, :3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix().T
-            T[:3, 3] = np.array([tx, ty, tz]) * 1000.0
-            return T
-    raise KeyError(name)
 
 
 def random_pose(rng):
@@ -97,7 +86,7 @@ def main(argv=None):
     load0 = os.getloadavg()[0]
     rng = np.random.default_rng(args.seed)
     ref_scan = read_scan(BUNNY / "reconstruction" / "bun_zipper.ply", unit="m")
-    world = np.vstack([apply(bunny_truth(nm), read_scan(BUNNY / "scans" / nm, unit="m").points)
+    world = np.vstack([apply(bunny_truth(BUNNY, nm), read_scan(BUNNY / "scans" / nm, unit="m").points)
                        for nm in ("bun000.ply", "bun045.ply")])
     world = world[rng.permutation(len(world))[: args.points]]
 

@@ -10,20 +10,12 @@ from wovenscan.deviation import FEATURE_NAMES, MeshDistance, point_to_mesh_dista
 from wovenscan.deviation.distance import FEATURE_FACE
 from wovenscan.errors import InputError
 
+from _distance_reference import segment_d2 as _segment_d2
+
 #: distances agree with the independent truth to this many times the mesh scale
 EXACT_RTOL = 1e-12
 #: both search backends must pass every exactness test
 BACKENDS = ["numba", "numpy"]
-
-
-def _segment_d2(p, s0, s1):
-    d = s1 - s0
-    L2 = np.einsum("...i,...i->...", d, d)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.einsum("...i,...i->...", p - s0, d) / L2
-    t = np.where(L2 > 0, np.clip(t, 0, 1), 0.0)
-    r = p - s0 - t[..., None] * d
-    return np.einsum("...i,...i->...", r, r)
 
 
 def reference_distance(points, V, F):
