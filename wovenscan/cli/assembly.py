@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..catalog import MANIFEST_ASSEMBLIES
-from .corner import add_sheet_arguments
+from .corner import add_output_arguments, add_sheet_arguments
 
 HELP = (f"build and mesh an assembly ({', '.join(MANIFEST_ASSEMBLIES)}) "
         "or count metasurface designs ('designs')")
@@ -20,11 +20,7 @@ def add_arguments(parser) -> None:
                         help="metasurface: rows of 0/1 separated by ';' (e.g. '010;000')")
     parser.add_argument("--element", choices=("tri", "n5b8"), default="tri",
                         help="sheet element: tri (bars, membranes, hinges on triangles; default) or n5b8 (MERLIN2 quad panels)")
-    parser.add_argument("--extra-pins", default="0", help="extra pins per patch (integer or 'all')")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the units' saddle-start symmetry breaking (default 0)")
-    parser.add_argument("--formats", default="vtp,ply",
-                        help="comma-separated mesh formats to write (vtp, vtk, ply, obj)")
+    add_output_arguments(parser, "seed of the units' saddle-start symmetry breaking (default 0)")
     parser.add_argument("--grid", default="4x4", help="designs: grid of designable squares")
 
 

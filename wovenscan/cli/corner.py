@@ -15,6 +15,14 @@ def add_sheet_arguments(parser) -> None:
     parser.add_argument("--h", type=float, default=5.0, help="target edge length, mm (default 5)")
 
 
+def add_output_arguments(parser, seed_help: str) -> None:
+    """``--extra-pins``, ``--seed`` and ``--formats``: shared by the corner and assembly commands."""
+    parser.add_argument("--extra-pins", default="0", help="extra pins per patch (integer or 'all')")
+    parser.add_argument("--seed", type=int, default=0, help=seed_help)
+    parser.add_argument("--formats", default="vtp,ply",
+                        help="comma-separated mesh formats to write (vtp, vtk, ply, obj)")
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("topology", help="bi2 .. bi8 (or the number of patches, 2..8)")
     parser.add_argument("--out", required=True, help="output folder")
@@ -33,11 +41,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--saddle-k", type=int, default=None, help="waves of the saddle start")
     parser.add_argument("--amplitude", type=float, default=None,
                         help="saddle symmetry-breaking amplitude (relative)")
-    parser.add_argument("--extra-pins", default="0", help="extra pins per patch (integer or 'all')")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the saddle start's symmetry breaking (default 0)")
-    parser.add_argument("--formats", default="vtp,ply",
-                        help="comma-separated mesh formats to write (vtp, vtk, ply, obj)")
+    add_output_arguments(parser, "seed of the saddle start's symmetry breaking (default 0)")
 
 
 def parse_topology(text: str) -> int:
