@@ -42,13 +42,19 @@ def test_tilted_plane_is_exact(rng, model):
     np.testing.assert_allclose((res.foot - [3.0, 4.0, 5.0]) @ n, 0.0, atol=1e-9)
 
 
-def test_plane_model_error_is_bounded_by_the_neighbourhood_sagitta(rng):
-    """Sphere, noise free: plane model error <= r_k^2 / (2R) (sagitta of the k-neighbourhood)."""
+def sphere_model_errors(rng, model, ks):
+    """``(result, |error|)`` of the cloud model with each ``k`` on a noise-free sphere of
+    40,000 points (one set of queries for all)."""
     P = fibonacci_sphere(40000, R)
     Q, truth = sphere_queries(rng)
-    for k in (10, 20):
-        res = point_to_cloud_distance(Q, P, model="plane", k=k)
-        err = np.abs(res.distance - truth)
+    for k in ks:
+        res = point_to_cloud_distance(Q, P, model=model, k=k)
+        yield res, np.abs(res.distance - truth)
+
+
+def test_plane_model_error_is_bounded_by_the_neighbourhood_sagitta(rng):
+    """Sphere, noise free: plane model error <= r_k^2 / (2R) (sagitta of the k-neighbourhood)."""
+    for res, err in sphere_model_errors(rng, "plane", (10, 20)):
         bound = res.neighbourhood_radius ** 2 / (2 * R)
         assert np.all(err <= bound)
         assert err.max() > 0.1 * bound.max()   # the bias is real: the plane model is biased
@@ -56,11 +62,7 @@ def test_plane_model_error_is_bounded_by_the_neighbourhood_sagitta(rng):
 
 def test_quadric_model_bias_is_fourth_order(rng):
     """Sphere, noise free: quadric model error <= r_k^4 / R^3 (far below the plane's)."""
-    P = fibonacci_sphere(40000, R)
-    Q, truth = sphere_queries(rng)
-    for k in (20, 40):
-        res = point_to_cloud_distance(Q, P, model="quadric", k=k)
-        err = np.abs(res.distance - truth)
+    for res, err in sphere_model_errors(rng, "quadric", (20, 40)):
         assert np.all(err <= res.neighbourhood_radius ** 4 / R ** 3)
 
 
