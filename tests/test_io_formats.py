@@ -106,11 +106,16 @@ def test_stl_truncated_and_point_cloud(tmp_path, rng):
         write_scan(Scan(points=rng.random((5, 3))), tmp_path / "c.stl")
 
 
+def _written_and_read(path, text: str):
+    """``text`` written to ``path`` and read back in mm: ``(path, scan)``."""
+    path.write_text(text)
+    return path, read_scan(path, unit="mm")
+
+
 def test_obj_polygons_negative_indices_and_vertex_colours(tmp_path):
-    p = tmp_path / "q.obj"
-    p.write_text("# quad + triangle\nv 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 1 1 0 0 0 1\nv 0 1 0 1 1 1\n"
-                 "vn 0 0 1\nf 1//1 2//1 3//1 4//1\nf -4 -2 -1\n")
-    r = read_scan(p, unit="mm")
+    _, r = _written_and_read(tmp_path / "q.obj",
+                             "# quad + triangle\nv 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 1 1 0 0 0 1\nv 0 1 0 1 1 1\n"
+                             "vn 0 0 1\nf 1//1 2//1 3//1 4//1\nf -4 -2 -1\n")
     np.testing.assert_array_equal(r.faces, [[0, 1, 2], [0, 2, 3], [0, 2, 3]])
     np.testing.assert_array_equal(r.colors, [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]])
     np.testing.assert_array_equal(r.normals, np.tile([0, 0, 1.0], (4, 1)))
@@ -153,10 +158,9 @@ def test_obj_missing_texture_warns_and_has_no_colours(tmp_path):
 
 
 def test_off_polygons_and_colours(tmp_path):
-    p = tmp_path / "a.off"
-    p.write_text("COFF\n# comment\n5 2 0\n0 0 0 255 0 0\n1 0 0 0 255 0\n1 1 0 0 0 255\n0 1 0 0 0 0\n"
-                 "2 0 0 1 1 1\n4 0 1 2 3\n3 1 4 2\n")
-    r = read_scan(p, unit="mm")
+    p, r = _written_and_read(tmp_path / "a.off",
+                             "COFF\n# comment\n5 2 0\n0 0 0 255 0 0\n1 0 0 0 255 0\n1 1 0 0 0 255\n0 1 0 0 0 0\n"
+                             "2 0 0 1 1 1\n4 0 1 2 3\n3 1 4 2\n")
     np.testing.assert_array_equal(r.faces, [[0, 1, 2], [0, 2, 3], [1, 4, 2]])
     np.testing.assert_array_equal(r.colors[:3], np.eye(3))
     p.write_text("OFF\n4 1 0\n0 0 0\n1 0 0\n")
@@ -265,9 +269,7 @@ def test_npz_rejects_pickles_and_bad_shapes(tmp_path):
 @pytest.mark.parametrize("face", ["f 1/1/1 2/2/1 3/3/1", "f 1/1 2/2 3/3", "f 1//1 2//1 3//1", "f 1/1/ 2/2/ 3/3/",
                                   "f 1 2/2 3//1"])
 def test_obj_face_corner_forms(tmp_path, face):
-    p = tmp_path / "c.obj"
-    p.write_text(f"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n{face}\n")
-    r = read_scan(p, unit="mm")
+    _, r = _written_and_read(tmp_path / "c.obj", f"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\n{face}\n")
     np.testing.assert_array_equal(r.faces, [[0, 1, 2]])
     if "//1" in face and " 1 " not in face:
         np.testing.assert_array_equal(r.normals, np.tile([0, 0, 1.0], (3, 1)))
