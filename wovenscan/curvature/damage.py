@@ -210,11 +210,8 @@ def _unloaded_pose(initial, unloaded, matrix, register: bool, registration_confi
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise InputError(f"matrix: expected a finite 4x4 matrix, got shape {T.shape}")
     elif register:
-        try:
-            from ..registration import register as _register
-        except ImportError as exc:
-            raise CurvatureError(f"damage: registration requested but wovenscan.registration "
-                                 f"is not available ({exc}); pass matrix= or registered scans") from None
+        from ..registration import register as _register
+
         res = _register(unloaded, initial, registration_config)
         T = np.asarray(res.matrix, dtype=np.float64)
         reg_info = {k: getattr(res, k) for k in ("rmse", "fitness", "iterations", "converged")
