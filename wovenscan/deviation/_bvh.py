@@ -364,6 +364,23 @@ def query(pts, centre, order, box, first, count, perm, T, deg, tri, margin, bloc
     return outs
 
 
+@njit(cache=True, error_model="numpy")
+def _store(i, best, bface, bv, bw, bf, pairs, tri, centre, out_d, out_face, out_c, out_b, out_f,
+           out_pairs):
+    """Query ``i``'s nearest point into the ``out_*`` arrays: as numpy, a + v*ab + w*ac,
+    then + centre; barycentrics (1 - v - w, v, w)."""
+    out_d[i] = np.sqrt(best)
+    out_face[i] = bface
+    for ax in range(3):
+        out_c[i, ax] = (tri[bface, ax] + bv * tri[bface, 3 + ax]
+                        + bw * tri[bface, 6 + ax]) + centre[ax]
+    out_b[i, 0] = 1.0 - bv - bw
+    out_b[i, 1] = bv
+    out_b[i, 2] = bw
+    out_f[i] = bf
+    out_pairs[i] = pairs
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _query_blocks(pts, centre, order, box, first, count, perm, T, deg, tri, margin, block,
                   out_d, out_face, out_c, out_b, out_f, out_pairs, b0, b1):
@@ -424,17 +441,8 @@ def _query_blocks(pts, centre, order, box, first, count, perm, T, deg, tri, marg
                             st_node[sp] = lch; st_d[sp] = dl; sp += 1
                         if dr <= bound:
                             st_node[sp] = lch + 1; st_d[sp] = dr; sp += 1
-            out_d[i] = np.sqrt(best)
-            out_face[i] = bface
-            # as numpy: a + v*ab + w*ac, then + centre; barycentrics (1 - v - w, v, w)
-            for ax in range(3):
-                out_c[i, ax] = (tri[bface, ax] + bv * tri[bface, 3 + ax]
-                                + bw * tri[bface, 6 + ax]) + centre[ax]
-            out_b[i, 0] = 1.0 - bv - bw
-            out_b[i, 1] = bv
-            out_b[i, 2] = bw
-            out_f[i] = bf
-            out_pairs[i] = pairs
+            _store(i, best, bface, bv, bw, bf, pairs, tri, centre,
+                   out_d, out_face, out_c, out_b, out_f, out_pairs)
             prev = bj
 
 
@@ -561,6 +569,30 @@ def query_wide(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block, thr
     return outs
 
 
+@njit(cache=True, error_model="numpy")
+def _first_leaf(WB, WC, T, deg, perm, qx, qy, qz, best, bj, bface, bv, bw, bf, margin, bound):
+    """Greedy descent to the leaf under the nearest child box at every level: its
+    triangles give the first bound; returns the best hit so far, the bound and the
+    number of triangles tested."""
+    nd = 0
+    while True:
+        kb = -1
+        db = np.inf
+        for k in range(4):
+            if WC[nd, 4 + k] >= 0:
+                d = _wbox_d2(WB, nd, k, qx, qy, qz)
+                if kb < 0 or d < db:
+                    db = d
+                    kb = k
+        c = WC[nd, 4 + kb]
+        if c > 0:
+            best, bj, bface, bv, bw, bf, bound = _leaf(
+                T, deg, perm, WC[nd, kb], c, qx, qy, qz,
+                best, bj, bface, bv, bw, bf, margin, bound)
+            return best, bj, bface, bv, bw, bf, bound, c
+        nd = WC[nd, kb]
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _query_wide_blocks(pts, centre, order, WB, WC, perm, T, deg, tri, margin, block,
                        out_d, out_face, out_c, out_b, out_f, out_pairs, b0, b1):
@@ -588,24 +620,9 @@ def _query_wide_blocks(pts, centre, order, WB, WC, perm, T, deg, tri, margin, bl
                 r = np.sqrt(best) * _REL + margin
                 bound = r * r
             else:
-                nd = 0
-                while True:
-                    kb = -1
-                    db = np.inf
-                    for k in range(4):
-                        if WC[nd, 4 + k] >= 0:
-                            d = _wbox_d2(WB, nd, k, qx, qy, qz)
-                            if kb < 0 or d < db:
-                                db = d
-                                kb = k
-                    c = WC[nd, 4 + kb]
-                    if c > 0:
-                        best, bj, bface, bv, bw, bf, bound = _leaf(
-                            T, deg, perm, WC[nd, kb], c, qx, qy, qz,
-                            best, bj, bface, bv, bw, bf, margin, bound)
-                        pairs += c
-                        break
-                    nd = WC[nd, kb]
+                best, bj, bface, bv, bw, bf, bound, c = _first_leaf(
+                    WB, WC, T, deg, perm, qx, qy, qz, best, bj, bface, bv, bw, bf, margin, bound)
+                pairs += c
             st_node[0] = 0
             st_d[0] = 0.0
             sp = 1
@@ -635,14 +652,6 @@ def _query_wide_blocks(pts, centre, order, WB, WC, perm, T, deg, tri, margin, bl
                             dd = st_d[t]; st_d[t] = st_d[t - 1]; st_d[t - 1] = dd
                             nx = st_node[t]; st_node[t] = st_node[t - 1]; st_node[t - 1] = nx
                             t -= 1
-            out_d[i] = np.sqrt(best)
-            out_face[i] = bface
-            for ax in range(3):
-                out_c[i, ax] = (tri[bface, ax] + bv * tri[bface, 3 + ax]
-                                + bw * tri[bface, 6 + ax]) + centre[ax]
-            out_b[i, 0] = 1.0 - bv - bw
-            out_b[i, 1] = bv
-            out_b[i, 2] = bw
-            out_f[i] = bf
-            out_pairs[i] = pairs
+            _store(i, best, bface, bv, bw, bf, pairs, tri, centre,
+                   out_d, out_face, out_c, out_b, out_f, out_pairs)
             prev = bj

@@ -118,35 +118,7 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
     out = Path(ctx.out_dir)
     folder = Path(ctx.folder)
     nodes = ctx.nodes
-    computed = set(ctx.run.computed)
-    warnings: list[str] = []
-    metrics: dict = {}
-    summary: list[dict] = []
-    for nid, so in inputs.items():
-        m = dict(so.metrics)
-        for row in m.pop("summary", []):
-            summary.append(dict(row, stage=nid))
-        metrics[nid] = m
-        warnings.extend(f"{nid}: {w}" for w in so.warnings)
-    warnings.extend(ctx.run.warnings)  # the run's own (cache entries not used)
-    fd = metrics.get("force_displacement")
-    for nid, m in metrics.items():  # simulated vs measured K_0 where both exist
-        if nid.startswith("stiffness[") and fd and np.isfinite(fd.get("k0", np.nan)) and fd["k0"]:
-            ratio = m["k0"] / fd["k0"]
-            m["k0_simulated_over_measured"] = ratio
-            summary.append({"label": f"K_0 simulated / measured ({m.get('load', '')})",
-                            "value": ratio, "unit": "1", "stage": nid})
-    if "compression" in metrics:
-        metrics["compression"]["versus_measured"] = lab_test_comparison(metrics)
-    src = {}
-    for n in nodes.values():
-        for name, path in n.sources.items():
-            p = Path(path)
-            try:
-                label = p.resolve().relative_to(folder.resolve()).as_posix()
-            except ValueError:
-                label = str(p)
-            src[label] = n.source_hashes.get(name, "")
+    metrics, summary, warnings = _collected(inputs, ctx)
     report_node = nodes.get("report")
     doc = {
         "scene": {"name": params.get("name") or folder.name, "folder": str(folder), "prototype": params.get("scene"),
@@ -156,18 +128,7 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
         "metrics": metrics,
         "warnings": warnings,
         "files": [],
-        "provenance": {
-            "package_version": __version__,
-            "python": platform.python_version(),
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "inputs": src,
-            "parameters": params.get("options", {}),
-            "stages": {n.id: dict({"stage": n.stage.name, "key": n.key, "params": n.params,
-                                   "computed": n.id in computed},
-                                  **_timing(n, inputs.get(n.id), ctx))
-                       for n in nodes.values() if n.id != "report"},
-            "report_key": report_node.key if report_node is not None else "",
-        },
+        "provenance": _provenance(inputs, params, ctx, folder),
     }
     doc["scene"]["description"] = params.get("description", "")
     doc["scene"]["synthetic"] = _synthetic(folder, params.get("description", ""))
@@ -199,6 +160,60 @@ def report(inputs: dict, params: dict, ctx) -> StageOutput:
 
         (tmp / REPORT_KEY_FILE).write_text((report_node.key if report_node else "") + "\n")
     return StageOutput(value={"metrics": doc}, metrics={})
+
+
+def _collected(inputs: dict, ctx):
+    """Every node's metrics (by node id), the summary rows (simulated over measured K_0
+    and the lab-test comparison added where both sides exist) and the warnings."""
+    warnings: list[str] = []
+    metrics: dict = {}
+    summary: list[dict] = []
+    for nid, so in inputs.items():
+        m = dict(so.metrics)
+        for row in m.pop("summary", []):
+            summary.append(dict(row, stage=nid))
+        metrics[nid] = m
+        warnings.extend(f"{nid}: {w}" for w in so.warnings)
+    warnings.extend(ctx.run.warnings)  # the run's own (cache entries not used)
+    fd = metrics.get("force_displacement")
+    for nid, m in metrics.items():  # simulated vs measured K_0 where both exist
+        if nid.startswith("stiffness[") and fd and np.isfinite(fd.get("k0", np.nan)) and fd["k0"]:
+            ratio = m["k0"] / fd["k0"]
+            m["k0_simulated_over_measured"] = ratio
+            summary.append({"label": f"K_0 simulated / measured ({m.get('load', '')})",
+                            "value": ratio, "unit": "1", "stage": nid})
+    if "compression" in metrics:
+        metrics["compression"]["versus_measured"] = lab_test_comparison(metrics)
+    return metrics, summary, warnings
+
+
+def _provenance(inputs: dict, params: dict, ctx, folder: Path) -> dict:
+    """Package, input hashes (by path relative to the scene), parameters, every stage's
+    key, parameters and timing, and the report's own key."""
+    nodes = ctx.nodes
+    computed = set(ctx.run.computed)
+    src = {}
+    for n in nodes.values():
+        for name, path in n.sources.items():
+            p = Path(path)
+            try:
+                label = p.resolve().relative_to(folder.resolve()).as_posix()
+            except ValueError:
+                label = str(p)
+            src[label] = n.source_hashes.get(name, "")
+    report_node = nodes.get("report")
+    return {
+        "package_version": __version__,
+        "python": platform.python_version(),
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "inputs": src,
+        "parameters": params.get("options", {}),
+        "stages": {n.id: dict({"stage": n.stage.name, "key": n.key, "params": n.params,
+                               "computed": n.id in computed},
+                              **_timing(n, inputs.get(n.id), ctx))
+                   for n in nodes.values() if n.id != "report"},
+        "report_key": report_node.key if report_node is not None else "",
+    }
 
 
 def lab_test_comparison(metrics: dict) -> list[dict]:
