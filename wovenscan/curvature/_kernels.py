@@ -453,93 +453,135 @@ def _fit_range(C, P, Nref, order_start, r, uniform, correction, want_var, want_r
             xs, ys, zs = np.empty(capc), np.empty(capc), np.empty(capc)
             m = _gather(P, Nref, order_start, dims, cx, cy, cz, x0, x1, y0, y1, z0, z1, r2, uniform,
                         dx, dy, dz, w, sums)
-        sw, sw2, s0, s1, s2 = sums[0], sums[1], sums[2], sums[3], sums[4]
-        S00, S01, S02, S11, S12, S22 = sums[5], sums[6], sums[7], sums[8], sums[9], sums[10]
-        nr0, nr1, nr2 = sums[11], sums[12], sums[13]
+        sw, sw2 = sums[0], sums[1]
         out[i, 6] = m
         if m < min_nb or m == 0 or not sw > 0.0:
             continue
-        mu0, mu1, mu2 = s0 / sw, s1 / sw, s2 / sw
-        cov[0, 0] = S00 / sw - mu0 * mu0
-        cov[0, 1] = cov[1, 0] = S01 / sw - mu0 * mu1
-        cov[0, 2] = cov[2, 0] = S02 / sw - mu0 * mu2
-        cov[1, 1] = S11 / sw - mu1 * mu1
-        cov[1, 2] = cov[2, 1] = S12 / sw - mu1 * mu2
-        cov[2, 2] = S22 / sw - mu2 * mu2
-        if not _smallest_eigvec(cov, nrm):
-            nrm[:] = np.linalg.eigh(cov)[1][:, 0]
-        if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
-            nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
+        mu0, mu1, mu2 = _pca_normal(sums, cov, nrm)
         e3[0], e3[1], e3[2] = -nrm[0], -nrm[1], -nrm[2]
         if not _fit_in_frame(dx, dy, dz, w, m, e1, e2, e3, r, M, L, b, c, xs, ys, zs, MI, mom, nb):
             continue
-        fx, fy = c[1] / r, c[2] / r
-        if np.sqrt(fx * fx + fy * fy) > refine_tilt:
-            g0 = e3[0] - fx * e1[0] - fy * e2[0]
-            g1 = e3[1] - fx * e1[1] - fy * e2[1]
-            g2_ = e3[2] - fx * e1[2] - fy * e2[2]
-            gn = np.sqrt(g0 * g0 + g1 * g1 + g2_ * g2_)
-            e3[0], e3[1], e3[2] = g0 / gn, g1 / gn, g2_ / gn
+        if _tilted(c, r, refine_tilt, e1, e2, e3):
             if not _fit_in_frame(dx, dy, dz, w, m, e1, e2, e3, r, M, L, b, c, xs, ys, zs, MI, mom, nb):
                 continue
         if correction:
-            fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
-            s2xx = fxx * fxx + fxy * fxy
-            s2xy = fxy * (fxx + fyy)
-            s2yy = fxy * fxy + fyy * fyy
-            for k in range(nb):
-                bq[k] = 0.0
-            for p in range(m):
-                x, y = xs[p], ys[p]
-                xx, xy2, yy = x * x, 2 * x * y, y * y
-                q4 = (fxx * xx + fxy * xy2 + fyy * yy) * (s2xx * xx + s2xy * xy2 + s2yy * yy) / 8.0
-                zs[p] -= q4
-                if nb == 6:
-                    _phi_d2(x / r, y / r, ph)
-                else:
-                    _phi_d3(x / r, y / r, ph)
-                wq = w[p] * q4
-                for k in range(nb):
-                    bq[k] += wq * ph[k]
-            for k in range(nb):
-                b[k] -= bq[k]
-            _cho_solve(L, b, c, nb)
+            _correct_quartic(xs, ys, zs, w, m, r, L, b, bq, c, ph, nb)
         if want_residual:
-            ssr = 0.0
-            for p in range(m):
-                if nb == 6:
-                    _phi_d2(xs[p] / r, ys[p] / r, ph)
-                else:
-                    _phi_d3(xs[p] / r, ys[p] / r, ph)
-                fit = 0.0
-                for k in range(nb):
-                    fit += c[k] * ph[k]
-                res = zs[p] - fit
-                ssr += w[p] * res * res
+            ssr = _weighted_ssr(xs, ys, zs, w, m, r, c, ph, nb)
             neff = sw * sw / sw2 if sw2 > 0 else sw * sw
             if neff > nb + 1:
                 out[i, 3] = ssr / sw * neff / (neff - nb)
-        fx, fy = c[1] / r, c[2] / r
-        fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
-        g2 = 1 + fx * fx + fy * fy
-        H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2 ** 1.5)
-        K = (fxx * fyy - fxy * fxy) / (g2 * g2)
-        disc = np.sqrt(max(H * H - K, 0.0))
-        if want_var:
-            for k in range(nb):
-                gv[k] = 0.0
-            gv[3] = gv[5] = 1.0 / r2
-            _cho_solve(L, gv, yv, nb)
-            qv = (yv[3] * gv[3] + yv[5] * gv[5]) * sw2 / sw
-            out[i, 4] = np.sqrt(max(qv, 0.0))
-        out[i, 0] = H
-        out[i, 1] = H + disc
-        out[i, 2] = H - disc
-        nx, ny, nz = -e3[0], -e3[1], -e3[2]
-        dot = mu0 * nx + mu1 * ny + mu2 * nz
-        ox, oy, oz = mu0 - dot * nx, mu1 - dot * ny, mu2 - dot * nz
-        out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
-        out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
+        _store_fit(out, i, c, r, e3, mu0, mu1, mu2, want_var, L, gv, yv, nb, sw, sw2)
+
+
+@njit(cache=True, error_model="numpy")
+def _tilted(c, r, refine_tilt, e1, e2, e3):
+    """Where the fitted plane's slope exceeds ``refine_tilt``, turn ``e3`` to the fitted
+    normal at the centre (the caller fits again in that frame); whether it turned."""
+    fx, fy = c[1] / r, c[2] / r
+    if not np.sqrt(fx * fx + fy * fy) > refine_tilt:
+        return False
+    g0 = e3[0] - fx * e1[0] - fy * e2[0]
+    g1 = e3[1] - fx * e1[1] - fy * e2[1]
+    g2_ = e3[2] - fx * e1[2] - fy * e2[2]
+    gn = np.sqrt(g0 * g0 + g1 * g1 + g2_ * g2_)
+    e3[0], e3[1], e3[2] = g0 / gn, g1 / gn, g2_ / gn
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _store_fit(out, i, c, r, e3, mu0, mu1, mu2, want_var, L, gv, yv, nb, sw, sw2):
+    """Row ``i`` of :func:`fit_centres`' output from the fit ``c`` in the frame with normal
+    ``-e3``: H, k1, k2, the model standard deviation of H, the centroid's tangential
+    offset / r and the normal (the neighbour count and residual are set by the caller)."""
+    r2 = r * r
+    fx, fy = c[1] / r, c[2] / r
+    fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
+    g2 = 1 + fx * fx + fy * fy
+    H = ((1 + fx * fx) * fyy - 2 * fx * fy * fxy + (1 + fy * fy) * fxx) / (2 * g2 ** 1.5)
+    K = (fxx * fyy - fxy * fxy) / (g2 * g2)
+    disc = np.sqrt(max(H * H - K, 0.0))
+    if want_var:
+        for k in range(nb):
+            gv[k] = 0.0
+        gv[3] = gv[5] = 1.0 / r2
+        _cho_solve(L, gv, yv, nb)
+        qv = (yv[3] * gv[3] + yv[5] * gv[5]) * sw2 / sw
+        out[i, 4] = np.sqrt(max(qv, 0.0))
+    out[i, 0] = H
+    out[i, 1] = H + disc
+    out[i, 2] = H - disc
+    nx, ny, nz = -e3[0], -e3[1], -e3[2]
+    dot = mu0 * nx + mu1 * ny + mu2 * nz
+    ox, oy, oz = mu0 - dot * nx, mu1 - dot * ny, mu2 - dot * nz
+    out[i, 5] = np.sqrt(ox * ox + oy * oy + oz * oz) / r
+    out[i, 7], out[i, 8], out[i, 9] = nx, ny, nz
+
+
+@njit(cache=True, error_model="numpy")
+def _pca_normal(sums, cov, nrm):
+    """Weighted centroid of a neighbourhood and, into ``nrm``, the normal of its PCA
+    plane oriented along the reference normal (``sums`` as :func:`_gather` fills it)."""
+    sw, s0, s1, s2 = sums[0], sums[2], sums[3], sums[4]
+    S00, S01, S02, S11, S12, S22 = sums[5], sums[6], sums[7], sums[8], sums[9], sums[10]
+    nr0, nr1, nr2 = sums[11], sums[12], sums[13]
+    mu0, mu1, mu2 = s0 / sw, s1 / sw, s2 / sw
+    cov[0, 0] = S00 / sw - mu0 * mu0
+    cov[0, 1] = cov[1, 0] = S01 / sw - mu0 * mu1
+    cov[0, 2] = cov[2, 0] = S02 / sw - mu0 * mu2
+    cov[1, 1] = S11 / sw - mu1 * mu1
+    cov[1, 2] = cov[2, 1] = S12 / sw - mu1 * mu2
+    cov[2, 2] = S22 / sw - mu2 * mu2
+    if not _smallest_eigvec(cov, nrm):
+        nrm[:] = np.linalg.eigh(cov)[1][:, 0]
+    if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
+        nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
+    return mu0, mu1, mu2
+
+
+@njit(cache=True, error_model="numpy")
+def _correct_quartic(xs, ys, zs, w, m, r, L, b, bq, c, ph, nb):
+    """Subtract the quartic Monge term of a constant-curvature surface (module doc) from
+    the heights and the right-hand side, and solve again with the same factor ``L``."""
+    r2 = r * r
+    fxx, fxy, fyy = 2 * c[3] / r2, c[4] / r2, 2 * c[5] / r2
+    s2xx = fxx * fxx + fxy * fxy
+    s2xy = fxy * (fxx + fyy)
+    s2yy = fxy * fxy + fyy * fyy
+    for k in range(nb):
+        bq[k] = 0.0
+    for p in range(m):
+        x, y = xs[p], ys[p]
+        xx, xy2, yy = x * x, 2 * x * y, y * y
+        q4 = (fxx * xx + fxy * xy2 + fyy * yy) * (s2xx * xx + s2xy * xy2 + s2yy * yy) / 8.0
+        zs[p] -= q4
+        if nb == 6:
+            _phi_d2(x / r, y / r, ph)
+        else:
+            _phi_d3(x / r, y / r, ph)
+        wq = w[p] * q4
+        for k in range(nb):
+            bq[k] += wq * ph[k]
+    for k in range(nb):
+        b[k] -= bq[k]
+    _cho_solve(L, b, c, nb)
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted_ssr(xs, ys, zs, w, m, r, c, ph, nb):
+    """Weighted sum of squared height residuals of the fit ``c``."""
+    ssr = 0.0
+    for p in range(m):
+        if nb == 6:
+            _phi_d2(xs[p] / r, ys[p] / r, ph)
+        else:
+            _phi_d3(xs[p] / r, ys[p] / r, ph)
+        fit = 0.0
+        for k in range(nb):
+            fit += c[k] * ph[k]
+        res = zs[p] - fit
+        ssr += w[p] * res * res
+    return ssr
 
 
 # ----------------------------------------------------------------------------------
