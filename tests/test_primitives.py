@@ -117,3 +117,16 @@ def test_trimesh_is_imported_only_when_vertex_normals_are_asked_for():
             "print(before, 'trimesh' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "True"]
+
+
+def test_boundary_edges_are_the_edges_of_one_face():
+    """Two triangles of a unit square: the four sides, not the shared diagonal; a closed
+    icosphere has none; no faces, no edges."""
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    np.testing.assert_array_equal(P.boundary_edges(faces), [[0, 1], [0, 3], [1, 2], [2, 3]])
+    m = trimesh.creation.icosphere(subdivisions=2)
+    assert P.boundary_edges(np.asarray(m.faces)).shape == (0, 2)
+    assert P.boundary_edges(np.zeros((0, 3), np.int64)).shape == (0, 2)
+    # int32 faces of a large mesh: the edge keys are formed in int64 (no overflow)
+    big = np.array([[0, 70000, 140000]], dtype=np.int32)
+    np.testing.assert_array_equal(P.boundary_edges(big), [[0, 70000], [0, 140000], [70000, 140000]])

@@ -1,4 +1,4 @@
-"""Mesh primitives: face and vertex normals, areas, rotations and tangent frames.
+"""Mesh primitives: face and vertex normals, areas, boundary edges, rotations and tangent frames.
 
 The one home of the small geometric helpers every layer needs (io writes STL normals,
 the scanner orients its triangles, registration rotates clouds, the solver places its
@@ -87,6 +87,20 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     if len(f) == 0:
         return np.zeros((len(points), 3))
     return np.asarray(mean_vertex_normals(len(points), f, face_cross(points, f)), dtype=np.float64)
+
+
+def boundary_edges(faces: np.ndarray) -> np.ndarray:
+    """Edges ``(b, 2)`` used by exactly one triangle: sorted vertex pairs, in
+    lexicographic order (the open boundary of an edge-manifold mesh)."""
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    nv = int(e.max()) + 1
+    key = e[:, 0] * nv + e[:, 1]
+    uniq, counts = np.unique(key, return_counts=True)
+    once = uniq[counts == 1]
+    return np.stack([once // nv, once % nv], 1)
 
 
 def skew(v) -> np.ndarray:

@@ -10,6 +10,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+from ..primitives import boundary_edges as mesh_boundary_edges  # noqa: F401 - used here and by estimators
 from ..primitives import face_normals_areas, tangent_frames  # noqa: F401 - used here and by estimators
 
 
@@ -32,18 +33,6 @@ def mesh_vertex_normals(points: np.ndarray, faces: np.ndarray, closed: bool | No
         vn = -vn
     norm = np.linalg.norm(vn, axis=1)
     return vn / np.where(norm > 0, norm, 1.0)[:, None]
-
-
-def mesh_boundary_edges(faces: np.ndarray) -> np.ndarray:
-    """Edges ``(b, 2)`` (sorted vertex pairs) used by exactly one triangle."""
-    if len(faces) == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    nv = int(e.max()) + 1
-    key = e[:, 0] * nv + e[:, 1]
-    uniq, counts = np.unique(key, return_counts=True)
-    once = uniq[counts == 1]
-    return np.stack([once // nv, once % nv], 1)
 
 
 def mesh_boundary_vertices(faces: np.ndarray, n: int, edges: np.ndarray | None = None) -> np.ndarray:

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import DeviationError, InputError
 from ..io.scan import Scan
-from ..primitives import face_normals_areas
+from ..primitives import boundary_edges, face_normals_areas
 from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from .distance import (FEATURE_EDGE_AB, FEATURE_EDGE_BC, FEATURE_EDGE_CA, FEATURE_VERTEX_A,
                        FEATURE_VERTEX_B, FEATURE_VERTEX_C, DistanceResult, MeshDistance)
@@ -133,14 +133,11 @@ def boundary_vertex_mask(faces: np.ndarray, n_vertices: int):
     edge_set : set-like sorted (k, 2) int array of boundary edges
     vertex_mask : (n_vertices,) bool
     """
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e = np.sort(e, axis=1)
-    key = e[:, 0] * np.int64(n_vertices) + e[:, 1]
-    uniq, counts = np.unique(key, return_counts=True)
-    bkeys = uniq[counts == 1]
+    be = boundary_edges(faces)
+    bkeys = be[:, 0] * np.int64(n_vertices) + be[:, 1]
     vmask = np.zeros(n_vertices, bool)
-    vmask[bkeys // n_vertices] = True
-    vmask[bkeys % n_vertices] = True
+    vmask[be[:, 0]] = True
+    vmask[be[:, 1]] = True
     return bkeys, vmask
 
 
