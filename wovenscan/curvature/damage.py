@@ -172,22 +172,7 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
     from .estimators import _unpack_surface
 
     check_choice(on_flat, ("raise", "flag"), "on_flat")
-    reg_info = None
-    T = np.eye(4)
-    if matrix is not None:
-        T = np.asarray(matrix, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise InputError(f"matrix: expected a finite 4x4 matrix, got shape {T.shape}")
-    elif register:
-        try:
-            from ..registration import register as _register
-        except ImportError as exc:
-            raise CurvatureError(f"damage: registration requested but wovenscan.registration "
-                                 f"is not available ({exc}); pass matrix= or registered scans") from None
-        res = _register(unloaded, initial, registration_config)
-        T = np.asarray(res.matrix, dtype=np.float64)
-        reg_info = {k: getattr(res, k) for k in ("rmse", "fitness", "iterations", "converged")
-                    if hasattr(res, k)}
+    T, reg_info = _unloaded_pose(initial, unloaded, matrix, register, registration_config)
     pi, fi, ni, _ = _unpack_surface(initial)
     pu, fu, nu, _ = _unpack_surface(unloaded)
     pu = pu @ T[:3, :3].T + T[:3, 3]
@@ -200,16 +185,7 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
                             normals=nu, seed=seed, **estimator_options)
     mi = mu = None
     if overlap:
-        if overlap_distance is None:
-            diag = float(np.linalg.norm(pi.max(0) - pi.min(0)))
-            dmax = max(3.0 * max(ci.spacing_mm, cu.spacing_mm), 0.05 * diag)
-        else:
-            dmax = float(overlap_distance)
-        mi = _overlap_mask(pi, pu, dmax)
-        mu = _overlap_mask(pu, pi, dmax)
-        if not mi.any() or not mu.any():
-            raise CurvatureError("damage: the initial and unloaded scans do not overlap "
-                                 f"(no node within {dmax:.3g} mm of the other); register them first")
+        mi, mu = _overlap_masks(pi, pu, ci, cu, overlap_distance)
     kw = dict(E=E, thickness=thickness, sigma_y=sigma_y, woven=woven, h_yield=h_yield, seed=seed)
     m_i = curvature_metrics(ci, mask=mi, exclude_boundary=(method == "cotan"), **kw)
     m_u = curvature_metrics(cu, mask=mu, exclude_boundary=(method == "cotan"), **kw)
@@ -222,6 +198,40 @@ def damage(initial, unloaded, *, radius: float | None = None, method: str = "qua
         overlap_initial=float(1.0 if mi is None else mi.mean()),
         overlap_unloaded=float(1.0 if mu is None else mu.mean()),
         initial=m_i, unloaded=m_u, registration=reg_info, curvature_initial=ci, curvature_unloaded=cu)
+
+
+def _unloaded_pose(initial, unloaded, matrix, register: bool, registration_config):
+    """``T_initial_from_unloaded`` (given, registered, or the identity) and the
+    registration's diagnostics (None unless registered)."""
+    reg_info = None
+    T = np.eye(4)
+    if matrix is not None:
+        T = np.asarray(matrix, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise InputError(f"matrix: expected a finite 4x4 matrix, got shape {T.shape}")
+    elif register:
+        from ..registration import register as _register
+
+        res = _register(unloaded, initial, registration_config)
+        T = np.asarray(res.matrix, dtype=np.float64)
+        reg_info = {k: getattr(res, k) for k in ("rmse", "fitness", "iterations", "converged")
+                    if hasattr(res, k)}
+    return T, reg_info
+
+
+def _overlap_masks(pi, pu, ci, cu, overlap_distance):
+    """Nodes of each scan within the overlap distance of the other; refused if either is empty."""
+    if overlap_distance is None:
+        diag = float(np.linalg.norm(pi.max(0) - pi.min(0)))
+        dmax = max(3.0 * max(ci.spacing_mm, cu.spacing_mm), 0.05 * diag)
+    else:
+        dmax = float(overlap_distance)
+    mi = _overlap_mask(pi, pu, dmax)
+    mu = _overlap_mask(pu, pi, dmax)
+    if not mi.any() or not mu.any():
+        raise CurvatureError("damage: the initial and unloaded scans do not overlap "
+                             f"(no node within {dmax:.3g} mm of the other); register them first")
+    return mi, mu
 
 
 @dataclass(frozen=True)

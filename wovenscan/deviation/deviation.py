@@ -6,7 +6,7 @@ Forward direction (the definition of δ): for every node x of the simulated mesh
 - for a **mesh scan**: the exact float64 point-to-triangle distance
   (:class:`~wovenscan.deviation.distance.MeshDistance`);
 - for a **point-cloud scan**: the distance to a local surface model fitted to the scan
-  points (:mod:`wovenscan.deviation.surface`, default a k-nearest quadric patch; its
+  points (:mod:`wovenscan.deviation.cloud_surface`, default a k-nearest quadric patch; its
   error is measured in the tests). Never the distance to the nearest scan point.
 
 Coverage: holes in a scan must not be reported as deviation. A node is *covered* when
@@ -41,11 +41,11 @@ import numpy as np
 
 from ..errors import DeviationError, InputError
 from ..io.scan import Scan
-from ..primitives import face_normals_areas
+from ..primitives import boundary_edges, face_normals_areas
 from ..validation import as_faces, as_points, check_choice, check_positive, check_surface_points
 from .distance import (FEATURE_EDGE_AB, FEATURE_EDGE_BC, FEATURE_EDGE_CA, FEATURE_VERTEX_A,
                        FEATURE_VERTEX_B, FEATURE_VERTEX_C, DistanceResult, MeshDistance)
-from .surface import SURFACE_MODELS, CloudSurface
+from .cloud_surface import SURFACE_MODELS, CloudSurface
 
 #: default coverage radius, in median scan-point spacings (clouds) ...
 COVERAGE_SPACINGS = 3.0
@@ -133,14 +133,11 @@ def boundary_vertex_mask(faces: np.ndarray, n_vertices: int):
     edge_set : set-like sorted (k, 2) int array of boundary edges
     vertex_mask : (n_vertices,) bool
     """
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e = np.sort(e, axis=1)
-    key = e[:, 0] * np.int64(n_vertices) + e[:, 1]
-    uniq, counts = np.unique(key, return_counts=True)
-    bkeys = uniq[counts == 1]
+    be = boundary_edges(faces)
+    bkeys = be[:, 0] * np.int64(n_vertices) + be[:, 1]
     vmask = np.zeros(n_vertices, bool)
-    vmask[bkeys // n_vertices] = True
-    vmask[bkeys % n_vertices] = True
+    vmask[be[:, 0]] = True
+    vmask[be[:, 1]] = True
     return bkeys, vmask
 
 
@@ -249,40 +246,13 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     warns: list[str] = []
     notes: list[str] = []
     if scan.is_mesh:
-        V, F = scan.points, scan.faces
         model = "mesh"
-        if coverage_radius is None:
-            coverage_radius = COVERAGE_EDGES * _median_edge(V, F)
-        cr = check_positive(coverage_radius, "coverage_radius")
-        res = MeshDistance(V, F).query(X)
-        delta = res.distance.copy()
-        at_rim = on_open_boundary(F, len(V), res)
-        tang, nrm = tangential_offset(X, res, V, F)
-        covered = ~(at_rim & (tang > cr))
-        # nodes just beside a hole or the scan's edge: the distance to the rim would
-        # count the tangential gap as deviation; the local surface fit of the scan's
-        # vertices (the point-cloud model) extends the surface across the gap instead
-        ext = at_rim & covered & (tang > 0)
-        if ext.any():
-            used = V[np.unique(F)]          # isolated vertices are not surface samples
-            if len(used) >= k:
-                delta[ext] = CloudSurface(used, model=surface_model, k=k).query(X[ext]).distance
-            else:
-                ok = ext & np.isfinite(nrm)
-                delta[ok] = nrm[ok]
-        closest = res.closest
-        scan_pts = V
+        delta, covered, closest, cr = _to_mesh(X, scan.points, scan.faces, coverage_radius,
+                                               surface_model, k)
     else:
         model = surface_model
-        cloud = CloudSurface(scan.points, model=surface_model, k=k)
-        if coverage_radius is None:
-            coverage_radius = COVERAGE_SPACINGS * cloud.spacing()
-        cr = check_positive(coverage_radius, "coverage_radius")
-        cres = cloud.query(X)
-        delta = cres.distance.copy()
-        covered = (cres.foot_gap <= cr) & (cres.spread >= MIN_SPREAD)
-        closest = cres.foot
-        scan_pts = scan.points
+        delta, covered, closest, cr = _to_cloud(X, scan.points, coverage_radius, surface_model, k)
+    scan_pts = scan.points
     n_cov = int(covered.sum())
     if n_cov == 0:
         raise DeviationError(
@@ -298,22 +268,7 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
     h_rev = float("nan")
     n_rev = 0
     if reference_faces is not None:
-        RF = as_faces(reference_faces, len(X), "reference_faces")
-        if len(RF) == 0:
-            raise InputError("reference_faces: no triangles")
-        rres = MeshDistance(X, RF).query(scan_pts)
-        rim = on_open_boundary(RF, len(X), rres)
-        rtang, rnrm = tangential_offset(scan_pts, rres, X, RF)
-        beyond = rim & (rtang > cr)
-        rev = rres.distance.copy()
-        ext = rim & ~beyond & np.isfinite(rnrm) & (rtang > 0)
-        rev[ext] = rnrm[ext]
-        rev[beyond] = np.nan
-        n_rev = int((~beyond).sum())
-        if n_rev:
-            h_rev = float(np.nanmax(rev) / L)
-        else:
-            warns.append("reverse direction: no scan point lies over the simulated surface")
+        rev, h_rev, n_rev = _reverse(X, reference_faces, scan_pts, cr, L, warns)
     else:
         notes.append("reverse direction not computed (no reference_faces): hausdorff is NaN")
     haus = max(fwd, h_rev) if np.isfinite(h_rev) else float("nan")
@@ -330,3 +285,63 @@ def compute_deviation(nodes, surface, *, lbar, coverage_radius=None, reference_f
         hausdorff=haus, hausdorff_forward=fwd, hausdorff_reverse=h_rev, coverage=coverage,
         lbar=L, coverage_radius=cr, surface_model=model, closest=closest, reverse_delta=rev,
         n_nodes=len(X), n_covered=n_cov, n_reverse=n_rev, warnings=tuple(warns + notes))
+
+
+def _to_mesh(X, V, F, coverage_radius, surface_model, k):
+    """δ of the nodes ``X`` to a mesh scan: exact distances, the local surface fit beside
+    the scan's rim; returns delta, covered, closest points and the coverage radius."""
+    if coverage_radius is None:
+        coverage_radius = COVERAGE_EDGES * _median_edge(V, F)
+    cr = check_positive(coverage_radius, "coverage_radius")
+    res = MeshDistance(V, F).query(X)
+    delta = res.distance.copy()
+    at_rim = on_open_boundary(F, len(V), res)
+    tang, nrm = tangential_offset(X, res, V, F)
+    covered = ~(at_rim & (tang > cr))
+    # nodes just beside a hole or the scan's edge: the distance to the rim would
+    # count the tangential gap as deviation; the local surface fit of the scan's
+    # vertices (the point-cloud model) extends the surface across the gap instead
+    ext = at_rim & covered & (tang > 0)
+    if ext.any():
+        used = V[np.unique(F)]          # isolated vertices are not surface samples
+        if len(used) >= k:
+            delta[ext] = CloudSurface(used, model=surface_model, k=k).query(X[ext]).distance
+        else:
+            ok = ext & np.isfinite(nrm)
+            delta[ok] = nrm[ok]
+    return delta, covered, res.closest, cr
+
+
+def _to_cloud(X, P, coverage_radius, surface_model, k):
+    """δ of the nodes ``X`` to a point-cloud scan through its local surface model."""
+    cloud = CloudSurface(P, model=surface_model, k=k)
+    if coverage_radius is None:
+        coverage_radius = COVERAGE_SPACINGS * cloud.spacing()
+    cr = check_positive(coverage_radius, "coverage_radius")
+    cres = cloud.query(X)
+    delta = cres.distance.copy()
+    covered = (cres.foot_gap <= cr) & (cres.spread >= MIN_SPREAD)
+    return delta, covered, cres.foot, cr
+
+
+def _reverse(X, reference_faces, scan_pts, cr, L, warns):
+    """Scan points to the simulated mesh: distances (NaN beyond its rim), the reverse
+    Hausdorff distance /L̄ and the number of scan points over the simulated surface."""
+    RF = as_faces(reference_faces, len(X), "reference_faces")
+    if len(RF) == 0:
+        raise InputError("reference_faces: no triangles")
+    rres = MeshDistance(X, RF).query(scan_pts)
+    rim = on_open_boundary(RF, len(X), rres)
+    rtang, rnrm = tangential_offset(scan_pts, rres, X, RF)
+    beyond = rim & (rtang > cr)
+    rev = rres.distance.copy()
+    ext = rim & ~beyond & np.isfinite(rnrm) & (rtang > 0)
+    rev[ext] = rnrm[ext]
+    rev[beyond] = np.nan
+    n_rev = int((~beyond).sum())
+    h_rev = float("nan")
+    if n_rev:
+        h_rev = float(np.nanmax(rev) / L)
+    else:
+        warns.append("reverse direction: no scan point lies over the simulated surface")
+    return rev, h_rev, n_rev

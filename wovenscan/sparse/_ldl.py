@@ -24,24 +24,42 @@ import numpy as np
 from numba import njit, uint64
 
 @njit(cache=True)
-def ldl_symbolic(n, Ap, Ai, P, Pinv):
-    """Elimination tree and column counts of L for P A Pᵀ (A symmetric, full CSC)."""
-    parent = np.empty(n, np.int64)
-    lnz = np.zeros(n, np.int64)
+def _row_patterns(n, Ap, Ai, P, Pinv, parent, Lp, Li, build_tree):
+    """One pass over the rows of L for P A Pᵀ: row k's nonzeros are the nodes met walking
+    up the elimination tree from A's entries in column k (Davis 2005, "LDL").
+
+    ``build_tree``: grow the tree in ``parent`` (Lp, Li unused); otherwise the tree is
+    given and every column's row indices are written into ``Li`` at ``Lp``. Returns the
+    column counts of L (strictly below the diagonal).
+    """
     flag = np.empty(n, np.int64)
+    lnz = np.zeros(n, np.int64)
     for k in range(n):
-        parent[k] = -1
+        if build_tree:
+            parent[k] = -1
         flag[k] = k
         kk = P[k]
         for p in range(Ap[kk], Ap[kk + 1]):
             i = Pinv[Ai[p]]
             if i < k:
                 while flag[i] != k:
-                    if parent[i] == -1:
-                        parent[i] = k
+                    if build_tree:
+                        if parent[i] == -1:
+                            parent[i] = k
+                    else:
+                        Li[Lp[i] + lnz[i]] = k
                     lnz[i] += 1
                     flag[i] = k
                     i = parent[i]
+    return lnz
+
+
+@njit(cache=True)
+def ldl_symbolic(n, Ap, Ai, P, Pinv):
+    """Elimination tree and column counts of L for P A Pᵀ (A symmetric, full CSC)."""
+    parent = np.empty(n, np.int64)
+    unused = np.empty(0, np.int64)
+    lnz = _row_patterns(n, Ap, Ai, P, Pinv, parent, unused, unused, True)
     Lp = np.zeros(n + 1, np.int64)
     for k in range(n):
         Lp[k + 1] = Lp[k] + lnz[k]
@@ -76,19 +94,7 @@ def _int64_array(values):
 def ldl_structure(n, Ap, Ai, P, Pinv, parent, Lp):
     """Row indices (ascending) of every column of L (strictly below the diagonal)."""
     Li = np.empty(Lp[n], np.int64)
-    flag = np.empty(n, np.int64)
-    lnz = np.zeros(n, np.int64)
-    for k in range(n):
-        flag[k] = k
-        kk = P[k]
-        for p in range(Ap[kk], Ap[kk + 1]):
-            i = Pinv[Ai[p]]
-            if i < k:
-                while flag[i] != k:
-                    Li[Lp[i] + lnz[i]] = k
-                    lnz[i] += 1
-                    flag[i] = k
-                    i = parent[i]
+    _row_patterns(n, Ap, Ai, P, Pinv, parent, Lp, Li, False)
     # rows are appended in increasing k: each column's list is sorted
     return Li
 
@@ -211,6 +217,15 @@ def snode_layout(n, sstart, Lp, Li):
 
 
 @njit(cache=True)
+def _block(s, sstart, rptr, xptr):
+    """Supernode ``s``'s first column f, column count nc, first row slot r0, row count nr
+    and offset x0 of its dense column-major block in X."""
+    f = sstart[s]
+    r0 = rptr[s]
+    return f, sstart[s + 1] - f, r0, rptr[s + 1] - r0, xptr[s]
+
+
+@njit(cache=True)
 def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, amap, X, D):
     """Left-looking supernodal LDLᵀ (no pivoting) of P A Pᵀ. Values of supernode s are
     stored column-major in ``X[xptr[s]:xptr[s+1]]`` (nr × nc, unit diagonal implied).
@@ -225,11 +240,7 @@ def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, am
         maxnr = max(maxnr, rptr[s + 1] - rptr[s])
     W = np.empty(maxnr * maxnr)
     for s in range(ns):
-        f = sstart[s]
-        nc = sstart[s + 1] - f
-        r0 = rptr[s]
-        nr = rptr[s + 1] - r0
-        x0 = xptr[s]
+        f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
         for q in range(nr * nc):
             X[x0 + q] = 0.0
         for q in range(nr):
@@ -319,10 +330,7 @@ def snode_assembly_map(n, Ap, Ai, P, Pinv, sstart, rptr, xptr, rows):
     rmap = np.full(n, -1, np.int64)
     ns = len(sstart) - 1
     for s in range(ns):
-        f = sstart[s]
-        nc = sstart[s + 1] - f
-        r0 = rptr[s]
-        nr = rptr[s + 1] - r0
+        f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
         for q in range(nr):
             rmap[rows[r0 + q]] = q
         for c in range(nc):
@@ -346,11 +354,7 @@ def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
         for k in range(n):
             y[k] = b[P[k], col]
         for s in range(ns):
-            f = sstart[s]
-            nc = sstart[s + 1] - f
-            r0 = rptr[s]
-            nr = rptr[s + 1] - r0
-            x0 = xptr[s]
+            f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
             for c in range(nc):
                 yj = y[f + c]
                 if yj != 0.0:
@@ -360,11 +364,7 @@ def snode_solve(n, P, sstart, rptr, xptr, rows, X, D, b, x):
         for j in range(n):
             y[j] /= D[j]
         for s in range(ns - 1, -1, -1):
-            f = sstart[s]
-            nc = sstart[s + 1] - f
-            r0 = rptr[s]
-            nr = rptr[s + 1] - r0
-            x0 = xptr[s]
+            f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
             for c in range(nc - 1, -1, -1):
                 colc = x0 + c * nr
                 acc = y[f + c]
