@@ -31,7 +31,7 @@ BAR_LINEAR, BAR_OGDEN = 0, 1
 
 
 # ================================================================== scatter helpers
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _scatter(data, rowpos, bmap, e, p, H):
     for a in range(p):
         for b in range(p):
@@ -46,7 +46,7 @@ def _scatter(data, rowpos, bmap, e, p, H):
 
 
 # ======================================================================= dihedral
-@njit(cache=True, fastmath={'contract'})
+@njit(cache=True, fastmath={'contract'}, inline="always")
 def _cross_add(W, row0, col0, v0, v1, v2, sgn):
     """W[row0:row0+3, col0:col0+3] += sgn * [v]x."""
     W[row0 + 0, col0 + 1] -= sgn * v2
