@@ -58,16 +58,30 @@ def test_analyze_factor_refactor_solve_match_a_dense_solve(backend):
     assert np.abs(fac.solve(b[:, 0]) - ref2).max() < 1e-10 * np.abs(ref2).max()
 
 
-def test_ldlt_counts_the_negative_eigenvalues():
+@pytest.mark.parametrize("backend, method", [("multifrontal", "ldl-mmd")]
+                         + ([("cholmod", "cholmod-ldl-amd")] if "cholmod" in INSTALLED else []))
+def test_ldlt_counts_the_negative_eigenvalues(backend, method):
     """Sylvester: the pivots of K = L D Lᵀ have the signs of K's eigenvalues."""
     spd, ind = spd_and_indefinite()
     neg = int((np.linalg.eigvalsh(ind.toarray()) < 0).sum())
     assert neg > 0
-    fac = sparse.analyze(ind, backend="multifrontal", inertia=True)
+    fac = sparse.analyze(ind, backend=backend, inertia=True)
     info = fac.factor(ind)
-    assert info.method == "ldl-mmd" and info.negative_pivots == neg and info.positive_definite is False
+    assert info.method == method and info.negative_pivots == neg and info.positive_definite is False
     assert int((fac.pivots <= 0).sum()) == neg
+    b = np.arange(1.0, ind.shape[0] + 1)
+    ref = np.linalg.solve(ind.toarray(), b)
+    assert np.abs(fac.solve(b) - ref).max() < 1e-10 * np.abs(ref).max()
     assert fac.factor(spd).positive_definite and fac.info.negative_pivots == 0
+
+
+@pytest.mark.skipif("cholmod" not in INSTALLED, reason="scikit-sparse not installed")
+def test_cholmod_ldlt_reports_a_zero_pivot():
+    Z = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 1.0]]))
+    fac = sparse.analyze(Z, backend="cholmod", inertia=True)
+    with pytest.raises(SolverError, match="zero pivot"):
+        fac.factor(Z)
+    assert fac.pivots is None
 
 
 @pytest.mark.parametrize("backend", [b for b in INSTALLED if b in ("multifrontal", "cholmod")])

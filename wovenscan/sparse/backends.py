@@ -16,7 +16,10 @@ Backends (:func:`available_backends`):
   (:mod:`wovenscan.sparse._ldl`).
 - ``"cholmod"``: CHOLMOD's supernodal Cholesky (Chen, Davis, Hager & Rajamanickam
   2008, ACM Trans. Math. Softw. 35(3) 22) through scikit-sparse, ordering ``"amd"``,
-  ``"metis"`` or ``"nesdis"`` (CHOLMOD's nested dissection on METIS bisections).
+  ``"metis"`` or ``"nesdis"`` (CHOLMOD's nested dissection on METIS bisections); with
+  ``inertia=True`` its simplicial LDLᵀ without pivoting (the pivots D give the inertia,
+  as ours do; compiled C, nothing to compile on a first run, but slower to refactor
+  than ours at every size measured: ``pipelines/results/inertia_backends.md``).
 - ``"pardiso"``: MKL PARDISO through pypardiso (Schenk & Gärtner 2004, Future Gener.
   Comput. Syst. 20(3) 475), symmetric positive definite or, with ``indefinite=True``,
   symmetric indefinite with Bunch--Kaufman pivoting; an optional extra.
@@ -191,9 +194,12 @@ class _Cholmod(_Backend):
         ordering = options.get("ordering") or "amd"
         if ordering not in CHOLMOD_ORDERINGS:
             raise SolverError(f"cholmod: unknown ordering {ordering!r}; use one of {', '.join(CHOLMOD_ORDERINGS)}")
+        self.inertia = bool(options.get("inertia"))
         t0 = time.perf_counter()
-        self._f = cholmod.analyze(K, mode="supernodal", ordering_method=ordering)
-        self.method, self.times = f"cholmod-{ordering}", {"analyze": time.perf_counter() - t0}
+        self._f = cholmod.analyze(K, mode="simplicial" if self.inertia else "supernodal", ordering_method=ordering)
+        self.method = f"cholmod-ldl-{ordering}" if self.inertia else f"cholmod-{ordering}"
+        self.times = {"analyze": time.perf_counter() - t0}
+        self.D = None
 
     def factor(self, K):
         from sksparse.cholmod import CholmodNotPositiveDefiniteError
@@ -201,8 +207,22 @@ class _Cholmod(_Backend):
         try:
             self._f.cholesky_inplace(K)
         except CholmodNotPositiveDefiniteError as exc:
-            raise SolverError(f"matrix is not positive definite (CHOLMOD: {exc})") from None
-        return True, None
+            # LDLᵀ: a zero pivot (CHOLMOD reports it as "not positive definite")
+            self.D = None
+            what = "a zero pivot (singular or too indefinite for a factor without pivoting)" if self.inertia \
+                else "matrix is not positive definite"
+            raise SolverError(f"{what} (CHOLMOD: {exc})") from None
+        if not self.inertia:
+            return True, None
+        self.D = self._f.D()
+        if not np.isfinite(self.D).all():
+            raise SolverError("LDLᵀ (CHOLMOD): non-finite pivot")
+        neg = int((self.D <= 0).sum())
+        return neg == 0, neg
+
+    @property
+    def pivots(self):
+        return self.D
 
     def solve(self, b):
         return self._f(b)
@@ -425,8 +445,8 @@ def analyze(K: sp.spmatrix, coords: np.ndarray | None = None, *, dof_node: np.nd
     **options
         ``ordering`` (``"multifrontal"``: "nd" forces nested dissection on any size;
         ``"cholmod"``: :data:`CHOLMOD_ORDERINGS`; ``"superlu"``: "mmd" or "colamd"),
-        ``inertia`` (``"multifrontal"``: the LDLᵀ, whose pivots count the negative
-        eigenvalues), ``indefinite`` (``"pardiso"``: Bunch--Kaufman pivoting),
+        ``inertia`` (``"multifrontal"``: our LDLᵀ, ``"cholmod"``: CHOLMOD's simplicial
+        LDLᵀ; their pivots count the negative eigenvalues), ``indefinite`` (``"pardiso"``: Bunch--Kaufman pivoting),
         ``threads`` and ``leaf`` (nested dissection, :mod:`wovenscan.sparse.multifrontal`).
 
     Returns
