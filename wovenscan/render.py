@@ -185,13 +185,59 @@ def reference_camera(points) -> list:
     return cam
 
 
+class OffscreenRenderer:
+    """One off-screen VTK window reused for many pictures of one size (a context manager).
+
+    Each new window creates an OpenGL context, which costs a good part of what drawing a
+    report's small scene into it costs (``pipelines/results/coldstart_profile.md``). Each
+    picture clears the actors of the last one and sets its camera, so it shows what a
+    fresh window would (rasterisation may differ in a few edge pixels). Pictures with a
+    named view (which zooms the camera) or another size get a window of their own.
+
+    Parameters
+    ----------
+    window : (int, int)
+        Window size in pixels.
+    """
+
+    def __init__(self, window=(900, 700)):
+        self.window = tuple(int(w) for w in window)
+        self._plotter = None
+
+    def __enter__(self) -> "OffscreenRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._plotter is not None:
+            self._plotter.close()
+            self._plotter = None
+
+    def plotter(self):
+        """The window, emptied of the last picture's actors."""
+        if self._plotter is None:
+            self._plotter = _pyvista().Plotter(off_screen=True, window_size=list(self.window))
+            self._plotter.set_background("white")
+        else:
+            self._plotter.clear_actors()
+        return self._plotter
+
+
 def _render_view(points, faces, values, camera, scale: MapScale | None, *, color=None,
-                 extra=None, window=(900, 700)) -> np.ndarray:
+                 extra=None, window=(900, 700), renderer: OffscreenRenderer | None = None) -> np.ndarray:
     """RGB image of the field (or a plain ``color``) from ``camera``; ``extra``: more
-    ``(points, color, point_size)`` clouds drawn on top."""
+    ``(points, color, point_size)`` clouds drawn on top; drawn in ``renderer``'s window
+    where its size matches and the camera is a position (not a named view)."""
     pv = _pyvista()
-    pl = pv.Plotter(off_screen=True, window_size=list(window))
-    pl.set_background("white")
+    named = camera is None or isinstance(camera, str)
+    shared = renderer is not None and not named and tuple(window) == renderer.window
+    if shared:
+        pl = renderer.plotter()
+    else:
+        pl = pv.Plotter(off_screen=True, window_size=list(window))
+        pl.set_background("white")
     mesh, is_mesh = _poly(pv, points, faces)
     kw = dict(show_scalar_bar=False) if values is not None else dict(color=color or "lightgray")
     if values is not None:
@@ -205,14 +251,15 @@ def _render_view(points, faces, values, camera, scale: MapScale | None, *, color
     for pts, col, size in extra or ():
         pl.add_mesh(pv.PolyData(np.asarray(pts, dtype=np.float64)), color=col,
                     render_points_as_spheres=True, point_size=size)
-    if camera is None or isinstance(camera, str):  # a named view of this shape alone
+    if named:  # a named view of this shape alone
         {"iso": pl.view_isometric, "xy": pl.view_xy, "xz": pl.view_xz,
          "yz": pl.view_yz}[camera or "iso"]()
         pl.camera.zoom(1.15)
     else:
         pl.camera_position = camera
     img = pl.screenshot(return_img=True)
-    pl.close()
+    if not shared:
+        pl.close()
     return img
 
 
@@ -235,16 +282,17 @@ def _figure():
 
 
 def render_field_map(points, faces, values, path, *, camera, scale: MapScale, title: str,
-                     window=(900, 700)) -> Path:
+                     window=(900, 700), renderer: OffscreenRenderer | None = None) -> Path:
     """PNG: the field in the given camera, a colour bar with its over-range end and units.
 
     ``camera``: a pyvista ``camera_position`` (shared by a scene's maps) or a named view
-    of this shape alone (``None``/``"iso"``, ``"xy"``, ``"xz"``, ``"yz"``).
+    of this shape alone (``None``/``"iso"``, ``"xy"``, ``"xz"``, ``"yz"``); ``renderer``:
+    an :class:`OffscreenRenderer` to draw in (a scene's maps share one window).
     """
     plt = _figure()
     from matplotlib import colors as mcolors
 
-    img = _render_view(points, faces, values, camera, scale, window=window)
+    img = _render_view(points, faces, values, camera, scale, window=window, renderer=renderer)
     fig = plt.figure(figsize=(7.2, 5.2), dpi=120)
     ax = fig.add_axes([0.0, 0.0, 0.78, 0.92])
     ax.imshow(img)
@@ -262,14 +310,16 @@ def render_field_map(points, faces, values, path, *, camera, scale: MapScale, ti
     return _save(fig, path)
 
 
-def render_overlay(ref_points, ref_faces, scan_points, path, *, camera, title: str) -> Path:
-    """PNG: the registered scan (dark points) over the simulated shape (light surface)."""
+def render_overlay(ref_points, ref_faces, scan_points, path, *, camera, title: str,
+                   renderer: OffscreenRenderer | None = None) -> Path:
+    """PNG: the registered scan (dark points) over the simulated shape (light surface);
+    ``renderer`` as in :func:`render_field_map`."""
     plt = _figure()
     pts = np.asarray(scan_points, dtype=np.float64)
     if len(pts) > 20000:  # a picture, not a measurement: a seeded subset is enough
         pts = pts[np.random.default_rng(0).choice(len(pts), 20000, replace=False)]
     img = _render_view(ref_points, ref_faces, None, camera, None, color="#9ecae1",
-                       extra=[(pts, "#08306b", 2)])
+                       extra=[(pts, "#08306b", 2)], renderer=renderer)
     fig = plt.figure(figsize=(6.0, 5.0), dpi=120)
     ax = fig.add_axes([0.0, 0.0, 1.0, 0.92])
     ax.imshow(img)

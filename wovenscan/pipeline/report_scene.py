@@ -79,7 +79,7 @@ def _lbar(views, inputs) -> float:
     return float(m.get("lbar", np.nan))
 
 
-def _deviation_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
+def _deviation_figures(views, ref, tmp: Path, camera, lbar, fig, renderer) -> list[dict]:
     out = []
     devs = [v for v in views if v.delta_mm is not None]
     if not devs or ref is None:
@@ -90,7 +90,7 @@ def _deviation_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
         fin = np.isfinite(d)
         top = float(np.nanmax(d)) if fin.any() else float("nan")
         p = tmp / "maps" / f"deviation_{_safe(v.name)}.png"
-        fig.render_field_map(ref[0], ref[1], d, p, camera=camera, scale=scale,
+        fig.render_field_map(ref[0], ref[1], d, p, camera=camera, scale=scale, renderer=renderer,
                              title=f"δ: scan “{v.name}” ({v.state}) vs the simulated rest shape")
         n_over = int((d[fin] > scale.vmax).sum())
         cap = (f"Deviation δ per simulated node (reference frame). True max δ = {top:.3g} mm "
@@ -101,7 +101,7 @@ def _deviation_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
     return out
 
 
-def _curvature_figures(views, tmp: Path, camera, fig) -> list[dict]:
+def _curvature_figures(views, tmp: Path, camera, fig, renderer) -> list[dict]:
     out = []
     for v in views:
         if v.points is None:
@@ -113,7 +113,8 @@ def _curvature_figures(views, tmp: Path, camera, fig) -> list[dict]:
         frame = "registered onto the simulation" if v.registered else "in its own frame (not registered)"
         p = tmp / "maps" / f"curvature_{_safe(v.name)}.png"
         fig.render_field_map(v.points, None, v.h_abs, p, camera=camera if v.registered else None,
-                             scale=scale, title=f"|H|: scan “{v.name}” ({v.state}), {frame}")
+                             scale=scale, renderer=renderer,
+                             title=f"|H|: scan “{v.name}” ({v.state}), {frame}")
         fin = np.isfinite(v.h_abs)
         cap = (f"Mean curvature |H| per scan point, {frame}. Colour bar 0 to |H|_yield = "
                f"{hy:.3g} 1/mm; red: above yield ({100 * v.curvature.get('area_fraction_above_yield', np.nan):.2f} % "
@@ -123,7 +124,7 @@ def _curvature_figures(views, tmp: Path, camera, fig) -> list[dict]:
     return out
 
 
-def _other_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
+def _other_figures(views, ref, tmp: Path, camera, lbar, fig, renderer) -> list[dict]:
     out = []
     devs = [v for v in views if v.delta_mm is not None]
     if devs:
@@ -146,7 +147,7 @@ def _other_figures(views, ref, tmp: Path, camera, lbar, fig) -> list[dict]:
         for v in views:
             if v.registered and v.points is not None:
                 p = tmp / "maps" / f"overlay_{_safe(v.name)}.png"
-                fig.render_overlay(ref[0], ref[1], v.points, p, camera=camera,
+                fig.render_overlay(ref[0], ref[1], v.points, p, camera=camera, renderer=renderer,
                                    title=f"scan “{v.name}” ({v.state}) over the simulated rest shape")
                 out.append(_entry(p, tmp, f"overlay, scan “{v.name}” ({v.state})",
                                   "Registered scan points (dark blue) over the simulated rest "
@@ -174,12 +175,12 @@ def scene_figures(inputs: dict, scans: list[dict], tmp: Path) -> list[dict]:
     (tmp / "maps").mkdir(exist_ok=True)
     (tmp / "plots").mkdir(exist_ok=True)
     lbar = _lbar(views, inputs)
-    with RENDER_LOCK:
+    with RENDER_LOCK, fig.OffscreenRenderer() as renderer:  # one window for every map
         anchor = ref[0] if ref is not None else next(v.points for v in views if v.points is not None)
         camera = fig.reference_camera(anchor)
-        out = _deviation_figures(views, ref, tmp, camera, lbar, fig)
-        out += _curvature_figures(views, tmp, camera, fig)
-        out += _other_figures(views, ref, tmp, camera, lbar, fig)
+        out = _deviation_figures(views, ref, tmp, camera, lbar, fig, renderer)
+        out += _curvature_figures(views, tmp, camera, fig, renderer)
+        out += _other_figures(views, ref, tmp, camera, lbar, fig, renderer)
     return out
 
 
