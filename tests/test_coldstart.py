@@ -131,3 +131,27 @@ def test_each_bvh_kernel_is_compiled_for_one_signature(tmp_path):
                        env=_env(NUMBA_CACHE_DIR=tmp_path / "numba-cache"), timeout=600)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "{}"
+
+
+_SOLVER_SIGNATURES = """
+from numba.core.registry import CPUDispatcher
+from wovenscan.geometry import corner_mesh
+from wovenscan.solver import _kernels, sheet_model
+
+model = sheet_model(corner_mesh(3, h=13.0))
+ev = model.evaluate()
+assert ev.K.shape == (3 * model.n_nodes, 3 * model.n_nodes)
+print({name: [str(s) for s in obj.signatures] for name, obj in vars(_kernels).items()
+       if isinstance(obj, CPUDispatcher) and len(obj.signatures) > 1
+       and obj.targetoptions.get("inline") != "always"})
+"""
+
+
+def test_each_solver_kernel_an_energy_evaluation_reaches_is_compiled_once(tmp_path):
+    # helpers called with constant block offsets compiled once per Literal[int] value
+    # (_cross_add six times, _scatter twice: 1.8 s CPU of a first run) before they were
+    # inlined; a kernel with more than one signature is that many compiles per install
+    r = subprocess.run([sys.executable, "-c", _SOLVER_SIGNATURES], capture_output=True, text=True,
+                       env=_env(NUMBA_CACHE_DIR=tmp_path / "numba-cache"), timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "{}"
