@@ -104,9 +104,29 @@ def test_process_says_once_that_it_compiles_and_not_when_the_cache_is_warm(tmp_p
     assert NOTICE not in warm.stderr
 
 
+#: printed after the scripts below: the kernels of a module whose number of compiled
+#: signatures meets ``{LISTED_IF}`` ("!= 1" where the script reaches every kernel, "> 1"
+#: where it reaches some), leaving out helpers inlined at IR level (never compiled alone)
+_PRINT_SIGNATURES = """
+from numba.core.registry import CPUDispatcher
+print({{name: [str(s) for s in obj.signatures] for name, obj in vars({MODULE}).items()
+       if isinstance(obj, CPUDispatcher) and len(obj.signatures) {LISTED_IF}
+       and obj.targetoptions.get("inline") != "always"}})
+"""
+
+
+def _extra_signatures(script: str, module: str, listed_if: str, tmp_path) -> str:
+    """What :data:`_PRINT_SIGNATURES` prints after ``script`` ran in a fresh interpreter
+    on an empty kernel cache (where every kernel it calls is compiled and listed)."""
+    code = script + _PRINT_SIGNATURES.format(MODULE=module, LISTED_IF=listed_if)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=_env(NUMBA_CACHE_DIR=tmp_path / "numba-cache"), timeout=900)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip()
+
+
 _ONE_SIGNATURE = """
 import numpy as np
-from numba.core.registry import CPUDispatcher
 from wovenscan.deviation import MeshDistance, _bvh
 
 t = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
@@ -117,9 +137,6 @@ F += [((i + 1) * 24 + j, i * 24 + (j + 1) % 24, (i + 1) * 24 + (j + 1) % 24)
 q = np.random.default_rng(17).normal(size=(2000, 3)) * 8.0
 for width in (4, 2):
     assert (MeshDistance(V, np.array(F), bvh_width=width).query(q, workers=1).distance >= 0).all()
-print({name: [str(s) for s in obj.signatures] for name, obj in vars(_bvh).items()
-       if isinstance(obj, CPUDispatcher) and len(obj.signatures) != 1
-       and obj.targetoptions.get("inline") != "always"})
 """
 
 
@@ -127,23 +144,16 @@ def test_each_bvh_kernel_is_compiled_for_one_signature(tmp_path):
     # a second specialisation (an int32 index, a literal argument) is a second compile
     # on every fresh install; on a fresh cache (where every kernel called is compiled
     # and listed) the queries of both tree widths reach every kernel once
-    r = subprocess.run([sys.executable, "-c", _ONE_SIGNATURE], capture_output=True, text=True,
-                       env=_env(NUMBA_CACHE_DIR=tmp_path / "numba-cache"), timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "{}"
+    assert _extra_signatures(_ONE_SIGNATURE, "_bvh", "!= 1", tmp_path) == "{}"
 
 
-_SOLVER_SIGNATURES = """
-from numba.core.registry import CPUDispatcher
+_SOLVER_EVALUATION = """
 from wovenscan.geometry import corner_mesh
 from wovenscan.solver import _kernels, sheet_model
 
 model = sheet_model(corner_mesh(3, h=13.0))
 ev = model.evaluate()
 assert ev.K.shape == (3 * model.n_nodes, 3 * model.n_nodes)
-print({name: [str(s) for s in obj.signatures] for name, obj in vars(_kernels).items()
-       if isinstance(obj, CPUDispatcher) and len(obj.signatures) > 1
-       and obj.targetoptions.get("inline") != "always"})
 """
 
 
@@ -151,7 +161,4 @@ def test_each_solver_kernel_an_energy_evaluation_reaches_is_compiled_once(tmp_pa
     # helpers called with constant block offsets compiled once per Literal[int] value
     # (_cross_add six times, _scatter twice: 1.8 s CPU of a first run) before they were
     # inlined; a kernel with more than one signature is that many compiles per install
-    r = subprocess.run([sys.executable, "-c", _SOLVER_SIGNATURES], capture_output=True, text=True,
-                       env=_env(NUMBA_CACHE_DIR=tmp_path / "numba-cache"), timeout=900)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "{}"
+    assert _extra_signatures(_SOLVER_EVALUATION, "_kernels", "> 1", tmp_path) == "{}"
