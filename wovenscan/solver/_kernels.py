@@ -9,7 +9,7 @@ sorting, no temporary ``(m, 3p, 3p)`` arrays). They run serially (the systems th
 Newton iterations solve many times are small; the scatter is a race in parallel).
 
 Index map of the stiffness: element ``e`` of a family with ``p`` nodes owns node-pair
-blocks ``bmap[e, a*p + b]`` (block ids of :class:`~wovenscan.solver.assembly.BlockPattern`);
+blocks ``bmap[e, a*p + b]`` (block ids of :class:`~wovenscan.solver.blockpattern.BlockPattern`);
 entry ``(r, c)`` of block ``q`` sits at ``data[rowpos[q, r] + c]`` (the three columns of a
 block are consecutive in its CSR rows).
 

@@ -11,7 +11,7 @@ A :class:`Model` holds reference coordinates ``x0`` and these element families:
   patch test on any mesh (the default bending of :func:`model_from_mesh`).
 
 :meth:`Model.evaluate` returns energy, internal force and tangent stiffness at a state,
-assembled with a :class:`~wovenscan.solver.assembly.BlockPattern` built once. Two
+assembled with a :class:`~wovenscan.solver.blockpattern.BlockPattern` built once. Two
 backends give the same numbers to round-off: ``numba`` (default) runs one fused compiled
 kernel per family that scatters straight into the CSR ``data`` array through a
 precomputed index map (:mod:`wovenscan.solver._kernels`); ``numpy`` is the vectorized
@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from ..errors import SolverError
 from . import ebst
 from . import elements as el
-from .assembly import BlockPattern
+from .blockpattern import BlockPattern
 
 _CHUNK = 65536
 _BAR_PAIRS = np.array([[0, 1]])

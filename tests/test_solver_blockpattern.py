@@ -7,7 +7,7 @@ import scipy.sparse as sp
 
 from wovenscan.geometry import corner_mesh
 from wovenscan.solver import make_supports, sheet_model
-from wovenscan.solver.assembly import BlockPattern
+from wovenscan.solver.blockpattern import BlockPattern
 from wovenscan.solver.model import mesh_edges
 
 
