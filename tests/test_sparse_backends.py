@@ -109,6 +109,47 @@ def test_checked_solve_falls_back_to_a_fast_peer_first():
     assert info.backend == expect, info
 
 
+def _ill_conditioned_spd(n=300, cond=1e12, seed=3):
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    K = (Q * np.logspace(0, np.log10(cond), n)) @ Q.T
+    return sp.csc_matrix(0.5 * (K + K.T)), rng.normal(size=n)
+
+
+def test_a_stable_factor_of_an_ill_conditioned_matrix_is_accepted():
+    """Condition 1e12: the relative residual of a stable solve is ~1e-6 (above any fixed
+    bound), its backward error ~1e-16; the checked solve keeps its first factor."""
+    K, b = _ill_conditioned_spd()
+    x, info = sparse.solve(K, b, info=True)
+    assert info.residual > 1e-8 and not info.tried, info
+    r = b - K @ x
+    eta = np.abs(r).max() / (abs(K).sum(1).max() * np.abs(x).max() + np.abs(b).max())
+    assert eta < 1e-13
+
+
+def test_iterative_refinement_repairs_a_nearby_factor_and_stops_on_a_wrong_one():
+    """A factor of K(1 + 1e-6 noise) leaves a backward error ~1e-6; two refinement steps
+    bring it under the bound. With the factor of I the iteration does not contract and
+    stops instead of being accepted."""
+    K, b = _ill_conditioned_spd(cond=1e3)
+    rng = np.random.default_rng(4)
+    Kp = K.copy()
+    Kp.data *= 1.0 + 1e-6 * rng.standard_normal(Kp.nnz)
+    Kp = (0.5 * (Kp + Kp.T)).tocsc()
+    fac = sparse.analyze(Kp, backend="superlu", ordering="mmd")
+    fac.factor(Kp)
+    knorm = float(abs(K).sum(1).max())
+    x0 = fac.solve(b)
+    eta0 = sparse.direct._backward_error(K, x0, b, b - K @ x0, knorm)
+    x, eta = sparse.direct._refined(fac, K, b, x0, knorm)
+    assert eta0 > 1e-8 > eta
+    eye = sp.identity(K.shape[0], format="csc")
+    wrong = sparse.analyze(eye, backend="superlu", ordering="mmd")
+    wrong.factor(eye)
+    _, eta_w = sparse.direct._refined(wrong, K, b, wrong.solve(b), knorm)
+    assert eta_w > 1e-3
+
+
 @pytest.mark.parametrize("backend", INSTALLED)
 def test_every_backend_gives_the_same_k0(backend, bi3_system):
     """K_0 of a woven Bi3 (axial disc load) through each backend equals ours to 1e-9."""

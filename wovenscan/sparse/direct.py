@@ -1,16 +1,17 @@
 """One-shot direct solves with a residual check and a fallback chain.
 
-:func:`solve` factorises K once and checks ‖K x − b‖/‖b‖; where the factorisation
-fails (not positive definite, singular) or the residual exceeds
+:func:`solve` factorises K once and checks the backward error of the solution, with up
+to :data:`REFINE_STEPS` steps of iterative refinement; where the factorisation fails
+(not positive definite, singular) or the refined backward error still exceeds
 :data:`RESIDUAL_RTOL`, the next factorisation of the chain is tried. The chain starts
 with the backend asked for (:mod:`wovenscan.sparse.backends`), by default ours: the
 nested-dissection multifrontal Cholesky where node coordinates are given and K has
 :data:`~wovenscan.sparse.backends.ND_MIN_DOFS` rows or more (the fastest measured there,
-``pipelines/results/solver_peers.md``), else SuperLU in symmetric mode; and goes on with the fastest factorisations that can take a matrix the first
-refused: PARDISO's symmetric indefinite factorisation (where installed), CHOLMOD's
-supernodal Cholesky (where installed, unless the matrix was found indefinite), SuperLU
-with diagonal pivots, and last SuperLU with partial pivoting (indefinite tangents near
-limit points).
+``pipelines/results/solver_peers.md``), else SuperLU in symmetric mode; and goes on
+with the fastest factorisations that can take a matrix the first refused: PARDISO's
+symmetric indefinite factorisation (where installed), CHOLMOD's supernodal Cholesky (where installed, unless the matrix
+was found indefinite), SuperLU with diagonal pivots, and last SuperLU with partial
+pivoting (indefinite tangents near limit points).
 
 :func:`factorize` / :class:`Factor` are the single factorisations of the chain by
 their ordering names ("nd", "mmd", "colamd").
@@ -29,9 +30,17 @@ from . import backends as bk
 from .multifrontal import _csc
 from .ordering import LEAF_NODES
 
-#: relative residual ‖K x − b‖/‖b‖ above which a factor is rejected (a factor without
-#: pivoting of an ill-conditioned or indefinite K; rounding alone stays orders below)
+#: normwise backward error ‖K x − b‖∞ / (‖K‖∞ ‖x‖∞ + ‖b‖∞) (Rigal & Gaches 1967; Higham
+#: 2002, Thm 7.1) above which a factor is rejected: a stable factorisation stays near the
+#: unit round-off whatever the conditioning, so only an unstable factor (LDLᵀ without
+#: pivoting of an indefinite K) or a wrong one exceeds it. The relative residual
+#: ‖K x − b‖/‖b‖ is no such test: it grows with the condition number (a thin plate's
+#: membrane/bending ratio ~ (L/t)² puts every backend near 1e-8)
 RESIDUAL_RTOL = 1e-8
+#: steps of iterative refinement (x += K̃⁻¹(b − K x), Wilkinson 1963; Higham 2002, ch. 12)
+#: before a factor whose backward error exceeds :data:`RESIDUAL_RTOL` is rejected: they
+#: repair a factor that is stable enough to contract (a small pivot growth)
+REFINE_STEPS = 2
 
 
 @dataclass
@@ -216,6 +225,7 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
     first = _resolve_ordering(ordering, Kc.shape[0], coords, dof_node)
     chain = _chain(first, backend)
     bn = max(float(np.linalg.norm(b)), 1e-300)
+    knorm = float(abs(Kc).sum(axis=1).max()) if Kc.nnz else 0.0        # ‖K‖∞
     tried = []
     for k, step in enumerate(chain):
         last = k == len(chain) - 1
@@ -234,13 +244,38 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
                 raise SolverError("stiffness matrix is singular (non-finite solution); check the supports")
             tried.append(f"{step}: non-finite solution")
             continue
-        res = float(np.linalg.norm(Kc @ x - b)) / bn
-        if res > RESIDUAL_RTOL and not last:
-            tried.append(f"{step}: residual {res:.2e} > {RESIDUAL_RTOL:g}")
+        x, eta = _refined(fac, Kc, b, x, knorm)
+        if eta > RESIDUAL_RTOL and not last:
+            tried.append(f"{step}: backward error {eta:.2e} > {RESIDUAL_RTOL:g}")
             continue
+        res = float(np.linalg.norm(Kc @ x - b)) / bn
         if info:
             return x, SolveInfo(fac.info.method, res, tried, fac.info.fill, _legacy_times(fac.info), fac.backend)
         return x
+
+
+def _backward_error(K, x, b, r, knorm) -> float:
+    """Normwise backward error ‖r‖∞ / (‖K‖∞ ‖x‖∞ + ‖b‖∞) of x (r = b − K x)."""
+    den = knorm * float(np.abs(x).max(initial=0.0)) + float(np.abs(b).max(initial=0.0))
+    return float(np.abs(r).max(initial=0.0)) / max(den, 1e-300)
+
+
+def _refined(fac, K, b, x, knorm):
+    """x after up to :data:`REFINE_STEPS` steps of iterative refinement while its backward
+    error exceeds :data:`RESIDUAL_RTOL`, and that backward error. A step that does not
+    lower it (a factor too far from K to contract) ends the refinement."""
+    r = b - K @ x
+    eta = _backward_error(K, x, b, r, knorm)
+    for _ in range(REFINE_STEPS):
+        if eta <= RESIDUAL_RTOL:
+            break
+        x_new = x + fac.solve(r)
+        r_new = b - K @ x_new
+        eta_new = _backward_error(K, x_new, b, r_new, knorm)
+        if not eta_new < eta:
+            break
+        x, r, eta = x_new, r_new, eta_new
+    return x, eta
 
 
 def _legacy_times(fi: bk.FactorInfo) -> dict:

@@ -1,0 +1,112 @@
+#!/usr/bin/env python
+"""Where our Cholesky refuses a matrix: the cost of the path the checked solve takes.
+
+For the simply supported plate (membrane + plate bending, clamped edges) on Delaunay
+meshes of n x n cells, K is SPD and K − σI (σ between its two lowest eigenvalues) is
+indefinite with one negative eigenvalue, as a tangent past a limit point. The table
+gives the CPU seconds (analyse + factor + solve, kernels compiled beforehand) of:
+our nested-dissection Cholesky on K; the checked solve (:func:`wovenscan.sparse.solve`)
+on K and on K − σI, with the backend it kept (the failed Cholesky included); and each installed peer's indefinite path
+on K − σI (PARDISO's Bunch--Kaufman, SuperLU). Ratios are to our Cholesky on K.
+
+Usage: ``python pipelines/bench_solver_fallback.py [--sizes 50 100 200]``.
+Writes ``pipelines/results/solver_fallback.{md,csv}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+RESULTS = ROOT / "pipelines" / "results"
+
+from wovenscan import sparse  # noqa: E402
+from wovenscan.solver.model import model_from_mesh  # noqa: E402
+from wovenscan.solver.testmeshes import plate_mesh  # noqa: E402
+
+
+def plate_system(n: int):
+    """Reduced SS-plate stiffness (clamped edge nodes), its node coordinates and DOF nodes."""
+    uv, faces = plate_mesh("delaunay", n)
+    x = np.column_stack([uv, np.zeros(len(uv))])
+    edge = (uv[:, 0] <= 0) | (uv[:, 0] >= 1) | (uv[:, 1] <= 0) | (uv[:, 1] >= 1)
+    K = model_from_mesh(x, faces, uv[faces], E=1.0e4, nu=0.3, h_membrane=0.01, bending="plate").evaluate().K
+    free = np.ones(3 * len(x), bool)
+    free[3 * np.flatnonzero(edge)[:, None] + np.arange(3)] = False
+    idx = np.flatnonzero(free)
+    return K.tocsr()[idx][:, idx].tocsc(), x, idx // 3
+
+
+def _cpu(fn):
+    t0 = time.process_time()
+    out = fn()
+    return time.process_time() - t0, out
+
+
+def _direct(K, b, x, dn, **kw):
+    fac = sparse.analyze(K, x, dof_node=dn, **kw)
+    fac.factor(K)
+    return fac.solve(b)
+
+
+def row(n: int) -> dict:
+    K, x, dn = plate_system(n)
+    lam = np.sort(spl.eigsh(K, k=2, sigma=0, which="LM", return_eigenvectors=False))
+    Ki = (K - 0.5 * (lam[0] + lam[1]) * sp.identity(K.shape[0])).tocsc()
+    b = np.ones(K.shape[0])
+    r = {"cells": n, "nodes": len(x), "dofs": K.shape[0]}
+    r["ours_spd_s"], _ = _cpu(lambda: _direct(K, b, x, dn, backend="multifrontal", ordering="nd"))
+    r["checked_spd_s"], (_, info) = _cpu(lambda: sparse.solve(K, b, coords=x, dof_node=dn, info=True))
+    r["checked_spd_kept"] = info.method
+    r["checked_indef_s"], (_, info) = _cpu(lambda: sparse.solve(Ki, b, coords=x, dof_node=dn, info=True))
+    r["checked_indef_kept"] = info.method
+    if "pardiso" in sparse.available_backends():
+        r["pardiso_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="pardiso", indefinite=True))
+    r["superlu_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="superlu", ordering="mmd"))
+    return r
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 200], help="cells per side")
+    args = ap.parse_args(argv)
+    row(12)                                              # compile the kernels outside the timings
+    rows = []
+    for n in args.sizes:
+        rows.append(row(n))
+        print(rows[-1], flush=True)
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / "solver_fallback.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["# Where our Cholesky refuses: the path the checked solve takes", "",
+             "`python pipelines/bench_solver_fallback.py` (SS plate on Delaunay meshes; CPU seconds of analyse + "
+             "factor + solve; K − σI has one negative eigenvalue; ratios to our Cholesky on K; 2-core machine "
+             "shared by other sessions while this ran).", "",
+             "| nodes | DOFs | ours, K | checked, K (kept) | checked, K − σI (kept) | ratio | PARDISO, K − σI | ratio "
+             "| SuperLU, K − σI | ratio |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        base = r["ours_spd_s"]
+        par = r.get("pardiso_indef_s")
+        lines.append(f"| {r['nodes']} | {r['dofs']} | {base:.2f} | {r['checked_spd_s']:.2f} ({r['checked_spd_kept']}) "
+                     f"| {r['checked_indef_s']:.2f} ({r['checked_indef_kept']}) | {r['checked_indef_s'] / base:.2f} "
+                     f"| {'' if par is None else f'{par:.2f}'} | {'' if par is None else f'{par / base:.2f}'} "
+                     f"| {r['superlu_indef_s']:.2f} | {r['superlu_indef_s'] / base:.2f} |")
+    (RESULTS / "solver_fallback.md").write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
