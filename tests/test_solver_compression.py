@@ -164,3 +164,65 @@ def test_a_path_that_cannot_continue_stops_with_its_reason_and_last_converged_st
     assert "step cutting exhausted" in r.reason
     assert r.last_converged_mm == r.displacement_mm[-1] < 0.3
     assert np.isnan(r.permanent_set_mm)
+
+
+# ------------------------------------------------- path-following cost (issue 15 speed)
+def _dome(n=10, height=1.0, L=20.0):
+    """A shallow spherical cap on a square, its outer ring of cells clamped, the top plate on its
+    crown: a smooth path (no limit point below Δ = height / 4) with a 3-D shell model."""
+    uv, faces = plate_mesh("alternating", n, n, Lx=L, Ly=L)
+    c = uv - 0.5 * L
+    z = height * (1 - (c ** 2).sum(1) / (0.5 * L) ** 2)
+    x0 = np.c_[uv, z]
+    model = model_from_mesh(x0, faces, None, E=1000.0, nu=0.3, h_membrane=0.2, bending="ebst",
+                            stress_free=True)
+    band = L / n + 1e-9  # the outer ring of cells: a jaw holds whole faces (a clamped slope)
+    edge = np.flatnonzero((uv.min(1) < band) | (uv.max(1) > L - band))
+    jaws = jaws_from_regions({"rim": edge}, x=x0, faces=faces)
+    return CompressionSetup(model, jaws, RigidPlate(float(z.max()), -1), None)
+
+
+def test_one_symbolic_analysis_serves_the_whole_path_and_every_contact_set():
+    """The contact DOFs are held by identity rows on one sparsity pattern, so the LDLᵀ
+    ordering and symbolic analysis are made once per model, whatever the active sets."""
+    import wovenscan.sparse as sparse
+
+    calls = []
+    orig = sparse.analyze
+
+    def counting(*a, **k):
+        calls.append(1)
+        return orig(*a, **k)
+
+    setup = _dome()
+    sparse.analyze = counting
+    try:
+        r = compression_path(setup, 0.25, steps=5)
+    finally:
+        sparse.analyze = orig
+    assert r.converged, r.reason
+    assert r.contact_top.max() > 1  # the contact patch grew beyond the crown node
+    assert len(calls) == 1 and r.symbolic == 1
+    assert r.factorizations >= r.iterations.sum()
+
+
+def test_tangent_predictor_keeps_the_converged_state_and_saves_iterations():
+    """The Euler predictor only changes where Newton starts: a step of the plate from an
+    equilibrium ends in the same state to the Newton tolerance, in no more iterations
+    than a start with the contact nodes alone moved onto the plate."""
+    from wovenscan.solver.contact import ContactSolver
+
+    setup = _dome()
+    sup = setup.clamps.supports(setup.model.n_nodes)
+    out = []
+    for predictor in (True, False):
+        solver = ContactSolver(setup.model, sup, predictor=predictor)
+        r0 = solver.solve([setup.top.moved(-0.05)])
+        r1 = solver.solve([setup.top.moved(-0.2)], u0=r0.u, active0=r0.active)
+        assert r0.converged and r1.converged
+        out.append(r1)
+    a, b = out
+    assert [list(x) for x in a.active] == [list(x) for x in b.active] and a.n_contact > 1
+    assert a.plate_force[0] == pytest.approx(b.plate_force[0], rel=1e-7)
+    assert np.allclose(a.u, b.u, atol=1e-8 * np.abs(a.u).max())
+    assert a.iterations <= b.iterations

@@ -66,3 +66,25 @@ def test_cli_writes_the_path_and_refuses_bad_input(tmp_path):
     (mine / "notes.txt").write_text("keep")
     p = _run("--h", str(H_MESH), "--to", "0.1", "--out", str(mine))
     assert p.returncode == 2 and (mine / "notes.txt").read_text() == "keep"
+
+
+def test_every_state_of_the_woven_path_is_a_stable_equilibrium(bi3):
+    """Energy descent with an inertia-certified (positive definite) step: the path's
+    states are minima of the potential, with the contact nodes held (no negative pivot
+    of the tangent's LDLᵀ), on loading and unloading -- a Newton step on an indefinite
+    tangent could end on a saddle (an unstable equilibrium no test would hold)."""
+    from wovenscan.solver.contact import ContactSolver
+
+    sheet, rest = bi3
+    setup = corner_compression_setup(sheet, rest=rest, clamp_radius=CLAMP_R)
+    at = [0.5, 1.0, 1.5, 2.0]
+    r = compression_path(setup, 2.0, steps=4, unload=True, shapes_at=at)
+    assert r.converged, r.reason
+    sup = setup.clamps.supports(setup.model.n_nodes)
+    check = ContactSolver(setup.model, sup)
+    cand = ~sup.fixed[:, 2]
+    assert len(r.shapes) == 7
+    for (d, branch), x in r.shapes.items():
+        plates = [setup.top.moved(-d), setup.bottom]
+        active = [np.flatnonzero(cand & (np.abs(p.gap(x)) <= 1e-9)) for p in plates]
+        assert check.negative_pivots((x - setup.model.x0).reshape(-1), active) == 0, (d, branch)

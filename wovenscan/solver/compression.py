@@ -103,6 +103,9 @@ class CompressionResult:
         Steps accepted at the smallest size with an energy balance still off (a
         snap-through: the released energy is the gap between work and stored +
         dissipated energy).
+    factorizations, symbolic : int
+        Numeric LDLᵀ factorisations (shifted retries included) and symbolic analyses of
+        the whole path, failed and rejected steps included.
     """
 
     displacement_mm: np.ndarray
@@ -127,6 +130,8 @@ class CompressionResult:
     jumps: int = 0
     forming_work_Nmm: float = 0.0
     x_initial: np.ndarray | None = None
+    factorizations: int = 0
+    symbolic: int = 0
 
     def to_dict(self) -> dict:
         """JSON-ready arrays and scalars (shapes excluded)."""
@@ -138,7 +143,8 @@ class CompressionResult:
                 "n_yielding": self.n_yielding.tolist(), "converged": self.converged, "reason": self.reason,
                 "last_converged_mm": self.last_converged_mm, "permanent_set_mm": self.permanent_set_mm,
                 "time_s": self.time_s, "cuts": self.cuts, "jumps": self.jumps,
-                "forming_work_Nmm": self.forming_work_Nmm}
+                "forming_work_Nmm": self.forming_work_Nmm, "factorizations": self.factorizations,
+                "symbolic_analyses": self.symbolic}
 
 
 def _schedule(to: float, unload: bool, steps: int, extra=()) -> list:
@@ -152,7 +158,8 @@ def _schedule(to: float, unload: bool, steps: int, extra=()) -> list:
 
 
 def compression_path(setup: CompressionSetup, to: float, *, unload: bool = True, steps: int = 20,
-                     plastic=None, shapes_at=(), max_cuts: int = 12, tol: Tolerances = TOL) -> CompressionResult:
+                     plastic=None, shapes_at=(), max_cuts: int = 12, predictor: bool = True,
+                     tol: Tolerances = TOL) -> CompressionResult:
     """Drive the top plate 0 → ``to`` (→ 0) by displacement control (module docstring).
 
     Parameters
@@ -168,6 +175,11 @@ def compression_path(setup: CompressionSetup, to: float, *, unload: bool = True,
         Elastic--plastic bending (its model must be ``setup.model``).
     shapes_at : iterable of float
         Δ (mm) at which the positions are kept, on every branch passing them.
+    max_cuts : int
+        Halvings of the scheduled step before the path stops.
+    predictor : bool
+        Start each step's Newton iterations from the tangent predictor
+        (:meth:`~wovenscan.solver.contact.ContactSolver`, ``predictor``).
     tol : Tolerances
 
     Returns
@@ -184,7 +196,7 @@ def compression_path(setup: CompressionSetup, to: float, *, unload: bool = True,
         raise SolverError("compression: the plastic state belongs to another model")
     t0 = time.perf_counter()
     model = setup.model
-    solver = ContactSolver(model, setup.clamps.supports(model.n_nodes, fix=setup.fix), tol=tol)
+    solver = ContactSolver(model, setup.clamps.supports(model.n_nodes, fix=setup.fix), tol=tol, predictor=predictor)
     run = _PathRun(setup, solver, plastic, tol, [float(s) for s in shapes_at])
     ok, reason = run.start()
     if ok:
@@ -198,6 +210,15 @@ ENERGY_RTOL = 0.01
 #: at most this many halvings of a step for the energy balance alone (a step still off
 #: after them is accepted as a jump): a snap cannot be resolved by smaller steps
 ENERGY_CUTS = 4
+#: a step of more Newton iterations than this does not grow the increment
+EASY_ITERATIONS = 8
+
+
+def _step_factor(q: float, lo: float, hi: float) -> float:
+    """Increment scale for a relative energy-balance error q of a step (O(h³) error), a
+    safety factor 0.8 below the tolerance, clipped to [lo, hi]."""
+    f = hi if q <= 0 else 0.8 * (ENERGY_RTOL / q) ** (1.0 / 3.0)
+    return float(min(max(f, lo), hi))
 
 
 class _PathRun:
@@ -303,40 +324,49 @@ class _PathRun:
         return abs(dw - de - dd), scale
 
     def follow(self, schedule, max_cuts):
-        """Step to every target; a step that fails, or whose energy balance is off by more
-        than ``ENERGY_RTOL`` (a limit point or snap inside it), is halved. A step that is
-        still off at the smallest size is a jump (snap-through): accepted and counted."""
-        min_cut = 2 ** min(max_cuts, ENERGY_CUTS)
+        """Step to every target with an adaptive increment h (mm), carried from target to
+        target. A step that fails is halved; a step whose energy balance is off by more
+        than ``ENERGY_RTOL`` (a limit point or snap inside it, or a step too long for the
+        trapezoid rule) is cut, and after an accepted step h is scaled by
+        ``(ENERGY_RTOL / e)^(1/3)`` (e the relative balance error: the trapezoid rule's
+        error is O(h³)), within [1/4, 2] and up to the scheduled step, and not grown
+        after a step of more than ``EASY_ITERATIONS`` Newton iterations. A step of at
+        most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off is a jump
+        (snap-through): accepted and counted -- the snap's location is resolved to that
+        length, whatever the distance left to the target."""
+        h_max = max((abs(b - a) for (a, _), (b, _) in zip([(0.0, "")] + schedule[:-1], schedule)), default=0.0)
+        h, h_jump, h_min = h_max, h_max / 2 ** ENERGY_CUTS, h_max / 2 ** max_cuts
         for target, branch in schedule:
-            cuts = 0
             while abs(self.delta - target) > 1e-12 * max(1.0, abs(target)):
-                step = target - self.delta
-                trial = self.delta + step / (2 ** cuts)
+                left = target - self.delta
+                trial = target if abs(left) <= h * (1 + 1e-9) else self.delta + np.sign(left) * h
+                step = abs(trial - self.delta)
                 r, info = self._solve(trial)
-                smallest = 2 ** cuts >= min_cut
-                if r is not None and not smallest:
+                smallest = step <= h_jump * (1 + 1e-9)
+                q = 0.0
+                if r is not None:
                     err, scale = self._energy_error(trial, r)
-                    if err > ENERGY_RTOL * scale:
+                    q = err / scale
+                    if q > ENERGY_RTOL and not smallest:
                         r, info = None, f"energy balance of the step off by {err:.3g} N·mm"
                 if r is None:
                     if self.plastic is not None:
                         self.plastic.rollback()
-                    cuts += 1
                     self.cuts += 1
-                    if cuts > max_cuts:
+                    h = step * (_step_factor(q, 0.25, 0.5) if q > 0 else 0.5)
+                    if h < h_min * (1 - 1e-9):
                         return False, (f"step cutting exhausted at Δ = {self.delta:.6g} mm towards "
                                        f"{target:.6g} mm: {info}")
                     continue
-                if smallest:
-                    err, scale = self._energy_error(trial, r)
-                    if err > ENERGY_RTOL * scale:
-                        self.jumps += 1
+                self.jumps += int(q > ENERGY_RTOL)
                 if self.plastic is not None:
                     self.plastic.commit()
                 self.u, self.active, self.delta = r.u, r.active, trial
                 self._record(trial, r, info)
                 self._keep(trial, branch, r.x)
-                cuts = max(cuts - 1, 0)
+                grow = _step_factor(q, 0.25, 2.0 if info[0] <= EASY_ITERATIONS else 1.0)
+                if step >= h * (1 - 1e-9) or grow < 1:
+                    h = min(max(step * grow, h_min), h_max)
         return True, "converged"
 
     def result(self, ok, reason, unload, elapsed) -> CompressionResult:
@@ -353,7 +383,8 @@ class _PathRun:
             n_yielding=arr("ny", np.int64), converged=bool(ok), reason=reason, last_converged_mm=float(self.delta),
             shapes=self.shapes, x_final=x, permanent_set_mm=pset, time_s=float(elapsed), cuts=int(self.cuts),
             jumps=int(self.jumps), forming_work_Nmm=float(self.forming_work),
-            x_initial=getattr(self, "x_initial", None))
+            x_initial=getattr(self, "x_initial", None), factorizations=int(self.solver.stats.factorizations),
+            symbolic=int(self.solver.stats.symbolic))
 
 
 # ============================================================================ corners

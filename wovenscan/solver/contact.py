@@ -27,6 +27,13 @@ Method: exact active set
     (``K_ii = 1``, residual 0), which is the same linear system as elimination but
     keeps one sparsity pattern for every active set, so the LDLᵀ symbolic analysis of
     :mod:`wovenscan.solver.solve` is done once per model.
+
+Equilibrium of one active set
+    Energy minimisation by the modified Newton method of
+    :func:`wovenscan.solver.solve._modified_newton` (shifted LDLᵀ whose pivots certify a
+    descent direction, Armijo line search, chord steps with the kept factor), started
+    from the tangent (Euler) predictor of the change of the held values
+    (:meth:`_ContactSystem.predict`) where that lowers the potential.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ import numpy as np
 from ..errors import SolverError
 from ..tolerances import TOL, Tolerances
 from .model import Model
-from .solve import Supports, _newton_at, _ref_length, _System
+from .solve import NewtonStats, Supports, _modified_newton, _ref_length, _ShiftedLDL, _System
 
 
 @dataclass(frozen=True)
@@ -156,12 +163,12 @@ class _ContactSystem(_System):
             raise SolverError("contact: a contact node is also clamped")
         mark = np.zeros(len(self.free), bool)
         mark[loc] = True
-        self.active_dofs = dofs
+        self.active_dofs, self.active_loc = dofs, loc
         self._zero = np.flatnonzero(mark[self._rows] | mark[self._cols])
         self._diag = self._zero[self._rows[self._zero] == self._cols[self._zero]]
 
-    def eval(self, u, lam, stiffness=True, split=False):
-        ev, g, K, pot = super().eval(u, lam, stiffness, split)
+    def _hold(self, g, K):
+        """Zero the residual of the held DOFs and make their rows and columns identity."""
         if len(self.active_dofs):
             self.raw_force = g[self.active_dofs].copy()
             g = g.copy()
@@ -169,7 +176,39 @@ class _ContactSystem(_System):
             if K is not None:
                 K.data[self._zero] = 0.0
                 K.data[self._diag] = 1.0
-        return ev, g, K, pot
+        return g
+
+    def eval(self, u, lam, stiffness=True, split=False):
+        ev, g, K, pot = super().eval(u, lam, stiffness, split)
+        return ev, self._hold(g, K), K, pot
+
+    def predict(self, u, target, stats: NewtonStats):
+        """Tangent predictor of a change of the held values.
+
+        ``u`` is a state (usually the equilibrium of the previous plate positions or
+        active set) and ``target`` (k,) the new values of ``active_dofs``. The step is the
+        Newton step linearised at ``u`` with the held increment d_c on the right-hand
+        side, K_ff d_f = −(g_f + K_fc d_c), i.e. the Euler predictor of displacement
+        control (Crisfield 1991, Non-linear Finite Element Analysis of Solids and
+        Structures, vol. 1, §9.3), instead of a Newton start from ``u`` with the held
+        nodes alone moved (a local kink at the contact nodes that the first tangent
+        cannot represent). Returns the predicted state, or None where the tangent at
+        ``u`` is not positive definite (no stable linearisation to follow).
+        """
+        ev, g, K, _ = _System.eval(self, u, 0.0)
+        stats.evaluations += 1
+        stats.iterations += 1
+        dc = np.zeros(self.model.n_dof)
+        dc[self.active_dofs] = target - u[self.active_dofs]
+        b = -(g[self.free] + K.tocsr() @ dc[self.free])
+        b[self.active_loc] = 0.0
+        self._hold(g, K)
+        du, pd = _ShiftedLDL(self, K, stats).solve(K, b, 0.0)
+        if du is None or not pd:
+            return None
+        un = u + dc
+        un[self.free] += du
+        return un
 
 
 class ContactSolver:
@@ -188,10 +227,19 @@ class ContactSolver:
         Newton iterations per active-set pass (default ``tol.newton_max_iter``).
     max_passes : int
         Active-set passes before the solve gives up.
+    predictor : bool
+        Start every active-set pass from the tangent predictor of the held values
+        (:meth:`_ContactSystem.predict`) where it lowers the potential.
+
+    Attributes
+    ----------
+    stats : NewtonStats
+        Newton iterations, factorisations, evaluations and symbolic analyses of every
+        solve so far (the analysis of the one sparsity pattern is made once).
     """
 
     def __init__(self, model: Model, supports: Supports, *, tol: Tolerances = TOL, max_iter: int | None = None,
-                 max_passes: int = 60):
+                 max_passes: int = 60, predictor: bool = True):
         if np.any(supports.value != 0):
             raise SolverError("contact: supports with prescribed non-zero values are not supported; "
                               "move a plate instead")
@@ -201,6 +249,8 @@ class ContactSolver:
         self.sys = _ContactSystem(model, supports)
         self.candidates = ~supports.fixed[:, 2]  # a node whose z is held never enters contact
         self.ref = _ref_length(model)
+        self.predictor = bool(predictor)
+        self.stats = NewtonStats()
 
     # ------------------------------------------------------------------------------
     def solve(self, plates, u0=None, active0=None, fscale: float | None = None) -> ContactResult:
@@ -245,6 +295,19 @@ class ContactSolver:
         return self._result(u, plates, active, False, f"active set did not settle in {self.max_passes} passes",
                             iters, self.max_passes)
 
+    def negative_pivots(self, u, active) -> int:
+        """Negative eigenvalues of the tangent at ``u`` with the contact nodes ``active``
+        (list per plate) held: 0 at a stable equilibrium (Sylvester's law of inertia on
+        the LDLᵀ pivots; the held DOFs' identity rows add positive pivots only)."""
+        dofs = np.sort(np.concatenate([3 * np.asarray(a, np.int64) + 2 for a in active] or [np.zeros(0, np.int64)]))
+        self.sys.set_active(dofs)
+        _, _, K, _ = self.sys.eval(np.asarray(u, float).reshape(-1), 0.0)
+        fac = _ShiftedLDL(self.sys, K, self.stats)
+        d, _ = fac.solve(K, np.zeros(K.shape[0]), 0.0)
+        if d is None:
+            raise SolverError("contact: the tangent could not be factorised (singular) at this state")
+        return int((fac.fac.pivots <= 0).sum())
+
     @staticmethod
     def _count(active) -> int:
         return int(sum(len(a) for a in active))
@@ -268,11 +331,21 @@ class ContactSolver:
             _, g, _, _ = _System.eval(sys, trial, 0.0, stiffness=False)
             fscale = float(np.linalg.norm(g[dofs])) + float(np.linalg.norm(g[sys.fixed]))
         fscale = max(fscale, self.tol.force_floor)
-        # energy descent: every accepted Newton step lowers the potential, so a released node
-        # settles in a stable state (a minimum), never on an unstable equilibrium nearby
-        un, ok, it, reason = _newton_at(sys, trial, 0.0, self.tol, self.max_iter, True, history, fscale=fscale,
-                                        energy_descent=True)
-        return un, ok, it, reason, fscale
+        stats, predicted = self.stats, 0
+        if self.predictor:
+            pred = sys.predict(u, vals[order], stats)
+            if pred is not None and self._potential(pred) <= self._potential(trial):
+                trial, predicted = pred, 1
+        # energy descent (shifted, inertia-checked LDLᵀ with line search and chord steps):
+        # every accepted step lowers the potential, so a released node settles in a
+        # stable state (a minimum), never on an unstable equilibrium nearby
+        un, ok, it, reason = _modified_newton(sys, trial, self.tol, self.max_iter, history, fscale, stats)
+        return un, ok, it + predicted, reason, fscale
+
+    def _potential(self, u) -> float:
+        _, _, _, pot = _System.eval(self.sys, u, 0.0, stiffness=False)
+        self.stats.evaluations += 1
+        return float(pot) if np.isfinite(pot) else np.inf
 
     def _forces(self, u):
         _, g, _, _ = _System.eval(self.sys, u, 0.0, stiffness=False)
