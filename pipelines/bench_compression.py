@@ -1,12 +1,17 @@
 """Benchmark: the compression test's load-unload path on a woven Bi3 against mesh size.
 
-    PYTHONPATH=. python pipelines/bench_compression.py [--h 10 5 2.5] [--to 10] [--steps 10]
+    PYTHONPATH=. python pipelines/bench_compression.py [--h 10 5 2.5] [--to 10] [--steps 10] [--label NAME]
+
+With ``PYTHONPATH`` at another checkout (e.g. a ``git worktree`` of an older commit) the
+same script measures that code, for ratios in one sitting (``--label old --append``).
 
 For each mesh size: the rest shape (self-morphing, timed apart), then the plate path
 0 → Δ → 0 with contact (:func:`wovenscan.solver.compression.compression_path`, elastic).
 Prints and saves (``pipelines/results/compression.{csv,md}``) nodes, accepted steps,
-cuts, jumps, Newton iterations, path time, time per iteration, peak force and k0_fit
-(the same fit as measured records, over Δ ≤ 10 mm).
+cuts, jumps, Newton iterations, numeric factorisations and symbolic analyses (where the
+code records them), path wall and CPU time (``time.process_time``: the machine is
+shared), CPU time per iteration, peak force and k0_fit (the same fit as measured
+records, over Δ ≤ 10 mm).
 """
 
 from __future__ import annotations
@@ -25,27 +30,33 @@ from wovenscan.solver.compression import compression_path, corner_compression_se
 from wovenscan.solver.corner import rest_shape
 
 OUT = Path(__file__).parent / "results"
-FIELDS = ["h_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps", "newton_iterations",
-          "path_s", "ms_per_iteration", "peak_force_N", "k0_fit_N_per_mm", "work_minus_stored_Nmm", "reason"]
+FIELDS = ["code", "h_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps", "newton_iterations",
+          "factorizations", "symbolic", "path_s", "path_cpu_s", "cpu_ms_per_iteration", "peak_force_N",
+          "k0_fit_N_per_mm", "work_minus_stored_Nmm", "permanent_set_mm", "reason"]
 
 
-def one(h: float, to: float, steps: int) -> dict:
+def one(h: float, to: float, steps: int, label: str = "") -> dict:
     sheet = corner_mesh(3, h=h, woven=True)
     t0 = time.perf_counter()
     rest = rest_shape(sheet)
     t_rest = time.perf_counter() - t0
     clamp = max(6.5, 1.3 * h)  # the paper-scale jaw (0.1 L̄), widened to hold whole faces on coarse meshes
     setup = corner_compression_setup(sheet, rest=rest, clamp_radius=clamp)
+    c0 = time.process_time()
     r = compression_path(setup, to, steps=steps, unload=True)
+    cpu = time.process_time() - c0
     its = int(r.iterations.sum())
     k0 = float("nan")
     if len(r.displacement_mm) >= 3:
         k0 = analyse_force_displacement(r.displacement_mm, r.force_N, linear_range=10.0).k0
-    return {"h_mm": h, "nodes": setup.model.n_nodes, "clamp_radius_mm": clamp, "rest_s": round(t_rest, 2),
+    return {"code": label, "h_mm": h, "nodes": setup.model.n_nodes, "clamp_radius_mm": clamp, "rest_s": round(t_rest, 2),
             "steps": len(r.displacement_mm) - 1, "cuts": r.cuts, "jumps": r.jumps, "newton_iterations": its,
-            "path_s": round(r.time_s, 2), "ms_per_iteration": round(1000 * r.time_s / max(its, 1), 1),
+            "factorizations": getattr(r, "factorizations", ""), "symbolic": getattr(r, "symbolic", ""),
+            "path_s": round(r.time_s, 2), "path_cpu_s": round(cpu, 2),
+            "cpu_ms_per_iteration": round(1000 * cpu / max(its, 1), 1),
             "peak_force_N": round(float(r.force_N.max()), 3), "k0_fit_N_per_mm": round(float(k0), 2),
             "work_minus_stored_Nmm": round(float(r.work_Nmm[-1] - r.energy_Nmm[-1]), 3),
+            "permanent_set_mm": round(float(r.permanent_set_mm), 4),
             "reason": r.reason if r.converged else f"stopped at {r.last_converged_mm:g} mm: {r.reason}"}
 
 
@@ -55,15 +66,16 @@ def main(argv=None):
     ap.add_argument("--to", type=float, default=10.0)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--label", default="", help="name of the code measured (a commit), for the table")
     ap.add_argument("--append", action="store_true", help="keep the rows already in compression.csv")
     a = ap.parse_args(argv)
     out = Path(a.out)
     rows = []
     if a.append and (out / "compression.csv").exists():
         with open(out / "compression.csv", newline="") as fh:
-            rows = list(csv.DictReader(fh))
+            rows = [{k: r.get(k, "") for k in FIELDS} for r in csv.DictReader(fh)]
     for h in a.h:
-        row = one(h, a.to, a.steps)
+        row = one(h, a.to, a.steps, a.label)
         rows.append(row)
         print(" ".join(f"{k}={row[k]}" for k in FIELDS), flush=True)
         _write(out, rows, a)
@@ -78,14 +90,17 @@ def _write(out: Path, rows: list, a) -> None:
         w.writerows(rows)
     os.replace(tmp, out / "compression.csv")
     lines = [f"# Compression path benchmark (woven Bi3, 0 → {a.to:g} → 0 mm, {a.steps} steps per branch)", "",
-             f"Machine: {os.cpu_count()} cores, shared with other engineers' jobs during the run (timings noisy).",
+             f"Machine: {os.cpu_count()} cores, shared with other engineers' jobs during the run (wall times "
+             "noisy; compare CPU times, path_cpu_s).",
              "", "| " + " | ".join(FIELDS) + " |", "|" + "---|" * len(FIELDS)]
     lines += ["| " + " | ".join(str(r[k]) for k in FIELDS) + " |" for r in rows]
-    if len(rows) >= 2:
-        n = np.array([float(r["nodes"]) for r in rows])
-        t = np.array([float(r["path_s"]) for r in rows])
-        p = np.polyfit(np.log(n), np.log(t), 1)[0]
-        lines += ["", f"Path time grows as nodes^{p:.2f} over this range."]
+    for label in sorted({r["code"] for r in rows}):
+        mine = [r for r in rows if r["code"] == label and str(r["reason"]) == "converged"]
+        if len({r["nodes"] for r in mine}) >= 2:
+            n = np.array([float(r["nodes"]) for r in mine])
+            t = np.array([float(r["path_cpu_s"] or r["path_s"]) for r in mine])
+            p = np.polyfit(np.log(n), np.log(t), 1)[0]
+            lines += ["", f"Path CPU time of {label or 'this code'} grows as nodes^{p:.2f} over its converged rows."]
     tmp = out / "compression.md.tmp"
     tmp.write_text("\n".join(lines) + "\n")
     os.replace(tmp, out / "compression.md")

@@ -210,6 +210,8 @@ ENERGY_RTOL = 0.01
 #: at most this many halvings of a step for the energy balance alone (a step still off
 #: after them is accepted as a jump): a snap cannot be resolved by smaller steps
 ENERGY_CUTS = 4
+#: iteration limit of a snap (a failed step of the jump size), in units of the Newton limit
+SNAP_ITER_FACTOR = 10
 #: a step of more Newton iterations than this does not grow the increment
 EASY_ITERATIONS = 8
 
@@ -306,6 +308,20 @@ class _PathRun:
         self.x_initial = r.x.copy()
         return True, "converged"
 
+    def _snap(self, delta):
+        """A step of the jump size that failed: past a fold of the branch the nearest
+        stable state can be far away, and the energy descent to it (the quasi-static
+        stand-in for the dynamic snap) takes more iterations than a step on a branch;
+        retry with ``SNAP_ITER_FACTOR`` times the iteration limit."""
+        if self.plastic is not None:
+            self.plastic.rollback()
+        saved = self.solver.max_iter
+        self.solver.max_iter = SNAP_ITER_FACTOR * saved
+        try:
+            return self._solve(delta)
+        finally:
+            self.solver.max_iter = saved
+
     def _keep(self, delta, branch, x):
         for s in self.shapes_at:
             if abs(s - delta) <= 1e-9 * max(1.0, abs(s)):
@@ -333,7 +349,8 @@ class _PathRun:
         after a step of more than ``EASY_ITERATIONS`` Newton iterations. A step of at
         most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off is a jump
         (snap-through): accepted and counted -- the snap's location is resolved to that
-        length, whatever the distance left to the target."""
+        length, whatever the distance left to the target; such a step that does not
+        converge is retried with a longer descent (:meth:`_snap`)."""
         h_max = max((abs(b - a) for (a, _), (b, _) in zip([(0.0, "")] + schedule[:-1], schedule)), default=0.0)
         h, h_jump, h_min = h_max, h_max / 2 ** ENERGY_CUTS, h_max / 2 ** max_cuts
         for target, branch in schedule:
@@ -341,8 +358,10 @@ class _PathRun:
                 left = target - self.delta
                 trial = target if abs(left) <= h * (1 + 1e-9) else self.delta + np.sign(left) * h
                 step = abs(trial - self.delta)
-                r, info = self._solve(trial)
                 smallest = step <= h_jump * (1 + 1e-9)
+                r, info = self._solve(trial)
+                if r is None and smallest:
+                    r, info = self._snap(trial)
                 q = 0.0
                 if r is not None:
                     err, scale = self._energy_error(trial, r)
