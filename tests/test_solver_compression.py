@@ -68,6 +68,28 @@ def test_shallow_arch_snaps_through_between_the_plates():
     assert r.work_Nmm[-1] > r.energy_Nmm[-1] + 1e-6
 
 
+def test_a_snap_needing_a_long_descent_is_retried_not_stopped(monkeypatch):
+    """The arch's snap onto the bottom plate takes more Newton iterations than a step on
+    a branch: with a limit of 4 the jump-size step fails, is retried with the longer
+    descent and lands on the bottom plate; without the retry the path stops there."""
+    from wovenscan.solver import compression
+    from wovenscan.tolerances import TOL
+
+    def arch():
+        setup = _truss()
+        setup.bottom = RigidPlate(-0.5 * H_TRUSS, +1)
+        return setup
+
+    tol = TOL.replaced(newton_max_iter=4)
+    r = compression_path(arch(), 1.2, steps=12, unload=False, tol=tol)
+    assert r.converged, r.reason
+    assert r.jumps >= 1 and r.iterations.max() > 4
+    assert r.x_final[2, 2] == pytest.approx(-0.5 * H_TRUSS, abs=1e-12)
+    monkeypatch.setattr(compression, "SNAP_ITER_FACTOR", 1)
+    r = compression_path(arch(), 1.2, steps=12, unload=False, tol=tol)
+    assert not r.converged and "step cutting exhausted" in r.reason
+
+
 # ------------------------------------------------------------------- plastic hinge
 K_HINGE, KY = 1.0, 0.2
 
