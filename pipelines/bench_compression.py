@@ -49,7 +49,8 @@ def one(h: float, to: float, steps: int, label: str = "") -> dict:
     k0 = float("nan")
     if len(r.displacement_mm) >= 3:
         k0 = analyse_force_displacement(r.displacement_mm, r.force_N, linear_range=10.0).k0
-    return {"code": label, "h_mm": h, "nodes": setup.model.n_nodes, "clamp_radius_mm": clamp, "rest_s": round(t_rest, 2),
+    return {"code": label, "h_mm": h, "nodes": setup.model.n_nodes, "clamp_radius_mm": clamp,
+            "rest_s": round(t_rest, 2),
             "steps": len(r.displacement_mm) - 1, "cuts": r.cuts, "jumps": r.jumps, "newton_iterations": its,
             "factorizations": getattr(r, "factorizations", ""), "symbolic": getattr(r, "symbolic", ""),
             "path_s": round(r.time_s, 2), "path_cpu_s": round(cpu, 2),

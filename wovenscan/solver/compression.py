@@ -237,6 +237,7 @@ class _PathRun:
         self.e0 = 0.0
         self.top0 = setup.top
         self.forming_work = 0.0
+        self._snap_from = None
 
     def _top(self, x) -> float:
         a = self.setup.apex
@@ -349,8 +350,8 @@ class _PathRun:
         after a step of more than ``EASY_ITERATIONS`` Newton iterations. A step of at
         most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off is a jump
         (snap-through): accepted and counted -- the snap's location is resolved to that
-        length, whatever the distance left to the target; such a step that does not
-        converge is retried with a longer descent (:meth:`_snap`)."""
+        length, whatever the distance left to the target; the first such step from a
+        state that does not converge is retried with a longer descent (:meth:`_snap`)."""
         h_max = max((abs(b - a) for (a, _), (b, _) in zip([(0.0, "")] + schedule[:-1], schedule)), default=0.0)
         h, h_jump, h_min = h_max, h_max / 2 ** ENERGY_CUTS, h_max / 2 ** max_cuts
         for target, branch in schedule:
@@ -360,7 +361,8 @@ class _PathRun:
                 step = abs(trial - self.delta)
                 smallest = step <= h_jump * (1 + 1e-9)
                 r, info = self._solve(trial)
-                if r is None and smallest:
+                if r is None and smallest and self._snap_from != self.delta:
+                    self._snap_from = self.delta  # once per state: smaller steps retry no further
                     r, info = self._snap(trial)
                 q = 0.0
                 if r is not None:
