@@ -39,7 +39,7 @@ from wovenscan.solver import rest_shape  # noqa: E402
 from wovenscan.solver import solve as solve_mod  # noqa: E402
 
 RESULTS = ROOT / "pipelines" / "results"
-FIELDS = ("case", "h", "vertices", "method", "time_s", "target_s", "iterations", "factorizations", "energy",
+FIELDS = ("case", "h", "vertices", "bending", "method", "time_s", "cpu_s", "target_s", "target_cpu_s", "iterations", "factorizations", "energy",
           "waves", "stable", "lowest_eigenvalue", "modes", "other_modes", "max_seam_strain", "converged",
           "load_1min")
 #: the issue's targets (s): Bi5-Bi8 at h = 5 mm, and an assembly within this many times its
@@ -75,35 +75,47 @@ def _sheet(case: str, h: float):
     return assembly_mesh(case, h=h)
 
 
-def _run(sheet, method: str) -> dict:
+def _run(sheet, method: str, bending: str | None = None) -> dict:
+    section = {"bending": bending} if bending else None
     with _CountSolves() as cnt:
-        t0 = time.perf_counter()
-        r = rest_shape(sheet, method=method)
-        t = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), time.process_time()
+        if method == "survey":
+            r = rest_shape(sheet, method="deflation", survey=True, section=section)
+        else:
+            r = rest_shape(sheet, method=method, section=section)
+        t, c = time.perf_counter() - t0, time.process_time() - c0
     st = r.stats or {}
     kept = next((m for m in r.modes if abs(m["energy"] - r.energy) <= 1e-12 * abs(r.energy)), None)
     others = [m for m in r.modes if m is not kept]
-    fact = st.get("factorizations", cnt.n) if method == "deflation" else cnt.n
-    return {"method": method, "time_s": round(t, 2), "iterations": int(st.get("iterations", r.iterations)),
+    fact = st.get("factorizations", cnt.n) if method != "multistart" else cnt.n
+    return {"method": method, "time_s": round(t, 2), "cpu_s": round(c, 2), "iterations": int(st.get("iterations", r.iterations)),
             "factorizations": int(fact), "energy": r.energy,
             "waves": kept["waves"] if kept else "", "stable": kept.get("stable", "") if kept else "",
             "lowest_eigenvalue": kept.get("lowest_eigenvalue", "") if kept else "",
             "modes": len(r.modes),
             "max_seam_strain": kept.get("max_seam_strain", r.max_seam_strain) if kept else r.max_seam_strain,
-            "other_modes": "; ".join(f"{m['energy']:.4f} (k={m['waves']})" for m in others),
+            "other_modes": "; ".join(f"{m['energy']:.4f} (k={m['waves']}{_stab(m)})" for m in others),
             "converged": r.converged, "load_1min": round(os.getloadavg()[0], 1)}
 
 
-def _target(case, h, sheet, method, rows):
+def _stab(m) -> str:
+    """", stable"/", unstable" and the lowest eigenvalue of a mode that has them."""
+    if "stable" not in m:
+        return ""
+    return f", {'stable' if m['stable'] else 'unstable'} {m['lowest_eigenvalue']:.2g}"
+
+
+def _target(case, h, sheet, method, rows, key="time_s"):
     """The issue's time target of a case (s), or "" where it has none (or no Bi3 of the
-    same h and method ran before it)."""
+    same h and method ran before it); ``key`` "cpu_s": the assembly's target from Bi3's
+    CPU time (the fairer comparison on a shared machine)."""
     if case in ("Bi5", "Bi6", "Bi7", "Bi8") and h == 5.0:
         return TARGET_SADDLE_S
     if case.startswith("Bi"):
         return ""
     bi3 = next((r for r in rows if r["case"] == "Bi3" and r["h"] == h and r["method"] == method), None)
     n = int(sheet.meta.get("n_units", 0)) if isinstance(sheet.meta, dict) else 0
-    return round(TARGET_ASSEMBLY_PER_CORNER * n * bi3["time_s"], 2) if bi3 and n else ""
+    return round(TARGET_ASSEMBLY_PER_CORNER * n * bi3[key], 2) if bi3 and n else ""
 
 
 def _fmt(v):
@@ -127,8 +139,8 @@ def _write(rows, header, name):
               "modes deflation / multistart |", "|---|---|---|---|---|"]
     by = {}
     for r in rows:
-        by.setdefault((r["case"], r["h"]), {})[r["method"]] = r
-    for (case, h), d in by.items():
+        by.setdefault((r["case"], r["h"], r.get("bending", "")), {})[r["method"]] = r
+    for (case, h, _), d in by.items():
         if "deflation" in d and "multistart" in d:
             a, b = d["deflation"], d["multistart"]
             lines.append(f"| {case} | {h:g} | {b['time_s'] / max(a['time_s'], 1e-9):.2f}x | "
@@ -148,7 +160,10 @@ def main(argv=None):
                     help="skip an assembly mesh with more vertices (default 60000)")
     ap.add_argument("--quick", action="store_true", help="Bi3 and Bi5 at h = 10 only")
     ap.add_argument("--methods", nargs="+", default=["deflation", "multistart"],
-                    choices=["deflation", "multistart"], help="methods to run (default both)")
+                    choices=["deflation", "survey", "multistart"],
+                    help="methods to run (default deflation and multistart; survey: deflation with survey=True)")
+    ap.add_argument("--bending", nargs="+", default=[""], choices=["", "plate", "ebst"],
+                    help="bending elements of the woven section (default: the default section only)")
     ap.add_argument("--name", default="restshape", help="table name under pipelines/results/ (default restshape)")
     args = ap.parse_args(argv)
     assemblies = [] if args.assemblies is None else (args.assemblies or ["column8", "elbow", "surface_I"])
@@ -168,9 +183,11 @@ def main(argv=None):
             if not case.startswith("Bi") and sheet.n_vertices > args.assembly_max_vertices:
                 print(f"skipped {case} at h={h:g}: {sheet.n_vertices} vertices", flush=True)
                 continue
-            for method in args.methods:
-                row = {"case": case, "h": h, "vertices": sheet.n_vertices, **_run(sheet, method)}
+            for bending, method in ((b, m) for b in args.bending for m in args.methods):
+                row = {"case": case, "h": h, "vertices": sheet.n_vertices, "bending": bending or "default",
+                       **_run(sheet, method, bending or None)}
                 row["target_s"] = _target(case, h, sheet, method, rows)
+                row["target_cpu_s"] = _target(case, h, sheet, method, rows, "cpu_s")
                 rows.append(row)
                 print(" ".join(f"{k}={_fmt(row.get(k, ''))}" for k in FIELDS), flush=True)
             header = (f"# Rest shape: systematic mode search (deflation) vs multi-start\n\n"

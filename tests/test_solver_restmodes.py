@@ -230,3 +230,71 @@ def test_stagnation_needs_a_flat_residual_near_the_tolerance():
     far = [1.0] + [1e-3] * (_STALL_ITER + 1)
     assert not _stagnated(far, 60.0, tol)  # flat but far from equilibrium: not converged
     assert not _stagnated(flat[:_STALL_ITER], 60.0, tol)
+
+
+class _DenseFactor:
+    """Stand-in for the kept LDLᵀ: triangular solves with a dense matrix."""
+
+    def __init__(self, K):
+        self.K = np.asarray(K, float)
+
+    def resolve(self, b):
+        return np.linalg.solve(self.K, b)
+
+
+def test_saddle_free_step_is_the_absolute_value_newton_step():
+    """With one negative eigenvalue (the one nearest 0, well separated) the step is −|K|⁻¹g, the Newton
+    step with that eigenvalue's sign turned (Dauphin et al. 2014), a descent direction."""
+    from wovenscan.solver.solve import _saddle_free
+
+    K = np.diag([30.0, 20.0, -0.5])
+    g = np.array([1.0, 1.0, 1.0])
+    d0 = -np.linalg.solve(K, g)
+    d = _saddle_free(_DenseFactor(K), K, g, d0)
+    # three inverse iterations in all: the eigenvector to (0.5/20)³ ≈ 2e-5
+    np.testing.assert_allclose(d, -g / np.abs(np.diag(K)), rtol=0, atol=1e-3 * np.linalg.norm(d))
+    assert g @ d < 0
+    # no negative eigenvalue nearest 0: not this step (the caller shifts instead)
+    K2 = np.diag([3.0, 0.1, -2.0])
+    assert _saddle_free(_DenseFactor(K2), K2, g, -np.linalg.solve(K2, g)) is None
+
+
+class _Valley:
+    """E(x, y) = k/8 (x² + y² − 1)² + ε/2 y² − c y: a valley along the unit circle,
+    soft along it, stiff (k) across, tilted by c -- the bending-only mode of a shell,
+    whose straight steps leave the valley with a fourth-power energy."""
+
+    free = np.arange(2)
+    k, eps, c = 1e4, 1e-3, 1e-2
+
+    class model:  # _ref_length reads the model's reference positions
+        x0 = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+
+    def eval(self, u, lam, stiffness=True):
+        x, y = u
+        s = x * x + y * y - 1.0
+        pot = self.k / 8 * s * s + self.eps / 2 * y * y - self.c * y
+        g = np.array([self.k / 2 * s * x, self.k / 2 * s * y + self.eps * y - self.c])
+        K = self.k / 2 * (2 * np.outer(u, u) + s * np.eye(2)) + np.diag([0.0, self.eps])
+        return None, g, K, pot
+
+
+def test_geodesic_search_follows_a_curved_valley():
+    """From (1, 0) the Newton step along the valley's tangent is c/ε = 10 long; the
+    curve u + t·p + t²/2·w with w = −K⁻¹P D²g[p, p] = (−1, 0) (the circle's curvature
+    vector) stays in the valley up to t ≈ (128 c/k)^(1/7) ≈ 0.28 (its radial error is
+    t⁴/8), while every straight step longer than (8 c/k)^(1/3) ≈ 0.02 is uphill."""
+    from wovenscan.solver.solve import NewtonStats, _geodesic_search
+
+    sys = _Valley()
+    u = np.array([1.0, 0.0])
+    _, g, K, pot = sys.eval(u, 0.0)
+    d = -np.linalg.solve(K, g)
+    found = _geodesic_search(sys, _DenseFactor(K), u, g, pot, d, NewtonStats())
+    assert found is not None
+    un, gn, pn = found
+    r = np.hypot(*un)
+    straight_limit = (8 * sys.c / sys.k) ** (1 / 3)
+    assert un[1] >= 5 * straight_limit and abs(r - 1.0) <= 1e-3, un  # far along, still on the circle
+    straight = min(sys.eval(u + t * d / np.linalg.norm(d), 0.0)[3] for t in np.geomspace(1e-3, 10.0, 200))
+    assert pn < straight < pot

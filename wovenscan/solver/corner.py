@@ -342,7 +342,7 @@ def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
                tol=TOL, waves=None, section=None, method: str = "auto", restarts: int | None = None,
-               coarse="auto", start: SheetMesh | None = None) -> RestShapeResult:
+               coarse="auto", start: SheetMesh | None = None, survey: bool = False) -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
     Parameters
@@ -368,6 +368,10 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         "deflation": a solved state of the same sheet on a coarser mesh; its shape,
         carried onto this mesh, is the one seed (mesh-level continuation: the coarse
         mode is kept; :func:`~wovenscan.solver.restmodes.search_modes`).
+    survey : bool
+        "deflation": search for more modes (more wave numbers, deflated re-solves, no
+        seed dropped; :func:`~wovenscan.solver.restmodes.search_modes`); the rest shape
+        is still the lowest stable mode found.
     n_starts : int, optional
         "multistart": number of starts from the embedding (the first unperturbed, the
         others with random out-of-plane bumps); default 1 for n ≤ 4 and 4 for the
@@ -401,7 +405,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         method = "multistart" if n_starts is not None else "deflation"
     if method == "deflation":
         return _rest_deflation(sheet, seed=seed, material=material, woven=woven, max_iter=max_iter, tol=tol,
-                               waves=waves, restarts=restarts, coarse=coarse, section=section, start=start)
+                               waves=waves, restarts=restarts, coarse=coarse, section=section, start=start,
+                               survey=survey)
     if start is not None:
         raise SolverError('start: a prolonged start is solved by method="deflation" (give no n_starts)')
     return _rest_multistart(sheet, n_starts=n_starts, seed=seed, material=material, woven=woven,
@@ -409,7 +414,7 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
 
 
 def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, waves, restarts,
-                    coarse, section=None, start=None) -> RestShapeResult:
+                    coarse, section=None, start=None, survey=False) -> RestShapeResult:
     """rest_shape(method="deflation"): the lowest stable mode of the systematic search."""
     from .restmodes import search_modes
 
@@ -420,7 +425,8 @@ def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, w
     if int(restarts) < 0:
         raise SolverError(f"restarts: must be >= 0, got {restarts}")
     found = search_modes(sheet, material=material, woven=woven, seed=seed, waves=waves, restarts=int(restarts),
-                         tol=tol, max_iter=max_iter, coarse=coarse, section=section, start=start)
+                         tol=tol, max_iter=max_iter, coarse=coarse, section=section, start=start,
+                         survey=bool(survey))
     modes = found.modes
     lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(sheet.vertices, axis=0)))
     _, _, text = supports_321(sheet.vertices, sheet.centre)

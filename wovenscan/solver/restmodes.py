@@ -72,11 +72,19 @@ SAME_MODE_LBAR = 1e-3
 SAME_ENERGY_RTOL = 1e-6
 #: iterations between the wave-number checks of a seed in the continuation (once a
 #: mode has been found): a seed decaying to a found wave number stops within them
-DECAY_CHECK_ITER = 30
+DECAY_CHECK_ITER = 15
 #: the fine level's force tolerance relative to ``tol.force_rtol``
 FINE_RTOL_FACTOR = 1e-2
+#: force tolerance (relative) of the coarse level's solves, which only give the fine
+#: level its start: the slow slide of a wave along the sheet at residuals below it is
+#: left to the fine level, which has to repeat it anyway (its minimum sits elsewhere
+#: along the slide)
+COARSE_RTOL = 1e-5
 #: iterations of a deflated solve (one that finds no new root ends here)
 DEFLATED_MAX_ITER = 60
+#: the survey (``survey=True``): wave numbers seeded (the smallest allowed k) and
+#: deflated re-solves of every seed after a new mode
+SURVEY_WAVES, SURVEY_RESTARTS = 3, 2
 
 
 @dataclasses.dataclass
@@ -236,8 +244,9 @@ def _same(level: _Level, u, v, lbar) -> bool:
     return math.sqrt(float(e @ e) / max(len(e), 1)) <= SAME_MODE_LBAR * lbar
 
 
-def _seeds(sheet: SheetMesh, waves):
-    """Seed labels and wave numbers: [(label, k or None)]."""
+def _seeds(sheet: SheetMesh, waves, count: int = 2):
+    """Seed labels and wave numbers: [(label, k or None)] (``count`` smallest allowed k
+    where ``waves`` is None)."""
     meta = sheet.meta if isinstance(sheet.meta, dict) else {}
     n = int(meta.get("n", 0))
     if n <= 4 or meta.get("vertex_r") is None:
@@ -245,7 +254,7 @@ def _seeds(sheet: SheetMesh, waves):
             raise SolverError(f"waves: k-wave saddle seeds need a saddle-like corner mesh (n > 4) from "
                               f"corner_mesh with its development polar coordinates; got n = {n}")
         return [("embedding", None)]
-    ks = wave_numbers(n) if waves is None else [int(k) for k in waves]
+    ks = wave_numbers(n, count) if waves is None else [int(k) for k in waves]
     if not ks:
         raise SolverError("waves: give at least one wave number")
     return [(f"saddle k={k}", k) for k in ks]
@@ -292,6 +301,7 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
     3-wave seed decays to 2 waves at x4)."""
     from .corner import _wave_number
 
+    ctol = tol.replaced(force_rtol=max(tol.force_rtol, COARSE_RTOL))
     for f in ladder[:-1]:
         model = level.model(f)
         fscale = float(np.linalg.norm(model.evaluate(u=u, stiffness=False).force[level.sup.free]))
@@ -299,7 +309,7 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
         while not ok and done < max_iter:
             # in chunks, so that a seed decaying to a known wave number stops early
             chunk = min(DECAY_CHECK_ITER if k is not None and seen else max_iter, max_iter - done)
-            u, ok, it, reason, _ = _solve(level, u, f, tol, chunk, stats, deflate=False, fscale=fscale)
+            u, ok, it, reason, _ = _solve(level, u, f, ctol, chunk, stats, deflate=False, fscale=fscale)
             done += max(it, 1)
             if not np.all(np.isfinite(u)):
                 raise SolverError(f"rest shape: continuation at thickness x{f:g} diverged ({reason})")
@@ -336,7 +346,7 @@ def _record(fine: _Level, sys, u, label, iterations, modes, waves, lbar):
 
 def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, waves=None, restarts: int = 0,
                  tol=TOL, max_iter: int = 1000, coarse="auto", ladder=THICKNESS_LADDER,
-                 section=None, start: SheetMesh | None = None) -> ModeSearch:
+                 section=None, start: SheetMesh | None = None, survey: bool = False) -> ModeSearch:
     """Distinct rest modes of a sheet by deflated, continued modified-Newton solves
     from the k-wave seeds (module docstring).
 
@@ -358,6 +368,11 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         is the only seed, solved by the modified Newton on this mesh alone (no coarse
         level, no thickness ladder) -- the mesh-level continuation of an adaptive
         refinement, which keeps the coarse level's mode.
+    survey : bool
+        Look for more modes than the rest shape: SURVEY_WAVES wave numbers seeded, no
+        seed dropped for decaying to a known wave number (its last solve is deflated
+        instead, so it cannot return to a known mode), and at least SURVEY_RESTARTS
+        deflated re-solves of every seed that gave a mode.
     """
     from ..geometry.transfer import prolong
     from .corner import _wave_number
@@ -368,6 +383,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     # the fine level's Newton steps converge quadratically: two more digits cost about
     # one iteration and keep the energy at the level of the last digits
     fine_tol = tol.replaced(force_rtol=tol.force_rtol * FINE_RTOL_FACTOR)
+    coarse_tol = tol.replaced(force_rtol=max(tol.force_rtol, COARSE_RTOL))
     fine = _level(sheet, material, woven, section)
     n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
     auto = isinstance(coarse, str) and coarse == "auto"
@@ -388,7 +404,10 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     def waves_of(x):
         return _wave_number(sheet, x) if n_topo > 4 else 0
 
-    seeds = [(f"prolonged from {start.n_vertices} vertices", None)] if start is not None else _seeds(sheet, waves)
+    if survey:
+        restarts = max(int(restarts), SURVEY_RESTARTS)
+    seeds = ([(f"prolonged from {start.n_vertices} vertices", None)] if start is not None
+             else _seeds(sheet, waves, SURVEY_WAVES if survey else 2))
     for label, k in seeds:
         if start is not None:
             X = prolong(start, sheet)
@@ -398,7 +417,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": f"skipped: {X}", "mode": -1, "level": "seed"})
             continue
-        pre, lost = _continue(first, _start(first, X), tol, max_iter, stats, ladder, k, seen)
+        pre, lost = _continue(first, _start(first, X), tol, max_iter, stats, ladder, k, set() if survey else seen)
         if lost:
             cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
                           "iterations": 0, "reason": lost, "mode": -1, "level": "coarse" if clev else "fine"})
@@ -407,7 +426,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
                                              for a in range(1, 1 + int(restarts))]
         while attempts:
             lab, use_plain, deflate = attempts.pop(0)
-            u, ok, it, reason, sys = _solve(first, pre, 1.0, tol if clev else fine_tol, max_iter, stats,
+            u, ok, it, reason, sys = _solve(first, pre, 1.0, coarse_tol if clev else fine_tol, max_iter, stats,
                                             deflate=deflate, plain=use_plain)
             ua = _aligned_free(first, u, sys.free)
             known = ok and any(_same(first, ua, r, lbar) for r in first.roots)
