@@ -177,6 +177,9 @@ def test_multistart_path_still_callable(bi3):
     assert a.method == "multistart" and b.method == "deflation"
     assert a.energy == pytest.approx(b.energy, rel=1e-8)
     assert b.stats["factorizations"] >= b.stats["iterations"] >= 1
+    # the multi-start's states carry their stability too: the same minimum, the same eigenvalue
+    assert a.modes[0]["stable"] and a.modes[0]["negative_pivots"] == 0
+    assert a.modes[0]["lowest_eigenvalue"] == pytest.approx(b.modes[0]["lowest_eigenvalue"], rel=1e-4)
 
 
 def test_default_section_deflation_is_stable_and_not_higher(bi3):

@@ -339,6 +339,20 @@ def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
     return modes
 
 
+def _stability_of(modes, candidates, results):
+    """Add ``stable``, ``negative_pivots`` and ``lowest_eigenvalue`` to each distinct
+    multi-start state (:func:`~wovenscan.solver.restmodes.stability` of its first start's
+    system), so that its states compare with the systematic search's modes."""
+    from .restmodes import stability
+    from .solve import _System
+
+    index = {c["label"]: i for i, c in enumerate(candidates)}
+    for m in modes:
+        res, _, _, _, model, sup = results[index[m["starts"][0]]]
+        neg, lam = stability(_System(model, sup, None), res.u)
+        m.update(stable=neg == 0, negative_pivots=neg, lowest_eigenvalue=lam)
+
+
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
                tol=TOL, waves=None, section=None, method: str = "auto", restarts: int | None = None,
@@ -506,14 +520,15 @@ def _rest_multistart(sheet: SheetMesh, *, n_starts, seed, material, woven, ampli
                 "max_edge_strain": float(strain.max()), "reason": res.reason,
                 "waves": _wave_number(sheet, res.x) if n_topo > 4 else 0}
         candidates.append(cand)
-        results.append((res, strain, seam, s))
+        results.append((res, strain, seam, s, m_s, sup_s))
         if res.converged and (best is None or res.energy < best[0].energy - 1e-12 * abs(best[0].energy)):
             best = results[-1]
     if best is None:  # nothing converged: report the lowest-energy attempt, flagged
         tried = [r for r in results if r is not None]
         best = min(tried, key=lambda r: r[0].energy)
-    res, strain, seam, s = best
+    res, strain, seam, s = best[:4]
     modes = _distinct_modes(candidates)
+    _stability_of(modes, candidates, results)
     margin = (modes[1]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if len(modes) > 1 else float("nan")
     other = [m for m in modes[1:] if modes and m["waves"] != modes[0]["waves"]]
     wmargin = (other[0]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if other else float("nan")

@@ -28,12 +28,21 @@ than the branch that the finer meshes of that corner continue.
    smallest diagonal shift of the tangent that is positive definite (LDLᵀ pivot signs),
    an Armijo line search, chord steps with the last factor, exact Newton near a minimum;
    the symbolic factorisation of each model's pattern is computed once and reused.
+   A rejected full step is searched along the second-order curve through the Newton
+   direction (geodesic acceleration, :func:`wovenscan.solver.solve._geodesic_search`):
+   the slide of a saddle's wave is a near-isometric mode whose straight steps meet a
+   fourth-power membrane wall; a tangent with one negative pivot takes the saddle-free
+   step. The coarse level's solves stop at COARSE_RTOL (its slide is the fine level's).
 5. **Deflation** (Farrell, Birkisson & Funke 2015): every solve of the final level is
    deflated by the modes already found (:class:`wovenscan.solver.solve.Deflation`), so
    it cannot converge to a known one; after a seed has given a mode the same seed is
    solved again, deflated (``restarts`` times), for another mode of that wave number.
    A seed whose state takes, during the continuation, the wave number of a mode
    already found is dropped there (it would lead back to that mode).
+
+With ``survey=True`` the search looks for more modes: SURVEY_WAVES wave numbers, no
+seed dropped for decaying (its final solve is deflated instead), SURVEY_RESTARTS
+deflated re-solves of every seed that gave a mode.
 
 Every mode found is reported with its energy, wave number, stability (number of
 negative pivots of the tangent's LDLᵀ and its lowest eigenvalue) and seam closure; the
