@@ -581,8 +581,10 @@ class _PivotView:
 #: the unshifted tangent is indefinite, the smallest kept before returning to 0 (pure
 #: Newton), and the largest tried before giving up
 _SHIFT_FIRST, _SHIFT_MIN, _SHIFT_MAX = 1e-6, 1e-9, 1e3
-#: the factor by which the shift falls from one iteration to the next: 4, and 16 once a
-#: step has followed a soft mode (:func:`_geodesic_search`), where the tangent turns
+#: the factor by which the shift falls from one iteration to the next: 4, and 16 after a
+#: step has followed a soft mode (:func:`_geodesic_search`) until a shift has to climb
+#: again (far from a minimum the fast decay costs a refactorisation an iteration;
+#: measured on Bi7: 2852 factorisations in 1066 iterations), where the tangent turns
 #: indefinite by a near-zero eigenvalue after most such steps and a shift of 1e-6 stops
 #: the sliding for the iterations it takes to fall (on the banded woven Bi6 at h = 5 mm
 #: 123 iterations with 4 against 87 with 16, the same minimum)
@@ -807,8 +809,11 @@ def _modified_newton(sys: _System, u, tol: Tolerances, max_iter: int, history, f
         it += 1
         stats.iterations += 1
         # deflated: the Newton step itself (a descent direction of ‖M g‖², saddles allowed)
-        d, sigma = _shifted_step(fac, K, gf, 0.0 if sigma <= _SHIFT_MIN else sigma / decay,
-                                 definite=deflation is None, saddle_free=geodesic and deflation is None)
+        tried = 0.0 if sigma <= _SHIFT_MIN else sigma / decay
+        d, sigma = _shifted_step(fac, K, gf, tried, definite=deflation is None,
+                                 saddle_free=geodesic and deflation is None)
+        if sigma > tried:  # the shift had to climb again: fall back to the slow decay
+            decay = _SHIFT_DECAY
         if d is None:
             return u, False, it, f"tangent not positive definite at the largest shift {_SHIFT_MAX:g}"
         stats.max_shift = max(stats.max_shift, sigma)
