@@ -301,3 +301,25 @@ def test_geodesic_search_follows_a_curved_valley():
     assert un[1] >= 5 * straight_limit and abs(r - 1.0) <= 1e-3, un  # far along, still on the circle
     straight = min(sys.eval(u + t * d / np.linalg.norm(d), 0.0)[3] for t in np.geomspace(1e-3, 10.0, 200))
     assert pn < straight < pot
+
+
+@pytest.mark.slow
+def test_survey_seeds_more_waves_and_never_repeats_a_mode_by_deflation():
+    """survey=True seeds SURVEY_WAVES wave numbers and re-solves every seed deflated: no
+    deflated solve lands on a mode found before it (the modes' positions differ by more
+    than the same-mode distance), and the kept rest shape is no higher than the plain
+    search's."""
+    sheet = corner_mesh(5, h=10.0)
+    plain = rest_shape(sheet)
+    r = RM.search_modes(sheet, survey=True)
+    labels = [c["label"] for c in r.candidates]
+    assert sum(lab.startswith("saddle k=") and "deflated" not in lab for lab in labels) == RM.SURVEY_WAVES
+    assert any("deflated" in lab for lab in labels)
+    for c in r.candidates:
+        if "deflated" in c["label"] and c["mode"] >= 0:
+            assert r.modes[c["mode"]]["seeds"][0] == c["label"], c  # a new mode, not a known one
+    x = [m["x"] for m in r.modes]
+    for i in range(len(x)):
+        for j in range(i):
+            assert np.sqrt(np.mean((x[i] - x[j]) ** 2)) > RM.SAME_MODE_LBAR * sheet.lbar
+    assert min(m["energy"] for m in r.modes if m["stable"]) <= plain.energy * (1 + 1e-9)

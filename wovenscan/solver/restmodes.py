@@ -91,9 +91,10 @@ FINE_RTOL_FACTOR = 1e-2
 COARSE_RTOL = 1e-5
 #: iterations of a deflated solve (one that finds no new root ends here)
 DEFLATED_MAX_ITER = 60
-#: the survey (``survey=True``): wave numbers seeded (the smallest allowed k) and
-#: deflated re-solves of every seed after a new mode
-SURVEY_WAVES, SURVEY_RESTARTS = 3, 2
+#: the survey (``survey=True``): wave numbers seeded (the smallest allowed k), deflated
+#: re-solves of every seed after a new mode, and the iterations of each (on the woven
+#: Bi5 at h = 10 mm 60 found no second state, 300 the unstable 42.1925 N·mm one)
+SURVEY_WAVES, SURVEY_RESTARTS, SURVEY_DEFLATED_MAX_ITER = 3, 2, 300
 
 
 @dataclasses.dataclass
@@ -186,7 +187,7 @@ def _aligned_free(level: _Level, u: np.ndarray, free: np.ndarray) -> np.ndarray:
 
 
 def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonStats, deflate: bool,
-           plain: bool = False, fscale: float | None = None):
+           plain: bool = False, fscale: float | None = None, deflated_cap: int = DEFLATED_MAX_ITER):
     model = level.model(factor)
     sys = _System(model, level.sup, None)
     if fscale is None:
@@ -206,7 +207,7 @@ def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonSt
     defl = None
     if deflate and level.roots:
         defl = Deflation(level.roots, DEFLATION_LENGTH_LBAR * _lbar(level.sheet))
-    cap = max_iter if defl is None else min(max_iter, DEFLATED_MAX_ITER)
+    cap = max_iter if defl is None else min(max_iter, deflated_cap)
     u, ok, it, reason = _modified_newton(sys, u0.copy(), tol, cap, [], fscale, stats, deflation=defl)
     return u, ok, it, reason, sys
 
@@ -381,7 +382,8 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         Look for more modes than the rest shape: SURVEY_WAVES wave numbers seeded, no
         seed dropped for decaying to a known wave number (its last solve is deflated
         instead, so it cannot return to a known mode), and at least SURVEY_RESTARTS
-        deflated re-solves of every seed that gave a mode.
+        deflated re-solves of every seed that gave a mode, of up to
+        SURVEY_DEFLATED_MAX_ITER iterations each.
     """
     from ..geometry.transfer import prolong
     from .corner import _wave_number
@@ -413,6 +415,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
     def waves_of(x):
         return _wave_number(sheet, x) if n_topo > 4 else 0
 
+    cap = SURVEY_DEFLATED_MAX_ITER if survey else DEFLATED_MAX_ITER
     if survey:
         restarts = max(int(restarts), SURVEY_RESTARTS)
     seeds = ([(f"prolonged from {start.n_vertices} vertices", None)] if start is not None
@@ -436,7 +439,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         while attempts:
             lab, use_plain, deflate = attempts.pop(0)
             u, ok, it, reason, sys = _solve(first, pre, 1.0, coarse_tol if clev else fine_tol, max_iter, stats,
-                                            deflate=deflate, plain=use_plain)
+                                            deflate=deflate, plain=use_plain, deflated_cap=cap)
             ua = _aligned_free(first, u, sys.free)
             known = ok and any(_same(first, ua, r, lbar) for r in first.roots)
             if not ok or known:
