@@ -177,6 +177,9 @@ def test_multistart_path_still_callable(bi3):
     assert a.method == "multistart" and b.method == "deflation"
     assert a.energy == pytest.approx(b.energy, rel=1e-8)
     assert b.stats["factorizations"] >= b.stats["iterations"] >= 1
+    # the multi-start's states carry their stability too: the same minimum, the same eigenvalue
+    assert a.modes[0]["stable"] and a.modes[0]["negative_pivots"] == 0
+    assert a.modes[0]["lowest_eigenvalue"] == pytest.approx(b.modes[0]["lowest_eigenvalue"], rel=1e-4)
 
 
 def test_default_section_deflation_is_stable_and_not_higher(bi3):
@@ -230,3 +233,93 @@ def test_stagnation_needs_a_flat_residual_near_the_tolerance():
     far = [1.0] + [1e-3] * (_STALL_ITER + 1)
     assert not _stagnated(far, 60.0, tol)  # flat but far from equilibrium: not converged
     assert not _stagnated(flat[:_STALL_ITER], 60.0, tol)
+
+
+class _DenseFactor:
+    """Stand-in for the kept LDLᵀ: triangular solves with a dense matrix."""
+
+    def __init__(self, K):
+        self.K = np.asarray(K, float)
+
+    def resolve(self, b):
+        return np.linalg.solve(self.K, b)
+
+
+def test_saddle_free_step_is_the_absolute_value_newton_step():
+    """With one negative eigenvalue (the one nearest 0, well separated) the step is −|K|⁻¹g, the Newton
+    step with that eigenvalue's sign turned (Dauphin et al. 2014), a descent direction."""
+    from wovenscan.solver.solve import _saddle_free
+
+    K = np.diag([30.0, 20.0, -0.5])
+    g = np.array([1.0, 1.0, 1.0])
+    d0 = -np.linalg.solve(K, g)
+    d = _saddle_free(_DenseFactor(K), K, g, d0)
+    # three inverse iterations in all: the eigenvector to (0.5/20)³ ≈ 2e-5
+    np.testing.assert_allclose(d, -g / np.abs(np.diag(K)), rtol=0, atol=1e-3 * np.linalg.norm(d))
+    assert g @ d < 0
+    # no negative eigenvalue nearest 0: not this step (the caller shifts instead)
+    K2 = np.diag([3.0, 0.1, -2.0])
+    assert _saddle_free(_DenseFactor(K2), K2, g, -np.linalg.solve(K2, g)) is None
+
+
+class _Valley:
+    """E(x, y) = k/8 (x² + y² − 1)² + ε/2 y² − c y: a valley along the unit circle,
+    soft along it, stiff (k) across, tilted by c -- the bending-only mode of a shell,
+    whose straight steps leave the valley with a fourth-power energy."""
+
+    free = np.arange(2)
+    k, eps, c = 1e4, 1e-3, 1e-2
+
+    class model:  # _ref_length reads the model's reference positions
+        x0 = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+
+    def eval(self, u, lam, stiffness=True):
+        x, y = u
+        s = x * x + y * y - 1.0
+        pot = self.k / 8 * s * s + self.eps / 2 * y * y - self.c * y
+        g = np.array([self.k / 2 * s * x, self.k / 2 * s * y + self.eps * y - self.c])
+        K = self.k / 2 * (2 * np.outer(u, u) + s * np.eye(2)) + np.diag([0.0, self.eps])
+        return None, g, K, pot
+
+
+def test_geodesic_search_follows_a_curved_valley():
+    """From (1, 0) the Newton step along the valley's tangent is c/ε = 10 long; the
+    curve u + t·p + t²/2·w with w = −K⁻¹P D²g[p, p] = (−1, 0) (the circle's curvature
+    vector) stays in the valley up to t ≈ (128 c/k)^(1/7) ≈ 0.28 (its radial error is
+    t⁴/8), while every straight step longer than (8 c/k)^(1/3) ≈ 0.02 is uphill."""
+    from wovenscan.solver.solve import NewtonStats, _geodesic_search
+
+    sys = _Valley()
+    u = np.array([1.0, 0.0])
+    _, g, K, pot = sys.eval(u, 0.0)
+    d = -np.linalg.solve(K, g)
+    found = _geodesic_search(sys, _DenseFactor(K), u, g, pot, d, NewtonStats())
+    assert found is not None
+    un, gn, pn = found
+    r = np.hypot(*un)
+    straight_limit = (8 * sys.c / sys.k) ** (1 / 3)
+    assert un[1] >= 5 * straight_limit and abs(r - 1.0) <= 1e-3, un  # far along, still on the circle
+    straight = min(sys.eval(u + t * d / np.linalg.norm(d), 0.0)[3] for t in np.geomspace(1e-3, 10.0, 200))
+    assert pn < straight < pot
+
+
+@pytest.mark.slow
+def test_survey_seeds_more_waves_and_never_repeats_a_mode_by_deflation():
+    """survey=True seeds SURVEY_WAVES wave numbers and re-solves every seed deflated: no
+    deflated solve lands on a mode found before it (the modes' positions differ by more
+    than the same-mode distance), and the kept rest shape is no higher than the plain
+    search's."""
+    sheet = corner_mesh(5, h=10.0)
+    plain = rest_shape(sheet)
+    r = RM.search_modes(sheet, survey=True)
+    labels = [c["label"] for c in r.candidates]
+    assert sum(lab.startswith("saddle k=") and "deflated" not in lab for lab in labels) == RM.SURVEY_WAVES
+    assert any("deflated" in lab for lab in labels)
+    for c in r.candidates:
+        if "deflated" in c["label"] and c["mode"] >= 0:
+            assert r.modes[c["mode"]]["seeds"][0] == c["label"], c  # a new mode, not a known one
+    x = [m["x"] for m in r.modes]
+    for i in range(len(x)):
+        for j in range(i):
+            assert np.sqrt(np.mean((x[i] - x[j]) ** 2)) > RM.SAME_MODE_LBAR * sheet.lbar
+    assert min(m["energy"] for m in r.modes if m["stable"]) <= plain.energy * (1 + 1e-9)

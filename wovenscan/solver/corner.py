@@ -339,10 +339,24 @@ def _distinct_modes(candidates, rtol: float = 1e-6) -> list:
     return modes
 
 
+def _stability_of(modes, candidates, results):
+    """Add ``stable``, ``negative_pivots`` and ``lowest_eigenvalue`` to each distinct
+    multi-start state (:func:`~wovenscan.solver.restmodes.stability` of its first start's
+    system), so that its states compare with the systematic search's modes."""
+    from .restmodes import stability
+    from .solve import _System
+
+    index = {c["label"]: i for i, c in enumerate(candidates)}
+    for m in modes:
+        res, _, _, _, model, sup = results[index[m["starts"][0]]]
+        neg, lam = stability(_System(model, sup, None), res.u)
+        m.update(stable=neg == 0, negative_pivots=neg, lowest_eigenvalue=lam)
+
+
 def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, material=None,
                woven: bool | None = None, amplitude: float = 0.05, max_iter: int = 1000,
                tol=TOL, waves=None, section=None, method: str = "auto", restarts: int | None = None,
-               coarse="auto", start: SheetMesh | None = None) -> RestShapeResult:
+               coarse="auto", start: SheetMesh | None = None, survey: bool = False) -> RestShapeResult:
     """Self-morphed rest shape of a sheet (see the module docstring).
 
     Parameters
@@ -368,6 +382,10 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         "deflation": a solved state of the same sheet on a coarser mesh; its shape,
         carried onto this mesh, is the one seed (mesh-level continuation: the coarse
         mode is kept; :func:`~wovenscan.solver.restmodes.search_modes`).
+    survey : bool
+        "deflation": search for more modes (more wave numbers, deflated re-solves, no
+        seed dropped; :func:`~wovenscan.solver.restmodes.search_modes`); the rest shape
+        is still the lowest stable mode found.
     n_starts : int, optional
         "multistart": number of starts from the embedding (the first unperturbed, the
         others with random out-of-plane bumps); default 1 for n ≤ 4 and 4 for the
@@ -401,7 +419,8 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
         method = "multistart" if n_starts is not None else "deflation"
     if method == "deflation":
         return _rest_deflation(sheet, seed=seed, material=material, woven=woven, max_iter=max_iter, tol=tol,
-                               waves=waves, restarts=restarts, coarse=coarse, section=section, start=start)
+                               waves=waves, restarts=restarts, coarse=coarse, section=section, start=start,
+                               survey=survey)
     if start is not None:
         raise SolverError('start: a prolonged start is solved by method="deflation" (give no n_starts)')
     return _rest_multistart(sheet, n_starts=n_starts, seed=seed, material=material, woven=woven,
@@ -409,7 +428,7 @@ def rest_shape(sheet: SheetMesh, *, n_starts: int | None = None, seed: int = 0, 
 
 
 def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, waves, restarts,
-                    coarse, section=None, start=None) -> RestShapeResult:
+                    coarse, section=None, start=None, survey=False) -> RestShapeResult:
     """rest_shape(method="deflation"): the lowest stable mode of the systematic search."""
     from .restmodes import search_modes
 
@@ -420,7 +439,8 @@ def _rest_deflation(sheet: SheetMesh, *, seed, material, woven, max_iter, tol, w
     if int(restarts) < 0:
         raise SolverError(f"restarts: must be >= 0, got {restarts}")
     found = search_modes(sheet, material=material, woven=woven, seed=seed, waves=waves, restarts=int(restarts),
-                         tol=tol, max_iter=max_iter, coarse=coarse, section=section, start=start)
+                         tol=tol, max_iter=max_iter, coarse=coarse, section=section, start=start,
+                         survey=bool(survey))
     modes = found.modes
     lbar = float(sheet.lbar) if np.isfinite(sheet.lbar) else float(np.linalg.norm(np.ptp(sheet.vertices, axis=0)))
     _, _, text = supports_321(sheet.vertices, sheet.centre)
@@ -500,14 +520,15 @@ def _rest_multistart(sheet: SheetMesh, *, n_starts, seed, material, woven, ampli
                 "max_edge_strain": float(strain.max()), "reason": res.reason,
                 "waves": _wave_number(sheet, res.x) if n_topo > 4 else 0}
         candidates.append(cand)
-        results.append((res, strain, seam, s))
+        results.append((res, strain, seam, s, m_s, sup_s))
         if res.converged and (best is None or res.energy < best[0].energy - 1e-12 * abs(best[0].energy)):
             best = results[-1]
     if best is None:  # nothing converged: report the lowest-energy attempt, flagged
         tried = [r for r in results if r is not None]
         best = min(tried, key=lambda r: r[0].energy)
-    res, strain, seam, s = best
+    res, strain, seam, s = best[:4]
     modes = _distinct_modes(candidates)
+    _stability_of(modes, candidates, results)
     margin = (modes[1]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if len(modes) > 1 else float("nan")
     other = [m for m in modes[1:] if modes and m["waves"] != modes[0]["waves"]]
     wmargin = (other[0]["energy"] - modes[0]["energy"]) / modes[0]["energy"] if other else float("nan")
