@@ -231,14 +231,20 @@ def test_one_symbolic_analysis_serves_the_whole_path_and_every_contact_set():
 def test_tangent_predictor_keeps_the_converged_state_and_saves_iterations():
     """The Euler predictor only changes where Newton starts: a step of the plate from an
     equilibrium ends in the same state to the Newton tolerance, in no more iterations
-    than a start with the contact nodes alone moved onto the plate."""
+    than a start with the contact nodes alone moved onto the plate. Both solves are
+    converged far below the default tolerance, at which two equilibria of this soft dome
+    may differ by ~1e-8 mm, so that the states are compared, not the stopping points."""
+    import dataclasses
+
     from wovenscan.solver.contact import ContactSolver
+    from wovenscan.tolerances import TOL
 
     setup = _dome()
     sup = setup.clamps.supports(setup.model.n_nodes)
+    tight = dataclasses.replace(TOL, force_rtol=1e-13)
     out = []
     for predictor in (True, False):
-        solver = ContactSolver(setup.model, sup, predictor=predictor)
+        solver = ContactSolver(setup.model, sup, predictor=predictor, tol=tight)
         r0 = solver.solve([setup.top.moved(-0.05)])
         r1 = solver.solve([setup.top.moved(-0.2)], u0=r0.u, active0=r0.active)
         assert r0.converged and r1.converged
