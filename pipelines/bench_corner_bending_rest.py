@@ -14,7 +14,6 @@ Writes ``pipelines/results/corner_bending_rest.{md,csv}``.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -24,8 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-RESULTS = ROOT / "pipelines" / "results"
-
+from pipelines._tables import write_results  # noqa: E402
 from wovenscan.geometry import corner_mesh  # noqa: E402
 from wovenscan.solver import rest_shape  # noqa: E402
 
@@ -66,25 +64,16 @@ def main(argv=None) -> int:
             rows.append(rec)
             print(rec, flush=True)
         rows[-1]["rms_vs_plate_mm"] = _aligned_rms(shapes["plate"], shapes["ebst"])
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    keys = ["corner", "bending", "nodes", "cpu_s", "iterations", "energy_Nmm", "converged", "lowest_eigenvalue",
-            "stable", "rms_vs_plate_mm"]
-    with open(RESULTS / "corner_bending_rest.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, keys)
-        w.writeheader()
-        w.writerows(rows)
-    lines = [f"# Rest shapes of woven corners, plate vs ebst bending (h = {args.h:g} mm)", "",
-             "`python pipelines/bench_corner_bending_rest.py` (CPU seconds of `rest_shape` with its default "
-             "deflated search, kernels compiled beforehand; 2-core machine shared by other sessions while this "
-             "ran). A negative lowest eigenvalue: the kept state is a saddle.", "",
-             "| corner | bending | nodes | CPU s | iterations | energy (N·mm) | lowest eigenvalue (N/mm) | stable "
-             "| rms vs plate (mm) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        rms = r.get("rms_vs_plate_mm")
-        lines.append(f"| {r['corner']} | {r['bending']} | {r['nodes']} | {r['cpu_s']:.2f} | {r['iterations']} | "
-                     f"{r['energy_Nmm']:.4f} | {r['lowest_eigenvalue']:.3g} | {r['stable']} | "
-                     f"{'' if rms is None else f'{rms:.3f}'} |")
-    (RESULTS / "corner_bending_rest.md").write_text("\n".join(lines) + "\n")
+    write_results("corner_bending_rest", rows, [
+        f"# Rest shapes of woven corners, plate vs ebst bending (h = {args.h:g} mm)", "",
+        "`python pipelines/bench_corner_bending_rest.py` (CPU seconds of `rest_shape` with its default deflated "
+        "search, kernels compiled beforehand; 2-core machine shared by other sessions while this ran). A negative "
+        "lowest eigenvalue: the kept state is a saddle.", ""], [
+        ("corner", lambda r: r["corner"]), ("bending", lambda r: r["bending"]), ("nodes", lambda r: r["nodes"]),
+        ("CPU s", lambda r: f"{r['cpu_s']:.2f}"), ("iterations", lambda r: r["iterations"]),
+        ("energy (N·mm)", lambda r: f"{r['energy_Nmm']:.4f}"),
+        ("lowest eigenvalue (N/mm)", lambda r: f"{r['lowest_eigenvalue']:.3g}"), ("stable", lambda r: r["stable"]),
+        ("rms vs plate (mm)", lambda r: "" if "rms_vs_plate_mm" not in r else f"{r['rms_vs_plate_mm']:.3f}")])
     return 0
 
 

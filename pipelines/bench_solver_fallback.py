@@ -16,7 +16,6 @@ Writes ``pipelines/results/solver_fallback.{md,csv}``.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -28,8 +27,7 @@ import scipy.sparse.linalg as spl
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-RESULTS = ROOT / "pipelines" / "results"
-
+from pipelines._tables import write_results  # noqa: E402
 from wovenscan import sparse  # noqa: E402
 from wovenscan.solver.model import model_from_mesh  # noqa: E402
 from wovenscan.solver.testmeshes import plate_mesh  # noqa: E402
@@ -85,26 +83,23 @@ def main(argv=None) -> int:
     for n in args.sizes:
         rows.append(row(n))
         print(rows[-1], flush=True)
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / "solver_fallback.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, keys)
-        w.writeheader()
-        w.writerows(rows)
-    lines = ["# Where our Cholesky refuses: the path the checked solve takes", "",
-             "`python pipelines/bench_solver_fallback.py` (SS plate on Delaunay meshes; CPU seconds of analyse + "
-             "factor + solve; K − σI has one negative eigenvalue; ratios to our Cholesky on K; 2-core machine "
-             "shared by other sessions while this ran).", "",
-             "| nodes | DOFs | ours, K | checked, K (kept) | checked, K − σI (kept) | ratio | PARDISO, K − σI | ratio "
-             "| SuperLU, K − σI | ratio |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        base = r["ours_spd_s"]
-        par = r.get("pardiso_indef_s")
-        lines.append(f"| {r['nodes']} | {r['dofs']} | {base:.2f} | {r['checked_spd_s']:.2f} ({r['checked_spd_kept']}) "
-                     f"| {r['checked_indef_s']:.2f} ({r['checked_indef_kept']}) | {r['checked_indef_s'] / base:.2f} "
-                     f"| {'' if par is None else f'{par:.2f}'} | {'' if par is None else f'{par / base:.2f}'} "
-                     f"| {r['superlu_indef_s']:.2f} | {r['superlu_indef_s'] / base:.2f} |")
-    (RESULTS / "solver_fallback.md").write_text("\n".join(lines) + "\n")
+    def ratio(key):
+        return lambda r: "" if key not in r else f"{r[key] / r['ours_spd_s']:.2f}"
+
+    def sec(key):
+        return lambda r: "" if key not in r else f"{r[key]:.2f}"
+
+    write_results("solver_fallback", rows, [
+        "# Where our Cholesky refuses: the path the checked solve takes", "",
+        "`python pipelines/bench_solver_fallback.py` (SS plate on Delaunay meshes; CPU seconds of analyse + factor + "
+        "solve; K − σI has one negative eigenvalue; ratios to our Cholesky on K; 2-core machine shared by other "
+        "sessions while this ran).", ""], [
+        ("nodes", lambda r: r["nodes"]), ("DOFs", lambda r: r["dofs"]), ("ours, K", sec("ours_spd_s")),
+        ("checked, K (kept)", lambda r: f"{r['checked_spd_s']:.2f} ({r['checked_spd_kept']})"),
+        ("checked, K − σI (kept)", lambda r: f"{r['checked_indef_s']:.2f} ({r['checked_indef_kept']})"),
+        ("ratio", ratio("checked_indef_s")), ("PARDISO, K − σI", sec("pardiso_indef_s")),
+        ("ratio", ratio("pardiso_indef_s")), ("SuperLU, K − σI", sec("superlu_indef_s")),
+        ("ratio", ratio("superlu_indef_s"))])
     return 0
 
 
