@@ -27,7 +27,7 @@ import numpy as np
 from wovenscan.geometry import corner_mesh
 from wovenscan.forcedisp.analysis import analyse_force_displacement
 from wovenscan.solver.compression import compression_path, corner_compression_setup
-from wovenscan.solver.corner import rest_shape
+from wovenscan.solver.corner_analysis import rest_shape
 
 OUT = Path(__file__).parent / "results"
 FIELDS = ["code", "h_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps", "newton_iterations",

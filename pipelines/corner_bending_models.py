@@ -36,7 +36,7 @@ def row(woven: bool, bending: str, h: float, diagonal: str, patch: float | None 
     """One rest shape and the two linear load cases of a Bi3 (``patch``: side length in mm, with
     two 13 mm ribbons per group; ``radius``: load disc and jaw radius, default 0.1 L̄)."""
     from wovenscan.geometry.mesh import corner_mesh
-    from wovenscan.solver.corner import linear_stiffness, rest_shape
+    from wovenscan.solver.corner_analysis import linear_stiffness, rest_shape
 
     t0 = time.perf_counter()
     section = {"bending": bending}

@@ -53,7 +53,7 @@ SAMPLES = [("bi3_woven", 3, True, 3), ("bi3_continuous", 3, False, 31),
            ("bi2_woven", 2, True, 2), ("bi5_woven", 5, True, 5)]
 DELTA = 10.0  # mm, loaded state
 #: hash of the solver source the shapes and K_0 come from (the samples change with it)
-SOLVER_CODE = stage_code_hash("wovenscan.solver.corner:rest_shape")
+SOLVER_CODE = stage_code_hash("wovenscan.solver.corner_analysis:rest_shape")
 H_MESH = 5.0  # mm, solver mesh of the ground-truth shape
 
 

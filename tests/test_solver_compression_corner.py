@@ -9,7 +9,7 @@ import pytest
 
 from wovenscan.geometry import corner_mesh
 from wovenscan.solver.compression import compression_path, corner_compression_setup
-from wovenscan.solver.corner import linear_stiffness, rest_shape
+from wovenscan.solver.corner_analysis import linear_stiffness, rest_shape
 
 H_MESH, CLAMP_R = 10.0, 13.0  # a coarse Bi3 (331 nodes); jaws of 13 mm hold whole faces
 

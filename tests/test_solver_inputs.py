@@ -7,7 +7,7 @@ import pytest
 
 from wovenscan.errors import FormatError, ScanIOError
 from wovenscan.solver import make_supports, minimize_energy
-from wovenscan.solver.corner import supports_321
+from wovenscan.solver.corner_analysis import supports_321
 from wovenscan.solver.inputs import fold_model, merlin_n5b8, read_fold, read_obj_panels
 
 

@@ -15,7 +15,7 @@ import pytest
 from wovenscan.geometry import corner_mesh
 from wovenscan.solver import minimize_energy, rest_shape
 from wovenscan.solver import restmodes as RM
-from wovenscan.solver.corner import _edge_strains, supports_321
+from wovenscan.solver.corner_analysis import _edge_strains, supports_321
 from wovenscan.solver.sheetmodel import sheet_model
 from wovenscan.solver.solve import Deflation, NewtonStats, _modified_newton, _System, make_supports
 from wovenscan.tolerances import TOL

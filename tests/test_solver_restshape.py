@@ -13,7 +13,7 @@ from wovenscan.errors import SolverError
 from wovenscan.geometry import corner_mesh
 from wovenscan.geometry.embed import cone_curve, embed_polar
 from wovenscan.solver import rest_shape
-from wovenscan.solver.corner import _distinct_modes, _wave_number, _wave_starts
+from wovenscan.solver.corner_analysis import _distinct_modes, _wave_number, _wave_starts
 
 
 @pytest.fixture(scope="module")

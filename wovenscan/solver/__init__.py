@@ -26,4 +26,4 @@ from .setups import (SetupStiffness, line_load, line_nodes, plane_nodes, plate_c
 from .inputs import FoldPattern, fold_model, merlin_n5b8, read_fold, read_obj_panels  # noqa: F401
 
 # corner-level API (uses the geometry module's meshes)
-from .corner import RestShapeResult, StiffnessResult, linear_stiffness, rest_shape  # noqa: F401
+from .corner_analysis import RestShapeResult, StiffnessResult, linear_stiffness, rest_shape  # noqa: F401

@@ -141,9 +141,9 @@ def corner_jaws(sheet, x=None, radius: float | None = None) -> ClampSet:
     """Jaws at the outer patch corners of a corner sheet (the "three vertices" of a Bi3).
 
     ``radius`` defaults to ``LOAD_RADIUS_LBAR`` · L̄ (6.5 mm on the paper's 65 mm patches),
-    the clamp size of :func:`~wovenscan.solver.corner.linear_stiffness`.
+    the clamp size of :func:`~wovenscan.solver.corner_analysis.linear_stiffness`.
     """
-    from .corner import LOAD_RADIUS_LBAR, _outer_corners
+    from .corner_analysis import LOAD_RADIUS_LBAR, _outer_corners
 
     x = sheet.vertices if x is None else np.asarray(x, float)
     far = _outer_corners(sheet)

@@ -414,7 +414,7 @@ def _size(model) -> float:
 
 
 def _rotation_to_z(d: np.ndarray) -> np.ndarray:
-    from .corner import _rotation_to_z as rot
+    from .corner_analysis import _rotation_to_z as rot
 
     return rot(d)
 
@@ -439,7 +439,7 @@ def corner_compression_setup(sheet, *, woven: bool | None = None, material=None,
         Add the fixed bottom plate at the lowest node.
     """
     from .clamps import corner_jaws
-    from .corner import RestShapeResult, _outer_corners, rest_shape
+    from .corner_analysis import RestShapeResult, _outer_corners, rest_shape
     from .sheetmodel import sheet_model
 
     if rest is True:

@@ -271,7 +271,7 @@ def _seeds(sheet: SheetMesh, waves, count: int = 2):
 
 
 def _level(sheet: SheetMesh, material, woven, section=None) -> _Level:
-    from .corner import supports_321
+    from .corner_analysis import supports_321
 
     x0 = np.asarray(sheet.vertices, float)
     clamp, fix, _ = supports_321(x0, sheet.centre)
@@ -309,7 +309,7 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
     (u, None), or (u, reason) where a k-wave seed's state took the wave number of a mode
     already found (``seen``): it would lead back to that mode (measured on Bi5/Bi6: the
     3-wave seed decays to 2 waves at x4)."""
-    from .corner import _wave_number
+    from .corner_analysis import _wave_number
 
     ctol = tol.replaced(force_rtol=max(tol.force_rtol, COARSE_RTOL))
     for f in ladder[:-1]:
@@ -333,7 +333,7 @@ def _continue(level: _Level, u, tol, max_iter, stats, ladder, k, seen):
 def _record(fine: _Level, sys, u, label, iterations, modes, waves, lbar):
     """Add a converged fine state to ``modes`` (or its label to the mode it repeats):
     (mode index, energy, negative pivots of a new mode, else 0)."""
-    from .corner import _edge_strains
+    from .corner_analysis import _edge_strains
 
     x = fine.x0 + u.reshape(-1, 3)
     ev = sys.model.evaluate(u=u, stiffness=False)
@@ -386,7 +386,7 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         SURVEY_DEFLATED_MAX_ITER iterations each.
     """
     from ..geometry.transfer import prolong
-    from .corner import _wave_number
+    from .corner_analysis import _wave_number
 
     if ladder[-1] != 1.0:
         raise SolverError(f"ladder: must end with 1 (the sheet's own thickness), got {ladder!r}")

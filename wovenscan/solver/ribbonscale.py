@@ -149,8 +149,8 @@ def _starts(sheet: SheetMesh):
 def n5b8_ribbon_rest(sheet: SheetMesh, model: Model, *, tol=TOL, max_iter: int = 1000):
     """Self-morphed rest shape of the ribbon-scale model (3-2-1 supports), the lowest-
     energy converged state over the starts of :func:`_starts`, as a
-    :class:`~wovenscan.solver.corner.RestShapeResult` (``candidates`` lists every start)."""
-    from .corner import RestShapeResult, supports_321
+    :class:`~wovenscan.solver.corner_analysis.RestShapeResult` (``candidates`` lists every start)."""
+    from .corner_analysis import RestShapeResult, supports_321
     from .solve import make_supports, minimize_energy
 
     t0 = time.perf_counter()

@@ -10,7 +10,7 @@ Bonded frictionless rigid plate
     contact). It is imposed exactly, by elimination: every gripped node's normal DOF is
     prescribed to the plate's displacement; the plate force is the resultant of their
     reactions along the normal. Plate normals are coordinate axes (rotate the model
-    otherwise, as :func:`~wovenscan.solver.corner.linear_stiffness` does).
+    otherwise, as :func:`~wovenscan.solver.corner_analysis.linear_stiffness` does).
 
 Line support and line load (three-point bending)
     A line support is a frictionless roller: the nodes on a line have zero displacement
