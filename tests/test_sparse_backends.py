@@ -109,6 +109,22 @@ def test_checked_solve_falls_back_to_a_fast_peer_first():
     assert info.backend == expect, info
 
 
+def test_a_mechanism_is_refused_not_solved():
+    """An unsupported sheet (rigid-body modes): every factorisation 'succeeds' with a
+    relative residual of order one; the checked solve says the matrix is singular."""
+    from wovenscan.solver.model import model_from_mesh
+    from wovenscan.solver.testmeshes import plate_mesh
+
+    uv, faces = plate_mesh("delaunay", 12)
+    x = np.column_stack([uv, np.zeros(len(uv))])
+    K = model_from_mesh(x, faces, uv[faces], E=1e4, nu=0.3, h_membrane=0.01, bending="plate").evaluate().K
+    b = np.random.default_rng(0).normal(size=K.shape[0])
+    with pytest.raises(SolverError, match="singular"):
+        sparse.solve(K, b)
+    with pytest.raises(SolverError, match="singular"):
+        sparse.solve(K, b, coords=x, dof_node=np.arange(K.shape[0]) // 3)
+
+
 def _ill_conditioned_spd(n=300, cond=1e12, seed=3):
     rng = np.random.default_rng(seed)
     Q, _ = np.linalg.qr(rng.normal(size=(n, n)))

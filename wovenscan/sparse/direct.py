@@ -41,6 +41,11 @@ RESIDUAL_RTOL = 1e-8
 #: before a factor whose backward error exceeds :data:`RESIDUAL_RTOL` is rejected: they
 #: repair a factor that is stable enough to contract (a small pivot growth)
 REFINE_STEPS = 2
+#: relative residual ‖K x − b‖/‖b‖ above which the last factorisation's answer is refused
+#: as no solution: a stable solve of a nonsingular K leaves at most ~ u·cond(K) (1e-3 at
+#: cond 1e13), while b outside the range of a singular K (a mechanism, missing
+#: supports) leaves a residual of order one whatever the factorisation
+SINGULAR_RESIDUAL = 1e-2
 
 
 @dataclass
@@ -249,6 +254,12 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
             tried.append(f"{step}: backward error {eta:.2e} > {RESIDUAL_RTOL:g}")
             continue
         res = float(np.linalg.norm(Kc @ x - b)) / bn
+        if res > SINGULAR_RESIDUAL:
+            if not last:
+                tried.append(f"{step}: residual {res:.2e}")
+                continue
+            raise SolverError(f"stiffness matrix is singular (relative residual {res:.2g} of the best solve); check "
+                              "the supports for rigid-body modes or mechanisms")
         if info:
             return x, SolveInfo(fac.info.method, res, tried, fac.info.fill, _legacy_times(fac.info), fac.backend)
         return x
