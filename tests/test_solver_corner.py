@@ -126,15 +126,45 @@ def _k0(sheet, **kw):
     return linear_stiffness(sheet, load="axial", rest=False, prestress=False, **kw)
 
 
-def test_load_models_agree_when_only_the_load_vertex_is_loaded():
-    """Radii below the mesh spacing: disc = plate = point load (the plate is solved
-    through a rotated frame and a prescribed displacement, the others by a load)."""
+def test_a_small_disc_load_tends_to_the_point_load_and_a_small_plate_holds_the_cut_faces():
+    """A uniform pressure on a disc smaller than a face is spread by the shape functions
+    over the faces it cuts (consistent loads), not put on one node: as the radius r -> 0
+    it tends to the point load at the vertex, the error falling like r (the shape
+    functions are linear). A rigid plate bonded to such a disc holds every face it cuts
+    (the linear interpolation is constant there), never the vertex alone."""
     sheet = corner_mesh(3, h=5.0)
-    ks = {lm: _k0(sheet, load_model=lm, load_radius=0.5, support_radius=0.0) for lm in ("point", "disc", "plate")}
-    assert all(len(k.load_nodes) == 1 for k in ks.values())
-    for lm in ("disc", "plate"):
-        assert ks[lm].k0 == pytest.approx(ks["point"].k0, rel=1e-9)
-        assert ks[lm].e_stretch == pytest.approx(ks["point"].e_stretch, rel=1e-9)
+    k_point = _k0(sheet, load_model="point", support_radius=0.0)
+    assert len(k_point.load_nodes) == 1
+    err = []
+    for r in (0.5, 0.1, 0.02):
+        k = _k0(sheet, load_model="disc", load_radius=r, support_radius=0.0)
+        assert len(k.load_nodes) > 1
+        err.append(k.k0 / k_point.k0 - 1.0)
+    order = np.log(np.array(err[:-1]) / np.array(err[1:])) / np.log(5.0)
+    np.testing.assert_allclose(order, 1.0, atol=0.15)
+    assert 0 < err[-1] < 2e-3
+    plate = _k0(sheet, load_model="plate", load_radius=0.02, support_radius=0.0)
+    fan = np.unique(sheet.faces[np.any(sheet.faces == k_point.load_node, axis=1)])
+    np.testing.assert_array_equal(np.sort(plate.load_nodes), fan)
+    assert plate.k0 > k_point.k0
+
+
+def test_jaws_and_load_disc_smaller_than_the_mesh_are_regions_not_nodes():
+    """On a mesh coarser than the 6.5 mm jaws and load disc (331 nodes, faces ~10 mm), the
+    jaws hold the faces their discs cut and the pressure goes to the nodes of the faces
+    its disc cuts by the shape functions: no reported stiffness rests on a single node."""
+    from wovenscan.solver.corner_analysis import _jaw_nodes, _outer_corners
+
+    sheet = corner_mesh(3, h=10.0)
+    x, faces = sheet.vertices, sheet.faces
+    for v in _outer_corners(sheet):
+        within = np.flatnonzero(np.linalg.norm(x - x[v], axis=1) <= 6.5)
+        assert not np.isin(faces, within).all(axis=1).any()  # the mesh is coarser than the jaw
+        held = _jaw_nodes(x, faces, v, 6.5)
+        assert set(within) <= set(held) and np.isin(faces, held).all(axis=1).any()
+    k = _k0(sheet)
+    assert len(k.load_nodes) > 1
+    assert np.isin(faces, k.load_nodes).all(axis=1).any()
 
 
 def test_rigid_plate_is_stiffer_than_uniform_pressure():
@@ -142,16 +172,18 @@ def test_rigid_plate_is_stiffer_than_uniform_pressure():
     equal displacements (the rigid plate) has the least compliance fᵀK⁻¹f."""
     sheet = corner_mesh(3, h=5.0)
     disc, plate = _k0(sheet, load_model="disc"), _k0(sheet, load_model="plate")
-    assert len(disc.load_nodes) == len(plate.load_nodes) > 1
+    np.testing.assert_array_equal(np.sort(disc.load_nodes), np.sort(plate.load_nodes))
+    assert len(plate.load_nodes) > 1
     assert plate.k0 > disc.k0
     assert "rigid frictionless plate" in plate.boundary_conditions
     assert "within 6.5 mm" in disc.boundary_conditions  # 0.1 L̄ with L̄ = 65 mm
 
 
 def test_axial_k0_converges_with_the_disc_load_and_not_with_a_point_load():
-    """Under h → h/2 → h/4 the default (disc load, clamped patches) K_0 changes by less
-    each time (observed order ≥ 1); the point load with point supports (a membrane
-    singularity) does not settle: its change does not halve."""
+    """Under h → h/2 → h/4 the default (disc load as consistent nodal loads, clamped
+    patches) K_0 moves by less than 1 % at each refinement -- the load is the disc's at
+    every h; the point load with point supports (a membrane singularity) does not
+    settle: its change does not halve."""
     hs = (5.0, 2.5, 1.25)
     disc, point = [], []
     for h in hs:
@@ -160,11 +192,10 @@ def test_axial_k0_converges_with_the_disc_load_and_not_with_a_point_load():
         point.append(_k0(sheet, load_model="point", support_radius=0.0).k0)
     d_disc = np.abs(np.diff(disc))
     d_point = np.abs(np.diff(point))
-    order_disc = np.log2(d_disc[0] / d_disc[1])
     order_point = np.log2(d_point[0] / d_point[1])
-    assert order_disc >= 1.0, (disc, order_disc)
+    assert np.all(d_disc / disc[-1] < 0.01), disc
     assert order_point < 1.0, (point, order_point)
-    assert d_disc[1] / disc[-1] < 0.01  # the last refinement moves K_0 by < 1 %
+    assert np.all(d_point / point[-1] > 0.05), point  # the point load moves by > 5 % each time
 
 
 def test_load_radius_errors():

@@ -120,3 +120,50 @@ def test_point_regions_are_refused():
                             load_nodes=line_nodes(x, [0, 0, 0], ey), normal=2, line_direction=ey)
     with pytest.raises(SolverError, match="axis"):
         plane_nodes(x, 3, 0.0)
+
+
+# ------------------------------------------------------------------- disc regions
+def _flat(n, *, jitter=0.0):
+    """Flat 100 mm square sheet, n cells a side, optionally with interior nodes moved."""
+    sh = rect_sheet(100.0, 100.0, n, n, thickness=T / 2)
+    x = sh.vertices - np.array([50.0, 50.0, 0.0])
+    if jitter:
+        rng = np.random.default_rng(7)
+        inner = np.all(np.abs(x[:, :2]) < 50.0 - 1e-9, axis=1)
+        x[inner, :2] += rng.uniform(-jitter, jitter, (inner.sum(), 2)) * 100.0 / n
+    return x, sh.faces
+
+
+@pytest.mark.parametrize("n, jitter", [(10, 0.0), (40, 0.0), (40, 0.3)])
+@pytest.mark.parametrize("radius", [6.5, 0.4])
+def test_disc_load_weights_integrate_the_disc(n, jitter, radius):
+    """The consistent weights are the shape functions integrated over the disc: their sum
+    is its area pi r^2 and, as sum_i N_i x_i = x, their first moment its centroid -- also
+    for a disc smaller than a face (n = 10: 10 mm faces, r = 0.4 mm) and off a node."""
+    from wovenscan.solver.setups import DISC_QUADRATURE_PER_RADIUS, disc_load_weights
+
+    x, faces = _flat(n, jitter=jitter)
+    for centre in (np.zeros(3), np.array([0.31, -0.17, 0.0]) * radius):
+        nodes, w = disc_load_weights(x, faces, centre, radius)
+        assert np.all(w > 0)
+        # the rim strip of one sub-triangle (r / Q) bounds the error of the area
+        assert w.sum() == pytest.approx(np.pi * radius ** 2, rel=4.0 / DISC_QUADRATURE_PER_RADIUS ** 1.5)
+        np.testing.assert_allclose((w[:, None] * x[nodes]).sum(0) / w.sum(), centre, atol=1e-3 * radius)
+        if radius < 100.0 / n:
+            assert len(nodes) >= 3  # a disc inside the fan loads the fan's nodes, not one node
+
+
+def test_disc_grip_holds_the_faces_the_disc_cuts_never_one_node():
+    """A disc smaller than the mesh is held by the nodes of the faces it cuts (positive
+    area); faces that only touch the rim (distance = r to round-off) are not cut."""
+    from wovenscan.solver.setups import disc_faces, disc_grip
+
+    x, faces = _flat(10)
+    centre = np.zeros(3)  # a node of the 10 mm grid
+    fan = np.unique(faces[np.any(np.isclose(x[faces], 0.0).all(axis=2), axis=1)])
+    np.testing.assert_array_equal(disc_grip(x, faces, centre, 0.5), fan)
+    # r = one cell exactly: the next ring of faces touches the disc at points only
+    assert set(disc_grip(x, faces, centre, 10.0)) == set(fan)
+    assert len(disc_faces(x, faces, centre, 10.0 + 1e-3)) > len(disc_faces(x, faces, centre, 10.0))
+    with pytest.raises(SolverError, match="disc radius"):
+        disc_grip(x, faces, centre, 0.0)

@@ -25,9 +25,10 @@ Linear stiffness
     - ``axial``: the load acts around the centre vertex along the corner's axis, the
       unit vector from the centre to the centroid of the outer corners (compression);
       for a flat Bi4 (centroid at the centre) the mean surface normal at the centre.
-      By default it is a uniform contact pressure on the vertices within
-      ``load_radius`` = 0.1 L̄ of the centre (a compression plate on the apex), and the
-      clamps reach 0.1 L̄ around each corner, so that K_0 converges under refinement
+      By default it is a uniform contact pressure on the disc of radius
+      ``load_radius`` = 0.1 L̄ about the centre (a compression plate on the apex, as
+      consistent nodal loads), and the clamps hold 0.1 L̄ around each corner (at
+      least the faces their disc cuts), so that K_0 converges under refinement
       (point loads and point supports on a membrane do not); see
       :func:`linear_stiffness` for the rigid-plate and point-load options.
     - ``bending``: the load acts at the vertex of patch P1 closest to the centroid of
@@ -52,12 +53,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SolverError
-from ..primitives import rotation_to_z as _rotation_to_z, vertex_areas as _nodal_areas, vertex_normals as _vertex_normals
+from ..primitives import rotation_to_z as _rotation_to_z, vertex_normals as _vertex_normals
 from ..geometry.sheet import SheetMesh
 from ..tolerances import TOL
 from ..validation import check_choice
 from .model import coerce_material, mesh_edges
 from .sheetmodel import sheet_model
+from .setups import disc_grip, disc_load_weights
 from .solve import linear_solve, make_supports, minimize_energy, nodal_load
 
 
@@ -579,11 +581,17 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         reported stiffness never rests on a single node (DESIGN.md, supports and loads).
 
         - ``"disc"``: a uniform traction of resultant P along the load direction on the
-          vertices within ``load_radius`` (3-D distance) of the load vertex, lumped by
-          nodal area (one third of each incident triangle); K_0 = P / δ̄ with δ̄ the
-          load-weighted mean displacement along the direction (P² / fᵀu).
-        - ``"plate"``: a rigid, frictionless plate (kinematic coupling): the same
-          vertices get one displacement δ along the direction and are free across it;
+          part of the surface within ``load_radius`` (3-D distance) of the load vertex,
+          as consistent nodal loads (each node's shape function integrated over the
+          disc, :func:`~wovenscan.solver.setups.disc_load_weights`), so the loaded
+          region is the disc at any mesh size, also one smaller than a face;
+          K_0 = P / δ̄ with δ̄ the load-weighted mean displacement along the
+          direction (P² / fᵀu).
+        - ``"plate"``: a rigid, frictionless plate (kinematic coupling) bonded to the
+          disc: the nodes of every face the disc cuts -- the nodes the "disc" load
+          loads; a linear field constant on part of a face is constant on all of it
+          (:func:`~wovenscan.solver.setups.disc_grip`) -- get one displacement δ along
+          the direction and are free across it;
           K_0 = F/δ with F the resultant of their reactions along the direction.
           Solved by elimination (a prescribed displacement in a frame rotated so that
           the direction is z), never a penalty. The rigid edge concentrates the contact
@@ -592,16 +600,16 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
           singular: K_0 keeps falling as the mesh is refined
           (``tests/test_solver_corner.py``).
 
-        With radii below the mesh spacing (only the load vertex inside) all three give
-        the same K_0.
     load_radius : float, optional
         Radius (mm) of the loaded patch; default ``LOAD_RADIUS_LBAR`` · L̄ (6.5 mm on the
         paper's 65 mm patches). Ignored for "point".
     support_radius : float, optional
         Radius (mm) of the clamped patch around each outer patch corner: every vertex
-        within it of a corner is clamped (x, y, z fixed), as in a clamp's jaws. 0 clamps
-        the corner vertices alone -- point supports, singular for a membrane like a
-        point load. Default ``LOAD_RADIUS_LBAR`` · L̄ for both load cases.
+        within it of a corner is clamped (x, y, z fixed), as in a clamp's jaws; a jaw
+        smaller than the mesh (no whole face inside) holds the faces its disc cuts
+        (:func:`~wovenscan.solver.setups.disc_grip`), so it is never a single node. 0
+        clamps the corner vertices alone -- point supports, singular for a membrane
+        like a point load. Default ``LOAD_RADIUS_LBAR`` · L̄ for both load cases.
     model : {"tri", "n5b8-ribbon"}
         The refined triangle model (:func:`~wovenscan.solver.sheetmodel.sheet_model`,
         any mesh) or the paper's ribbon-scale N5B8 model
@@ -633,24 +641,29 @@ def linear_stiffness(sheet: SheetMesh, *, load: str = "axial", material=None, wo
         radius = LOAD_RADIUS_LBAR * lbar if load_radius is None else float(load_radius)
         if not np.isfinite(radius) or radius < 0:
             raise SolverError(f"load_radius: must be a finite length >= 0 (mm), got {load_radius!r}")
-        nodes = np.flatnonzero(np.linalg.norm(x - x[node], axis=1) <= radius)
+        if radius > 0:
+            nodes, w_disc = disc_load_weights(x, sheet.faces, x[node], radius)
+            if load_model == "plate":
+                nodes = disc_grip(x, sheet.faces, x[node], radius)
+        else:
+            nodes, w_disc = np.array([node], np.int64), np.ones(1)
         if np.isin(nodes, corners).any():
             raise SolverError(f"load_radius: {radius:g} mm reaches a clamped corner; use a smaller radius")
     t1 = time.perf_counter()
     if load_model == "plate":
         k0, delta, lin, mdl = _plate_stiffness(build, x, corners, nodes, d, P, prestress)
         how = (f"a rigid frictionless plate (kinematic coupling: equal displacement along the load) on the "
-               f"{len(nodes)} vertices within {radius:g} mm of node {node} ({where}), resultant {P:g} N")
+               f"{len(nodes)} nodes of the faces within {radius:g} mm of node {node} ({where}), resultant {P:g} N")
     else:
-        w = np.ones(1) if load_model == "point" else _nodal_areas(x, sheet.faces)[nodes]
+        w = np.ones(1) if load_model == "point" else w_disc
         k0, delta, lin, mdl = _traction_stiffness(build, x, corners, nodes, w, d, P, prestress)
         how = (f"{P:g} N at node {node} ({where})" if load_model == "point" else
-               f"{P:g} N as a uniform traction (lumped by nodal area) on the {len(nodes)} vertices within "
-               f"{radius:g} mm of node {node} ({where})")
+               f"{P:g} N as a uniform traction on the surface within {radius:g} mm of node {node} ({where}), "
+               f"as consistent nodal loads on {len(nodes)} vertices")
     times["linear_solve"] = time.perf_counter() - t1
     times.update(lin.times)
     sup_txt = (f"the {len(far)} outer patch corners {far.tolist()}" if s_radius == 0 else
-               f"the {len(corners)} vertices within {s_radius:g} mm of the {len(far)} outer patch corners "
+               f"the {len(corners)} vertices held within {s_radius:g} mm of the {len(far)} outer patch corners "
                f"{far.tolist()}")
     bc = (f"clamped (x, y, z fixed) at {sup_txt}; "
           f"load model '{load_model}': {how} along ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f})")
@@ -676,8 +689,8 @@ def _rest_positions(sheet, rest, solve_rest):
 
 
 def _clamp_region(sheet, x, support_radius):
-    """Clamp jaws: the outer patch corners, every vertex within ``support_radius`` of one
-    (default ``LOAD_RADIUS_LBAR`` · L̄). Returns (corners, clamped vertices, radius, L̄)."""
+    """Clamp jaws: the outer patch corners and the nodes within ``support_radius`` of each
+    (default ``LOAD_RADIUS_LBAR`` · L̄; :func:`_jaw_nodes`). Returns (corners, clamped vertices, radius, L̄)."""
     far = _outer_corners(sheet)
     if len(far) < 2:
         raise SolverError("sheet: fewer than two outer corners found; cannot support the corner")
@@ -687,9 +700,21 @@ def _clamp_region(sheet, x, support_radius):
         raise SolverError(f"support_radius: must be a finite length >= 0 (mm), got {support_radius!r}")
     corners = far
     if s_radius > 0:
-        dist = np.min(np.linalg.norm(x[:, None, :] - x[far][None], axis=2), axis=1)
-        corners = np.flatnonzero(dist <= s_radius)
+        corners = np.unique(np.concatenate([_jaw_nodes(x, sheet.faces, v, s_radius) for v in far]))
     return far, corners, s_radius, lbar
+
+
+def _jaw_nodes(x, faces, vertex, radius):
+    """Nodes a jaw (or a bonded plate) of ``radius`` at ``vertex`` holds: every node within
+    the radius (3-D distance); where those hold no whole face -- a jaw smaller than the
+    mesh -- every node of the faces its disc cuts
+    (:func:`~wovenscan.solver.setups.disc_grip`), so it is never a single node, a point
+    support whose stiffness vanishes under refinement."""
+    nodes = np.flatnonzero(np.linalg.norm(x - x[vertex], axis=1) <= radius)
+    if np.isin(faces, nodes).all(axis=1).any():
+        return nodes
+    return disc_grip(x, faces, x[vertex], radius)
+
 
 
 def _load_vertex(sheet, x, load):

@@ -186,6 +186,143 @@ def line_load(x, nodes, direction, force) -> np.ndarray:
     return f.reshape(-1)
 
 
+# ===================================================================== disc regions
+#: sub-triangles per radius of the quadrature that integrates the shape functions over a
+#: disc's part of a face it cuts: the error lives in a strip one sub-triangle wide along
+#: the rim, so the loaded area is exact to a fraction of 2 pi r^2 / DISC_QUADRATURE_PER_RADIUS
+#: (tested against pi r^2 on a flat sheet to 1e-3, for discs smaller and larger than a face)
+DISC_QUADRATURE_PER_RADIUS = 64
+
+
+def _disc_distances(x, faces, centre):
+    """Distance (mm) from ``centre`` to each face (closest point on the triangle)."""
+    from trimesh.triangles import closest_point
+
+    tri = x[faces]
+    c = np.broadcast_to(np.asarray(centre, float), (len(faces), 3))
+    return np.linalg.norm(closest_point(tri, c) - c, axis=1)
+
+
+def disc_faces(x, faces, centre, radius: float) -> np.ndarray:
+    """Faces that the disc (ball) of ``radius`` about ``centre`` cuts with positive area.
+
+    Parameters
+    ----------
+    x : (n, 3) float
+    faces : (m, 3) int
+    centre : (3,) float
+        Centre of the region (mm), e.g. a clamped or loaded vertex.
+    radius : float
+        Radius (mm), 3-D distance, > 0.
+
+    Returns
+    -------
+    (k,) int64
+        Indices of the faces whose closest point to ``centre`` is nearer than ``radius``
+        (by more than ``TOL.region_rtol`` times the bounding-box diagonal).
+    """
+    x = np.asarray(x, float).reshape(-1, 3)
+    faces = np.asarray(faces, np.int64).reshape(-1, 3)
+    if not np.isfinite(radius) or radius <= 0:
+        raise SolverError(f"disc radius: must be a finite length > 0 (mm), got {radius!r}")
+    # a face that touches the rim within round-off shares a point or an edge with the
+    # disc, no area: it is not cut
+    return np.flatnonzero(_disc_distances(x, faces, centre) < radius - _region_tol(x, None))
+
+
+def disc_grip(x, faces, centre, radius: float) -> np.ndarray:
+    """Nodes a clamp holding the disc of ``radius`` about ``centre`` fixes.
+
+    With piecewise-linear interpolation a displacement that vanishes on a part of a face
+    of positive area vanishes at all three of its nodes, so "the disc is held" is, on the
+    mesh, exactly "every node of every face the disc cuts is fixed" (:func:`disc_faces`).
+    That also holds each cut face's plane, the slope of the rotation-free bending elements.
+    The gripped region is the disc at any mesh size -- never a single node -- and the
+    union of the cut faces, which shrinks onto the disc as h -> 0.
+
+    Returns
+    -------
+    (k,) int64, sorted
+    """
+    faces = np.asarray(faces, np.int64).reshape(-1, 3)
+    return np.unique(faces[disc_faces(x, faces, centre, radius)])
+
+
+def _cut_face_weights(tri, centre, radius: float) -> np.ndarray:
+    """Integrals (3,) of a face's barycentric coordinates over its part within ``radius``.
+
+    Recursive 4-way subdivision: sub-triangles wholly inside the ball count exactly
+    (area times the centroid value of the linear function), those it misses are dropped,
+    and those the rim cuts are split until smaller than ``radius / DISC_QUADRATURE_PER_RADIUS``,
+    then counted by the midpoint rule. The work is proportional to the rim's length in
+    sub-triangles, whatever the face's size against the disc's.
+    """
+    from trimesh.triangles import closest_point
+
+    tri = np.asarray(tri, float)
+    area = 0.5 * np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0]))
+    B = np.eye(3)[None]  # sub-triangles as barycentric coordinates of their corners
+    w = np.zeros(3)
+    smallest = radius / DISC_QUADRATURE_PER_RADIUS
+    level = 0
+    while len(B):
+        P = B @ tri
+        a = area / 4.0 ** level
+        inside = (np.linalg.norm(P - centre, axis=2) <= radius).all(axis=1)
+        w += a * B[inside].mean(axis=1).sum(axis=0)
+        B, P = B[~inside], P[~inside]
+        c = np.broadcast_to(centre, (len(P), 3))
+        B = B[np.linalg.norm(closest_point(P, c) - c, axis=1) < radius]
+        if not len(B):
+            break
+        size = np.linalg.norm(tri[1] - tri[0]) + np.linalg.norm(tri[2] - tri[0]) + np.linalg.norm(tri[2] - tri[1])
+        if size / 2.0 ** level <= 3 * smallest:
+            mid = B.mean(axis=1)
+            hit = np.linalg.norm(mid @ tri - centre, axis=1) <= radius
+            w += a * mid[hit].sum(axis=0)
+            break
+        m01, m12, m20 = (B[:, 0] + B[:, 1]) / 2, (B[:, 1] + B[:, 2]) / 2, (B[:, 2] + B[:, 0]) / 2
+        B = np.concatenate([np.stack(t, axis=1) for t in ((B[:, 0], m01, m20), (m01, B[:, 1], m12),
+                                                         (m20, m12, B[:, 2]), (m01, m12, m20))])
+        level += 1
+    return w
+
+
+def disc_load_weights(x, faces, centre, radius: float):
+    """Consistent nodal weights of a uniform traction on the disc of ``radius`` about ``centre``.
+
+    The weight of node i is the integral of its linear shape function over the part of
+    the surface within ``radius`` (3-D distance) of ``centre``: the work-consistent load of
+    a uniform pressure on that region, at any mesh size (a disc smaller than a face loads
+    that face's nodes by where it lies, not one node). Faces wholly inside give one third
+    of their area to each node (exact); faces the rim cuts are integrated by recursive
+    subdivision down to ``DISC_QUADRATURE_PER_RADIUS`` sub-triangles per radius.
+
+    Returns
+    -------
+    nodes : (k,) int64
+    weights : (k,) float
+        Tributary areas (mm²); their sum is the loaded area.
+    """
+    x = np.asarray(x, float).reshape(-1, 3)
+    faces = np.asarray(faces, np.int64).reshape(-1, 3)
+    centre = np.asarray(centre, float)
+    cut = disc_faces(x, faces, centre, radius)
+    if not len(cut):
+        raise SolverError(f"disc load: no face within {radius:g} mm of the load point")
+    tri = x[faces[cut]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    inside = (np.linalg.norm(tri - centre, axis=2) <= radius).all(axis=1)
+    w = np.zeros((len(cut), 3))
+    w[inside] = area[inside, None] / 3.0
+    for k in np.flatnonzero(~inside):
+        w[k] = _cut_face_weights(tri[k], centre, radius)
+    nodes, inv = np.unique(faces[cut], return_inverse=True)
+    weights = np.bincount(inv.reshape(-1), weights=w.reshape(-1), minlength=len(nodes))
+    keep = weights > 0
+    return nodes[keep], weights[keep]
+
+
 # ==================================================================== rigid-body modes
 def _rigid_modes(x: np.ndarray) -> np.ndarray:
     """(3n, 6) infinitesimal rigid motions: three translations, three rotations about the
