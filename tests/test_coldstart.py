@@ -136,7 +136,8 @@ F += [((i + 1) * 24 + j, i * 24 + (j + 1) % 24, (i + 1) * 24 + (j + 1) % 24)
       for i in range(7) for j in range(24)]
 q = np.random.default_rng(17).normal(size=(2000, 3)) * 8.0
 for width in (4, 2):
-    assert (MeshDistance(V, np.array(F), bvh_width=width).query(q, workers=1).distance >= 0).all()
+    idx = MeshDistance(V, np.array(F), backend="numba", bvh_width=width)
+    assert (idx.query(q, workers=1).distance >= 0).all()
 """
 
 
@@ -162,3 +163,140 @@ def test_each_solver_kernel_an_energy_evaluation_reaches_is_compiled_once(tmp_pa
     # (_cross_add six times, _scatter twice: 1.8 s CPU of a first run) before they were
     # inlined; a kernel with more than one signature is that many compiles per install
     assert _extra_signatures(_SOLVER_EVALUATION, "_kernels", "> 1", tmp_path) == "{}"
+
+
+def _demo_corner():
+    """The demo scene's solver mesh (Bi3 woven at h = 3.25 mm, 2,400 triangles) and
+    queries with many exact ties: its vertices and edge midpoints (distance 0 to every
+    triangle around them) besides noisy points near the surface."""
+    from wovenscan.geometry import corner_mesh
+
+    s = corner_mesh(3, h=3.25, woven=True)
+    V, F = s.vertices, s.faces
+    mids = 0.5 * (V[F[:, 0]] + V[F[:, 1]])
+    near = V[RNG.integers(0, len(V), 5000)] + RNG.normal(size=(5000, 3)) * 0.5
+    return V, F, np.vstack([V, mids, near])
+
+
+def test_small_mesh_numpy_path_returns_the_bvh_answer_bit_for_bit():
+    # "auto" takes the numpy path on small meshes (no BVH to compile on a first run):
+    # it must give the compiled BVH's distances, and on ties its (lowest) face, so the
+    # same closest points and barycentrics, and registration sees the same answer
+    from wovenscan.deviation import MeshDistance
+
+    V, F, q = _demo_corner()
+    small = MeshDistance(V, F)
+    assert small.backend == "numpy" and len(F) == 2400
+    a, b = small.query(q, chunk=1024), MeshDistance(V, F, backend="numba").query(q)
+    assert (a.distance[:len(V)] == 0).all()
+    for name in ("distance", "face", "closest", "barycentric", "feature"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    # the lowest face on a tie: a vertex's closest face is the lowest face holding it
+    lowest = np.full(len(V), len(F))
+    np.minimum.at(lowest, F.ravel(), np.repeat(np.arange(len(F)), 3))
+    np.testing.assert_array_equal(a.face[:len(V)], lowest)
+
+
+def test_auto_backend_compiles_the_bvh_only_above_the_small_mesh_size(monkeypatch):
+    from wovenscan.deviation import MeshDistance, distance
+
+    V, F, _ = _demo_corner()
+    monkeypatch.setattr(distance, "SMALL_MESH_FACES", len(F) - 1)
+    assert MeshDistance(V, F).backend == "numba"
+    monkeypatch.setattr(distance, "SMALL_MESH_FACES", len(F))
+    assert MeshDistance(V, F).backend == "numpy"
+
+
+class _Proc:
+    """A stand-in for the warm-up process: records the waits."""
+
+    def __init__(self):
+        self.waits = 0
+
+    def wait(self, timeout=None):
+        self.waits += 1
+
+    def poll(self):
+        return 0
+
+
+def test_warm_up_starts_only_for_solver_stages_with_uncached_kernels(monkeypatch):
+    from wovenscan.pipeline import coldstart
+
+    started = []
+    monkeypatch.setattr(coldstart.subprocess, "Popen", lambda *a, **k: started.append(a) or _Proc())
+    monkeypatch.setattr(coldstart, "missing_modules", lambda mods: list(mods))
+    monkeypatch.setattr(coldstart.os, "cpu_count", lambda: 2)
+    assert coldstart.WarmUp.start(["load", "curvature", "report"]).proc is None  # no solver stage
+    assert coldstart.WarmUp.start(["curvature", "rest_shape"]).proc is not None
+    assert len(started) == 1 and started[0][0][1:] == ["-m", "wovenscan.pipeline.coldstart"]
+    monkeypatch.setattr(coldstart.os, "cpu_count", lambda: 1)  # one core: nothing to gain
+    assert coldstart.WarmUp.start(["rest_shape"]).proc is None
+    monkeypatch.setattr(coldstart.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(coldstart, "missing_modules", lambda mods: [])  # all cached
+    assert coldstart.WarmUp.start(["rest_shape"]).proc is None and len(started) == 1
+
+
+def test_only_the_solver_stages_wait_for_the_warm_up_and_only_once():
+    from types import SimpleNamespace
+
+    from wovenscan.pipeline.coldstart import WarmUp
+
+    proc = _Proc()
+    w = WarmUp(proc)
+    node = lambda name: SimpleNamespace(stage=SimpleNamespace(name=name))  # noqa: E731
+    w.before_stage(node("curvature"))
+    w.before_stage(node("preprocess"))
+    assert proc.waits == 0
+    w.before_stage(node("rest_shape"))
+    w.before_stage(node("stiffness"))
+    assert proc.waits == 1 and w.proc is None
+
+
+def test_a_warm_up_still_running_when_the_run_ends_is_stopped():
+    from wovenscan.pipeline.coldstart import WarmUp
+
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    WarmUp(proc).close()
+    assert proc.poll() is not None
+
+
+_SOLVE = """
+import time
+from numba.core import event
+from wovenscan import geometry, solver
+
+compiled = []
+class L(event.Listener):
+    def on_start(self, ev):
+        d = ev.data["dispatcher"]
+        compiled.append(d.py_func.__module__ + "." + d.py_func.__name__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", L())
+rest = solver.rest_shape(geometry.corner_mesh(3, h=10.0, woven=True))
+k = solver.linear_stiffness(rest.sheet, load="axial", rest=rest)
+ours = sorted({c for c in compiled if c.startswith(("wovenscan.solver", "wovenscan.sparse"))})
+print(repr((rest.energy, k.k0, rest.sheet.vertices.tobytes().hex()[:4000], ours)))
+"""
+
+
+@pytest.mark.slow
+def test_warm_up_process_compiles_every_solver_kernel_a_scene_calls_with_the_same_results(tmp_path):
+    # the warm-up (a coarse Bi3 corner) must reach every solver kernel of another
+    # scene's rest shape and K_0 with the same argument types, or the main process
+    # compiles them again (the cold start gains nothing); and what the main process
+    # computes with the kernels it loads must be what it computes compiling them itself
+    import ast
+
+    warmed = _env(NUMBA_CACHE_DIR=tmp_path / "warmed")
+    r = subprocess.run([sys.executable, "-m", "wovenscan.pipeline.coldstart"], env=warmed,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    runs = [subprocess.run([sys.executable, "-c", _SOLVE], capture_output=True, text=True, env=env,
+                           timeout=900) for env in (warmed, _env(NUMBA_CACHE_DIR=tmp_path / "own"))]
+    assert all(x.returncode == 0 for x in runs), runs[0].stderr + runs[1].stderr
+    after_warm_up, alone = (ast.literal_eval(x.stdout.strip().splitlines()[-1]) for x in runs)
+    assert after_warm_up[3] == []  # nothing of the solver compiled after the warm-up
+    assert "wovenscan.solver._kernels.plates_kernel" in alone[3]  # the listener sees compiles
+    assert after_warm_up[:3] == alone[:3]

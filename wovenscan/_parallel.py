@@ -23,13 +23,19 @@ def num_threads(workers=-1) -> int:
     default), else ``1..`` that many, at most all."""
     import numba
 
+    w = check_workers(workers)
     top = int(numba.config.NUMBA_NUM_THREADS)
+    return top if w == -1 else min(w, top)
+
+
+def check_workers(workers) -> int:
+    """``workers`` as an int: ``-1`` (``None`` too) for all cores, else ``1..``."""
     if workers is None or workers == -1:
-        return top
+        return -1
     w = int(workers)
     if w < 1:
         raise InputError(f"workers: expected -1 (all cores) or a positive integer, got {workers!r}")
-    return min(w, top)
+    return w
 
 
 def run_ranges(kernel, args: tuple, n: int, *, threads: int, parts: int | None = None) -> None:

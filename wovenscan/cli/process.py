@@ -55,7 +55,7 @@ def run(args) -> int:
         _compile_notice(args)
     res = process(args.folder, out=args.out, force=args.force, dry_run=args.dry_run,
                   pictures=not args.no_pictures, progress=not args.no_progress,
-                  cache_dir=args.cache, allow_outside=args.allow_outside)
+                  cache_dir=args.cache, allow_outside=args.allow_outside, warm_up=True)
     if args.dry_run:
         print(format_plan(res))
         return 0

@@ -533,7 +533,8 @@ def _pca_normal(sums, cov, nrm):
     cov[1, 2] = cov[2, 1] = S12 / sw - mu1 * mu2
     cov[2, 2] = S22 / sw - mu2 * mu2
     if not _smallest_eigvec(cov, nrm):
-        nrm[:] = np.linalg.eigh(cov)[1][:, 0]
+        vec = np.linalg.eigh(cov)[1]  # element by element: a slice assignment compiles
+        nrm[0], nrm[1], nrm[2] = vec[0, 0], vec[1, 0], vec[2, 0]  # numba's broadcast checks
     if nrm[0] * nr0 + nrm[1] * nr1 + nrm[2] * nr2 < 0:
         nrm[0], nrm[1], nrm[2] = -nrm[0], -nrm[1], -nrm[2]
     return mu0, mu1, mu2

@@ -39,14 +39,21 @@ All work is done in coordinates centred on the mesh bounding box, so meshes plac
 
 Backends
 --------
-``backend="numba"`` (the default, ``"auto"``, whenever numba is installed) replaces the
+``backend="numba"`` (``"auto"`` above :data:`SMALL_MESH_FACES` triangles, whenever numba
+is installed) replaces the
 KD-tree candidate search above by a compiled bounding-volume hierarchy over the
 triangles (:mod:`wovenscan.deviation._bvh`): per query, a depth-first traversal with
 axis-aligned-box pruning (provable: the box contains the node's triangles; the same
 margin) and the same exact Ericson test at the leaves, in the same centred coordinates,
-run in parallel over queries. ``backend="numpy"`` is the vectorized numpy/cKDTree path.
-Both return the same distances (the same bits for the same face); on exact ties the
-numba backend returns the lowest face index.
+run in parallel over queries. ``backend="numpy"`` is the vectorized numpy/cKDTree path
+(``"auto"`` up to :data:`SMALL_MESH_FACES` triangles). Both return the same distances
+(the same bits for the same face) and, on exact ties, the lowest face index, so the same
+faces, closest points and barycentrics.
+
+The BVH's kernels cost about 6 s CPU to compile on the first run after install; on a
+small mesh the numpy path answers the queries of a scene (registration and deviation)
+in well under a second (a demo corner of 2,400 triangles, 2·10⁴ queries: 92 ms against
+17 ms), so ``"auto"`` takes it there and compiles nothing.
 """
 
 from __future__ import annotations
@@ -77,11 +84,16 @@ _BALL_MAX = 4096
 _SLIVER = 1e-4
 #: accepted values of ``backend``
 BACKENDS = ("auto", "numba", "numpy")
+#: ``backend="auto"`` uses the numpy path on meshes of at most this many triangles (its
+#: per-query cost is 4-5x the BVH's, a few hundredths of a second for a scene's queries
+#: on such a mesh, against ~6 s CPU to compile the BVH once;
+#: ``pipelines/results/coldstart_profile.md``)
+SMALL_MESH_FACES = 20000
 
 
-def _resolve_backend(backend):
+def _resolve_backend(backend, n_faces: int):
     check_choice(backend, BACKENDS, "backend")
-    if backend == "numpy":
+    if backend == "numpy" or (backend == "auto" and n_faces <= SMALL_MESH_FACES):
         return "numpy"
     try:
         import numba  # noqa: F401
@@ -329,8 +341,9 @@ class MeshDistance:
         Leaf size of the centroid KD-trees (``numpy`` backend).
     backend : {"auto", "numba", "numpy"}
         ``"numba"``: compiled BVH traversal (see the module docstring); ``"numpy"``:
-        vectorized cKDTree candidate search; ``"auto"`` (default): numba when
-        installed. All give the same exact distances.
+        vectorized cKDTree candidate search; ``"auto"`` (default): numpy up to
+        :data:`SMALL_MESH_FACES` triangles, else numba when installed. All give the same
+        exact distances, faces and closest points.
     bvh_width : {4, 2}
         Branching of the traversed BVH (``numba`` backend): 4 (default) collapses the
         binary tree into 4-wide nodes; 2 traverses the binary tree itself. Both give the
@@ -344,13 +357,13 @@ class MeshDistance:
 
     def __init__(self, vertices, faces, *, leafsize: int = 16, backend: str = "auto",
                  bvh_width: int = 4):
-        self.backend = _resolve_backend(backend)
         check_choice(bvh_width, (4, 2), "bvh_width")
         self.bvh_width = int(bvh_width)
         v = as_points(vertices, "vertices")
         f = as_faces(faces, len(v), "faces")
         if len(f) == 0:
             raise InputError("faces: the mesh has no triangles")
+        self.backend = _resolve_backend(backend, len(f))
         lo, hi = v[f.ravel()].min(0), v[f.ravel()].max(0)
         self.centre = 0.5 * (lo + hi)
         self.diagonal = float(np.linalg.norm(hi - lo))
@@ -441,7 +454,10 @@ class MeshDistance:
         -------
         DistanceResult
         """
+        from .._parallel import check_workers
+
         pts = as_points(points, "points", allow_empty=True)
+        workers = check_workers(workers)
         if self.backend == "numba":
             return self._query_numba(pts, workers)
         n = len(pts)
@@ -516,26 +532,40 @@ class MeshDistance:
         """Exact tests of pairs (q[active[r]], face fj); keep each query's best in ``best``.
 
         ``(r, col)`` locate the pairs in a dense (len(active), ncols) layout, which turns
-        the per-query minimum into one ``argmin`` (ties: the first column wins).
+        the per-query minimum into one ``argmin``; on exact ties the lowest face index
+        wins, as in the numba backend (so both return the same face and closest point).
         """
         qi = active[r]
         d2, v, w, feat = _pair_kernel(q[qi], fj, self._tri)
-        bd2, bface, bv, bw, bfeat = best
         if ncols > 1:
             dense = np.full((len(active), ncols), np.inf)
             dense[r, col] = d2
             pidx = np.zeros((len(active), ncols), np.int64)
             pidx[r, col] = np.arange(len(d2))
-            am = np.argmin(dense, axis=1)
             rows = np.arange(len(active))
-            sel = pidx[rows, am][np.isfinite(dense[rows, am])]
+            am = np.argmin(dense, axis=1)
+            low = dense[rows, am]
+            tied = np.flatnonzero(np.isfinite(low) & ((dense == low[:, None]).sum(1) > 1))
+            if tied.size:  # among the tied columns, the lowest face
+                fdense = np.full((len(tied), ncols), np.iinfo(np.int64).max)
+                at = dense[tied] == low[tied, None]
+                fdense[at] = fj[pidx[tied][at]]
+                am[tied] = np.argmin(fdense, axis=1)
+            sel = pidx[rows, am][np.isfinite(low)]
         else:
             sel = np.arange(len(d2))
-        qs = qi[sel]
-        better = d2[sel] < bd2[qs]
-        sel, qs = sel[better], qs[better]
-        bd2[qs] = d2[sel]; bface[qs] = fj[sel]; bv[qs] = v[sel]; bw[qs] = w[sel]; bfeat[qs] = feat[sel]
+        self._keep_better(best, qi[sel], fj[sel], d2[sel], v[sel], w[sel], feat[sel])
         return len(d2)
+
+    @staticmethod
+    def _keep_better(best, qs, fs, d2, v, w, feat) -> None:
+        """Store the candidates (one per query ``qs``) that beat the query's best so far:
+        a smaller distance, or the same distance on a lower face index."""
+        bd2, bface, bv, bw, bfeat = best
+        better = (d2 < bd2[qs]) | ((d2 == bd2[qs]) & (fs < bface[qs]))
+        qs = qs[better]
+        bd2[qs] = d2[better]; bface[qs] = fs[better]; bv[qs] = v[better]; bw[qs] = w[better]
+        bfeat[qs] = feat[better]
 
     def _lower_bound(self, lv, qa, j, dc):
         """Lower bound on dist(q, T_j): the triangle lies in the slab |n.(x - c)| <= slab
@@ -614,18 +644,15 @@ class MeshDistance:
         return self._test_sparse(q, active[rows], lv.ids[j], best)
 
     def _test_sparse(self, q, qi, fj, best):
-        """Exact tests of pairs (q[qi], face fj), any number per query; keep the best."""
+        """Exact tests of pairs (q[qi], face fj), any number per query; keep the best
+        (ties: the lowest face)."""
         d2, v, w, feat = _pair_kernel(q[qi], fj, self._tri)
-        order = np.lexsort((d2, qi))
+        order = np.lexsort((fj, d2, qi))
         qs = qi[order]
         first = np.ones(len(qs), bool)
         first[1:] = qs[1:] != qs[:-1]
         sel = order[first]
-        qs = qi[sel]
-        bd2, bface, bv, bw, bfeat = best
-        better = d2[sel] < bd2[qs]
-        sel, qs = sel[better], qs[better]
-        bd2[qs] = d2[sel]; bface[qs] = fj[sel]; bv[qs] = v[sel]; bw[qs] = w[sel]; bfeat[qs] = feat[sel]
+        self._keep_better(best, qi[sel], fj[sel], d2[sel], v[sel], w[sel], feat[sel])
         return len(d2)
 
     def _query_block(self, q, k, workers):

@@ -6,12 +6,23 @@ else, where the installed package is not writable, in the user's cache folder
 (``$XDG_CACHE_HOME/numba``, by default ``~/.cache/numba``); every later process loads
 it in well under a second. On a fresh install that first compile is most of the first
 ``process``, so the CLI says so before it starts instead of appearing to hang.
+
+The simulated side's kernels (the solver's energy and stiffness kernels, the sparse
+LDLᵀ) are needed only from the rest-shape stage on, after every scan was read,
+preprocessed and fitted, which compiles the curvature kernels. :class:`WarmUp` compiles
+them meanwhile in a second process (numba's on-disk cache is shared between processes):
+it runs the rest shape and K_0 of a coarse Bi3 corner, which call the same kernels with
+the same argument types as any scene, so each is compiled once, there, and the main
+process loads it from the cache. The stages that call them wait for that process first
+(so the two never compile the same kernel); if it fails they compile as before.
 """
 
 from __future__ import annotations
 
 import importlib
 import os
+import subprocess
+import sys
 
 #: kernel modules per analysis of the manifest (``[analyses] wanted``); solver._frontal
 #: compiles only for large solves (above 5e4 DOFs), not in a sample scene
@@ -53,7 +64,12 @@ def uncompiled_kernels(analyses) -> list[str]:
     compiled, or when numba's cache layout cannot be read (the notice is a courtesy,
     never a reason to fail).
     """
-    modules = sorted({m for a in analyses for m in KERNELS.get(a, ())})
+    return missing_modules(sorted({m for a in analyses for m in KERNELS.get(a, ())}))
+
+
+def missing_modules(modules) -> list[str]:
+    """Those of the kernel ``modules`` without any cached kernel (see
+    :func:`uncompiled_kernels`)."""
     out = []
     try:
         for name in modules:
@@ -66,3 +82,76 @@ def uncompiled_kernels(analyses) -> list[str]:
     except Exception:  # noqa: BLE001 - numba internals changed: say nothing
         return []
     return out
+
+#: kernel modules the warm-up process compiles, and the stages that wait for it
+WARM_UP_MODULES = ("wovenscan.solver._kernels", "wovenscan.sparse._ldl")
+WARM_UP_STAGES = ("rest_shape", "stiffness")
+
+
+def warm_up_solver() -> None:
+    """Compile (or load) the solver's kernels: rest shape and axial K_0 of a coarse Bi3
+    corner (331 nodes; a few tenths of a second once compiled)."""
+    from .. import geometry, solver
+
+    rest = solver.rest_shape(geometry.corner_mesh(3, h=20.0, woven=True))
+    solver.linear_stiffness(rest.sheet, load="axial", rest=rest)
+
+
+class WarmUp:
+    """The warm-up process: started by :meth:`start`, waited for by the stages that need
+    its kernels (:meth:`before_stage`), ended by :meth:`close`.
+
+    Parameters
+    ----------
+    proc : subprocess.Popen or None
+        The process (None: nothing to wait for).
+    timeout : float
+        Seconds a stage waits at most; then the process is stopped and the stage
+        compiles what is still missing itself.
+    """
+
+    def __init__(self, proc=None, timeout: float = 600.0):
+        self.proc = proc
+        self.timeout = float(timeout)
+
+    @classmethod
+    def start(cls, stages) -> "WarmUp":
+        """Start the process when a stage of ``stages`` (names of the stages that will
+        run) needs kernels of :data:`WARM_UP_MODULES` that are not cached, and a second
+        core is there to compile them on."""
+        if (os.cpu_count() or 1) < 2 or not set(stages) & set(WARM_UP_STAGES):
+            return cls()
+        if not any(m in missing_modules(WARM_UP_MODULES) for m in WARM_UP_MODULES):
+            return cls()
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        try:  # this copy of the package, whatever the caller's sys.path
+            proc = subprocess.Popen([sys.executable, "-m", __name__], env=env, stdin=subprocess.DEVNULL,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        except OSError:  # no second process: the stages compile as before
+            return cls()
+        return cls(proc)
+
+    def before_stage(self, node) -> None:
+        """Wait for the process before a stage that calls its kernels."""
+        if self.proc is not None and node.stage.name in WARM_UP_STAGES:
+            self.wait()
+
+    def wait(self) -> None:
+        try:
+            self.proc.wait(timeout=self.timeout)
+        except subprocess.TimeoutExpired:
+            self.close()
+        self.proc = None
+
+    def close(self) -> None:
+        """Stop the process if it still runs (the run ended or failed before needing it)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.proc = None
+
+
+if __name__ == "__main__":
+    warm_up_solver()

@@ -372,8 +372,12 @@ class ExecutionRecord:
 
 def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = False,
             skip: Callable[[Node], bool] | None = None,
-            progress: bool = False) -> ExecutionRecord:
+            progress: bool = False,
+            before: Callable[[Node], None] | None = None) -> ExecutionRecord:
     """Run a keyed plan: reuse cached nodes, run the others in order.
+
+    ``before(node)`` is called before each node that runs (e.g. to wait for kernels
+    being compiled in another process, :class:`~wovenscan.pipeline.coldstart.WarmUp`).
 
     With ``progress=True`` a tqdm bar on stderr counts the stages that run (the caller
     asks for it; library callers get no output by default).
@@ -427,6 +431,8 @@ def execute(nodes: list[Node], cache: Cache, ctx: RunContext, *, force: bool = F
                 if bar is not None:
                     bar.set_postfix_str(node.id, refresh=True)
                 inputs = {k: get(v) for k, v in node.deps.items()}
+                if before is not None:
+                    before(node)
                 rec.outputs[node.id] = _run_node(node, inputs, ctx, cache, rec)
                 if bar is not None:
                     bar.update(1)

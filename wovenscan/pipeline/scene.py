@@ -102,7 +102,8 @@ def plan_scene(folder, *, out=None, manifest=None, stages=None, cache_dir=None,
 
 def process(folder, *, out=None, force: bool = False, dry_run: bool = False, manifest=None,
             stages=None, cache_dir=None, pictures: bool = True,
-            progress: bool = False, allow_outside: bool = False) -> ProcessResult:
+            progress: bool = False, allow_outside: bool = False,
+            warm_up: bool = False) -> ProcessResult:
     """Process one scan folder: read its manifest, run the stages it needs, write results.
 
     Parameters
@@ -128,6 +129,9 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
         Show a tqdm bar of the stages being run on stderr.
     allow_outside : bool
         Accept scene inputs outside the folder (see :func:`wovenscan.io.read_manifest`).
+    warm_up : bool
+        Where the solver's kernels are not cached yet, compile them in a second process
+        while the scans are processed (:class:`~wovenscan.pipeline.coldstart.WarmUp`).
 
     Returns
     -------
@@ -152,7 +156,13 @@ def process(folder, *, out=None, force: bool = False, dry_run: bool = False, man
     res = ProcessResult(folder=ctx.folder, out=ctx.out_dir, plan=plan, dry_run=dry_run)
     if dry_run:
         return res
-    rec = execute(nodes, cache, ctx, force=force, progress=progress)
+    from .coldstart import WarmUp
+
+    warm = WarmUp.start([e.stage for e in plan if not e.cached]) if warm_up else WarmUp()
+    try:
+        rec = execute(nodes, cache, ctx, force=force, progress=progress, before=warm.before_stage)
+    finally:
+        warm.close()
     res.computed, res.reused, res.seconds = rec.computed, rec.reused, rec.seconds
     report_out = rec.outputs.get("report")
     if report_out is not None:
