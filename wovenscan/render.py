@@ -171,17 +171,20 @@ def _poly(pv, points, faces):
     return pv.PolyData(pts), False
 
 
-def reference_camera(points) -> list:
-    """An isometric camera (pyvista ``camera_position``) framing ``points``."""
+def reference_camera(points, renderer: "OffscreenRenderer | None" = None) -> list:
+    """An isometric camera (pyvista ``camera_position``) framing ``points``; computed in
+    ``renderer``'s window where given (no window of its own to open: the camera depends
+    on the points' bounds and VTK's view angle, not on the window)."""
     pv = _pyvista()
-    pl = pv.Plotter(off_screen=True, window_size=[800, 600])
+    pl = renderer.plotter() if renderer is not None else pv.Plotter(off_screen=True, window_size=[800, 600])
     pl.add_mesh(pv.PolyData(np.asarray(points, dtype=np.float64)))
     pl.view_isometric()
     pl.reset_camera()
     pos, focal, up = (np.asarray(c, dtype=np.float64) for c in pl.camera_position)
     pos = focal + (pos - focal) / 1.15  # reset_camera frames the bounding sphere: too far
     cam = [tuple(map(float, c)) for c in (pos, focal, up)]
-    pl.close()
+    if renderer is None:
+        pl.close()
     return cam
 
 
@@ -355,5 +358,7 @@ def render_histogram(series, path, *, xlabel: str, title: str, vline=None, vline
         sec = ax.secondary_xaxis("top", functions=(lambda v: v * k, lambda v: v / k))
         sec.set_xlabel(lab)
     ax.legend(fontsize=7)
-    fig.tight_layout()
+    # fixed margins for this one layout (tight_layout measured every text of the figure
+    # first: about a third of drawing it); room for the log tick labels and the top axis
+    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.14, top=0.76 if secondary else 0.91)
     return _save(fig, path)

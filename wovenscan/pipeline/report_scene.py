@@ -177,7 +177,7 @@ def scene_figures(inputs: dict, scans: list[dict], tmp: Path) -> list[dict]:
     lbar = _lbar(views, inputs)
     with RENDER_LOCK, fig.OffscreenRenderer() as renderer:  # one window for every map
         anchor = ref[0] if ref is not None else next(v.points for v in views if v.points is not None)
-        camera = fig.reference_camera(anchor)
+        camera = fig.reference_camera(anchor, renderer)
         out = _deviation_figures(views, ref, tmp, camera, lbar, fig, renderer)
         out += _curvature_figures(views, tmp, camera, fig, renderer)
         out += _other_figures(views, ref, tmp, camera, lbar, fig, renderer)
