@@ -229,7 +229,7 @@ def test_warm_up_starts_only_for_solver_stages_with_uncached_kernels(monkeypatch
     monkeypatch.setattr(coldstart.os, "cpu_count", lambda: 2)
     assert coldstart.WarmUp.start(["load", "curvature", "report"]).proc is None  # no solver stage
     assert coldstart.WarmUp.start(["curvature", "rest_shape"]).proc is not None
-    assert len(started) == 1 and started[0][0][1:] == ["-m", "wovenscan.pipeline.coldstart"]
+    assert len(started) == 1 and started[0][0][1:] == ["-m", "wovenscan.pipeline.warmup"]
     monkeypatch.setattr(coldstart.os, "cpu_count", lambda: 1)  # one core: nothing to gain
     assert coldstart.WarmUp.start(["rest_shape"]).proc is None
     monkeypatch.setattr(coldstart.os, "cpu_count", lambda: 2)
@@ -290,9 +290,16 @@ def test_warm_up_process_compiles_every_solver_kernel_a_scene_calls_with_the_sam
     import ast
 
     warmed = _env(NUMBA_CACHE_DIR=tmp_path / "warmed")
-    r = subprocess.run([sys.executable, "-m", "wovenscan.pipeline.coldstart"], env=warmed,
+    r = subprocess.run([sys.executable, "-m", "wovenscan.pipeline.warmup"], env=warmed,
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
+    # nor may the compile notice announce kernels a sample scene never compiles (it
+    # would be printed on every run): after the warm-up only the curvature's are missing
+    code = ("from wovenscan.pipeline.coldstart import uncompiled_kernels\n"
+            "print(uncompiled_kernels(['validation', 'stiffness', 'curvature']))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=warmed,
+                       timeout=300)
+    assert r.stdout.strip() == "['wovenscan.curvature._kernels']", r.stderr
     runs = [subprocess.run([sys.executable, "-c", _SOLVE], capture_output=True, text=True, env=env,
                            timeout=900) for env in (warmed, _env(NUMBA_CACHE_DIR=tmp_path / "own"))]
     assert all(x.returncode == 0 for x in runs), runs[0].stderr + runs[1].stderr

@@ -208,8 +208,7 @@ def test_compile_notice_only_when_the_kernel_cache_is_empty(tmp_path):
                        timeout=300)
     assert r.returncode == 0, r.stderr
     assert set(r.stdout.strip().split(",")) == {"wovenscan.curvature._kernels",
-                                                 "wovenscan.solver._kernels",
-                                                 "wovenscan.deviation._bvh"}
+                                                 "wovenscan.solver._kernels"}
     # in this process the curvature kernels have run (cached): nothing to announce
     from wovenscan.curvature import estimate_curvature
     from wovenscan.pipeline.coldstart import uncompiled_kernels

@@ -11,7 +11,7 @@ The simulated side's kernels (the solver's energy and stiffness kernels, the spa
 LDLᵀ) are needed only from the rest-shape stage on, after every scan was read,
 preprocessed and fitted, which compiles the curvature kernels. :class:`WarmUp` compiles
 them meanwhile in a second process (numba's on-disk cache is shared between processes):
-it runs the rest shape and K_0 of a coarse Bi3 corner, which call the same kernels with
+:mod:`wovenscan.pipeline.warmup` runs the rest shape and K_0 of a coarse Bi3 corner, which call the same kernels with
 the same argument types as any scene, so each is compiled once, there, and the main
 process loads it from the cache. The stages that call them wait for that process first
 (so the two never compile the same kernel); if it fails they compile as before.
@@ -25,12 +25,13 @@ import subprocess
 import sys
 
 #: kernel modules per analysis of the manifest (``[analyses] wanted``); solver._frontal
-#: compiles only for large solves (above 5e4 DOFs), not in a sample scene
+#: compiles only for large solves (above 5e4 DOFs), deviation._bvh only for meshes above
+#: ``deviation.distance.SMALL_MESH_FACES`` triangles: neither in a sample scene, so
+#: neither is announced (a notice on every run would say nothing)
 KERNELS = {
     "curvature": ("wovenscan.curvature._kernels",),
     "damage": ("wovenscan.curvature._kernels",),
-    "validation": ("wovenscan.solver._kernels",
-                   "wovenscan.deviation._bvh"),
+    "validation": ("wovenscan.solver._kernels",),
     "stiffness": ("wovenscan.solver._kernels",),
 }
 
@@ -87,14 +88,9 @@ def missing_modules(modules) -> list[str]:
 WARM_UP_MODULES = ("wovenscan.solver._kernels", "wovenscan.sparse._ldl")
 WARM_UP_STAGES = ("rest_shape", "stiffness")
 
-
-def warm_up_solver() -> None:
-    """Compile (or load) the solver's kernels: rest shape and axial K_0 of a coarse Bi3
-    corner (331 nodes; a few tenths of a second once compiled)."""
-    from .. import geometry, solver
-
-    rest = solver.rest_shape(geometry.corner_mesh(3, h=20.0, woven=True))
-    solver.linear_stiffness(rest.sheet, load="axial", rest=rest)
+#: the module the warm-up process runs (``python -m``; named, never imported here, so that
+#: the solver's code stays out of the cache keys of the stages that import this module)
+WARM_UP_MAIN = "wovenscan.pipeline.warmup"
 
 
 class WarmUp:
@@ -127,7 +123,7 @@ class WarmUp:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
         try:  # this copy of the package, whatever the caller's sys.path
-            proc = subprocess.Popen([sys.executable, "-m", __name__], env=env, stdin=subprocess.DEVNULL,
+            proc = subprocess.Popen([sys.executable, "-m", WARM_UP_MAIN], env=env, stdin=subprocess.DEVNULL,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except OSError:  # no second process: the stages compile as before
             return cls()
@@ -151,7 +147,3 @@ class WarmUp:
             self.proc.kill()
             self.proc.wait()
         self.proc = None
-
-
-if __name__ == "__main__":
-    warm_up_solver()
