@@ -17,7 +17,10 @@ kernel cache and scene copy, so both see the same load.
 
 Prints and saves ``pipelines/results/coldstart.md`` / ``coldstart.csv`` with the
 machine's load average before and after each run (the time of a shared machine varies
-with it; the CPU time, user + system of the child, less so).
+with it; the CPU time, user + system of the child, less so). The CPU time includes the
+kernel warm-up process a cold run starts (:class:`wovenscan.pipeline.coldstart.WarmUp`;
+the child waits for it, so its time is in the child's ``RUSAGE_CHILDREN``): on two cores
+a cold run's wall time on an idle machine is below its CPU time, never the work hidden.
 """
 
 from __future__ import annotations
