@@ -9,7 +9,7 @@ our nested-dissection Cholesky on K; the checked solve (:func:`wovenscan.sparse.
 on K and on K − σI, with the backend it kept (the failed Cholesky included); and each installed peer's indefinite path
 on K − σI (PARDISO's Bunch--Kaufman, SuperLU). Ratios are to our Cholesky on K.
 
-Usage: ``python pipelines/bench_solver_fallback.py [--sizes 50 100 200]``.
+Usage: ``python pipelines/bench_solver_fallback.py [--sizes 50 100 141 200]``.
 Writes ``pipelines/results/solver_fallback.{md,csv}``.
 """
 
@@ -64,10 +64,10 @@ def row(n: int) -> dict:
     b = np.ones(K.shape[0])
     r = {"cells": n, "nodes": len(x), "dofs": K.shape[0]}
     r["ours_spd_s"], _ = _cpu(lambda: _direct(K, b, x, dn, backend="multifrontal", ordering="nd"))
-    r["checked_spd_s"], (_, info) = _cpu(lambda: sparse.solve(K, b, coords=x, dof_node=dn, info=True))
-    r["checked_spd_kept"] = info.method
-    r["checked_indef_s"], (_, info) = _cpu(lambda: sparse.solve(Ki, b, coords=x, dof_node=dn, info=True))
-    r["checked_indef_kept"] = info.method
+    r["checked_spd_s"], res = _cpu(lambda: sparse.solve_checked(K, b, coords=x, dof_node=dn))
+    r["checked_spd_kept"] = res.info.method
+    r["checked_indef_s"], res = _cpu(lambda: sparse.solve_checked(Ki, b, coords=x, dof_node=dn))
+    r["checked_indef_kept"] = res.info.method
     if "pardiso" in sparse.available_backends():
         r["pardiso_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="pardiso", indefinite=True))
     r["superlu_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="superlu", ordering="mmd"))
@@ -76,7 +76,7 @@ def row(n: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 200], help="cells per side")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 141, 200], help="cells per side")
     args = ap.parse_args(argv)
     row(12)                                              # compile the kernels outside the timings
     rows = []

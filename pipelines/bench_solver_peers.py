@@ -97,8 +97,8 @@ def run_one(method, K, f, coords, dof_node, base):
         u, info = base.solve(K, f, coords=coords, dof_node=dof_node, info=True)
         fill = info.fill
     elif method == "ours":
-        u, info = sparse.solve(K, f, coords=coords, dof_node=dof_node, info=True)
-        fill = info.fill
+        res = sparse.solve_checked(K, f, coords=coords, dof_node=dof_node)
+        u, fill = res.x, res.info.fill
     else:
         backend, _, ordering = method.partition("-")
         kw = {"ordering": ordering} if ordering else {}
@@ -126,7 +126,8 @@ def refused_round(r, K, f, coords, dof_node, nodes, out):
     Ki = (K - shift * sparse_identity(K.shape[0])).tocsr()
     for case, M in (("spd", K), ("indefinite", Ki)):
         t0 = time.perf_counter()
-        x, info = sparse.solve(M, f, coords=coords, dof_node=dof_node, info=True)
+        res = sparse.solve_checked(M, f, coords=coords, dof_node=dof_node)
+        x, info = res.x, res.info
         t = time.perf_counter() - t0
         out.append({"nodes": nodes, "dofs": K.shape[0], "case": f"refused-{case}", "method": info.method,
                     "round": r, "t_s": t, "k0_N_per_mm": 1.0 / float(f @ x), "residual": info.residual,

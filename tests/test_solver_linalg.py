@@ -126,7 +126,8 @@ def test_indefinite_matrix_falls_back_to_pivoting():
     with pytest.raises(SolverError, match="not positive definite"):
         linalg.factorize(K, coords=coords, dof_node=dn, ordering="nd")
     b = np.arange(K.shape[0], dtype=float)
-    x, info = linalg.solve(K, b, coords=coords, dof_node=dn, ordering="nd", info=True)
+    res = linalg.solve_checked(K, b, coords=coords, dof_node=dn, ordering="nd")
+    x, info = res.x, res.info
     assert info.tried and info.tried[0].startswith("nd: ")
     assert np.linalg.norm(K @ x - b) / np.linalg.norm(b) < 1e-10
     with pytest.raises(SolverError, match="singular"):

@@ -95,18 +95,25 @@ def test_a_cholesky_refuses_an_indefinite_matrix(backend):
         fac.factor(ind)
 
 
-def test_checked_solve_falls_back_to_a_fast_peer_first():
-    """Where ours refuses (indefinite), the next factorisation tried is PARDISO's
+def test_checked_solve_falls_back_to_the_fastest_measured_path():
+    """Where ours refuses (indefinite), the next factorisation tried is SuperLU's
+    symmetric mode below SUPERLU_FIRST_MAX_DOFS rows, and from there on PARDISO's
     indefinite one or CHOLMOD where installed -- SuperLU only when neither is."""
     _, ind = spd_and_indefinite()
     n = ind.shape[0]
     coords = np.column_stack([np.arange(n), np.zeros(n), np.zeros(n)]).astype(float)
     b = np.arange(n, dtype=float)
-    x, info = sparse.solve(ind, b, coords=coords, dof_node=np.arange(n), ordering="nd", info=True)
+    res = sparse.solve_checked(ind, b, coords=coords, dof_node=np.arange(n), ordering="nd")
+    x, info = res.x, res.info
     assert np.linalg.norm(ind @ x - b) / np.linalg.norm(b) < 1e-10
     assert info.tried[0].startswith("nd: ")
-    expect = "pardiso" if "pardiso" in INSTALLED else "superlu"  # CHOLMOD's Cholesky is skipped
-    assert info.backend == expect, info
+    assert info.backend == "superlu" and len(info.tried) == 1, info
+    from wovenscan.sparse.direct import SUPERLU_FIRST_MAX_DOFS, _chain
+
+    large = _chain("nd", None, SUPERLU_FIRST_MAX_DOFS)
+    expect = "pardiso" if "pardiso" in INSTALLED else ("cholmod" if "cholmod" in INSTALLED else "mmd")
+    assert large[:2] == ["nd", expect] and large[-2:] == ["mmd", "colamd"], large
+    assert _chain("nd", None, SUPERLU_FIRST_MAX_DOFS - 1)[:2] == ["nd", "mmd"]
 
 
 def test_a_mechanism_is_refused_not_solved():
@@ -136,7 +143,8 @@ def test_a_stable_factor_of_an_ill_conditioned_matrix_is_accepted():
     """Condition 1e12: the relative residual of a stable solve is ~1e-6 (above any fixed
     bound), its backward error ~1e-16; the checked solve keeps its first factor."""
     K, b = _ill_conditioned_spd()
-    x, info = sparse.solve(K, b, info=True)
+    res = sparse.solve_checked(K, b)
+    x, info = res.x, res.info
     assert info.residual > 1e-8 and not info.tried, info
     r = b - K @ x
     eta = np.abs(r).max() / (abs(K).sum(1).max() * np.abs(x).max() + np.abs(b).max())
@@ -218,8 +226,27 @@ def test_small_solves_default_to_superlu_and_ours_when_named():
     when ``multifrontal`` is named."""
     spd, _ = spd_and_indefinite()
     b = np.ones(spd.shape[0])
-    x, info = sparse.solve(spd, b, info=True)
+    res = sparse.solve_checked(spd, b)
+    x, info = res.x, res.info
     assert info.backend == "superlu" and info.method == "superlu-mmd" and not info.tried
     assert np.linalg.norm(spd @ x - b) < 1e-12 * np.linalg.norm(b) * 1e3
-    _, info = sparse.solve(spd, b, info=True, backend="multifrontal")
+    info = sparse.solve_checked(spd, b, backend="multifrontal").info
     assert info.method == "ldl-mmd"
+
+
+def test_solve_returns_an_array_and_solve_checked_a_result():
+    """One return type per function: ``solve`` the solution, ``solve_checked`` a
+    SolveResult with the same solution and its info; the deprecated ``info=True`` still
+    gives the old (x, info) pair, with a DeprecationWarning."""
+    spd, _ = spd_and_indefinite()
+    b = np.arange(spd.shape[0], dtype=float)
+    x = sparse.solve(spd, b)
+    res = sparse.solve_checked(spd, b)
+    assert isinstance(x, np.ndarray) and isinstance(res, sparse.SolveResult)
+    assert isinstance(res.info, sparse.SolveInfo) and res.info.method == "superlu-mmd"
+    np.testing.assert_array_equal(res.x, x)
+    assert np.linalg.norm(spd @ x - b) < 1e-9 * np.linalg.norm(b)
+    with pytest.warns(DeprecationWarning, match="solve_checked"):
+        x_old, info_old = sparse.solve(spd, b, info=True)
+    np.testing.assert_array_equal(x_old, x)
+    assert info_old.method == res.info.method

@@ -3,7 +3,8 @@ ordering, the multifrontal Cholesky and the checked ``factorize`` / ``solve`` by
 names the solver's callers use."""
 
 from ..sparse.backends import ND_MIN_DOFS  # noqa: F401
-from ..sparse.direct import RESIDUAL_RTOL, Factor, SolveInfo, _resolve_ordering, factorize, solve  # noqa: F401
+from ..sparse.direct import (RESIDUAL_RTOL, Factor, SolveInfo, SolveResult, _resolve_ordering, factorize,  # noqa: F401
+                             solve, solve_checked)
 from ..sparse.multifrontal import (PARALLEL_FRONT_ROWS, PARALLEL_MIN_FLOPS, MultifrontalCholesky,  # noqa: F401
                                    _csc, _decode_keys, _first_fit, _iv_minus, _iv_union, _run_tasks,
                                    _split_tree, _tree)

@@ -265,14 +265,15 @@ def _spring_diag(sup: Supports) -> np.ndarray:
     return sup.spring.reshape(-1)
 
 
-def _factor_solve(K: sp.csr_matrix, b: np.ndarray, *, coords=None, dof_node=None, info: bool = False):
+def _factor_solve(K: sp.csr_matrix, b: np.ndarray, *, coords=None, dof_node=None):
     """Direct sparse solve with a residual check and fallbacks; b may be (n,) or (n, k)
-    (:func:`wovenscan.sparse.solve`: the backend of :func:`wovenscan.sparse.use_backend`,
+    (:func:`wovenscan.sparse.solve_checked`: the backend of :func:`wovenscan.sparse.use_backend`,
     else the nested-dissection multifrontal Cholesky where node ``coords`` (n, 3) and
-    ``dof_node`` (node of each row of K) are given and K is large, else SuperLU)."""
+    ``dof_node`` (node of each row of K) are given and K is large, else SuperLU).
+    Returns a :class:`wovenscan.sparse.SolveResult` (``x`` and ``info``)."""
     from .. import sparse
 
-    return sparse.solve(K, b, coords=coords, dof_node=dof_node, info=info)
+    return sparse.solve_checked(K, b, coords=coords, dof_node=dof_node)
 
 
 class _Tangent:
@@ -362,7 +363,7 @@ class _System:
             x = _refactor_solve(fac, K, b)
             if x is not None:
                 return x
-        return _factor_solve(K.tocsr() if isinstance(K, _Tangent) else K, b)
+        return _factor_solve(K.tocsr() if isinstance(K, _Tangent) else K, b).x
 
     def scale(self, lam):
         fn = float(np.linalg.norm(lam * self.f[self.free]))
@@ -932,7 +933,8 @@ def linear_solve(model: Model, supports: Supports, load, *, u0=None, prestress: 
         Kff = (Kff + sp.diags(ks[free])).tocsr()
     t2 = time.perf_counter()
     # node coordinates give the nested-dissection ordering of large systems
-    uf, sinfo = _factor_solve(Kff, b, coords=model.x0 + u_ref.reshape(-1, 3), dof_node=free // 3, info=True)
+    sres = _factor_solve(Kff, b, coords=model.x0 + u_ref.reshape(-1, 3), dof_node=free // 3)
+    uf, sinfo = sres.x, sres.info
     t3 = time.perf_counter()
     u = up.copy()
     u[free] = uf

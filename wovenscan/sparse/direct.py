@@ -8,10 +8,13 @@ with the backend asked for (:mod:`wovenscan.sparse.backends`), by default ours: 
 nested-dissection multifrontal Cholesky where node coordinates are given and K has
 :data:`~wovenscan.sparse.backends.ND_MIN_DOFS` rows or more (the fastest measured there,
 ``pipelines/results/solver_peers.md``), else SuperLU in symmetric mode; and goes on
-with the fastest factorisations that can take a matrix the first refused: PARDISO's
-symmetric indefinite factorisation (where installed), CHOLMOD's supernodal Cholesky (where installed, unless the matrix
-was found indefinite), SuperLU with diagonal pivots, and last SuperLU with partial
-pivoting (indefinite tangents near limit points).
+with the fastest factorisations that can take a matrix the first refused, by measured
+cost (``pipelines/results/solver_fallback.md``): below
+:data:`SUPERLU_FIRST_MAX_DOFS` rows SuperLU with diagonal pivots, then PARDISO's
+symmetric indefinite factorisation (where installed) and CHOLMOD's supernodal
+Cholesky (where installed, unless the matrix was found indefinite); from there on the
+peers before SuperLU; last SuperLU with partial pivoting (indefinite tangents near
+limit points).
 
 :func:`factorize` / :class:`Factor` are the single factorisations of the chain by
 their ordering names ("nd", "mmd", "colamd").
@@ -20,6 +23,7 @@ their ordering names ("nd", "mmd", "colamd").
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +50,12 @@ REFINE_STEPS = 2
 #: cond 1e13), while b outside the range of a singular K (a mechanism, missing
 #: supports) leaves a residual of order one whatever the factorisation
 SINGULAR_RESIDUAL = 1e-2
+#: rows below which a matrix ours refuses goes to SuperLU's symmetric mode before the
+#: installed peers: there it costs less than PARDISO's indefinite analysis and
+#: factorisation (which take ~0.3 s whatever the size below 1e4 rows), while above it
+#: SuperLU's minimum-degree fill outgrows PARDISO's nested dissection (the two cross
+#: near 6e4 rows on the plate of ``pipelines/bench_solver_fallback.py``)
+SUPERLU_FIRST_MAX_DOFS = 60000
 
 
 @dataclass
@@ -168,23 +178,34 @@ _STEPS = {"nd": ("multifrontal", {"ordering": "nd"}), "ldl": ("multifrontal", {"
           "colamd": ("superlu", {"ordering": "colamd"})}
 
 
-def _chain(first: str, backend: str | None) -> list:
-    """Step names of the fallback chain (:data:`_STEPS`).
+def _chain(first: str, backend: str | None, m: int) -> list:
+    """Step names of the fallback chain (:data:`_STEPS`) of an (m, m) matrix.
 
     No backend named: ``first`` (the resolved ordering) decides -- "nd" (large, with
-    coordinates): ours, then the installed peers, then SuperLU; "mmd" (small, or no
+    coordinates): ours, then the fallbacks (:func:`_fallbacks`); "mmd" (small, or no
     coordinates): SuperLU, then COLAMD.
     A backend named: that backend first ("multifrontal": "nd" or, small, our LDLᵀ),
     then the others in the same order.
     """
-    peers = [s for s in ("pardiso", "cholmod") if bk._BACKENDS[_STEPS[s][0]].installed()]
     if backend is None:
         if first == "nd":
-            return ["nd"] + peers + ["mmd", "colamd"]
+            return ["nd"] + _fallbacks(m)
         return {"mmd": ["mmd", "colamd"], "colamd": ["colamd"]}[first]
     head = {"multifrontal": "nd" if first == "nd" else "ldl", "pardiso": "pardiso-spd", "cholmod": "cholmod",
             "superlu": "mmd"}[backend]
-    return [head] + [s for s in peers + ["mmd", "colamd"] if s != head]
+    return [head] + [s for s in _fallbacks(m) if s != head]
+
+
+def _fallbacks(m: int) -> list:
+    """The factorisations after ours, fastest first by measurement on matrices ours
+    refuses (``pipelines/results/solver_fallback.md``): below
+    :data:`SUPERLU_FIRST_MAX_DOFS` rows SuperLU's symmetric mode, then the installed
+    peers (PARDISO's indefinite factorisation, CHOLMOD); from there on the peers first;
+    COLAMD with partial pivoting last."""
+    peers = [s for s in ("pardiso", "cholmod") if bk._BACKENDS[_STEPS[s][0]].installed()]
+    if m < SUPERLU_FIRST_MAX_DOFS:
+        return ["mmd"] + peers + ["colamd"]
+    return peers + ["mmd", "colamd"]
 
 
 def _factor_step(step: str, K, coords, dof_node):
@@ -194,10 +215,29 @@ def _factor_step(step: str, K, coords, dof_node):
     return fac
 
 
+@dataclass
+class SolveResult:
+    """What :func:`solve_checked` returns.
+
+    Attributes
+    ----------
+    x : (m,) or (m, k) float
+        The solution of K x = b.
+    info : SolveInfo
+        How it was obtained (the factorisation kept, the residual, the ones rejected).
+    """
+
+    x: np.ndarray
+    info: SolveInfo
+
+
 def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
           dof_node: np.ndarray | None = None, ordering: str = "auto", info: bool = False,
-          backend: str | None = None):
+          backend: str | None = None) -> np.ndarray:
     """Direct sparse solve of K x = b (b (m,) or (m, k)) with a residual check.
+
+    :func:`solve_checked` is the same solve returning the solution with its
+    :class:`SolveInfo`.
 
     Parameters
     ----------
@@ -209,6 +249,9 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
         :func:`factorize`).
     ordering : {"auto", "nd", "mmd", "colamd"}
         First factorisation of our backend (:func:`factorize`).
+    info : bool
+        Deprecated: ``True`` returns the tuple ``(x, SolveInfo)`` with a
+        :class:`DeprecationWarning`, for callers written before :func:`solve_checked`.
     backend : str, optional
         Start the chain with this backend (:func:`~wovenscan.sparse.backends.available_backends`);
         default: the one set by :func:`~wovenscan.sparse.backends.use_backend`, else ours.
@@ -216,8 +259,31 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
     Returns
     -------
     x : (m,) or (m, k) float
-    info : SolveInfo
-        Only with ``info=True``.
+
+    Raises
+    ------
+    SolverError
+        K is singular (rigid-body modes or mechanisms), or every factorisation failed.
+    """
+    res = solve_checked(K, b, coords=coords, dof_node=dof_node, ordering=ordering, backend=backend)
+    if info:
+        warnings.warn("sparse.solve(..., info=True) is deprecated; use sparse.solve_checked(...), which returns "
+                      "a SolveResult with .x and .info", DeprecationWarning, stacklevel=2)
+        return res.x, res.info
+    return res.x
+
+
+def solve_checked(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
+                  dof_node: np.ndarray | None = None, ordering: str = "auto",
+                  backend: str | None = None) -> SolveResult:
+    """:func:`solve`, returning the solution with how it was obtained.
+
+    Parameters are those of :func:`solve`.
+
+    Returns
+    -------
+    SolveResult
+        ``x`` (m,) or (m, k) and ``info`` (:class:`SolveInfo`).
 
     Raises
     ------
@@ -228,7 +294,7 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
     Kc = _csc(K)
     backend = bk.check_backend(backend) if backend is not None else bk._ACTIVE.get()
     first = _resolve_ordering(ordering, Kc.shape[0], coords, dof_node)
-    chain = _chain(first, backend)
+    chain = _chain(first, backend, Kc.shape[0])
     bn = max(float(np.linalg.norm(b)), 1e-300)
     knorm = float(abs(Kc).sum(axis=1).max()) if Kc.nnz else 0.0        # ‖K‖∞
     tried = []
@@ -260,9 +326,8 @@ def solve(K: sp.spmatrix, b: np.ndarray, *, coords: np.ndarray | None = None,
                 continue
             raise SolverError(f"stiffness matrix is singular (relative residual {res:.2g} of the best solve); check "
                               "the supports for rigid-body modes or mechanisms")
-        if info:
-            return x, SolveInfo(fac.info.method, res, tried, fac.info.fill, _legacy_times(fac.info), fac.backend)
-        return x
+        return SolveResult(x, SolveInfo(fac.info.method, res, tried, fac.info.fill, _legacy_times(fac.info),
+                                        fac.backend))
 
 
 def _backward_error(K, x, b, r, knorm) -> float:
