@@ -147,7 +147,7 @@ def factorize(K: sp.spmatrix, *, coords: np.ndarray | None = None, dof_node: np.
 
 @dataclass
 class SolveInfo:
-    """How :func:`solve` got its answer.
+    """How :func:`solve_checked` (and :func:`solve`) got its answer.
 
     Attributes
     ----------
