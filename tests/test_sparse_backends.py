@@ -250,3 +250,54 @@ def test_solve_returns_an_array_and_solve_checked_a_result():
         x_old, info_old = sparse.solve(spd, b, info=True)
     np.testing.assert_array_equal(x_old, x)
     assert info_old.method == res.info.method
+
+
+#: a factor's reconstruction L D Lᵀ (or L Lᵀ) against the permuted matrix, relative to
+#: max|K|: round-off of a few dot products of length <= the front size
+RECONSTRUCT_RTOL = 1e-14
+
+
+def _ldl_factor_dense(ldl):
+    """Unit-lower L (n, n) of a SupernodalLDL from its supernode blocks (column-major nr × nc)."""
+    L = np.zeros((ldl.n, ldl.n))
+    for s in range(len(ldl.sstart) - 1):
+        f, nc = ldl.sstart[s], ldl.sstart[s + 1] - ldl.sstart[s]
+        rows = ldl.rows[ldl.rptr[s]:ldl.rptr[s + 1]]
+        blk = ldl.X[ldl.xptr[s]:ldl.xptr[s + 1]].reshape(nc, len(rows)).T
+        for c in range(nc):
+            L[rows[c:], f + c] = blk[c:, c]
+    return L
+
+
+def _multifrontal_factor_dense(mf):
+    """Lower L (m, m) of a MultifrontalCholesky from its fronts (packed L11, column-major L21)."""
+    s = mf._sym
+    L = np.zeros((mf.m, mf.m))
+    for t in range(s["T"]):
+        a, p, o = s["start"][t], s["stop"][t] - s["start"][t], s["loff"][t]
+        bnd = s["bidx"][s["bptr"][t]:s["bptr"][t + 1]]
+        for j in range(p):
+            L[a + j:a + p, a + j] = mf._L[o:o + p - j]
+            o += p - j
+        L[np.ix_(bnd, np.arange(a, a + p))] = mf._L[o:o + len(bnd) * p].reshape(p, len(bnd)).T
+    return L
+
+
+def test_our_factors_reconstruct_the_permuted_matrix():
+    """L D Lᵀ of the supernodal LDLᵀ (definite and indefinite) and L Lᵀ of the multifrontal
+    Cholesky equal P K Pᵀ to round-off -- the truth the factor kernels must keep."""
+    from test_solver_linalg import grid_laplacian
+    from wovenscan.sparse._ldl import SupernodalLDL
+
+    for K in spd_and_indefinite():
+        ldl = SupernodalLDL(K.indptr, K.indices, sparse.minimum_degree(K))
+        assert ldl.factor(K.data)
+        L, Kp = _ldl_factor_dense(ldl), K.toarray()[np.ix_(ldl.P, ldl.P)]
+        assert np.abs(L @ np.diag(ldl.D) @ L.T - Kp).max() <= RECONSTRUCT_RTOL * np.abs(Kp).max()
+    K, coords, dn = grid_laplacian(12)
+    fac = sparse.analyze(K, coords, dof_node=dn, backend="multifrontal", ordering="nd")
+    fac.factor(K)
+    mf = fac._impl._mf
+    L, Kp = _multifrontal_factor_dense(mf), K.toarray()[np.ix_(fac._impl.perm, fac._impl.perm)]
+    assert mf._sym["T"] > 3
+    assert np.abs(L @ L.T - Kp).max() <= RECONSTRUCT_RTOL * np.abs(Kp).max()

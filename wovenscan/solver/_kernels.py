@@ -61,7 +61,10 @@ def _cross_add(W, row0, col0, v0, v1, v2, sgn):
 def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
     """θ of one hinge (axis j→k, wings i, l); gradient into ``g[go]`` (12,), Hessian into
     ``H[ho]`` (12, 12); ``ws`` is a (12, 12) float workspace. Same formulas as
-    :func:`wovenscan.solver.elements.dihedral`.
+    :func:`wovenscan.solver.elements.dihedral`: the wing normals m = r × a, n = a × q,
+    θ = atan2((m × n)·a/|a|, m·n) in [0, 2π), the gradient in closed form, and the
+    Hessian from the Jacobians of the intermediates (:func:`_dihedral_jacobians`,
+    :func:`_dihedral_hessian`).
     """
     a0 = x[nk, 0] - x[nj, 0]
     a1 = x[nk, 1] - x[nj, 1]
@@ -112,7 +115,16 @@ def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
     g[go, 5] = (Bc - 1.0) * dl2 - A * di2
     if not want_H:
         return theta
-    # ws rows: 0-2 Jm, 3-5 Jn, 6-8 Jdi, 9 gLa, 10 gA, 11 gB
+    _dihedral_jacobians(ws, a0, a1, a2, r0, r1, r2, q0, q1, q2, La, La2, A, Bc)
+    _dihedral_hessian(H, ho, ws, (m0, m1, m2), (n0, n1, n2), (di0, di1, di2), (dl0, dl1, dl2), La, s, t, A, Bc)
+    return theta
+
+
+@njit(cache=True, fastmath={'contract'}, inline="always")
+def _dihedral_jacobians(ws, a0, a1, a2, r0, r1, r2, q0, q1, q2, La, La2, A, Bc):
+    """Fill the (12, 12) workspace with the Jacobians of the hinge's intermediates
+    w.r.t. the 12 coordinates: rows 0-2 Jm (m = r × a), 3-5 Jn (n = a × q), 9 ∇|a|,
+    10 ∇A, 11 ∇B (A = r·a/|a|², B = q·a/|a|²; rows 6-8 unused, zero)."""
     for r in range(12):
         for c in range(12):
             ws[r, c] = 0.0
@@ -148,7 +160,19 @@ def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
     ws[11, 0] = (-q0 + 2.0 * Bc * a0) / La2
     ws[11, 1] = (-q1 + 2.0 * Bc * a1) / La2
     ws[11, 2] = (-q2 + 2.0 * Bc * a2) / La2
-    # Jdi = (m/s) gLaᵀ + (La/s)(Jm − 2 m (mᵀJm)/s); Jdl = −((n/t) gLaᵀ + (La/t)(Jn − 2 n (nᵀJn)/t))
+
+
+@njit(cache=True, fastmath={'contract'}, inline="always")
+def _dihedral_hessian(H, ho, ws, m, n, di, dl, La, s, t, A, Bc):
+    """θ's Hessian into ``H[ho]`` (12, 12) from the Jacobians in ``ws``
+    (:func:`_dihedral_jacobians`): the rows of the gradient's chain rule,
+    Jdi = (m/s) ∇|a|ᵀ + (|a|/s)(Jm − 2 m (mᵀJm)/s), Jdl = −((n/t) ∇|a|ᵀ + (|a|/t)(Jn − 2 n (nᵀJn)/t)),
+    then symmetrised (½(H + Hᵀ))."""
+    m0, m1, m2 = m
+    n0, n1, n2 = n
+    di0, di1, di2 = di
+    dl0, dl1, dl2 = dl
+    fi = La / s
     ims = 1.0 / s
     int_ = 1.0 / t
     Lt = La / t
@@ -181,7 +205,6 @@ def _dihedral(x, nj, nk, ni, nl, g, go, H, ho, want_H, ws):
             v = 0.5 * (H[ho, r, c] + H[ho, c, r])
             H[ho, r, c] = v
             H[ho, c, r] = v
-    return theta
 
 
 @njit(cache=True, fastmath={'contract'})

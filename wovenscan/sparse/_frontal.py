@@ -444,6 +444,78 @@ def _child_rows(c, bptr, bidx, uoff, loc, shift, mi):  # pragma: no cover - comp
     return qc, uoff[c]
 
 
+@njit(cache=True, inline="always")
+def _assemble_front(s, p, q, b0, l21, Ap, Ai, Ax, perm, iperm, bidx, loc, L, D):  # pragma: no cover - compiled
+    """Map the front's rows into ``loc`` (own DOFs 0..p-1, boundary p..p+q-1), clear the
+    lower triangle of its pivot block ``D`` (p × p) and add K's entries of its own
+    columns (lower triangle, through the permutation) to D and the L21 block."""
+    e = s + p
+    for i in range(p):
+        loc[s + i] = i
+    for i in range(q):
+        loc[bidx[b0 + i]] = p + i
+    for j in range(p):  # the lower triangle of the pivot block
+        for i in range(j, p):
+            D[i + j * p] = 0.0
+    for j in range(s, e):
+        oc = perm[j]
+        lj = j - s
+        for z in range(Ap[oc], Ap[oc + 1]):
+            r = iperm[Ai[z]]
+            if r >= j:
+                li = loc[r]
+                if li < p:
+                    D[li + lj * p] += Ax[z]
+                else:
+                    L[l21 + (li - p) + lj * q] += Ax[z]
+
+
+@njit(cache=True, inline="always")
+def _add_children_pivot(t, p, q, l21, cptr, cidx, bptr, bidx, uoff, loc, mi, S, L, D):  # pragma: no cover
+    """Add the children's update columns on the front's own DOFs to D and L21."""
+    for ci in range(cptr[t], cptr[t + 1]):
+        qc, uc = _child_rows(cidx[ci], bptr, bidx, uoff, loc, 0, mi)
+        for jj in range(qc):
+            lj = mi[jj]
+            if lj >= p:
+                break
+            src = uc + _col(jj, qc) - jj
+            ii = jj
+            while ii < qc and mi[ii] < p:
+                D[mi[ii] + lj * p] += S[src + ii]
+                ii += 1
+            col = l21 + lj * q - p
+            while ii < qc:
+                L[col + mi[ii]] += S[src + ii]
+                ii += 1
+
+
+@njit(cache=True, inline="always")
+def _add_children_update(t, p, q, cptr, cidx, bptr, bidx, uoff, loc, mi, S, W):  # pragma: no cover
+    """Add the children's remaining columns (boundary × boundary) to the update W (q × q)."""
+    for ci in range(cptr[t], cptr[t + 1]):
+        qc, uc = _child_rows(cidx[ci], bptr, bidx, uoff, loc, p, mi)
+        for jj in range(qc):
+            lj = mi[jj]
+            if lj < 0:
+                continue
+            src = uc + _col(jj, qc) - jj
+            col = lj * q
+            for ii in range(jj, qc):
+                W[col + mi[ii]] += S[src + ii]
+
+
+@njit(cache=True, inline="always")
+def _pack_lower(src, n, out, o):  # pragma: no cover - compiled
+    """Pack the lower triangle of the n × n column-major ``src`` into ``out`` from
+    offset ``o`` (column by column)."""
+    for j in range(n):
+        col = j * n
+        for i in range(j, n):
+            out[o] = src[col + i]
+            o += 1
+
+
 @njit(cache=True, nogil=True)
 def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, cidx, loff, uoff,
                   L, S, W, D, loc, lapack, setters, threads, big_rows):  # pragma: no cover - compiled
@@ -469,42 +541,8 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
     mi = np.empty(perm.shape[0], np.int64)
     for t in seq:
         s, p, b0, q, l21 = _front(t, start, stop, bptr, loff)
-        e = s + p
-        for i in range(p):
-            loc[s + i] = i
-        for i in range(q):
-            loc[bidx[b0 + i]] = p + i
-        for j in range(p):  # the lower triangle of the pivot block
-            for i in range(j, p):
-                D[i + j * p] = 0.0
-        # entries of K (lower triangle, through the permutation)
-        for j in range(s, e):
-            oc = perm[j]
-            lj = j - s
-            for z in range(Ap[oc], Ap[oc + 1]):
-                r = iperm[Ai[z]]
-                if r >= j:
-                    li = loc[r]
-                    if li < p:
-                        D[li + lj * p] += Ax[z]
-                    else:
-                        L[l21 + (li - p) + lj * q] += Ax[z]
-        # children's update columns on the front's own DOFs
-        for ci in range(cptr[t], cptr[t + 1]):
-            qc, uc = _child_rows(cidx[ci], bptr, bidx, uoff, loc, 0, mi)
-            for jj in range(qc):
-                lj = mi[jj]
-                if lj >= p:
-                    break
-                src = uc + _col(jj, qc) - jj
-                ii = jj
-                while ii < qc and mi[ii] < p:
-                    D[mi[ii] + lj * p] += S[src + ii]
-                    ii += 1
-                col = l21 + lj * q - p
-                while ii < qc:
-                    L[col + mi[ii]] += S[src + ii]
-                    ii += 1
+        _assemble_front(s, p, q, b0, l21, Ap, Ai, Ax, perm, iperm, bidx, loc, L, D)
+        _add_children_pivot(t, p, q, l21, cptr, cidx, bptr, bidx, uoff, loc, mi, S, L, D)
         if p > 0:
             want = threads if (threads > 1 and p + q >= big_rows) else 1
             if want != cur and threads > 1:
@@ -514,11 +552,7 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
             _potrf(lapack[0], (76, p, Dp, p, info_ptr))  # 76 = "L"
             if info[0] != 0:
                 return t
-            o = loff[t]
-            for j in range(p):  # pack L11
-                for i in range(j, p):
-                    L[o] = D[i + j * p]
-                    o += 1
+            _pack_lower(D, p, L, loff[t])
         if q == 0:
             continue
         if p > 0:
@@ -529,24 +563,8 @@ def factor_fronts(seq, Ap, Ai, Ax, perm, iperm, start, stop, bptr, bidx, cptr, c
             for j in range(q):
                 for i in range(j, q):
                     W[i + j * q] = 0.0
-        # the children's remaining columns -> the update
-        for ci in range(cptr[t], cptr[t + 1]):
-            qc, uc = _child_rows(cidx[ci], bptr, bidx, uoff, loc, p, mi)
-            for jj in range(qc):
-                lj = mi[jj]
-                if lj < 0:
-                    continue
-                src = uc + _col(jj, qc) - jj
-                col = lj * q
-                for ii in range(jj, qc):
-                    W[col + mi[ii]] += S[src + ii]
-        # pack the lower triangle onto the stack (over the consumed children)
-        dst = uoff[t]
-        for j in range(q):
-            o = dst + _col(j, q) - j
-            col = j * q
-            for i in range(j, q):
-                S[o + i] = W[col + i]
+        _add_children_update(t, p, q, cptr, cidx, bptr, bidx, uoff, loc, mi, S, W)
+        _pack_lower(W, q, S, uoff[t])  # onto the stack (over the consumed children)
     return -1
 
 

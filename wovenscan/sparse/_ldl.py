@@ -225,11 +225,107 @@ def _block(s, sstart, rptr, xptr):
     return f, sstart[s + 1] - f, r0, rptr[s + 1] - r0, xptr[s]
 
 
+@njit(cache=True, inline="always")
+def _assemble_snode(f, nc, r0, nr, x0, Ap, Ax, P, rows, amap, rmap, X):
+    """Clear supernode s's block, map its rows into ``rmap`` and add the entries of A
+    (lower part of its columns of P A Pᵀ) through the precomputed positions ``amap``
+    (-1: upper part, skipped)."""
+    for q in range(nr * nc):
+        X[x0 + q] = 0.0
+    for q in range(nr):
+        rmap[rows[r0 + q]] = q
+    for c in range(nc):
+        kk = P[f + c]
+        for p in range(Ap[kk], Ap[kk + 1]):
+            t = amap[p]
+            if t >= 0:
+                X[t] += Ax[p]
+
+
+@njit(cache=True, inline="always")
+def _update_from(d, f, nc, nr, x0, sstart, rptr, xptr, rows, rmap, ptr, X, D, W):
+    """Subtract descendant supernode d's update to the columns f..f+nc-1 (its rows from
+    ``ptr[d]`` on) from supernode s's block; returns d's first row past those columns."""
+    rd0 = rptr[d]
+    nrd = rptr[d + 1] - rd0
+    ncd = sstart[d + 1] - sstart[d]
+    xd = xptr[d]
+    p1 = ptr[d]
+    p2 = p1
+    lim = f + nc
+    while p2 < nrd and rows[rd0 + p2] < lim:
+        p2 += 1
+    m = nrd - p1          # rows affected (>= f)
+    k2 = p2 - p1          # of which columns of s
+    for q in range(m * k2):
+        W[q] = 0.0
+    fd = sstart[d]
+    um = uint64(m)
+    for c in range(k2):
+        # unsigned offsets: no negative-index wraparound, so LLVM vectorises
+        wcu = uint64(c * m)
+        ucu = uint64(c)
+        for k in range(ncd):
+            au = uint64(xd + k * nrd + p1)
+            wu = X[au + ucu] * D[fd + k]
+            for ru in range(ucu, um):
+                W[wcu + ru] += X[au + ru] * wu
+    for c in range(k2):
+        tc = rows[rd0 + p1 + c] - f
+        base = x0 + tc * nr
+        wc = c * m
+        for r in range(c, m):
+            X[base + rmap[rows[rd0 + p1 + r]]] -= W[wc + r]
+    return p2
+
+
+@njit(cache=True, inline="always")
+def _dense_ldl(f, nc, nr, x0, X, D):
+    """Dense LDLᵀ (no pivoting) of supernode s's nc columns in place (unit diagonal,
+    pivots into ``D[f:f+nc]``); returns -1, or the first column with a zero or
+    non-finite pivot."""
+    unr = uint64(nr)
+    for c in range(nc):
+        colc = x0 + c * nr
+        ucolc = uint64(colc)
+        ucd = uint64(c)
+        for k in range(c):
+            ad = uint64(x0 + k * nr)
+            wd = X[ad + ucd] * D[f + k]
+            for rd in range(ucd, unr):
+                X[ucolc + rd] -= X[ad + rd] * wd
+        dj = X[colc + c]
+        if dj == 0.0 or not np.isfinite(dj):
+            return f + c
+        D[f + c] = dj
+        inv = 1.0 / dj
+        X[colc + c] = 1.0
+        for r in range(c + 1, nr):
+            X[colc + r] *= inv
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _link(s, first, rows, rptr, snode_of, ptr, nxt, head):
+    """Queue supernode s (its next target row at position ``first`` of its rows) on the
+    list of the supernode that row belongs to."""
+    ptr[s] = first
+    t = snode_of[rows[rptr[s] + first]]
+    nxt[s] = head[t]
+    head[t] = s
+
+
 @njit(cache=True)
 def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, amap, X, D):
     """Left-looking supernodal LDLᵀ (no pivoting) of P A Pᵀ. Values of supernode s are
     stored column-major in ``X[xptr[s]:xptr[s+1]]`` (nr × nc, unit diagonal implied).
-    Returns n on success, else the first column with a zero or non-finite pivot."""
+    Returns n on success, else the first column with a zero or non-finite pivot.
+
+    Per supernode: assemble A (:func:`_assemble_snode`), subtract the updates of the
+    descendants queued on it (:func:`_update_from`; a descendant is queued on the
+    supernode of its next target row, ``head``/``nxt`` lists), factorise the diagonal
+    block (:func:`_dense_ldl`) and queue the supernode on its first target.
+    """
     ns = len(sstart) - 1
     rmap = np.full(n, -1, np.int64)
     head = np.full(ns, -1, np.int64)
@@ -241,85 +337,24 @@ def snode_numeric(n, Ap, Ai, Ax, P, Pinv, sstart, rptr, xptr, rows, snode_of, am
     W = np.empty(maxnr * maxnr)
     for s in range(ns):
         f, nc, r0, nr, x0 = _block(s, sstart, rptr, xptr)
-        for q in range(nr * nc):
-            X[x0 + q] = 0.0
-        for q in range(nr):
-            rmap[rows[r0 + q]] = q
-        # assemble A (lower part of the columns f..f+nc-1 of P A Pᵀ) through the
-        # precomputed positions amap (-1: upper part, skipped)
-        for c in range(nc):
-            kk = P[f + c]
-            for p in range(Ap[kk], Ap[kk + 1]):
-                t = amap[p]
-                if t >= 0:
-                    X[t] += Ax[p]
-        # updates from descendant supernodes d whose next target row lies in s
+        _assemble_snode(f, nc, r0, nr, x0, Ap, Ax, P, rows, amap, rmap, X)
         d = head[s]
         head[s] = -1
         while d != -1:
             dn = nxt[d]
-            rd0 = rptr[d]
-            nrd = rptr[d + 1] - rd0
-            ncd = sstart[d + 1] - sstart[d]
-            xd = xptr[d]
-            p1 = ptr[d]
-            p2 = p1
-            lim = f + nc
-            while p2 < nrd and rows[rd0 + p2] < lim:
-                p2 += 1
-            m = nrd - p1          # rows affected (>= f)
-            k2 = p2 - p1          # of which columns of s
-            for q in range(m * k2):
-                W[q] = 0.0
-            fd = sstart[d]
-            um = uint64(m)
-            for c in range(k2):
-                # unsigned offsets: no negative-index wraparound, so LLVM vectorises
-                wcu = uint64(c * m)
-                ucu = uint64(c)
-                for k in range(ncd):
-                    au = uint64(xd + k * nrd + p1)
-                    wu = X[au + ucu] * D[fd + k]
-                    for ru in range(ucu, um):
-                        W[wcu + ru] += X[au + ru] * wu
-            for c in range(k2):
-                tc = rows[rd0 + p1 + c] - f
-                base = x0 + tc * nr
-                wc = c * m
-                for r in range(c, m):
-                    X[base + rmap[rows[rd0 + p1 + r]]] -= W[wc + r]
-            ptr[d] = p2
-            if p2 < nrd:
-                t = snode_of[rows[rd0 + p2]]
-                nxt[d] = head[t]
-                head[t] = d
+            p2 = _update_from(d, f, nc, nr, x0, sstart, rptr, xptr, rows, rmap, ptr, X, D, W)
+            if p2 < rptr[d + 1] - rptr[d]:
+                _link(d, p2, rows, rptr, snode_of, ptr, nxt, head)
+            else:
+                ptr[d] = p2
             d = dn
-        # dense LDLᵀ of the supernode's columns
-        unr = uint64(nr)
-        for c in range(nc):
-            colc = x0 + c * nr
-            ucolc = uint64(colc)
-            ucd = uint64(c)
-            for k in range(c):
-                ad = uint64(x0 + k * nr)
-                wd = X[ad + ucd] * D[f + k]
-                for rd in range(ucd, unr):
-                    X[ucolc + rd] -= X[ad + rd] * wd
-            dj = X[colc + c]
-            if dj == 0.0 or not np.isfinite(dj):
-                return f + c
-            D[f + c] = dj
-            inv = 1.0 / dj
-            X[colc + c] = 1.0
-            for r in range(c + 1, nr):
-                X[colc + r] *= inv
+        bad = _dense_ldl(f, nc, nr, x0, X, D)
+        if bad >= 0:
+            return bad
         for q in range(nr):
             rmap[rows[r0 + q]] = -1
         if nr > nc:
-            ptr[s] = nc
-            t = snode_of[rows[r0 + nc]]
-            nxt[s] = head[t]
-            head[t] = s
+            _link(s, nc, rows, rptr, snode_of, ptr, nxt, head)
     return n
 
 
