@@ -95,18 +95,25 @@ def test_a_cholesky_refuses_an_indefinite_matrix(backend):
         fac.factor(ind)
 
 
-def test_checked_solve_falls_back_to_a_fast_peer_first():
-    """Where ours refuses (indefinite), the next factorisation tried is PARDISO's
+def test_checked_solve_falls_back_to_the_fastest_measured_path():
+    """Where ours refuses (indefinite), the next factorisation tried is SuperLU's
+    symmetric mode below SUPERLU_FIRST_MAX_DOFS rows, and from there on PARDISO's
     indefinite one or CHOLMOD where installed -- SuperLU only when neither is."""
     _, ind = spd_and_indefinite()
     n = ind.shape[0]
     coords = np.column_stack([np.arange(n), np.zeros(n), np.zeros(n)]).astype(float)
     b = np.arange(n, dtype=float)
-    x, info = sparse.solve(ind, b, coords=coords, dof_node=np.arange(n), ordering="nd", info=True)
+    res = sparse.solve_checked(ind, b, coords=coords, dof_node=np.arange(n), ordering="nd")
+    x, info = res.x, res.info
     assert np.linalg.norm(ind @ x - b) / np.linalg.norm(b) < 1e-10
     assert info.tried[0].startswith("nd: ")
-    expect = "pardiso" if "pardiso" in INSTALLED else "superlu"  # CHOLMOD's Cholesky is skipped
-    assert info.backend == expect, info
+    assert info.backend == "superlu" and len(info.tried) == 1, info
+    from wovenscan.sparse.direct import SUPERLU_FIRST_MAX_DOFS, _chain
+
+    large = _chain("nd", None, SUPERLU_FIRST_MAX_DOFS)
+    expect = "pardiso" if "pardiso" in INSTALLED else ("cholmod" if "cholmod" in INSTALLED else "mmd")
+    assert large[:2] == ["nd", expect] and large[-2:] == ["mmd", "colamd"], large
+    assert _chain("nd", None, SUPERLU_FIRST_MAX_DOFS - 1)[:2] == ["nd", "mmd"]
 
 
 def test_a_mechanism_is_refused_not_solved():
@@ -136,7 +143,8 @@ def test_a_stable_factor_of_an_ill_conditioned_matrix_is_accepted():
     """Condition 1e12: the relative residual of a stable solve is ~1e-6 (above any fixed
     bound), its backward error ~1e-16; the checked solve keeps its first factor."""
     K, b = _ill_conditioned_spd()
-    x, info = sparse.solve(K, b, info=True)
+    res = sparse.solve_checked(K, b)
+    x, info = res.x, res.info
     assert info.residual > 1e-8 and not info.tried, info
     r = b - K @ x
     eta = np.abs(r).max() / (abs(K).sum(1).max() * np.abs(x).max() + np.abs(b).max())
@@ -218,8 +226,78 @@ def test_small_solves_default_to_superlu_and_ours_when_named():
     when ``multifrontal`` is named."""
     spd, _ = spd_and_indefinite()
     b = np.ones(spd.shape[0])
-    x, info = sparse.solve(spd, b, info=True)
+    res = sparse.solve_checked(spd, b)
+    x, info = res.x, res.info
     assert info.backend == "superlu" and info.method == "superlu-mmd" and not info.tried
     assert np.linalg.norm(spd @ x - b) < 1e-12 * np.linalg.norm(b) * 1e3
-    _, info = sparse.solve(spd, b, info=True, backend="multifrontal")
+    info = sparse.solve_checked(spd, b, backend="multifrontal").info
     assert info.method == "ldl-mmd"
+
+
+def test_solve_returns_an_array_and_solve_checked_a_result():
+    """One return type per function: ``solve`` the solution, ``solve_checked`` a
+    SolveResult with the same solution and its info; the deprecated ``info=True`` still
+    gives the old (x, info) pair, with a DeprecationWarning."""
+    spd, _ = spd_and_indefinite()
+    b = np.arange(spd.shape[0], dtype=float)
+    x = sparse.solve(spd, b)
+    res = sparse.solve_checked(spd, b)
+    assert isinstance(x, np.ndarray) and isinstance(res, sparse.SolveResult)
+    assert isinstance(res.info, sparse.SolveInfo) and res.info.method == "superlu-mmd"
+    np.testing.assert_array_equal(res.x, x)
+    assert np.linalg.norm(spd @ x - b) < 1e-9 * np.linalg.norm(b)
+    with pytest.warns(DeprecationWarning, match="solve_checked"):
+        x_old, info_old = sparse.solve(spd, b, info=True)
+    np.testing.assert_array_equal(x_old, x)
+    assert info_old.method == res.info.method
+
+
+#: a factor's reconstruction L D Lᵀ (or L Lᵀ) against the permuted matrix, relative to
+#: max|K|: round-off of a few dot products of length <= the front size
+RECONSTRUCT_RTOL = 1e-14
+
+
+def _ldl_factor_dense(ldl):
+    """Unit-lower L (n, n) of a SupernodalLDL from its supernode blocks (column-major nr × nc)."""
+    L = np.zeros((ldl.n, ldl.n))
+    for s in range(len(ldl.sstart) - 1):
+        f, nc = ldl.sstart[s], ldl.sstart[s + 1] - ldl.sstart[s]
+        rows = ldl.rows[ldl.rptr[s]:ldl.rptr[s + 1]]
+        blk = ldl.X[ldl.xptr[s]:ldl.xptr[s + 1]].reshape(nc, len(rows)).T
+        for c in range(nc):
+            L[rows[c:], f + c] = blk[c:, c]
+    return L
+
+
+def _multifrontal_factor_dense(mf):
+    """Lower L (m, m) of a MultifrontalCholesky from its fronts (packed L11, column-major L21)."""
+    s = mf._sym
+    L = np.zeros((mf.m, mf.m))
+    for t in range(s["T"]):
+        a, p, o = s["start"][t], s["stop"][t] - s["start"][t], s["loff"][t]
+        bnd = s["bidx"][s["bptr"][t]:s["bptr"][t + 1]]
+        for j in range(p):
+            L[a + j:a + p, a + j] = mf._L[o:o + p - j]
+            o += p - j
+        L[np.ix_(bnd, np.arange(a, a + p))] = mf._L[o:o + len(bnd) * p].reshape(p, len(bnd)).T
+    return L
+
+
+def test_our_factors_reconstruct_the_permuted_matrix():
+    """L D Lᵀ of the supernodal LDLᵀ (definite and indefinite) and L Lᵀ of the multifrontal
+    Cholesky equal P K Pᵀ to round-off -- the truth the factor kernels must keep."""
+    from test_solver_linalg import grid_laplacian
+    from wovenscan.sparse._ldl import SupernodalLDL
+
+    for K in spd_and_indefinite():
+        ldl = SupernodalLDL(K.indptr, K.indices, sparse.minimum_degree(K))
+        assert ldl.factor(K.data)
+        L, Kp = _ldl_factor_dense(ldl), K.toarray()[np.ix_(ldl.P, ldl.P)]
+        assert np.abs(L @ np.diag(ldl.D) @ L.T - Kp).max() <= RECONSTRUCT_RTOL * np.abs(Kp).max()
+    K, coords, dn = grid_laplacian(12)
+    fac = sparse.analyze(K, coords, dof_node=dn, backend="multifrontal", ordering="nd")
+    fac.factor(K)
+    mf = fac._impl._mf
+    L, Kp = _multifrontal_factor_dense(mf), K.toarray()[np.ix_(fac._impl.perm, fac._impl.perm)]
+    assert mf._sym["T"] > 3
+    assert np.abs(L @ L.T - Kp).max() <= RECONSTRUCT_RTOL * np.abs(Kp).max()
