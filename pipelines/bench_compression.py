@@ -30,12 +30,41 @@ from wovenscan.solver.compression import compression_path, corner_compression_se
 from wovenscan.solver.corner_analysis import rest_shape
 
 OUT = Path(__file__).parent / "results"
-FIELDS = ["code", "h_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps", "newton_iterations",
-          "factorizations", "symbolic", "path_s", "path_cpu_s", "cpu_ms_per_iteration", "peak_force_N",
-          "k0_fit_N_per_mm", "work_minus_stored_Nmm", "permanent_set_mm", "reason"]
+FIELDS = ["code", "h_mm", "spacing_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps",
+          "newton_iterations", "factorizations", "symbolic", "path_s", "path_cpu_s", "cpu_ms_per_iteration",
+          "k_first_N_per_mm", "first_peak_N", "first_peak_mm", "plateau_N", "peak_force_N", "k0_fit_N_per_mm",
+          "work_minus_stored_Nmm", "permanent_set_mm", "reason"]
+#: the post-buckling plateau is the mean loading force over this range of Δ (mm)
+PLATEAU_MM = (2.0, 8.0)
 
 
-def one(h: float, to: float, steps: int, label: str = "") -> dict:
+def _spacing(x: np.ndarray, faces: np.ndarray) -> float:
+    """Median edge length of the mesh (mm): ``h`` is a bound, the grid snaps to the ribbons."""
+    f = np.asarray(faces, np.int64)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    return float(np.median(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1)))
+
+
+def _buckling(d: np.ndarray, f: np.ndarray) -> dict:
+    """The first increment's secant stiffness, the force maximum of the loading branch before
+    its first fall by more than 10 % (a snap: the apex's local buckle), and the mean force
+    over ``PLATEAU_MM``."""
+    load = slice(0, int(np.argmax(d)) + 1)
+    dl, fl = d[load], f[load]
+    out = {"k_first_N_per_mm": round(float(fl[1] / dl[1]), 2) if len(dl) > 1 and dl[1] > 0 else float("nan"),
+           "first_peak_N": float("nan"), "first_peak_mm": float("nan"), "plateau_N": float("nan")}
+    run = np.maximum.accumulate(fl)
+    drop = np.flatnonzero(fl < 0.9 * run)
+    if len(drop):
+        i = int(np.argmax(fl[:drop[0]]))
+        out["first_peak_N"], out["first_peak_mm"] = round(float(fl[i]), 3), round(float(dl[i]), 4)
+    sel = (dl >= PLATEAU_MM[0]) & (dl <= PLATEAU_MM[1])
+    if sel.any():
+        out["plateau_N"] = round(float(fl[sel].mean()), 3)
+    return out
+
+
+def one(h: float, to: float, steps: int, label: str = "", out: Path | None = None) -> dict:
     sheet = corner_mesh(3, h=h, woven=True)
     t0 = time.perf_counter()
     rest = rest_shape(sheet)
@@ -49,7 +78,10 @@ def one(h: float, to: float, steps: int, label: str = "") -> dict:
     k0 = float("nan")
     if len(r.displacement_mm) >= 3:
         k0 = analyse_force_displacement(r.displacement_mm, r.force_N, linear_range=10.0).k0
-    return {"code": label, "h_mm": h, "nodes": setup.model.n_nodes, "clamp_radius_mm": clamp,
+    if out is not None:
+        _write_record(out / f"compression_path_{label or 'run'}_h{h:g}.csv", r)
+    return {"code": label, "h_mm": h, "spacing_mm": round(_spacing(setup.model.x0, sheet.faces), 3), "nodes": setup.model.n_nodes,
+            "clamp_radius_mm": clamp, **_buckling(r.displacement_mm, r.force_N),
             "rest_s": round(t_rest, 2),
             "steps": len(r.displacement_mm) - 1, "cuts": r.cuts, "jumps": r.jumps, "newton_iterations": its,
             "factorizations": getattr(r, "factorizations", ""), "symbolic": getattr(r, "symbolic", ""),
@@ -76,10 +108,24 @@ def main(argv=None):
         with open(out / "compression.csv", newline="") as fh:
             rows = [{k: r.get(k, "") for k in FIELDS} for r in csv.DictReader(fh)]
     for h in a.h:
-        row = one(h, a.to, a.steps, a.label)
+        row = one(h, a.to, a.steps, a.label, out)
         rows.append(row)
         print(" ".join(f"{k}={row[k]}" for k in FIELDS), flush=True)
         _write(out, rows, a)
+
+
+def _write_record(path: Path, r) -> None:
+    """Every accepted step of the path: Δ, force, stored energy, work, iterations, contact nodes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["displacement_mm", "force_N", "energy_Nmm", "work_Nmm", "iterations", "contact_top",
+                    "contact_nodes"])
+        for row in zip(r.displacement_mm, r.force_N, r.energy_Nmm, r.work_Nmm, r.iterations, r.contact_top,
+                       r.contact_nodes):
+            w.writerow([f"{row[0]:.6g}", f"{row[1]:.6g}", f"{row[2]:.6g}", f"{row[3]:.6g}", *row[4:]])
+    os.replace(tmp, path)
 
 
 def _write(out: Path, rows: list, a) -> None:

@@ -90,6 +90,23 @@ def test_a_snap_needing_a_long_descent_is_retried_not_stopped(monkeypatch):
     assert not r.converged and "step cutting exhausted" in r.reason
 
 
+@pytest.mark.parametrize("steps", [1, 3])
+def test_a_step_that_gains_energy_is_cut_not_accepted_as_a_snap(monkeypatch, steps):
+    """With ENERGY_CUTS = 0 every scheduled step is of the jump size. The truss's smooth
+    branch bends over at its limit point, where the trapezoid rule under-counts the work
+    (W < E: energy gained, never released by a snap); such a step must be cut until the
+    balance holds -- accepted as a jump, the record was off by 82 % (1 step) and 5 %
+    (3 steps) of the peak stored energy."""
+    from wovenscan.solver import compression
+
+    monkeypatch.setattr(compression, "ENERGY_CUTS", 0)
+    r = compression_path(_truss(), 0.9, steps=steps, unload=False)
+    assert r.converged, r.reason
+    assert r.jumps == 0
+    assert np.allclose(r.force_N, _truss_force(r.displacement_mm), rtol=1e-7, atol=1e-12)
+    assert np.abs(r.work_Nmm - r.energy_Nmm).max() <= 0.01 * r.energy_Nmm.max()
+
+
 # ------------------------------------------------------------------- plastic hinge
 K_HINGE, KY = 1.0, 0.2
 

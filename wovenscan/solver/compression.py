@@ -208,8 +208,15 @@ def compression_path(setup: CompressionSetup, to: float, *, unload: bool = True,
 #: step is halved: 1 %, the accuracy the path's energy records are meant to keep
 ENERGY_RTOL = 0.01
 #: at most this many halvings of a step for the energy balance alone (a step still off
-#: after them is accepted as a jump): a snap cannot be resolved by smaller steps
+#: after them that released energy is accepted as a jump): a snap cannot be resolved by
+#: smaller steps
 ENERGY_CUTS = 4
+#: halvings allowed for a step whose balance is off the other way -- more stored and
+#: dissipated energy than work done. A snap releases energy (W − E − D grows); a gain is
+#: the trapezoid rule's error on a branch bent sharply within the step (the point
+#: contact on the apex: ~400 N/mm over the first 0.03 mm, then a plateau), so such a
+#: step is cut on, to the scheduled step / 2^GAIN_CUTS, before it is accepted
+GAIN_CUTS = 8
 #: iteration limit of a snap (a failed step of the jump size), in units of the Newton limit
 SNAP_ITER_FACTOR = 10
 #: a step of more Newton iterations than this does not grow the increment
@@ -329,7 +336,8 @@ class _PathRun:
                 self.shapes[(s, branch)] = x.copy()
 
     def _energy_error(self, delta, r) -> tuple[float, float]:
-        """(|ΔW − ΔE − ΔD|, scale) of a trial step from the last accepted state (N·mm)."""
+        """(ΔW − ΔE − ΔD, scale) of a trial step from the last accepted state (N·mm):
+        positive where the step released energy (a snap), negative where it gained."""
         rec = self.rec
         f = float(r.plate_force[0])
         dw = 0.5 * (f + rec["f"][-1]) * (delta - rec["d"][-1])
@@ -338,7 +346,7 @@ class _PathRun:
         if self.plastic is not None:
             dd = sum(fam.work_t for fam in self.plastic.families)
         scale = max(abs(dw), abs(de), abs(dd), 1e-6 * (abs(rec["e"][-1]) + abs(rec["dis"][-1])), 1e-300)
-        return abs(dw - de - dd), scale
+        return dw - de - dd, scale
 
     def follow(self, schedule, max_cuts):
         """Step to every target with an adaptive increment h (mm), carried from target to
@@ -348,12 +356,15 @@ class _PathRun:
         ``(ENERGY_RTOL / e)^(1/3)`` (e the relative balance error: the trapezoid rule's
         error is O(h³)), within [1/4, 2] and up to the scheduled step, and not grown
         after a step of more than ``EASY_ITERATIONS`` Newton iterations. A step of at
-        most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off is a jump
-        (snap-through): accepted and counted -- the snap's location is resolved to that
-        length, whatever the distance left to the target; the first such step from a
+        most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off and that
+        released energy is a jump (snap-through): accepted and counted -- the snap's
+        location is resolved to that length, whatever the distance left to the target;
+        one that gained energy is cut on to the scheduled step / 2^``GAIN_CUTS``
+        (a sharply bent branch, not a snap) and accepted there; the first such step from a
         state that does not converge is retried with a longer descent (:meth:`_snap`)."""
         h_max = max((abs(b - a) for (a, _), (b, _) in zip([(0.0, "")] + schedule[:-1], schedule)), default=0.0)
         h, h_jump, h_min = h_max, h_max / 2 ** ENERGY_CUTS, h_max / 2 ** max_cuts
+        h_gain = max(h_max / 2 ** GAIN_CUTS, h_min)
         for target, branch in schedule:
             while abs(self.delta - target) > 1e-12 * max(1.0, abs(target)):
                 left = target - self.delta
@@ -366,10 +377,11 @@ class _PathRun:
                     r, info = self._snap(trial)
                 q = 0.0
                 if r is not None:
-                    err, scale = self._energy_error(trial, r)
-                    q = err / scale
-                    if q > ENERGY_RTOL and not smallest:
-                        r, info = None, f"energy balance of the step off by {err:.3g} N·mm"
+                    release, scale = self._energy_error(trial, r)
+                    q = abs(release) / scale
+                    finest = step <= (h_jump if release > 0 else h_gain) * (1 + 1e-9)
+                    if q > ENERGY_RTOL and not finest:
+                        r, info = None, f"energy balance of the step off by {release:.3g} N·mm"
                 if r is None:
                     if self.plastic is not None:
                         self.plastic.rollback()
