@@ -30,10 +30,10 @@ from wovenscan.solver.compression import compression_path, corner_compression_se
 from wovenscan.solver.corner_analysis import rest_shape
 
 OUT = Path(__file__).parent / "results"
-FIELDS = ["code", "h_mm", "spacing_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps",
+FIELDS = ["code", "plates", "h_mm", "spacing_mm", "nodes", "clamp_radius_mm", "rest_s", "steps", "cuts", "jumps",
           "newton_iterations", "factorizations", "symbolic", "path_s", "path_cpu_s", "cpu_ms_per_iteration",
           "k_first_N_per_mm", "first_peak_N", "first_peak_mm", "plateau_N", "peak_force_N", "k0_fit_N_per_mm",
-          "work_minus_stored_Nmm", "permanent_set_mm", "reason"]
+          "work_minus_stored_Nmm", "permanent_set_mm", "max_friction_ratio", "reason"]
 #: the post-buckling plateau is the mean loading force over this range of Δ (mm)
 PLATEAU_MM = (2.0, 8.0)
 
@@ -64,13 +64,13 @@ def _buckling(d: np.ndarray, f: np.ndarray) -> dict:
     return out
 
 
-def one(h: float, to: float, steps: int, label: str = "", out: Path | None = None) -> dict:
+def one(h: float, to: float, steps: int, label: str = "", out: Path | None = None, stick: bool = False) -> dict:
     sheet = corner_mesh(3, h=h, woven=True)
     t0 = time.perf_counter()
     rest = rest_shape(sheet)
     t_rest = time.perf_counter() - t0
     clamp = max(6.5, 1.3 * h)  # the paper-scale jaw (0.1 L̄), widened to hold whole faces on coarse meshes
-    setup = corner_compression_setup(sheet, rest=rest, clamp_radius=clamp)
+    setup = corner_compression_setup(sheet, rest=rest, clamp_radius=clamp, stick=stick)
     c0 = time.process_time()
     r = compression_path(setup, to, steps=steps, unload=True)
     cpu = time.process_time() - c0
@@ -79,8 +79,8 @@ def one(h: float, to: float, steps: int, label: str = "", out: Path | None = Non
     if len(r.displacement_mm) >= 3:
         k0 = analyse_force_displacement(r.displacement_mm, r.force_N, linear_range=10.0).k0
     if out is not None:
-        _write_record(out / f"compression_path_{label or 'run'}_h{h:g}.csv", r)
-    return {"code": label, "h_mm": h, "spacing_mm": round(_spacing(setup.model.x0, sheet.faces), 3), "nodes": setup.model.n_nodes,
+        _write_record(out / f"compression_path_{label or 'run'}_{'stick' if stick else 'smooth'}_h{h:g}.csv", r)
+    return {"code": label, "plates": "stick" if stick else "frictionless", "h_mm": h, "spacing_mm": round(_spacing(setup.model.x0, sheet.faces), 3), "nodes": setup.model.n_nodes,
             "clamp_radius_mm": clamp, **_buckling(r.displacement_mm, r.force_N),
             "rest_s": round(t_rest, 2),
             "steps": len(r.displacement_mm) - 1, "cuts": r.cuts, "jumps": r.jumps, "newton_iterations": its,
@@ -90,6 +90,7 @@ def one(h: float, to: float, steps: int, label: str = "", out: Path | None = Non
             "peak_force_N": round(float(r.force_N.max()), 3), "k0_fit_N_per_mm": round(float(k0), 2),
             "work_minus_stored_Nmm": round(float(r.work_Nmm[-1] - r.energy_Nmm[-1]), 3),
             "permanent_set_mm": round(float(r.permanent_set_mm), 4),
+            "max_friction_ratio": round(float(r.friction_ratio.max()), 4) if len(r.friction_ratio) else 0.0,
             "reason": r.reason if r.converged else f"stopped at {r.last_converged_mm:g} mm: {r.reason}"}
 
 
@@ -101,6 +102,7 @@ def main(argv=None):
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--label", default="", help="name of the code measured (a commit), for the table")
     ap.add_argument("--append", action="store_true", help="keep the rows already in compression.csv")
+    ap.add_argument("--stick", action="store_true", help="rough plates: contact nodes do not slip")
     a = ap.parse_args(argv)
     out = Path(a.out)
     rows = []
@@ -108,7 +110,7 @@ def main(argv=None):
         with open(out / "compression.csv", newline="") as fh:
             rows = [{k: r.get(k, "") for k in FIELDS} for r in csv.DictReader(fh)]
     for h in a.h:
-        row = one(h, a.to, a.steps, a.label, out)
+        row = one(h, a.to, a.steps, a.label, out, a.stick)
         rows.append(row)
         print(" ".join(f"{k}={row[k]}" for k in FIELDS), flush=True)
         _write(out, rows, a)

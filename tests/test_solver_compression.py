@@ -107,6 +107,48 @@ def test_a_step_that_gains_energy_is_cut_not_accepted_as_a_snap(monkeypatch, ste
     assert np.abs(r.work_Nmm - r.energy_Nmm).max() <= 0.01 * r.energy_Nmm.max()
 
 
+# ------------------------------------------------------------ rough (sticking) plate
+A_LEFT, A_RIGHT = 10.0, 5.0
+
+
+def _leaning_truss(stick: bool):
+    """Two bars from clamped bases (−a_l, 0, 0) and (a_r, 0, 0) to the apex (0, 0, h),
+    apex y held: unequal bars, so the apex pushed straight down needs a tangential force."""
+    x = np.array([[-A_LEFT, 0, 0], [A_RIGHT, 0, 0], [0, 0, H_TRUSS]], float)
+    L0 = np.linalg.norm(x[:2] - x[2], axis=1)
+    bars = BarSet(np.array([[0, 2], [1, 2]]), L0, EA * L0, np.ones(2))
+    jaws = jaws_from_regions({"left": [0], "right": [1]}, x=x)
+    return CompressionSetup(Model(x, bars=bars), jaws, RigidPlate(H_TRUSS, -1, stick=stick), None, apex=2,
+                            fix=((2, 1),))
+
+
+def test_a_sticking_plate_holds_the_apex_and_reports_the_friction_it_needs():
+    """Closed form with the apex moving straight down (x = 0): bar i of rest length L0_i
+    has L_i = √(a_i² + (h − w)²), e_i = L_i/L0_i − 1, plate force F = Σ EA (−e_i)(h − w)/L_i
+    and tangential reaction R_x = EA (e_l a_l / L_l − e_r a_r / L_r). On a frictionless
+    plate the apex slides (R_x = 0) and the force is lower."""
+    w_max = 0.3
+    rs = compression_path(_leaning_truss(True), w_max, steps=6, unload=True, shapes_at=[w_max])
+    assert rs.converged, rs.reason
+    w = rs.displacement_mm
+    L0 = np.hypot([A_LEFT, A_RIGHT], H_TRUSS)
+    L = np.hypot(np.array([A_LEFT, A_RIGHT])[None, :], (H_TRUSS - w)[:, None])
+    e = L / L0 - 1
+    F = (EA * (-e) * (H_TRUSS - w)[:, None] / L).sum(1)
+    Rx = EA * (e[:, 0] * A_LEFT / L[:, 0] - e[:, 1] * A_RIGHT / L[:, 1])
+    assert np.allclose(rs.force_N, F, rtol=1e-7, atol=1e-12)
+    loaded = w > 0
+    assert np.allclose(rs.friction_ratio[loaded], np.abs(Rx[loaded]) / F[loaded], rtol=1e-6)
+    assert rs.friction_ratio[loaded].min() > 0.1  # a real tangential demand, not round-off
+    assert rs.shapes[(w_max, "loading")][2, 0] == 0.0  # held: no slip at all
+    assert np.allclose(rs.x_final, _leaning_truss(True).model.x0, atol=1e-9)  # back to the start
+    rf = compression_path(_leaning_truss(False), w_max, steps=6, unload=False, shapes_at=[w_max])
+    assert rf.converged, rf.reason
+    assert abs(rf.shapes[(w_max, "loading")][2, 0]) > 1e-3  # frictionless: the apex slides
+    assert np.all(rf.friction_ratio == 0.0)
+    assert rf.force_N[-1] < rs.force_N[np.argmax(w)]
+
+
 # ------------------------------------------------------------------- plastic hinge
 K_HINGE, KY = 1.0, 0.2
 

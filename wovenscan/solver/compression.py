@@ -106,6 +106,9 @@ class CompressionResult:
     factorizations, symbolic : int
         Numeric LDLᵀ factorisations (shifted retries included) and symbolic analyses of
         the whole path, failed and rejected steps included.
+    friction_ratio : (s,) float
+        The friction coefficient a sticking top plate needs at each step, max |R_t|/λ
+        over its contact nodes (0 on a frictionless plate).
     """
 
     displacement_mm: np.ndarray
@@ -132,6 +135,7 @@ class CompressionResult:
     x_initial: np.ndarray | None = None
     factorizations: int = 0
     symbolic: int = 0
+    friction_ratio: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready arrays and scalars (shapes excluded)."""
@@ -144,7 +148,8 @@ class CompressionResult:
                 "last_converged_mm": self.last_converged_mm, "permanent_set_mm": self.permanent_set_mm,
                 "time_s": self.time_s, "cuts": self.cuts, "jumps": self.jumps,
                 "forming_work_Nmm": self.forming_work_Nmm, "factorizations": self.factorizations,
-                "symbolic_analyses": self.symbolic}
+                "symbolic_analyses": self.symbolic,
+                "friction_ratio": [] if self.friction_ratio is None else self.friction_ratio.tolist()}
 
 
 def _schedule(to: float, unload: bool, steps: int, extra=()) -> list:
@@ -236,7 +241,7 @@ class _PathRun:
     def __init__(self, setup, solver, plastic, tol, shapes_at):
         self.setup, self.solver, self.plastic, self.tol = setup, solver, plastic, tol
         self.shapes_at = shapes_at
-        self.rec = {k: [] for k in ("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny")}
+        self.rec = {k: [] for k in ("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny", "mu")}
         self.shapes, self.cuts, self.jumps = {}, 0, 0
         self.u = np.zeros(setup.model.n_dof)
         self.active = None
@@ -283,8 +288,9 @@ class _PathRun:
         f = float(r.plate_force[0])
         w = 0.0 if not rec["d"] else rec["w"][-1] + 0.5 * (f + rec["f"][-1]) * (delta - rec["d"][-1])
         dis = self.plastic.dissipated if self.plastic is not None else 0.0
-        for k, v in zip(("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny"),
-                        (delta, f, r.energy - self.e0, w, its, r.n_contact, len(r.active[0]), passes, pp, ny)):
+        for k, v in zip(("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny", "mu"),
+                        (delta, f, r.energy - self.e0, w, its, r.n_contact, len(r.active[0]), passes, pp, ny,
+                         r.friction_ratio[0] if r.friction_ratio else 0.0)):
             rec[k].append(v)
         rec.setdefault("dis", []).append(dis)
 
@@ -302,7 +308,7 @@ class _PathRun:
             self.forming_work = self.plastic.commit()
             self.plastic.dissipated = 0.0
             self.u = r.u
-            self.top0 = RigidPlate(float(r.x[:, 2].max()), -1, saved.radius, saved.centre)
+            self.top0 = RigidPlate(float(r.x[:, 2].max()), -1, saved.radius, saved.centre, saved.stick)
         r, info = self._solve(0.0)
         if r is None:
             return False, f"the initial state (Δ = 0) did not converge: {info}"
@@ -417,7 +423,7 @@ class _PathRun:
             shapes=self.shapes, x_final=x, permanent_set_mm=pset, time_s=float(elapsed), cuts=int(self.cuts),
             jumps=int(self.jumps), forming_work_Nmm=float(self.forming_work),
             x_initial=getattr(self, "x_initial", None), factorizations=int(self.solver.stats.factorizations),
-            symbolic=int(self.solver.stats.symbolic))
+            symbolic=int(self.solver.stats.symbolic), friction_ratio=arr("mu"))
 
 
 # ============================================================================ corners
@@ -432,7 +438,8 @@ def _rotation_to_z(d: np.ndarray) -> np.ndarray:
 
 
 def corner_compression_setup(sheet, *, woven: bool | None = None, material=None, section=None,
-                             clamp_radius: float | None = None, rest=True, bottom: bool = True) -> CompressionSetup:
+                             clamp_radius: float | None = None, rest=True, bottom: bool = True,
+                             stick: bool = False) -> CompressionSetup:
     """The paper's set-up for a corner sheet: jaws at the outer corners, two plates.
 
     Parameters
@@ -449,6 +456,13 @@ def corner_compression_setup(sheet, *, woven: bool | None = None, material=None,
         The self-morphed rest shape (solved here when True) or the sheet's vertices.
     bottom : bool
         Add the fixed bottom plate at the lowest node.
+    stick : bool
+        Rough plates (:attr:`~wovenscan.solver.contact.RigidPlate.stick`: contact nodes
+        do not slip) instead of frictionless ones. On a frictionless plate the apex, the
+        only node in contact to Δ = 10 mm, slides and the corner sways sideways (woven
+        Bi3, 1,261 nodes: the apex moves 0.85 mm across per mm down at Δ = 1 mm, the
+        force falls from 18 to 7 N); held, the apex needs a tangential force below 1e-3
+        of the plate force, inside any friction cone (``pipelines/results/compression.md``).
     """
     from .clamps import corner_jaws
     from .corner_analysis import RestShapeResult, _outer_corners, rest_shape
@@ -470,11 +484,11 @@ def corner_compression_setup(sheet, *, woven: bool | None = None, material=None,
     model = sheet_model(sheet, material=material, woven=woven, x=xr, section=section)
     sheet_r = _with_vertices(sheet, xr)
     jaws = corner_jaws(sheet_r, xr, clamp_radius)
-    top = RigidPlate(float(xr[:, 2].max()), -1)
-    bot = RigidPlate(float(xr[:, 2].min()), +1) if bottom else None
+    top = RigidPlate(float(xr[:, 2].max()), -1, stick=bool(stick))
+    bot = RigidPlate(float(xr[:, 2].min()), +1, stick=bool(stick)) if bottom else None
     meta = {"rotation": R.tolist(), "clamps": jaws.describe(), "apex": int(sheet.centre),
             "top_level": top.level, "bottom_level": None if bot is None else bot.level,
-            "woven": bool(sheet.woven if woven is None else woven),
+            "woven": bool(sheet.woven if woven is None else woven), "stick": bool(stick),
             "rest_energy": float(rest.energy) if isinstance(rest, RestShapeResult) else None}
     return CompressionSetup(model, jaws, top, bot, meta, apex=int(sheet.centre))
 

@@ -63,12 +63,19 @@ class RigidPlate:
         Radius of a disc plate (mm); inf for an unbounded plate.
     centre : (float, float)
         (x, y) of the disc's centre (mm).
+    stick : bool
+        A rough plate: a node in contact does not slip (its x and y are held where the
+        active-set pass starts, i.e. where it was at the last converged state or where
+        it first touched), the limit of Coulomb friction for a tangential reaction
+        inside the friction cone; :attr:`ContactResult.friction_ratio` reports the
+        friction coefficient that the held state needs, max |R_t|/λ. False: frictionless.
     """
 
     level: float
     side: int = -1
     radius: float = float("inf")
     centre: tuple = (0.0, 0.0)
+    stick: bool = False
 
     def __post_init__(self):
         if self.side not in (-1, 1):
@@ -80,7 +87,7 @@ class RigidPlate:
 
     def moved(self, offset: float) -> "RigidPlate":
         """The plate moved by ``offset`` along z (mm)."""
-        return RigidPlate(self.level + float(offset), self.side, self.radius, self.centre)
+        return RigidPlate(self.level + float(offset), self.side, self.radius, self.centre, self.stick)
 
     def gap(self, x) -> np.ndarray:
         """(n,) signed gap of the points ``x`` (n, 3) (mm; negative: penetration)."""
@@ -125,6 +132,12 @@ class ContactResult:
     reactions : (3n,) float
         Internal force at every DOF (N): the support reactions at clamped DOFs, the
         contact forces at contact DOFs, the residual elsewhere.
+    tangential_force : list of (k_p, 2) float
+        Tangential (x, y) force of each plate on each contact node (N; zero on a
+        frictionless plate).
+    friction_ratio : list of float
+        max |R_t| / λ over each plate's loaded contact nodes (:func:`_friction_ratio`):
+        the friction coefficient a sticking plate needs (0 where frictionless).
     """
 
     u: np.ndarray
@@ -139,6 +152,8 @@ class ContactResult:
     max_penetration: float = 0.0
     energy: float = float("nan")
     reactions: np.ndarray | None = None
+    tangential_force: list = field(default_factory=list)
+    friction_ratio: list = field(default_factory=list)
 
     @property
     def n_contact(self) -> int:
@@ -319,6 +334,11 @@ class ContactSolver:
         for p, a in zip(plates, active):
             dofs.append(3 * a + 2)
             vals.append(p.level - x0[a, 2])
+            if p.stick:  # no slip: x and y (those the supports leave free) stay where this pass starts
+                for k in (0, 1):
+                    t = 3 * a[~self.supports.fixed[a, k]] + k
+                    dofs.append(t)
+                    vals.append(u[t])
         dofs = np.concatenate(dofs) if dofs else np.zeros(0, np.int64)
         vals = np.concatenate(vals) if vals else np.zeros(0)
         if len(np.unique(dofs)) != len(dofs):
@@ -392,6 +412,9 @@ class ContactSolver:
         x = self.model.x0 + u.reshape(-1, 3)
         ev = self.model.evaluate(u=u, stiffness=False)
         forces = [p.side * g[3 * a + 2] for p, a in zip(plates, active)]
+        tang = [np.stack([g[3 * a], g[3 * a + 1]], axis=1) if p.stick else np.zeros((len(a), 2))
+                for p, a in zip(plates, active)]
+        ratio = [_friction_ratio(t, f) for t, f in zip(tang, forces)]
         pen = 0.0
         for p, a in zip(plates, active):
             mask = self.candidates & p.covers(x)
@@ -401,7 +424,17 @@ class ContactSolver:
         return ContactResult(u=u, x=x, converged=bool(ok), reason=reason, active=[a.copy() for a in active],
                              contact_force=forces, plate_force=[float(f.sum()) for f in forces],
                              iterations=int(iters), active_set_iterations=int(npass),
-                             max_penetration=max(pen, 0.0), energy=energy, reactions=g)
+                             max_penetration=max(pen, 0.0), energy=energy, reactions=g,
+                             tangential_force=tang, friction_ratio=ratio)
+
+
+def _friction_ratio(tangential: np.ndarray, normal: np.ndarray) -> float:
+    """max |R_t|/λ over the contact nodes that carry at least 1e-3 of the largest normal
+    force (a grazing node's ratio is that of round-off); 0 without a loaded contact."""
+    if not len(normal) or not normal.max() > 0:
+        return 0.0
+    loaded = normal >= 1e-3 * normal.max()
+    return float(np.max(np.hypot(tangential[loaded, 0], tangential[loaded, 1]) / normal[loaded]))
 
 
 def solve_contact(model: Model, supports: Supports, plates, *, u0=None, tol: Tolerances = TOL,
