@@ -37,6 +37,13 @@ def test_apex_alone_touches_at_zero_and_first_increment_equals_linear_k0(bi3):
     lin = linear_stiffness(sheet, rest=rest, load_model="plate", load_radius=0.0, support_radius=CLAMP_R)
     k_path = r.force_N[1] / r.displacement_mm[1]
     assert k_path == pytest.approx(lin.k0, rel=0.01)
+    # a rough plate holds the apex across; on the fundamental (mirror-symmetric) branch
+    # that needs no tangential force, so the first increment is the same
+    setup = corner_compression_setup(sheet, rest=rest, clamp_radius=CLAMP_R, stick=True)
+    rs = compression_path(setup, 0.002, steps=1, unload=False)
+    assert rs.converged, rs.reason
+    assert rs.force_N[1] / rs.displacement_mm[1] == pytest.approx(lin.k0, rel=0.01)
+    assert rs.friction_ratio[1] < 1e-6
 
 
 def _run(*args):

@@ -1,8 +1,11 @@
 """``wovenscan simulate compression``: the lab's compression test, simulated.
 
     wovenscan simulate compression bi3 [--woven|--continuous] --to MM [--unload] [--steps N]
-        [--plastic] [--sigma-y MPA] [--hardening H] [--clamp-radius MM] [--shapes-at D1,D2]
+        [--plastic] [--sigma-y MPA] [--hardening H] [--clamp-radius MM] [--stick] [--shapes-at D1,D2]
         [--h MM] --out DIR
+
+``--stick``: rough plates, contact nodes do not slip (``friction_ratio`` in the record is
+the friction coefficient that needs); default frictionless.
 
 Writes, into DIR (replaced as a whole, only if wovenscan wrote it;
 :mod:`wovenscan.pipeline.outdir`): ``compression.json`` (the path's arrays, ``k0_fit``
@@ -64,7 +67,7 @@ def run_compression(args, sheet, n: int, mat, section) -> int:
     t = float(sheet.thickness)
     h_yield = t if woven else continuous_thickness(t, section.get("continuous"))[0]
     setup = corner_compression_setup(sheet, woven=woven, material=mat, section=section,
-                                     clamp_radius=args.clamp_radius)
+                                     clamp_radius=args.clamp_radius, stick=args.stick)
     pb = None
     if args.plastic:
         pb = PlasticBending.for_model(setup.model, yield_curvature(mat.E, args.sigma_y, h_yield),

@@ -87,6 +87,8 @@ def add_arguments(parser):
                         help="compression: linear hardening ratio, default 0 (perfectly plastic)")
     parser.add_argument("--clamp-radius", type=float, default=None,
                         help="compression: clamp jaw radius at each outer corner (mm), default 0.1 L̄")
+    parser.add_argument("--stick", action="store_true",
+                        help="compression: rough plates (contact nodes do not slip); default frictionless")
     parser.add_argument("--shapes-at", default="",
                         help="compression: comma-separated displacements (mm) whose shapes are written")
     parser.add_argument("--continuous-thickness", default=None,

@@ -64,9 +64,12 @@ class RigidPlate:
     centre : (float, float)
         (x, y) of the disc's centre (mm).
     stick : bool
-        A rough plate: a node in contact does not slip (its x and y are held where the
-        active-set pass starts, i.e. where it was at the last converged state or where
-        it first touched), the limit of Coulomb friction for a tangential reaction
+        A rough plate: a node in contact does not slip -- its x and y are held where it
+        was in contact at the last converged state; a node that touches during a solve
+        slides to its contact point in that increment and sticks from the next one (held
+        at once, the bottom plate's first contacts of the woven Bi3 at 331 nodes cycled
+        between tension and penetration: "active set did not settle") -- the limit of
+        Coulomb friction for a tangential reaction
         inside the friction cone; :attr:`ContactResult.friction_ratio` reports the
         friction coefficient that the held state needs, max |R_t|/λ. False: frictionless.
     """
@@ -293,8 +296,11 @@ class ContactSolver:
         else:
             active = [np.asarray(a, np.int64) for a in active0]
         seen, single, iters, history = set(), False, 0, []
+        # where the sticking nodes already in contact stick: their x, y at the start
+        anchor = {int(t): float(u[t]) for p, a in zip(plates, active) if p.stick
+                  for k in (0, 1) for t in 3 * a[~self.supports.fixed[a, k]] + k}
         for npass in range(1, self.max_passes + 1):
-            u, ok, it, reason, fsc = self._equilibrium(plates, active, u, fscale, history)
+            u, ok, it, reason, fsc = self._equilibrium(plates, active, u, fscale, history, anchor)
             iters += it
             if not ok:
                 return self._result(u, plates, active, False, f"Newton failed with {self._count(active)} "
@@ -327,18 +333,21 @@ class ContactSolver:
     def _count(active) -> int:
         return int(sum(len(a) for a in active))
 
-    def _equilibrium(self, plates, active, u, fscale, history):
-        """Newton with the contact nodes held on their plates."""
+    def _equilibrium(self, plates, active, u, fscale, history, anchor):
+        """Newton with the contact nodes held on their plates; the x and y of a sticking
+        node in contact at the start of the solve are held at ``anchor``, a node that
+        touches during the solve slides to its contact point in this increment (it sticks
+        from the next one)."""
         sys, x0 = self.sys, self.model.x0
         dofs, vals = [], []
         for p, a in zip(plates, active):
             dofs.append(3 * a + 2)
             vals.append(p.level - x0[a, 2])
-            if p.stick:  # no slip: x and y (those the supports leave free) stay where this pass starts
+            if p.stick:  # no slip: x and y (those the supports leave free) stay at their anchor
                 for k in (0, 1):
-                    t = 3 * a[~self.supports.fixed[a, k]] + k
+                    t = np.array([i for i in 3 * a + k if int(i) in anchor], np.int64)
                     dofs.append(t)
-                    vals.append(u[t])
+                    vals.append(np.array([anchor[int(i)] for i in t]))
         dofs = np.concatenate(dofs) if dofs else np.zeros(0, np.int64)
         vals = np.concatenate(vals) if vals else np.zeros(0)
         if len(np.unique(dofs)) != len(dofs):
