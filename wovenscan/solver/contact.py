@@ -65,9 +65,10 @@ class RigidPlate:
         (x, y) of the disc's centre (mm).
     stick : bool
         A rough plate: a node in contact does not slip -- its x and y are held where it
-        was in contact at the last converged state; a node that touches during a solve
+        was at the last converged state if it was in contact there or the moved plate
+        reaches it there; a node that touches during a solve
         slides to its contact point in that increment and sticks from the next one (held
-        at once, the bottom plate's first contacts of the woven Bi3 at 331 nodes cycled
+        at once where a pass added it, the bottom plate's first contacts of the woven Bi3 at 331 nodes cycled
         between tension and penetration: "active set did not settle") -- the limit of
         Coulomb friction for a tangential reaction
         inside the friction cone; :attr:`ContactResult.friction_ratio` reports the
@@ -296,9 +297,7 @@ class ContactSolver:
         else:
             active = [np.asarray(a, np.int64) for a in active0]
         seen, single, iters, history = set(), False, 0, []
-        # where the sticking nodes already in contact stick: their x, y at the start
-        anchor = {int(t): float(u[t]) for p, a in zip(plates, active) if p.stick
-                  for k in (0, 1) for t in 3 * a[~self.supports.fixed[a, k]] + k}
+        anchor = self._anchors(plates, active, u, x)
         for npass in range(1, self.max_passes + 1):
             u, ok, it, reason, fsc = self._equilibrium(plates, active, u, fscale, history, anchor)
             iters += it
@@ -315,6 +314,21 @@ class ContactSolver:
             active = new
         return self._result(u, plates, active, False, f"active set did not settle in {self.max_passes} passes",
                             iters, self.max_passes)
+
+    def _anchors(self, plates, active, u, x) -> dict:
+        """Where the sticking nodes stick in this solve: {tangential DOF: value at the
+        start} for the nodes of each rough plate that are in contact at the start or that
+        the plate already reaches there (gap ≤ tolerance: the plate moved onto them)."""
+        gtol = self.tol.contact_gap_rtol * self.ref
+        out = {}
+        for p, a in zip(plates, active):
+            if not p.stick:
+                continue
+            nodes = np.union1d(a, np.flatnonzero(self.candidates & p.covers(x) & (p.gap(x) <= gtol)))
+            for k in (0, 1):
+                t = 3 * nodes[~self.supports.fixed[nodes, k]] + k
+                out.update(zip(t.tolist(), u[t].tolist()))
+        return out
 
     def negative_pivots(self, u, active) -> int:
         """Negative eigenvalues of the tangent at ``u`` with the contact nodes ``active``
@@ -335,9 +349,8 @@ class ContactSolver:
 
     def _equilibrium(self, plates, active, u, fscale, history, anchor):
         """Newton with the contact nodes held on their plates; the x and y of a sticking
-        node in contact at the start of the solve are held at ``anchor``, a node that
-        touches during the solve slides to its contact point in this increment (it sticks
-        from the next one)."""
+        node are held at ``anchor`` (:meth:`_anchors`), a node that touches later in the
+        solve slides to its contact point in this increment (it sticks from the next one)."""
         sys, x0 = self.sys, self.model.x0
         dofs, vals = [], []
         for p, a in zip(plates, active):
