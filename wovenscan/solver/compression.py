@@ -459,10 +459,12 @@ def corner_compression_setup(sheet, *, woven: bool | None = None, material=None,
     stick : bool
         Rough plates (:attr:`~wovenscan.solver.contact.RigidPlate.stick`: contact nodes
         do not slip) instead of frictionless ones. On a frictionless plate the apex, the
-        only node in contact to Δ = 10 mm, slides and the corner sways sideways (woven
-        Bi3, 1,261 nodes: the apex moves 0.85 mm across per mm down at Δ = 1 mm, the
-        force falls from 18 to 7 N); held, the apex needs a tangential force below 1e-3
-        of the plate force, inside any friction cone (``pipelines/results/compression.md``).
+        only node in contact to Δ ≈ 9 mm, slides and the corner sways sideways (woven
+        Bi3, 1,261 nodes: the apex moves 0.85 mm across at Δ = 1 mm, the force falls
+        from 18 to 7 N). Stuck, the apex needs no tangential force on the mirror-symmetric
+        first branch, but past the first local buckle the needed friction coefficient
+        (``friction_ratio``) can exceed a real plate's (0.5-0.65 at 2,791 nodes): check
+        it, Coulomb slip is not modelled (``pipelines/results/compression.md``).
     """
     from .clamps import corner_jaws
     from .corner_analysis import RestShapeResult, _outer_corners, rest_shape
