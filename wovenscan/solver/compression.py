@@ -106,6 +106,9 @@ class CompressionResult:
     factorizations, symbolic : int
         Numeric LDLᵀ factorisations (shifted retries included) and symbolic analyses of
         the whole path, failed and rejected steps included.
+    friction_ratio : (s,) float
+        The friction coefficient a sticking top plate needs at each step, max |R_t|/λ
+        over its contact nodes (0 on a frictionless plate).
     """
 
     displacement_mm: np.ndarray
@@ -132,6 +135,7 @@ class CompressionResult:
     x_initial: np.ndarray | None = None
     factorizations: int = 0
     symbolic: int = 0
+    friction_ratio: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready arrays and scalars (shapes excluded)."""
@@ -144,7 +148,8 @@ class CompressionResult:
                 "last_converged_mm": self.last_converged_mm, "permanent_set_mm": self.permanent_set_mm,
                 "time_s": self.time_s, "cuts": self.cuts, "jumps": self.jumps,
                 "forming_work_Nmm": self.forming_work_Nmm, "factorizations": self.factorizations,
-                "symbolic_analyses": self.symbolic}
+                "symbolic_analyses": self.symbolic,
+                "friction_ratio": [] if self.friction_ratio is None else self.friction_ratio.tolist()}
 
 
 def _schedule(to: float, unload: bool, steps: int, extra=()) -> list:
@@ -208,8 +213,15 @@ def compression_path(setup: CompressionSetup, to: float, *, unload: bool = True,
 #: step is halved: 1 %, the accuracy the path's energy records are meant to keep
 ENERGY_RTOL = 0.01
 #: at most this many halvings of a step for the energy balance alone (a step still off
-#: after them is accepted as a jump): a snap cannot be resolved by smaller steps
+#: after them that released energy is accepted as a jump): a snap cannot be resolved by
+#: smaller steps
 ENERGY_CUTS = 4
+#: halvings allowed for a step whose balance is off the other way -- more stored and
+#: dissipated energy than work done. A snap releases energy (W − E − D grows); a gain is
+#: the trapezoid rule's error on a branch bent sharply within the step (the point
+#: contact on the apex: ~400 N/mm over the first 0.03 mm, then a plateau), so such a
+#: step is cut on, to the scheduled step / 2^GAIN_CUTS, before it is accepted
+GAIN_CUTS = 8
 #: iteration limit of a snap (a failed step of the jump size), in units of the Newton limit
 SNAP_ITER_FACTOR = 10
 #: a step of more Newton iterations than this does not grow the increment
@@ -229,7 +241,7 @@ class _PathRun:
     def __init__(self, setup, solver, plastic, tol, shapes_at):
         self.setup, self.solver, self.plastic, self.tol = setup, solver, plastic, tol
         self.shapes_at = shapes_at
-        self.rec = {k: [] for k in ("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny")}
+        self.rec = {k: [] for k in ("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny", "mu")}
         self.shapes, self.cuts, self.jumps = {}, 0, 0
         self.u = np.zeros(setup.model.n_dof)
         self.active = None
@@ -276,8 +288,9 @@ class _PathRun:
         f = float(r.plate_force[0])
         w = 0.0 if not rec["d"] else rec["w"][-1] + 0.5 * (f + rec["f"][-1]) * (delta - rec["d"][-1])
         dis = self.plastic.dissipated if self.plastic is not None else 0.0
-        for k, v in zip(("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny"),
-                        (delta, f, r.energy - self.e0, w, its, r.n_contact, len(r.active[0]), passes, pp, ny)):
+        for k, v in zip(("d", "f", "e", "w", "it", "nc", "nt", "ps", "pp", "ny", "mu"),
+                        (delta, f, r.energy - self.e0, w, its, r.n_contact, len(r.active[0]), passes, pp, ny,
+                         r.friction_ratio[0] if r.friction_ratio else 0.0)):
             rec[k].append(v)
         rec.setdefault("dis", []).append(dis)
 
@@ -295,7 +308,7 @@ class _PathRun:
             self.forming_work = self.plastic.commit()
             self.plastic.dissipated = 0.0
             self.u = r.u
-            self.top0 = RigidPlate(float(r.x[:, 2].max()), -1, saved.radius, saved.centre)
+            self.top0 = RigidPlate(float(r.x[:, 2].max()), -1, saved.radius, saved.centre, saved.stick)
         r, info = self._solve(0.0)
         if r is None:
             return False, f"the initial state (Δ = 0) did not converge: {info}"
@@ -329,7 +342,8 @@ class _PathRun:
                 self.shapes[(s, branch)] = x.copy()
 
     def _energy_error(self, delta, r) -> tuple[float, float]:
-        """(|ΔW − ΔE − ΔD|, scale) of a trial step from the last accepted state (N·mm)."""
+        """(ΔW − ΔE − ΔD, scale) of a trial step from the last accepted state (N·mm):
+        positive where the step released energy (a snap), negative where it gained."""
         rec = self.rec
         f = float(r.plate_force[0])
         dw = 0.5 * (f + rec["f"][-1]) * (delta - rec["d"][-1])
@@ -338,7 +352,7 @@ class _PathRun:
         if self.plastic is not None:
             dd = sum(fam.work_t for fam in self.plastic.families)
         scale = max(abs(dw), abs(de), abs(dd), 1e-6 * (abs(rec["e"][-1]) + abs(rec["dis"][-1])), 1e-300)
-        return abs(dw - de - dd), scale
+        return dw - de - dd, scale
 
     def follow(self, schedule, max_cuts):
         """Step to every target with an adaptive increment h (mm), carried from target to
@@ -348,12 +362,15 @@ class _PathRun:
         ``(ENERGY_RTOL / e)^(1/3)`` (e the relative balance error: the trapezoid rule's
         error is O(h³)), within [1/4, 2] and up to the scheduled step, and not grown
         after a step of more than ``EASY_ITERATIONS`` Newton iterations. A step of at
-        most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off is a jump
-        (snap-through): accepted and counted -- the snap's location is resolved to that
-        length, whatever the distance left to the target; the first such step from a
+        most the scheduled step / 2^``ENERGY_CUTS`` whose balance is still off and that
+        released energy is a jump (snap-through): accepted and counted -- the snap's
+        location is resolved to that length, whatever the distance left to the target;
+        one that gained energy is cut on to the scheduled step / 2^``GAIN_CUTS``
+        (a sharply bent branch, not a snap) and accepted there; the first such step from a
         state that does not converge is retried with a longer descent (:meth:`_snap`)."""
         h_max = max((abs(b - a) for (a, _), (b, _) in zip([(0.0, "")] + schedule[:-1], schedule)), default=0.0)
         h, h_jump, h_min = h_max, h_max / 2 ** ENERGY_CUTS, h_max / 2 ** max_cuts
+        h_gain = max(h_max / 2 ** GAIN_CUTS, h_min)
         for target, branch in schedule:
             while abs(self.delta - target) > 1e-12 * max(1.0, abs(target)):
                 left = target - self.delta
@@ -366,10 +383,11 @@ class _PathRun:
                     r, info = self._snap(trial)
                 q = 0.0
                 if r is not None:
-                    err, scale = self._energy_error(trial, r)
-                    q = err / scale
-                    if q > ENERGY_RTOL and not smallest:
-                        r, info = None, f"energy balance of the step off by {err:.3g} N·mm"
+                    release, scale = self._energy_error(trial, r)
+                    q = abs(release) / scale
+                    finest = step <= (h_jump if release > 0 else h_gain) * (1 + 1e-9)
+                    if q > ENERGY_RTOL and not finest:
+                        r, info = None, f"energy balance of the step off by {release:.3g} N·mm"
                 if r is None:
                     if self.plastic is not None:
                         self.plastic.rollback()
@@ -405,7 +423,7 @@ class _PathRun:
             shapes=self.shapes, x_final=x, permanent_set_mm=pset, time_s=float(elapsed), cuts=int(self.cuts),
             jumps=int(self.jumps), forming_work_Nmm=float(self.forming_work),
             x_initial=getattr(self, "x_initial", None), factorizations=int(self.solver.stats.factorizations),
-            symbolic=int(self.solver.stats.symbolic))
+            symbolic=int(self.solver.stats.symbolic), friction_ratio=arr("mu"))
 
 
 # ============================================================================ corners
@@ -420,7 +438,8 @@ def _rotation_to_z(d: np.ndarray) -> np.ndarray:
 
 
 def corner_compression_setup(sheet, *, woven: bool | None = None, material=None, section=None,
-                             clamp_radius: float | None = None, rest=True, bottom: bool = True) -> CompressionSetup:
+                             clamp_radius: float | None = None, rest=True, bottom: bool = True,
+                             stick: bool = False) -> CompressionSetup:
     """The paper's set-up for a corner sheet: jaws at the outer corners, two plates.
 
     Parameters
@@ -437,6 +456,15 @@ def corner_compression_setup(sheet, *, woven: bool | None = None, material=None,
         The self-morphed rest shape (solved here when True) or the sheet's vertices.
     bottom : bool
         Add the fixed bottom plate at the lowest node.
+    stick : bool
+        Rough plates (:attr:`~wovenscan.solver.contact.RigidPlate.stick`: contact nodes
+        do not slip) instead of frictionless ones. On a frictionless plate the apex, the
+        only node in contact to Δ ≈ 9 mm, slides and the corner sways sideways (woven
+        Bi3, 1,261 nodes: the apex moves 0.85 mm across at Δ = 1 mm, the force falls
+        from 18 to 7 N). Stuck, the apex needs no tangential force on the mirror-symmetric
+        first branch, but past the first local buckle the needed friction coefficient
+        (``friction_ratio``) can exceed a real plate's (0.5-0.65 at 2,791 nodes): check
+        it, Coulomb slip is not modelled (``pipelines/results/compression.md``).
     """
     from .clamps import corner_jaws
     from .corner_analysis import RestShapeResult, _outer_corners, rest_shape
@@ -458,11 +486,11 @@ def corner_compression_setup(sheet, *, woven: bool | None = None, material=None,
     model = sheet_model(sheet, material=material, woven=woven, x=xr, section=section)
     sheet_r = _with_vertices(sheet, xr)
     jaws = corner_jaws(sheet_r, xr, clamp_radius)
-    top = RigidPlate(float(xr[:, 2].max()), -1)
-    bot = RigidPlate(float(xr[:, 2].min()), +1) if bottom else None
+    top = RigidPlate(float(xr[:, 2].max()), -1, stick=bool(stick))
+    bot = RigidPlate(float(xr[:, 2].min()), +1, stick=bool(stick)) if bottom else None
     meta = {"rotation": R.tolist(), "clamps": jaws.describe(), "apex": int(sheet.centre),
             "top_level": top.level, "bottom_level": None if bot is None else bot.level,
-            "woven": bool(sheet.woven if woven is None else woven),
+            "woven": bool(sheet.woven if woven is None else woven), "stick": bool(stick),
             "rest_energy": float(rest.energy) if isinstance(rest, RestShapeResult) else None}
     return CompressionSetup(model, jaws, top, bot, meta, apex=int(sheet.centre))
 

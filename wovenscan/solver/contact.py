@@ -63,12 +63,23 @@ class RigidPlate:
         Radius of a disc plate (mm); inf for an unbounded plate.
     centre : (float, float)
         (x, y) of the disc's centre (mm).
+    stick : bool
+        A rough plate: a node in contact does not slip -- its x and y are held where it
+        was at the last converged state if it was in contact there or the moved plate
+        reaches it there; a node that touches during a solve
+        slides to its contact point in that increment and sticks from the next one (held
+        at once where a pass added it, the bottom plate's first contacts of the woven Bi3 at 331 nodes cycled
+        between tension and penetration: "active set did not settle") -- the limit of
+        Coulomb friction for a tangential reaction
+        inside the friction cone; :attr:`ContactResult.friction_ratio` reports the
+        friction coefficient that the held state needs, max |R_t|/λ. False: frictionless.
     """
 
     level: float
     side: int = -1
     radius: float = float("inf")
     centre: tuple = (0.0, 0.0)
+    stick: bool = False
 
     def __post_init__(self):
         if self.side not in (-1, 1):
@@ -80,7 +91,7 @@ class RigidPlate:
 
     def moved(self, offset: float) -> "RigidPlate":
         """The plate moved by ``offset`` along z (mm)."""
-        return RigidPlate(self.level + float(offset), self.side, self.radius, self.centre)
+        return RigidPlate(self.level + float(offset), self.side, self.radius, self.centre, self.stick)
 
     def gap(self, x) -> np.ndarray:
         """(n,) signed gap of the points ``x`` (n, 3) (mm; negative: penetration)."""
@@ -125,6 +136,12 @@ class ContactResult:
     reactions : (3n,) float
         Internal force at every DOF (N): the support reactions at clamped DOFs, the
         contact forces at contact DOFs, the residual elsewhere.
+    tangential_force : list of (k_p, 2) float
+        Tangential (x, y) force of each plate on each contact node (N; zero on a
+        frictionless plate).
+    friction_ratio : list of float
+        max |R_t| / λ over each plate's loaded contact nodes (:func:`_friction_ratio`):
+        the friction coefficient a sticking plate needs (0 where frictionless).
     """
 
     u: np.ndarray
@@ -139,6 +156,8 @@ class ContactResult:
     max_penetration: float = 0.0
     energy: float = float("nan")
     reactions: np.ndarray | None = None
+    tangential_force: list = field(default_factory=list)
+    friction_ratio: list = field(default_factory=list)
 
     @property
     def n_contact(self) -> int:
@@ -278,8 +297,9 @@ class ContactSolver:
         else:
             active = [np.asarray(a, np.int64) for a in active0]
         seen, single, iters, history = set(), False, 0, []
+        anchor = self._anchors(plates, active, u, x)
         for npass in range(1, self.max_passes + 1):
-            u, ok, it, reason, fsc = self._equilibrium(plates, active, u, fscale, history)
+            u, ok, it, reason, fsc = self._equilibrium(plates, active, u, fscale, history, anchor)
             iters += it
             if not ok:
                 return self._result(u, plates, active, False, f"Newton failed with {self._count(active)} "
@@ -294,6 +314,21 @@ class ContactSolver:
             active = new
         return self._result(u, plates, active, False, f"active set did not settle in {self.max_passes} passes",
                             iters, self.max_passes)
+
+    def _anchors(self, plates, active, u, x) -> dict:
+        """Where the sticking nodes stick in this solve: {tangential DOF: value at the
+        start} for the nodes of each rough plate that are in contact at the start or that
+        the plate already reaches there (gap ≤ tolerance: the plate moved onto them)."""
+        gtol = self.tol.contact_gap_rtol * self.ref
+        out = {}
+        for p, a in zip(plates, active):
+            if not p.stick:
+                continue
+            nodes = np.union1d(a, np.flatnonzero(self.candidates & p.covers(x) & (p.gap(x) <= gtol)))
+            for k in (0, 1):
+                t = 3 * nodes[~self.supports.fixed[nodes, k]] + k
+                out.update(zip(t.tolist(), u[t].tolist()))
+        return out
 
     def negative_pivots(self, u, active) -> int:
         """Negative eigenvalues of the tangent at ``u`` with the contact nodes ``active``
@@ -312,13 +347,20 @@ class ContactSolver:
     def _count(active) -> int:
         return int(sum(len(a) for a in active))
 
-    def _equilibrium(self, plates, active, u, fscale, history):
-        """Newton with the contact nodes held on their plates."""
+    def _equilibrium(self, plates, active, u, fscale, history, anchor):
+        """Newton with the contact nodes held on their plates; the x and y of a sticking
+        node are held at ``anchor`` (:meth:`_anchors`), a node that touches later in the
+        solve slides to its contact point in this increment (it sticks from the next one)."""
         sys, x0 = self.sys, self.model.x0
         dofs, vals = [], []
         for p, a in zip(plates, active):
             dofs.append(3 * a + 2)
             vals.append(p.level - x0[a, 2])
+            if p.stick:  # no slip: x and y (those the supports leave free) stay at their anchor
+                for k in (0, 1):
+                    t = np.array([i for i in 3 * a + k if int(i) in anchor], np.int64)
+                    dofs.append(t)
+                    vals.append(np.array([anchor[int(i)] for i in t]))
         dofs = np.concatenate(dofs) if dofs else np.zeros(0, np.int64)
         vals = np.concatenate(vals) if vals else np.zeros(0)
         if len(np.unique(dofs)) != len(dofs):
@@ -392,6 +434,9 @@ class ContactSolver:
         x = self.model.x0 + u.reshape(-1, 3)
         ev = self.model.evaluate(u=u, stiffness=False)
         forces = [p.side * g[3 * a + 2] for p, a in zip(plates, active)]
+        tang = [np.stack([g[3 * a], g[3 * a + 1]], axis=1) if p.stick else np.zeros((len(a), 2))
+                for p, a in zip(plates, active)]
+        ratio = [_friction_ratio(t, f) for t, f in zip(tang, forces)]
         pen = 0.0
         for p, a in zip(plates, active):
             mask = self.candidates & p.covers(x)
@@ -401,7 +446,17 @@ class ContactSolver:
         return ContactResult(u=u, x=x, converged=bool(ok), reason=reason, active=[a.copy() for a in active],
                              contact_force=forces, plate_force=[float(f.sum()) for f in forces],
                              iterations=int(iters), active_set_iterations=int(npass),
-                             max_penetration=max(pen, 0.0), energy=energy, reactions=g)
+                             max_penetration=max(pen, 0.0), energy=energy, reactions=g,
+                             tangential_force=tang, friction_ratio=ratio)
+
+
+def _friction_ratio(tangential: np.ndarray, normal: np.ndarray) -> float:
+    """max |R_t|/λ over the contact nodes that carry at least 1e-3 of the largest normal
+    force (a grazing node's ratio is that of round-off); 0 without a loaded contact."""
+    if not len(normal) or not normal.max() > 0:
+        return 0.0
+    loaded = normal >= 1e-3 * normal.max()
+    return float(np.max(np.hypot(tangential[loaded, 0], tangential[loaded, 1]) / normal[loaded]))
 
 
 def solve_contact(model: Model, supports: Supports, plates, *, u0=None, tol: Tolerances = TOL,
