@@ -385,92 +385,152 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         deflated re-solves of every seed that gave a mode, of up to
         SURVEY_DEFLATED_MAX_ITER iterations each.
     """
-    from ..geometry.transfer import prolong
-    from .corner_analysis import _wave_number
-
     if ladder[-1] != 1.0:
         raise SolverError(f"ladder: must end with 1 (the sheet's own thickness), got {ladder!r}")
-    stats = NewtonStats()
-    # the fine level's Newton steps converge quadratically: two more digits cost about
-    # one iteration and keep the energy at the level of the last digits
+    if start is not None and not isinstance(start, SheetMesh):
+        raise SolverError(f"start: expected a solved SheetMesh, got {type(start).__name__}")
+    s, ladder = _plan(sheet, material, woven, section, tol, max_iter, coarse, ladder, start, survey)
+    if survey:
+        restarts = max(int(restarts), SURVEY_RESTARTS)
+    seeds = ([(f"prolonged from {start.n_vertices} vertices", None)] if start is not None
+             else _seeds(sheet, waves, SURVEY_WAVES if survey else 2))
+    for label, k in seeds:
+        X = _seed_positions(s, start, k, seed)
+        if isinstance(X, str):
+            s.cands.append(_failed(label, f"skipped: {X}", 0, "seed"))
+            continue
+        pre, lost = _continue(s.first, _start(s.first, X), tol, max_iter, s.stats, ladder, k,
+                              set() if survey else s.seen)
+        if lost:
+            s.cands.append(_failed(label, lost, 0, "coarse" if s.coarse else "fine"))
+            continue
+        _solve_seed(s, label, k, pre, restarts)
+    return _outcome(s)
+
+
+@dataclasses.dataclass
+class _Search:
+    """State of one :func:`search_modes` run, shared by its phases: the fine level, the
+    coarse one (None: the seeds are solved on the fine level), the tolerances and
+    iteration caps, and the modes, candidates and wave numbers found so far."""
+
+    sheet: SheetMesh
+    fine: _Level
+    coarse: _Level | None
+    plain: bool
+    fine_tol: object
+    coarse_tol: object
+    max_iter: int
+    cap: int
+    lbar: float
+    n_topo: int
+    stats: NewtonStats = dataclasses.field(default_factory=NewtonStats)
+    modes: list = dataclasses.field(default_factory=list)
+    cands: list = dataclasses.field(default_factory=list)
+    seen: set = dataclasses.field(default_factory=set)
+
+    @property
+    def first(self) -> _Level:
+        """The level the seeds are solved on first."""
+        return self.coarse or self.fine
+
+    def waves_of(self, x) -> int:
+        from .corner_analysis import _wave_number
+
+        return _wave_number(self.sheet, x) if self.n_topo > 4 else 0
+
+
+def _plan(sheet, material, woven, section, tol, max_iter, coarse, ladder, start, survey):
+    """The levels, tolerances and ladder of a search: (:class:`_Search`, ladder). The
+    fine level's Newton steps converge quadratically: two more digits (FINE_RTOL_FACTOR)
+    cost about one iteration and keep the energy at the level of the last digits."""
     fine_tol = tol.replaced(force_rtol=tol.force_rtol * FINE_RTOL_FACTOR)
     coarse_tol = tol.replaced(force_rtol=max(tol.force_rtol, COARSE_RTOL))
     fine = _level(sheet, material, woven, section)
     n_topo = int(sheet.meta.get("n", 0)) if isinstance(sheet.meta, dict) else 0
     auto = isinstance(coarse, str) and coarse == "auto"
     plain = n_topo <= 4 and auto and start is None
-    if start is not None:
-        if not isinstance(start, SheetMesh):
-            raise SolverError(f"start: expected a solved SheetMesh, got {type(start).__name__}")
-        crs, ladder = None, (1.0,)
-    elif plain:
+    if start is not None or plain:
         crs, ladder = None, (1.0,)
     else:
         crs = coarse_sheet(sheet) if auto else coarse
     clev = _level(crs, material, woven, section) if crs is not None else None
-    first = clev or fine
-    lbar = _lbar(sheet)
-    modes, cands, seen = [], [], set()
-
-    def waves_of(x):
-        return _wave_number(sheet, x) if n_topo > 4 else 0
-
     cap = SURVEY_DEFLATED_MAX_ITER if survey else DEFLATED_MAX_ITER
-    if survey:
-        restarts = max(int(restarts), SURVEY_RESTARTS)
-    seeds = ([(f"prolonged from {start.n_vertices} vertices", None)] if start is not None
-             else _seeds(sheet, waves, SURVEY_WAVES if survey else 2))
-    for label, k in seeds:
-        if start is not None:
-            X = prolong(start, sheet)
+    return _Search(sheet, fine, clev, plain, fine_tol, coarse_tol, max_iter, cap, _lbar(sheet), n_topo), ladder
+
+
+def _seed_positions(s: _Search, start, k, seed):
+    """Positions of a seed on the first level: the prolonged ``start``, the first
+    level's embedding (k None) or its k-wave saddle (or why it cannot be made)."""
+    from ..geometry.transfer import prolong
+
+    if start is not None:
+        return prolong(start, s.sheet)
+    return s.first.sheet.vertices if k is None else _saddle(s.first.sheet, k, seed)
+
+
+def _failed(label, reason, iterations, level) -> dict:
+    """Candidate record of a solve that gave no mode."""
+    return {"label": label, "converged": False, "energy": float("nan"), "waves": 0, "iterations": iterations,
+            "reason": reason, "mode": -1, "level": level}
+
+
+def _solve_seed(s: _Search, label, k, pre, restarts):
+    """Solve a continued seed on the first level, then (deflated) ``restarts`` times
+    more, each new root carried to the fine level and recorded; stops at the first
+    solve that fails or returns to a known root. A line-search Newton solve that stops
+    at a saddle point is followed by a modified-Newton one from the seed (positive
+    definite steps leave a saddle)."""
+    from .corner_analysis import _wave_number
+
+    first = s.first
+    attempts = [(label, s.plain, True)] + [(f"{label} deflated {a}", s.plain, True)
+                                           for a in range(1, 1 + int(restarts))]
+    while attempts:
+        lab, use_plain, deflate = attempts.pop(0)
+        u, ok, it, reason, sys = _solve(first, pre, 1.0, s.coarse_tol if s.coarse else s.fine_tol, s.max_iter,
+                                        s.stats, deflate=deflate, plain=use_plain, deflated_cap=s.cap)
+        ua = _aligned_free(first, u, sys.free)
+        known = ok and any(_same(first, ua, r, s.lbar) for r in first.roots)
+        if not ok or known:
+            s.cands.append(_failed(lab, "returned to a known mode" if known else reason, it,
+                                   "coarse" if s.coarse else "fine"))
+            break
+        first.roots.append(ua)
+        if k is not None:
+            s.seen.add(_wave_number(first.sheet, first.x0 + u.reshape(-1, 3)))
+        if s.coarse is not None:
+            u, ok, it, reason, sys = _on_fine(s, u, it)
+        x = s.fine.x0 + u.reshape(-1, 3)
+        if ok:
+            idx, energy, neg = _record(s.fine, sys, u, lab, it, s.modes, s.waves_of(x), s.lbar)
         else:
-            X = first.sheet.vertices if k is None else _saddle(first.sheet, k, seed)
-        if isinstance(X, str):
-            cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
-                          "iterations": 0, "reason": f"skipped: {X}", "mode": -1, "level": "seed"})
-            continue
-        pre, lost = _continue(first, _start(first, X), tol, max_iter, stats, ladder, k, set() if survey else seen)
-        if lost:
-            cands.append({"label": label, "converged": False, "energy": float("nan"), "waves": 0,
-                          "iterations": 0, "reason": lost, "mode": -1, "level": "coarse" if clev else "fine"})
-            continue
-        attempts = [(label, plain, True)] + [(f"{label} deflated {a}", plain, True)
-                                             for a in range(1, 1 + int(restarts))]
-        while attempts:
-            lab, use_plain, deflate = attempts.pop(0)
-            u, ok, it, reason, sys = _solve(first, pre, 1.0, coarse_tol if clev else fine_tol, max_iter, stats,
-                                            deflate=deflate, plain=use_plain, deflated_cap=cap)
-            ua = _aligned_free(first, u, sys.free)
-            known = ok and any(_same(first, ua, r, lbar) for r in first.roots)
-            if not ok or known:
-                cands.append({"label": lab, "converged": False, "energy": float("nan"), "waves": 0,
-                              "iterations": it, "mode": -1, "level": "coarse" if clev else "fine",
-                              "reason": "returned to a known mode" if known else reason})
-                break
-            first.roots.append(ua)
-            if k is not None:
-                seen.add(_wave_number(first.sheet, first.x0 + u.reshape(-1, 3)))
-            if clev is not None:
-                xc = clev.x0 + u.reshape(-1, 3)
-                uf = _start(fine, prolong(crs.with_vertices(xc), sheet))
-                u, ok, it2, reason, sys = _solve(fine, uf, 1.0, fine_tol, max_iter, stats, deflate=False)
-                it += it2
-            x = fine.x0 + u.reshape(-1, 3)
-            if ok:
-                idx, energy, neg = _record(fine, sys, u, lab, it, modes, waves_of(x), lbar)
-            else:
-                idx, energy, neg = -1, float(sys.model.evaluate(u=u, stiffness=False).energy), 0
-            if neg and use_plain:
-                # line-search Newton stopped at a saddle point: modified Newton (positive
-                # definite steps, which leave a saddle) from the seed
-                attempts.insert(0, (f"{label} modified Newton", False, False))
-            cands.append({"label": lab, "converged": bool(ok), "energy": energy, "waves": waves_of(x),
-                          "iterations": it, "reason": reason, "mode": idx, "level": "fine"})
-    order = sorted(range(len(modes)), key=lambda i: modes[i]["energy"])
+            idx, energy, neg = -1, float(sys.model.evaluate(u=u, stiffness=False).energy), 0
+        if neg and use_plain:
+            attempts.insert(0, (f"{label} modified Newton", False, False))
+        s.cands.append({"label": lab, "converged": bool(ok), "energy": energy, "waves": s.waves_of(x),
+                        "iterations": it, "reason": reason, "mode": idx, "level": "fine"})
+
+
+def _on_fine(s: _Search, u, it):
+    """A coarse-level state carried onto the fine mesh and solved there (undeflated):
+    (u, ok, iterations of both levels, reason, system)."""
+    from ..geometry.transfer import prolong
+
+    xc = s.coarse.x0 + u.reshape(-1, 3)
+    uf = _start(s.fine, prolong(s.coarse.sheet.with_vertices(xc), s.sheet))
+    u, ok, it2, reason, sys = _solve(s.fine, uf, 1.0, s.fine_tol, s.max_iter, s.stats, deflate=False)
+    return u, ok, it + it2, reason, sys
+
+
+def _outcome(s: _Search) -> ModeSearch:
+    """The modes lowest energy first (candidates' mode indices renumbered to match)."""
+    order = sorted(range(len(s.modes)), key=lambda i: s.modes[i]["energy"])
     remap = {old: new for new, old in enumerate(order)}
-    for c in cands:
+    for c in s.cands:
         c["mode"] = remap.get(c["mode"], -1)
-    modes = [modes[i] for i in order]
+    modes = [s.modes[i] for i in order]
     for m in modes:
         m.pop("_u")
-    return ModeSearch(modes, cands, stats, coarse_vertices=crs.n_vertices if crs is not None else 0)
+    return ModeSearch(modes, s.cands, s.stats,
+                      coarse_vertices=s.coarse.sheet.n_vertices if s.coarse is not None else 0)

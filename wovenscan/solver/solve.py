@@ -808,50 +808,15 @@ def _modified_newton(sys: _System, u, tol: Tolerances, max_iter: int, history, f
             return u, True, it, "converged"
         it += 1
         stats.iterations += 1
-        # deflated: the Newton step itself (a descent direction of ‖M g‖², saddles allowed)
         tried = 0.0 if sigma <= _SHIFT_MIN else sigma / decay
-        d, sigma = _shifted_step(fac, K, gf, tried, definite=deflation is None,
-                                 saddle_free=geodesic and deflation is None)
+        d, sigma, merit = _newton_direction(fac, K, u[free], gf, rn, tried, deflation, geodesic)
         if sigma > tried:  # the shift had to climb again: fall back to the slow decay
             decay = _SHIFT_DECAY
         if d is None:
             return u, False, it, f"tangent not positive definite at the largest shift {_SHIFT_MAX:g}"
         stats.max_shift = max(stats.max_shift, sigma)
-        tau = 1.0
-        if deflation is not None:
-            tau = deflation.scaling(u[free], d)
-            d = tau * d
-            merit = deflation.factor(u[free]) * rn
-        slope = float(gf @ d)
-        alpha, accepted = 1.0, False
-        for ls in range(20):
-            un = u.copy()
-            un[free] += alpha * d
-            ev_n, g_n, K_n, pot_n = sys.eval(un, 0.0, stiffness=(ls == 0))
-            stats.evaluations += 1
-            gf_n = g_n[free]
-            rn_n = _norm(gf_n)
-            if not (np.isfinite(pot_n) and np.isfinite(rn_n)):
-                alpha *= 0.5
-                continue
-            if deflation is not None:
-                accepted = deflation.factor(un[free]) * rn_n < merit
-            elif abs(alpha * slope) <= 1e-11 * max(abs(pot), 1e-300):
-                accepted = rn_n < rn  # energy change at round-off: the residual decides
-            else:
-                accepted = pot_n <= pot + 1e-4 * alpha * slope
-            if accepted:
-                break
-            if ls == 0 and geodesic and deflation is None:
-                # the full step is rejected: search along the curved path first
-                found = _geodesic_search(sys, fac, u, gf, pot, d, stats)
-                if found is not None:
-                    un, gf_n, pot_n = found
-                    decay = _SHIFT_DECAY_SOFT
-                    rn_n, K_n, accepted, alpha = _norm(gf_n), None, True, 0.5
-                    break
-            alpha *= 0.5
-        if not accepted:
+        step = _line_search(sys, fac, u, gf, pot, rn, d, merit, deflation, geodesic, stats)
+        if step is None:
             stats.rejected += 1
             if _converged(rn, _norm(d), fscale, ref, tol.replaced(force_rtol=tol.force_rtol * 1e3)) and not near:
                 return u, True, it, "converged (line search stalled at round-off)"
@@ -859,6 +824,9 @@ def _modified_newton(sys: _System, u, tol: Tolerances, max_iter: int, history, f
             if sigma > _SHIFT_MAX:
                 return u, False, it, "line search failed at the largest shift"
             continue
+        un, gf_n, pot_n, rn_n, K_n, alpha, soft = step
+        if soft:
+            decay = _SHIFT_DECAY_SOFT
         if alpha < 0.25:
             sigma = max(4.0 * sigma, _SHIFT_FIRST)
         gain = pot - pot_n
@@ -878,6 +846,60 @@ def _modified_newton(sys: _System, u, tol: Tolerances, max_iter: int, history, f
             gf, pot = g_n[free], pot_n
         K = K_n
     return u, False, it, f"no convergence in {max_iter} modified-Newton iterations (residual {rn:.3e} N)"
+
+
+def _newton_direction(fac: _ShiftedLDL, K, uf, gf, rn, tried, deflation, geodesic):
+    """The step of one modified-Newton iteration from the shift ``tried``:
+    (d, sigma, merit); d None where even the largest shift failed. Undeflated: the
+    positive definite shifted step (:func:`_shifted_step`, saddle-free with
+    ``geodesic``); deflated: the Newton step itself (a descent direction of ‖M g‖²,
+    saddles allowed) scaled by τ, and ``merit`` M(u)·‖g‖ for its line search (None
+    undeflated)."""
+    d, sigma = _shifted_step(fac, K, gf, tried, definite=deflation is None,
+                             saddle_free=geodesic and deflation is None)
+    if d is None or deflation is None:
+        return d, sigma, None
+    d = deflation.scaling(uf, d) * d
+    return d, sigma, deflation.factor(uf) * rn
+
+
+def _line_search(sys: _System, fac: _ShiftedLDL, u, gf, pot, rn, d, merit, deflation, geodesic,
+                 stats: NewtonStats):
+    """Backtracking search along d (halving, at most 20 tries): accepted where the energy
+    satisfies Armijo's condition (at round-off energy changes, where the residual falls;
+    deflated, where the merit M·‖g‖ falls). With ``geodesic`` (undeflated) a rejected
+    full step is searched along the curve of :func:`_geodesic_search` first. Returns
+    (u, gf, pot, rn, K or None, alpha, soft: the curved search gave the step), or
+    None where no step was accepted."""
+    free = sys.free
+    slope = float(gf @ d)
+    alpha = 1.0
+    for ls in range(20):
+        un = u.copy()
+        un[free] += alpha * d
+        ev_n, g_n, K_n, pot_n = sys.eval(un, 0.0, stiffness=(ls == 0))
+        stats.evaluations += 1
+        gf_n = g_n[free]
+        rn_n = _norm(gf_n)
+        if not (np.isfinite(pot_n) and np.isfinite(rn_n)):
+            alpha *= 0.5
+            continue
+        if deflation is not None:
+            accepted = deflation.factor(un[free]) * rn_n < merit
+        elif abs(alpha * slope) <= 1e-11 * max(abs(pot), 1e-300):
+            accepted = rn_n < rn  # energy change at round-off: the residual decides
+        else:
+            accepted = pot_n <= pot + 1e-4 * alpha * slope
+        if accepted:
+            return un, gf_n, pot_n, rn_n, K_n, alpha, False
+        if ls == 0 and geodesic and deflation is None:
+            # the full step is rejected: search along the curved path first
+            found = _geodesic_search(sys, fac, u, gf, pot, d, stats)
+            if found is not None:
+                un, gf_n, pot_n = found
+                return un, gf_n, pot_n, _norm(gf_n), None, 0.5, True
+        alpha *= 0.5
+    return None
 
 
 def _finish(sys: _System, u, lam, ok, reason, iters, history, path, steps, times=None):
