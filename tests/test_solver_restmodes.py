@@ -323,3 +323,33 @@ def test_survey_seeds_more_waves_and_never_repeats_a_mode_by_deflation():
         for j in range(i):
             assert np.sqrt(np.mean((x[i] - x[j]) ** 2)) > RM.SAME_MODE_LBAR * sheet.lbar
     assert min(m["energy"] for m in r.modes if m["stable"]) <= plain.energy * (1 + 1e-9)
+
+
+def test_search_runs_its_solves_on_one_blas_thread(bi3, monkeypatch):
+    """The Newton loops' vector products are level-1 BLAS on 1e4-vectors, which OpenBLAS
+    threads above 10,000 entries (a fine Bi8 has 10,077 free DOFs): the search runs them
+    on one thread and restores the caller's count afterwards."""
+    from wovenscan.sparse.threads import openblas_handles
+
+    handles = openblas_handles()
+    if not handles:
+        pytest.skip("no OpenBLAS with a thread-count setter loaded")
+    seen = []
+    orig = RM._solve
+
+    def spy(*a, **k):
+        seen.append(max(gt() for _, gt in handles))
+        return orig(*a, **k)
+
+    monkeypatch.setattr(RM, "_solve", spy)
+    before = [gt() for _, gt in handles]
+    for st, _ in handles:
+        st(2)
+    try:
+        RM.search_modes(bi3)
+        after = [gt() for _, gt in handles]
+    finally:
+        for (st, _), n in zip(handles, before):
+            st(n)
+    assert seen and set(seen) == {1}, seen
+    assert after == [2] * len(handles)

@@ -44,6 +44,12 @@ With ``survey=True`` the search looks for more modes: SURVEY_WAVES wave numbers,
 seed dropped for decaying (its final solve is deflated instead), SURVEY_RESTARTS
 deflated re-solves of every seed that gave a mode.
 
+The solves run on one OpenBLAS thread (:class:`wovenscan.sparse.threads.blas_threads`):
+their vector products are level-1 BLAS, which OpenBLAS splits over threads above 10,000
+entries (the fine Bi8 at h = 5 mm has 10,077 free DOFs), where waking the threads
+costs ~100x the product on a loaded machine and the split sums make the iterates
+depend on the thread count.
+
 Every mode found is reported with its energy, wave number, stability (number of
 negative pivots of the tangent's LDLᵀ and its lowest eigenvalue) and seam closure; the
 lowest-energy stable mode is the rest shape. Everything is deterministic: the seeds
@@ -59,6 +65,7 @@ import numpy as np
 
 from ..errors import GeometryError, InputError, SolverError
 from ..geometry.sheet import SheetMesh
+from ..sparse.threads import blas_threads
 from ..tolerances import TOL
 from .sheetmodel import sheet_model
 from .solve import (Deflation, NewtonStats, _modified_newton, _newton_at, _ShiftedLDL, _System,
@@ -394,18 +401,25 @@ def search_modes(sheet: SheetMesh, *, material=None, woven=None, seed: int = 0, 
         restarts = max(int(restarts), SURVEY_RESTARTS)
     seeds = ([(f"prolonged from {start.n_vertices} vertices", None)] if start is not None
              else _seeds(sheet, waves, SURVEY_WAVES if survey else 2))
-    for label, k in seeds:
-        X = _seed_positions(s, start, k, seed)
-        if isinstance(X, str):
-            s.cands.append(_failed(label, f"skipped: {X}", 0, "seed"))
-            continue
-        pre, lost = _continue(s.first, _start(s.first, X), tol, max_iter, s.stats, ladder, k,
-                              set() if survey else s.seen)
-        if lost:
-            s.cands.append(_failed(label, lost, 0, "coarse" if s.coarse else "fine"))
-            continue
-        _solve_seed(s, label, k, pre, restarts)
+    with blas_threads(1):  # level-1 BLAS on 1e4-vectors: threads cost more than they give
+        for label, k in seeds:
+            _search_seed(s, label, k, start, seed, tol, max_iter, ladder, restarts, survey)
     return _outcome(s)
+
+
+def _search_seed(s: "_Search", label, k, start, seed, tol, max_iter, ladder, restarts, survey):
+    """One seed of :func:`search_modes`: its positions, thickness continuation (dropped
+    where it decays to a known wave number) and solves (:func:`_solve_seed`)."""
+    X = _seed_positions(s, start, k, seed)
+    if isinstance(X, str):
+        s.cands.append(_failed(label, f"skipped: {X}", 0, "seed"))
+        return
+    pre, lost = _continue(s.first, _start(s.first, X), tol, max_iter, s.stats, ladder, k,
+                          set() if survey else s.seen)
+    if lost:
+        s.cands.append(_failed(label, lost, 0, "coarse" if s.coarse else "fine"))
+        return
+    _solve_seed(s, label, k, pre, restarts)
 
 
 @dataclasses.dataclass
