@@ -353,3 +353,36 @@ def test_search_runs_its_solves_on_one_blas_thread(bi3, monkeypatch):
             st(n)
     assert seen and set(seen) == {1}, seen
     assert after == [2] * len(handles)
+
+
+def test_line_search_path_factors_by_cholesky_first(bi3, monkeypatch):
+    """Above ND_PLAIN_MIN_DOFS the cones' and assemblies' line-search Newton factors
+    by the nested-dissection Cholesky (here forced on the small Bi3): it reaches an
+    equilibrium (residual within the tolerance) at the LDLᵀ path's energy; a tangent
+    that is not positive definite (−K) is solved by the LDLᵀ instead (K x = b checked)."""
+    from wovenscan import sparse
+
+    ref = rest_shape(bi3)
+    calls = []
+    orig = sparse.analyze
+
+    def spy(K, coords=None, **kw):
+        calls.append((kw.get("backend"), coords is not None))
+        return orig(K, coords, **kw)
+
+    monkeypatch.setattr(sparse, "analyze", spy)
+    monkeypatch.setattr(RM, "ND_PLAIN_MIN_DOFS", 0)
+    r = rest_shape(bi3)
+    model = sheet_model(bi3)
+    c, f, _ = supports_321(bi3.vertices, bi3.centre)
+    sys_ = _System(model, make_supports(bi3.n_vertices, clamp=c, fix=f), None)
+    _, g, K, _ = sys_.eval(np.zeros(3 * bi3.n_vertices), 0.0)
+    b = g[sys_.free]
+    assert ("multifrontal", True) in calls
+    # equilibrium: the residual a millionth of the embedding's unbalanced force or less
+    assert r.converged and r.residual <= 1e-6 * np.linalg.norm(b)
+    assert r.energy == pytest.approx(ref.energy, rel=1e-8)
+    solve = RM._plain_solver(sys_, NewtonStats())
+    Kn = -K.tocsr()
+    x = solve(Kn, b)
+    assert np.linalg.norm(Kn @ x - b) <= 1e-8 * np.linalg.norm(b)

@@ -68,7 +68,7 @@ from ..geometry.sheet import SheetMesh
 from ..sparse.threads import blas_threads
 from ..tolerances import TOL
 from .sheetmodel import sheet_model
-from .solve import (Deflation, NewtonStats, _modified_newton, _newton_at, _ShiftedLDL, _System,
+from .solve import (Deflation, NewtonStats, _modified_newton, _newton_at, _ShiftedLDL, _System, _Tangent,
                     make_supports)
 
 #: thickness factors of the coarse-mesh continuation (last = the sheet's own thickness)
@@ -96,6 +96,11 @@ FINE_RTOL_FACTOR = 1e-2
 #: left to the fine level, which has to repeat it anyway (its minimum sits elsewhere
 #: along the slide)
 COARSE_RTOL = 1e-5
+#: free DOFs from which the line-search Newton path factors by the nested-dissection
+#: Cholesky first (:func:`_plain_solver`): on column8 at h = 5 mm (28,800 DOFs) its
+#: factor + solve took 0.55 s CPU against 1.9-2.1 s for the minimum-degree LDLᵀ
+#: (fill 11.7 M vs 10.4 M)
+ND_PLAIN_MIN_DOFS = 20000
 #: iterations of a deflated solve (one that finds no new root ends here)
 DEFLATED_MAX_ITER = 60
 #: the survey (``survey=True``): wave numbers seeded (the smallest allowed k), deflated
@@ -200,13 +205,7 @@ def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonSt
     if fscale is None:
         fscale = float(np.linalg.norm(model.evaluate(u=u0, stiffness=False).force[sys.free]))
     if plain:  # line-search Newton (cones, assemblies), its factorisations counted
-        solve = sys.solve
-
-        def counted(K, b):
-            stats.factorizations += 1
-            return solve(K, b)
-
-        sys.solve = counted
+        sys.solve = _plain_solver(sys, stats)
         u, ok, it, reason = _newton_at(sys, u0.copy(), 0.0, tol, max_iter, True, [], fscale=fscale,
                                        energy_descent=True)
         stats.iterations += it
@@ -217,6 +216,42 @@ def _solve(level: _Level, u0, factor: float, tol, max_iter: int, stats: NewtonSt
     cap = max_iter if defl is None else min(max_iter, deflated_cap)
     u, ok, it, reason = _modified_newton(sys, u0.copy(), tol, cap, [], fscale, stats, deflation=defl)
     return u, ok, it, reason, sys
+
+
+def _plain_solver(sys: _System, stats: NewtonStats):
+    """``sys.solve`` for the line-search Newton path, its factorisations counted. From
+    ND_PLAIN_MIN_DOFS free DOFs it first factors by the nested-dissection multifrontal
+    Cholesky (:func:`wovenscan.sparse.analyze` with the node coordinates; that path needs
+    no inertia), analysed once per solve; a tangent that is not positive definite, or
+    an inaccurate solution, goes to ``sys.solve`` (the LDLᵀ), as do all later ones."""
+    from .. import sparse
+    from ..sparse._ldl import csr_residual_norm2
+
+    solve, state = sys.solve, {}
+
+    def cholesky(K, b):
+        Kc = K.tocsr() if isinstance(K, _Tangent) else K
+        fac = state.get("fac")
+        if fac is None or not fac.matches(Kc.indptr, Kc.indices):
+            fac = state["fac"] = sparse.analyze(Kc, sys.model.x0, dof_node=sys.free // 3, backend="multifrontal")
+        try:
+            ok = fac.factor(Kc).positive_definite
+        except SolverError:
+            ok = False
+        x = fac.solve(b) if ok else None
+        if x is not None:
+            rr, bb = csr_residual_norm2(Kc.shape[0], Kc.indptr, Kc.indices, Kc.data, x.reshape(-1, 1),
+                                        np.reshape(b, (-1, 1)))
+            x = x if np.isfinite(rr) and rr <= 1e-16 * max(bb, 1e-300) else None
+        state["off"] = x is None
+        return x
+
+    def counted(K, b):
+        stats.factorizations += 1
+        x = cholesky(K, b) if K.shape[0] >= ND_PLAIN_MIN_DOFS and not state.get("off") else None
+        return solve(K, b) if x is None else x
+
+    return counted
 
 
 def _lbar(sheet: SheetMesh) -> float:
