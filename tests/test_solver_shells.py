@@ -59,6 +59,9 @@ def test_patch_test_constant_curvature_and_twist(family, field):
     area = mod.shells.Dm[:, 0, 0] / D
     e_elem = 0.5 * np.einsum("mc,mcd,md->m", k, mod.shells.Dm, k)
     np.testing.assert_allclose(e_elem[inner], dens * area[inner], rtol=1e-7)
+    # the stabilisation sees nothing of a quadratic field, on every triangle (boundary ones included)
+    rho = ebst.stabilisation_curvature(x + 1e-8 * u, mod.shells) / 1e-8
+    assert np.abs(rho).max() < PATCH_ATOL
 
 
 def _twist_energy_ratio(bending, n):
@@ -124,6 +127,75 @@ def test_derivatives_match_finite_differences_and_kernels_agree(fold):
     assert abs(kn.energy - ev.energy) < 1e-12 * ev.energy
     assert np.abs(kn.force - ev.force).max() < 1e-12 * np.abs(ev.force).max()
     assert abs(kn.K - ev.K).max() < 1e-12 * np.abs(K).max()
+
+
+def _assembled(shells, x, backend):
+    """Energy, gradient (3n,) and Hessian (3n, 3n) of the shell family alone."""
+    n = len(x)
+    idx = (3 * shells.nodes[:, :, None] + np.arange(3)).reshape(len(shells), -1)
+    if backend == "numba":
+        from wovenscan.solver import _kernels as kn
+
+        # a dense "CSR" layout: block q = (a, b) of node pair (a, b), rows at 3n-strided positions
+        bmap = (shells.nodes[:, :, None] * n + shells.nodes[:, None, :]).reshape(len(shells), -1)
+        rowpos = ((np.arange(n * n)[:, None] // n) * 3 + np.arange(3)) * 3 * n + (np.arange(n * n) % n)[:, None] * 3
+        g, data = np.zeros(3 * n), np.zeros(9 * n * n)
+        e = kn.shells_kernel(x, shells.nodes, *map(np.ascontiguousarray, shells.operators()), True, True, g, data,
+                             np.ascontiguousarray(rowpos), np.ascontiguousarray(bmap))
+        return e, g, data.reshape(3 * n, 3 * n)
+    e, ge, He, _ = ebst.shell_energy(x, shells.nodes, *shells.operators())
+    g, K = np.zeros(3 * n), np.zeros((3 * n, 3 * n))
+    np.add.at(g, idx, ge)
+    np.add.at(K, (idx[:, :, None], idx[:, None, :]), He)
+    return e.sum(), g, K
+
+
+@pytest.mark.parametrize("part", ["stabilisation", "curvature"])
+def test_shell_family_derivatives_alone_and_compiled_kernel(part):
+    """The shell energy alone (no membrane to hide its errors), with only the stabilisation term or only the
+    curvature term: exact gradient and Hessian (central differences, relative to the family's own scale) at
+    a perturbed curved state, and the compiled kernel equal to the numpy reference to round-off."""
+    import dataclasses
+
+    rng = np.random.default_rng(5)
+    uv, faces = plate_mesh("delaunay", 4, seed=3)
+    x = np.column_stack([uv, 0.1 * np.sin(3 * uv[:, 0]) + 0.05 * uv[:, 1] ** 2])
+    s = model_from_mesh(x, faces, None, E=1000.0, nu=0.3, h_membrane=0.1, bending="ebst", stress_free=True).shells
+    zero = {"stabilisation": dict(Ws=0 * s.Ws, Ar=0 * s.Ar), "curvature": dict(Wh=0 * s.Wh)}[part]
+    s = dataclasses.replace(s, **zero)
+    xs = x + 0.05 * rng.standard_normal(x.shape)
+    e, g, K = _assembled(s, xs, "numpy")
+    assert e > 1e-6
+    eps, gfd, Kfd = 1e-6, np.zeros(xs.size), np.zeros((xs.size, xs.size))
+    for i in range(xs.size):
+        d = np.zeros(xs.size)
+        d[i] = eps
+        ep, em = _assembled(s, (xs.ravel() + d).reshape(-1, 3), "numpy"), _assembled(s, (xs.ravel() - d).reshape(-1, 3),
+                                                                                      "numpy")
+        gfd[i], Kfd[:, i] = (ep[0] - em[0]) / (2 * eps), (ep[1] - em[1]) / (2 * eps)
+    assert np.abs(gfd - g).max() < 1e-7 * np.abs(g).max()
+    assert np.abs(Kfd - K).max() < 1e-7 * np.abs(K).max()
+    en, gn, Kn = _assembled(s, xs, "numba")
+    assert abs(en - e) < 1e-12 * e
+    assert np.abs(gn - g).max() < 1e-12 * np.abs(g).max() and np.abs(Kn - K).max() < 1e-12 * np.abs(K).max()
+
+
+#: point-loaded plates on perturbed Delaunay meshes (ebst, stabilised; pipelines/results/shell_stabilisation.md):
+#: the error bound at 32 cells/rings (measured 1.1 % and 0.8 %) and the observed order it must reach from 16
+#: (measured 1.98 and 1.76)
+POINT_TOL, POINT_MIN_ORDER = 0.02, 1.5
+
+
+@pytest.mark.parametrize("shape", ["square_simply_supported", "disc_clamped"])
+def test_point_load_deflection_converges_to_the_closed_form(shape):
+    """The deflection under a central point load (Timoshenko & Woinowsky-Krieger: 0.0116 P a²/D on the simply
+    supported square, P a²/16πD on the clamped disc) on perturbed Delaunay meshes: within 2 % at 32 cells and
+    converging at an order above 1.5."""
+    from wovenscan.solver.pointload import point_load_plate
+
+    e = [abs(point_load_plate(shape, n).ratio - 1.0) for n in (16, 32)]
+    assert e[1] < POINT_TOL
+    assert np.log(e[0] / e[1]) / np.log(2.0) > POINT_MIN_ORDER, e
 
 
 def test_compiled_stencil_fits_equal_the_numpy_reference():
@@ -286,14 +358,18 @@ def _crease_energy(bending, degrees, n=16):
 
 
 def test_crease_energy_keeps_growing_up_to_a_flat_fold():
-    """The side angle keeps the stiffness of a crease up to 180°: the energy grows monotonically and stays
-    within 0.55-1.0 of ½ D θ² L / h at every fold angle (0.59-0.62 in the linear range, where the element
-    spreads the kink over ~1.6 cells, 1 at the flat fold); the sine measure t·g_n would give 0.25 at 90°,
-    0.002 at 170° and 0 at 180°, and the energy would fall past 90°."""
+    """The side angle keeps the stiffness of a crease up to 180°: the energy grows monotonically, and at the
+    flat fold it is the closed form ½ D π² L / h (the crease's rotation over one cell width; every height
+    lies in the sheet's plane, so the stabilisation adds nothing there). Between, a crease is no smooth field
+    and its energy depends on how many cells carry the kink: 0.73-1.16 of ½ D θ² L / h with the fit-residual
+    stabilisation (the kink over 0.9-1.4 cells; without it 0.59-0.62 in the linear range), bounded here by
+    the kink over one to two cells, 0.5-2. The sine measure t·g_n would give 0.25 at 90°, 0.002 at 170° and
+    0 at 180°, and the energy would fall past 90°."""
     angles = [10, 45, 90, 135, 170, 180]
     e, closed = np.array([_crease_energy("ebst", a) for a in angles]).T
     assert np.all(np.diff(e) > 0)
-    assert np.all((e / closed > 0.55) & (e / closed < 1.0 + 1e-9)), e / closed
+    assert np.all((e / closed > 0.5) & (e / closed < 2.0)), e / closed
+    assert abs(e[-1] / closed[-1] - 1.0) < 1e-9
 
 
 def _ring(nx, ny=2, L=10.0, b=1.0):
@@ -316,8 +392,9 @@ def test_a_strip_closed_into_a_ring_carries_the_pure_bending_moment_and_newton_c
     M = D b κ, κ = 2π/L (R = D b / M), and stores ½ M² L/(D b) = 2π² D b / L (ν = 0). The element stores
     exactly that at 45°, 22.5° and 11.25° of relative rotation per cell (the sine measure t·g_n: 0.77 of it
     at 45°). From a 10 % oval, Newton returns to the round ring: the energy and roundness of the ring, and
-    quadratic convergence at the end (the residual's order estimate log(r_n/r_n−1)/log(r_n−1/r_n−2) is
-    1.9-7.5 in the three cases; linear convergence would give 1)."""
+    quadratic convergence at the end (the larger of the last two order estimates
+    log(r_n/r_n−1)/log(r_n−1/r_n−2) is 2.0-4.3 in the three cases; linear convergence gives 1; the last step
+    alone can end pre-asymptotically: 1.4 at nx = 8, whose next step reaches the 1.5e-13 round-off floor)."""
     from wovenscan.solver.solve import make_supports, newton_solve
 
     mod, x, a, rho = _ring(nx)
@@ -335,5 +412,6 @@ def test_a_strip_closed_into_a_ring_carries_the_pure_bending_moment_and_newton_c
     xz = r.x[:, [0, 2]]
     radius = np.linalg.norm(xz - xz.mean(0), axis=1)
     assert np.abs(radius / rho - 1).max() < 1e-4
-    res = np.array(r.residual_history)
-    assert np.log(res[-1] / res[-2]) / np.log(res[-2] / res[-3]) > 1.5, res[-4:]
+    res = np.log(np.array(r.residual_history[-4:]))
+    order = (res[2:] - res[1:-1]) / (res[1:-1] - res[:-2])          # the last two steps' order estimates
+    assert order.max() > 1.5, np.exp(res)

@@ -590,19 +590,20 @@ def _skew_into(S, v0, v1, v2, sgn):
 
 
 @njit(cache=True, fastmath={'contract'})
-def shells_kernel(x, nodes, Ws, R, qr, Ar, kappa0, Dm, want_K, geometric, force, data, rowpos, bmap):
-    """Shell triangles (:mod:`wovenscan.solver.ebst`, p stencil nodes): κ_c = t · Σ_j Ws_cj x_j + Σ_k Ar_ck φ_k,
-    energy ½ (κ − κ0)ᵀ Dm (κ − κ0); the same quantities as :func:`~wovenscan.solver.ebst.shell_energy`."""
+def shells_kernel(x, nodes, Ws, R, qr, Ar, kappa0, Dm, Wh, rho0, want_K, geometric, force, data, rowpos, bmap):
+    """Shell triangles (:mod:`wovenscan.solver.ebst`, p stencil nodes): κ_c = t · Σ_j Ws_cj x_j + Σ_k Ar_ck φ_k
+    and the stabilisation ρ_c = t · Σ_j Wh_cj x_j, energy ½ (κ − κ0)ᵀ Dm (κ − κ0) + ½ (ρ − ρ0)ᵀ Dm (ρ − ρ0);
+    the same quantities as :func:`~wovenscan.solver.ebst.shell_energy`. Rows 0-2 of the work arrays are κ's,
+    rows 3-5 ρ's."""
     p = nodes.shape[1]
     X = np.empty((p, 3))
-    Q = np.empty((3, 3))
+    W = np.empty((6, p))
+    Q = np.empty((6, 3))
     t = np.empty(3)
-    kap = np.empty(3)
-    ev = np.empty(3)
-    M = np.empty(3)
+    ev = np.empty(6)
+    M = np.empty(6)
     J = np.empty((3, 3, 3))
-    P = np.empty((3, 3))
-    dk = np.empty((3, 3 * p))
+    dk = np.empty((6, 3 * p))
     H = np.empty((3 * p, 3 * p))
     F = np.empty((3, 3))
     Sk = np.empty((3, 3))
@@ -622,65 +623,109 @@ def shells_kernel(x, nodes, Ws, R, qr, Ar, kappa0, Dm, want_K, geometric, force,
     energy = 0.0
     want_H = want_K and geometric
     for e in range(nodes.shape[0]):
-        for j in range(p):
-            for d in range(3):
-                X[j, d] = x[nodes[e, j], d]
-        for c in range(3):
-            for d in range(3):
-                s = 0.0
-                for j in range(p):
-                    s += Ws[e, c, j] * X[j, d]
-                Q[c, d] = s
-        a0, a1, a2 = X[1, 0] - X[0, 0], X[1, 1] - X[0, 1], X[1, 2] - X[0, 2]
-        b0, b1, b2 = X[2, 0] - X[0, 0], X[2, 1] - X[0, 1], X[2, 2] - X[0, 2]
-        n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-        t[0], t[1], t[2] = n0 / nn, n1 / nn, n2 / nn
+        nn = _shell_frame(x, nodes[e], Ws[e], Wh[e], X, W, Q, t, J)
         for k in range(3):
             phi[k] = _shell_side_angle(X, t, R[e, k], qr[e, k], k, x4, g4, H4, ws, dphi, want_H)
-        for c in range(3):
-            kap[c] = Q[c, 0] * t[0] + Q[c, 1] * t[1] + Q[c, 2] * t[2]
-            ev[c] = kap[c] + Ar[e, c, 0] * phi[0] + Ar[e, c, 1] * phi[1] + Ar[e, c, 2] * phi[2] - kappa0[e, c]
-        en = 0.0
-        for c in range(3):
-            M[c] = Dm[e, c, 0] * ev[0] + Dm[e, c, 1] * ev[1] + Dm[e, c, 2] * ev[2]
-            en += ev[c] * M[c]
-        energy += 0.5 * en
-        # ∂n/∂x_v: [b−a]x, −[b]x, [a]x
-        _skew_into(J[0], b0 - a0, b1 - a1, b2 - a2, 1.0)
-        _skew_into(J[1], b0, b1, b2, -1.0)
-        _skew_into(J[2], a0, a1, a2, 1.0)
-        for c in range(3):
-            for d in range(3):
-                P[c, d] = (Q[c, d] - kap[c] * t[d]) / nn
-            for j in range(p):
-                for d in range(3):
-                    col = 3 * j + d
-                    dk[c, col] = Ws[e, c, j] * t[d] + Ar[e, c, 0] * dphi[0, col] + Ar[e, c, 1] * dphi[1, col] \
-                        + Ar[e, c, 2] * dphi[2, col]
-            for v in range(3):
-                for i in range(3):
-                    dk[c, 3 * v + i] += J[v, 0, i] * P[c, 0] + J[v, 1, i] * P[c, 1] + J[v, 2, i] * P[c, 2]
+        energy += _shell_moments(Q, t, Ar[e], phi, kappa0[e], rho0[e], Dm[e], ev, M)
+        _shell_strain_gradient(W, Q, t, nn, J, Ar[e], dphi, ev, dk)
         for j in range(p):
             n_ = nodes[e, j]
             for d in range(3):
                 col = 3 * j + d
-                force[3 * n_ + d] += M[0] * dk[0, col] + M[1] * dk[1, col] + M[2] * dk[2, col]
+                s = 0.0
+                for c in range(6):
+                    s += M[c] * dk[c, col]
+                force[3 * n_ + d] += s
         if not want_K:
             continue
-        for i in range(3 * p):
-            c0 = Dm[e, 0, 0] * dk[0, i] + Dm[e, 1, 0] * dk[1, i] + Dm[e, 2, 0] * dk[2, i]
-            c1 = Dm[e, 0, 1] * dk[0, i] + Dm[e, 1, 1] * dk[1, i] + Dm[e, 2, 1] * dk[2, i]
-            c2 = Dm[e, 0, 2] * dk[0, i] + Dm[e, 1, 2] * dk[1, i] + Dm[e, 2, 2] * dk[2, i]
-            for j in range(3 * p):
-                H[i, j] = c0 * dk[0, j] + c1 * dk[1, j] + c2 * dk[2, j]
+        _shell_material_hessian(Dm[e], dk, H)
         if geometric:
-            _shell_normal_hessian(M, Ws[e], Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb)
+            _shell_normal_hessian(M, W, Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb)
             for k in range(3):
                 w = M[0] * Ar[e, 0, k] + M[1] * Ar[e, 1, k] + M[2] * Ar[e, 2, k]
                 _shell_side_hessian(H, H4[k], R[e, k], k, -w, Y)
         _scatter(data, rowpos, bmap, e, p, H)
     return energy
+
+
+@njit(cache=True, fastmath={'contract'})
+def _shell_frame(x, nodes_e, Ws_e, Wh_e, X, W, Q, t, J):
+    """Gather the stencil X (p, 3), the weights W = [Ws; Wh] (6, p) and Q = W X; the unit normal t of the
+    central triangle, ∂n/∂x_v into J ([b−a]x, −[b]x, [a]x); returns |n|."""
+    p = X.shape[0]
+    for j in range(p):
+        for d in range(3):
+            X[j, d] = x[nodes_e[j], d]
+    for c in range(3):
+        for j in range(p):
+            W[c, j] = Ws_e[c, j]
+            W[3 + c, j] = Wh_e[c, j]
+    for c in range(6):
+        for d in range(3):
+            s = 0.0
+            for j in range(p):
+                s += W[c, j] * X[j, d]
+            Q[c, d] = s
+    a0, a1, a2 = X[1, 0] - X[0, 0], X[1, 1] - X[0, 1], X[1, 2] - X[0, 2]
+    b0, b1, b2 = X[2, 0] - X[0, 0], X[2, 1] - X[0, 1], X[2, 2] - X[0, 2]
+    n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    t[0], t[1], t[2] = n0 / nn, n1 / nn, n2 / nn
+    _skew_into(J[0], b0 - a0, b1 - a1, b2 - a2, 1.0)
+    _skew_into(J[1], b0, b1, b2, -1.0)
+    _skew_into(J[2], a0, a1, a2, 1.0)
+    return nn
+
+
+@njit(cache=True, fastmath={'contract'})
+def _shell_moments(Q, t, Ar_e, phi, kappa0_e, rho0_e, Dm_e, ev, M):
+    """Strains ev = (κ − κ0, ρ − ρ0) and moments M = (Dm ev[:3], Dm ev[3:]); returns the energy ½ evᵀ M."""
+    for c in range(6):
+        ev[c] = Q[c, 0] * t[0] + Q[c, 1] * t[1] + Q[c, 2] * t[2]
+    for c in range(3):
+        ev[c] += Ar_e[c, 0] * phi[0] + Ar_e[c, 1] * phi[1] + Ar_e[c, 2] * phi[2] - kappa0_e[c]
+        ev[3 + c] -= rho0_e[c]
+    en = 0.0
+    for c in range(3):
+        M[c] = Dm_e[c, 0] * ev[0] + Dm_e[c, 1] * ev[1] + Dm_e[c, 2] * ev[2]
+        M[3 + c] = Dm_e[c, 0] * ev[3] + Dm_e[c, 1] * ev[4] + Dm_e[c, 2] * ev[5]
+    for c in range(6):
+        en += ev[c] * M[c]
+    return 0.5 * en
+
+
+@njit(cache=True, fastmath={'contract'})
+def _shell_strain_gradient(W, Q, t, nn, J, Ar_e, dphi, ev, dk):
+    """dk[c] = ∂(κ, ρ)_c/∂x (6, 3p): W_c ⊗ t, the side angles' part (κ only) and the normal's (∂τ_c/∂n = P_c)."""
+    p = W.shape[1]
+    for c in range(6):
+        tau = Q[c, 0] * t[0] + Q[c, 1] * t[1] + Q[c, 2] * t[2]
+        P0, P1, P2 = (Q[c, 0] - tau * t[0]) / nn, (Q[c, 1] - tau * t[1]) / nn, (Q[c, 2] - tau * t[2]) / nn
+        for j in range(p):
+            for d in range(3):
+                dk[c, 3 * j + d] = W[c, j] * t[d]
+        if c < 3:
+            for col in range(3 * p):
+                dk[c, col] += Ar_e[c, 0] * dphi[0, col] + Ar_e[c, 1] * dphi[1, col] + Ar_e[c, 2] * dphi[2, col]
+        for v in range(3):
+            for i in range(3):
+                dk[c, 3 * v + i] += J[v, 0, i] * P0 + J[v, 1, i] * P1 + J[v, 2, i] * P2
+
+
+@njit(cache=True, fastmath={'contract'})
+def _shell_material_hessian(Dm_e, dk, H):
+    """H = Σ_blocks dkᵀ Dm dk over κ's rows 0-2 and ρ's rows 3-5 (the same Dm)."""
+    n = dk.shape[1]
+    for i in range(n):
+        c0 = Dm_e[0, 0] * dk[0, i] + Dm_e[1, 0] * dk[1, i] + Dm_e[2, 0] * dk[2, i]
+        c1 = Dm_e[0, 1] * dk[0, i] + Dm_e[1, 1] * dk[1, i] + Dm_e[2, 1] * dk[2, i]
+        c2 = Dm_e[0, 2] * dk[0, i] + Dm_e[1, 2] * dk[1, i] + Dm_e[2, 2] * dk[2, i]
+        c3 = Dm_e[0, 0] * dk[3, i] + Dm_e[1, 0] * dk[4, i] + Dm_e[2, 0] * dk[5, i]
+        c4 = Dm_e[0, 1] * dk[3, i] + Dm_e[1, 1] * dk[4, i] + Dm_e[2, 1] * dk[5, i]
+        c5 = Dm_e[0, 2] * dk[3, i] + Dm_e[1, 2] * dk[4, i] + Dm_e[2, 2] * dk[5, i]
+        for j in range(n):
+            H[i, j] = c0 * dk[0, j] + c1 * dk[1, j] + c2 * dk[2, j] + c3 * dk[3, j] + c4 * dk[4, j] \
+                + c5 * dk[5, j]
 
 
 @njit(cache=True, fastmath={'contract'})
@@ -741,12 +786,19 @@ def _shell_side_hessian(H, H4k, Rk, k, w, Y):
 
 @njit(cache=True, fastmath={'contract'})
 def _shell_normal_hessian(M, We, Q, t, nn, J, H, F, Sk, Pn, dt, JF, Qb, Wb, pb):
-    """H += Σ_c M_c ∂²κ_c (the Hessian of t · Q̄, Q̄ = Σ_c M_c Q_c)."""
+    """H += Σ_c M_c ∂²τ_c over the normal-projected terms τ_c = t · Q_c (the Hessian of t · Q̄, Q̄ = Σ_c M_c Q_c)."""
     p = We.shape[1]
+    nc = M.shape[0]
     for d in range(3):
-        Qb[d] = M[0] * Q[0, d] + M[1] * Q[1, d] + M[2] * Q[2, d]
+        s = 0.0
+        for c in range(nc):
+            s += M[c] * Q[c, d]
+        Qb[d] = s
     for j in range(p):
-        Wb[j] = M[0] * We[0, j] + M[1] * We[1, j] + M[2] * We[2, j]
+        s = 0.0
+        for c in range(nc):
+            s += M[c] * We[c, j]
+        Wb[j] = s
     kb = Qb[0] * t[0] + Qb[1] * t[1] + Qb[2] * t[2]
     inv2 = 1.0 / (nn * nn)
     for d in range(3):

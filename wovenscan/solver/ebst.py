@@ -55,11 +55,21 @@ tangential derivative (the side's secant) and holds the normal derivative vector
 reference value. Free edges carry no moment only in the limit h → 0, as for every
 rotation-free triangle.
 
+**Stabilisation.** The least-squares quadratics filter out a field that varies from node to
+node: a single-node bump keeps only a fraction of its curvature, and on woven corners it is
+about six times softer than with the hinge-based plate element (1.1 against 6.6 N/mm, median
+over the nodes), soft enough for membrane compression to turn rest states into saddles. The
+part of the normal heights that the quadratic fit through the 12-node stencil misses is given
+the curvature of the basic shell triangle (slope jumps of the linear interpolation across the
+sides, Oñate & Zárate 2000) and the element's own energy ``½ ρᵀ A D ρ``, as in the physical
+hourglass stabilisation of under-integrated elements (Belytschko & Bindeman 1991):
+:func:`stabilisation_operator`. It has no free coefficient, vanishes for quadratic fields (the
+patch tests stay exact) and rigid motions, and is O(h²) of the energy of a smooth field.
+
 **Crease energy.** A crease along mesh lines of a uniform mesh folded by θ stores
-0.59 (θ → 0) to 1.00 (θ = π) times ½ D θ² L / h, the closed form of the rotation spread
-over one cell width h (the linear element spreads a kink over about 1.6 cells); the
-sine measure t · g_n would store 0.24 of it at 90° and nothing at 180°
-(``tests/test_solver_shells.py``).
+0.73-1.16 (1.00 at θ = π) times ½ D θ² L / h, the closed form of the rotation spread
+over one cell width h (without the stabilisation 0.59 (θ → 0) to 1.00; the sine measure
+t · g_n would store 0.24 of it at 90° and nothing at 180°; ``tests/test_solver_shells.py``).
 """
 
 from __future__ import annotations
@@ -97,6 +107,12 @@ class ShellSet:
         Rest curvatures (1/mm), Voigt (κ11, κ22, 2κ12).
     Dm : (m, 3, 3) float
         Area × bending matrix, ``A D [[1, ν, 0], [ν, 1, 0], [0, 0, (1−ν)/2]]`` (N·mm³).
+    Wh : (m, 3, 12) float
+        Stabilisation weights (1/mm², :func:`stabilisation_operator`): the curvature of the
+        part of the field that the stencil's quadratic fit misses, ρ_c = t · Σ_j Wh[c, j] x_j
+        (zero for quadratic fields); all zero switches the stabilisation off.
+    rho0 : (m, 3) float
+        Its rest value (nonzero for stress-free curved references only).
     """
 
     nodes: np.ndarray
@@ -106,9 +122,11 @@ class ShellSet:
     Ar: np.ndarray
     kappa0: np.ndarray
     Dm: np.ndarray
+    Wh: np.ndarray
+    rho0: np.ndarray
 
     #: the operator arrays in the order of :func:`shell_energy` and the compiled kernel
-    OPERATORS = ("Ws", "R", "qr", "Ar", "kappa0", "Dm")
+    OPERATORS = ("Ws", "R", "qr", "Ar", "kappa0", "Dm", "Wh", "rho0")
 
     def operators(self, rows=slice(None)) -> tuple:
         """The operator arrays (``OPERATORS``) of the rows ``rows``."""
@@ -301,6 +319,81 @@ def shell_operator(P, valid, has_opp, clamped, x_ref_cst):
     return Ws, R, qn, Ar, 0.5 * twoA
 
 
+#: singular values of the stencil's (scaled) quadratic basis below this fraction of the largest count as
+#: zero: the stencil then does not determine a quadratic (near boundaries) and its fit interpolates
+_FIT_RANK_RTOL = 1e-9
+
+
+def _fit_residual_projector(P, valid):
+    """S = I − V V⁺ (m, 12, 12): the residual of the least-squares quadratic through each stencil.
+
+    V is the quadratic basis (1, x, y, x², xy, y²) at the valid slots (centred on the triangle's
+    centroid, scaled by the stencil's RMS radius; the projector does not depend on either). S w is
+    zero exactly when the nodal values w are those of a quadratic; rows and columns of missing slots
+    are zero.
+    """
+    X = P - P[:, :3].mean(1, keepdims=True)
+    r2 = np.where(valid, np.einsum("msa,msa->ms", X, X), 0.0)
+    X = X / np.sqrt(r2.sum(1) / valid.sum(1))[:, None, None]
+    V = np.stack([np.ones_like(X[..., 0]), X[..., 0], X[..., 1], X[..., 0] ** 2, X[..., 0] * X[..., 1],
+                  X[..., 1] ** 2], 2) * valid[..., None]
+    U, sv, _ = np.linalg.svd(V, full_matrices=False)                     # U (m, 12, 6)
+    U = U * (sv > _FIT_RANK_RTOL * sv[:, :1])[:, None, :]
+    S = np.eye(N_STENCIL) * valid[:, :, None] - np.einsum("mia,mja->mij", U, U)
+    return S * valid[:, :, None] * valid[:, None, :]
+
+
+def stabilisation_operator(P, valid, has_opp):
+    """Weights ``Wh`` (m, 3, 12) of the stabilisation curvature ρ = t · Σ_j Wh[:, j] x_j (Voigt, 1/mm²).
+
+    The element's curvature comes from least-squares quadratics, which filter out a field that
+    varies from node to node (a single-node bump keeps only a fraction of its curvature), so such a
+    field is nearly free: a soft mode. Following the physical hourglass stabilisation of
+    under-integrated elements (Belytschko & Bindeman 1991, CMAME 88; Belytschko et al. 1984,
+    CMAME 43), the part of the field that the consistent operator cannot see is given the stiffness
+    of a full-order operator: here the part r = S w (:func:`_fit_residual_projector`) of the normal
+    heights w = t · x that the quadratic fit through the triangle's 12-node stencil misses gets the
+    curvature of the basic shell triangle of Oñate & Zárate (2000, IJNME 47) -- the jumps of the
+    linear interpolation's slope across the triangle's interior sides,
+    ``K(r) = Σ_k (ℓ_k / 2A) δ_k(r) n_k n_kᵀ`` with ``δ_k = n_k · (∇r_lin,neighbour − ∇r_lin,central)``
+    -- and the energy ``½ ρᵀ A D ρ`` with the element's own ``A D``. No free coefficient: it is the
+    plate-element energy of the residual. It is zero for every quadratic field (so the patch tests
+    stay exact) and for rigid motions (S kills linear fields); on a smooth field it is O(h²) of the
+    bending energy (the residual is O(h³ ∇³w)).
+
+    Parameters
+    ----------
+    P : (m, 12, 2) float
+        Stencil rest coordinates (:func:`_stencil`).
+    valid : (m, 12) bool
+    has_opp : (m, 3) bool
+        Sides with a neighbour (a boundary side carries no hinge, as in the plate element).
+    """
+    uv = P[:, :3]
+    twoA, gL = _area_gradients(uv)
+    k0, k1 = np.arange(3), (np.arange(3) + 1) % 3
+    d = uv[:, k1] - uv[:, k0]
+    ell = np.linalg.norm(d, axis=2)
+    nrm = np.stack([d[..., 1], -d[..., 0]], 2) / ell[:, :, None]          # outward side normals
+    m = len(P)
+    Hk = np.zeros((m, 3, N_STENCIL))                                      # linear slope jumps δ_k
+    Hk[:, :, :3] = -np.einsum("mka,mia->mki", nrm, gL)
+    for k in range(3):
+        tri = np.stack([uv[:, k1[k]], uv[:, k0[k]], P[:, 3 + k]], 1)      # the neighbour, counter-clockwise
+        tw, gn = _area_gradients(np.where(has_opp[:, k, None, None], tri, uv))
+        w = np.einsum("ma,mia->mi", nrm[:, k], gn) * has_opp[:, k, None]
+        Hk[:, k, k1[k]] += w[:, 0]
+        Hk[:, k, k0[k]] += w[:, 1]
+        Hk[:, k, 3 + k] += w[:, 2]
+    Hk *= has_opp[:, :, None]
+    HS = np.einsum("mki,mij->mkj", Hk, _fit_residual_projector(P, valid))
+    wk = ell / twoA[:, None]
+    Wh = np.empty((m, 3, N_STENCIL))
+    for c, (a, b, f) in enumerate(_VOIGT):
+        Wh[:, c] = f * np.einsum("mk,mkj->mj", wk * nrm[:, :, a] * nrm[:, :, b], HS)
+    return Wh
+
+
 # ------------------------------------------------------------------------- energy
 def _skew(v):
     """Batch of cross-product matrices ``[v]x`` (..., 3, 3)."""
@@ -350,26 +443,39 @@ def _side_chain(R):
     return c
 
 
-def shell_curvature(x, shells) -> np.ndarray:
-    """Curvatures (m, 3), Voigt κ11, κ22, 2κ12 (1/mm), of the :class:`ShellSet` at positions x (n, 3)."""
+def _stencil_frame(x, shells):
+    """Stencil positions X (m, p, 3) and the unit normals t (m, 3) of the central triangles."""
     X = np.asarray(x, float).reshape(-1, 3)[shells.nodes]
     n = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-    t = n / np.linalg.norm(n, axis=1)[:, None]
+    return X, n / np.linalg.norm(n, axis=1)[:, None]
+
+
+def shell_curvature(x, shells) -> np.ndarray:
+    """Curvatures (m, 3), Voigt κ11, κ22, 2κ12 (1/mm), of the :class:`ShellSet` at positions x (n, 3)."""
+    X, t = _stencil_frame(x, shells)
     phi = _side_angles(X, shells.R, shells.qr, False)[0]
     return np.einsum("mcj,mjd,md->mc", shells.Ws, X, t) + np.einsum("mck,mk->mc", shells.Ar, phi)
 
 
-def shell_energy(x, nodes, Ws, R, qr, Ar, kappa0, Dm, *, hessian: bool = True, geometric: bool = True):
+def stabilisation_curvature(x, shells) -> np.ndarray:
+    """Stabilisation curvatures ρ (m, 3), Voigt (1/mm), of the :class:`ShellSet` at positions x (n, 3)
+    (:func:`stabilisation_operator`; without its rest value ``rho0``)."""
+    X, t = _stencil_frame(x, shells)
+    return np.einsum("mcj,mjd,md->mc", shells.Wh, X, t)
+
+
+def shell_energy(x, nodes, Ws, R, qr, Ar, kappa0, Dm, Wh, rho0, *, hessian: bool = True, geometric: bool = True):
     """Bending energy of EBST triangles with exact gradient and Hessian (numpy reference).
 
     κ_c = t · Σ_j Ws[c, j] x_j + Σ_k Ar[c, k] φ_k, with φ_k the side angles of
-    :func:`_side_angles`; energy ½ (κ − κ0)ᵀ Dm (κ − κ0).
+    :func:`_side_angles`, and the stabilisation curvature ρ_c = t · Σ_j Wh[c, j] x_j
+    (:func:`stabilisation_operator`); energy ½ (κ − κ0)ᵀ Dm (κ − κ0) + ½ (ρ − ρ0)ᵀ Dm (ρ − ρ0).
 
     Parameters
     ----------
     x : (N, 3) float
         Positions.
-    nodes, Ws, R, qr, Ar, kappa0, Dm
+    nodes, Ws, R, qr, Ar, kappa0, Dm, Wh, rho0
         As in :class:`ShellSet` (m elements).
     hessian : bool
         Return the (m, 3p, 3p) element Hessians (p = 12 stencil nodes).
@@ -387,38 +493,40 @@ def shell_energy(x, nodes, Ws, R, qr, Ar, kappa0, Dm, *, hessian: bool = True, g
     """
     m, p = nodes.shape
     X = x[nodes]                                                # (m, p, 3)
-    Q = np.einsum("mcj,mjd->mcd", Ws, X)                        # (m, 3, 3)
+    W = np.concatenate([Ws, Wh], 1)                             # κ's linear part, then ρ (m, 6, p)
+    Q = np.einsum("mcj,mjd->mcd", W, X)                         # (m, 6, 3)
     a, b = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
     n = np.cross(a, b)
     nn = np.linalg.norm(n, axis=1)
     t = n / nn[:, None]
     phi, gphi, Hphi = _side_angles(X, R, qr, hessian and geometric)
     tau = np.einsum("mcd,md->mc", Q, t)
-    kappa = tau + np.einsum("mck,mk->mc", Ar, phi)
-    e = kappa - kappa0
-    M = np.einsum("mcd,md->mc", Dm, e)
+    kappa = tau[:, :3] + np.einsum("mck,mk->mc", Ar, phi)
+    e = np.concatenate([kappa - kappa0, tau[:, 3:] - rho0], 1)
+    M = np.concatenate([np.einsum("mcd,md->mc", Dm, e[:, :3]), np.einsum("mcd,md->mc", Dm, e[:, 3:])], 1)
     energy = 0.5 * np.einsum("mc,mc->m", e, M)
     J = np.stack([_skew(b - a), -_skew(b), _skew(a)], 1)        # ∂n/∂x_v (m, 3, 3, 3)
-    P = (Q - tau[:, :, None] * t[:, None, :]) / nn[:, None, None]   # ∂τ_c/∂n (m, 3, 3)
+    P = (Q - tau[:, :, None] * t[:, None, :]) / nn[:, None, None]   # ∂τ_c/∂n (m, 6, 3)
     chain = _side_chain(R)                                      # (m, 3, 4, p)
     dphi = np.einsum("mkaj,mkai->mkji", chain, gphi)            # ∂φ_k/∂x_j (m, 3, p, 3)
-    dk = Ws[:, :, :, None] * t[:, None, None, :] + np.einsum("mck,mkji->mcji", Ar, dphi)
+    dk = W[:, :, :, None] * t[:, None, None, :]
+    dk[:, :3] += np.einsum("mck,mkji->mcji", Ar, dphi)
     dk[:, :, :3] += np.einsum("mvdi,mcd->mcvi", J, P)
-    dk = dk.reshape(m, 3, 3 * p)
+    dk = dk.reshape(m, 6, 3 * p)
     grad = np.einsum("mc,mci->mi", M, dk)
     if not hessian:
         return energy, grad, None, kappa
-    hess = np.einsum("mci,mcd,mdj->mij", dk, Dm, dk)
+    hess = sum(np.einsum("mci,mcd,mdj->mij", dk[:, c], Dm, dk[:, c]) for c in (slice(0, 3), slice(3, 6)))
     if geometric:
-        hess += _normal_hessian(M, Ws, Q, t, nn, J)
-        ab = np.einsum("mc,mck->mk", M, Ar)                     # moment on each side angle
+        hess += _normal_hessian(M, W, Q, t, nn, J)
+        ab = np.einsum("mc,mck->mk", M[:, :3], Ar)              # moment on each side angle
         H4 = Hphi.reshape(m, 3, 4, 3, 4, 3)
         hess += np.einsum("mk,mkaj,mkaibe,mkbl->mjile", ab, chain, H4, chain).reshape(m, 3 * p, 3 * p)
     return energy, grad, hess, kappa
 
 
 def _normal_hessian(M, W, Q, t, nn, J):
-    """Σ_c M_c ∂²κ_c: the Hessian of t · Q̄ with Q̄ = Σ_c M_c Q_c (m, 3p, 3p)."""
+    """Σ_c M_c ∂²τ_c over the normal-projected terms τ_c = t · Q_c (κ's and ρ's): the Hessian of t · Q̄ with Q̄ = Σ_c M_c Q_c (m, 3p, 3p)."""
     m, p = W.shape[0], W.shape[2]
     Qb = np.einsum("mc,mcd->md", M, Q)
     Wb = np.einsum("mc,mcj->mj", M, W)
@@ -529,7 +637,8 @@ def _stencil(faces, uv, nbr, nbr_local):
     return nodes, P, valid
 
 
-def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_free: bool = False) -> ShellSet:
+def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_free: bool = False,
+              stabilised: bool = True) -> ShellSet:
     """Shell bending set of a triangulated sheet.
 
     Parameters
@@ -549,6 +658,9 @@ def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_
     stress_free : bool
         Rest curvature = the curvature of ``x`` (stress-free curved reference); otherwise 0
         (the flat development is the rest state).
+    stabilised : bool
+        Add the fit-residual stabilisation (:func:`stabilisation_operator`); False leaves
+        ``Wh`` zero, the element without it (kept for comparison).
     """
     faces = np.asarray(faces, np.int64)
     uv = np.asarray(uv, float)
@@ -559,7 +671,9 @@ def shell_set(faces, uv, x, D_face, nu, nbr, nbr_local, *, clamped=None, stress_
     Ws, R, qr, Ar, area = shell_operator(P, valid, has, cl, x[faces])
     iso = np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
     Dm = (area * np.asarray(D_face, float))[:, None, None] * iso
-    shells = ShellSet(nodes, Ws, R, qr, Ar, np.zeros((m, 3)), Dm)
+    Wh = stabilisation_operator(P, valid, has) if stabilised else np.zeros_like(Ws)
+    shells = ShellSet(nodes, Ws, R, qr, Ar, np.zeros((m, 3)), Dm, Wh, np.zeros((m, 3)))
     if stress_free:
         shells.kappa0 = shell_curvature(x, shells)
+        shells.rho0 = stabilisation_curvature(x, shells)
     return shells
