@@ -279,17 +279,18 @@ def test_obstacle_course_moderate(case, tol, family):
 
 
 #: the issue's target at about 5,000 nodes (71 x 71 vertices): every case within 2 % of its reference
-#: on every mesh family, except the pinched cylinder, whose point-load displacement converges from
-#: above at order ~1.2-1.5 and reaches 1.030-1.035 there on the uniform, alternating and Delaunay
-#: meshes (1.010 on the graded mesh, fine at the load): its bound is the measured miss, not the target
+#: on every mesh family (the pinched cylinder's point load converges from above: 1.015-1.018 there on
+#: the uniform, alternating and Delaunay meshes with the stabilisation, 1.030-1.033 without)
 FULL_N = 70
 FULL_TOL = {"plate_simply_supported": 0.02, "plate_clamped": 0.02, "scordelis_lo": 0.02,
-            "pinched_hemisphere": 0.02, "pinched_cylinder": 0.04}
+            "pinched_hemisphere": 0.02, "pinched_cylinder": 0.02}
 
 
 #: cases that miss the target at full size, with the measured value: the side-rotation
-#: measure (large-rotation fix) moved the curved shells by O((h/R)²), about −2e-3 at this size
-KNOWN_MISSES = {("scordelis_lo", "graded"): "0.9796 at 5,041 nodes (the sine measure gave 0.9801)"}
+#: measure (large-rotation fix) moved the curved shells by O((h/R)²), about −2e-3 at this size,
+#: and the stabilisation's O(h²) stiffening by −5e-4
+KNOWN_MISSES = {("scordelis_lo", "graded"): "0.9791 at 5,041 nodes (0.9796 without the stabilisation, "
+                                            "the sine measure gave 0.9801)"}
 
 
 @pytest.mark.slow
@@ -303,7 +304,7 @@ def test_obstacle_course_full_size(case, family):
 
 
 #: observed orders the error must reach between 12 and 32 cells per side on the Delaunay mesh
-#: (measured 1.75, 1.74, 1.49, 0.91: pipelines/results/shells.md has the full table)
+#: (measured 1.52, 1.68, 1.50, 1.53 with the stabilisation; 1.75, 1.74, 1.49, 0.91 without it)
 MIN_ORDER = {"plate_simply_supported": 1.5, "plate_clamped": 1.5, "scordelis_lo": 1.2, "pinched_cylinder": 0.8}
 
 

@@ -24,23 +24,13 @@ from . import ebst
 from .model import model_from_mesh
 from .shellcourse import CaseResult, _boundary_edges, _nearest
 from .solve import linear_solve, make_supports, nodal_load
-from .testmeshes import plate_mesh
+from .testmeshes import ccw_delaunay, plate_mesh
 
 #: w D / (P a²) under the load (module docstring)
 POINT_LOAD_ALPHA = {"square_simply_supported": 0.01160, "disc_clamped": 1.0 / (16.0 * np.pi)}
 #: random displacement of the interior vertices of the disc mesh, in ring spacings (as the
 #: ``delaunay`` family of :func:`~wovenscan.solver.testmeshes.plate_mesh`)
 DISC_JITTER = 0.3
-
-
-def _ccw_delaunay(uv):
-    from scipy.spatial import Delaunay
-
-    faces = Delaunay(uv).simplices.astype(np.int64)
-    d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
-    cw = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0
-    faces[cw] = faces[cw][:, [0, 2, 1]]
-    return faces
 
 
 def disc_mesh(n_rings: int, *, radius: float = 1.0, seed: int = 0):
@@ -59,14 +49,14 @@ def disc_mesh(n_rings: int, *, radius: float = 1.0, seed: int = 0):
     rng = np.random.default_rng(seed)
     inner = np.arange(1, len(uv) - len(pts[-1]))
     uv[inner] += rng.uniform(-DISC_JITTER, DISC_JITTER, (len(inner), 2)) * h
-    return uv, _ccw_delaunay(uv)
+    return uv, ccw_delaunay(uv)
 
 
 def _square_centred(n: int, seed: int):
     """The ``delaunay`` square mesh with the vertex nearest the centre moved onto it (re-triangulated)."""
     uv, _ = plate_mesh("delaunay", n, seed=seed)
     uv[_nearest(uv, [0.5, 0.5])] = 0.5
-    return uv, _ccw_delaunay(uv)
+    return uv, ccw_delaunay(uv)
 
 
 def point_load_plate(shape: str, n: int, *, bending: str = "ebst", stabilised: bool = True,

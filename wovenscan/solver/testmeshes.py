@@ -93,17 +93,22 @@ def plate_mesh(family: str, nx: int, ny: int | None = None, *, Lx: float = 1.0, 
     uv = np.stack([U.ravel(), V.ravel()], 1)
     if family != "delaunay":
         return uv, grid_faces(nx, ny, "right" if family == "uniform" else "alternating")
-    from scipy.spatial import Delaunay
-
     rng = np.random.default_rng(seed)
     inner = (uv[:, 0] > 0) & (uv[:, 0] < Lx) & (uv[:, 1] > 0) & (uv[:, 1] < Ly)
     step = np.array([Lx / nx, Ly / ny])
     uv[inner] += rng.uniform(-0.3, 0.3, (int(inner.sum()), 2)) * step
+    return uv, ccw_delaunay(uv)
+
+
+def ccw_delaunay(uv: np.ndarray) -> np.ndarray:
+    """Delaunay triangles (m, 3) of planar points uv (n, 2), counter-clockwise."""
+    from scipy.spatial import Delaunay
+
     faces = Delaunay(uv).simplices.astype(np.int64)
     d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
     cw = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0
     faces[cw] = faces[cw][:, [0, 2, 1]]
-    return uv, faces
+    return faces
 
 
 def _graded(n: int, ratio: float = 4.0) -> np.ndarray:
