@@ -24,14 +24,21 @@ def _order(errors):
 
 
 @pytest.mark.parametrize("pattern", ["alternating", "right"])
-def test_cantilever_tip_deflection_converges(pattern):
-    """PL³/(3EI), EI = E W t³/12 (ν = 0, no anticlastic ambiguity). Clamped = first two node
-    columns fixed (a node support alone is a hinge), so the error is O(h)."""
+@pytest.mark.parametrize("bending", ["ebst", "plate"])
+def test_cantilever_tip_deflection_converges(pattern, bending):
+    """PL³/(3EI), EI = E W t³/12 (ν = 0, no anticlastic ambiguity). Clamped: with the shell triangle
+    (ebst, the default) the end column fixed and its edge a clamped edge (slope held); with the plate
+    element, which has no clamped edge, the first two node columns fixed (a node support alone is a
+    hinge), so its error is O(h) (measured −1.9 % at 80 cells; ebst: below 0.01 %)."""
     errs = []
     for nx in MESHES:
-        sh, mod = _strip(nx, 0.0, pattern)
+        sh = rect_sheet(L, W, nx, max(1, nx // 10), thickness=T / 2, pattern=pattern)
         x = sh.vertices
-        clamp = np.flatnonzero(x[:, 0] < L / nx + 1e-9)
+        end = x[:, 0] < 1e-9
+        be = np.array([e for f in sh.faces for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])) if end[list(e)].all()])
+        mod = sheet_model(sh, material={"E": E, "nu": 0.0}, bending=bending,
+                          clamped_edges=be if bending == "ebst" else None)
+        clamp = np.flatnonzero(end if bending == "ebst" else x[:, 0] < L / nx + 1e-9)
         tip = np.flatnonzero(x[:, 0] > L - 1e-9)
         r = linear_solve(mod, make_supports(len(x), clamp=clamp), nodal_load(len(x), tip, [0, 0, P / len(tip)]))
         w = r.u.reshape(-1, 3)[tip, 2].mean()

@@ -54,16 +54,16 @@ from .model import BENDING_MODELS, Model, bending_modulus, coerce_material, mode
 #: the paper's measured thickness of the continuous counterpart (mm), for its 0.1905 mm
 #: Mylar ribbons (2t = 0.381 mm)
 PAPER_CONTINUOUS_THICKNESS = 0.3556
-#: bending element of woven corners and their continuous twins (``section.bending``). The
-#: corner meshes are structured with parallel diagonals, where the coupled-hinge triangle
-#: (``"plate"``) passes the constant-curvature patch tests; the consistent shell triangle
-#: (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes them on any triangulation but resists a
-#: one-node bump about ten times less than the plate element, so compressed rest states of
-#: Bi2 and Bi3 come out as saddles with a single-node mode, and its 12-node stencils make
-#: rest shapes several times slower (``pipelines/results/corner_bending_models*.md``).
-#: Corners therefore keep ``"plate"``; ``model_from_mesh`` defaults to ``"ebst"`` for
-#: unstructured input.
-DEFAULT_BENDING = "plate"
+#: bending element of woven corners and their continuous twins (``section.bending``): the
+#: consistent shell triangle (:mod:`wovenscan.solver.ebst`), whose constant-curvature and twist
+#: patch tests hold on any triangulation, so rest shapes and K_0 do not depend on the direction
+#: of the cell diagonals, and whose point-load deflection converges on irregular meshes where the
+#: coupled-hinge triangle (``"plate"``, kept as a labelled option) stays 20 % off. Its fit-residual
+#: stabilisation gives a one-node bump on a woven corner the stiffness of a resolved bump (median
+#: 7.5 N/mm, against 6.7 with the plate element and 1.1 without the stabilisation), and the rest
+#: states of Bi2, Bi3 and Bi5 are stable; rest shapes cost about 2-7x the plate element's
+#: (``pipelines/results/corner_bending_rest.md``, ``shell_stabilisation.md``).
+DEFAULT_BENDING = "ebst"
 
 
 @dataclass(frozen=True)
@@ -151,7 +151,7 @@ def _ribbon_width(sheet: SheetMesh) -> float:
 
 def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, strain: str = "engineering",
                 hinge_law: str = "linear", pins: bool = True, x=None, bending: str | None = None,
-                section=None) -> Model:
+                section=None, clamped_edges=None) -> Model:
     """Build the calibrated model of a :class:`SheetMesh`.
 
     Parameters
@@ -171,6 +171,9 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
         Bending element; default the section's (:meth:`WovenSection.bending_model`).
     section : WovenSection, dict or None
         Section model, continuous thickness and bending element (see :class:`WovenSection`).
+    clamped_edges : (k, 2) int, optional
+        Boundary edges whose slope is held at the reference (clamped or symmetry edges;
+        ``"ebst"`` only, see :func:`~wovenscan.solver.model.model_from_mesh`).
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
@@ -211,7 +214,7 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
     x0 = sheet.vertices if x is None else x
     return model_from_mesh(x0, sheet.faces, sheet.face_uv, E=E, nu=nu, h_membrane=h_mem, D_face=D_face,
                            D_edge_override=override, strain=strain, hinge_law=hinge_law, meta=meta,
-                           bending=bending)
+                           bending=bending, clamped_edges=clamped_edges)
 
 
 def woven_face_D(sheet: SheetMesh, *, material=None, section=None, pins: bool = True):
