@@ -54,16 +54,17 @@ from .model import BENDING_MODELS, Model, bending_modulus, coerce_material, mode
 #: the paper's measured thickness of the continuous counterpart (mm), for its 0.1905 mm
 #: Mylar ribbons (2t = 0.381 mm)
 PAPER_CONTINUOUS_THICKNESS = 0.3556
-#: bending element of woven corners and their continuous twins (``section.bending``): the
-#: consistent shell triangle (:mod:`wovenscan.solver.ebst`), whose constant-curvature and twist
-#: patch tests hold on any triangulation, so rest shapes and K_0 do not depend on the direction
-#: of the cell diagonals, and whose point-load deflection converges on irregular meshes where the
-#: coupled-hinge triangle (``"plate"``, kept as a labelled option) stays 20 % off. Its fit-residual
-#: stabilisation gives a one-node bump on a woven corner the stiffness of a resolved bump (median
-#: 7.5 N/mm, against 6.7 with the plate element and 1.1 without the stabilisation), and the rest
-#: states of Bi2, Bi3 and Bi5 are stable; rest shapes cost about 2-7x the plate element's
-#: (``pipelines/results/corner_bending_rest.md``, ``shell_stabilisation.md``).
-DEFAULT_BENDING = "ebst"
+#: bending element of woven corners and their continuous twins (``section.bending``). The
+#: consistent shell triangle (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes the patch tests
+#: on any triangulation, and its fit-residual stabilisation now gives a one-node bump on a woven
+#: corner the stiffness of a resolved bump (median 7.5 N/mm, plate element 6.7, 1.1 without the
+#: stabilisation) with stable Bi2, Bi3 and Bi5 rest states, at 2-7x the plate element's rest-shape
+#: CPU (``pipelines/results/corner_bending_rest.md``). It is not the default yet: with it, the
+#: compression stage of Bi3 starts with K_0 = −4.5 N/mm and the self-morphed Bi3's axial K_0 does
+#: not converge (482.6, 469.7, 488.5 N/mm at h = 3.25, 1.625, 0.8125 mm) in the slow tests. Corners
+#: keep the coupled-hinge triangle (``"plate"``, exact where all diagonals are parallel, as on the
+#: corner meshes); ``model_from_mesh`` defaults to ``"ebst"`` for unstructured input.
+DEFAULT_BENDING = "plate"
 
 
 @dataclass(frozen=True)
