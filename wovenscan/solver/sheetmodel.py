@@ -55,14 +55,15 @@ from .model import BENDING_MODELS, Model, bending_modulus, coerce_material, mode
 #: Mylar ribbons (2t = 0.381 mm)
 PAPER_CONTINUOUS_THICKNESS = 0.3556
 #: bending element of woven corners and their continuous twins (``section.bending``). The
-#: corner meshes are structured with parallel diagonals, where the coupled-hinge triangle
-#: (``"plate"``) passes the constant-curvature patch tests; the consistent shell triangle
-#: (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes them on any triangulation but resists a
-#: one-node bump about ten times less than the plate element, so compressed rest states of
-#: Bi2 and Bi3 come out as saddles with a single-node mode, and its 12-node stencils make
-#: rest shapes several times slower (``pipelines/results/corner_bending_models*.md``).
-#: Corners therefore keep ``"plate"``; ``model_from_mesh`` defaults to ``"ebst"`` for
-#: unstructured input.
+#: consistent shell triangle (``"ebst"``, :mod:`wovenscan.solver.ebst`) passes the patch tests
+#: on any triangulation, and its fit-residual stabilisation now gives a one-node bump on a woven
+#: corner the stiffness of a resolved bump (median 7.5 N/mm, plate element 6.7, 1.1 without the
+#: stabilisation) with stable Bi2, Bi3 and Bi5 rest states, at 2-7x the plate element's rest-shape
+#: CPU (``pipelines/results/corner_bending_rest.md``). It is not the default yet: with it, the
+#: compression stage of Bi3 starts with K_0 = −4.5 N/mm and the self-morphed Bi3's axial K_0 does
+#: not converge (482.6, 469.7, 488.5 N/mm at h = 3.25, 1.625, 0.8125 mm) in the slow tests. Corners
+#: keep the coupled-hinge triangle (``"plate"``, exact where all diagonals are parallel, as on the
+#: corner meshes); ``model_from_mesh`` defaults to ``"ebst"`` for unstructured input.
 DEFAULT_BENDING = "plate"
 
 
@@ -151,7 +152,7 @@ def _ribbon_width(sheet: SheetMesh) -> float:
 
 def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, strain: str = "engineering",
                 hinge_law: str = "linear", pins: bool = True, x=None, bending: str | None = None,
-                section=None) -> Model:
+                section=None, clamped_edges=None) -> Model:
     """Build the calibrated model of a :class:`SheetMesh`.
 
     Parameters
@@ -171,6 +172,9 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
         Bending element; default the section's (:meth:`WovenSection.bending_model`).
     section : WovenSection, dict or None
         Section model, continuous thickness and bending element (see :class:`WovenSection`).
+    clamped_edges : (k, 2) int, optional
+        Boundary edges whose slope is held at the reference (clamped or symmetry edges;
+        ``"ebst"`` only, see :func:`~wovenscan.solver.model.model_from_mesh`).
     """
     if not isinstance(sheet, SheetMesh):
         raise SolverError(f"sheet: expected a SheetMesh, got {type(sheet).__name__}")
@@ -211,7 +215,7 @@ def sheet_model(sheet: SheetMesh, *, material=None, woven: bool | None = None, s
     x0 = sheet.vertices if x is None else x
     return model_from_mesh(x0, sheet.faces, sheet.face_uv, E=E, nu=nu, h_membrane=h_mem, D_face=D_face,
                            D_edge_override=override, strain=strain, hinge_law=hinge_law, meta=meta,
-                           bending=bending)
+                           bending=bending, clamped_edges=clamped_edges)
 
 
 def woven_face_D(sheet: SheetMesh, *, material=None, section=None, pins: bool = True):
