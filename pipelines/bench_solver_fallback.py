@@ -7,9 +7,10 @@ indefinite with one negative eigenvalue, as a tangent past a limit point. The ta
 gives the CPU seconds (analyse + factor + solve, kernels compiled beforehand) of:
 our nested-dissection Cholesky on K; the checked solve (:func:`wovenscan.sparse.solve`)
 on K and on K − σI, with the backend it kept (the failed Cholesky included); and each installed peer's indefinite path
-on K − σI (PARDISO's Bunch--Kaufman, SuperLU). Ratios are to our Cholesky on K.
+on K − σI (PARDISO's Bunch--Kaufman, our LDLᵀ without pivoting, SuperLU). Ratios are
+to our Cholesky on K.
 
-Usage: ``python pipelines/bench_solver_fallback.py [--sizes 50 100 141 200]``.
+Usage: ``python pipelines/bench_solver_fallback.py [--sizes 50 100 141 200 316]``.
 Writes ``pipelines/results/solver_fallback.{md,csv}``.
 """
 
@@ -31,6 +32,10 @@ from pipelines._tables import write_results  # noqa: E402
 from wovenscan import sparse  # noqa: E402
 from wovenscan.solver.model import model_from_mesh  # noqa: E402
 from wovenscan.solver.testmeshes import plate_mesh  # noqa: E402
+
+
+#: SuperLU is timed up to this many rows (its fill grows fastest; at 3e5 rows it takes minutes)
+SUPERLU_MAX_DOFS = 150_000
 
 
 def plate_system(n: int):
@@ -70,13 +75,15 @@ def row(n: int) -> dict:
     r["checked_indef_kept"] = res.info.method
     if "pardiso" in sparse.available_backends():
         r["pardiso_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="pardiso", indefinite=True))
-    r["superlu_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="superlu", ordering="mmd"))
+    r["ldl_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="multifrontal", inertia=True))
+    if K.shape[0] <= SUPERLU_MAX_DOFS:
+        r["superlu_indef_s"], _ = _cpu(lambda: _direct(Ki, b, x, dn, backend="superlu", ordering="mmd"))
     return r
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 141, 200], help="cells per side")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 141, 200, 316], help="cells per side")
     args = ap.parse_args(argv)
     row(12)                                              # compile the kernels outside the timings
     rows = []
@@ -98,7 +105,8 @@ def main(argv=None) -> int:
         ("checked, K (kept)", lambda r: f"{r['checked_spd_s']:.2f} ({r['checked_spd_kept']})"),
         ("checked, K − σI (kept)", lambda r: f"{r['checked_indef_s']:.2f} ({r['checked_indef_kept']})"),
         ("ratio", ratio("checked_indef_s")), ("PARDISO, K − σI", sec("pardiso_indef_s")),
-        ("ratio", ratio("pardiso_indef_s")), ("SuperLU, K − σI", sec("superlu_indef_s")),
+        ("ratio", ratio("pardiso_indef_s")), ("our LDLᵀ, K − σI", sec("ldl_indef_s")),
+        ("ratio", ratio("ldl_indef_s")), ("SuperLU, K − σI", sec("superlu_indef_s")),
         ("ratio", ratio("superlu_indef_s"))])
     return 0
 

@@ -98,7 +98,7 @@ def test_a_cholesky_refuses_an_indefinite_matrix(backend):
 def test_checked_solve_falls_back_to_the_fastest_measured_path():
     """Where ours refuses (indefinite), the next factorisation tried is SuperLU's
     symmetric mode below SUPERLU_FIRST_MAX_DOFS rows, and from there on PARDISO's
-    indefinite one or CHOLMOD where installed -- SuperLU only when neither is."""
+    indefinite one where installed, then our LDLᵀ -- SuperLU after both."""
     _, ind = spd_and_indefinite()
     n = ind.shape[0]
     coords = np.column_stack([np.arange(n), np.zeros(n), np.zeros(n)]).astype(float)
@@ -111,9 +111,28 @@ def test_checked_solve_falls_back_to_the_fastest_measured_path():
     from wovenscan.sparse.direct import SUPERLU_FIRST_MAX_DOFS, _chain
 
     large = _chain("nd", None, SUPERLU_FIRST_MAX_DOFS)
-    expect = "pardiso" if "pardiso" in INSTALLED else ("cholmod" if "cholmod" in INSTALLED else "mmd")
-    assert large[:2] == ["nd", expect] and large[-2:] == ["mmd", "colamd"], large
+    expect = ["pardiso", "ldl"] if "pardiso" in INSTALLED else ["ldl"]
+    assert large[:1 + len(expect)] == ["nd"] + expect and large[-2:] == ["mmd", "colamd"], large
     assert _chain("nd", None, SUPERLU_FIRST_MAX_DOFS - 1)[:2] == ["nd", "mmd"]
+
+
+def test_without_pardiso_a_large_refused_matrix_goes_to_our_ldlt(monkeypatch):
+    """Above SUPERLU_FIRST_MAX_DOFS rows (lowered here to the test matrix's size) and
+    without PARDISO, the step after our refused Cholesky is our LDLᵀ on the same
+    ordering; its answer passes the checked solve's residual test."""
+    import wovenscan.sparse.direct as direct
+    from wovenscan.sparse import backends as bk
+
+    _, ind = spd_and_indefinite()
+    n = ind.shape[0]
+    monkeypatch.setattr(direct, "SUPERLU_FIRST_MAX_DOFS", n)
+    monkeypatch.setattr(bk._BACKENDS["pardiso"], "installed", staticmethod(lambda: False))
+    coords = np.column_stack([np.arange(n), np.zeros(n), np.zeros(n)]).astype(float)
+    b = np.arange(n, dtype=float)
+    res = sparse.solve_checked(ind, b, coords=coords, dof_node=np.arange(n), ordering="nd")
+    assert res.info.tried[0].startswith("nd: ") and len(res.info.tried) == 1, res.info
+    assert res.info.backend == "multifrontal", res.info
+    assert np.linalg.norm(ind @ res.x - b) / np.linalg.norm(b) < 1e-10
 
 
 def test_a_mechanism_is_refused_not_solved():

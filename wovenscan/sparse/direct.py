@@ -200,12 +200,16 @@ def _fallbacks(m: int) -> list:
     """The factorisations after ours, fastest first by measurement on matrices ours
     refuses (``pipelines/results/solver_fallback.md``): below
     :data:`SUPERLU_FIRST_MAX_DOFS` rows SuperLU's symmetric mode, then the installed
-    peers (PARDISO's indefinite factorisation, CHOLMOD); from there on the peers first;
-    COLAMD with partial pivoting last."""
+    peers (PARDISO's indefinite factorisation, CHOLMOD); from there on PARDISO where
+    installed, then our own LDLᵀ on the same nested-dissection ordering (no pivoting:
+    its answer passes the same backward-error test or the next step is tried; 1.4-1.5x
+    our Cholesky at 1.2e5-3e5 rows, where SuperLU's fill grows faster), CHOLMOD,
+    SuperLU; COLAMD with partial pivoting last."""
     peers = [s for s in ("pardiso", "cholmod") if bk._BACKENDS[_STEPS[s][0]].installed()]
     if m < SUPERLU_FIRST_MAX_DOFS:
         return ["mmd"] + peers + ["colamd"]
-    return peers + ["mmd", "colamd"]
+    return [s for s in ("pardiso",) if s in peers] + ["ldl"] + [s for s in ("cholmod",) if s in peers] + \
+        ["mmd", "colamd"]
 
 
 def _factor_step(step: str, K, coords, dof_node):
