@@ -12,9 +12,9 @@ with the fastest factorisations that can take a matrix the first refused, by mea
 cost (``pipelines/results/solver_fallback.md``): below
 :data:`SUPERLU_FIRST_MAX_DOFS` rows SuperLU with diagonal pivots, then PARDISO's
 symmetric indefinite factorisation (where installed) and CHOLMOD's supernodal
-Cholesky (where installed, unless the matrix was found indefinite); from there on the
-peers before SuperLU; last SuperLU with partial pivoting (indefinite tangents near
-limit points).
+Cholesky (where installed, unless the matrix was found indefinite); from there on
+PARDISO (where installed), our own LDLᵀ on the same ordering, CHOLMOD, then SuperLU;
+last SuperLU with partial pivoting (indefinite tangents near limit points).
 
 :func:`factorize` / :class:`Factor` are the single factorisations of the chain by
 their ordering names ("nd", "mmd", "colamd").
